@@ -24,6 +24,7 @@ class Batch:
             > 50 m); None for evaluation batches.
         has_cloud: (B,) bool, False where the cloud is missing (sensor failure); its voxels are absent.
         has_image: (B,) bool, False where the image is missing; its image tensor is zeros.
+        num_skipped: elements of this batch dropped because they failed to load (``skip_bad``).
     """
 
     coords: torch.Tensor | None
@@ -35,6 +36,7 @@ class Batch:
     negatives_mask: torch.Tensor | None = None
     has_cloud: torch.Tensor | None = None
     has_image: torch.Tensor | None = None
+    num_skipped: int = 0
 
     @property
     def batch_size(self) -> int:

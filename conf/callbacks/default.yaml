@@ -1,0 +1,19 @@
+# Callbacks are a dict so that one can be switched off with callbacks.<name>=null
+checkpoint:
+  _target_: lightning.pytorch.callbacks.ModelCheckpoint
+  dirpath: ${paths.output_dir}/checkpoints
+  # selection on the validation set only (never on the test set)
+  monitor: val/ar1
+  mode: max
+  save_top_k: 1
+  save_last: true
+  filename: "epoch{epoch:03d}-val_ar1{val/ar1:.2f}"
+  auto_insert_metric_name: false
+batch_size:
+  _target_: minklocpp.training.callbacks.DynamicBatchSize
+  threshold: 0.7
+  rate: 1.4
+  limit: 160
+lr_monitor:
+  _target_: lightning.pytorch.callbacks.LearningRateMonitor
+  logging_interval: epoch

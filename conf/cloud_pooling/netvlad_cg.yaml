@@ -1,0 +1,3 @@
+# @package model.cloud.pooling
+defaults:
+  - /pooling/netvlad_cg@_here_

@@ -1,0 +1,3 @@
+# @package model.cloud.pooling
+defaults:
+  - /pooling/spoc@_here_

@@ -1,0 +1,48 @@
+# The data module (loading, augmentation, batching); the benchmark is passed in by the task.
+_target_: minklocpp.data.datamodule.PlaceRecognitionDataModule
+use_cloud: ${modality.use_cloud}
+use_image: ${modality.use_image}
+# points stored per .bin (PointNetVLAD: 4096); null accepts any count
+num_points: 4096
+# a random subset of this many points is used (speed knob); null uses all
+max_points: null
+# voxel size in the [-1, 1] submap frame (0.01 -> ~200 voxels per axis)
+quantization_step: 0.01
+# initial training batch size; the dynamic batch-size callback grows it
+batch_size: 8
+val_batch_size: 160
+eval_batch_size: 32
+num_workers: 0
+pin_memory: false
+seed: ${seed}
+# elements that fail to load: false stops with an error naming the file, true skips and counts them
+skip_bad: false
+# build missing tuples / evaluation sets (and the synthetic benchmark) on first use
+prepare_if_missing: true
+# augmentations of the authors' code (aug_mode=1); set any entry to null to switch it off
+cloud_augment:
+  _target_: minklocpp.data.transforms.ComposeCloud
+  transforms:
+    jitter: {_target_: minklocpp.data.transforms.JitterPoints, sigma: 0.001, clip: 0.002}
+    remove_points: {_target_: minklocpp.data.transforms.RemoveRandomPoints, r_min: 0.0, r_max: 0.1}
+    translate: {_target_: minklocpp.data.transforms.RandomTranslation, max_delta: 0.01}
+    remove_block: {_target_: minklocpp.data.transforms.RemoveRandomBlock, p: 0.4, scale: [0.02, 0.33], ratio: [0.3, 3.3]}
+# one draw for the whole batch
+batch_augment:
+  _target_: minklocpp.data.transforms.ComposeCloud
+  transforms:
+    rotate: {_target_: minklocpp.data.transforms.RandomRotationZ, max_deg: 5.0}
+    flip: {_target_: minklocpp.data.transforms.RandomFlip, p_x: 0.25, p_y: 0.25}
+# the authors apply the batch transform to the validation tuples too
+val_batch_augment: ${.batch_augment}
+train_image_transform:
+  _target_: minklocpp.data.transforms.ImageTransform
+  size: null
+  color_jitter: [0.2, 0.2, 0.2, 0.1]
+  erasing_p: 0.5
+  erasing_scale: [0.1, 0.4]
+eval_image_transform:
+  _target_: minklocpp.data.transforms.ImageTransform
+  size: ${..train_image_transform.size}
+# training draws one of the N closest images of a submap (the code: 20; the paper says 15)
+train_image_choices: 20

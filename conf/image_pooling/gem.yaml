@@ -1,0 +1,3 @@
+# @package model.image.pooling
+defaults:
+  - /pooling/gem@_here_

@@ -1,0 +1,3 @@
+# @package model.image.pooling
+defaults:
+  - /pooling/spoc@_here_

@@ -1,0 +1,26 @@
+# MinkLoc++: MinkFPN+ECA cloud branch and ResNet18 image branch, late fusion.
+# Descriptor sizes: k=128 per branch (256 fused); the single-modality configs use k=256.
+_target_: minklocpp.models.minklocpp.MinkLocPP
+cloud_dim: 128
+image_dim: 128
+cloud:
+  _target_: minklocpp.models.encoders.CloudEncoder
+  feature_size: ${model.cloud_dim}
+  backbone:
+    _target_: minklocpp.models.cloud.MinkFPN
+    in_channels: 1
+    out_channels: ${model.cloud_dim}
+    planes: [32, 64, 64]
+    layers: [1, 1, 1]
+    num_top_down: 1
+    conv0_kernel_size: 5
+    # block: group cloud_block (eca | basic); backend: group sparse_backend (torch | spconv)
+  # pooling: group cloud_pooling
+image:
+  _target_: minklocpp.models.encoders.ImageEncoder
+  feature_size: ${model.image_dim}
+  # a local torchvision ResNet18 state dict (e.g. ImageNet weights); null: random init
+  weights: null
+  channels_last: true
+  # pooling: group image_pooling
+# fusion: group fusion

@@ -1,0 +1,2 @@
+# Max pooling (MAC)
+_target_: minklocpp.models.pooling.MAC

@@ -1,0 +1,5 @@
+# NetVLAD with context gating
+defaults:
+  - netvlad
+  - _self_
+gating: true

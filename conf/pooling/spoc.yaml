@@ -1,0 +1,2 @@
+# Average pooling (SPoC)
+_target_: minklocpp.models.pooling.SPoC

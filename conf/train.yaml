@@ -1,0 +1,51 @@
+# Training: `python src/train.py [group=option ...] [key=value ...]`.
+# Every swappable part of the paper is a config group; see README for the list.
+defaults:
+  - _self_
+  - paths: default
+  - data: synthetic
+  - model: minklocpp
+  - cloud_block: eca
+  - sparse_backend: torch
+  - cloud_pooling: gem
+  - image_pooling: gem
+  - fusion: concat
+  - modality: multimodal
+  - loss: multi_head
+  - optimizer: adam
+  - scheduler: multistep
+  - trainer: default
+  - callbacks: default
+  - logger: tensorboard
+  - experiment: cpu_default
+  - hparams_search: null
+  - debug: null
+
+task_name: train
+seed: 42
+# torch intra-op threads (null: torch's default, one per core)
+threads: null
+# resume: null | last (the newest run with checkpoints/last.ckpt) | a .ckpt file | a run directory
+ckpt_path: null
+# test the best checkpoint after training
+test: true
+# the value train.py returns (Optuna maximises it)
+optimized_metric: val/ar1_best
+
+module:
+  _target_: minklocpp.training.module.PlaceRecognitionModule
+  # learning rate per top-level submodule of the network (the image branch: 1e-4)
+  lr_overrides:
+    image: 1.0e-4
+  primary: ${modality.primary}
+  output_dir: ${paths.output_dir}
+  dataset_name: ${data.name}
+
+hydra:
+  run:
+    dir: ${paths.log_dir}/${task_name}/runs/${now:%Y-%m-%d_%H-%M-%S}
+  sweep:
+    dir: ${paths.log_dir}/${task_name}/multiruns/${now:%Y-%m-%d_%H-%M-%S}
+    subdir: ${hydra.job.num}
+  job:
+    chdir: false

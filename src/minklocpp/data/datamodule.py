@@ -1,0 +1,203 @@
+"""The LightningDataModule: prepared benchmark files -> training, validation and evaluation loaders."""
+
+from __future__ import annotations
+
+import logging
+
+import lightning as L
+from torch.utils.data import DataLoader, DistributedSampler
+
+from minklocpp.data.benchmark import Benchmark, PreparedFiles
+from minklocpp.data.datasets import Collate, Element, ImageLookup, PlaceDataset
+from minklocpp.data.formats import read_lidar2image_index
+from minklocpp.data.sampler import PairBatchSampler
+from minklocpp.data.transforms import ComposeCloud, ImageTransform
+from minklocpp.data.tuples import TrainingTuple, load_evaluation_sets, load_training_tuples
+from minklocpp.evaluation.protocol import EvalLayout
+
+log = logging.getLogger(__name__)
+
+
+class PlaceRecognitionDataModule(L.LightningDataModule):
+    """Training batches of positive pairs (resizable between epochs), validation (tuple loss +
+    retrieval on the validation set) and test (retrieval on the test set) loaders.
+
+    Args:
+        benchmark: where the data is and how to prepare it (:mod:`minklocpp.data.benchmark`).
+        name: the dataset name written into results.
+        use_cloud, use_image: modalities to load (set by the ``modality`` config group).
+        num_points: points per stored submap (4096); max_points: random subset used (speed knob).
+        quantization_step: voxel size for the sparse clouds.
+        batch_size: initial training batch size (the dynamic batch-size callback grows it;
+            it is saved in checkpoints through :meth:`state_dict`).
+        val_batch_size: batch size of the validation tuple batches (never grows).
+        eval_batch_size: batch size for embedding evaluation sets.
+        cloud_augment / batch_augment / val_batch_augment: per-element and per-batch cloud
+            augmentation (training), and the per-batch one of the validation tuples.
+        train_image_transform / eval_image_transform: image transforms.
+        train_image_choices: in training an image is drawn among this many closest (20).
+        skip_bad: skip (and count) elements that fail to load instead of stopping.
+        prepare_if_missing: build missing prepared files in :meth:`prepare_data`; otherwise fail.
+        test_set: the evaluation set the test loop uses (``test``, or ``val``).
+    """
+
+    def __init__(
+        self,
+        benchmark: Benchmark,
+        name: str = "",
+        use_cloud: bool = True,
+        use_image: bool = True,
+        num_points: int | None = 4096,
+        max_points: int | None = None,
+        quantization_step: float = 0.01,
+        batch_size: int = 8,
+        val_batch_size: int = 160,
+        eval_batch_size: int = 32,
+        num_workers: int = 0,
+        seed: int = 0,
+        cloud_augment: ComposeCloud | None = None,
+        batch_augment: ComposeCloud | None = None,
+        val_batch_augment: ComposeCloud | None = None,
+        train_image_transform: ImageTransform | None = None,
+        eval_image_transform: ImageTransform | None = None,
+        train_image_choices: int = 20,
+        skip_bad: bool = False,
+        prepare_if_missing: bool = True,
+        pin_memory: bool = False,
+        test_set: str = "test",
+    ) -> None:
+        super().__init__()
+        for key, v in (("batch_size", batch_size), ("val_batch_size", val_batch_size), ("eval_batch_size", eval_batch_size)):
+            if int(v) < (4 if key != "eval_batch_size" else 1):
+                raise ValueError(f"data.{key} must be >= {4 if key != 'eval_batch_size' else 1}, got {v}")
+        if not quantization_step > 0:
+            raise ValueError(f"data.quantization_step must be > 0, got {quantization_step}")
+        if max_points is not None and int(max_points) < 1:
+            raise ValueError(f"data.max_points must be >= 1 or null, got {max_points}")
+        self.benchmark = benchmark
+        self.name = name
+        self.use_cloud, self.use_image = bool(use_cloud), bool(use_image)
+        self.num_points, self.max_points = num_points, max_points
+        self.quantization_step = float(quantization_step)
+        self.batch_size = int(batch_size)
+        self.val_batch_size, self.eval_batch_size = int(val_batch_size), int(eval_batch_size)
+        self.num_workers, self.seed = int(num_workers), int(seed)
+        self.cloud_augment, self.batch_augment, self.val_batch_augment = cloud_augment, batch_augment, val_batch_augment
+        self.train_image_transform = train_image_transform or ImageTransform()
+        self.eval_image_transform = eval_image_transform or ImageTransform()
+        self.train_image_choices = int(train_image_choices)
+        self.skip_bad, self.prepare_if_missing, self.pin_memory = skip_bad, prepare_if_missing, pin_memory
+        self.test_set = test_set
+        self.files: PreparedFiles | None = None
+        self.train_tuples: dict[int, TrainingTuple] | None = None
+        self.val_tuples: dict[int, TrainingTuple] | None = None
+        self.layouts: dict[str, EvalLayout] = {}
+        self._images: ImageLookup | None = None
+        self.train_sampler: PairBatchSampler | None = None
+        self.val_loader_kinds: list[str] = []
+
+    # ------------------------------------------------------------------ lifecycle
+    def prepare_data(self) -> None:
+        if self.benchmark.is_prepared():
+            return
+        if not self.prepare_if_missing:
+            raise FileNotFoundError("the benchmark is not prepared; run `python src/prepare.py data=<name>` first")
+        log.info("preparing the benchmark (first use)")
+        self.benchmark.prepare(progress=True)
+
+    def setup(self, stage: str | None = None) -> None:
+        if self.files is not None:
+            return
+        self.files = f = self.benchmark.files()
+        if self.use_image:
+            if not f.image_root or not f.lidar2image:
+                raise ValueError("use_image is set but the benchmark has no image_root / lidar2image index")
+            self._images = ImageLookup(f.image_root, f.image_pattern, read_lidar2image_index(f.lidar2image))
+        if f.train_tuples:
+            self.train_tuples = load_training_tuples(f.train_tuples, f.cloud_root)
+        if f.val_tuples:
+            self.val_tuples = load_training_tuples(f.val_tuples, f.cloud_root)
+        for name, files in f.eval_sets.items():
+            self.layouts[name] = EvalLayout.from_pnv(*load_evaluation_sets(files.database, files.query))
+
+    # ------------------------------------------------------------------ state (checkpointed)
+    def state_dict(self) -> dict:
+        return {"batch_size": self.batch_size}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.batch_size = int(state["batch_size"])
+        if self.train_sampler is not None:
+            self.train_sampler.batch_size = self.batch_size
+
+    def set_batch_size(self, batch_size: int) -> None:
+        """Used by the dynamic batch-size callback; applies from the next epoch."""
+        self.batch_size = int(batch_size)
+        if self.train_sampler is not None:
+            self.train_sampler.batch_size = self.batch_size
+
+    # ------------------------------------------------------------------ loaders
+    def _world(self) -> tuple[int, int]:
+        t = self._trainer
+        return (t.global_rank, t.world_size) if t is not None else (0, 1)
+
+    def _epoch(self) -> int:
+        return self._trainer.current_epoch if self._trainer is not None else 0
+
+    def _dataset(self, elements: list[Element], train: bool, image_transform: ImageTransform, image_choices: int) -> PlaceDataset:
+        return PlaceDataset(
+            elements, self.files.cloud_root, self._images, self.use_cloud, self.use_image, self.num_points, self.max_points,
+            cloud_transform=self.cloud_augment if train else None, image_transform=image_transform,
+            image_choices=image_choices, train=train, seed=self.seed, skip_bad=self.skip_bad,
+        )
+
+    def _loader(self, dataset: PlaceDataset, collate: Collate, **kw) -> DataLoader:
+        return DataLoader(dataset, collate_fn=collate, num_workers=self.num_workers, pin_memory=self.pin_memory, **kw)
+
+    @staticmethod
+    def _elements(tuples: dict[int, TrainingTuple]) -> list[Element]:
+        return [Element(t.rel_scan_filepath, (float(t.position[0]), float(t.position[1]))) for t in tuples.values()]
+
+    def train_dataloader(self) -> DataLoader:
+        if self.train_tuples is None:
+            raise ValueError("this benchmark has no training tuples (evaluation only)")
+        epoch = self._epoch()
+        rank, world = self._world()
+        ds = self._dataset(self._elements(self.train_tuples), True, self.train_image_transform, self.train_image_choices)
+        ds.set_epoch(epoch)
+        self.train_sampler = PairBatchSampler([t.positives for t in self.train_tuples.values()], self.batch_size, self.seed, None, rank, world)
+        self.train_sampler.set_epoch(epoch)
+        collate = Collate(self.quantization_step, self.train_tuples, self.batch_augment, self.seed)
+        collate.epoch = epoch
+        return self._loader(ds, collate, batch_sampler=self.train_sampler)
+
+    def val_tuple_dataloader(self) -> DataLoader:
+        """Validation tuples in fixed pair batches (the loss and active-triplet statistics)."""
+        rank, world = self._world()
+        ds = self._dataset(self._elements(self.val_tuples), False, self.eval_image_transform, 1)
+        sampler = PairBatchSampler([t.positives for t in self.val_tuples.values()], self.val_batch_size, self.seed + 1, 0, rank, world)
+        return self._loader(ds, Collate(self.quantization_step, self.val_tuples, self.val_batch_augment, self.seed + 1), batch_sampler=sampler)
+
+    def eval_dataloader(self, name: str) -> DataLoader:
+        """All elements of evaluation set ``name`` in layout order (element id = batch ``ids``)."""
+        if name not in self.layouts:
+            raise KeyError(f"unknown evaluation set '{name}'; this benchmark has {sorted(self.layouts)}")
+        layout = self.layouts[name]
+        elements = [Element(p, (float(x[0]), float(x[1]))) for p, x in zip(layout.rel_path, layout.position)]
+        ds = self._dataset(elements, False, self.eval_image_transform, 1)
+        rank, world = self._world()
+        sampler = DistributedSampler(ds, num_replicas=world, rank=rank, shuffle=False) if world > 1 else None
+        return self._loader(ds, Collate(self.quantization_step), batch_size=self.eval_batch_size, sampler=sampler, shuffle=False)
+
+    def val_dataloader(self) -> list[DataLoader]:
+        """[validation tuples, validation retrieval set]; ``val_loader_kinds`` names them."""
+        loaders, self.val_loader_kinds = [], []
+        if self.val_tuples is not None:
+            loaders.append(self.val_tuple_dataloader())
+            self.val_loader_kinds.append("tuples")
+        if "val" in self.layouts:
+            loaders.append(self.eval_dataloader("val"))
+            self.val_loader_kinds.append("eval")
+        return loaders
+
+    def test_dataloader(self) -> DataLoader:
+        return self.eval_dataloader(self.test_set)

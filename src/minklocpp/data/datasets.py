@@ -1,0 +1,232 @@
+"""Datasets of (LiDAR submap, camera image) elements and the collate function that builds a :class:`Batch`."""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+import torch
+from torch.utils.data import Dataset
+
+from minklocpp.data.batch import Batch
+from minklocpp.data.formats import DataFormatError, read_cloud_bin, read_image
+from minklocpp.data.transforms import ComposeCloud, ImageTransform
+from minklocpp.data.tuples import TrainingTuple
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class Element:
+    """One dataset element: a submap file and where it was taken."""
+
+    rel_path: str
+    position: tuple[float, float]
+
+    @property
+    def run(self) -> str:
+        """The run folder: ``<location>/<run>/<folder>/<timestamp>.bin``."""
+        return Path(self.rel_path).parent.parent.name
+
+    @property
+    def timestamp(self) -> int:
+        return int(Path(self.rel_path).stem)
+
+
+class ImageLookup:
+    """Image files of a LiDAR element, via the lidar->image index (closest in time first).
+
+    Args:
+        image_root: base folder.
+        pattern: path pattern relative to ``image_root`` with fields ``run``, ``timestamp``.
+        index: lidar timestamp -> image timestamps ordered by |dt|.
+    """
+
+    def __init__(self, image_root: str, pattern: str, index: dict[int, list[int]]) -> None:
+        self.image_root = Path(image_root)
+        self.pattern = pattern
+        self.index = index
+
+    def candidates(self, element: Element) -> list[Path]:
+        ts = self.index.get(element.timestamp)
+        if not ts:
+            raise DataFormatError(f"lidar2image index: no images for lidar timestamp {element.timestamp} ({element.rel_path})")
+        return [self.image_root / self.pattern.format(run=element.run, timestamp=t) for t in ts]
+
+
+def _rng(*key: int) -> np.random.Generator:
+    return np.random.default_rng([int(k) & 0xFFFFFFFF for k in key])
+
+
+class PlaceDataset(Dataset):
+    """Loads element ``i``: its cloud (float32 (P, 3)) and/or image (float32 (3, H, W)).
+
+    Args:
+        elements: the elements, indexed by id.
+        cloud_root: folder the ``rel_path`` entries are relative to.
+        images: image lookup, or None when images are not used.
+        use_cloud, use_image: which modalities to load.
+        num_points: points per .bin file (4096 in PointNetVLAD); None accepts any count.
+        max_points: keep a random subset of this many points (speed knob); None keeps all.
+        cloud_transform: per-element cloud augmentation (training only), or None.
+        image_transform: image transform (augmenting in training).
+        image_choices: pick uniformly among this many closest images (training: the authors use
+            all 20); 1 takes the closest (evaluation).
+        train: True draws fresh randomness every epoch; False is the same every call.
+        skip_bad: return None for an unreadable element (counted by the collate function)
+            instead of raising the error naming its file.
+    """
+
+    def __init__(
+        self,
+        elements: Sequence[Element],
+        cloud_root: str,
+        images: ImageLookup | None,
+        use_cloud: bool = True,
+        use_image: bool = True,
+        num_points: int | None = 4096,
+        max_points: int | None = None,
+        cloud_transform: ComposeCloud | None = None,
+        image_transform: ImageTransform | None = None,
+        image_choices: int = 1,
+        train: bool = False,
+        seed: int = 0,
+        skip_bad: bool = False,
+    ) -> None:
+        if use_image and images is None:
+            raise ValueError("use_image is set but the benchmark has no images (image_root)")
+        if not (use_cloud or use_image):
+            raise ValueError("at least one of use_cloud / use_image must be set")
+        self.elements = list(elements)
+        self.cloud_root = Path(cloud_root)
+        self.images = images
+        self.use_cloud, self.use_image = use_cloud, use_image
+        self.num_points, self.max_points = num_points, max_points
+        self.cloud_transform = cloud_transform
+        self.image_transform = image_transform or ImageTransform()
+        self.image_choices = max(int(image_choices), 1)
+        self.train, self.seed, self.skip_bad = train, int(seed), skip_bad
+        self.epoch = 0
+
+    def set_epoch(self, epoch: int) -> None:
+        self.epoch = int(epoch)
+
+    def __len__(self) -> int:
+        return len(self.elements)
+
+    def load_cloud(self, i: int, rng: np.random.Generator) -> np.ndarray:
+        """(P, 3) float64 in [-1, 1]; raises DataFormatError naming the file."""
+        path = self.cloud_root / self.elements[i].rel_path
+        pts = read_cloud_bin(path, self.num_points)
+        if pts.shape[0] == 0:
+            raise DataFormatError(f"{path}: empty cloud")
+        if not np.isfinite(pts).all():
+            raise DataFormatError(f"{path}: NaN or inf coordinates")
+        if np.abs(pts).max() > 1.0 + 1e-6:
+            raise DataFormatError(f"{path}: coordinates outside [-1, 1] (max |x| = {np.abs(pts).max():.3f})")
+        if self.max_points is not None and pts.shape[0] > self.max_points:
+            pts = pts[np.sort(rng.choice(pts.shape[0], self.max_points, replace=False))]
+        return pts
+
+    def load_image(self, i: int, rng: np.random.Generator) -> np.ndarray:
+        cands = self.images.candidates(self.elements[i])
+        k = min(self.image_choices, len(cands))
+        return read_image(cands[int(rng.integers(0, k))] if k > 1 else cands[0])
+
+    def __getitem__(self, i: int) -> dict | None:
+        rng = _rng(self.seed, self.epoch if self.train else 0, i, 0x5EED)
+        try:
+            sample: dict = {"id": i, "position": self.elements[i].position}
+            if self.use_cloud:
+                pts = self.load_cloud(i, rng)
+                if self.train and self.cloud_transform is not None:
+                    pts = self.cloud_transform(pts, rng)
+                sample["cloud"] = pts.astype(np.float32)
+            if self.use_image:
+                img = self.load_image(i, rng)
+                sample["image"] = self.image_transform(img, rng if self.train else None)
+            return sample
+        except DataFormatError as e:
+            if self.skip_bad:
+                log.warning("skipping element %d: %s", i, e)
+                return None
+            raise
+
+
+def quantize(points: np.ndarray, step: float) -> np.ndarray:
+    """Sparse quantisation as MinkowskiEngine's ``sparse_quantize``: floor(p / step), unique voxels.
+
+    Returns:
+        (V, 3) int32 unique voxel coordinates (sorted).
+    """
+    q = np.floor(points / step).astype(np.int64)
+    return np.unique(q, axis=0).astype(np.int32)
+
+
+class Collate:
+    """Samples -> :class:`Batch`: quantise clouds, stack images, build the pair masks.
+
+    Args:
+        quantization_step: voxel size in the [-1, 1] frame (0.01 gives ~200 voxels per axis).
+        tuples: the training/validation tuples (for the positive / negative masks), or None.
+        batch_transform: the per-batch cloud augmentation (one draw for the whole batch), or None.
+        seed: base seed; ``epoch`` is set by the data module.
+    """
+
+    def __init__(
+        self,
+        quantization_step: float = 0.01,
+        tuples: dict[int, TrainingTuple] | None = None,
+        batch_transform: ComposeCloud | None = None,
+        seed: int = 0,
+    ) -> None:
+        if not quantization_step > 0:
+            raise ValueError(f"quantization_step must be > 0, got {quantization_step}")
+        self.step = float(quantization_step)
+        self.tuples = tuples
+        self.batch_transform = batch_transform if batch_transform is not None and len(batch_transform) else None
+        self.seed = int(seed)
+        self.epoch = 0
+
+    def masks(self, ids: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
+        """(B, B) positives and negatives masks from the tuples."""
+        pos = np.stack([np.isin(ids, self.tuples[int(i)].positives) for i in ids])
+        non_neg = np.stack([np.isin(ids, self.tuples[int(i)].non_negatives) for i in ids])
+        return torch.from_numpy(pos), torch.from_numpy(~non_neg)
+
+    def __call__(self, samples: list[dict | None]) -> Batch:
+        good = [s for s in samples if s is not None]
+        skipped = len(samples) - len(good)
+        if not good:
+            raise DataFormatError(f"all {len(samples)} elements of a batch failed to load")
+        ids = np.asarray([s["id"] for s in good], dtype=np.int64)
+        coords = feats = images = None
+        if "cloud" in good[0]:
+            clouds = [s["cloud"] for s in good]
+            if self.batch_transform is not None:
+                rng = _rng(self.seed, self.epoch, *ids[:8].tolist(), 0xBA7C)
+                stacked = self.batch_transform(np.concatenate(clouds), rng)
+                clouds = np.split(stacked, np.cumsum([c.shape[0] for c in clouds])[:-1])
+            vox = [quantize(c, self.step) for c in clouds]
+            coords = torch.from_numpy(np.concatenate([np.c_[np.full((v.shape[0], 1), b, np.int32), v] for b, v in enumerate(vox)]))
+            feats = torch.ones((coords.shape[0], 1), dtype=torch.float32)
+        if "image" in good[0]:
+            images = torch.stack([s["image"] for s in good])
+        pos_mask = neg_mask = None
+        if self.tuples is not None:
+            pos_mask, neg_mask = self.masks(ids)
+        return Batch(
+            coords=coords,
+            feats=feats,
+            images=images,
+            positions=torch.as_tensor(np.asarray([s["position"] for s in good], dtype=np.float64)),
+            ids=torch.from_numpy(ids),
+            positives_mask=pos_mask,
+            negatives_mask=neg_mask,
+            has_cloud=torch.ones(len(good), dtype=torch.bool) if coords is not None else None,
+            has_image=torch.ones(len(good), dtype=torch.bool) if images is not None else None,
+            num_skipped=skipped,
+        )

@@ -1,0 +1,79 @@
+"""The MinkLoc++ network: cloud branch, image branch, late fusion."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import nn
+
+from minklocpp.data.batch import Batch
+from minklocpp.models.encoders import CloudEncoder, ImageEncoder
+
+
+@dataclass
+class Descriptors:
+    """Descriptors of a batch; each (B, D) float or None when the model lacks that part.
+
+    ``fused`` exists only for a two-branch model; a single-modality model fills its own branch.
+    """
+
+    fused: torch.Tensor | None
+    cloud: torch.Tensor | None
+    image: torch.Tensor | None
+
+    def as_dict(self) -> dict[str, torch.Tensor | None]:
+        return {"fused": self.fused, "cloud": self.cloud, "image": self.image}
+
+
+class MinkLocPP(nn.Module):
+    """Late-fusion place-recognition descriptor.
+
+    Args:
+        cloud: point cloud branch or None (image-only model).
+        image: image branch or None (cloud-only model).
+        fusion: fuses (cloud, image) descriptors; required iff both branches exist.
+        cloud_dim, image_dim: descriptor sizes of the branches (checked against the encoders).
+    """
+
+    def __init__(
+        self,
+        cloud: CloudEncoder | None,
+        image: ImageEncoder | None,
+        fusion: nn.Module | None,
+        cloud_dim: int | None = None,
+        image_dim: int | None = None,
+    ) -> None:
+        super().__init__()
+        if cloud is None and image is None:
+            raise ValueError("model: at least one of model.cloud / model.image must be set")
+        if (cloud is not None and image is not None) != (fusion is not None):
+            raise ValueError("model.fusion must be set exactly when both model.cloud and model.image are set")
+        self.cloud, self.image, self.fusion = cloud, image, fusion
+        self.cloud_dim = int(cloud_dim) if cloud is not None else None
+        self.image_dim = int(image_dim) if image is not None else None
+
+    @property
+    def descriptor_dims(self) -> dict[str, int]:
+        dims = {}
+        if self.fusion is not None:
+            dims["fused"] = self.fusion.out_dim
+        if self.cloud is not None:
+            dims["cloud"] = self.cloud_dim
+        if self.image is not None:
+            dims["image"] = self.image_dim
+        return dims
+
+    def forward(self, batch: Batch) -> Descriptors:
+        cloud = image = fused = None
+        if self.cloud is not None:
+            if batch.coords is None:
+                raise ValueError("the model has a cloud branch but the batch has no clouds (data.use_cloud=false?)")
+            cloud = self.cloud(batch.coords, batch.feats, batch.batch_size)
+        if self.image is not None:
+            if batch.images is None:
+                raise ValueError("the model has an image branch but the batch has no images (data.use_image=false?)")
+            image = self.image(batch.images)
+        if self.fusion is not None:
+            fused = self.fusion(cloud, image)
+        return Descriptors(fused=fused, cloud=cloud, image=image)

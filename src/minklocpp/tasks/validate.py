@@ -1,0 +1,18 @@
+"""Check a dataset on disk and report every problem."""
+
+from __future__ import annotations
+
+import hydra
+from omegaconf import DictConfig
+
+from minklocpp.data.validate import validate_benchmark
+
+
+def validate(cfg: DictConfig) -> int:
+    """Print each problem (one line naming the file or key) and a summary; return the exit status."""
+    benchmark = hydra.utils.instantiate(cfg.data.benchmark)
+    report = validate_benchmark(benchmark, num_points=cfg.data.loader.num_points, progress=True)
+    for p in report.problems:
+        print(p)
+    print(report.summary())
+    return 1 if report.errors else 0

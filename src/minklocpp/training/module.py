@@ -1,0 +1,246 @@
+"""The LightningModule: training with the multi-head triplet loss, validation (tuple loss and
+active triplets per head, plus retrieval), and test evaluation with the PointNetVLAD protocol."""
+
+from __future__ import annotations
+
+import json
+import logging
+from pathlib import Path
+from typing import Any, Callable
+
+import lightning as L
+import numpy as np
+import torch
+from torch import nn
+
+from minklocpp.data.batch import Batch
+from minklocpp.evaluation.metric import PlaceRecognitionMetric
+from minklocpp.evaluation.protocol import RecallResult
+from minklocpp.losses.triplet import MultiHeadTripletLoss
+from minklocpp.models.minklocpp import MinkLocPP
+from minklocpp.models.pooling import GeM
+from minklocpp.training.stats import EpochStats, HeadEpochSummary
+
+log = logging.getLogger(__name__)
+
+
+class PlaceRecognitionModule(L.LightningModule):
+    """Wraps :class:`MinkLocPP` and :class:`MultiHeadTripletLoss`.
+
+    Args:
+        net: the network.
+        loss: the multi-head triplet loss.
+        optimizer: a partial optimizer (``_partial_: true``) taking ``params=`` parameter groups.
+        scheduler: a partial LR scheduler taking the optimizer, stepped once per epoch, or None.
+        lr_overrides: learning rate per top-level submodule of ``net`` (``{"image": 1e-4}`` gives
+            the image branch its own parameter group; everything else uses the optimizer's lr).
+        primary: which descriptor selects checkpoints (``val/ar1`` is its validation AR@1);
+            None picks fused, else the only branch.
+        output_dir: where test results (results.json, descriptors.npz) are written.
+    """
+
+    def __init__(
+        self,
+        net: MinkLocPP,
+        loss: MultiHeadTripletLoss,
+        optimizer: Callable[..., torch.optim.Optimizer],
+        scheduler: Callable[[torch.optim.Optimizer], Any] | None = None,
+        lr_overrides: dict[str, float] | None = None,
+        primary: str | None = None,
+        output_dir: str | None = None,
+        dataset_name: str = "",
+    ) -> None:
+        super().__init__()
+        self.net, self.loss = net, loss
+        self.optimizer_factory, self.scheduler_factory = optimizer, scheduler
+        self.lr_overrides = dict(lr_overrides or {})
+        dims = net.descriptor_dims
+        self.descriptor_names = list(dims)
+        self.primary = primary or ("fused" if "fused" in dims else self.descriptor_names[0])
+        if self.primary not in dims:
+            raise ValueError(f"primary descriptor '{self.primary}' is not produced by this model (it has {list(dims)})")
+        self.output_dir = Path(output_dir) if output_dir else None
+        self.dataset_name = dataset_name
+        self.stats = {"train": EpochStats(), "val": EpochStats()}
+        self.epoch_summaries: dict[str, dict] = {}
+        self._finalized: dict[str, int] = {}
+        self._metric: PlaceRecognitionMetric | None = None
+        self.best_val_ar1 = float("-inf")
+        self.last_results: dict[str, RecallResult] = {}
+
+    def forward(self, batch: Batch):  # noqa: ANN201
+        return self.net(batch)
+
+    def setup(self, stage: str) -> None:
+        if stage != "fit" or self.trainer is None or self.trainer.datamodule is None:
+            return
+        cb = self.trainer.checkpoint_callback
+        monitor = getattr(cb, "monitor", None) or ""
+        if monitor.startswith("val/ar1") and "val" not in self.trainer.datamodule.layouts:
+            raise ValueError(
+                f"callbacks.checkpoint.monitor={monitor}, but this dataset has no validation retrieval set, so it is never "
+                "logged; set callbacks.checkpoint.monitor=null (the last checkpoint is tested) or give a validation set"
+            )
+
+    # ------------------------------------------------------------------ optimisation
+    def configure_optimizers(self):  # noqa: ANN201
+        groups, used = [], set()
+        for name, lr in self.lr_overrides.items():
+            sub = getattr(self.net, name, None)
+            if sub is None:
+                continue
+            params = [p for p in sub.parameters() if p.requires_grad]
+            used |= {id(p) for p in params}
+            groups.append({"params": params, "lr": float(lr), "name": name})
+        rest = [p for p in self.parameters() if p.requires_grad and id(p) not in used]
+        groups.insert(0, {"params": rest, "name": "default"})
+        opt = self.optimizer_factory(params=groups)
+        if self.scheduler_factory is None:
+            return opt
+        return {"optimizer": opt, "lr_scheduler": {"scheduler": self.scheduler_factory(opt), "interval": "epoch"}}
+
+    # ------------------------------------------------------------------ training
+    def _loss(self, batch: Batch):  # noqa: ANN202
+        return self.loss(self.net(batch).as_dict(), batch.positives_mask, batch.negatives_mask)
+
+    def training_step(self, batch: Batch, batch_idx: int) -> torch.Tensor | None:
+        if not bool(batch.positives_mask.any()) or not bool(batch.negatives_mask.any()):
+            log.warning("batch %d has no positive or no negative pair; skipped", batch_idx)
+            return None
+        out = self._loss(batch)
+        self.stats["train"].update(out)
+        bs = batch.batch_size
+        log_dict = {"train/loss": out.total.detach(), "train/batch_size": float(bs)}
+        for name, s in out.heads.items():
+            log_dict[f"train/loss_{name}"] = s.loss.detach()
+            log_dict[f"train/active_fraction_{name}"] = s.active_fraction
+        self.log_dict(log_dict, on_step=True, on_epoch=False, batch_size=bs)
+        if batch.num_skipped:
+            self.log("train/skipped_elements", float(batch.num_skipped), on_step=False, on_epoch=True, reduce_fx="sum", batch_size=1)
+        return out.total
+
+    def on_train_epoch_start(self) -> None:
+        self.stats["train"].reset()
+
+    def on_train_epoch_end(self) -> None:
+        self.finalize_epoch("train")
+        for name, module in (("cloud", self.net.cloud), ("image", self.net.image)):
+            pool = getattr(module, "pooling", None)
+            if isinstance(pool, GeM):
+                self.log(f"train/gem_p_{name}", float(pool.p.detach()), on_epoch=True)
+
+    def finalize_epoch(self, split: str) -> dict:
+        """The epoch summary of ``split`` (reduced over processes), computed once per epoch and
+        logged; callbacks (batch sizing, diagnostics) call this too, in any order."""
+        if self._finalized.get(split) == self.current_epoch and split in self.epoch_summaries:
+            return self.epoch_summaries[split]
+        reduce = None
+        if self.trainer is not None and self.trainer.world_size > 1:
+            reduce = lambda t: self.trainer.strategy.reduce(t.to(self.device), reduce_op="sum").cpu()  # noqa: E731
+        summary = self.stats[split].summary(reduce)
+        self.epoch_summaries[split] = summary
+        self._finalized[split] = self.current_epoch
+        if self.trainer is not None and not self.trainer.sanity_checking and self.logger is not None:
+            metrics = {}
+            for name, s in summary.items():
+                if isinstance(s, HeadEpochSummary):
+                    metrics[f"{split}/epoch_active_triplets_{name}"] = s.active
+                    metrics[f"{split}/epoch_active_fraction_{name}"] = s.active_fraction
+                    metrics[f"{split}/epoch_loss_{name}"] = s.loss
+                    metrics[f"{split}/epoch_pos_dist_{name}"] = s.pos_dist
+                    metrics[f"{split}/epoch_neg_dist_{name}"] = s.neg_dist
+                    metrics[f"{split}/epoch_embedding_norm_{name}"] = s.embedding_norm
+            if summary.get("loss") == summary.get("loss"):  # not NaN
+                metrics[f"{split}/epoch_loss"] = summary["loss"]
+            if self.trainer.is_global_zero:
+                self.logger.log_metrics(metrics, step=self.current_epoch)
+        return summary
+
+    # ------------------------------------------------------------------ validation
+    def _val_kind(self, dataloader_idx: int) -> str:
+        kinds = getattr(self.trainer.datamodule, "val_loader_kinds", ["tuples", "eval"])
+        return kinds[dataloader_idx]
+
+    def _new_metric(self, layout_name: str) -> PlaceRecognitionMetric:
+        layout = self.trainer.datamodule.layouts[layout_name]
+        return PlaceRecognitionMetric(layout, tuple(self.descriptor_names)).to(self.device)
+
+    def on_validation_epoch_start(self) -> None:
+        self.stats["val"].reset()
+        self._metric = self._new_metric("val") if "val" in self.trainer.datamodule.layouts else None
+
+    def validation_step(self, batch: Batch, batch_idx: int, dataloader_idx: int = 0) -> None:
+        if self._val_kind(dataloader_idx) == "tuples":
+            out = self._loss(batch)
+            self.stats["val"].update(out)
+            if out.total is not None:
+                self.log("val/loss", out.total, on_step=False, on_epoch=True, batch_size=batch.batch_size, add_dataloader_idx=False, sync_dist=True)
+        else:
+            self._metric.update(self.net(batch).as_dict(), batch.ids)
+
+    def on_validation_epoch_end(self) -> None:
+        self.finalize_epoch("val")
+        if self._metric is None or self.trainer.sanity_checking:
+            return
+        results = self._metric.compute()
+        self._metric.reset()
+        for name, r in results.items():
+            self.log(f"val/ar1_{name}", r.ar1, sync_dist=False)
+            self.log(f"val/ar1p_{name}", r.ar1p, sync_dist=False)
+        ar1 = results[self.primary].ar1
+        self.best_val_ar1 = max(self.best_val_ar1, ar1)
+        self.log("val/ar1", ar1)
+        self.log("val/ar1_best", self.best_val_ar1)
+
+    def on_save_checkpoint(self, checkpoint: dict) -> None:
+        checkpoint["minklocpp"] = {"best_val_ar1": self.best_val_ar1, "descriptor_dims": self.net.descriptor_dims}
+
+    def on_load_checkpoint(self, checkpoint: dict) -> None:
+        self.best_val_ar1 = float(checkpoint.get("minklocpp", {}).get("best_val_ar1", float("-inf")))
+
+    # ------------------------------------------------------------------ test
+    def on_test_epoch_start(self) -> None:
+        self._metric = self._new_metric(self.trainer.datamodule.test_set)
+
+    def test_step(self, batch: Batch, batch_idx: int) -> None:
+        self._metric.update(self.net(batch).as_dict(), batch.ids)
+
+    def on_test_epoch_end(self) -> None:
+        results = self._metric.compute()
+        self.last_results = results
+        for name, r in results.items():
+            self.log(f"test/ar1_{name}", r.ar1)
+            self.log(f"test/ar1p_{name}", r.ar1p)
+        if self.trainer.is_global_zero:
+            self._log_recall_figure(results)
+            if self.output_dir is not None:
+                self.write_results(self.output_dir, results, self._metric)
+        self._metric.reset()
+
+    def _log_recall_figure(self, results: dict[str, RecallResult]) -> None:
+        if self.logger is None or not hasattr(self.logger.experiment, "add_figure"):
+            return
+        from minklocpp.evaluation.plots import recall_curve_figure
+
+        self.logger.experiment.add_figure("test/recall_at_n", recall_curve_figure(results), global_step=self.global_step)
+
+    def write_results(self, out_dir: Path, results: dict[str, RecallResult], metric: PlaceRecognitionMetric) -> None:
+        """results.json and descriptors.npz (schemas in docs/run_directory.md)."""
+        out_dir.mkdir(parents=True, exist_ok=True)
+        ckpt = getattr(self, "checkpoint_path", None) or getattr(self.trainer, "ckpt_path", None)
+        doc = {
+            "dataset": self.dataset_name,
+            "checkpoint": str(ckpt) if ckpt else None,
+            "primary": self.primary,
+            **{name: r.to_dict() for name, r in results.items()},
+        }
+        tmp = out_dir / "results.json.tmp"
+        tmp.write_text(json.dumps(doc, indent=2))
+        tmp.replace(out_dir / "results.json")
+        layout = metric.layout
+        descs = metric.ordered_descriptors()
+        arrays = {"run": layout.run.astype(np.int64), "is_query": layout.is_query.astype(bool), "position": layout.position.astype(np.float64)}
+        arrays.update({name: d.astype(np.float32) for name, d in descs.items()})
+        tmp = out_dir / "descriptors.tmp.npz"
+        np.savez_compressed(tmp, **arrays)
+        tmp.replace(out_dir / "descriptors.npz")

@@ -1,0 +1,21 @@
+"""Train MinkLoc++ and test the validation-selected checkpoint.
+
+    python src/train.py                                  # the embedded default (synthetic benchmark, CPU)
+    python src/train.py fusion=concat loss.alpha=0.5     # any config group / value
+    python src/train.py experiment=minklocpp_paper       # paper-scale settings (GPU)
+    python src/train.py ckpt_path=last                   # resume the newest interrupted run
+"""
+
+import hydra
+from omegaconf import DictConfig
+
+from minklocpp.tasks.train import train
+
+
+@hydra.main(version_base="1.3", config_path="../conf", config_name="train")
+def main(cfg: DictConfig) -> float | None:
+    return train(cfg)
+
+
+if __name__ == "__main__":
+    main()
