@@ -173,8 +173,8 @@ class SubmapPreprocessor:
         if pts.ndim != 2 or pts.shape[1] < 3:
             raise ValueError(f"expected (N, >=3) points, got shape {pts.shape}")
         pts = pts[np.isfinite(pts[:, :3]).all(axis=1)]
-        if self.max_range is not None:
-            pts = crop_range(pts, self.max_range, self.min_range)
+        if self.max_range is not None or self.min_range > 0:
+            pts = crop_range(pts, self.max_range if self.max_range is not None else np.inf, self.min_range)
         if self.ground_removal:
             pts = remove_ground(pts, rng, height=self.ground_height)
         if pts.shape[0] < 3:

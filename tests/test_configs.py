@@ -1,0 +1,80 @@
+"""Every option of every config group composes, and instantiates (models, losses, data specs)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import hydra
+import pytest
+import torch
+from hydra import compose, initialize_config_dir
+from omegaconf import OmegaConf
+
+from conftest import CONF
+
+SKIP_GROUPS = {"hydra", "pooling"}  # pooling files are reached through cloud_pooling / image_pooling
+NEEDS = {"data": ["data.root=/nonexistent"]}
+
+
+def _options():
+    for group in sorted(p for p in CONF.iterdir() if p.is_dir() and p.name not in SKIP_GROUPS):
+        for f in sorted(group.glob("*.yaml")):
+            yield group.name, f.stem
+
+
+def _compose(overrides: list[str], config: str = "train"):
+    with initialize_config_dir(version_base="1.3", config_dir=str(CONF)):
+        return compose(config, overrides=overrides, return_hydra_config=True)
+
+
+def _resolve(cfg):
+    from hydra.core.hydra_config import HydraConfig
+
+    HydraConfig.instance().set_config(cfg)
+    return cfg
+
+
+@pytest.mark.parametrize("group,option", list(_options()))
+def test_every_option_composes_and_instantiates(group, option, tmp_path):
+    extra = [f"paths.output_dir={tmp_path}", f"paths.data_dir={tmp_path}/data"]
+    if group == "data":
+        extra += [f"data.root={tmp_path}/raw"] if option != "synthetic" else []
+    cfg = _resolve(_compose([f"{group}={option}"] + extra))
+    OmegaConf.resolve(cfg)  # every interpolation resolves
+    if group in {"model", "cloud_pooling", "image_pooling", "fusion", "modality", "cloud_block", "sparse_backend", "experiment"}:
+        if group == "sparse_backend" and option == "spconv":
+            pytest.importorskip("spconv")
+        net = hydra.utils.instantiate(cfg.model)
+        assert sum(p.numel() for p in net.parameters()) > 0
+    if group in {"loss", "modality", "experiment"}:
+        hydra.utils.instantiate(cfg.loss)
+    if group in {"optimizer", "scheduler"}:
+        opt = hydra.utils.instantiate(cfg.optimizer)(params=[torch.nn.Parameter(torch.zeros(1))])
+        hydra.utils.instantiate(cfg.scheduler)(opt)
+    if group == "data":
+        hydra.utils.instantiate(cfg.data.benchmark)
+    if group in {"callbacks"}:
+        [hydra.utils.instantiate(c) for c in cfg.callbacks.values() if c is not None]
+
+
+@pytest.mark.parametrize("config", ["train", "eval", "prepare"])
+def test_primary_configs_compose(config, tmp_path):
+    overrides = [f"paths.output_dir={tmp_path}"] + (["ckpt_path=x.ckpt"] if config == "eval" else [])
+    cfg = _resolve(_compose(overrides, config))
+    OmegaConf.resolve(cfg)
+
+
+def test_advertised_cli_lands_in_the_model():
+    cfg = _compose(["fusion=add_mlp", "loss.alpha=0.2", "cloud_pooling=netvlad", "image_pooling=mac"])
+    assert cfg.model.fusion._target_.endswith("AddFusion") and cfg.model.fusion.head._target_.endswith("MLPHead")
+    assert cfg.loss.alpha == 0.2
+    assert cfg.model.cloud.pooling._target_.endswith("NetVLAD") and cfg.model.cloud.pooling.feature_size == 128
+    assert cfg.model.image.pooling._target_.endswith("MAC")
+
+
+def test_single_modality_configs_use_k256():
+    c = _compose(["modality=cloud"])
+    assert c.model.image is None and c.model.fusion is None and c.model.cloud_dim == 256
+    assert c.loss.alpha == 1.0 and c.callbacks.batch_size.limit == 256
+    i = _compose(["modality=image", "image_pooling=netvlad"])
+    assert i.model.cloud is None and i.model.image_dim == 256 and i.model.image.pooling.output_dim == 256
