@@ -161,13 +161,18 @@ class PlaceRecognitionModule(L.LightningModule):
         kinds = getattr(self.trainer.datamodule, "val_loader_kinds", ["tuples", "eval"])
         return kinds[dataloader_idx]
 
-    def _new_metric(self, layout_name: str) -> PlaceRecognitionMetric:
+    def _new_metric(self, layout_name: str, limit: float | int) -> PlaceRecognitionMetric:
         layout = self.trainer.datamodule.layouts[layout_name]
-        return PlaceRecognitionMetric(layout, tuple(self.descriptor_names)).to(self.device)
+        # smoke runs (fast_dev_run, limit_*_batches) see part of the set: evaluate what was seen
+        partial = bool(self.trainer.fast_dev_run) or limit != 1.0
+        if partial:
+            log.warning("evaluating %s on part of the set only (fast_dev_run / limit_*_batches): numbers are not comparable", layout_name)
+        return PlaceRecognitionMetric(layout, tuple(self.descriptor_names), allow_partial=partial).to(self.device)
 
     def on_validation_epoch_start(self) -> None:
         self.stats["val"].reset()
-        self._metric = self._new_metric("val") if "val" in self.trainer.datamodule.layouts else None
+        layouts = self.trainer.datamodule.layouts
+        self._metric = self._new_metric("val", self.trainer.limit_val_batches) if "val" in layouts else None
 
     def validation_step(self, batch: Batch, batch_idx: int, dataloader_idx: int = 0) -> None:
         if self._val_kind(dataloader_idx) == "tuples":
@@ -200,7 +205,7 @@ class PlaceRecognitionModule(L.LightningModule):
 
     # ------------------------------------------------------------------ test
     def on_test_epoch_start(self) -> None:
-        self._metric = self._new_metric(self.trainer.datamodule.test_set)
+        self._metric = self._new_metric(self.trainer.datamodule.test_set, self.trainer.limit_test_batches)
 
     def test_step(self, batch: Batch, batch_idx: int) -> None:
         self._metric.update(self.net(batch).as_dict(), batch.ids)
@@ -237,8 +242,8 @@ class PlaceRecognitionModule(L.LightningModule):
         tmp = out_dir / "results.json.tmp"
         tmp.write_text(json.dumps(doc, indent=2))
         tmp.replace(out_dir / "results.json")
-        layout = metric.layout
         descs = metric.ordered_descriptors()
+        layout = metric.evaluated_layout
         arrays = {"run": layout.run.astype(np.int64), "is_query": layout.is_query.astype(bool), "position": layout.position.astype(np.float64)}
         arrays.update({name: d.astype(np.float32) for name, d in descs.items()})
         tmp = out_dir / "descriptors.tmp.npz"
