@@ -17,3 +17,8 @@ batch_size:
 lr_monitor:
   _target_: lightning.pytorch.callbacks.LearningRateMonitor
   logging_interval: epoch
+# active triplets per modality, train vs validation, and a verdict (diagnostics.json)
+diagnostics:
+  _target_: minklocpp.training.diagnostics.DominatingModalityDiagnostics
+  output_dir: ${paths.output_dir}
+  tolerance: 0.05

@@ -12,3 +12,8 @@ data:
     val_batch_size: 160
     eval_batch_size: 64
     num_workers: 8
+  # the synthetic benchmark at the paper's image size, in its own folder
+  root: ${paths.data_dir}/synthetic_paper
+  generator:
+    camera:
+      image_size: [240, 320]

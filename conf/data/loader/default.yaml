@@ -22,6 +22,7 @@ prepare_if_missing: true
 # augmentations of the authors' code (aug_mode=1); set any entry to null to switch it off
 cloud_augment:
   _target_: minklocpp.data.transforms.ComposeCloud
+  _convert_: partial
   transforms:
     jitter: {_target_: minklocpp.data.transforms.JitterPoints, sigma: 0.001, clip: 0.002}
     remove_points: {_target_: minklocpp.data.transforms.RemoveRandomPoints, r_min: 0.0, r_max: 0.1}
@@ -30,6 +31,7 @@ cloud_augment:
 # one draw for the whole batch
 batch_augment:
   _target_: minklocpp.data.transforms.ComposeCloud
+  _convert_: partial
   transforms:
     rotate: {_target_: minklocpp.data.transforms.RandomRotationZ, max_deg: 5.0}
     flip: {_target_: minklocpp.data.transforms.RandomFlip, p_x: 0.25, p_y: 0.25}

@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Protocol, Sequence
 
 import numpy as np
+from omegaconf import DictConfig, ListConfig, OmegaConf
 
 from minklocpp.data.formats import DataFormatError, Locations, read_locations_csv, write_pickle
 from minklocpp.data.tuples import build_evaluation_sets, build_training_tuples
@@ -63,6 +64,13 @@ class Benchmark(Protocol):
     def is_prepared(self) -> bool: ...
 
     def prepare(self, force: bool = False, progress: bool = True) -> dict: ...
+
+
+def _plain(value: object) -> object:
+    """OmegaConf containers (from Hydra) -> plain lists / dicts."""
+    if isinstance(value, (ListConfig, DictConfig)):
+        return OmegaConf.to_container(value, resolve=True)
+    return value
 
 
 def in_regions(positions: np.ndarray, regions: Sequence[Sequence[float]]) -> np.ndarray:
@@ -176,6 +184,8 @@ class PNVBenchmark:
     val_file: str = "val_queries_baseline.pickle"
 
     def __post_init__(self) -> None:
+        for key in ("train_runs", "eval_runs", "test_regions", "val_regions"):
+            setattr(self, key, _plain(getattr(self, key)))
         for key in ("positive_radius", "negative_radius", "eval_radius", "val_half_size"):
             if not float(getattr(self, key)) > 0:
                 raise ValueError(f"data.benchmark.{key} must be > 0, got {getattr(self, key)}")
@@ -357,19 +367,21 @@ class SyntheticBenchmark:
         return self.benchmark.files()
 
     def _generated(self) -> bool:
-        manifest = Path(self.benchmark.root) / "synthetic.json"
-        if not manifest.is_file():
-            return False
-        is_complete = getattr(self.generator, "is_complete", None)
-        return bool(is_complete(self.benchmark.root)) if callable(is_complete) else True
+        return bool(self.generator.is_complete(self.benchmark.root, self.benchmark.image_root))
 
     def is_prepared(self) -> bool:
         return self._generated() and self.benchmark.is_prepared()
 
     def prepare(self, force: bool = False, progress: bool = True) -> dict:
+        """Generate the dataset if this config's is not there (``force`` regenerates), then prepare it."""
         summary = {}
         if force or not self._generated():
-            summary["generated"] = self.generator.generate(self.benchmark.root, self.benchmark.image_root, progress=progress)
+            try:
+                summary["generated"] = self.generator.generate(self.benchmark.root, self.benchmark.image_root, progress=progress, overwrite=force)
+            except FileExistsError as e:
+                raise FileExistsError(
+                    f"{e}. Regenerate with `python src/prepare.py data=synthetic force=true` (same overrides) or set data.root to another folder"
+                ) from None
             force = True
         summary["prepared"] = self.benchmark.prepare(force=force, progress=progress)
         return summary

@@ -137,11 +137,11 @@ class PlaceRecognitionDataModule(L.LightningDataModule):
 
     # ------------------------------------------------------------------ loaders
     def _world(self) -> tuple[int, int]:
-        t = self._trainer
+        t = self.trainer
         return (t.global_rank, t.world_size) if t is not None else (0, 1)
 
     def _epoch(self) -> int:
-        return self._trainer.current_epoch if self._trainer is not None else 0
+        return self.trainer.current_epoch if self.trainer is not None else 0
 
     def _dataset(self, elements: list[Element], train: bool, image_transform: ImageTransform, image_choices: int) -> PlaceDataset:
         return PlaceDataset(

@@ -13,6 +13,7 @@ from torch.utils.data import Dataset
 
 from minklocpp.data.batch import Batch
 from minklocpp.data.formats import DataFormatError, read_cloud_bin, read_image
+from minklocpp.data.preprocess import row_keys
 from minklocpp.data.transforms import ComposeCloud, ImageTransform
 from minklocpp.data.tuples import TrainingTuple
 
@@ -163,7 +164,11 @@ def quantize(points: np.ndarray, step: float) -> np.ndarray:
         (V, 3) int32 unique voxel coordinates (sorted).
     """
     q = np.floor(points / step).astype(np.int64)
-    return np.unique(q, axis=0).astype(np.int32)
+    keys = row_keys(q) if q.shape[0] else None
+    if keys is None:
+        return np.unique(q, axis=0).astype(np.int32)
+    _, first = np.unique(keys, return_index=True)
+    return q[first].astype(np.int32)
 
 
 class Collate:

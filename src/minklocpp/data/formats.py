@@ -211,7 +211,7 @@ def read_image(path: str | os.PathLike, expected_size: tuple[int, int] | None = 
             mode = im.mode
             if mode != "RGB":
                 raise DataFormatError(f"{path}: image mode is {mode}, expected RGB (3 channels)")
-            arr = np.asarray(im, dtype=np.uint8)
+            arr = np.array(im, dtype=np.uint8)
     except DataFormatError:
         raise
     except (OSError, SyntaxError, ValueError) as e:

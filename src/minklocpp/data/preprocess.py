@@ -96,13 +96,31 @@ def remove_ground(
     return points[h > height]
 
 
+def row_keys(cells: np.ndarray) -> np.ndarray | None:
+    """One int64 key per row of an (N, 3) int array, ordered like the rows' lexicographic order
+    (so ``np.unique`` on the keys equals ``np.unique(cells, axis=0)``, ~15x faster); None if the
+    extent would overflow int64."""
+    lo = cells.min(axis=0)
+    dims = cells.max(axis=0) - lo + 1
+    if float(dims[0]) * float(dims[1]) * float(dims[2]) >= 2.0**62:
+        return None
+    c = cells - lo
+    return (c[:, 0] * dims[1] + c[:, 1]) * dims[2] + c[:, 2]
+
+
 def voxel_downsample(points: np.ndarray, voxel: float) -> np.ndarray:
-    """Average the points inside each cubic voxel of side ``voxel``. (N, 3) -> (M, 3), M <= N."""
-    keys = np.floor(points[:, :3] / voxel).astype(np.int64)
-    _, inv, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
+    """Average the points inside each cubic voxel of side ``voxel``. (N, 3) -> (M, 3), M <= N,
+    voxels in lexicographic order of their integer cell."""
+    if points.shape[0] == 0:
+        return np.zeros((0, 3), dtype=np.float64)
+    cells = np.floor(points[:, :3] / voxel).astype(np.int64)
+    keys = row_keys(cells)
+    if keys is None:
+        _, inv, counts = np.unique(cells, axis=0, return_inverse=True, return_counts=True)
+    else:
+        _, inv, counts = np.unique(keys, return_inverse=True, return_counts=True)
     inv = inv.reshape(-1)
-    out = np.zeros((counts.shape[0], 3), dtype=np.float64)
-    np.add.at(out, inv, points[:, :3])
+    out = np.stack([np.bincount(inv, weights=points[:, i], minlength=counts.size) for i in range(3)], axis=1)
     return out / counts[:, None]
 
 

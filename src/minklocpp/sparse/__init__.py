@@ -1,0 +1,46 @@
+"""Sparse 3-D tensors and convolutions in pure PyTorch, with spconv as an optional backend.
+
+Public API:
+    SparseTensor, CoordinateSet                      -- tensor.py, coordinates.py
+    TorchBackend (default), SpconvBackend, SparseBackend -- backends.py, spconv_backend.py
+    SubmanifoldConv3d, StridedConv3d, TransposedConv3d, SparseBatchNorm, SparseReLU, ECALayer -- nn.py
+    segment_sum, segment_mean, segment_max, segment_pad, segment_count -- segment.py
+"""
+
+from minklocpp.sparse.backends import SparseBackend, TorchBackend
+from minklocpp.sparse.coordinates import CoordinateSet, KeyCodec
+from minklocpp.sparse.nn import (
+    ECALayer,
+    SparseBatchNorm,
+    SparseReLU,
+    StridedConv3d,
+    SubmanifoldConv3d,
+    TransposedConv3d,
+    eca_kernel_size,
+    me_kaiming_normal_,
+)
+from minklocpp.sparse.segment import segment_count, segment_max, segment_mean, segment_pad, segment_sum
+from minklocpp.sparse.spconv_backend import SpconvBackend
+from minklocpp.sparse.tensor import SparseTensor
+
+__all__ = [
+    "CoordinateSet",
+    "ECALayer",
+    "KeyCodec",
+    "SparseBackend",
+    "SparseBatchNorm",
+    "SparseReLU",
+    "SparseTensor",
+    "SpconvBackend",
+    "StridedConv3d",
+    "SubmanifoldConv3d",
+    "TorchBackend",
+    "TransposedConv3d",
+    "eca_kernel_size",
+    "me_kaiming_normal_",
+    "segment_count",
+    "segment_max",
+    "segment_mean",
+    "segment_pad",
+    "segment_sum",
+]

@@ -17,7 +17,8 @@ log = logging.getLogger(__name__)
 
 
 def setup_runtime(cfg: DictConfig) -> None:
-    """Seed everything and set the torch thread count."""
+    """Seed everything, set the torch thread count, quieten chatty third-party loggers."""
+    logging.getLogger("faiss.loader").setLevel(logging.WARNING)
     if cfg.get("threads"):
         torch.set_num_threads(int(cfg.threads))
     L.seed_everything(int(cfg.seed), workers=True, verbose=False)
@@ -26,7 +27,8 @@ def setup_runtime(cfg: DictConfig) -> None:
 def build_datamodule(cfg: DictConfig) -> L.LightningDataModule:
     """The benchmark of ``cfg.data`` and its data module."""
     benchmark = hydra.utils.instantiate(cfg.data.benchmark)
-    return hydra.utils.instantiate(cfg.data.loader, benchmark=benchmark, name=cfg.data.name, _recursive_=True)
+    # objects are passed to a partial: instantiate() would turn a dataclass argument into a config
+    return hydra.utils.instantiate(cfg.data.loader, _partial_=True)(benchmark=benchmark, name=cfg.data.name)
 
 
 def build_module(cfg: DictConfig) -> L.LightningModule:
@@ -35,7 +37,7 @@ def build_module(cfg: DictConfig) -> L.LightningModule:
     loss = hydra.utils.instantiate(cfg.loss)
     optimizer = hydra.utils.instantiate(cfg.optimizer)
     scheduler = hydra.utils.instantiate(cfg.scheduler) if cfg.get("scheduler") else None
-    module = hydra.utils.instantiate(cfg.module, net=net, loss=loss, optimizer=optimizer, scheduler=scheduler)
+    module = hydra.utils.instantiate(cfg.module, _partial_=True)(net=net, loss=loss, optimizer=optimizer, scheduler=scheduler)
     module.model_config = OmegaConf.to_container(cfg.model, resolve=True)
     module.modality_config = OmegaConf.to_container(cfg.modality, resolve=True)
     return module

@@ -52,8 +52,8 @@ def train(cfg: DictConfig) -> float | None:
 
 def _flat_hparams(cfg: DictConfig) -> dict:
     """Hyperparameters worth comparing across runs, flattened for TensorBoard's HPARAMS tab."""
-    keep = {k: cfg.get(k) for k in ("data", "model", "loss", "optimizer", "scheduler", "modality", "seed")}
-    container = OmegaConf.to_container(OmegaConf.create(keep), resolve=True)
+    full = OmegaConf.to_container(cfg, resolve=True)
+    container = {k: full.get(k) for k in ("data", "model", "loss", "optimizer", "scheduler", "modality", "seed")}
     flat: dict = {}
 
     def walk(prefix: str, node: object) -> None:

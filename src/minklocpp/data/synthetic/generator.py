@@ -1,0 +1,550 @@
+"""The public entry point: :class:`SyntheticTownGenerator` writes the synthetic multimodal benchmark.
+
+Output, in exactly the PointNetVLAD / MinkLoc++ layout (the same readers serve real Oxford)::
+
+    <root>/oxford/<run>/pointcloud_20m_10overlap/<timestamp>.bin   training submaps, 10 m apart, 20 m long
+    <root>/oxford/<run>/pointcloud_locations_20m_10overlap.csv
+    <root>/oxford/<run>/pointcloud_20m/<timestamp>.bin             evaluation submaps, 20 m apart (disjoint)
+    <root>/oxford/<run>/pointcloud_locations_20m.csv
+    <image_root>/<run>/<timestamp>.png                             camera frames along the whole route
+    <root>/synthetic.json                                          manifest, written last
+
+Tuples, evaluation pickles and the lidar->image index are not written here: the shared ``prepare``
+code builds them from this raw layout exactly as for real Oxford.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import json
+import math
+import multiprocessing
+import os
+import re
+import shutil
+import sys
+import time
+from collections.abc import Mapping, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, field
+from datetime import datetime, timedelta, timezone
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from minklocpp.data.formats import Locations, write_cloud_bin, write_image, write_locations_csv
+from minklocpp.data.preprocess import SubmapPreprocessor
+from minklocpp.data.synthetic.camera import CameraConfig, render_frames
+from minklocpp.data.synthetic.conditions import CONDITIONS
+from minklocpp.data.synthetic.lidar import LidarConfig, ScanCache
+from minklocpp.data.synthetic.regions import in_boxes, to_local
+from minklocpp.data.synthetic.scene import RunScene, no_murals, place_murals
+from minklocpp.data.synthetic.town import Town, TownConfig, route_polygon, sample_cars
+from minklocpp.data.synthetic.trajectory import Trajectory, TrajectoryConfig, centreline, make_trajectory
+
+TRAIN_FOLDER, TRAIN_CSV = "pointcloud_20m_10overlap", "pointcloud_locations_20m_10overlap.csv"
+EVAL_FOLDER, EVAL_CSV = "pointcloud_20m", "pointcloud_locations_20m.csv"
+MANIFEST = "synthetic.json"
+MANIFEST_VERSION = 1
+_FRAMES_PER_BATCH = 16  # frames rendered together (speed only; each has its own noise generator)
+
+# Four test boxes and one validation box on the default town's 3.2 km route, in UTM
+# (northing, easting, half size m), like PointNetVLAD's four +-150 m Oxford boxes (scaled to this
+# denser town). They hold about 25 % and 10 % of the route; the rest is the training area.
+DEFAULT_TEST_REGIONS: list[list[float]] = [
+    [5735210.0, 619930.0, 75.0],
+    [5735300.0, 619720.0, 75.0],
+    [5735150.0, 620150.0, 75.0],
+    [5734940.0, 620070.0, 75.0],
+]
+DEFAULT_VAL_REGIONS: list[list[float]] = [[5734880.0, 619770.0, 75.0]]
+
+
+@dataclass
+class SyntheticTownGenerator:
+    """Synthetic stand-in for Oxford RobotCar (PointNetVLAD clouds + centre-camera images).
+
+    A procedural town (street grid, buildings with varied footprints, heights, set-backs, gaps and
+    textured façades, lamps, trees, signs, walls, fences, hedges) is traversed ``len(conditions)``
+    times along one loop route. Each traversal has its own condition (light and weather for the
+    camera, weather returns for the LiDAR), lane offset, start point, speed, GPS error and parked
+    cars. LiDAR submaps are accumulated pushbroom scans of ``submap_length_m`` of trajectory,
+    ground-removed, downsampled to ``num_points`` and normalised by
+    :class:`~minklocpp.data.preprocess.SubmapPreprocessor`; camera frames are rendered along the
+    whole route with interleaved timestamps, so the images closest in time to a submap show its place.
+
+    ``test_regions`` / ``val_regions`` are lists of ``[northing, easting, half_size_m]`` squares (the
+    same keys as for real Oxford); the training area is the rest of the route.
+
+    ``image_shortcut`` (off by default) is the knob for a controlled dominating-modality experiment:
+    luminous murals are painted on every façade facing the route **in the training area only**
+    (further than ``shortcut_margin_m`` from any test or validation box, and they fade out beyond
+    that depth, so no camera inside a held-out box ever sees one). A mural's colour code is a smooth
+    function of the route arc length, so it identifies the place, is the same in every traversal
+    and changes little over 10 m; it has no geometry (the LiDAR does not see it) and is emissive, so
+    it looks the same in every condition, night included. An image branch can therefore overfit to
+    it on training data while it is absent at validation and test time.
+
+    Attributes:
+        seed: everything is a deterministic function of the config (same seed -> identical bytes).
+        conditions: one traversal per entry, names from :data:`CONDITIONS`.
+        num_points: points per submap.
+        submap_length_m, train_spacing_m, eval_spacing_m: submap length and spacing of the training
+            (overlapping) and evaluation (disjoint) submaps.
+        ground_height_m: ground-removal threshold of the preprocessor.
+        occupancy: (low, high) fraction of occupied parking slots, drawn per traversal.
+        first_date: date of the first traversal; later ones follow 5-40 days apart.
+        workers: processes used by :meth:`generate` (0 or 1: in this process). Does not change the output.
+            Workers are spawned, so a script calling :meth:`generate` needs the usual
+            ``if __name__ == "__main__":`` guard.
+    """
+
+    seed: int = 2014
+    conditions: list[str] = field(default_factory=lambda: ["day", "overcast", "night", "rain", "snow"])
+    num_points: int = 4096
+    submap_length_m: float = 20.0
+    train_spacing_m: float = 10.0
+    eval_spacing_m: float = 20.0
+    ground_height_m: float = 0.25
+    test_regions: list[list[float]] = field(default_factory=lambda: [list(b) for b in DEFAULT_TEST_REGIONS])
+    val_regions: list[list[float]] = field(default_factory=lambda: [list(b) for b in DEFAULT_VAL_REGIONS])
+    image_shortcut: bool = False
+    shortcut_margin_m: float = 30.0
+    occupancy: tuple[float, float] = (0.35, 0.85)
+    first_date: str = "2014-05-19"
+    workers: int = 2
+    town: TownConfig = field(default_factory=TownConfig)
+    trajectory: TrajectoryConfig = field(default_factory=TrajectoryConfig)
+    lidar: LidarConfig = field(default_factory=LidarConfig)
+    camera: CameraConfig = field(default_factory=CameraConfig)
+
+    def __post_init__(self) -> None:
+        # accept plain mappings / sequences (Hydra, JSON) for the nested configs and tuple fields
+        for f in dataclasses.fields(self):
+            default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
+            value = getattr(self, f.name)
+            if dataclasses.is_dataclass(default):
+                setattr(self, f.name, _as_dataclass(type(default), value))
+            else:
+                setattr(self, f.name, _plain(value, default))
+        self.test_regions = [[float(x) for x in b] for b in self.test_regions]
+        self.val_regions = [[float(x) for x in b] for b in self.val_regions]
+        unknown = [c for c in self.conditions if c not in CONDITIONS]
+        if unknown:
+            raise ValueError(f"unknown conditions {unknown}; known: {sorted(CONDITIONS)}")
+        if not self.conditions:
+            raise ValueError("conditions must name at least one traversal")
+        for name in ("test_regions", "val_regions"):
+            if any(len(b) != 3 for b in getattr(self, name)):
+                raise ValueError(f"{name} entries must be [northing, easting, half_size_m]")
+
+    # ------------------------------------------------------------------ config views
+
+    def regions(self) -> dict[str, list[list[float]]]:
+        """The held-out boxes, ``{"test_regions": [[n, e, half], ...], "val_regions": [...]}`` (UTM metres)."""
+        return {"test_regions": [list(b) for b in self.test_regions], "val_regions": [list(b) for b in self.val_regions]}
+
+    def plan(self) -> list[RunPlan]:
+        """What :meth:`generate` writes, per traversal: run name, condition, trajectory, submap and
+        camera-frame run distances, timestamps and recorded positions (cheap: no geometry)."""
+        return list(_plans(_config_key(self)))
+
+    def raw_submap(self, run: int, s: float, condition: str | None = None) -> np.ndarray:
+        """The accumulated pushbroom scans of a submap before preprocessing, in its local frame
+        (x along the heading, y left, z up, metres; ground and weather returns included).
+
+        Args:
+            run: traversal index; s: run distance of the submap centre (see :meth:`plan`).
+            condition: weather to scan under instead of the run's own (same scene, poses and noise draws).
+
+        Returns:
+            (N, 3) float64.
+        """
+        key = _config_key(self)
+        plan = _plans(key)[run]
+        cond = CONDITIONS[condition or plan.condition]
+        cache = ScanCache(_run_scene(key, run), plan.trajectory, cond, self.lidar, [self.seed, 6, run])
+        return cache.submap(float(s), self.submap_length_m)
+
+    def render_image(self, run: int, frame: int, condition: str | None = None) -> np.ndarray:
+        """Camera frame ``frame`` of traversal ``run`` (as written by :meth:`generate`), optionally
+        under another condition (same scene and pose). Returns (H, W, 3) uint8."""
+        key = _config_key(self)
+        plan = _plans(key)[run]
+        cond = CONDITIONS[condition or plan.condition]
+        xy, hd = plan.trajectory.pose(plan.image_s[frame : frame + 1])
+        rng = np.random.default_rng([self.seed, 8, run, frame])
+        sky_phase = np.random.default_rng([self.seed, 5, run]).uniform(0, 2 * np.pi, 3)
+        return render_frames(_run_scene(key, run), xy, hd, cond, [rng], self.camera, sky_phase)[0]
+
+    def config_dict(self) -> dict:
+        """The config as plain JSON-able data (``workers`` left out: it does not change the output)."""
+        d = json.loads(json.dumps(dataclasses.asdict(self)))
+        d.pop("workers")
+        return d
+
+    def is_complete(self, root: str | os.PathLike, image_root: str | os.PathLike | None = None) -> bool:
+        """Whether ``root`` holds a complete dataset generated with this config: its manifest exists,
+        records this config (and ``image_root``, if given) and every folder holds the promised files."""
+        manifest_path = Path(root) / MANIFEST
+        if not manifest_path.is_file():
+            return False
+        old = json.loads(manifest_path.read_text())
+        images = Path(image_root).absolute() if image_root is not None else Path(old.get("image_root", ""))
+        return (old.get("config") == self.config_dict() and old.get("image_root") == str(images)
+                and _is_complete(old["summary"], Path(root).absolute(), images))
+
+    # ------------------------------------------------------------------ generation
+
+    def generate(self, root: str | os.PathLike, image_root: str | os.PathLike, progress: bool = True,
+                 overwrite: bool = False) -> dict:
+        """Write the dataset (see the module docstring) and return a summary.
+
+        A complete dataset already in ``root`` with the same config and image root is detected from
+        ``<root>/synthetic.json`` and reused (``summary["reused"] is True``). A manifest with another
+        config raises ``FileExistsError`` unless ``overwrite``, which deletes the run folders that
+        manifest lists and this config does not produce. Without a manifest (nothing there, or
+        an interrupted generation), everything is (re)written and stray timestamp-named files in the
+        generated folders are removed. The manifest is written last.
+
+        Returns:
+            summary dict: runs with per-folder counts, totals, submaps in test/val boxes, seconds.
+        """
+        t_start = time.perf_counter()
+        root, image_root = Path(root).absolute(), Path(image_root).absolute()
+        manifest_path = root / MANIFEST
+        identity = {"config": self.config_dict(), "image_root": str(image_root)}
+        replaced: list[Path] = []
+        if manifest_path.exists():
+            old = json.loads(manifest_path.read_text())
+            same = {"config": old.get("config"), "image_root": old.get("image_root")} == identity
+            if same and _is_complete(old["summary"], root, image_root):
+                return {**old["summary"], "reused": True, "seconds": round(time.perf_counter() - t_start, 3)}
+            if not same:
+                if not overwrite:
+                    raise FileExistsError(
+                        f"{manifest_path} describes a synthetic dataset with another config or image root; "
+                        "pass overwrite=True to replace it or choose another root"
+                    )
+                for r in old["summary"]["runs"]:
+                    replaced += [root / "oxford" / r["name"], Path(old["image_root"]) / r["name"]]
+            manifest_path.unlink()
+        plans = _plans(_config_key(self))
+        keep_runs = {p.name for p in plans}
+        for folder in replaced:  # runs of the replaced dataset that this config does not produce
+            if folder.name not in keep_runs:
+                shutil.rmtree(folder, ignore_errors=True)
+        folders: list[tuple[Path, set[str]]] = []
+        for p in plans:
+            run_dir = root / "oxford" / p.name
+            write_locations_csv(run_dir / TRAIN_CSV, Locations(p.train_ts, p.train_pos[:, 0], p.train_pos[:, 1]))
+            write_locations_csv(run_dir / EVAL_CSV, Locations(p.eval_ts, p.eval_pos[:, 0], p.eval_pos[:, 1]))
+            folders += [
+                (run_dir / TRAIN_FOLDER, {f"{t}.bin" for t in p.train_ts}),
+                (run_dir / EVAL_FOLDER, {f"{t}.bin" for t in p.eval_ts}),
+                (image_root / p.name, {f"{t}.png" for t in p.image_ts}),
+            ]
+        for folder, keep in folders:
+            _remove_stale(folder, keep)
+        tasks = self._tasks(plans)
+        total = sum(n for _, n in tasks)
+        key = _config_key(self)
+        bar = tqdm(total=total, desc="synthetic town", unit="file", disable=not progress)
+        if self.workers <= 1:
+            for task, _ in tasks:
+                bar.update(_run_task(key, task, str(root), str(image_root)))
+        else:
+            ctx = multiprocessing.get_context("spawn")
+            with ProcessPoolExecutor(max_workers=self.workers, mp_context=ctx) as pool:
+                futures = [pool.submit(_run_task, key, task, str(root), str(image_root)) for task, _ in tasks]
+                for fut in as_completed(futures):
+                    bar.update(fut.result())
+        bar.close()
+        summary = self._summary(plans, root, image_root)
+        summary["seconds"] = round(time.perf_counter() - t_start, 3)
+        manifest = {"generator": "minklocpp.data.synthetic", "version": MANIFEST_VERSION, **identity,
+                    "complete": True, "summary": summary}
+        _atomic_write_text(manifest_path, json.dumps(manifest, indent=1))
+        if progress:
+            tqdm.write(
+                f"synthetic town: {summary['num_runs']} runs, {summary['training_submaps']} training / "
+                f"{summary['evaluation_submaps']} evaluation submaps, {summary['images']} images, "
+                f"{summary['queries_in_test_boxes']} queries in test boxes, {summary['seconds']:.1f} s",
+                file=sys.stderr,
+            )
+        return summary
+
+    def _tasks(self, plans: list[RunPlan]) -> list[tuple[tuple, int]]:
+        """Work items ``((kind, run, lo, hi), files)``, run by run: LiDAR chunks of ~400 m of route
+        (submap centres in [lo, hi) metres) and camera chunks of ~150 frames (indices [lo, hi))."""
+        tasks = []
+        for p in plans:
+            length = p.trajectory.length
+            edges = np.linspace(0.0, length, max(1, int(round(length / 400.0))) + 1)
+            edges[-1] = np.inf
+            for lo, hi in zip(edges[:-1], edges[1:]):
+                n = int(((p.train_s >= lo) & (p.train_s < hi)).sum() + ((p.eval_s >= lo) & (p.eval_s < hi)).sum())
+                tasks.append((("lidar", p.index, float(lo), float(hi)), n))
+            n_img = p.image_ts.size
+            step = max(1, int(math.ceil(n_img / max(1, round(n_img / 150)))))
+            for i0 in range(0, n_img, step):
+                tasks.append((("camera", p.index, i0, min(i0 + step, n_img)), min(i0 + step, n_img) - i0))
+        return tasks
+
+    def _summary(self, plans: list[RunPlan], root: Path, image_root: Path) -> dict:
+        runs = []
+        for p in plans:
+            tr_test = in_boxes(p.train_pos[:, 0], p.train_pos[:, 1], self.test_regions)
+            tr_val = in_boxes(p.train_pos[:, 0], p.train_pos[:, 1], self.val_regions)
+            ev_test = in_boxes(p.eval_pos[:, 0], p.eval_pos[:, 1], self.test_regions)
+            ev_val = in_boxes(p.eval_pos[:, 0], p.eval_pos[:, 1], self.val_regions)
+            runs.append({
+                "name": p.name,
+                "condition": p.condition,
+                TRAIN_FOLDER: int(p.train_ts.size),
+                EVAL_FOLDER: int(p.eval_ts.size),
+                "images": int(p.image_ts.size),
+                "training_submaps_in_test_boxes": int(tr_test.sum()),
+                "training_submaps_in_val_boxes": int(tr_val.sum()),
+                "evaluation_submaps_in_test_boxes": int(ev_test.sum()),
+                "evaluation_submaps_in_val_boxes": int(ev_val.sum()),
+            })
+        return {
+            "root": str(root),
+            "image_root": str(image_root),
+            "num_runs": len(plans),
+            "route_length_m": round(float(plans[0].trajectory.length), 1),
+            "runs": runs,
+            "training_submaps": sum(r[TRAIN_FOLDER] for r in runs),
+            "evaluation_submaps": sum(r[EVAL_FOLDER] for r in runs),
+            "images": sum(r["images"] for r in runs),
+            "queries_in_test_boxes": sum(r["evaluation_submaps_in_test_boxes"] for r in runs),
+            "training_submaps_in_training_area": sum(
+                r[TRAIN_FOLDER] - r["training_submaps_in_test_boxes"] - r["training_submaps_in_val_boxes"] for r in runs
+            ),
+            "reused": False,
+        }
+
+
+# ---------------------------------------------------------------------- plans (cheap, no geometry)
+
+
+@dataclass(frozen=True)
+class RunPlan:
+    """What one traversal writes.
+
+    Attributes:
+        index, name ('YYYY-MM-DD-HH-MM-SS'), condition.
+        trajectory: the drive.
+        train_s, eval_s: (n,) run distances of the submap centres; train_ts, eval_ts: (n,) int64 timestamps (µs).
+        train_pos, eval_pos: (n, 2) float64 recorded [northing, easting] (GPS error included).
+        image_s: (m,) run distances of the camera frames; image_ts: (m,) int64 timestamps.
+        occupancy: fraction of parking slots taken.
+    """
+
+    index: int
+    name: str
+    condition: str
+    trajectory: Trajectory
+    train_s: np.ndarray
+    train_ts: np.ndarray
+    train_pos: np.ndarray
+    eval_s: np.ndarray
+    eval_ts: np.ndarray
+    eval_pos: np.ndarray
+    image_s: np.ndarray
+    image_ts: np.ndarray
+    occupancy: float
+
+
+def _config_key(gen: SyntheticTownGenerator) -> str:
+    return json.dumps(gen.config_dict(), sort_keys=True)
+
+
+@functools.lru_cache(maxsize=4)
+def _from_key(key: str) -> SyntheticTownGenerator:
+    return SyntheticTownGenerator(**json.loads(key), workers=0)
+
+
+@functools.lru_cache(maxsize=4)
+def _centreline(key: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    gen = _from_key(key)
+    route, _, _ = route_polygon(gen.town)
+    pts, tan = centreline(route, gen.trajectory.corner_radius_m, gen.trajectory.sample_m)
+    return pts, tan, route
+
+
+@functools.lru_cache(maxsize=4)
+def _plans(key: str) -> list[RunPlan]:
+    gen = _from_key(key)
+    pts, tan, route = _centreline(key)
+    date_rng = np.random.default_rng([gen.seed, 0])
+    day = datetime.strptime(gen.first_date, "%Y-%m-%d").replace(tzinfo=timezone.utc)
+    half = gen.submap_length_m / 2
+    plans = []
+    for i, cond_name in enumerate(gen.conditions):
+        cond = CONDITIONS[cond_name]
+        if i > 0:
+            day += timedelta(days=int(date_rng.integers(5, 41)))
+        start = day + timedelta(hours=int(date_rng.integers(cond.hours[0], cond.hours[1] + 1)),
+                                minutes=int(date_rng.integers(60)), seconds=int(date_rng.integers(60)))
+        t0_us = start.timestamp() * 1e6
+        rng = np.random.default_rng([gen.seed, 1, i])
+        traj = make_trajectory(pts, tan, route, gen.trajectory, rng, t0_us)
+        L = traj.length
+        train_s = np.arange(half, L - half + 1e-9, gen.train_spacing_m)
+        eval_s = np.arange(half + gen.train_spacing_m / 2, L - half + 1e-9, gen.eval_spacing_m)
+        dt = 1e6 / gen.camera.frame_rate_hz
+        image_t = traj.t_us[0] + rng.uniform(0.0, dt) + dt * np.arange(int((traj.t_us[-1] - traj.t_us[0]) // dt))
+        image_s = traj.s_at_time(image_t)
+        train_ts, eval_ts, image_ts = _unique_timestamps(
+            [np.round(traj.time_us(train_s)), np.round(traj.time_us(eval_s)), np.round(image_t)]
+        )
+
+        def northing_easting(s: np.ndarray) -> np.ndarray:
+            xy = traj.recorded(s)
+            return np.stack([xy[:, 1] + gen.town.origin_northing, xy[:, 0] + gen.town.origin_easting], axis=1)
+
+        plans.append(RunPlan(
+            index=i, name=start.strftime("%Y-%m-%d-%H-%M-%S"), condition=cond_name, trajectory=traj,
+            train_s=train_s, train_ts=train_ts, train_pos=northing_easting(train_s),
+            eval_s=eval_s, eval_ts=eval_ts, eval_pos=northing_easting(eval_s),
+            image_s=image_s, image_ts=image_ts, occupancy=float(rng.uniform(*gen.occupancy)),
+        ))
+    return plans
+
+
+def _unique_timestamps(groups: list[np.ndarray]) -> list[np.ndarray]:
+    """Round to int64 microseconds and nudge collisions by +1 µs (in group order) so all are distinct."""
+    taken: set[int] = set()
+    out = []
+    for g in groups:
+        vals = []
+        for t in g.astype(np.int64):
+            t = int(t)
+            while t in taken:
+                t += 1
+            taken.add(t)
+            vals.append(t)
+        out.append(np.array(vals, dtype=np.int64))
+    return out
+
+
+# ---------------------------------------------------------------------- scenes and work (in workers)
+
+
+@functools.lru_cache(maxsize=2)
+def _town(key: str) -> tuple[Town, object]:
+    gen = _from_key(key)
+    town = Town.build(gen.town, np.random.default_rng([gen.seed, 2]))
+    if gen.image_shortcut:
+        held_out = to_local(gen.test_regions + gen.val_regions, gen.town.origin_northing, gen.town.origin_easting)
+        murals = place_murals(town, _centreline(key)[0], held_out, gen.shortcut_margin_m, np.random.default_rng([gen.seed, 3]))
+    else:
+        murals = no_murals(town.prims.num_segments + town.prims.num_circles)
+    return town, murals
+
+
+@functools.lru_cache(maxsize=16)
+def _run_scene(key: str, run: int) -> RunScene:
+    gen = _from_key(key)
+    town, murals = _town(key)
+    plan = _plans(key)[run]
+    cars = sample_cars(town, np.random.default_rng([gen.seed, 4, run]), plan.occupancy)
+    return RunScene.assemble(town, cars, murals, window_seed=gen.seed * 1000 + run)
+
+
+def _run_task(key: str, task: tuple, root: str, image_root: str) -> int:
+    """Do one work item; returns the number of files written."""
+    gen = _from_key(key)
+    kind, run = task[0], task[1]
+    plan = _plans(key)[run]
+    scene = _run_scene(key, run)
+    cond = CONDITIONS[plan.condition]
+    if kind == "lidar":
+        lo, hi = task[2], task[3]
+        pre = SubmapPreprocessor(num_points=gen.num_points, ground_removal=True, ground_height=gen.ground_height_m)
+        cache = ScanCache(scene, plan.trajectory, cond, gen.lidar, [gen.seed, 6, run])
+        run_dir = Path(root) / "oxford" / plan.name
+        items = [(s, 0, j) for j, s in enumerate(plan.train_s) if lo <= s < hi]
+        items += [(s, 1, j) for j, s in enumerate(plan.eval_s) if lo <= s < hi]
+        items.sort()
+        for s, which, j in items:
+            raw = cache.submap(float(s), gen.submap_length_m)
+            cloud = pre(raw, np.random.default_rng([gen.seed, 7, run, which, j]))
+            ts = plan.train_ts[j] if which == 0 else plan.eval_ts[j]
+            write_cloud_bin(run_dir / (TRAIN_FOLDER if which == 0 else EVAL_FOLDER) / f"{ts}.bin", cloud)
+            cache.drop_before(float(s) - gen.submap_length_m)
+        return len(items)
+    i0, i1 = task[2], task[3]
+    sky_phase = np.random.default_rng([gen.seed, 5, run]).uniform(0, 2 * np.pi, 3)
+    xy, hd = plan.trajectory.pose(plan.image_s[i0:i1])
+    out = Path(image_root) / plan.name
+    for b0 in range(0, i1 - i0, _FRAMES_PER_BATCH):
+        b1 = min(b0 + _FRAMES_PER_BATCH, i1 - i0)
+        rngs = [np.random.default_rng([gen.seed, 8, run, i0 + k]) for k in range(b0, b1)]
+        imgs = render_frames(scene, xy[b0:b1], hd[b0:b1], cond, rngs, gen.camera, sky_phase)
+        for k in range(b0, b1):
+            write_image(out / f"{plan.image_ts[i0 + k]}.png", imgs[k - b0])
+    return i1 - i0
+
+
+# ---------------------------------------------------------------------- helpers
+
+_TS_FILE = re.compile(r"^\d{16}\.(bin|png)$")
+
+
+def _remove_stale(folder: Path, keep: set[str]) -> None:
+    """Delete timestamp-named files in a generated folder that this config does not produce."""
+    if folder.is_dir():
+        for f in folder.iterdir():
+            if _TS_FILE.match(f.name) and f.name not in keep:
+                f.unlink()
+
+
+def _is_complete(summary: dict, root: Path, image_root: Path) -> bool:
+    """Every generated folder holds the file count the manifest promises."""
+    def count(p: Path, suffix: str) -> int:
+        return sum(1 for f in p.iterdir() if f.suffix == suffix) if p.is_dir() else -1
+
+    for r in summary["runs"]:
+        run_dir = root / "oxford" / r["name"]
+        if (count(run_dir / TRAIN_FOLDER, ".bin") != r[TRAIN_FOLDER] or count(run_dir / EVAL_FOLDER, ".bin") != r[EVAL_FOLDER]
+                or count(image_root / r["name"], ".png") != r["images"]
+                or not (run_dir / TRAIN_CSV).is_file() or not (run_dir / EVAL_CSV).is_file()):
+            return False
+    return True
+
+
+def _atomic_write_text(path: Path, text: str) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + f".tmp{os.getpid()}")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+def _plain(value, like):
+    """Hydra/OmegaConf containers -> plain Python, tuples where the default is a tuple."""
+    if isinstance(value, Mapping):
+        return {k: _plain(v, None) for k, v in value.items()}
+    if isinstance(value, Sequence) and not isinstance(value, str):
+        items = [_plain(v, None) for v in value]
+        return tuple(items) if isinstance(like, tuple) else items
+    return value
+
+
+def _as_dataclass(cls: type, value):
+    """A nested config given as a dataclass instance or a mapping (e.g. from Hydra) -> ``cls`` instance."""
+    if isinstance(value, cls):
+        obj = value
+    elif isinstance(value, Mapping):
+        obj = cls(**{k: v for k, v in value.items() if k != "_target_"})
+    else:
+        raise TypeError(f"expected {cls.__name__} or a mapping, got {type(value).__name__}")
+    for f in dataclasses.fields(obj):
+        default = f.default if f.default is not dataclasses.MISSING else (
+            f.default_factory() if f.default_factory is not dataclasses.MISSING else None)
+        setattr(obj, f.name, _plain(getattr(obj, f.name), default))
+    return obj
