@@ -3,8 +3,8 @@ defaults:
   - _self_
   - paths: default
   - data: synthetic
-  - modality: multimodal
   - loss: multi_head
+  - modality: multimodal
   - trainer: default
   - logger: tensorboard
   - debug: null

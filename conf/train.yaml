@@ -10,12 +10,13 @@ defaults:
   - cloud_pooling: gem
   - image_pooling: gem
   - fusion: concat
-  - modality: multimodal
   - loss: multi_head
   - optimizer: adam
   - scheduler: multistep
   - trainer: default
   - callbacks: default
+  # after model, loss, optimizer and callbacks: it sets their modality-specific values
+  - modality: multimodal
   - logger: tensorboard
   - experiment: cpu_default
   - hparams_search: null

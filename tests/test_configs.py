@@ -10,7 +10,7 @@ import torch
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
-from conftest import CONF
+from tinydata import CONF
 
 SKIP_GROUPS = {"hydra", "pooling"}  # pooling files are reached through cloud_pooling / image_pooling
 NEEDS = {"data": ["data.root=/nonexistent"]}
@@ -28,9 +28,15 @@ def _compose(overrides: list[str], config: str = "train"):
 
 
 def _resolve(cfg):
+    """Make ${hydra:...} resolvable, then check that every interpolation outside the hydra node resolves."""
     from hydra.core.hydra_config import HydraConfig
 
     HydraConfig.instance().set_config(cfg)
+    for key in cfg:
+        if key != "hydra":
+            node = cfg[key]  # accessing a value resolves it
+            if OmegaConf.is_config(node):
+                OmegaConf.to_container(node, resolve=True)
     return cfg
 
 
@@ -40,7 +46,6 @@ def test_every_option_composes_and_instantiates(group, option, tmp_path):
     if group == "data":
         extra += [f"data.root={tmp_path}/raw"] if option != "synthetic" else []
     cfg = _resolve(_compose([f"{group}={option}"] + extra))
-    OmegaConf.resolve(cfg)  # every interpolation resolves
     if group in {"model", "cloud_pooling", "image_pooling", "fusion", "modality", "cloud_block", "sparse_backend", "experiment"}:
         if group == "sparse_backend" and option == "spconv":
             pytest.importorskip("spconv")
@@ -60,8 +65,7 @@ def test_every_option_composes_and_instantiates(group, option, tmp_path):
 @pytest.mark.parametrize("config", ["train", "eval", "prepare"])
 def test_primary_configs_compose(config, tmp_path):
     overrides = [f"paths.output_dir={tmp_path}"] + (["ckpt_path=x.ckpt"] if config == "eval" else [])
-    cfg = _resolve(_compose(overrides, config))
-    OmegaConf.resolve(cfg)
+    _resolve(_compose(overrides, config))
 
 
 def test_advertised_cli_lands_in_the_model():

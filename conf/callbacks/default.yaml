@@ -6,9 +6,18 @@ checkpoint:
   monitor: val/ar1
   mode: max
   save_top_k: 1
-  save_last: true
+  save_last: false
   filename: "epoch{epoch:03d}-val_ar1{val/ar1:.2f}"
   auto_insert_metric_name: false
+# checkpoints/last.ckpt after every epoch, to resume from (ckpt_path=last)
+last_checkpoint:
+  _target_: lightning.pytorch.callbacks.ModelCheckpoint
+  dirpath: ${paths.output_dir}/checkpoints
+  filename: last
+  monitor: null
+  save_top_k: 1
+  every_n_epochs: 1
+  enable_version_counter: false
 batch_size:
   _target_: minklocpp.training.callbacks.DynamicBatchSize
   threshold: 0.7

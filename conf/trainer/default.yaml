@@ -13,3 +13,4 @@ check_val_every_n_epoch: 1
 log_every_n_steps: 10
 deterministic: false
 enable_progress_bar: true
+enable_model_summary: true

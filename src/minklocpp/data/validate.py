@@ -98,7 +98,7 @@ def check_image(path: Path, report: Report, sizes: Counter) -> None:
     sizes[(path, size)] += 1
 
 
-def check_pnv_raw(bench: PNVBenchmark, report: Report, progress: bool) -> None:
+def check_pnv_raw(bench: PNVBenchmark, report: Report, progress: bool, num_points: int | None = 4096) -> None:
     """Every run's location CSVs and the .bin files they list."""
     loc_dir = Path(bench.root) / bench.location
     try:
@@ -131,7 +131,7 @@ def check_pnv_raw(bench: PNVBenchmark, report: Report, progress: bool) -> None:
                 if extra:
                     report.warning(folder_path, f"{len(extra)} .bin files not listed in {csv} (e.g. {extra[0]})")
     for path in tqdm(todo, desc="clouds", disable=not progress, leave=False):
-        check_cloud(path, 4096, report)
+        check_cloud(path, num_points, report)
 
 
 def check_prepared(files: PreparedFiles, report: Report, num_points: int | None, progress: bool) -> None:
@@ -207,7 +207,7 @@ def validate_benchmark(benchmark: object, num_points: int | None = 4096, progres
     report = Report()
     raw = getattr(benchmark, "benchmark", benchmark)  # SyntheticBenchmark wraps a PNVBenchmark
     if isinstance(raw, PNVBenchmark):
-        check_pnv_raw(raw, report, progress)
+        check_pnv_raw(raw, report, progress, num_points)
     check_raw = getattr(raw, "validate_raw", None)
     if callable(check_raw):
         check_raw(report)

@@ -20,7 +20,7 @@ def load_checkpoint_module(path: Path, loss: torch.nn.Module, output_dir: str | 
     # a Lightning checkpoint written by this suite holds configs and optimizer state, not only tensors
     ckpt = torch.load(path, map_location="cpu", weights_only=False)
     meta = ckpt.get("minklocpp", {})
-    if "model_config" not in meta:
+    if meta.get("model_config") is None:
         raise ValueError(f"ckpt_path: {path} was not written by minklocpp's train.py (no stored model config)")
     net = hydra.utils.instantiate(OmegaConf.create(meta["model_config"]))
     module = PlaceRecognitionModule(net, loss, optimizer=torch.optim.Adam, primary=meta.get("modality_config", {}).get("primary"),

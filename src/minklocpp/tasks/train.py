@@ -43,6 +43,8 @@ def train(cfg: DictConfig) -> float | None:
     if cfg.get("test"):
         best = trainer.checkpoint_callback.best_model_path if trainer.checkpoint_callback else ""
         trainer.test(module, datamodule=datamodule, ckpt_path=best or None)
+        if not trainer.is_global_zero:
+            return value
         out = Path(cfg.paths.output_dir)
         print("\nTest set (" + datamodule.name + "), checkpoint: " + (best or "final weights"))
         print(results_table(module.last_results))

@@ -71,11 +71,12 @@ def diagnose(train: dict[str, float], val: dict[str, float], tolerance: float = 
 
 
 def _fractions(summary: dict) -> dict[str, float]:
-    return {k: v.active_fraction for k, v in summary.items() if isinstance(v, HeadEpochSummary)}
+    """Active fraction per head that mined any triplet (a split without negatives gives none)."""
+    return {k: v.active_fraction for k, v in summary.items() if isinstance(v, HeadEpochSummary) and v.triplets > 0}
 
 
 def _counts(summary: dict) -> dict[str, float]:
-    return {k: v.active for k, v in summary.items() if isinstance(v, HeadEpochSummary)}
+    return {k: v.active for k, v in summary.items() if isinstance(v, HeadEpochSummary) and v.triplets > 0}
 
 
 @dataclass

@@ -15,7 +15,7 @@ from torch import nn
 
 from minklocpp.data.batch import Batch
 from minklocpp.evaluation.metric import PlaceRecognitionMetric
-from minklocpp.evaluation.protocol import RecallResult
+from minklocpp.evaluation.protocol import EvalLayout, RecallResult
 from minklocpp.losses.triplet import MultiHeadTripletLoss
 from minklocpp.models.minklocpp import MinkLocPP
 from minklocpp.models.pooling import GeM
@@ -196,9 +196,31 @@ class PlaceRecognitionModule(L.LightningModule):
         self.best_val_ar1 = max(self.best_val_ar1, ar1)
         self.log("val/ar1", ar1)
         self.log("val/ar1_best", self.best_val_ar1)
+        if self.trainer.is_global_zero:
+            log.info(self.epoch_line(results))
+
+    def epoch_line(self, results: dict[str, RecallResult]) -> str:
+        """One console line per epoch: losses, active triplets per head (train / val), batch size, val AR@1."""
+        tr, va = self.epoch_summaries.get("train", {}), self.epoch_summaries.get("val", {})
+        heads = [h for h in ("fused", "cloud", "image") if isinstance(tr.get(h), HeadEpochSummary)]
+        def frac(s: dict, h: str) -> str:
+            v = s.get(h)
+            return f"{v.active_fraction:.2f}" if isinstance(v, HeadEpochSummary) and v.triplets > 0 else "n/a"
+
+        act = " ".join(f"{h} {frac(tr, h)}/{frac(va, h)}" for h in heads)
+        ar1 = " ".join(f"{k} {r.ar1:.1f}" for k, r in results.items())
+        bs = getattr(self.trainer.datamodule, "batch_size", "?")
+        return (f"epoch {self.current_epoch}: loss train {tr.get('loss', float('nan')):.4f} val {va.get('loss', float('nan')):.4f} | "
+                f"active triplets train/val {act} | batch {bs} | val AR@1 {ar1}")
 
     def on_save_checkpoint(self, checkpoint: dict) -> None:
-        checkpoint["minklocpp"] = {"best_val_ar1": self.best_val_ar1, "descriptor_dims": self.net.descriptor_dims}
+        checkpoint["minklocpp"] = {
+            "best_val_ar1": self.best_val_ar1,
+            "descriptor_dims": self.net.descriptor_dims,
+            # what eval.py needs to rebuild the network from the checkpoint alone
+            "model_config": getattr(self, "model_config", None),
+            "modality_config": getattr(self, "modality_config", None),
+        }
 
     def on_load_checkpoint(self, checkpoint: dict) -> None:
         self.best_val_ar1 = float(checkpoint.get("minklocpp", {}).get("best_val_ar1", float("-inf")))
@@ -216,10 +238,11 @@ class PlaceRecognitionModule(L.LightningModule):
         for name, r in results.items():
             self.log(f"test/ar1_{name}", r.ar1)
             self.log(f"test/ar1p_{name}", r.ar1p)
+        descriptors = self._metric.ordered_descriptors()  # synchronises: every process takes part
         if self.trainer.is_global_zero:
             self._log_recall_figure(results)
             if self.output_dir is not None:
-                self.write_results(self.output_dir, results, self._metric)
+                self.write_results(self.output_dir, results, self._metric.evaluated_layout, descriptors)
         self._metric.reset()
 
     def _log_recall_figure(self, results: dict[str, RecallResult]) -> None:
@@ -229,7 +252,7 @@ class PlaceRecognitionModule(L.LightningModule):
 
         self.logger.experiment.add_figure("test/recall_at_n", recall_curve_figure(results), global_step=self.global_step)
 
-    def write_results(self, out_dir: Path, results: dict[str, RecallResult], metric: PlaceRecognitionMetric) -> None:
+    def write_results(self, out_dir: Path, results: dict[str, RecallResult], layout: EvalLayout, descs: dict[str, np.ndarray]) -> None:
         """results.json and descriptors.npz (schemas in docs/run_directory.md)."""
         out_dir.mkdir(parents=True, exist_ok=True)
         ckpt = getattr(self, "checkpoint_path", None) or getattr(self.trainer, "ckpt_path", None)
@@ -242,8 +265,6 @@ class PlaceRecognitionModule(L.LightningModule):
         tmp = out_dir / "results.json.tmp"
         tmp.write_text(json.dumps(doc, indent=2))
         tmp.replace(out_dir / "results.json")
-        descs = metric.ordered_descriptors()
-        layout = metric.evaluated_layout
         arrays = {"run": layout.run.astype(np.int64), "is_query": layout.is_query.astype(bool), "position": layout.position.astype(np.float64)}
         arrays.update({name: d.astype(np.float32) for name, d in descs.items()})
         tmp = out_dir / "descriptors.tmp.npz"
