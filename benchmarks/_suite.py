@@ -16,8 +16,8 @@ REPO = Path(__file__).resolve().parents[1]
 # the two sizes the README talks about; both read the default synthetic benchmark (the paper size
 # resizes its stored 96x128 images to 240x320, which costs the same compute as stored 240x320 ones)
 SIZES: dict[str, list[str]] = {
-    "default": ["experiment=cpu_default"],
-    "paper": ["experiment=minklocpp_paper", "data.root=${paths.data_dir}/synthetic", "data.generator.camera.image_size=[96,128]",
+    "default": ["preset=cpu"],
+    "paper": ["preset=paper", "data.root=${paths.data_dir}/synthetic", "data.generator.camera.image_size=[96,128]",
               "data.loader.train_image_transform.size=[240,320]", "data.loader.num_workers=0"],
 }
 

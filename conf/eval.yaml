@@ -20,6 +20,24 @@ data:
   loader:
     test_set: ${eval_set}
 
+eval:
+  # degraded queries against the clean database: names from `available` below, or [all]
+  #   python src/eval.py ckpt_path=<run> eval.corruptions=[image_missing,point_dropout_50]
+  corruptions: []
+  # each with its severity (override e.g. eval.available.image_dark.factor=0.1)
+  available:
+    image_missing: {_target_: minklocpp.evaluation.corruptions.ImageMissing}
+    image_black: {_target_: minklocpp.evaluation.corruptions.ImageBlack}
+    image_dark: {_target_: minklocpp.evaluation.corruptions.ImageDark, factor: 0.25, gamma: 1.5, noise: 4.0}
+    image_noise: {_target_: minklocpp.evaluation.corruptions.ImageNoise, sigma: 25.0}
+    image_blur: {_target_: minklocpp.evaluation.corruptions.ImageBlur, radius: 2.0}
+    cloud_missing: {_target_: minklocpp.evaluation.corruptions.CloudMissing}
+    point_dropout_25: {_target_: minklocpp.evaluation.corruptions.PointDropout, rate: 0.25}
+    point_dropout_50: {_target_: minklocpp.evaluation.corruptions.PointDropout, rate: 0.5}
+    point_dropout_75: {_target_: minklocpp.evaluation.corruptions.PointDropout, rate: 0.75}
+    point_noise: {_target_: minklocpp.evaluation.corruptions.PointNoise, sigma: 0.01}
+    occluding_block: {_target_: minklocpp.evaluation.corruptions.OccludingBlock, area: 0.2}
+
 hydra:
   run:
     dir: ${paths.log_dir}/${task_name}/runs/${now:%Y-%m-%d_%H-%M-%S}

@@ -18,7 +18,9 @@ defaults:
   # after model, loss, optimizer and callbacks: it sets their modality-specific values
   - modality: multimodal
   - logger: tensorboard
-  - experiment: cpu_default
+  # cpu (the embedded default, <= 10 min on 2 cores) | sweep (fast, for ablation sweeps) | paper
+  - preset: cpu
+  - experiment: null
   - hparams_search: null
   - debug: null
 

@@ -7,6 +7,7 @@
 import hydra
 from omegaconf import DictConfig
 
+import minklocpp.resolvers  # noqa: F401  (config resolvers)
 from minklocpp.tasks.evaluate import evaluate
 
 

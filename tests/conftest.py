@@ -8,6 +8,7 @@ from pathlib import Path
 import pytest
 
 from tinydata import REPO, TEST_REGIONS, VAL_REGIONS, write_tiny_pnv
+from tinyrun import run_script, tiny_overrides
 
 os.environ.setdefault("MINKLOCPP_LOGS", str(REPO / ".pytest_logs"))
 
@@ -30,3 +31,15 @@ def tiny_benchmark(tiny_pnv: dict, tmp_path: Path):
         test_regions=TEST_REGIONS,
         val_regions=VAL_REGIONS,
     )
+
+
+@pytest.fixture(scope="session")
+def trained_run(tiny_pnv, tmp_path_factory):
+    """Two short epochs of the multimodal model on the tiny dataset; returns the run directory."""
+    tmp = tmp_path_factory.mktemp("trained")
+    run = tmp / "run"
+    proc = run_script("train.py", tiny_overrides(tiny_pnv, tmp, run) + ["trainer.max_epochs=2", "scheduler.milestones=[1]"])
+    assert proc.returncode == 0, proc.stderr[-4000:]
+    return tmp, run, proc
+
+

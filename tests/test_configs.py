@@ -13,7 +13,8 @@ from omegaconf import OmegaConf
 from tinydata import CONF
 
 SKIP_GROUPS = {"hydra", "pooling"}  # pooling files are reached through cloud_pooling / image_pooling
-NEEDS = {"data": ["data.root=/nonexistent"]}
+# groups that belong to another primary config than train.yaml
+PRIMARY = {"index": ("index_build", ["ckpt_path=x.ckpt"])}
 
 
 def _options():
@@ -45,7 +46,8 @@ def test_every_option_composes_and_instantiates(group, option, tmp_path):
     extra = [f"paths.output_dir={tmp_path}", f"paths.data_dir={tmp_path}/data"]
     if group == "data":
         extra += [f"data.root={tmp_path}/raw"] if option != "synthetic" else []
-    cfg = _resolve(_compose([f"{group}={option}"] + extra))
+    primary, more = PRIMARY.get(group, ("train", []))
+    cfg = _resolve(_compose([f"{group}={option}"] + extra + more, primary))
     if group in {"model", "cloud_pooling", "image_pooling", "fusion", "modality", "cloud_block", "sparse_backend", "experiment"}:
         if group == "sparse_backend" and option == "spconv":
             pytest.importorskip("spconv")
@@ -58,13 +60,18 @@ def test_every_option_composes_and_instantiates(group, option, tmp_path):
         hydra.utils.instantiate(cfg.scheduler)(opt)
     if group == "data":
         hydra.utils.instantiate(cfg.data.benchmark)
+    if group == "index":
+        import numpy as np
+
+        kind = hydra.utils.instantiate(cfg.index)
+        assert kind.build(np.random.default_rng(0).standard_normal((200, 8)).astype("float32")).ntotal == 200
     if group in {"callbacks"}:
         [hydra.utils.instantiate(c) for c in cfg.callbacks.values() if c is not None]
 
 
-@pytest.mark.parametrize("config", ["train", "eval", "prepare"])
+@pytest.mark.parametrize("config", ["train", "eval", "prepare", "index_build"])
 def test_primary_configs_compose(config, tmp_path):
-    overrides = [f"paths.output_dir={tmp_path}"] + (["ckpt_path=x.ckpt"] if config == "eval" else [])
+    overrides = [f"paths.output_dir={tmp_path}"] + (["ckpt_path=x.ckpt"] if config in ("eval", "index_build") else [])
     _resolve(_compose(overrides, config))
 
 

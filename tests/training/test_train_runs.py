@@ -31,16 +31,6 @@ def _results(run_dir: Path) -> dict:
     return json.loads((run_dir / "results.json").read_text())
 
 
-@pytest.fixture(scope="module")
-def trained_run(tiny_pnv, tmp_path_factory):
-    """Two short epochs of the multimodal model on the tiny dataset; returns the run directory."""
-    tmp = tmp_path_factory.mktemp("trained")
-    run = tmp / "run"
-    proc = run_script("train.py", tiny_overrides(tiny_pnv, tmp, run) + ["trainer.max_epochs=2", "scheduler.milestones=[1]"])
-    _ok(proc)
-    return tmp, run, proc
-
-
 def test_train_writes_results_descriptors_diagnostics_and_checkpoints(trained_run):
     tmp, run, proc = trained_run
     res = _results(run)

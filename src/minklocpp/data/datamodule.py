@@ -5,6 +5,7 @@ from __future__ import annotations
 import logging
 
 import lightning as L
+import numpy as np
 from torch.utils.data import DataLoader, DistributedSampler
 
 from minklocpp.data.benchmark import Benchmark, PreparedFiles
@@ -187,6 +188,19 @@ class PlaceRecognitionDataModule(L.LightningDataModule):
         rank, world = self._world()
         sampler = DistributedSampler(ds, num_replicas=world, rank=rank, shuffle=False) if world > 1 else None
         return self._loader(ds, Collate(self.quantization_step), batch_size=self.eval_batch_size, sampler=sampler, shuffle=False)
+
+    def element_dataloader(self, name: str, which: str = "all", corruption=None) -> DataLoader:  # noqa: ANN001
+        """Elements of evaluation set ``name`` in layout order, single process: ``which`` = all |
+        database | queries; ``corruption`` degrades them (robustness evaluation). Batch ``ids`` are
+        positions within the selected elements."""
+        layout = self.layouts[name]
+        sel = {"all": np.arange(len(layout)), "database": np.flatnonzero(~layout.is_query), "queries": np.flatnonzero(layout.is_query)}[which]
+        elements = [Element(layout.rel_path[i], (float(layout.position[i][0]), float(layout.position[i][1]))) for i in sel]
+        ds = self._dataset(elements, False, self.eval_image_transform, 1)
+        ds.corruption = corruption
+        ds.corrupt = np.ones(len(elements), dtype=bool) if corruption is not None else None
+        ds.keys = sel  # the same per-element randomness (point subsets) as the full evaluation set
+        return self._loader(ds, Collate(self.quantization_step), batch_size=self.eval_batch_size, shuffle=False)
 
     def val_dataloader(self) -> list[DataLoader]:
         """[validation tuples, validation retrieval set]; ``val_loader_kinds`` names them."""

@@ -79,6 +79,8 @@ class PlaceDataset(Dataset):
         train: True draws fresh randomness every epoch; False is the same every call.
         skip_bad: return None for an unreadable element (counted by the collate function)
             instead of raising the error naming its file.
+        corruption, corrupt: degrade the raw data of the elements where ``corrupt`` (bool (N,)) is
+            True (robustness evaluation); a modality it removes is flagged ``has_cloud`` / ``has_image`` False.
     """
 
     def __init__(
@@ -96,6 +98,8 @@ class PlaceDataset(Dataset):
         train: bool = False,
         seed: int = 0,
         skip_bad: bool = False,
+        corruption=None,  # noqa: ANN001 - a minklocpp.evaluation.corruptions.Corruption
+        corrupt: np.ndarray | None = None,
     ) -> None:
         if use_image and images is None:
             raise ValueError("use_image is set but the benchmark has no images (image_root)")
@@ -110,6 +114,11 @@ class PlaceDataset(Dataset):
         self.image_transform = image_transform or ImageTransform()
         self.image_choices = max(int(image_choices), 1)
         self.train, self.seed, self.skip_bad = train, int(seed), skip_bad
+        self.corruption = corruption
+        self.corrupt = np.ones(len(self.elements), dtype=bool) if corrupt is None and corruption is not None else corrupt
+        # per-element random streams are keyed by these (default: the index), so a subset of a set
+        # can reproduce the full set's point subsets
+        self.keys = np.arange(len(self.elements))
         self.epoch = 0
 
     def set_epoch(self, epoch: int) -> None:
@@ -138,16 +147,25 @@ class PlaceDataset(Dataset):
         return read_image(cands[int(rng.integers(0, k))] if k > 1 else cands[0])
 
     def __getitem__(self, i: int) -> dict | None:
-        rng = _rng(self.seed, self.epoch if self.train else 0, i, 0x5EED)
+        key = int(self.keys[i])
+        rng = _rng(self.seed, self.epoch if self.train else 0, key, 0x5EED)
         try:
             sample: dict = {"id": i, "position": self.elements[i].position}
+            pts = self.load_cloud(i, rng) if self.use_cloud else None
+            img = self.load_image(i, rng) if self.use_image else None
+            if self.corruption is not None and self.corrupt[i]:
+                pts_c, img_c = self.corruption(pts, img, _rng(self.seed, key, 0xC0AA))
+                if self.use_cloud:
+                    sample["has_cloud"] = pts_c is not None
+                    pts = pts_c if pts_c is not None else np.zeros((0, 3))
+                if self.use_image:
+                    sample["has_image"] = img_c is not None
+                    img = img_c if img_c is not None else np.zeros_like(img)
             if self.use_cloud:
-                pts = self.load_cloud(i, rng)
                 if self.train and self.cloud_transform is not None:
                     pts = self.cloud_transform(pts, rng)
                 sample["cloud"] = pts.astype(np.float32)
             if self.use_image:
-                img = self.load_image(i, rng)
                 sample["image"] = self.image_transform(img, rng if self.train else None)
             return sample
         except DataFormatError as e:
@@ -231,7 +249,7 @@ class Collate:
             ids=torch.from_numpy(ids),
             positives_mask=pos_mask,
             negatives_mask=neg_mask,
-            has_cloud=torch.ones(len(good), dtype=torch.bool) if coords is not None else None,
-            has_image=torch.ones(len(good), dtype=torch.bool) if images is not None else None,
+            has_cloud=torch.tensor([bool(s.get("has_cloud", True)) for s in good]) if coords is not None else None,
+            has_image=torch.tensor([bool(s.get("has_image", True)) for s in good]) if images is not None else None,
             num_skipped=skipped,
         )

@@ -65,15 +65,19 @@ class MinkLocPP(nn.Module):
         return dims
 
     def forward(self, batch: Batch) -> Descriptors:
+        """Descriptors of the branches whose input the batch carries; the fused one needs both.
+
+        Elements flagged missing (``batch.has_cloud`` / ``has_image`` False) still get a descriptor
+        (of an empty cloud / a blank image): the flags tell consumers not to use it.
+        """
         cloud = image = fused = None
-        if self.cloud is not None:
-            if batch.coords is None:
-                raise ValueError("the model has a cloud branch but the batch has no clouds (data.use_cloud=false?)")
-            cloud = self.cloud(batch.coords, batch.feats, batch.batch_size)
-        if self.image is not None:
-            if batch.images is None:
-                raise ValueError("the model has an image branch but the batch has no images (data.use_image=false?)")
+        if self.cloud is not None and batch.coords is not None:
+            if batch.coords.shape[0] == 0:  # every cloud of the batch is missing
+                cloud = torch.zeros(batch.batch_size, self.cloud_dim, device=batch.positions.device)
+            else:
+                cloud = self.cloud(batch.coords, batch.feats, batch.batch_size)
+        if self.image is not None and batch.images is not None:
             image = self.image(batch.images)
-        if self.fusion is not None:
+        if self.fusion is not None and cloud is not None and image is not None:
             fused = self.fusion(cloud, image)
         return Descriptors(fused=fused, cloud=cloud, image=image)

@@ -2,13 +2,17 @@
 
 from __future__ import annotations
 
+import json
 import logging
 from pathlib import Path
 
 import hydra
+import numpy as np
 import torch
+from tqdm import tqdm
 from omegaconf import DictConfig, OmegaConf, open_dict
 
+from minklocpp.evaluation.robustness import evaluate_corrupted
 from minklocpp.tasks.common import build_datamodule, build_logger, find_checkpoint, results_table, setup_runtime
 from minklocpp.training.module import PlaceRecognitionModule
 
@@ -48,5 +52,72 @@ def evaluate(cfg: DictConfig) -> dict:
     trainer.test(module, datamodule=datamodule)
     print(f"\n{cfg.data.name} / {cfg.data.loader.test_set} set, checkpoint {path}")
     print(results_table(module.last_results))
+    corruptions = select_corruptions(cfg)
+    if corruptions:
+        table = run_robustness(module, datamodule, cfg.data.loader.test_set, corruptions)
+        path = Path(cfg.paths.output_dir) / "results.json"
+        doc = json.loads(path.read_text())
+        doc["robustness"] = table
+        tmp = path.with_suffix(".json.tmp")
+        tmp.write_text(json.dumps(doc, indent=2))
+        tmp.replace(path)
+        print("\nDegraded queries (clean database):")
+        print(robustness_table(table))
     print(f"\nresults: {Path(cfg.paths.output_dir).resolve() / 'results.json'}")
     return {k: v.to_dict() for k, v in module.last_results.items()}
+
+
+def select_corruptions(cfg: DictConfig) -> dict:
+    """The corruptions named in ``eval.corruptions`` (``[all]`` for every one in ``eval.available``)."""
+    names = list(cfg.eval.get("corruptions") or [])
+    available = cfg.eval.available
+    if names == ["all"]:
+        names = list(available)
+    unknown = [n for n in names if n not in available]
+    if unknown:
+        raise ValueError(f"eval.corruptions: unknown {unknown}; available: {list(available)} (or [all])")
+    return {n: hydra.utils.instantiate(available[n]) for n in names}
+
+
+@torch.no_grad()
+def run_robustness(module: PlaceRecognitionModule, datamodule, set_name: str, corruptions: dict) -> list[dict]:  # noqa: ANN001
+    """Per corruption: re-embed the corrupted queries, evaluate against the clean database."""
+    layout = datamodule.layouts[set_name]
+    clean = module.last_descriptors
+    if module.last_layout is not layout and len(module.last_layout) != len(layout):
+        raise ValueError("robustness evaluation needs the full clean evaluation (no fast_dev_run / limit_test_batches)")
+    net = module.net.eval()
+    device = module.device
+    rows = []
+    for name, corruption in corruptions.items():
+        descs: dict[str, list] = {}
+        has_cloud, has_image = [], []
+        for batch in tqdm(datamodule.element_dataloader(set_name, "queries", corruption), desc=name, leave=False):
+            out = net(batch.to(device)).as_dict()
+            for k, v in out.items():
+                if v is not None:
+                    descs.setdefault(k, []).append(v.float().cpu().numpy())
+            n = batch.batch_size
+            has_cloud.append(batch.has_cloud.numpy() if batch.has_cloud is not None else np.zeros(n, bool))
+            has_image.append(batch.has_image.numpy() if batch.has_image is not None else np.zeros(n, bool))
+        q = {k: np.concatenate(v) for k, v in descs.items()}
+        res = evaluate_corrupted(layout, clean, q, np.concatenate(has_cloud), np.concatenate(has_image))
+        rows.append({"corruption": name, "description": corruption.describe(), **{k: r.to_dict() for k, r in res.items()}})
+    return rows
+
+
+def robustness_table(rows: list[dict]) -> str:
+    """Text table: AR@1 / AR@1% per corruption and descriptor (the fallback descriptor in brackets)."""
+    names = [n for n in ("fused", "cloud", "image") if any(n in r for r in rows)]
+    lines = [f"{'corruption':<18}" + "".join(f"{n + ' AR@1 / AR@1%':>28}" for n in names)]
+    for r in rows:
+        cells = []
+        for n in names:
+            c = r.get(n) or {}
+            if c.get("ar1") is None:
+                cells.append(f"{'—':>28}")
+            else:
+                tag = f" [{c['used']}]" if c["used"] != n else ""
+                cells.append(f"{c['ar1']:>12.2f} / {c['ar1p']:6.2f}{tag:>8}")
+        lines.append(f"{r['corruption']:<18}" + "".join(cells))
+    return "\n".join(lines)

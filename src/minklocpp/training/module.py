@@ -239,6 +239,7 @@ class PlaceRecognitionModule(L.LightningModule):
             self.log(f"test/ar1_{name}", r.ar1)
             self.log(f"test/ar1p_{name}", r.ar1p)
         descriptors = self._metric.ordered_descriptors()  # synchronises: every process takes part
+        self.last_descriptors, self.last_layout = descriptors, self._metric.evaluated_layout
         if self.trainer.is_global_zero:
             self._log_recall_figure(results)
             if self.output_dir is not None:
@@ -260,12 +261,15 @@ class PlaceRecognitionModule(L.LightningModule):
             "dataset": self.dataset_name,
             "checkpoint": str(ckpt) if ckpt else None,
             "primary": self.primary,
+            # the validation AR@1 (primary descriptor) the checkpoint was selected on
+            "val_ar1_best": self.best_val_ar1 if np.isfinite(self.best_val_ar1) else None,
             **{name: r.to_dict() for name, r in results.items()},
         }
         tmp = out_dir / "results.json.tmp"
         tmp.write_text(json.dumps(doc, indent=2))
         tmp.replace(out_dir / "results.json")
-        arrays = {"run": layout.run.astype(np.int64), "is_query": layout.is_query.astype(bool), "position": layout.position.astype(np.float64)}
+        arrays = {"run": layout.run.astype(np.int64), "is_query": layout.is_query.astype(bool), "position": layout.position.astype(np.float64),
+                  "rel_path": np.asarray(layout.rel_path, dtype=str)}
         arrays.update({name: d.astype(np.float32) for name, d in descs.items()})
         tmp = out_dir / "descriptors.tmp.npz"
         np.savez_compressed(tmp, **arrays)

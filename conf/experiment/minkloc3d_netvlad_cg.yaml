@@ -1,0 +1,5 @@
+# @package _global_
+# 3D only with netvlad_cg pooling (Tab. V)
+defaults:
+  - override /modality: cloud
+  - override /cloud_pooling: netvlad_cg

@@ -1,0 +1,7 @@
+# @package _global_
+# MinkLoc++ with loss weights alpha = 0.2, beta = 0 (Tab. III)
+defaults:
+  - override /modality: multimodal
+loss:
+  alpha: 0.2
+  beta: 0.0

@@ -1,0 +1,5 @@
+# @package _global_
+# MinkLoc++ with concat_mlp aggregation of the two descriptors (Tab. VI)
+defaults:
+  - override /modality: multimodal
+  - override /fusion: concat_mlp

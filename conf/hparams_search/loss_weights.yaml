@@ -1,0 +1,31 @@
+# @package _global_
+# Optuna study over the loss weights (alpha: cloud term, beta: image term, alpha + beta <= 1) that
+# maximises the best validation AR@1 of the fused descriptor. The study lives in a database, so it can
+# be resumed and shared by several workers (any SQLAlchemy URL: hydra.sweeper.storage=postgresql://...):
+#   python src/train.py hparams_search=loss_weights
+#   python src/train.py hparams_search=loss_weights hydra.sweeper.n_trials=20 hydra/launcher=parallel_cpu threads=1
+defaults:
+  - override /hydra/sweeper: optuna
+  - override /preset: sweep
+
+optimized_metric: val/ar1_best
+ablation:
+  table: optuna_loss_weights
+
+hydra:
+  mode: MULTIRUN
+  sweeper:
+    _target_: hydra_plugins.hydra_optuna_sweeper.optuna_sweeper.OptunaSweeper
+    storage: sqlite:///${mkdir:${paths.log_dir}/optuna}/loss_weights.db
+    study_name: minklocpp_loss_weights
+    direction: maximize
+    n_trials: 8
+    n_jobs: 1
+    sampler:
+      _target_: optuna.samplers.TPESampler
+      seed: 42
+      n_startup_trials: 4
+    params:
+      loss.alpha: interval(0.0, 1.0)
+    # beta is drawn in [0, 1 - alpha]
+    custom_search_space: minklocpp.tasks.search.loss_weights

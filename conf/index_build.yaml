@@ -1,0 +1,23 @@
+# Build a place index from a dataset with a trained model:
+#   python src/index.py ckpt_path=<run dir | checkpoint> [data=...] [index=hnsw] [index_set=test] [out=<dir>]
+defaults:
+  - _self_
+  - paths: default
+  - data: synthetic
+  - modality: multimodal
+  - index: exact
+  - debug: null
+
+task_name: index
+seed: 42
+threads: null
+ckpt_path: ???
+# the evaluation set whose database elements (all runs) form the index: test | val
+index_set: test
+out: ${paths.log_dir}/index/${data.name}_${index_set}
+
+hydra:
+  run:
+    dir: ${paths.log_dir}/${task_name}/runs/${now:%Y-%m-%d_%H-%M-%S}
+  job:
+    chdir: false

@@ -1,0 +1,162 @@
+"""Tables in the shape of the paper's, from run directories (``src/report.py``).
+
+A run belongs to a table when its config has ``ablation.table`` (the sweeps in ``sweeps/`` set it);
+its row and column are read from the run's own config (modality, pooling, fusion, loss weights), so
+no file names or labels need to agree. Cells are mean ± std over the runs that share them (seeds).
+Runs without a table are listed in a plain table of AR@1 / AR@1% per descriptor.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import defaultdict
+from typing import Callable, Iterable
+
+import numpy as np
+
+from minklocpp.runs import Run
+
+MODALITY_LABEL = {"image": "RGB", "cloud": "3D", "multimodal": "RGB + 3D"}
+POOLING_LABEL = {"SPoC": "SPoC", "MAC": "MAC", "GeM": "GeM", "NetVLAD": "NetVLAD", "NetVLAD-CG": "NetVLAD-GC"}
+
+
+def mean_std(values: Iterable[float | None]) -> str:
+    """'m ± s (n)' over the values that exist; '—' if none."""
+    vals = [float(v) for v in values if v is not None and not (isinstance(v, float) and math.isnan(v))]
+    if not vals:
+        return "—"
+    m = float(np.mean(vals))
+    if len(vals) == 1:
+        return f"{m:.1f}"
+    return f"{m:.1f} ± {float(np.std(vals, ddof=1)):.1f}"
+
+
+def _primary(run: Run) -> dict:
+    return run.results[run.results.get("primary", "fused")]
+
+
+def _pooling(run: Run) -> str:
+    branch = "cloud" if run.config.modality.name == "cloud" else "image"
+    pool = run.config.model[branch].pooling
+    name = pool._target_.rsplit(".", 1)[-1]
+    if name == "NetVLAD" and pool.get("gating"):
+        name = "NetVLAD-CG"
+    return POOLING_LABEL.get(name, name)
+
+
+def _fusion(run: Run) -> tuple[str, str]:
+    f = run.config.model.fusion
+    kind = "Concatenation" if f._target_.endswith("ConcatFusion") else "Addition"
+    head = f.get("head")
+    return kind, ("-" if head is None else {"FCHead": "FC", "MLPHead": "MLP"}.get(head._target_.rsplit(".", 1)[-1], head._target_))
+
+
+def _md(header: list[str], rows: list[list[str]]) -> str:
+    out = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    out += ["| " + " | ".join(r) + " |" for r in rows]
+    return "\n".join(out)
+
+
+def table_loss_weights(runs: list[Run]) -> str:
+    """Tab. III: alpha, beta, active triplets (% of mined) per modality on train and val, AR@1 (fused)."""
+    groups: dict[tuple[float, float], list[Run]] = defaultdict(list)
+    for r in runs:
+        groups[(float(r.config.loss.alpha), float(r.config.loss.beta))].append(r)
+
+    def act(rs: list[Run], split: str, head: str) -> list[float | None]:
+        return [100 * d["final"][split].get(head) if d and d["final"][split].get(head) is not None else None
+                for d in (r.diagnostics for r in rs)]
+
+    def diff(rs: list[Run], split: str) -> list[float | None]:
+        out = []
+        for d in (r.diagnostics for r in rs):
+            s = d["final"][split] if d else {}
+            out.append(100 * (s["image"] - s["cloud"]) if "image" in s and "cloud" in s else None)
+        return out
+
+    rows = []
+    for (a, b), rs in sorted(groups.items()):
+        rows.append([f"{a:g}", f"{b:g}", mean_std(act(rs, "train", "cloud")), mean_std(act(rs, "train", "image")), mean_std(diff(rs, "train")),
+                     mean_std(act(rs, "val", "cloud")), mean_std(act(rs, "val", "image")), mean_std(diff(rs, "val")),
+                     mean_std(r.results["fused"]["ar1"] for r in rs), str(len(rs))])
+    header = ["α", "β", "train D_PC", "train D_RGB", "train RGB−PC", "val D_PC", "val D_RGB", "val RGB−PC", "AR@1", "runs"]
+    verdicts = sorted({(r.diagnostics or {}).get("final", {}).get("dominating") or "none" for r in runs})
+    note = ("Active triplets: % of the mined triplets with non-zero loss at the end of training (last epoch). "
+            f"Dominating modality named by the diagnostics: {', '.join(verdicts)}.")
+    return _md(header, rows) + "\n\n" + note
+
+
+def table_modality(runs: list[Run]) -> str:
+    """Tab. IV: RGB, 3D, RGB + 3D: AR@1%, AR@1 of each model's own descriptor."""
+    groups: dict[str, list[Run]] = defaultdict(list)
+    for r in runs:
+        groups[r.config.modality.name].append(r)
+    rows = [[MODALITY_LABEL.get(m, m), mean_std(_primary(r)["ar1p"] for r in groups[m]), mean_std(_primary(r)["ar1"] for r in groups[m]), str(len(groups[m]))]
+            for m in ("image", "cloud", "multimodal") if m in groups]
+    return _md(["Modality", "AR@1%", "AR@1", "runs"], rows)
+
+
+def table_pooling(runs: list[Run]) -> str:
+    """Tab. V: AR@1 of the unimodal descriptors per pooling."""
+    cells: dict[tuple[str, str], list[Run]] = defaultdict(list)
+    for r in runs:
+        cells[(r.config.modality.name, _pooling(r))].append(r)
+    cols = [c for c in POOLING_LABEL.values() if any(k[1] == c for k in cells)]
+    rows = [[MODALITY_LABEL[m]] + [mean_std(_primary(r)["ar1"] for r in cells.get((m, c), [])) for c in cols]
+            for m in ("image", "cloud") if any(k[0] == m for k in cells)]
+    return _md([""] + cols, rows)
+
+
+def table_aggregation(runs: list[Run]) -> str:
+    """Tab. VI: AR@1 of the fused descriptor per aggregation (concatenation / addition, then - / FC / MLP)."""
+    cells: dict[tuple[str, str], list[Run]] = defaultdict(list)
+    for r in runs:
+        cells[_fusion(r)].append(r)
+    cols = [c for c in ("-", "FC", "MLP") if any(k[1] == c for k in cells)]
+    rows = [[k] + [mean_std(r.results["fused"]["ar1"] for r in cells.get((k, c), [])) for c in cols]
+            for k in ("Concatenation", "Addition") if any(x[0] == k for x in cells)]
+    return _md([""] + cols, rows)
+
+
+def table_optuna(runs: list[Run]) -> str:
+    """Trials of an Optuna study over (alpha, beta): best validation AR@1 (the objective) and test AR@1."""
+    rows = sorted(([f"{float(r.config.loss.alpha):.3f}", f"{float(r.config.loss.beta):.3f}",
+                    f"{r.results.get('val_ar1_best') or float('nan'):.1f}", f"{r.results['fused']['ar1']:.1f}", f"{r.results['fused']['ar1p']:.1f}"]
+                   for r in runs), key=lambda row: -float(row[2]) if row[2] != "nan" else 0.0)
+    best = rows[0] if rows else None
+    head = f"{len(runs)} trials; best: α = {best[0]}, β = {best[1]} (validation AR@1 {best[2]})\n\n" if best else ""
+    return head + _md(["α", "β", "val AR@1 (objective)", "test AR@1", "test AR@1%"], rows)
+
+
+def table_runs(runs: list[Run]) -> str:
+    """Any runs: AR@1 / AR@1% per descriptor."""
+    rows = []
+    for r in runs:
+        cells = []
+        for name in ("fused", "cloud", "image"):
+            res = r.results.get(name)
+            cells.append(f"{res['ar1']:.1f} / {res['ar1p']:.1f}" if res else "—")
+        rows.append([str(r.path), str(r.config.get("seed"))] + cells)
+    return _md(["run", "seed", "fused AR@1 / AR@1%", "cloud", "image"], rows)
+
+
+TABLES: dict[str, tuple[str, Callable[[list[Run]], str]]] = {
+    "loss_weights": ("Loss weights and active triplets (paper Tab. III)", table_loss_weights),
+    "modality": ("Modalities (paper Tab. IV)", table_modality),
+    "pooling": ("Pooling (paper Tab. V)", table_pooling),
+    "aggregation": ("Aggregation of the descriptors (paper Tab. VI)", table_aggregation),
+    "optuna_loss_weights": ("Optuna study over the loss weights", table_optuna),
+}
+
+
+def report(runs: list[Run]) -> str:
+    """Markdown: one section per table found among the runs (datasets kept apart)."""
+    by_table: dict[tuple[str, str], list[Run]] = defaultdict(list)
+    for r in runs:
+        table = (r.config.get("ablation") or {}).get("table")
+        by_table[(table or "runs", r.results.get("dataset", ""))].append(r)
+    parts = []
+    for (table, dataset), rs in sorted(by_table.items(), key=lambda kv: (kv[0][0] == "runs", kv[0])):
+        title, fn = TABLES.get(table, ("Runs", table_runs))
+        parts.append(f"### {title} — {dataset or 'unknown dataset'}, {len(rs)} runs\n\n{fn(rs)}")
+    return "\n\n".join(parts) + "\n"

@@ -1,0 +1,87 @@
+"""Reading run directories (the files of docs/run_directory.md): used by report.py and the notebooks."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from omegaconf import DictConfig, OmegaConf, open_dict
+
+
+@dataclass
+class Run:
+    """One finished run: its config, results, diagnostics and (lazily) descriptors."""
+
+    path: Path
+    config: DictConfig
+    results: dict
+    diagnostics: dict | None = None
+    _descriptors: dict | None = field(default=None, repr=False)
+
+    @property
+    def descriptors(self) -> dict[str, np.ndarray]:
+        """descriptors.npz as a dict of arrays."""
+        if self._descriptors is None:
+            with np.load(self.path / "descriptors.npz") as d:
+                self._descriptors = {k: d[k] for k in d.files}
+        return self._descriptors
+
+    @property
+    def seed(self) -> int | None:
+        return self.config.get("seed")
+
+    def datamodule(self, **loader_overrides):  # noqa: ANN201 - a PlaceRecognitionDataModule
+        """The run's data module (same dataset, transforms and evaluation sets), set up."""
+        from minklocpp.tasks.common import build_datamodule
+
+        cfg = self.config.copy()
+        with open_dict(cfg):
+            for k, v in loader_overrides.items():
+                cfg.data.loader[k] = v
+        dm = build_datamodule(cfg)
+        dm.setup()
+        return dm
+
+
+def load_run(path: str | Path) -> Run:
+    """Load a run directory written by train.py or eval.py (needs results.json)."""
+    path = Path(path)
+    res_path = path / "results.json"
+    if not res_path.is_file():
+        raise FileNotFoundError(f"{path}: no results.json (not a finished train/eval run)")
+    cfg = OmegaConf.load(path / ".hydra" / "config.yaml")
+    hydra_yaml = path / ".hydra" / "hydra.yaml"
+    launch_dir = OmegaConf.load(hydra_yaml).hydra.runtime.cwd if hydra_yaml.is_file() else None
+    with open_dict(cfg):
+        # the saved config refers to Hydra's runtime; outside Hydra the run directory stands in, and
+        # relative paths are taken from the directory the run was launched in
+        cfg.paths.output_dir = str(path.resolve())
+        root = Path(str(cfg.paths.root_dir))
+        if launch_dir and not root.is_absolute():
+            cfg.paths.root_dir = str(Path(launch_dir) / root)
+    diag = path / "diagnostics.json"
+    return Run(path, cfg, json.loads(res_path.read_text()), json.loads(diag.read_text()) if diag.is_file() else None)
+
+
+def find_runs(paths: list[str | Path]) -> list[Run]:
+    """Every finished run at or below the given directories (single runs, multirun sweeps)."""
+    found: dict[Path, Run] = {}
+    for p in paths:
+        p = Path(p)
+        if not p.exists():
+            raise FileNotFoundError(f"{p}: no such directory")
+        for res in sorted([p / "results.json"] if (p / "results.json").is_file() else p.glob("**/results.json")):
+            run_dir = res.parent
+            if (run_dir / ".hydra" / "config.yaml").is_file():
+                found[run_dir.resolve()] = load_run(run_dir)
+    return list(found.values())
+
+
+def newest_run(log_dir: str | Path = "logs", task: str = "train") -> Path:
+    """The most recently finished run directory under ``<log_dir>/<task>``."""
+    cands = sorted(Path(log_dir, task).glob("**/results.json"), key=lambda p: p.stat().st_mtime)
+    if not cands:
+        raise FileNotFoundError(f"no finished run under {Path(log_dir, task)}; run `python src/train.py` first")
+    return cands[-1].parent

@@ -1,0 +1,35 @@
+"""Tables in the paper's shape from run / multirun directories (mean ± std over seeds).
+
+    python src/report.py logs/train/multiruns/<date> [more dirs ...] [--out report.md]
+"""
+
+import argparse
+import sys
+from pathlib import Path
+
+from minklocpp.report import report
+from minklocpp.runs import find_runs
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("dirs", nargs="+", help="run or multirun directories (searched recursively for results.json)")
+    ap.add_argument("--out", help="also write the Markdown here")
+    args = ap.parse_args()
+    try:
+        runs = find_runs(args.dirs)
+    except FileNotFoundError as e:
+        print(f"report: {e}", file=sys.stderr)
+        return 2
+    if not runs:
+        print(f"report: no finished runs (results.json) under {', '.join(args.dirs)}", file=sys.stderr)
+        return 1
+    text = report(runs)
+    print(text)
+    if args.out:
+        Path(args.out).write_text(text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
