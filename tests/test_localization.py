@@ -1,0 +1,144 @@
+"""Place index round trip and refusals; index.py / localize.py on a trained test run; robustness in eval.py."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from minklocpp.data.formats import DataFormatError
+from minklocpp.localization import ExactIndex, HNSWIndex, IndexMismatchError, IVFIndex, PlaceIndex
+from tinyrun import run_script, tiny_overrides
+
+
+def _db(n: int = 300, seed: int = 0):
+    r = np.random.default_rng(seed)
+    vecs = {"fused": r.normal(size=(n, 16)).astype(np.float32), "cloud": r.normal(size=(n, 8)).astype(np.float32)}
+    return vecs, r.normal(size=(n, 2)) * 100, np.array([f"run{i % 3}" for i in range(n)]), np.array([f"f/{i}.bin" for i in range(n)])
+
+
+@pytest.mark.parametrize("kind", [ExactIndex(), IVFIndex(nlist=4, nprobe=4), HNSWIndex(m=8)])
+def test_index_save_load_round_trip(tmp_path, kind):
+    vecs, pos, runs, rel = _db()
+    idx = PlaceIndex.build(vecs, pos, runs, rel, kind, {"model_fingerprint": "abc"})
+    q = vecs["fused"][:20] + 0.01
+    d0, i0 = idx.search("fused", q, 5)
+    out = idx.save(tmp_path / "ix")
+    back = PlaceIndex.load(out, expect_fingerprint="abc", expect_dims={"fused": 16, "cloud": 8})
+    d1, i1 = back.search("fused", q, 5)
+    assert np.array_equal(i0, i1) and np.allclose(d0, d1)
+    assert np.array_equal(back.positions, pos) and list(back.runs) == list(runs) and list(back.rel_paths) == list(rel)
+    assert back.meta["index_type"]["type"] == type(kind).__name__
+    if isinstance(kind, ExactIndex):
+        assert np.array_equal(i0[:, 0], np.arange(20))  # each query's own vector is nearest
+    idx.save(tmp_path / "ix")  # replacing an existing index leaves no temporary folders
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ix"]
+
+
+def test_index_refuses_another_model_or_size_and_bad_input(tmp_path):
+    vecs, pos, runs, rel = _db()
+    PlaceIndex.build(vecs, pos, runs, rel, meta={"model_fingerprint": "abc"}).save(tmp_path / "ix")
+    with pytest.raises(IndexMismatchError, match="another model"):
+        PlaceIndex.load(tmp_path / "ix", expect_fingerprint="xyz")
+    with pytest.raises(IndexMismatchError, match="size 16"):
+        PlaceIndex.load(tmp_path / "ix", expect_dims={"fused": 256})
+    idx = PlaceIndex.load(tmp_path / "ix")
+    with pytest.raises(IndexMismatchError, match="size 4"):
+        idx.search("fused", np.zeros((1, 4)))
+    with pytest.raises(ValueError, match="empty database"):
+        PlaceIndex.build({"fused": np.zeros((0, 16), np.float32)}, np.zeros((0, 2)), [], [])
+    with pytest.raises(ValueError, match="NaN"):
+        PlaceIndex.build({"fused": np.full((3, 4), np.nan, np.float32)}, np.zeros((3, 2)), [0, 1, 2], ["a", "b", "c"])
+    with pytest.raises(DataFormatError, match="not a place index"):
+        PlaceIndex.load(tmp_path)
+
+
+@pytest.fixture(scope="module")
+def built_index(trained_run, tiny_pnv):
+    tmp, run, _ = trained_run
+    out = tmp / "index"
+    ckpt = json.loads((run / "results.json").read_text())["checkpoint"]
+    proc = run_script("index.py", tiny_overrides(tiny_pnv, tmp, tmp / "index_run", data_only=True) + [f"ckpt_path={ckpt}", f"out={out}"])
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return out, ckpt
+
+
+def test_localize_finds_the_true_place_for_a_clean_query(built_index, tiny_pnv, trained_run):
+    from minklocpp.data.formats import read_cloud_bin, read_image
+    from minklocpp.localization import Localizer
+    from minklocpp.runs import load_run
+
+    out, ckpt = built_index
+    loc = Localizer.load(out)
+    run = load_run(trained_run[1])
+    d = run.descriptors
+    dm = run.datamodule()
+    from minklocpp.data.datasets import Element
+
+    q = int(np.flatnonzero(d["is_query"] & (d["run"] == 1))[0])
+    el = Element(str(d["rel_path"][q]), tuple(d["position"][q]))
+    cloud = read_cloud_bin(tiny_pnv["root"] / el.rel_path, None)
+    image = read_image(dm._images.candidates(el)[0])
+    # the database of another run: drop the query's own run from the index
+    keep = loc.index.runs != el.run
+    others = PlaceIndex.build({k: v[keep] for k, v in loc.index.vectors.items()}, loc.index.positions[keep], loc.index.runs[keep],
+                              loc.index.rel_paths[keep], ExactIndex(), loc.index.meta)
+    loc_other = Localizer(loc.net, others, loc.pipeline)
+    for kwargs, used in (({"cloud": cloud, "image": image}, "fused"), ({"cloud": cloud}, "cloud"), ({"image": image}, "image")):
+        res = loc_other.localize(k=3, **kwargs)
+        assert res.used == used
+        assert np.hypot(*(np.array(res.position) - d["position"][q])) <= 25.0, (used, res)
+        assert res.matches[0].run != el.run and [m.rank for m in res.matches] == [1, 2, 3]
+    # through the CLI, with files: the query is itself in the full index
+    path = tiny_pnv["root"] / el.rel_path
+    proc = run_script("localize.py", ["--index", str(out), "--cloud", str(path), "--json", "-k", "2"])
+    assert proc.returncode == 0, proc.stderr
+    doc = json.loads(proc.stdout)
+    assert doc["used"] == "cloud" and doc["matches"][0]["rel_path"] == el.rel_path and doc["matches"][0]["distance"] < 1e-3
+
+
+def test_localize_rejects_bad_queries_and_foreign_indexes(built_index, tmp_path):
+    out, _ = built_index
+    bad = tmp_path / "bad.bin"
+    bad.write_bytes(b"\x00" * 20)
+    wrong = tmp_path / "wrong.npy"
+    np.save(wrong, np.zeros((10, 2)))
+    far = tmp_path / "far.npy"
+    np.save(far, np.full((10, 3), 5.0))
+    for args, msg in ((["--cloud", str(bad)], "multiple of 3"), (["--cloud", str(wrong)], r"\(N, 3\)"), (["--cloud", str(far)], "outside"),
+                      (["--cloud", str(tmp_path / "nope.bin")], "not found"), (["--image", str(bad)], "cannot read image")):
+        proc = run_script("localize.py", ["--index", str(out)] + args)
+        assert proc.returncode == 1 and "localize:" in proc.stderr, (args, proc.stderr)
+        assert __import__("re").search(msg, proc.stderr), (msg, proc.stderr)
+    # an index whose fingerprint is not the model's
+    meta = json.loads((out / "meta.json").read_text())
+    foreign = tmp_path / "foreign"
+    import shutil
+
+    shutil.copytree(out, foreign)
+    meta["model_fingerprint"] = "0" * 64
+    (foreign / "meta.json").write_text(json.dumps(meta))
+    proc = run_script("localize.py", ["--index", str(foreign), "--cloud", str(far)])
+    assert proc.returncode == 1 and "another model" in proc.stderr
+
+
+def test_eval_robustness_table_and_fallback(trained_run, tiny_pnv):
+    tmp, run, _ = trained_run
+    res = json.loads((run / "results.json").read_text())
+    out = tmp / "robust"
+    proc = run_script("eval.py", tiny_overrides(tiny_pnv, tmp, out) + [f"ckpt_path={res['checkpoint']}", "eval.corruptions=[all]"])
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    doc = json.loads((out / "results.json").read_text())
+    rows = {r["corruption"]: r for r in doc["robustness"]}
+    assert set(rows) == {"image_missing", "image_black", "image_dark", "image_noise", "image_blur", "cloud_missing",
+                         "point_dropout_25", "point_dropout_50", "point_dropout_75", "point_noise", "occluding_block"}
+    # a missing sensor: the fused model answers with the other one, exactly its clean result
+    assert rows["image_missing"]["fused"]["used"] == "cloud" and rows["image_missing"]["image"]["ar1"] is None
+    assert rows["image_missing"]["fused"]["ar1"] == pytest.approx(doc["cloud"]["ar1"], abs=1e-9)
+    assert rows["cloud_missing"]["fused"]["used"] == "image" and rows["cloud_missing"]["cloud"]["ar1"] is None
+    assert rows["cloud_missing"]["fused"]["ar1"] == pytest.approx(doc["image"]["ar1"], abs=1e-9)
+    # an image corruption leaves the cloud descriptor's result unchanged
+    assert rows["image_black"]["cloud"]["ar1"] == pytest.approx(doc["cloud"]["ar1"], abs=1e-9)
+    assert rows["point_noise"]["fused"]["used"] == "fused"
+    assert "Degraded queries" in proc.stdout and "image_missing" in proc.stdout
