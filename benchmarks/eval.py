@@ -4,10 +4,14 @@ An Oxford-sized synthetic evaluation set (23 runs along one shared route, ~400 d
 submaps per run, 256-d descriptors from per-place latent vectors plus per-run appearance changes) is
 evaluated by `minklocpp.evaluation.protocol.evaluate` and by a copy of the authors' ``get_recall`` loop
 (a scikit-learn KDTree per (database, query) run pair, queried one query at a time). Both must give
-identical AR@1, AR@1% and Recall@1..25. Prints one JSON object.
+identical AR@1, AR@1% and Recall@1..25. A second part measures the embedding of an evaluation set
+by the suite's data module and model (the default CPU config on the synthetic benchmark, if it is
+prepared): batched (the suite) against one element at a time (the authors' evaluation). Prints one
+JSON object.
 
-    python benchmarks/eval.py                # 23 runs, 3 repeats
+    python benchmarks/eval.py                # 23 runs, 3 repeats, plus embedding throughput
     python benchmarks/eval.py --quick        # 6 runs, small, 1 repeat of the slow reference
+    python benchmarks/eval.py --no-embedding # the protocol only
 """
 
 from __future__ import annotations
@@ -150,6 +154,8 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--quick", action="store_true", help="6 runs of 150 submaps, the reference timed once")
     ap.add_argument("--faiss-threads", type=int, default=0, help="OpenMP threads for faiss (0: its default)")
+    ap.add_argument("--no-embedding", action="store_true", help="skip the embedding throughput part")
+    ap.add_argument("--embedding-elements", type=int, default=192, help="elements embedded in each mode")
     args = ap.parse_args()
     if args.faiss_threads > 0:
         faiss.omp_set_num_threads(args.faiss_threads)
@@ -235,7 +241,42 @@ def main() -> None:
         "authors_kdtree_s": {"median": round(ref_med, 4), "times": [round(v, 4) for v in ref_times]},
         "speedup_median": round(ref_med / our_med, 1),
     }
+    if not args.no_embedding:
+        report["embedding"] = embedding_throughput(args.embedding_elements)
     print(json.dumps(report))
+
+
+def embedding_throughput(n: int) -> dict:
+    """Elements per second embedded through the suite's evaluation loader at its batch size vs one
+    element per batch, same elements, model in eval mode (data loading included)."""
+    import time
+
+    import torch
+    from torch.utils.data import DataLoader, Subset
+
+    from _suite import suite_config
+    from minklocpp.tasks.common import build_datamodule, build_module
+
+    cfg = suite_config("default")
+    dm = build_datamodule(cfg)
+    if not dm.benchmark.is_prepared():
+        return {"skipped": "the synthetic benchmark is not prepared (run `python src/prepare.py` first)"}
+    dm.setup()
+    net = build_module(cfg).net.eval()
+    loader = dm.eval_dataloader("test")
+    subset = Subset(loader.dataset, range(min(n, len(loader.dataset))))
+    out = {"elements": len(subset), "threads": torch.get_num_threads()}
+    for name, bs in (("batched", dm.eval_batch_size), ("one_at_a_time", 1)):
+        dl = DataLoader(subset, batch_size=bs, collate_fn=loader.collate_fn)
+        with torch.no_grad():
+            net(next(iter(dl)))  # warm-up
+            t0 = time.perf_counter()
+            for b in dl:
+                net(b)
+        dt = time.perf_counter() - t0
+        out[name] = {"batch_size": bs, "elements_per_s": round(len(subset) / dt, 1), "ms_per_element": round(1000 * dt / len(subset), 2)}
+    out["speedup"] = round(out["batched"]["elements_per_s"] / out["one_at_a_time"]["elements_per_s"], 2)
+    return out
 
 
 if __name__ == "__main__":

@@ -4,7 +4,6 @@ during loading raise an error naming the file, or are skipped and counted."""
 from __future__ import annotations
 
 import pickle
-import shutil
 from pathlib import Path
 
 import numpy as np

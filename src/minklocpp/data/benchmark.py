@@ -66,6 +66,11 @@ class Benchmark(Protocol):
     def prepare(self, force: bool = False, progress: bool = True) -> dict: ...
 
 
+def _select(rel: list[str], pos: np.ndarray, mask: np.ndarray) -> tuple[list[str], np.ndarray]:
+    """The (rel_paths, positions) of the elements where ``mask`` is True."""
+    return [rel[i] for i in np.flatnonzero(mask)], pos[mask]
+
+
 def _plain(value: object) -> object:
     """OmegaConf containers (from Hydra) -> plain lists / dicts."""
     if isinstance(value, (ListConfig, DictConfig)):
@@ -303,11 +308,10 @@ class PNVBenchmark:
             pos = loc.positions
             t_in = in_regions(pos, self.test_regions)
             v_in = in_regions(pos, val_regions) & ~t_in
-            sel = lambda m: ([rel[i] for i in np.flatnonzero(m)], pos[m])  # noqa: E731
             test_db.append((rel, pos))
-            test_q.append(sel(t_in))
-            val_db.append(sel(~t_in))
-            val_q.append(sel(v_in))
+            test_q.append(_select(rel, pos, t_in))
+            val_db.append(_select(rel, pos, ~t_in))
+            val_q.append(_select(rel, pos, v_in))
             lidar_ts_by_run.setdefault(run, []).append(loc.timestamps)
         for name, db, q in (("test", test_db, test_q), ("val", val_db, val_q)):
             db_sets, q_sets = build_evaluation_sets(db, q, self.eval_radius)

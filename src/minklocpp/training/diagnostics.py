@@ -62,7 +62,7 @@ def diagnose(train: dict[str, float], val: dict[str, float], tolerance: float = 
     ranked = sorted(heads, key=lambda m: gap[m], reverse=True)
     top, other = ranked[0], ranked[1]
     if gap[top] - gap[other] < tolerance:
-        msg = (f"no dominating modality: overfitting gaps (val - train active triplets) "
+        msg = ("no dominating modality: overfitting gaps (val - train active triplets) "
                + ", ".join(f"{m} {gap[m]:+.3f}" for m in heads) + f" differ by less than {tolerance}")
         return Verdict({m: train[m] for m in heads}, {m: val[m] for m in heads}, gap, None, None, msg)
     msg = (f"{top} dominates: it overfits more (active triplets train {train[top]:.3f} -> val {val[top]:.3f}, gap {gap[top]:+.3f}; "

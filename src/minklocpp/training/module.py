@@ -11,7 +11,6 @@ from typing import Any, Callable
 import lightning as L
 import numpy as np
 import torch
-from torch import nn
 
 from minklocpp.data.batch import Batch
 from minklocpp.evaluation.metric import PlaceRecognitionMetric
