@@ -1,4 +1,6 @@
 # Evaluation of a checkpoint: python src/eval.py ckpt_path=<checkpoint file | run dir | last>
+# (a run dir or `last`: the checkpoint its training selected on validation). The model is fed as in
+# training: its point count, voxel size and image size come from the checkpoint unless given here.
 defaults:
   - _self_
   - paths: default

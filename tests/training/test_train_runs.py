@@ -86,6 +86,30 @@ def test_eval_reproduces_the_test_results_of_the_checkpoint(trained_run, tiny_pn
         assert ev[name]["ar1"] == pytest.approx(res[name]["ar1"]) and ev[name]["recall_at_n"] == pytest.approx(res[name]["recall_at_n"])
 
 
+def test_eval_of_a_run_dir_uses_its_selected_checkpoint_and_input_pipeline(trained_run, tiny_pnv):
+    """Given only the run directory and the dataset, eval.py tests the validation-selected checkpoint
+    with the voxel size / point count / image size the model was trained with, not eval.yaml's."""
+    tmp, run, _ = trained_run
+    res = _results(run)
+    out = tmp / "eval_rundir"
+    dataset_only = [o for o in tiny_overrides(tiny_pnv, tmp, out) if not o.startswith(("data.loader.quantization_step", "data.loader.max_points"))]
+    proc = run_script("eval.py", dataset_only + [f"ckpt_path={run}"])
+    _ok(proc)
+    ev = _results(out)
+    assert Path(ev["checkpoint"]).name == Path(res["checkpoint"]).name != "last.ckpt"
+    assert "data.loader.quantization_step=0.05" in proc.stderr + proc.stdout
+    for name in ("fused", "cloud", "image"):
+        assert ev[name]["recall_at_n"] == pytest.approx(res[name]["recall_at_n"])
+    # an explicit override wins over the checkpoint's pipeline
+    coarse = tmp / "eval_coarse"
+    proc = run_script("eval.py", [o for o in dataset_only if not o.startswith("hydra.run.dir")]
+                      + [f"ckpt_path={run}", "data.loader.quantization_step=0.2", f"hydra.run.dir={coarse}"])
+    _ok(proc)
+    same, other = np.load(out / "descriptors.npz"), np.load(coarse / "descriptors.npz")
+    np.testing.assert_array_equal(same["image"], other["image"])
+    assert not np.allclose(same["cloud"], other["cloud"])
+
+
 def test_bad_config_values_fail_at_start_naming_the_key(tiny_pnv, tmp_path):
     proc = run_script("train.py", tiny_overrides(tiny_pnv, tmp_path) + ["loss.alpha=0.7", "loss.beta=0.5"])
     assert proc.returncode != 0 and "loss.alpha + loss.beta" in proc.stderr

@@ -13,7 +13,7 @@ from tqdm import tqdm
 
 from minklocpp.localization.index import PlaceIndex
 from minklocpp.localization.localizer import model_fingerprint
-from minklocpp.tasks.common import build_datamodule, find_checkpoint, setup_runtime
+from minklocpp.tasks.common import apply_checkpoint_inputs, build_datamodule, selected_checkpoint, setup_runtime
 from minklocpp.tasks.evaluate import load_checkpoint_module
 
 log = logging.getLogger(__name__)
@@ -22,12 +22,13 @@ log = logging.getLogger(__name__)
 @torch.no_grad()
 def build_index(cfg: DictConfig) -> Path:
     """Write ``cfg.out``; returns its path."""
-    ckpt = find_checkpoint(str(cfg.ckpt_path), cfg.paths.log_dir, "train")
+    ckpt = selected_checkpoint(str(cfg.ckpt_path), cfg.paths.log_dir, "train")
     setup_runtime(cfg)
     module, meta = load_checkpoint_module(ckpt, torch.nn.Identity(), None, cfg.data.name)
     if meta.get("modality_config"):
         with open_dict(cfg):
             cfg.modality = OmegaConf.create(meta["modality_config"])
+    apply_checkpoint_inputs(cfg, meta)
     dm = build_datamodule(cfg)
     dm.prepare_data()
     dm.setup()

@@ -40,7 +40,50 @@ def build_module(cfg: DictConfig) -> L.LightningModule:
     module = hydra.utils.instantiate(cfg.module, _partial_=True)(net=net, loss=loss, optimizer=optimizer, scheduler=scheduler)
     module.model_config = OmegaConf.to_container(cfg.model, resolve=True)
     module.modality_config = OmegaConf.to_container(cfg.modality, resolve=True)
+    module.input_config = input_config(cfg)
     return module
+
+
+# how a model sees its input: stored in every checkpoint, reapplied by eval.py / index.py
+INPUT_KEYS = {
+    "max_points": "data.loader.max_points",
+    "quantization_step": "data.loader.quantization_step",
+    "image_size": "data.loader.eval_image_transform.size",
+}
+
+
+def input_config(cfg: DictConfig) -> dict[str, Any]:
+    """The evaluation-time input pipeline of ``cfg.data.loader``: points kept, voxel size, image size."""
+    return {k: OmegaConf.to_container(v) if OmegaConf.is_config(v := OmegaConf.select(cfg, key)) else v
+            for k, key in INPUT_KEYS.items()}
+
+
+def apply_checkpoint_inputs(cfg: DictConfig, meta: dict) -> None:
+    """Evaluate a model with the input pipeline it was trained with (points, voxel size, image size),
+    except for keys given on the command line. Checkpoints from before this was stored keep ``cfg``."""
+    stored = meta.get("input_config")
+    if not stored:
+        log.warning("the checkpoint stores no input pipeline; using data.loader of this config as it is")
+        return
+    given = _command_line_keys()
+    applied = []
+    with open_dict(cfg):
+        for k, key in INPUT_KEYS.items():
+            if k not in stored or key in given or (k == "image_size" and "data.loader.train_image_transform.size" in given):
+                continue
+            OmegaConf.update(cfg, key, stored[k], merge=False)
+            applied.append(f"{key}={stored[k]}")
+    if applied:
+        log.info("input pipeline of the checkpoint: %s (override on the command line to change)", ", ".join(applied))
+
+
+def _command_line_keys() -> set[str]:
+    """Config keys overridden on the command line of the running Hydra app (empty outside one)."""
+    from hydra.core.hydra_config import HydraConfig
+
+    if not HydraConfig.initialized():
+        return set()
+    return {o.split("=", 1)[0].lstrip("+~") for o in HydraConfig.get().overrides.task}
 
 
 def build_callbacks(cfg: DictConfig) -> list[L.Callback]:
@@ -53,7 +96,8 @@ def build_logger(cfg: DictConfig) -> Any:
 
 def find_checkpoint(spec: str, log_dir: str | os.PathLike, task_name: str = "train") -> Path:
     """``last`` -> the newest ``checkpoints/last.ckpt`` under ``<log_dir>/<task>/``; a run
-    directory -> its ``checkpoints/last.ckpt``; a file -> itself."""
+    directory -> its ``checkpoints/last.ckpt`` (to resume; see :func:`selected_checkpoint` to evaluate);
+    a file -> itself."""
     if spec == "last":
         cands = sorted(Path(log_dir, task_name).glob("**/checkpoints/last.ckpt"), key=lambda p: p.stat().st_mtime)
         if not cands:
@@ -65,6 +109,23 @@ def find_checkpoint(spec: str, log_dir: str | os.PathLike, task_name: str = "tra
     if not p.is_file():
         raise FileNotFoundError(f"ckpt_path: {spec} is neither a checkpoint file nor a run directory with checkpoints/last.ckpt")
     return p
+
+
+def selected_checkpoint(spec: str, log_dir: str | os.PathLike, task_name: str = "train") -> Path:
+    """Like :func:`find_checkpoint`, but a run directory gives the checkpoint its training selected on
+    validation (the best one of the first ``ModelCheckpoint``, as train.py tests), else ``last.ckpt``."""
+    last = find_checkpoint(spec, log_dir, task_name)
+    if not Path(spec).is_dir() and spec != "last":
+        return last
+    state = torch.load(last, map_location="cpu", weights_only=False).get("callbacks", {})
+    for key, value in state.items():
+        best = value.get("best_model_path") if key.startswith("ModelCheckpoint") and isinstance(value, dict) else None
+        if best:
+            # the run directory may have moved since training: look for the file beside last.ckpt
+            cand = last.parent / Path(best).name
+            if cand.is_file():
+                return cand
+    return last
 
 
 def redirect_outputs(cfg: DictConfig, run_dir: Path) -> None:

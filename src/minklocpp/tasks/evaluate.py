@@ -13,7 +13,7 @@ from tqdm import tqdm
 from omegaconf import DictConfig, OmegaConf, open_dict
 
 from minklocpp.evaluation.robustness import evaluate_corrupted
-from minklocpp.tasks.common import build_datamodule, build_logger, find_checkpoint, results_table, setup_runtime
+from minklocpp.tasks.common import apply_checkpoint_inputs, build_datamodule, build_logger, results_table, selected_checkpoint, setup_runtime
 from minklocpp.training.module import PlaceRecognitionModule
 
 log = logging.getLogger(__name__)
@@ -33,19 +33,20 @@ def load_checkpoint_module(path: Path, loss: torch.nn.Module, output_dir: str | 
     if missing or unexpected:
         raise ValueError(f"ckpt_path: {path}: weights do not match the stored model config ({len(missing)} missing, {len(unexpected)} unexpected keys)")
     module.model_config, module.modality_config = meta["model_config"], meta.get("modality_config", {})
+    module.input_config = meta.get("input_config")
     return module, meta
 
 
 def evaluate(cfg: DictConfig) -> dict:
     """Test ``cfg.ckpt_path`` on ``cfg.data`` (set ``eval_set``: test | val); writes results.json."""
-    path = find_checkpoint(str(cfg.ckpt_path), cfg.paths.log_dir, "train")
+    path = selected_checkpoint(str(cfg.ckpt_path), cfg.paths.log_dir, "train")
     setup_runtime(cfg)
-    ckpt_meta = torch.load(path, map_location="cpu", weights_only=False).get("minklocpp", {})
+    module, ckpt_meta = load_checkpoint_module(path, hydra.utils.instantiate(cfg.loss), cfg.paths.output_dir, cfg.data.name)
     modality = ckpt_meta.get("modality_config")
     if modality:
         with open_dict(cfg):
             cfg.modality = OmegaConf.create(modality)
-    module, _ = load_checkpoint_module(path, hydra.utils.instantiate(cfg.loss), cfg.paths.output_dir, cfg.data.name)
+    apply_checkpoint_inputs(cfg, ckpt_meta)
     datamodule = build_datamodule(cfg)
     trainer = hydra.utils.instantiate(cfg.trainer, logger=build_logger(cfg), callbacks=[])
     module.checkpoint_path = str(path)

@@ -219,6 +219,7 @@ class PlaceRecognitionModule(L.LightningModule):
             # what eval.py needs to rebuild the network from the checkpoint alone
             "model_config": getattr(self, "model_config", None),
             "modality_config": getattr(self, "modality_config", None),
+            "input_config": getattr(self, "input_config", None),
         }
 
     def on_load_checkpoint(self, checkpoint: dict) -> None:
