@@ -8,6 +8,8 @@ defaults:
 ablation:
   table: loss_weights
 data:
+  # its own name, so that report.py never pools these runs with the standard benchmark's
+  name: synthetic_shortcut
   root: ${paths.data_dir}/synthetic_shortcut
   generator:
     image_shortcut: true
