@@ -12,7 +12,12 @@ import torch
 from torch.utils.data import Dataset
 
 from minklocpp.data.batch import Batch
-from minklocpp.data.formats import DataFormatError, read_cloud_bin, read_image
+from minklocpp.data.formats import (
+    DataFormatError,
+    check_submap,
+    read_cloud_bin,
+    read_image,
+)
 from minklocpp.data.preprocess import row_keys
 from minklocpp.data.transforms import ComposeCloud, ImageTransform
 from minklocpp.data.tuples import TrainingTuple
@@ -130,16 +135,7 @@ class PlaceDataset(Dataset):
     def load_cloud(self, i: int, rng: np.random.Generator) -> np.ndarray:
         """(P, 3) float64 in [-1, 1]; raises DataFormatError naming the file."""
         path = self.cloud_root / self.elements[i].rel_path
-        pts = read_cloud_bin(path, self.num_points)
-        if pts.shape[0] == 0:
-            raise DataFormatError(f"{path}: empty cloud")
-        if not np.isfinite(pts).all():
-            raise DataFormatError(f"{path}: NaN or inf coordinates")
-        if np.abs(pts).max() > 1.0 + 1e-6:
-            raise DataFormatError(f"{path}: coordinates outside [-1, 1] (max |x| = {np.abs(pts).max():.3f})")
-        if self.max_points is not None and pts.shape[0] > self.max_points:
-            pts = pts[np.sort(rng.choice(pts.shape[0], self.max_points, replace=False))]
-        return pts
+        return keep_points(check_submap(read_cloud_bin(path, self.num_points), path), self.max_points, rng)
 
     def load_image(self, i: int, rng: np.random.Generator) -> np.ndarray:
         cands = self.images.candidates(self.elements[i])
@@ -173,6 +169,13 @@ class PlaceDataset(Dataset):
                 log.warning("skipping element %d: %s", i, e)
                 return None
             raise
+
+
+def keep_points(points: np.ndarray, max_points: int | None, rng: np.random.Generator) -> np.ndarray:
+    """A random subset of ``max_points`` of the (N, 3) ``points`` in their original order (all if None or N <= max)."""
+    if max_points is None or points.shape[0] <= max_points:
+        return points
+    return points[np.sort(rng.choice(points.shape[0], max_points, replace=False))]
 
 
 def quantize(points: np.ndarray, step: float) -> np.ndarray:

@@ -57,6 +57,18 @@ def read_cloud_bin(path: str | os.PathLike, num_points: int | None = 4096, dtype
     return pts.astype(np.float64, copy=False)
 
 
+def check_submap(points: np.ndarray, path: str | os.PathLike) -> np.ndarray:
+    """``points`` (N, 3) if it is a usable submap in the PointNetVLAD frame (non-empty, finite, in
+    [-1, 1]); else a DataFormatError naming ``path``."""
+    if points.shape[0] == 0:
+        raise DataFormatError(f"{path}: empty cloud")
+    if not np.isfinite(points).all():
+        raise DataFormatError(f"{path}: NaN or inf coordinates")
+    if (m := np.abs(points).max()) > 1.0 + 1e-6:
+        raise DataFormatError(f"{path}: coordinates outside [-1, 1] (max |x| = {m:.3f}); a submap is centred and scaled to mean radius 0.5")
+    return points
+
+
 def write_cloud_bin(path: str | os.PathLike, points: np.ndarray) -> None:
     """Write an (N, 3) cloud as raw little-endian float64 (the PointNetVLAD .bin format)."""
     points = np.asarray(points)

@@ -19,8 +19,14 @@ import numpy as np
 import torch
 
 from minklocpp.data.batch import Batch
-from minklocpp.data.datasets import quantize
-from minklocpp.data.formats import DataFormatError, read_cloud_bin, read_image, read_ply_xyz
+from minklocpp.data.datasets import keep_points, quantize
+from minklocpp.data.formats import (
+    DataFormatError,
+    check_submap,
+    read_cloud_bin,
+    read_image,
+    read_ply_xyz,
+)
 from minklocpp.data.transforms import ImageTransform
 from minklocpp.evaluation.robustness import fallback_descriptor
 from minklocpp.localization.index import IndexMismatchError, PlaceIndex
@@ -48,10 +54,7 @@ class QueryPipeline:
     def batch(self, cloud: np.ndarray | None, image: np.ndarray | None, device: torch.device | str = "cpu") -> Batch:
         coords = feats = images = None
         if cloud is not None:
-            pts = cloud
-            if self.max_points is not None and pts.shape[0] > self.max_points:
-                rng = np.random.default_rng([self.seed, 0, 0, 0x5EED])
-                pts = pts[np.sort(rng.choice(pts.shape[0], self.max_points, replace=False))]
+            pts = keep_points(cloud, self.max_points, np.random.default_rng([self.seed, 0, 0, 0x5EED]))
             vox = quantize(pts.astype(np.float32), self.quantization_step)
             coords = torch.from_numpy(np.c_[np.zeros((vox.shape[0], 1), np.int32), vox])
             feats = torch.ones((coords.shape[0], 1))
@@ -76,13 +79,7 @@ def read_query_cloud(path: str | os.PathLike) -> np.ndarray:
         pts = read_cloud_bin(path, num_points=None)
     if pts.ndim != 2 or pts.shape[1] != 3:
         raise DataFormatError(f"{path}: expected an (N, 3) cloud, got shape {pts.shape}")
-    if pts.shape[0] == 0:
-        raise DataFormatError(f"{path}: the cloud is empty")
-    if not np.isfinite(pts).all():
-        raise DataFormatError(f"{path}: NaN or inf coordinates")
-    if np.abs(pts).max() > 1.0 + 1e-6:
-        raise DataFormatError(f"{path}: coordinates outside [-1, 1]; give a submap in the PointNetVLAD representation (centred, mean radius 0.5)")
-    return pts
+    return check_submap(pts, path)
 
 
 @dataclass(frozen=True)

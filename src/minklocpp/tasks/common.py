@@ -117,7 +117,8 @@ def selected_checkpoint(spec: str, log_dir: str | os.PathLike, task_name: str = 
     last = find_checkpoint(spec, log_dir, task_name)
     if not Path(spec).is_dir() and spec != "last":
         return last
-    state = torch.load(last, map_location="cpu", weights_only=False).get("callbacks", {})
+    # only the callback state is read: map the file instead of loading the weights and optimizer state
+    state = torch.load(last, map_location="cpu", weights_only=False, mmap=True).get("callbacks", {})
     for key, value in state.items():
         best = value.get("best_model_path") if key.startswith("ModelCheckpoint") and isinstance(value, dict) else None
         if best:
