@@ -9,7 +9,7 @@ import torch
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
-from tinydata import CONF
+from tinydata import CONF, REPO
 
 SKIP_GROUPS = {"hydra", "pooling"}  # pooling files are reached through cloud_pooling / image_pooling
 # groups that belong to another primary config than train.yaml
@@ -88,3 +88,30 @@ def test_single_modality_configs_use_k256():
     assert c.loss.alpha == 1.0 and c.callbacks.batch_size.limit == 256
     i = _compose(["modality=image", "image_pooling=netvlad"])
     assert i.model.cloud is None and i.model.image_dim == 256 and i.model.image.pooling.output_dim == 256
+
+
+def _sweep_points(name: str) -> list[list[str]]:
+    """Overrides for every value of every axis of a sweep file (the other axes at their first value)."""
+    import yaml
+
+    params = yaml.safe_load((REPO / "sweeps" / "sweep" / f"{name}.yaml").read_text())["hydra"]["sweeper"]["params"]
+    axes = {k: str(v).split(",") for k, v in params.items()}
+    first = {k: v[0] for k, v in axes.items()}
+    return [[f"{a}={b}" for a, b in {**first, k: value}.items()] for k, values in axes.items() for value in values]
+
+
+@pytest.mark.parametrize("name", sorted(p.stem for p in (REPO / "sweeps" / "sweep").glob("*.yaml")))
+def test_every_sweep_point_composes(name, tmp_path):
+    """Each table's sweep file, at every value of its axes, composes, resolves and builds its model."""
+    searchpath = f"hydra.searchpath=[file://{REPO / 'sweeps'}]"
+    for point in _sweep_points(name):
+        cfg = _resolve(_compose([searchpath, f"+sweep={name}", f"paths.output_dir={tmp_path}"] + point))
+        assert cfg.ablation.table
+        assert sum(p.numel() for p in hydra.utils.instantiate(cfg.model).parameters()) > 0
+
+
+def test_shortcut_preset_keeps_its_runs_apart_and_turns_the_shortcut_on():
+    cfg = _compose(["preset=shortcut"])
+    assert cfg.data.name == "synthetic_shortcut" and cfg.data.root.endswith("synthetic_shortcut")
+    assert cfg.data.generator.image_shortcut is True
+    assert cfg.data.loader.train_image_choices == 4 and cfg.trainer.max_epochs == 10

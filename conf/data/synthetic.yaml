@@ -19,7 +19,8 @@ generator:
   # controlled dominating-modality experiment: place-identifying luminous murals on facades in the
   # training area only (invisible to the LiDAR, bright in every condition); off for the standard benchmark
   image_shortcut: false
-  shortcut_margin_m: 30.0
+  # no frame taken within this distance (m) of a test or validation box shows a mural
+  shortcut_margin_m: 15.0
   workers: 2
   camera:
     # (H, W); the paper uses 240 x 320 (experiment=minklocpp_paper)

@@ -1,18 +1,13 @@
 # @package _global_
-# The controlled dominating-modality experiment: Tab. III on the synthetic benchmark with the image
-# shortcut (place-identifying murals in the training area only), in its own data folder.
-#   python src/train.py -m --config-dir sweeps +sweep=loss_weights_shortcut
+# The controlled dominating-modality experiment: Tab. III (loss weights alpha in {0, 0.2, 0.5, 0.8},
+# beta = 0) on the synthetic benchmark with the image shortcut (place-identifying murals in the
+# training area only); conf/preset/shortcut.yaml says what differs from the standard benchmark.
+#   python src/train.py -m --config-dir sweeps +sweep=loss_weights_shortcut hydra/launcher=parallel_cpu threads=1
 #   python src/report.py logs/train/multiruns/<date>
 defaults:
-  - override /preset: sweep
+  - override /preset: shortcut
 ablation:
   table: loss_weights
-data:
-  # its own name, so that report.py never pools these runs with the standard benchmark's
-  name: synthetic_shortcut
-  root: ${paths.data_dir}/synthetic_shortcut
-  generator:
-    image_shortcut: true
 hydra:
   sweeper:
     params:

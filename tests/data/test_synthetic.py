@@ -190,13 +190,14 @@ def test_image_shortcut_only_in_training_area(dataset, tmp_path):
     on = tiny(image_shortcut=True)
     on.generate(tmp_path / "benchmark", tmp_path / "images", progress=False)
     assert digest(tmp_path / "benchmark") == digest(root), "murals have no geometry: LiDAR must be unchanged"
-    held_out = gen.test_regions + gen.val_regions
+    # no frame taken inside a held-out box, or within the margin of one, may show a mural
+    near_held_out = [[n, e, h + on.shortcut_margin_m] for n, e, h in gen.test_regions + gen.val_regions]
     changed_train, n_train, changed_held = 0, 0, 0
     night_gain = []
     for r, plan in enumerate(gen.plan()):
         pos = plan.trajectory.recorded(plan.image_s)  # (x, y) local; use the true pose for the box test
         xy, _ = plan.trajectory.pose(plan.image_s)
-        inside = in_boxes(xy[:, 1] + N0, xy[:, 0] + E0, held_out)
+        inside = in_boxes(xy[:, 1] + N0, xy[:, 0] + E0, near_held_out)
         for k, ts in enumerate(plan.image_ts):
             a = read_image(images / plan.name / f"{ts}.png").astype(int)
             b = read_image(tmp_path / "images" / plan.name / f"{ts}.png").astype(int)
@@ -209,8 +210,8 @@ def test_image_shortcut_only_in_training_area(dataset, tmp_path):
                 if plan.condition == "night" and diff.sum() > 4:
                     night_gain.append(b[diff].mean() - a[diff].mean())
         assert pos.shape == xy.shape
-    assert changed_held == 0, "a mural is visible from inside a test or validation box"
-    assert changed_train > 0.3 * n_train
+    assert changed_held == 0, "a mural is visible from a camera inside or near a test or validation box"
+    assert changed_train > 0.5 * n_train, f"murals in only {changed_train} of {n_train} training-area frames"
     assert np.mean(night_gain) > 40, "murals must stay bright at night"
 
 

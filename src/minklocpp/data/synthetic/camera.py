@@ -181,12 +181,10 @@ def render_frames(scene: RunScene, xy: np.ndarray, heading: np.ndarray, cond: Co
     if mu.on.any() and oi.size:
         prim = hits.prim[ray[oi], first[oi]]
         z, z_top = pz[oi], hits.z_top[ray[oi], first[oi]]
-        on = mu.on[prim] & (z > mu.z_range[0]) & (z < np.minimum(mu.z_range[1], z_top - 0.6))
+        on = mu.shown_from(xy)[fi[oi]] & mu.on[prim] & (z > mu.z_range[0]) & (z < np.minimum(mu.z_range[1], z_top - 0.6))
         if on.any():
             p, u = prim[on], hits.u[ray[oi[on]], first[oi[on]]]
-            s = mu.s0[p] + mu.slope[p] * (u - mu.u0[p])
-            fade = np.clip((mu.fade_m - dist[oi[on]]) / 10.0, 0.0, 1.0)[:, None]
-            rgb[oi[on]] = fade * mu.colour(s, u) + (1.0 - fade) * rgb[oi[on]]
+            rgb[oi[on]] = mu.colour(mu.s0[p] + mu.slope[p] * (u - mu.u0[p]), u)
 
     imgs = rgb.reshape(B, H, W, 3)
     out = np.empty((B, H, W, 3), dtype=np.uint8)

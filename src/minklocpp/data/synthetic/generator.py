@@ -79,13 +79,13 @@ class SyntheticTownGenerator:
     same keys as for real Oxford); the training area is the rest of the route.
 
     ``image_shortcut`` (off by default) is the knob for a controlled dominating-modality experiment:
-    luminous murals are painted on every façade facing the route **in the training area only**
-    (further than ``shortcut_margin_m`` from any test or validation box, and they fade out beyond
-    that depth, so no camera inside a held-out box ever sees one). A mural's colour code is a smooth
-    function of the route arc length, so it identifies the place, is the same in every traversal
-    and changes little over 10 m; it has no geometry (the LiDAR does not see it) and is emissive, so
-    it looks the same in every condition, night included. An image branch can therefore overfit to
-    it on training data while it is absent at validation and test time.
+    luminous murals (0.5-20 m high) are painted on every façade facing the route **in the training
+    area only** (outside every test and validation box), and no frame taken within
+    ``shortcut_margin_m`` of a held-out box shows them, so no evaluation image ever does. A mural's
+    colour code is a smooth function of the route arc length, so it identifies the place, is the same
+    in every traversal and changes little over 10 m; it has no geometry (the LiDAR does not see it)
+    and is emissive, so it looks the same in every condition, night included. An image branch can
+    therefore overfit to it on training data while it is absent at validation and test time.
 
     Attributes:
         seed: everything is a deterministic function of the config (same seed -> identical bytes).
@@ -111,7 +111,7 @@ class SyntheticTownGenerator:
     test_regions: list[list[float]] = field(default_factory=lambda: [list(b) for b in DEFAULT_TEST_REGIONS])
     val_regions: list[list[float]] = field(default_factory=lambda: [list(b) for b in DEFAULT_VAL_REGIONS])
     image_shortcut: bool = False
-    shortcut_margin_m: float = 30.0
+    shortcut_margin_m: float = 15.0
     occupancy: tuple[float, float] = (0.35, 0.85)
     first_date: str = "2014-05-19"
     workers: int = 2

@@ -24,8 +24,8 @@ class Murals:
         periods_m: (3,) periods of the R, G, B sinusoids of the colour code (about 530, 370, 230 m,
             each dividing the loop length so the code is continuous where the loop closes); phases: (3,) radians.
         z_range: (bottom, top) height band of the murals (metres).
-        fade_m: murals fade out between ``fade_m - 10`` and ``fade_m`` metres from the camera; they are
-            at least ``fade_m`` (= ``shortcut_margin_m``) from any held-out box, so no camera inside one sees them.
+        hidden_in: held-out boxes grown by ``shortcut_margin_m`` (local metres, see :func:`regions.to_local`):
+            a frame whose camera lies inside one shows no mural, so no evaluation image ever does.
     """
 
     on: np.ndarray
@@ -35,7 +35,11 @@ class Murals:
     periods_m: np.ndarray
     phases: np.ndarray
     z_range: tuple[float, float]
-    fade_m: float
+    hidden_in: tuple[Box, ...]
+
+    def shown_from(self, xy: np.ndarray) -> np.ndarray:
+        """(B,) bool: frames taken from camera positions ``xy`` (B, 2) (local x, y) that show murals."""
+        return ~in_boxes(xy[:, 1], xy[:, 0], self.hidden_in)
 
     def colour(self, s: np.ndarray, u: np.ndarray) -> np.ndarray:
         """Mural colour (N, 3) in [0, 1] at route arc lengths ``s`` (N,) and façade coordinates ``u`` (N,).
@@ -55,9 +59,10 @@ def place_murals(
     held_out: list[Box],
     margin_m: float,
     rng: np.random.Generator,
-    z_range: tuple[float, float] = (1.0, 9.0),
+    z_range: tuple[float, float] = (0.5, 20.0),
 ) -> Murals:
-    """Put a mural on every façade that faces the route, outside all ``held_out`` boxes grown by ``margin_m``.
+    """Put a mural on every façade that faces the route outside all ``held_out`` boxes, and hide the
+    murals from every frame taken within ``margin_m`` of a held-out box.
 
     Args:
         line_pts: (N, 2) dense route centreline; its arc length is the place code.
@@ -85,7 +90,7 @@ def place_murals(
     tall = prims.seg_z[:, 1] > z_range[0] + 2.0
     ok = (mats.kind[:S] == FACADE) & ~prims.seg_two_sided & facing & parallel & near & tall & (length > 3.0)
     if held_out:
-        ok &= ~in_boxes(mid[:, 1], mid[:, 0], [(n, e, h + margin_m) for n, e, h in held_out])
+        ok &= ~in_boxes(mid[:, 1], mid[:, 0], held_out)
     idx = np.nonzero(ok)[0]
     on[idx] = True
     s0[idx] = arc[i_a[idx]]
@@ -93,13 +98,14 @@ def place_murals(
     u0[idx] = prims.seg_u0[idx]
     loop = float(arc[-1] + seg_len[0])
     periods = loop / np.maximum(np.round(loop / np.array([530.0, 370.0, 230.0])), 1.0)  # periodic around the loop
-    return Murals(on, s0, slope, u0, periods, rng.uniform(0, 2 * np.pi, 3), z_range, margin_m)
+    hidden = tuple((float(n), float(e), float(h + margin_m)) for n, e, h in held_out)
+    return Murals(on, s0, slope, u0, periods, rng.uniform(0, 2 * np.pi, 3), z_range, hidden)
 
 
 def no_murals(num_prims: int) -> Murals:
     """An empty mural set (``image_shortcut`` off)."""
     z = np.zeros(num_prims)
-    return Murals(np.zeros(num_prims, bool), z, z, z, np.ones(3), np.zeros(3), (0.0, 0.0), 0.0)
+    return Murals(np.zeros(num_prims, bool), z, z, z, np.ones(3), np.zeros(3), (0.0, 0.0), ())
 
 
 @dataclass(frozen=True)
@@ -137,6 +143,6 @@ class RunScene:
         materials = Materials.concat([town.materials, car_mats]).take(order)
         pad = lambda x: np.concatenate([x, np.zeros(car_map.size, dtype=x.dtype)])[order]  # noqa: E731
         murals_all = Murals(pad(murals.on), pad(murals.s0), pad(murals.slope), pad(murals.u0),
-                            murals.periods_m, murals.phases, murals.z_range, murals.fade_m)
+                            murals.periods_m, murals.phases, murals.z_range, murals.hidden_in)
         return RunScene(prims, materials, GridIndex(prims), murals_all, town.lamps, town.xs, town.ys,
                         town.cfg.road_half_width_m, town.cfg.sidewalk_m, window_seed)
