@@ -1,13 +1,16 @@
 """Tables in the paper's shape from run / multirun directories (mean ± std over seeds).
 
-    python src/report.py logs/train/multiruns/<date> [more dirs ...] [--out report.md]
+    python src/report.py logs/train/multiruns/<date> [more dirs ...] [--out report.md] [--plots DIR]
+
+``--plots DIR`` also draws, for each loss-weight table, the active triplets of each modality per
+epoch (train and validation) as ``DIR/active_triplets_<dataset>.png``.
 """
 
 import argparse
 import sys
 from pathlib import Path
 
-from minklocpp.report import report
+from minklocpp.report import report, write_plots
 from minklocpp.runs import find_runs
 
 
@@ -15,6 +18,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("dirs", nargs="+", help="run or multirun directories (searched recursively for results.json)")
     ap.add_argument("--out", help="also write the Markdown here")
+    ap.add_argument("--plots", help="also write the figures of the loss-weight tables into this folder")
     args = ap.parse_args()
     try:
         runs = find_runs(args.dirs)
@@ -28,6 +32,9 @@ def main() -> int:
     print(text)
     if args.out:
         Path(args.out).write_text(text)
+    if args.plots:
+        for path in write_plots(runs, Path(args.plots)):
+            print(f"report: wrote {path}", file=sys.stderr)
     return 0
 
 

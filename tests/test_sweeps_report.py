@@ -47,7 +47,9 @@ def test_report_tables_have_the_paper_shape_with_mean_and_std(tmp_path):
                                     "model": {"image": {"pooling": {"_target_": "minklocpp.models.pooling.NetVLAD", "gating": True}}}}, _res(50.0, 60.0, "image"))
     for seed, ar1 in enumerate([40.0, 44.0]):
         _fake_run(tmp_path, f"lw{seed}", {"seed": seed, "ablation": {"table": "loss_weights"}, "loss": {"alpha": 0.5, "beta": 0.0}},
-                  _res(ar1, 60.0), _diag({"cloud": 0.2, "image": 0.4}, {"cloud": 0.5, "image": 0.9}, "image"))
+                  _res(ar1, 60.0, cloud=30.0 + 4 * seed), _diag({"cloud": 0.2, "image": 0.4}, {"cloud": 0.5, "image": 0.9}, "image"))
+    _fake_run(tmp_path, "lw_alpha0", {"ablation": {"table": "loss_weights"}, "loss": {"alpha": 0.0, "beta": 0.0}},
+              _res(30.0, 50.0), _diag({"cloud": 0.9, "image": 0.9}, {"cloud": 1.0, "image": 1.0}, None))
     _fake_run(tmp_path, "agg", {"ablation": {"table": "aggregation"},
                                 "model": {"fusion": {"_target_": "minklocpp.models.fusion.AddFusion", "head": {"_target_": "minklocpp.models.fusion.FCHead"}}}}, _res(33.0, 50.0))
     _fake_run(tmp_path, "plain", {}, _res(12.0, 20.0, cloud=10.0))
@@ -57,8 +59,10 @@ def test_report_tables_have_the_paper_shape_with_mean_and_std(tmp_path):
     assert "| RGB | — | 50.0 |" in pooling and "| 3D | 72.0 ± 2.8 | — |" in pooling
     lw = text.split("### Loss weights")[1].split("###")[0]
     # train cloud 20 %, image 40 %, diff +20; val 50 / 90, diff +40; AR@1 mean 42 ± 2.8
-    assert "| 0.5 | 0 | 20.0 ± 0.0 | 40.0 ± 0.0 | 20.0 ± 0.0 | 50.0 ± 0.0 | 90.0 ± 0.0 | 40.0 ± 0.0 | 42.0 ± 2.8 | 2 |" in lw
-    assert "image" in lw.split("Dominating modality named by the diagnostics:")[1]
+    # unimodal heads: cloud 30 / 34 -> 32 ± 2.8; no image head in the results -> —; both runs name the image
+    assert ("| 0.5 | 0 | 20.0 ± 0.0 | 40.0 ± 0.0 | 20.0 ± 0.0 | 50.0 ± 0.0 | 90.0 ± 0.0 | 40.0 ± 0.0 | 42.0 ± 2.8 "
+            "| 32.0 ± 2.8 | — | RGB 2/2 | 2 |") in lw
+    assert "| 0 | 0 |" in lw and "| none 1/1 | 1 |" in lw
     assert "| Addition | 33.0 |" in text.split("### Aggregation")[1]
     assert "12.0 / 20.0" in text.split("### Runs")[1]
 
@@ -71,6 +75,41 @@ def test_report_script_errors_clearly(tmp_path):
     assert proc.returncode == 2 and "no such directory" in proc.stderr
     proc = subprocess.run([sys.executable, str(REPO / "src" / "report.py"), str(tmp_path)], capture_output=True, text=True)
     assert proc.returncode == 1 and "no finished runs" in proc.stderr
+
+
+def _epochs(train: list[dict], val: list[dict]) -> list[dict]:
+    return [{"epoch": e, "train_active_fraction": t, "val_active_fraction": v} for e, (t, v) in enumerate(zip(train, val))]
+
+
+def test_active_triplet_plot_shows_the_seed_mean_per_epoch_and_the_verdicts(tmp_path):
+    import subprocess
+    import sys
+
+    from minklocpp.plots import active_triplet_curves
+    from minklocpp.runs import find_runs
+
+    for seed, shift in enumerate([0.0, 0.1]):
+        diag = _diag({"cloud": 0.9, "image": 0.5}, {"cloud": 1.0, "image": 1.0}, "image")
+        diag["epochs"] = _epochs([{"cloud": 0.9, "image": 0.8 - shift}, {"cloud": 0.9, "image": 0.6 - shift}],
+                                 [{"cloud": 1.0, "image": 1.0}, {"cloud": 0.95, "image": 0.99}])
+        _fake_run(tmp_path, f"a0_{seed}", {"seed": seed, "ablation": {"table": "loss_weights"}, "loss": {"alpha": 0.0, "beta": 0.0}},
+                  _res(30.0, 40.0), diag)
+    diag = _diag({"cloud": 0.8, "image": 0.8}, {"cloud": 0.9, "image": 0.9}, None)
+    diag["epochs"] = _epochs([{"cloud": 0.8, "image": 0.8}], [{"cloud": 0.9, "image": 0.9}])
+    _fake_run(tmp_path, "a5", {"ablation": {"table": "loss_weights"}, "loss": {"alpha": 0.5, "beta": 0.0}}, _res(35.0, 45.0), diag)
+    fig = active_triplet_curves(find_runs([tmp_path]))
+    first, second = fig.axes[0], fig.axes[1]
+    assert "α = 0," in first.get_title() and "image 2/2" in first.get_title() and "none 1/1" in second.get_title()
+    lines = {ln.get_label(): ln for ln in first.get_lines()}
+    assert list(lines["RGB (image) train"].get_ydata()) == pytest.approx([75.0, 55.0])  # mean of 80/70, 60/50
+    assert list(lines["PC (cloud) val"].get_ydata()) == pytest.approx([100.0, 95.0])
+    assert list(lines["RGB (image) train"].get_xdata()) == [0, 1] and len(second.get_lines()) == 4
+
+    out = tmp_path / "figs"
+    proc = subprocess.run([sys.executable, str(REPO / "src" / "report.py"), str(tmp_path), "--plots", str(out)],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    assert (out / "active_triplets_synthetic.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 # ----------------------------------------------------------------------------- sweeps

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 from collections import defaultdict
+from pathlib import Path
 from typing import Callable, Iterable
 
 import numpy as np
@@ -17,6 +18,7 @@ import numpy as np
 from minklocpp.runs import Run
 
 MODALITY_LABEL = {"image": "RGB", "cloud": "3D", "multimodal": "RGB + 3D"}
+DOMINATING_LABEL = {"image": "RGB", "cloud": "PC"}
 POOLING_LABEL = {"SPoC": "SPoC", "MAC": "MAC", "GeM": "GeM", "NetVLAD": "NetVLAD", "NetVLAD-CG": "NetVLAD-GC"}
 
 
@@ -74,16 +76,30 @@ def table_loss_weights(runs: list[Run]) -> str:
             out.append(100 * (s["image"] - s["cloud"]) if "image" in s and "cloud" in s else None)
         return out
 
+    def head_ar1(rs: list[Run], head: str) -> list[float | None]:
+        return [r.results[head]["ar1"] if r.results.get(head) else None for r in rs]
+
     rows = []
     for (a, b), rs in sorted(groups.items()):
         rows.append([f"{a:g}", f"{b:g}", mean_std(act(rs, "train", "cloud")), mean_std(act(rs, "train", "image")), mean_std(diff(rs, "train")),
                      mean_std(act(rs, "val", "cloud")), mean_std(act(rs, "val", "image")), mean_std(diff(rs, "val")),
-                     mean_std(r.results["fused"]["ar1"] for r in rs), str(len(rs))])
-    header = ["α", "β", "train D_PC", "train D_RGB", "train RGB−PC", "val D_PC", "val D_RGB", "val RGB−PC", "AR@1", "runs"]
-    verdicts = sorted({(r.diagnostics or {}).get("final", {}).get("dominating") or "none" for r in runs})
+                     mean_std(head_ar1(rs, "fused")), mean_std(head_ar1(rs, "cloud")), mean_std(head_ar1(rs, "image")),
+                     _verdicts(rs), str(len(rs))])
+    header = ["α", "β", "train D_PC", "train D_RGB", "train RGB−PC", "val D_PC", "val D_RGB", "val RGB−PC",
+              "AR@1", "AR@1 D_PC", "AR@1 D_RGB", "dominating", "runs"]
     note = ("Active triplets: % of the mined triplets with non-zero loss at the end of training (last epoch). "
-            f"Dominating modality named by the diagnostics: {', '.join(verdicts)}.")
+            "AR@1: the fused descriptor; AR@1 D_PC / D_RGB: the unimodal descriptors of the same models. "
+            "dominating: the diagnostics' verdict (RGB = image, PC = cloud) and in how many of the runs.")
     return _md(header, rows) + "\n\n" + note
+
+
+def _verdicts(runs: list[Run]) -> str:
+    """'RGB 2/2', 'none 1/2, RGB 1/2': the dominating modality named by each run's diagnostics."""
+    names = [(r.diagnostics or {}).get("final", {}).get("dominating") for r in runs]
+    counts: dict[str, int] = defaultdict(int)
+    for n in names:
+        counts[DOMINATING_LABEL.get(n, n) if n else "none"] += 1
+    return ", ".join(f"{k} {v}/{len(runs)}" for k, v in sorted(counts.items()))
 
 
 def table_modality(runs: list[Run]) -> str:
@@ -160,3 +176,21 @@ def report(runs: list[Run]) -> str:
         title, fn = TABLES.get(table, ("Runs", table_runs))
         parts.append(f"### {title} — {dataset or 'unknown dataset'}, {len(rs)} runs\n\n{fn(rs)}")
     return "\n\n".join(parts) + "\n"
+
+
+def write_plots(runs: list[Run], folder: Path) -> list[Path]:
+    """``active_triplets_<dataset>.png`` in ``folder`` for each loss-weight table with per-epoch diagnostics."""
+    from minklocpp.plots import active_triplet_curves
+
+    by_dataset: dict[str, list[Run]] = defaultdict(list)
+    for r in runs:
+        if (r.config.get("ablation") or {}).get("table") == "loss_weights" and (r.diagnostics or {}).get("epochs"):
+            by_dataset[r.results.get("dataset") or "unknown"].append(r)
+    folder.mkdir(parents=True, exist_ok=True)
+    written = []
+    for dataset, rs in sorted(by_dataset.items()):
+        fig = active_triplet_curves(rs)
+        path = folder / f"active_triplets_{dataset}.png"
+        fig.savefig(path, dpi=110)
+        written.append(path)
+    return written
