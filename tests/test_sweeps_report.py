@@ -99,7 +99,7 @@ def test_active_triplet_plot_shows_the_seed_mean_per_epoch_and_the_verdicts(tmp_
     _fake_run(tmp_path, "a5", {"ablation": {"table": "loss_weights"}, "loss": {"alpha": 0.5, "beta": 0.0}}, _res(35.0, 45.0), diag)
     fig = active_triplet_curves(find_runs([tmp_path]))
     first, second = fig.axes[0], fig.axes[1]
-    assert "α = 0," in first.get_title() and "image 2/2" in first.get_title() and "none 1/1" in second.get_title()
+    assert "α = 0," in first.get_title() and "RGB 2/2" in first.get_title() and "none 1/1" in second.get_title()
     lines = {ln.get_label(): ln for ln in first.get_lines()}
     assert list(lines["RGB (image) train"].get_ydata()) == pytest.approx([75.0, 55.0])  # mean of 80/70, 60/50
     assert list(lines["PC (cloud) val"].get_ydata()) == pytest.approx([100.0, 95.0])

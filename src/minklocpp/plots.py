@@ -32,6 +32,9 @@ def active_triplet_curves(runs: list[Run]):  # noqa: ANN201 - a matplotlib Figur
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import MaxNLocator
+
+    from minklocpp.report import verdicts
 
     groups: dict[tuple[float, float], list[Run]] = defaultdict(list)
     for r in runs:
@@ -48,10 +51,9 @@ def active_triplet_curves(runs: list[Run]):  # noqa: ANN201 - a matplotlib Figur
                 x, y = _per_epoch(rs, split, head)
                 if x.size:
                     ax.plot(x, y, style, color=colour, label=f"{label} {split}")
-        names = [(r.diagnostics or {}).get("final", {}).get("dominating") or "none" for r in rs]
-        verdict = ", ".join(f"{n} {names.count(n)}/{len(rs)}" for n in sorted(set(names)))
-        ax.set_title(f"α = {key[0]:g}, β = {key[1]:g}\ndominating: {verdict}", fontsize=9)
+        ax.set_title(f"α = {key[0]:g}, β = {key[1]:g}\ndominating: {verdicts(rs)}", fontsize=9)
         ax.set_xlabel("epoch")
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
         ax.grid(alpha=0.3)
     axes[0][0].set_ylabel("active triplets (% of mined)")
     axes[0][-1].legend(fontsize=7, loc="lower left")

@@ -84,7 +84,7 @@ def table_loss_weights(runs: list[Run]) -> str:
         rows.append([f"{a:g}", f"{b:g}", mean_std(act(rs, "train", "cloud")), mean_std(act(rs, "train", "image")), mean_std(diff(rs, "train")),
                      mean_std(act(rs, "val", "cloud")), mean_std(act(rs, "val", "image")), mean_std(diff(rs, "val")),
                      mean_std(head_ar1(rs, "fused")), mean_std(head_ar1(rs, "cloud")), mean_std(head_ar1(rs, "image")),
-                     _verdicts(rs), str(len(rs))])
+                     verdicts(rs), str(len(rs))])
     header = ["α", "β", "train D_PC", "train D_RGB", "train RGB−PC", "val D_PC", "val D_RGB", "val RGB−PC",
               "AR@1", "AR@1 D_PC", "AR@1 D_RGB", "dominating", "runs"]
     note = ("Active triplets: % of the mined triplets with non-zero loss at the end of training (last epoch). "
@@ -93,7 +93,7 @@ def table_loss_weights(runs: list[Run]) -> str:
     return _md(header, rows) + "\n\n" + note
 
 
-def _verdicts(runs: list[Run]) -> str:
+def verdicts(runs: list[Run]) -> str:
     """'RGB 2/2', 'none 1/2, RGB 1/2': the dominating modality named by each run's diagnostics."""
     names = [(r.diagnostics or {}).get("final", {}).get("dominating") for r in runs]
     counts: dict[str, int] = defaultdict(int)
