@@ -4,6 +4,7 @@ make it a fair stand-in (places match across runs, ground removed, conditions, i
 from __future__ import annotations
 
 import hashlib
+import json
 import re
 from pathlib import Path
 
@@ -13,6 +14,7 @@ from scipy.spatial import cKDTree
 
 from minklocpp.data.formats import read_cloud_bin, read_image, read_locations_csv
 from minklocpp.data.preprocess import SubmapPreprocessor, fit_ground_plane
+from minklocpp.data.synthetic.generator import MURALS_VERSION, _identity
 from minklocpp.data.synthetic import (CONDITIONS, DEFAULT_TEST_REGIONS, DEFAULT_VAL_REGIONS, EVAL_CSV, EVAL_FOLDER,
                                       MANIFEST, TRAIN_CSV, TRAIN_FOLDER, CameraConfig, LidarConfig,
                                       SyntheticTownGenerator, TownConfig, in_boxes)
@@ -229,6 +231,22 @@ def test_mural_code_is_smooth_and_place_specific():
     off = _town(_config_key(tiny()))[1]
     assert not off.on.any()
     assert _centreline(_config_key(gen))[0].shape[1] == 2
+
+
+def test_dataset_identity_ignores_what_does_not_change_the_output_and_dates_the_murals(dataset, tmp_path):
+    gen, root, images, _ = dataset
+    assert tiny(shortcut_margin_m=99.0, workers=2).is_complete(root, images), "shortcut off: its margin changes nothing"
+    assert not tiny(image_shortcut=True).is_complete(root, images)
+    on = tiny(image_shortcut=True)
+    assert on.config_dict()["murals_version"] == MURALS_VERSION
+    # a shortcut dataset painted by an older mural layout (manifest without the version) is not reused
+    manifest = json.loads((root / MANIFEST).read_text())
+    manifest["config"] = {k: v for k, v in on.config_dict().items() if k != "murals_version"}
+    (tmp_path / MANIFEST).write_text(json.dumps(manifest))
+    assert not on.is_complete(tmp_path)
+    manifest["config"] = on.config_dict()
+    (tmp_path / MANIFEST).write_text(json.dumps(manifest))
+    assert _identity(manifest["config"]) == on.config_dict()
 
 
 def test_reuses_a_complete_dataset_and_refuses_another_config(dataset, tmp_path):

@@ -180,9 +180,10 @@ class SyntheticTownGenerator:
         return render_frames(_run_scene(key, run), xy, hd, cond, [rng], self.camera, sky_phase)[0]
 
     def config_dict(self) -> dict:
-        """The config as plain JSON-able data (``workers`` left out: it does not change the output)."""
-        d = json.loads(json.dumps(dataclasses.asdict(self)))
-        d.pop("workers")
+        """The config as plain JSON-able data, reduced to what changes the output (see :func:`_identity`)."""
+        d = _identity(json.loads(json.dumps(dataclasses.asdict(self))))
+        if self.image_shortcut:
+            d["murals_version"] = MURALS_VERSION
         return d
 
     def is_complete(self, root: str | os.PathLike, image_root: str | os.PathLike | None = None) -> bool:
@@ -193,7 +194,7 @@ class SyntheticTownGenerator:
             return False
         old = json.loads(manifest_path.read_text())
         images = Path(image_root).absolute() if image_root is not None else Path(old.get("image_root", ""))
-        return (old.get("config") == self.config_dict() and old.get("image_root") == str(images)
+        return (_identity(old.get("config") or {}) == self.config_dict() and old.get("image_root") == str(images)
                 and _is_complete(old["summary"], Path(root).absolute(), images))
 
     # ------------------------------------------------------------------ generation
@@ -359,13 +360,31 @@ class RunPlan:
     occupancy: float
 
 
+# version of the mural layout; bump it when the murals an image_shortcut config paints change
+MURALS_VERSION = 2
+
+
+def _identity(config: dict) -> dict:
+    """A generator config (as JSON data, e.g. from a manifest) without the keys that do not change the
+    output: ``workers``, and the shortcut's settings when the shortcut is off. (With the shortcut on,
+    :meth:`SyntheticTownGenerator.config_dict` records ``murals_version``, so a dataset painted by an
+    older mural layout, whose manifest lacks it or has another, is not taken for this one's.)"""
+    d = dict(config)
+    d.pop("workers", None)
+    if not d.get("image_shortcut"):
+        d.pop("shortcut_margin_m", None)
+        d.pop("murals_version", None)
+    return d
+
+
 def _config_key(gen: SyntheticTownGenerator) -> str:
     return json.dumps(gen.config_dict(), sort_keys=True)
 
 
 @functools.lru_cache(maxsize=4)
 def _from_key(key: str) -> SyntheticTownGenerator:
-    return SyntheticTownGenerator(**json.loads(key), workers=0)
+    fields = {k: v for k, v in json.loads(key).items() if k != "murals_version"}
+    return SyntheticTownGenerator(**fields, workers=0)
 
 
 @functools.lru_cache(maxsize=4)
