@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
-from collections import defaultdict
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from minklocpp.runs import Run
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 HEAD_STYLE = {"cloud": ("PC (cloud)", "tab:blue"), "image": ("RGB (image)", "tab:orange")}
 
@@ -21,7 +24,7 @@ def _per_epoch(runs: list[Run], split: str, head: str) -> tuple[np.ndarray, np.n
     return np.array(common, dtype=int), np.array([100.0 * np.mean([s[e] for s in series]) for e in common])
 
 
-def active_triplet_curves(runs: list[Run]):  # noqa: ANN201 - a matplotlib Figure
+def active_triplet_curves(runs: list[Run]) -> Figure:
     """One panel per (alpha, beta): active triplets (% of mined) of each unimodal head per epoch,
     train solid and validation dashed, mean over the seeds; the panel title gives the verdicts.
 
@@ -34,12 +37,9 @@ def active_triplet_curves(runs: list[Run]):  # noqa: ANN201 - a matplotlib Figur
     import matplotlib.pyplot as plt
     from matplotlib.ticker import MaxNLocator
 
-    from minklocpp.report import verdicts
+    from minklocpp.report import by_loss_weights, verdicts
 
-    groups: dict[tuple[float, float], list[Run]] = defaultdict(list)
-    for r in runs:
-        if (r.diagnostics or {}).get("epochs"):
-            groups[(float(r.config.loss.alpha), float(r.config.loss.beta))].append(r)
+    groups = by_loss_weights([r for r in runs if (r.diagnostics or {}).get("epochs")])
     if not groups:
         raise ValueError("no run has per-epoch diagnostics (diagnostics.json with 'epochs')")
     keys = sorted(groups)

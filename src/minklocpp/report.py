@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import math
 from collections import defaultdict
+from collections.abc import Callable, Iterable
 from pathlib import Path
-from typing import Callable, Iterable
 
 import numpy as np
 
@@ -59,11 +59,17 @@ def _md(header: list[str], rows: list[list[str]]) -> str:
     return "\n".join(out)
 
 
-def table_loss_weights(runs: list[Run]) -> str:
-    """Tab. III: alpha, beta, active triplets (% of mined) per modality on train and val, AR@1 (fused)."""
+def by_loss_weights(runs: list[Run]) -> dict[tuple[float, float], list[Run]]:
+    """(alpha, beta) -> the runs (seeds) trained with those loss weights."""
     groups: dict[tuple[float, float], list[Run]] = defaultdict(list)
     for r in runs:
         groups[(float(r.config.loss.alpha), float(r.config.loss.beta))].append(r)
+    return groups
+
+
+def table_loss_weights(runs: list[Run]) -> str:
+    """Tab. III: alpha, beta, active triplets (% of mined) per modality on train and val, AR@1 (fused)."""
+    groups = by_loss_weights(runs)
 
     def act(rs: list[Run], split: str, head: str) -> list[float | None]:
         return [100 * d["final"][split].get(head) if d and d["final"][split].get(head) is not None else None
@@ -180,6 +186,8 @@ def report(runs: list[Run]) -> str:
 
 def write_plots(runs: list[Run], folder: Path) -> list[Path]:
     """``active_triplets_<dataset>.png`` in ``folder`` for each loss-weight table with per-epoch diagnostics."""
+    import matplotlib.pyplot as plt
+
     from minklocpp.plots import active_triplet_curves
 
     by_dataset: dict[str, list[Run]] = defaultdict(list)
@@ -192,5 +200,6 @@ def write_plots(runs: list[Run], folder: Path) -> list[Path]:
         fig = active_triplet_curves(rs)
         path = folder / f"active_triplets_{dataset}.png"
         fig.savefig(path, dpi=110)
+        plt.close(fig)
         written.append(path)
     return written
