@@ -35,7 +35,7 @@ Those queries are re-ranked from an over-fetched faiss list by exact float64 dis
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -508,13 +508,19 @@ def one_percent_k(num_db: int) -> int:
     return max(int(round(num_db / 100.0)), 1)
 
 
-def evaluate(layout: EvalLayout, descriptors: np.ndarray, num_neighbors: int = NUM_NEIGHBORS) -> RecallResult:
+Ranker = Callable[[np.ndarray, np.ndarray, int], np.ndarray]
+
+
+def evaluate(layout: EvalLayout, descriptors: np.ndarray, num_neighbors: int = NUM_NEIGHBORS, ranker: Ranker | None = None) -> RecallResult:
     """Run the PointNetVLAD protocol on descriptors of every element of ``layout``.
 
     Args:
         layout: the evaluation set.
         descriptors: (N, D) float array, row e for element e of the layout; used raw (no normalisation).
         num_neighbors: retrieval depth K (25 in the protocol).
+        ranker: retrieval by another distance than L2 (training-free baselines such as Scan Context):
+            ``ranker(db_elements, query_elements, k)`` -> (Q, k) int64 database positions, best first.
+            The average similarity is then NaN (it is a dot product of descriptors).
 
     Returns:
         The `RecallResult` (see the module docstring for the exact definitions).
@@ -545,7 +551,11 @@ def evaluate(layout: EvalLayout, descriptors: np.ndarray, num_neighbors: int = N
             continue
         db = x64[info.db_elements]
         queries = x64[info.query_elements]
-        ranks, hits = _retrieve(db, queries, min(k_max, n_db), info.truth_keys)  # (Q, k) each
+        if ranker is None:
+            ranks, hits = _retrieve(db, queries, min(k_max, n_db), info.truth_keys)  # (Q, k) each
+        else:
+            ranks = np.asarray(ranker(info.db_elements, info.query_elements, min(k_max, n_db)), dtype=np.int64)
+            hits = _hits(ranks, np.arange(len(queries), dtype=np.int64), n_db, info.truth_keys)
         any_hit = hits.any(axis=1)
         first = np.where(any_hit, hits.argmax(axis=1), k_max)
         one_hit = hits[:, : one_percent_k(n_db)].any(axis=1)
@@ -554,7 +564,7 @@ def evaluate(layout: EvalLayout, descriptors: np.ndarray, num_neighbors: int = N
         n_eval = np.bincount(info.query_runs, minlength=r)
         n_one = np.bincount(info.query_runs, weights=one_hit, minlength=r)
         top1 = any_hit & (first == 0)
-        if top1.any():
+        if top1.any() and ranker is None:
             similarities.append(np.einsum("qd,qd->q", queries[top1], db[ranks[top1, 0]]))
         for n in range(r):  # same pair order as the original: database run outer, query run inner
             if n == m or n_eval[n] == 0:

@@ -1,0 +1,29 @@
+# Training-free baselines, scored with the PointNetVLAD protocol like any trained model:
+#   python src/baseline.py baseline=scan_context               # tuned on the validation set, scored on test
+#   python src/baseline.py -m baseline=scan_context,bev_grid,tiny_image,hog,fused
+#   python src/baseline.py data=oxford data.root=... baseline=scan_context
+# Each run writes logs/baseline/runs/<date>/ with results.json and descriptors.npz; report.py shows the
+# baselines beside the learned rows of every table.
+defaults:
+  - _self_
+  - paths: default
+  - data: synthetic
+  - modality: multimodal
+  - baseline: scan_context
+
+task_name: baseline
+seed: 42
+threads: null
+# the evaluation set that is scored: test | val
+eval_set: test
+# pick the parameters on the validation set (baseline.grid) before scoring; false uses baseline.descriptor as is
+tune: true
+
+hydra:
+  run:
+    dir: ${paths.log_dir}/${task_name}/runs/${now:%Y-%m-%d_%H-%M-%S}
+  sweep:
+    dir: ${paths.log_dir}/${task_name}/multiruns/${now:%Y-%m-%d_%H-%M-%S}
+    subdir: ${hydra.job.num}_${baseline.name}
+  job:
+    chdir: false

@@ -1,0 +1,20 @@
+# The best cloud and the best image baseline fused by a weighted sum of their median-normalised
+# distances; the two parts start from their own tuned parameters (set here), the weight is tuned.
+name: fused
+descriptor:
+  _target_: minklocpp.baselines.DistanceFusion
+  cloud:
+    _target_: minklocpp.baselines.ScanContext
+    rings: 20
+    sectors: 60
+    max_radius: 1.0
+    num_candidates: 10
+  image:
+    _target_: minklocpp.baselines.HOG
+    height: 48
+    width: 64
+    cell: 8
+    bins: 9
+  image_weight: 0.5
+grid:
+  image_weight: [0.0, 0.2, 0.35, 0.5, 0.65, 0.8, 1.0]

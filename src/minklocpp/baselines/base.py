@@ -1,0 +1,50 @@
+"""What a training-free descriptor provides: a per-element descriptor and a ranking of a database."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+
+class Baseline:
+    """A training-free place descriptor of one modality (``cloud``: (P, 3) points in the normalised
+    submap frame; ``image``: (H, W, 3) uint8 RGB).
+
+    Subclasses are dataclasses whose fields are the descriptor's parameters; they implement
+    :meth:`describe` and, when the distance is not L2, :meth:`rank`.
+    """
+
+    modality: str = ""
+
+    def describe(self, x: np.ndarray) -> np.ndarray:
+        """One element -> (D,) float32 descriptor."""
+        raise NotImplementedError(f"{type(self).__name__} must implement describe()")
+
+    def rank(self, queries: np.ndarray, db: np.ndarray, k: int) -> np.ndarray:
+        """(Q, D), (M, D) -> (Q, k) int64 database positions by increasing L2 distance (ties: lower index)."""
+        return l2_rank(queries, db, k)
+
+    def params(self) -> dict:
+        """The descriptor's parameters (recorded in results.json)."""
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "modality"}  # type: ignore[arg-type]
+
+
+def l2_rank(queries: np.ndarray, db: np.ndarray, k: int) -> np.ndarray:
+    """(Q, D), (M, D) -> (Q, k) int64: the k nearest database rows by exact float64 L2, ties by lower index."""
+    return rank_by_distance(squared_l2(queries, db), k)
+
+
+def squared_l2(queries: np.ndarray, db: np.ndarray) -> np.ndarray:
+    """(Q, D), (M, D) -> (Q, M) float64 squared distances, exact (difference form, in chunks)."""
+    q, d = np.asarray(queries, np.float64), np.asarray(db, np.float64)
+    out = np.empty((len(q), len(d)))
+    step = max(1, 2_000_000 // max(1, d.size))
+    for s in range(0, len(q), step):
+        out[s : s + step] = np.square(q[s : s + step, None, :] - d[None]).sum(axis=2)
+    return out
+
+
+def rank_by_distance(dist: np.ndarray, k: int) -> np.ndarray:
+    """(Q, M) distances -> (Q, k) int64 positions by increasing distance, ties by lower index."""
+    return np.argsort(dist, axis=1, kind="stable")[:, :k].astype(np.int64)

@@ -1,0 +1,133 @@
+"""Training-free baselines with the PointNetVLAD protocol: tuned on the validation set, scored on the
+evaluation set, written like any run (results.json, descriptors.npz)."""
+
+from __future__ import annotations
+
+import itertools
+import json
+import logging
+from pathlib import Path
+from typing import Any
+
+import hydra
+import numpy as np
+from omegaconf import DictConfig, OmegaConf
+from tqdm import tqdm
+
+from minklocpp.baselines.base import Baseline
+from minklocpp.data.datasets import Element
+from minklocpp.data.formats import read_cloud_bin, read_image
+from minklocpp.evaluation.protocol import EvalLayout, RecallResult, evaluate
+from minklocpp.tasks.common import build_datamodule, setup_runtime
+
+log = logging.getLogger(__name__)
+
+
+class RawSet:
+    """The raw inputs of an evaluation set, loaded once: full submaps (P, 3) and closest images (H, W, 3).
+
+    Baselines see every stored point and the image at its stored size.
+    """
+
+    def __init__(self, datamodule: Any, name: str, use_cloud: bool, use_image: bool) -> None:
+        self.layout: EvalLayout = datamodule.layouts[name]
+        f = datamodule.files
+        elements = [Element(p, (float(x[0]), float(x[1]))) for p, x in zip(self.layout.rel_path, self.layout.position)]
+        self.clouds = self.images = None
+        if use_cloud:
+            self.clouds = [read_cloud_bin(Path(f.cloud_root) / e.rel_path, datamodule.num_points)
+                           for e in tqdm(elements, desc=f"{name}: clouds", unit="submap", leave=False)]
+        if use_image:
+            lookup = datamodule._images
+            self.images = [read_image(lookup.candidates(e)[0]) for e in tqdm(elements, desc=f"{name}: images", unit="image", leave=False)]
+
+    def inputs(self, modality: str) -> list[Any]:
+        """Per element: points, image, or (points, image) for a fused baseline."""
+        if modality == "cloud":
+            return self.clouds
+        if modality == "image":
+            return self.images
+        return list(zip(self.clouds, self.images))
+
+
+def describe_all(baseline: Baseline, raw: RawSet) -> np.ndarray:
+    """(N, D) float32 descriptors of every element of ``raw``."""
+    return np.stack([baseline.describe(x) for x in raw.inputs(baseline.modality)])
+
+
+def score(baseline: Baseline, raw: RawSet, desc: np.ndarray | None = None) -> tuple[RecallResult, np.ndarray]:
+    """The protocol's result of ``baseline`` on ``raw`` (its own ranking) and the descriptors."""
+    desc = describe_all(baseline, raw) if desc is None else desc
+    result = evaluate(raw.layout, desc, ranker=lambda db, q, k: baseline.rank(desc[q], desc[db], k))
+    return result, desc
+
+
+def grid_points(grid: DictConfig | dict | None) -> list[dict[str, Any]]:
+    """Every combination of a ``{dotted key: [values]}`` grid ([{}] when empty)."""
+    grid = OmegaConf.to_container(grid, resolve=True) if OmegaConf.is_config(grid) else dict(grid or {})
+    for key, values in grid.items():
+        if not isinstance(values, list) or not values:
+            raise ValueError(f"baseline.grid.{key} must be a non-empty list of values, got {values!r}")
+    keys = list(grid)
+    return [dict(zip(keys, combo)) for combo in itertools.product(*(grid[k] for k in keys))]
+
+
+def build(descriptor: DictConfig, point: dict[str, Any]) -> Baseline:
+    """Instantiate ``descriptor`` with the grid ``point`` (dotted keys) applied."""
+    node = OmegaConf.create(OmegaConf.to_container(descriptor, resolve=True))
+    for key, value in point.items():
+        if OmegaConf.select(node, key, default="__missing__") == "__missing__":
+            raise ValueError(f"baseline.grid.{key}: not a parameter of {descriptor.get('_target_')}")
+        OmegaConf.update(node, key, value, merge=False)
+    return hydra.utils.instantiate(node, _convert_="object")
+
+
+def run_baseline(cfg: DictConfig) -> dict[str, Any]:
+    """Tune ``cfg.baseline`` on the validation set (if ``cfg.tune``), score it on ``cfg.eval_set``,
+    write results.json and descriptors.npz into the run directory. Returns results.json's content."""
+    setup_runtime(cfg)
+    out = Path(cfg.paths.output_dir)
+    probe = build(cfg.baseline.descriptor, {})
+    use_cloud, use_image = probe.modality in ("cloud", "fused"), probe.modality in ("image", "fused")
+    datamodule = build_datamodule(cfg)
+    datamodule.prepare_data()
+    datamodule.setup("test")
+    if cfg.eval_set not in datamodule.layouts:
+        raise ValueError(f"eval_set={cfg.eval_set}: the dataset has the evaluation sets {sorted(datamodule.layouts)}")
+    points = grid_points(cfg.baseline.get("grid")) if cfg.tune else [{}]
+    tuning: list[dict[str, Any]] = []
+    best: dict[str, Any] = {}
+    if len(points) > 1:
+        if "val" not in datamodule.layouts:
+            raise ValueError("tune=true needs a validation set (this dataset has none); set tune=false")
+        val = RawSet(datamodule, "val", use_cloud, use_image)
+        for point in tqdm(points, desc=f"tuning on val ({len(points)} settings)", unit="setting"):
+            res, _ = score(build(cfg.baseline.descriptor, point), val)
+            tuning.append({"params": point, "val_ar1": res.ar1, "val_ar1p": res.ar1p})
+        best = max(tuning, key=lambda t: (t["val_ar1"], t["val_ar1p"]))["params"]
+    baseline = build(cfg.baseline.descriptor, best)
+    raw = RawSet(datamodule, cfg.eval_set, use_cloud, use_image)
+    result, desc = score(baseline, raw)
+    head = probe.modality
+    doc = {
+        "dataset": cfg.data.name,
+        "eval_set": cfg.eval_set,
+        "checkpoint": None,
+        "primary": head,
+        "baseline": {"name": cfg.baseline.name, "target": cfg.baseline.descriptor._target_, "params": baseline.params(),
+                     "tuned_on": "val" if tuning else None, "tuning": tuning},
+        head: result.to_dict(),
+    }
+    out.mkdir(parents=True, exist_ok=True)
+    layout = raw.layout
+    np.savez(out / "descriptors.npz.tmp.npz", run=layout.run, is_query=layout.is_query, position=layout.position,
+             rel_path=np.asarray(layout.rel_path), **{head: desc})
+    (out / "descriptors.npz.tmp.npz").replace(out / "descriptors.npz")
+    tmp = out / "results.json.tmp"
+    tmp.write_text(json.dumps(doc, indent=2))
+    tmp.replace(out / "results.json")
+    print(f"\n{cfg.data.name} / {cfg.eval_set} set, training-free baseline {cfg.baseline.name} ({head}): "
+          f"AR@1 {result.ar1:.2f}  AR@1% {result.ar1p:.2f}  ({result.num_pairs} pairs, {result.num_queries} queries)")
+    print(f"parameters: {json.dumps(baseline.params())}" + (f" (best of {len(tuning)} on val)" if tuning else ""))
+    print(f"results: {(out / 'results.json').resolve()}")
+    return doc
