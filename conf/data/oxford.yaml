@@ -9,14 +9,19 @@ name: oxford
 root: ???
 # MinkLoc++ images <run>/<image_ts>.png (320x240) and lidar2image_ndx.pickle; null: LiDAR only
 image_root: null
-# where tuples / evaluation pickles are written (the PointNetVLAD convention: inside root)
-prepared_dir: ${.root}
+# Where prepare.py writes what it derives: the training / validation tuples, the test and validation
+# evaluation sets, lidar2image_ndx.pickle when image_root has none, and minklocpp_prepared.json.
+# The source folders (root, image_root, the authors' pickles and index) are only ever read: a file
+# here that prepare did not write is never overwritten. The manifest records the source files by
+# their path relative to root with size and hash, so a copied or moved dataset is still prepared.
+prepared_dir: ${paths.data_dir}/prepared/${.name}
 
 benchmark:
   _target_: minklocpp.data.benchmark.PNVBenchmark
   root: ${..root}
   image_root: ${..image_root}
   prepared_dir: ${..prepared_dir}
+  # null: <image_root>/lidar2image_ndx.pickle if it exists (used as it is), else built in prepared_dir
   index_path: null
   location: oxford
   # PointNetVLAD baseline: train on all runs but the last, evaluate on these 23

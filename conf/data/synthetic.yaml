@@ -36,6 +36,8 @@ benchmark:
     _target_: minklocpp.data.benchmark.PNVBenchmark
     root: ${data.root}
     image_root: ${data.image_root}
+    # the suite's own folder: tuples, evaluation sets and the lidar->image index are written beside the data
+    index_path: ${data.root}/lidar2image_ndx.pickle
     location: oxford
     train_runs: null
     eval_runs: null

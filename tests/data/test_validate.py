@@ -51,7 +51,7 @@ def corrupted(tmp_path):
     write_cloud_bin(train[3], np.zeros((4096, 3)))
     faults["empty"] = train[3]
     # images: missing, grayscale, RGBA, wrongly sized, unreadable
-    index = read_lidar2image_index(root / "images" / "lidar2image_ndx.pickle")
+    index = read_lidar2image_index(bench.files().lidar2image)
     ts = int(evals[0].stem)
     imgs = [root / "images" / run1 / f"{t}.png" for t in index[ts][:5]]
     imgs[0].unlink()

@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import logging
 import os
+import pickle
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -18,12 +19,16 @@ from typing import Protocol, Sequence
 import numpy as np
 from omegaconf import DictConfig, ListConfig, OmegaConf
 
-from minklocpp.data.formats import DataFormatError, Locations, read_locations_csv, write_pickle
-from minklocpp.data.tuples import build_evaluation_sets, build_training_tuples
+from minklocpp.data.formats import DataFormatError, Locations, read_lidar2image_index, read_locations_csv
+from minklocpp.data.tuples import TrainingTuple, build_evaluation_sets, build_training_tuples
+from minklocpp.io import atomic_write_bytes, atomic_write_json, bytes_fingerprint, file_fingerprint
 
 log = logging.getLogger(__name__)
 
 MANIFEST = "minklocpp_prepared.json"
+# 2: paths relative to the dataset, source fingerprints, the list of files written
+MANIFEST_FORMAT = 2
+LIDAR2IMAGE = "lidar2image_ndx.pickle"
 
 
 @dataclass(frozen=True)
@@ -148,16 +153,53 @@ def select_runs(all_runs: list[str], selection: Sequence[int | str] | None, drop
     return out
 
 
+class SourceFileError(FileExistsError):
+    """``prepare`` would overwrite a file it did not write (a source file); nothing was written."""
+
+
+@dataclass
+class PreparedBuild:
+    """What :meth:`PNVBenchmark.prepare` writes, computed and checked in memory first.
+
+    Attributes:
+        outputs: target path -> serialised bytes (tuples, evaluation sets, a built lidar->image index).
+        tuples: ``train`` / ``val`` -> the tuples; eval_sets: ``test`` / ``val`` -> (database, query sets).
+        lidar2image: the lidar->image index (built, or the existing one read), or None without images.
+        index_is_source: the index is an existing file, used as it is (never rewritten).
+        sources: the fingerprint of the source files the build read (paths relative to the dataset).
+        summary: counts, as printed by ``prepare.py``.
+    """
+
+    outputs: dict[Path, bytes]
+    tuples: dict[str, dict[int, TrainingTuple]]
+    eval_sets: dict[str, tuple[list[dict], list[dict]]]
+    lidar2image: dict[int, list[int]] | None
+    index_is_source: bool
+    sources: dict
+    summary: dict
+
+
 @dataclass
 class PNVBenchmark:
     """A benchmark in the PointNetVLAD ``benchmark_datasets`` layout (Oxford RobotCar, or the
     synthetic town written in the same layout). Defaults are the paper's.
 
+    Source files (``root``, ``image_root``, an existing ``lidar2image_ndx.pickle``) are only ever read.
+    Everything derived goes to ``prepared_dir``, written after every check passed, each file atomically,
+    the manifest ``minklocpp_prepared.json`` last; a file there that this suite did not write (one not
+    in the manifest) is never overwritten (:class:`SourceFileError`). The manifest records the
+    configuration and fingerprints of the source files by their path relative to the dataset (sizes and
+    hashes), so a copied or moved dataset is recognised as prepared.
+
     Args:
         root: the ``benchmark_datasets`` folder (holding ``<location>/<run>/...``).
         image_root: folder of ``<run>/<image_ts>.png`` images, or None for LiDAR only.
-        prepared_dir: where the tuples, evaluation sets and manifest go (default: ``root``).
-        index_path: the lidar->image index (default: ``<image_root>/lidar2image_ndx.pickle``).
+        prepared_dir: where the tuples, evaluation sets, a built index and the manifest go
+            (default: ``root``, for a dataset the suite generated itself; conf/data/oxford.yaml gives
+            real data a folder of its own).
+        index_path: the lidar->image index. Default: ``<image_root>/lidar2image_ndx.pickle`` if that file
+            exists (the authors', used as it is), else ``<prepared_dir>/lidar2image_ndx.pickle``, built.
+            An explicit path is used as it is if it exists and prepare did not write it, else built there.
         test_regions: squares ``[northing, easting, half_size]`` of the test area.
         val_regions: squares of the validation area, carved out of the training area; None picks
             one square of ``val_half_size`` automatically (:func:`auto_val_region`).
@@ -211,14 +253,41 @@ class PNVBenchmark:
     def _prepared(self) -> Path:
         return Path(self.prepared_dir or self.root)
 
-    def _index_path(self) -> Path | None:
-        if self.index_path:
-            return Path(self.index_path)
-        return Path(self.image_root) / "lidar2image_ndx.pickle" if self.image_root else None
+    def _read_manifest(self) -> dict | None:
+        try:
+            m = json.loads((self._prepared / MANIFEST).read_text())
+        except (OSError, json.JSONDecodeError):
+            return None
+        return m if isinstance(m, dict) else None
+
+    def _owned(self, path: Path, manifest: dict | None) -> bool:
+        """Whether ``path`` is a file an earlier ``prepare`` wrote (the manifest lists it)."""
+        if manifest is None:
+            return False
+        if manifest.get("format") == MANIFEST_FORMAT:
+            names = set(manifest.get("outputs") or {}) | set(manifest.get("pending") or {})
+        elif "spec" in manifest:
+            # a manifest of the earlier layout: that code wrote these files into this folder
+            loc = self.location
+            names = {self.train_file, self.val_file} | {f"{loc}{v}_evaluation_{w}.pickle" for v in ("", "_val") for w in ("database", "query")}
+        else:
+            return False
+        target = os.path.normpath(path.absolute())
+        return any(os.path.normpath((self._prepared / n).absolute()) == target for n in names)
+
+    def _index_file(self, manifest: dict | None = None) -> tuple[Path | None, bool]:
+        """(the lidar->image index, whether it is an existing source file used as it is)."""
+        if not self.image_root:
+            return None, False
+        manifest = self._read_manifest() if manifest is None else manifest
+        cand = Path(self.index_path) if self.index_path else Path(self.image_root) / LIDAR2IMAGE
+        if cand.is_file() and not self._owned(cand, manifest):
+            return cand, True
+        return (cand if self.index_path else self._prepared / LIDAR2IMAGE), False
 
     def files(self) -> PreparedFiles:
         p = self._prepared
-        idx = self._index_path()
+        idx, _ = self._index_file()
         loc = self.location
         return PreparedFiles(
             cloud_root=str(Path(self.root).resolve()),
@@ -233,21 +302,58 @@ class PNVBenchmark:
             },
         )
 
+    def _spec(self) -> dict:
+        """The configuration that determines the prepared files (no paths: the dataset may move)."""
+        d = asdict(self)
+        for k in ("root", "image_root", "prepared_dir", "index_path"):
+            d.pop(k)
+        d["images"] = bool(self.image_root)
+        return json.loads(json.dumps(d))
+
+    def _runs(self) -> tuple[list[str], list[str], list[str]]:
+        all_runs = list_runs(Path(self.root) / self.location)
+        if not all_runs:
+            raise DataFormatError(f"{Path(self.root) / self.location}: no run folders")
+        train_runs = select_runs(all_runs, self.train_runs, self.drop_last_train_run, "data.benchmark.train_runs")
+        eval_runs = select_runs(all_runs, self.eval_runs, False, "data.benchmark.eval_runs")
+        return all_runs, train_runs, eval_runs
+
+    def _sources(self, manifest: dict | None) -> dict:
+        """Fingerprints of everything ``prepare`` reads, keyed by paths relative to ``root`` / ``image_root``."""
+        all_runs, train_runs, eval_runs = self._runs()
+        root = Path(self.root)
+        csvs = {}
+        for runs, csv in ((train_runs, self.train_csv), (eval_runs, self.eval_csv)):
+            for run in runs:
+                rel = f"{self.location}/{run}/{csv}"
+                if not (root / rel).is_file():
+                    raise DataFormatError(f"{root / rel}: location CSV missing")
+                csvs[rel] = file_fingerprint(root / rel)
+        out: dict = {"runs": all_runs, "csv": csvs}
+        idx, is_source = self._index_file(manifest)
+        if idx is not None and is_source:
+            rel = os.path.relpath(idx.absolute(), Path(self.image_root).absolute())
+            out["lidar2image"] = {"path": rel.replace(os.sep, "/"), **file_fingerprint(idx)}
+        elif idx is not None:
+            out["images"] = {run: _listing_hash(Path(self.image_root) / run, ".png") for run in sorted(set(train_runs) | set(eval_runs))}
+        return out
+
     def is_prepared(self) -> bool:
-        m = self._prepared / MANIFEST
-        if not m.is_file():
+        """The manifest is complete, for this configuration and these source files, and every file it
+        lists is there with its recorded size."""
+        m = self._read_manifest()
+        if m is None or m.get("format") != MANIFEST_FORMAT or not m.get("complete") or m.get("spec") != self._spec():
             return False
         try:
-            return json.loads(m.read_text()).get("spec") == self._spec()
-        except (OSError, json.JSONDecodeError):
+            if m.get("sources") != json.loads(json.dumps(self._sources(m))):
+                return False
+        except (DataFormatError, OSError, ValueError):
             return False
-
-    def _spec(self) -> dict:
-        d = asdict(self)
-        d.pop("prepared_dir")
-        for k in ("root", "image_root", "index_path"):
-            d[k] = str(Path(d[k]).resolve()) if d[k] else None
-        return json.loads(json.dumps(d))
+        for name, fp in (m.get("outputs") or {}).items():
+            path = self._prepared / name
+            if not path.is_file() or path.stat().st_size != fp.get("size"):
+                return False
+        return True
 
     # ------------------------------------------------------------------ building
     def _read_run(self, run: str, folder: str, csv: str) -> tuple[list[str], Locations]:
@@ -255,18 +361,18 @@ class PNVBenchmark:
         rel = [f"{self.location}/{run}/{folder}/{int(t)}.bin" for t in loc.timestamps]
         return rel, loc
 
-    def prepare(self, force: bool = False, progress: bool = True) -> dict:
-        """Build tuples, evaluation sets and (if images are configured) the lidar->image index.
+    def build(self) -> PreparedBuild:
+        """Compute and check everything ``prepare`` writes, in memory; writes nothing.
 
-        Files are written atomically and the manifest last, so an interrupted run is rebuilt."""
-        if self.is_prepared() and not force:
-            return json.loads((self._prepared / MANIFEST).read_text())["summary"]
+        Raises:
+            ValueError / DataFormatError naming the config key or file: an empty training or validation
+            area, an evaluation set without a query that has a true neighbour, images missing for a
+            run, an existing index lacking timestamps that the prepared sets use.
+        """
         t0 = time.perf_counter()
-        all_runs = list_runs(Path(self.root) / self.location)
-        if not all_runs:
-            raise DataFormatError(f"{Path(self.root) / self.location}: no run folders")
-        train_runs = select_runs(all_runs, self.train_runs, self.drop_last_train_run, "data.benchmark.train_runs")
-        eval_runs = select_runs(all_runs, self.eval_runs, False, "data.benchmark.eval_runs")
+        manifest = self._read_manifest()
+        sources = self._sources(manifest)
+        all_runs, train_runs, eval_runs = self._runs()
 
         # training area: train folder of the training runs, minus test (and validation) squares
         rel_all, ts_all, pos_all, run_all = [], [], [], []
@@ -281,19 +387,22 @@ class PNVBenchmark:
         in_test = in_regions(pos_all, self.test_regions)
         val_regions = self.val_regions
         if val_regions is None:
-            first = np.asarray([r == train_runs[0] for r in run_all]) & ~in_test
+            first = np.asarray([r == train_runs[0] for r in run_all], dtype=bool) & ~in_test
             val_regions = [auto_val_region(pos_all[first], self.test_regions, self.val_half_size)]
             log.info("automatic validation region: %s", val_regions[0])
         in_val = in_regions(pos_all, val_regions) & ~in_test
         train_mask = ~in_test & ~in_val
         summary: dict = {"runs": len(all_runs), "train_runs": len(train_runs), "eval_runs": len(eval_runs), "val_regions": val_regions}
         out = self.files()
+        outputs: dict[Path, bytes] = {}
+        tuples_by_name: dict[str, dict[int, TrainingTuple]] = {}
         for name, mask, path in (("train", train_mask, out.train_tuples), ("val", in_val, out.val_tuples)):
             idx = np.flatnonzero(mask)
             if idx.size == 0:
                 raise ValueError(f"data.benchmark: the {name} area holds no submaps; check test_regions / val_regions")
             tuples = build_training_tuples([rel_all[i] for i in idx], ts_all[idx], pos_all[idx], self.positive_radius, self.negative_radius)
-            write_pickle(path, tuples)
+            tuples_by_name[name] = tuples
+            outputs[Path(path)] = pickle.dumps(tuples, protocol=4)
             n_pos = np.asarray([t.positives.size for t in tuples.values()])
             summary[f"{name}_tuples"] = int(idx.size)
             summary[f"{name}_without_positives"] = int((n_pos == 0).sum())
@@ -313,29 +422,78 @@ class PNVBenchmark:
             val_db.append(_select(rel, pos, ~t_in))
             val_q.append(_select(rel, pos, v_in))
             lidar_ts_by_run.setdefault(run, []).append(loc.timestamps)
+        eval_sets: dict[str, tuple[list[dict], list[dict]]] = {}
         for name, db, q in (("test", test_db, test_q), ("val", val_db, val_q)):
             db_sets, q_sets = build_evaluation_sets(db, q, self.eval_radius)
-            files = out.eval_sets[name]
-            write_pickle(files.database, db_sets)
-            write_pickle(files.query, q_sets)
             n_eval = sum(1 for n, s in enumerate(q_sets) for e in s.values() if any(e[m] for m in range(len(q_sets)) if m != n))
             summary[f"{name}_database"] = sum(len(s) for s in db_sets)
             summary[f"{name}_queries"] = sum(len(s) for s in q_sets)
             summary[f"{name}_queries_with_positives"] = n_eval
             if n_eval == 0:
                 raise ValueError(f"data.benchmark: the {name} evaluation set has no query with a true neighbour within {self.eval_radius} m")
+            eval_sets[name] = (db_sets, q_sets)
+            files = out.eval_sets[name]
+            outputs[Path(files.database)] = pickle.dumps(db_sets, protocol=4)
+            outputs[Path(files.query)] = pickle.dumps(q_sets, protocol=4)
 
+        index, index_is_source = None, False
         if self.image_root:
-            summary["lidar2image"] = self._build_lidar2image({r: np.unique(np.concatenate(v)) for r, v in lidar_ts_by_run.items()})
+            lidar_ts = {r: np.unique(np.concatenate(v)) for r, v in lidar_ts_by_run.items()}
+            path, index_is_source = self._index_file(manifest)
+            if index_is_source:
+                index = read_lidar2image_index(path)
+                summary["lidar2image"] = self._check_existing_index(path, index, lidar_ts)
+            else:
+                index, summary["lidar2image"] = self._build_lidar2image(lidar_ts)
+                outputs[path] = pickle.dumps(index, protocol=4)
         summary["seconds"] = round(time.perf_counter() - t0, 2)
-        self._prepared.mkdir(parents=True, exist_ok=True)
-        manifest = {"spec": self._spec(), "summary": summary}
-        tmp = self._prepared / (MANIFEST + f".tmp{os.getpid()}")
-        tmp.write_text(json.dumps(manifest, indent=2))
-        os.replace(tmp, self._prepared / MANIFEST)
-        return summary
+        return PreparedBuild(outputs, tuples_by_name, eval_sets, index, index_is_source, sources, json.loads(json.dumps(summary)))
 
-    def _build_lidar2image(self, lidar_ts_by_run: dict[str, np.ndarray]) -> dict:
+    def prepare(self, force: bool = False, progress: bool = True) -> dict:
+        """Build tuples, evaluation sets and (with images, if there is none) the lidar->image index.
+
+        Nothing is written until every check passed (:meth:`build`); then each file atomically and the
+        manifest last. Raises :class:`SourceFileError` (before writing anything) if a file to write
+        exists and an earlier ``prepare`` did not write it."""
+        if self.is_prepared() and not force:
+            return self._read_manifest()["summary"]
+        build = self.build()
+        self._write(build)
+        return build.summary
+
+    def _write(self, build: PreparedBuild) -> None:
+        prepared = self._prepared
+        old = self._read_manifest()
+        for path in build.outputs:
+            if path.exists() and not self._owned(path, old):
+                raise SourceFileError(
+                    f"{path}: exists and was not written by minklocpp prepare (a source file?); nothing was written. "
+                    f"Set data.prepared_dir to a folder of its own (now {prepared})"
+                )
+        names = {os.path.relpath(p.absolute(), prepared.absolute()).replace(os.sep, "/"): bytes_fingerprint(b) for p, b in build.outputs.items()}
+        head = {"format": MANIFEST_FORMAT, "spec": self._spec(), "sources": build.sources}
+        previous = (old or {}).get("outputs") if (old or {}).get("format") == MANIFEST_FORMAT else None
+        try:
+            atomic_write_json(prepared / MANIFEST, {**head, "complete": False, "outputs": previous or {}, "pending": names})
+        except PermissionError as e:
+            raise PermissionError(f"{prepared}: cannot write the prepared files here ({e.strerror}); set data.prepared_dir to a writable folder") from None
+        for path, data in build.outputs.items():
+            atomic_write_bytes(path, data)
+        where = {"root": str(Path(self.root).absolute()), "image_root": str(Path(self.image_root).absolute()) if self.image_root else None}
+        atomic_write_json(prepared / MANIFEST, {**head, "complete": True, "outputs": names, "summary": build.summary, "prepared_from": where})
+
+    def _check_existing_index(self, path: Path, index: dict[int, list[int]], lidar_ts_by_run: dict[str, np.ndarray]) -> dict:
+        """An existing index is used as it is: it must list images for every submap the sets use."""
+        need = np.unique(np.concatenate(list(lidar_ts_by_run.values()))) if lidar_ts_by_run else np.zeros(0, np.int64)
+        missing = [int(t) for t in need if not index.get(int(t))]
+        if missing:
+            raise DataFormatError(
+                f"{path}: no images for {len(missing)} of the {need.size} lidar timestamps the prepared sets use (e.g. {missing[0]}); "
+                f"this index is used as it is and never rewritten: set data.benchmark.index_path to a new file in data.prepared_dir to build one"
+            )
+        return {"path": str(path), "source": "existing", "lidar_timestamps": len(index)}
+
+    def _build_lidar2image(self, lidar_ts_by_run: dict[str, np.ndarray]) -> tuple[dict[int, list[int]], dict]:
         """The k closest images in time, within the same run (RobotCar runs never overlap in time)."""
         index: dict[int, list[int]] = {}
         missing_runs = []
@@ -350,10 +508,19 @@ class PNVBenchmark:
                 index[int(t)] = [int(x) for x in row]
         if missing_runs:
             raise DataFormatError(f"{self.image_root}: no <image_ts>.png images for runs {missing_runs[:3]}{'...' if len(missing_runs) > 3 else ''}")
-        path = self._index_path()
-        write_pickle(path, index)
         max_dt = max((abs(v[0] - k) for k, v in index.items()), default=0)
-        return {"path": str(path), "lidar_timestamps": len(index), "max_closest_dt_ms": max_dt / 1000.0}
+        path, _ = self._index_file()
+        return index, {"path": str(path), "source": "built", "lidar_timestamps": len(index), "max_closest_dt_ms": max_dt / 1000.0}
+
+
+def _listing_hash(folder: Path, suffix: str) -> str | None:
+    """sha256 of the sorted names of the ``*<suffix>`` files in ``folder`` (None: no folder)."""
+    if not folder.is_dir():
+        return None
+    import hashlib
+
+    names = sorted(e.name for e in os.scandir(folder) if e.name.endswith(suffix) and not e.name.startswith("."))
+    return hashlib.sha256("\n".join(names).encode()).hexdigest()
 
 
 @dataclass
@@ -512,9 +679,7 @@ class KittiBenchmark:
                                 self.min_displacement, progress=progress, seed=self.seed, num_workers=self.num_workers,
                                 require_images=self.require_images)
         summary = json.loads(json.dumps(summary, default=str))
-        tmp = Path(self.prepared_dir) / (MANIFEST + f".tmp{os.getpid()}")
-        tmp.write_text(json.dumps({"spec": self._spec(), "summary": summary}, indent=2))
-        os.replace(tmp, Path(self.prepared_dir) / MANIFEST)
+        atomic_write_json(Path(self.prepared_dir) / MANIFEST, {"spec": self._spec(), "summary": summary})
         return summary
 
     def validate_raw(self, report) -> None:  # noqa: ANN001 - a minklocpp.data.validate.Report

@@ -21,15 +21,23 @@ import csv
 import io
 import os
 import pickle
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 from PIL import Image
 
+from minklocpp.io import ForbiddenPickleError, atomic_write_bytes, load_restricted_pickle
+
 
 class DataFormatError(ValueError):
     """A file on disk does not have the expected format. The message names the file."""
+
+
+class UnsafePickleError(DataFormatError):
+    """A data pickle asks to build something other than plain data (it could run code); it was not
+    loaded and nothing in it ran. The message names the file and the refused global."""
 
 
 # --------------------------------------------------------------------------- clouds
@@ -74,7 +82,7 @@ def write_cloud_bin(path: str | os.PathLike, points: np.ndarray) -> None:
     points = np.asarray(points)
     if points.ndim != 2 or points.shape[1] != 3:
         raise ValueError(f"{path}: expected an (N, 3) array, got shape {points.shape}")
-    _atomic_write_bytes(path, np.ascontiguousarray(points, dtype="<f8").tobytes())
+    atomic_write_bytes(path, np.ascontiguousarray(points, dtype="<f8").tobytes(), fsync=False)
 
 
 def read_kitti_bin(path: str | os.PathLike) -> np.ndarray:
@@ -94,7 +102,7 @@ def write_kitti_bin(path: str | os.PathLike, points: np.ndarray) -> None:
     points = np.asarray(points)
     if points.ndim != 2 or points.shape[1] != 4:
         raise ValueError(f"{path}: expected an (N, 4) array, got shape {points.shape}")
-    _atomic_write_bytes(path, np.ascontiguousarray(points, dtype="<f4").tobytes())
+    atomic_write_bytes(path, np.ascontiguousarray(points, dtype="<f4").tobytes(), fsync=False)
 
 
 def read_ply_xyz(path: str | os.PathLike) -> np.ndarray:
@@ -202,7 +210,7 @@ def write_locations_csv(path: str | os.PathLike, locations: Locations) -> None:
     buf.write("timestamp,northing,easting\n")
     for t, n, e in zip(locations.timestamps, locations.northing, locations.easting):
         buf.write(f"{int(t)},{float(n)!r},{float(e)!r}\n")
-    _atomic_write_bytes(path, buf.getvalue().encode())
+    atomic_write_bytes(path, buf.getvalue().encode(), fsync=False)
 
 
 # --------------------------------------------------------------------------- images
@@ -240,7 +248,7 @@ def write_image(path: str | os.PathLike, image: np.ndarray) -> None:
         raise ValueError(f"{path}: expected (H, W, 3) uint8, got {image.shape} {image.dtype}")
     buf = io.BytesIO()
     Image.fromarray(image, mode="RGB").save(buf, format="PNG", compress_level=1)
-    _atomic_write_bytes(path, buf.getvalue())
+    atomic_write_bytes(path, buf.getvalue(), fsync=False)
 
 
 # --------------------------------------------------------------------------- pickles
@@ -248,30 +256,40 @@ def write_image(path: str | os.PathLike, image: np.ndarray) -> None:
 
 def write_pickle(path: str | os.PathLike, obj: object) -> None:
     """Pickle ``obj`` atomically (protocol 4, readable by Python >= 3.4)."""
-    _atomic_write_bytes(path, pickle.dumps(obj, protocol=4))
+    atomic_write_bytes(path, pickle.dumps(obj, protocol=4))
+
+
+def read_pickle(path: str | os.PathLike, classes: Mapping[tuple[str, str], type] | None = None) -> object:
+    """Load a data pickle through the restricted unpickler (:mod:`minklocpp.io`): plain data, numpy
+    arrays and the given ``classes`` only. Every pickle the suite reads from a dataset comes here.
+
+    Raises:
+        UnsafePickleError: the file asks for any other global (nothing of it ran).
+        DataFormatError: missing, truncated or otherwise unreadable; the message names the file.
+    """
+    path = Path(path)
+    try:
+        return load_restricted_pickle(path, classes)
+    except FileNotFoundError:
+        raise DataFormatError(f"{path}: file not found") from None
+    except ForbiddenPickleError as e:
+        raise UnsafePickleError(f"{path}: {e}") from None
+    except (OSError, pickle.UnpicklingError, EOFError, AttributeError, ImportError, IndexError, TypeError, ValueError, KeyError) as e:
+        raise DataFormatError(f"{path}: cannot unpickle ({type(e).__name__}: {e})") from e
 
 
 def read_lidar2image_index(path: str | os.PathLike) -> dict[int, list[int]]:
     """Read ``lidar2image_ndx.pickle``: lidar timestamp -> image timestamps ordered by |dt|."""
     path = Path(path)
-    try:
-        with open(path, "rb") as f:
-            ndx = pickle.load(f)
-    except (OSError, pickle.UnpicklingError, EOFError) as e:
-        raise DataFormatError(f"{path}: cannot read the lidar->image index ({e})") from e
+    ndx = read_pickle(path)
     if not isinstance(ndx, dict):
         raise DataFormatError(f"{path}: expected a dict lidar_ts -> [image_ts], got {type(ndx).__name__}")
-    return {int(k): [int(t) for t in v] for k, v in ndx.items()}
+    out: dict[int, list[int]] = {}
+    for k, v in ndx.items():
+        try:
+            out[int(k)] = [int(t) for t in v]
+        except (TypeError, ValueError):
+            raise DataFormatError(f"{path}: entry {k!r} is not lidar_ts -> [image_ts, ...] (got {type(v).__name__})") from None
+    return out
 
 
-# --------------------------------------------------------------------------- helpers
-
-
-def _atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
-    """Write to ``path.tmp`` then rename, so a crash never leaves a half-written file."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + f".tmp{os.getpid()}")
-    with open(tmp, "wb") as f:
-        f.write(data)
-    os.replace(tmp, path)

@@ -14,15 +14,18 @@ map every other run index ``m`` to the database indices of run ``m`` within 25 m
 
 from __future__ import annotations
 
+import logging
+import math
 import os
-import pickle
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 from scipy.spatial import cKDTree
 
-from minklocpp.data.formats import DataFormatError, read_locations_csv
+from minklocpp.data.formats import DataFormatError, read_locations_csv, read_pickle
+
+log = logging.getLogger(__name__)
 
 
 @dataclass
@@ -46,61 +49,57 @@ class TrainingTuple:
     position: np.ndarray = field(default_factory=lambda: np.full(2, np.nan))
 
 
-_SHIM_CLASSES = {
-    ("datasets.oxford", "TrainingTuple"),
-    ("datasets.base_datasets", "TrainingTuple"),
-    ("minklocpp.data.tuples", "TrainingTuple"),
+# the authors' record class paths (MinkLoc++ / MinkLoc3D, MinkLoc3Dv2) and ours, all read as ours
+TUPLE_CLASSES: dict[tuple[str, str], type] = {
+    ("datasets.oxford", "TrainingTuple"): TrainingTuple,
+    ("datasets.base_datasets", "TrainingTuple"): TrainingTuple,
+    ("minklocpp.data.tuples", "TrainingTuple"): TrainingTuple,
 }
 
 
-class _TupleUnpickler(pickle.Unpickler):
-    """Maps the authors' ``TrainingTuple`` class paths to ours; everything else is numpy/builtins only."""
-
-    _ALLOWED_PREFIXES = ("numpy", "builtins", "collections", "copyreg", "_codecs")
-
-    def find_class(self, module: str, name: str):  # noqa: ANN201 - pickle API
-        if (module, name) in _SHIM_CLASSES:
-            return TrainingTuple
-        if module.split(".")[0] in self._ALLOWED_PREFIXES:
-            return super().find_class(module, name)
-        raise pickle.UnpicklingError(f"refusing to load class {module}.{name} from a dataset pickle")
-
-
 def load_pickle(path: str | os.PathLike) -> object:
-    """Load a dataset pickle with the TrainingTuple shim (and nothing but numpy/builtins)."""
-    path = Path(path)
-    try:
-        with open(path, "rb") as f:
-            return _TupleUnpickler(f).load()
-    except FileNotFoundError:
-        raise DataFormatError(f"{path}: file not found") from None
-    except (OSError, pickle.UnpicklingError, EOFError, AttributeError, ImportError) as e:
-        raise DataFormatError(f"{path}: cannot unpickle ({e})") from e
+    """Load a dataset pickle (tuples, evaluation sets) through the restricted unpickler: plain data,
+    numpy arrays and the ``TrainingTuple`` shim, nothing that can run code (:func:`read_pickle`)."""
+    return read_pickle(path, TUPLE_CLASSES)
 
 
 def load_training_tuples(path: str | os.PathLike, root: str | os.PathLike | None = None) -> dict[int, TrainingTuple]:
     """Read a training/validation tuple pickle in either the MinkLoc++ or the PointNetVLAD format.
 
-    For the PointNetVLAD dict format, ``non_negatives`` is the complement of ``negatives`` and the
-    positions are looked up in the ``pointcloud_locations_*.csv`` next to each submap folder
+    Keys must be the ids 0..N-1. A dict stored in another key order (e.g. 2, 0, 1) is returned in key
+    order (element ``i`` of ``values()`` is tuple ``i``, as the masks assume), with a warning naming
+    the file. For the PointNetVLAD dict format, ``non_negatives`` is the complement of ``negatives``
+    and the positions are looked up in the ``pointcloud_locations_*.csv`` next to each submap folder
     (``root`` is required then).
     """
     path = Path(path)
     obj = load_pickle(path)
     if not isinstance(obj, dict) or not obj:
         raise DataFormatError(f"{path}: expected a non-empty dict id -> tuple, got {type(obj).__name__}")
+    bad_keys = [k for k in obj if not isinstance(k, (int, np.integer)) or isinstance(k, bool)]
+    if bad_keys:
+        raise DataFormatError(f"{path}: tuple keys must be integer ids 0..{len(obj) - 1}, found key {bad_keys[0]!r}")
+    keys = [int(k) for k in obj]
+    if keys != sorted(keys):
+        log.warning("%s: tuple keys are stored in the order %s..., not 0..%d; reading them in id order", path, keys[:3], len(keys) - 1)
     first = next(iter(obj.values()))
     if isinstance(first, TrainingTuple):
         out = {}
-        for k, t in obj.items():
+        for k in sorted(obj, key=int):
+            t = obj[k]
+            if not isinstance(t, TrainingTuple):
+                raise DataFormatError(f"{path}: tuple {k} is a {type(t).__name__}, the others are TrainingTuple")
             for attr in ("id", "timestamp", "rel_scan_filepath", "positives", "non_negatives"):
                 if not hasattr(t, attr):
                     raise DataFormatError(f"{path}: tuple {k} has no field '{attr}'")
             pos = np.asarray(getattr(t, "position", np.full(2, np.nan)), dtype=np.float64)
-            out[int(k)] = TrainingTuple(int(t.id), int(t.timestamp), str(t.rel_scan_filepath),
-                                        np.sort(np.asarray(t.positives, dtype=np.int64)),
-                                        np.sort(np.asarray(t.non_negatives, dtype=np.int64)), pos)
-        _check_tuple_ids(path, out)
+            try:
+                out[int(k)] = TrainingTuple(int(t.id), int(t.timestamp), str(t.rel_scan_filepath),
+                                            np.sort(np.asarray(t.positives, dtype=np.int64)),
+                                            np.sort(np.asarray(t.non_negatives, dtype=np.int64)), pos)
+            except (TypeError, ValueError) as e:
+                raise DataFormatError(f"{path}: tuple {k} has a field of the wrong type ({e})") from None
+        check_training_tuples(out, path)
         return out
     if isinstance(first, dict):
         return _from_pnv_dict(path, obj, root)
@@ -110,6 +109,8 @@ def load_training_tuples(path: str | os.PathLike, root: str | os.PathLike | None
 def _from_pnv_dict(path: Path, obj: dict, root: str | os.PathLike | None) -> dict[int, TrainingTuple]:
     n = len(obj)
     for k, v in obj.items():
+        if not isinstance(v, dict):
+            raise DataFormatError(f"{path}: element {k} is a {type(v).__name__}, the others are dicts")
         for key in ("query", "positives", "negatives"):
             if key not in v:
                 raise DataFormatError(f"{path}: element {k} has no key '{key}' (PointNetVLAD format needs query, positives, negatives)")
@@ -123,7 +124,7 @@ def _from_pnv_dict(path: Path, obj: dict, root: str | os.PathLike | None) -> dic
         rel = str(v["query"])
         out[int(k)] = TrainingTuple(int(k), int(Path(rel).stem), rel, np.sort(np.asarray(v["positives"], dtype=np.int64)),
                                     non_neg, positions[row])
-    _check_tuple_ids(path, out)
+    check_training_tuples(out, path)
     return out
 
 
@@ -145,17 +146,19 @@ def _positions_from_csvs(path: Path, rel_paths: list[str], root: str | os.PathLi
     return out
 
 
-def _check_tuple_ids(path: Path, tuples: dict[int, TrainingTuple]) -> None:
+def check_training_tuples(tuples: dict[int, TrainingTuple], where: str | os.PathLike) -> None:
+    """Raise DataFormatError naming ``where`` unless ``tuples`` are keyed 0..N-1 in order, each key
+    holds the tuple of that id and every positive / non-negative id is in range."""
     n = len(tuples)
-    if sorted(tuples) != list(range(n)):
-        raise DataFormatError(f"{path}: tuple ids are not consecutive 0..{n - 1}")
+    if list(tuples) != list(range(n)):
+        raise DataFormatError(f"{where}: tuple ids are not consecutive 0..{n - 1}")
     for k, t in tuples.items():
         if t.id != k:
-            raise DataFormatError(f"{path}: key {k} holds a tuple with id {t.id}")
+            raise DataFormatError(f"{where}: key {k} holds a tuple with id {t.id}")
         for name in ("positives", "non_negatives"):
             ids = getattr(t, name)
             if ids.size and (ids.min() < 0 or ids.max() >= n):
-                raise DataFormatError(f"{path}: tuple {k} '{name}' references ids outside 0..{n - 1}")
+                raise DataFormatError(f"{where}: tuple {k} '{name}' references ids outside 0..{n - 1}")
 
 
 def build_training_tuples(
@@ -219,28 +222,62 @@ def build_evaluation_sets(
 
 
 def load_evaluation_sets(database_path: str | os.PathLike, query_path: str | os.PathLike) -> tuple[list[dict], list[dict]]:
-    """Read and check a pair of PointNetVLAD evaluation pickles."""
+    """Read and check a pair of PointNetVLAD evaluation pickles (:func:`check_evaluation_sets`)."""
     db, q = load_pickle(database_path), load_pickle(query_path)
-    for path, sets in ((database_path, db), (query_path, q)):
+    check_evaluation_sets(db, q, database_path, query_path)
+    return db, q
+
+
+def check_evaluation_sets(db: object, q: object, database_where: str | os.PathLike, query_where: str | os.PathLike) -> None:
+    """Check evaluation sets the way the protocol (:meth:`EvalLayout.from_pnv`) reads them, naming
+    the file (``database_where`` / ``query_where``), the run and the key of the first problem.
+
+    Both are lists with one dict per run, keyed 0..N-1 in that order; each entry has a ``query`` path
+    (str) and finite ``northing`` / ``easting``; each query entry maps every other run ``m`` to a list
+    of integer indices into the database of run ``m``, and has no integer key that is not a run.
+    """
+    for where, sets in ((database_where, db), (query_where, q)):
         if not isinstance(sets, list):
-            raise DataFormatError(f"{path}: expected a list with one dict per run, got {type(sets).__name__}")
+            raise DataFormatError(f"{where}: expected a list with one dict per run, got {type(sets).__name__}")
         for r, s in enumerate(sets):
             if not isinstance(s, dict):
-                raise DataFormatError(f"{path}: run {r} is a {type(s).__name__}, expected a dict")
+                raise DataFormatError(f"{where}: run {r} is a {type(s).__name__}, expected a dict")
+            for j, k in enumerate(s):
+                if k != j or isinstance(k, bool):
+                    raise DataFormatError(f"{where}: run {r}: keys must be 0..{len(s) - 1} in order, found key {k!r} at position {j}")
             for k, e in s.items():
+                if not isinstance(e, dict):
+                    raise DataFormatError(f"{where}: run {r} element {k} is a {type(e).__name__}, expected a dict")
                 for key in ("query", "northing", "easting"):
-                    if not isinstance(e, dict) or key not in e:
-                        raise DataFormatError(f"{path}: run {r} element {k} has no key '{key}'")
+                    if key not in e:
+                        raise DataFormatError(f"{where}: run {r} element {k} has no key '{key}'")
+                if not isinstance(e["query"], str):
+                    raise DataFormatError(f"{where}: run {r} element {k}: 'query' must be a relative path (str), got {type(e['query']).__name__}")
+                try:
+                    ok = math.isfinite(float(e["northing"])) and math.isfinite(float(e["easting"]))
+                except (TypeError, ValueError):
+                    ok = False
+                if not ok:
+                    raise DataFormatError(f"{where}: run {r} element {k}: northing / easting must be finite numbers")
     if len(db) != len(q):
-        raise DataFormatError(f"{query_path}: {len(q)} runs, but {database_path} has {len(db)}")
+        raise DataFormatError(f"{query_where}: {len(q)} runs, but {database_where} has {len(db)}")
+    num_runs = len(db)
     for n, s in enumerate(q):
         for k, e in s.items():
-            for m in range(len(db)):
+            extra = [m for m in e if not isinstance(m, str) and (not isinstance(m, (int, np.integer)) or not 0 <= m < num_runs)]
+            if extra:
+                raise DataFormatError(f"{query_where}: run {n} query {k}: key {extra[0]!r} is not a run index in 0..{num_runs - 1}")
+            for m in range(num_runs):
                 if m == n:
                     continue
                 if m not in e:
-                    raise DataFormatError(f"{query_path}: run {n} query {k} has no key {m} (database indices of run {m})")
-                bad = [j for j in e[m] if not 0 <= int(j) < len(db[m])]
+                    raise DataFormatError(f"{query_where}: run {n} query {k} has no key {m} (database indices of run {m})")
+                try:
+                    ids = [int(j) for j in e[m]]
+                    if any(j != float(x) for j, x in zip(ids, e[m])):
+                        raise ValueError("not integers")
+                except (TypeError, ValueError):
+                    raise DataFormatError(f"{query_where}: run {n} query {k} key {m}: expected a list of database indices, got {e[m]!r:.60}") from None
+                bad = [j for j in ids if not 0 <= j < len(db[m])]
                 if bad:
-                    raise DataFormatError(f"{query_path}: run {n} query {k} lists database indices {bad[:3]} outside run {m} (size {len(db[m])})")
-    return db, q
+                    raise DataFormatError(f"{query_where}: run {n} query {k} lists database indices {bad[:3]} outside run {m} (size {len(db[m])})")

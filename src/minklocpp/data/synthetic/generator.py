@@ -36,6 +36,7 @@ from tqdm import tqdm
 
 from minklocpp.data.formats import Locations, write_cloud_bin, write_image, write_locations_csv
 from minklocpp.data.preprocess import SubmapPreprocessor
+from minklocpp.io import atomic_write_text
 from minklocpp.data.synthetic.camera import CameraConfig, render_frames
 from minklocpp.data.synthetic.conditions import CONDITIONS
 from minklocpp.data.synthetic.lidar import LidarConfig, ScanCache
@@ -267,7 +268,7 @@ class SyntheticTownGenerator:
         summary["seconds"] = round(time.perf_counter() - t_start, 3)
         manifest = {"generator": "minklocpp.data.synthetic", "version": MANIFEST_VERSION, **identity,
                     "complete": True, "summary": summary}
-        _atomic_write_text(manifest_path, json.dumps(manifest, indent=1))
+        atomic_write_text(manifest_path, json.dumps(manifest, indent=1))
         if progress:
             tqdm.write(
                 f"synthetic town: {summary['num_runs']} runs, {summary['training_submaps']} training / "
@@ -535,13 +536,6 @@ def _is_complete(summary: dict, root: Path, image_root: Path) -> bool:
                 or not (run_dir / TRAIN_CSV).is_file() or not (run_dir / EVAL_CSV).is_file()):
             return False
     return True
-
-
-def _atomic_write_text(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + f".tmp{os.getpid()}")
-    tmp.write_text(text)
-    os.replace(tmp, path)
 
 
 def _plain(value, like):

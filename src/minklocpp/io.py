@@ -1,0 +1,184 @@
+"""File I/O the whole suite shares: atomic writes and a restricted unpickler.
+
+* :func:`atomic_write_bytes` / :func:`atomic_write_text` / :func:`atomic_write_json` write a
+  temporary file beside the target and rename it over the target, so a reader (or a crash) never
+  sees a half-written file. The temporary name starts with a dot and ends in ``.tmp`` (no glob of
+  ``*.png`` / ``*.bin`` / ``*.pickle`` ever matches it) and is removed if the write fails.
+* :func:`load_restricted_pickle` reads a pickle that may come from a stranger: only plain data
+  (dict, list, tuple, set, str, bytes, numbers, numpy arrays and scalars) and the classes the
+  caller names can be built. Anything else (``os.system``, ``builtins.exec``, any other callable) is
+  refused before it runs, with :class:`ForbiddenPickleError`.
+"""
+
+from __future__ import annotations
+
+import _compat_pickle
+import importlib
+import json
+import os
+import pickle
+import secrets
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+
+# --------------------------------------------------------------------------- atomic writes
+
+
+def atomic_write_bytes(path: str | os.PathLike, data: bytes, fsync: bool = True) -> Path:
+    """Write ``data`` to ``path`` atomically (temporary file in the same folder, then rename).
+
+    Args:
+        fsync: flush the file to disk before the rename (manifests, pickles); bulk writers of
+            many small files (the synthetic generator) pass False.
+
+    Returns:
+        ``path`` as a Path. The parent folder is created if needed.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
+    try:
+        with open(tmp, "xb") as f:
+            f.write(data)
+            if fsync:
+                f.flush()
+                os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return path
+
+
+def atomic_write_text(path: str | os.PathLike, text: str, fsync: bool = True) -> Path:
+    """:func:`atomic_write_bytes` of UTF-8 ``text``."""
+    return atomic_write_bytes(path, text.encode("utf-8"), fsync=fsync)
+
+
+def atomic_write_json(path: str | os.PathLike, obj: Any, indent: int | None = 2) -> Path:
+    """:func:`atomic_write_text` of ``obj`` as JSON (serialised fully before anything is written)."""
+    return atomic_write_text(path, json.dumps(obj, indent=indent))
+
+
+# --------------------------------------------------------------------------- restricted unpickling
+
+
+class ForbiddenPickleError(pickle.UnpicklingError):
+    """A pickle asks for a global (a class or function) that is not on the allow-list."""
+
+    def __init__(self, module: str, name: str) -> None:
+        super().__init__(
+            f"refusing to load {module}.{name}: this pickle may hold only plain data (dicts, lists, numbers, "
+            f"strings, numpy arrays) and the suite's own record classes, and {module}.{name} could run code"
+        )
+        self.module, self.name = module, name
+
+
+def _numpy_core(sub: str, name: str) -> Any:
+    """``numpy._core.<sub>.<name>`` (numpy 2), or ``numpy.core.<sub>.<name>`` (numpy 1)."""
+    try:
+        mod = importlib.import_module(f"numpy._core.{sub}")
+    except ImportError:
+        mod = importlib.import_module(f"numpy.core.{sub}")
+    return getattr(mod, name)
+
+
+def _builtin(name: str) -> Any:
+    import builtins
+
+    return getattr(builtins, name)
+
+
+def _plain_data_globals() -> dict[tuple[str, str], Any]:
+    """(module, name) -> object for every global plain data needs, in any pickle protocol."""
+    import collections
+    import copyreg
+
+    import numpy as np
+
+    table: dict[tuple[str, str], Any] = {
+        ("numpy", "ndarray"): np.ndarray,
+        ("numpy", "dtype"): np.dtype,
+        ("collections", "OrderedDict"): collections.OrderedDict,
+        # protocols 0/1 build objects with copyreg._reconstructor(cls, base, state); cls and base are
+        # themselves looked up here, so only allowed classes can be constructed
+        ("copyreg", "_reconstructor"): copyreg._reconstructor,
+        ("_codecs", "encode"): __import__("_codecs").encode,  # bytes in protocols 0-2
+    }
+    for name in ("object", "set", "frozenset", "list", "dict", "tuple", "int", "float", "complex", "str", "bytes", "bytearray", "bool"):
+        table[("builtins", name)] = _builtin(name)
+    for prefix in ("numpy._core", "numpy.core"):
+        table[(f"{prefix}.multiarray", "_reconstruct")] = _numpy_core("multiarray", "_reconstruct")
+        table[(f"{prefix}.multiarray", "scalar")] = _numpy_core("multiarray", "scalar")
+        table[(f"{prefix}.numeric", "_frombuffer")] = _numpy_core("numeric", "_frombuffer")
+    return table
+
+
+class RestrictedUnpickler(pickle.Unpickler):
+    """An unpickler that resolves only plain-data globals and the ``classes`` it is given.
+
+    Args:
+        file: a binary file object.
+        classes: extra (module, name) -> class mappings, e.g. the authors' ``datasets.oxford.TrainingTuple``
+            -> this suite's record class. Everything else raises :class:`ForbiddenPickleError`.
+    """
+
+    _PLAIN: dict[tuple[str, str], Any] | None = None
+
+    def __init__(self, file: Any, classes: Mapping[tuple[str, str], type] | None = None) -> None:
+        super().__init__(file)
+        if RestrictedUnpickler._PLAIN is None:
+            RestrictedUnpickler._PLAIN = _plain_data_globals()
+        self._allowed = {**RestrictedUnpickler._PLAIN, **dict(classes or {})}
+
+    def find_class(self, module: str, name: str) -> Any:  # noqa: D401 - the pickle API
+        # Python 2 names (__builtin__.set, copy_reg._reconstructor) as the standard unpickler maps them
+        if (module, name) in _compat_pickle.NAME_MAPPING:
+            module, name = _compat_pickle.NAME_MAPPING[(module, name)]
+        module = _compat_pickle.IMPORT_MAPPING.get(module, module)
+        try:
+            return self._allowed[(module, name)]
+        except KeyError:
+            raise ForbiddenPickleError(module, name) from None
+
+    def persistent_load(self, pid: Any) -> Any:
+        raise pickle.UnpicklingError("persistent ids are not supported in a data pickle")
+
+
+def load_restricted_pickle(path: str | os.PathLike, classes: Mapping[tuple[str, str], type] | None = None) -> Any:
+    """Unpickle ``path`` with :class:`RestrictedUnpickler`. Errors are those of ``pickle`` (the
+    caller names the file); :class:`ForbiddenPickleError` means the file tried to build a global
+    that is not plain data, and nothing of it ran."""
+    with open(path, "rb") as f:
+        return RestrictedUnpickler(f, classes).load()
+
+
+# --------------------------------------------------------------------------- fingerprints
+
+
+def file_fingerprint(path: str | os.PathLike, head: int = 8 << 20, tail: int = 1 << 20) -> dict[str, Any]:
+    """``{"size", "sha256"}`` of a file: the hash covers the whole file up to ``head + tail`` bytes,
+    else its first ``head`` and last ``tail`` bytes (cheap on large files, and still changes with any
+    edit that changes the size or either end)."""
+    import hashlib
+
+    path = Path(path)
+    size = path.stat().st_size
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        if size <= head + tail:
+            h.update(f.read())
+        else:
+            h.update(f.read(head))
+            f.seek(size - tail)
+            h.update(f.read(tail))
+    return {"size": size, "sha256": h.hexdigest()}
+
+
+def bytes_fingerprint(data: bytes) -> dict[str, Any]:
+    """``{"size", "sha256"}`` of ``data`` hashed whole (what a prepared output's manifest entry records)."""
+    import hashlib
+
+    return {"size": len(data), "sha256": hashlib.sha256(data).hexdigest()}
