@@ -27,8 +27,13 @@ def corrupted(tmp_path):
     """A freshly generated and prepared tiny dataset with one planted fault of each kind."""
     info = write_tiny_pnv(tmp_path / "ds", num_points=4096)
     root = info["root"]
+    # the authors' layout: images/lidar2image_ndx.pickle exists (used as it is, so a lost image is a fault)
+    scratch = PNVBenchmark(root=str(root), image_root=str(root / "images"), prepared_dir=str(tmp_path / "scratch"), test_regions=TEST_REGIONS, val_regions=VAL_REGIONS)
+    scratch.prepare(progress=False)
+    (root / "images" / "lidar2image_ndx.pickle").write_bytes(Path(scratch.files().lidar2image).read_bytes())
     bench = _bench(root)
     bench.prepare(progress=False)
+    assert bench.files().lidar2image == str((root / "images" / "lidar2image_ndx.pickle").resolve())
     assert not validate_benchmark(bench, progress=False).errors  # clean before corruption
     run0, run1, run2 = info["runs"]
     train = sorted((root / "oxford" / run0 / "pointcloud_20m_10overlap").glob("*.bin"))

@@ -340,7 +340,7 @@ class PNVBenchmark:
 
     def is_prepared(self) -> bool:
         """The manifest is complete, for this configuration and these source files, and every file it
-        lists is there with its recorded size."""
+        lists is there (as it is: a prepared file edited by hand is validated, not silently rebuilt)."""
         m = self._read_manifest()
         if m is None or m.get("format") != MANIFEST_FORMAT or not m.get("complete") or m.get("spec") != self._spec():
             return False
@@ -349,11 +349,7 @@ class PNVBenchmark:
                 return False
         except (DataFormatError, OSError, ValueError):
             return False
-        for name, fp in (m.get("outputs") or {}).items():
-            path = self._prepared / name
-            if not path.is_file() or path.stat().st_size != fp.get("size"):
-                return False
-        return True
+        return all((self._prepared / name).is_file() for name in (m.get("outputs") or {}))
 
     # ------------------------------------------------------------------ building
     def _read_run(self, run: str, folder: str, csv: str) -> tuple[list[str], Locations]:
