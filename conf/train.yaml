@@ -28,8 +28,11 @@ task_name: train
 seed: 42
 # torch intra-op threads (null: torch's default, one per core)
 threads: null
-# resume: null | last (the newest run with checkpoints/last.ckpt) | a .ckpt file | a run directory
+# resume: null | last (the newest unfinished run) | a .ckpt file in a run directory | a run directory
 ckpt_path: null
+# resuming runs the run's own config (.hydra/config.yaml): overrides that would change it are refused
+# with a diff, unless this is true (the change is then recorded in <run>/resume_overrides.yaml)
+resume_allow_overrides: false
 # test the best checkpoint after training
 test: true
 # the value train.py returns (Optuna maximises it)

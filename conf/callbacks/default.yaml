@@ -7,7 +7,8 @@ checkpoint:
   mode: max
   save_top_k: 1
   save_last: false
-  filename: "epoch{epoch:03d}-val_ar1{val/ar1:.2f}"
+  # "_" keeps the score apart from the metric name (val_ar1_11.29); without a monitor: epoch{epoch:03d}
+  filename: "epoch{epoch:03d}-val_ar1_{val/ar1:.2f}"
   auto_insert_metric_name: false
 # checkpoints/last.ckpt after every epoch, to resume from (ckpt_path=last)
 last_checkpoint:

@@ -13,6 +13,9 @@ import lightning as L
 import torch
 from omegaconf import DictConfig, OmegaConf, open_dict
 
+from minklocpp.checkpoints import selected_in_run
+from minklocpp.training.checkpoint_guard import name_checkpoints
+
 log = logging.getLogger(__name__)
 
 
@@ -87,7 +90,9 @@ def _command_line_keys() -> set[str]:
 
 
 def build_callbacks(cfg: DictConfig) -> list[L.Callback]:
-    return [hydra.utils.instantiate(c) for c in (cfg.get("callbacks") or {}).values() if c is not None]
+    callbacks = [hydra.utils.instantiate(c) for c in (cfg.get("callbacks") or {}).values() if c is not None]
+    name_checkpoints(callbacks)
+    return callbacks
 
 
 def build_logger(cfg: DictConfig) -> Any:
@@ -112,21 +117,13 @@ def find_checkpoint(spec: str, log_dir: str | os.PathLike, task_name: str = "tra
 
 
 def selected_checkpoint(spec: str, log_dir: str | os.PathLike, task_name: str = "train") -> Path:
-    """Like :func:`find_checkpoint`, but a run directory gives the checkpoint its training selected on
-    validation (the best one of the first ``ModelCheckpoint``, as train.py tests), else ``last.ckpt``."""
-    last = find_checkpoint(spec, log_dir, task_name)
-    if not Path(spec).is_dir() and spec != "last":
-        return last
-    # only the callback state is read: map the file instead of loading the weights and optimizer state
-    state = torch.load(last, map_location="cpu", weights_only=False, mmap=True).get("callbacks", {})
-    for key, value in state.items():
-        best = value.get("best_model_path") if key.startswith("ModelCheckpoint") and isinstance(value, dict) else None
-        if best:
-            # the run directory may have moved since training: look for the file beside last.ckpt
-            cand = last.parent / Path(best).name
-            if cand.is_file():
-                return cand
-    return last
+    """Like :func:`find_checkpoint`, but a run directory (or ``last``) gives the checkpoint its training
+    selected on validation (``checkpoints/selection.json``, else the callback state of ``last.ckpt``, else
+    the checkpoint file names: see :func:`minklocpp.checkpoints.selected_in_run`), else ``last.ckpt``."""
+    if spec != "last" and not Path(spec).is_dir():
+        return find_checkpoint(spec, log_dir, task_name)
+    run_dir = Path(spec) if spec != "last" else find_checkpoint(spec, log_dir, task_name).parent.parent
+    return selected_in_run(run_dir)
 
 
 def redirect_outputs(cfg: DictConfig, run_dir: Path) -> None:

@@ -12,7 +12,10 @@ import torch
 from tqdm import tqdm
 from omegaconf import DictConfig, OmegaConf, open_dict
 
+from minklocpp.checkpoints import safe_load
+from minklocpp.config_checks import check_eval_config
 from minklocpp.evaluation.robustness import evaluate_corrupted
+from minklocpp.training.checkpoint_guard import SafeCheckpointIO
 from minklocpp.tasks.common import apply_checkpoint_inputs, build_datamodule, build_logger, results_table, selected_checkpoint, setup_runtime
 from minklocpp.training.module import PlaceRecognitionModule
 
@@ -21,8 +24,8 @@ log = logging.getLogger(__name__)
 
 def load_checkpoint_module(path: Path, loss: torch.nn.Module, output_dir: str | None, dataset_name: str) -> tuple[PlaceRecognitionModule, dict]:
     """Rebuild the network from the model config stored in a training checkpoint and load its weights."""
-    # a Lightning checkpoint written by this suite holds configs and optimizer state, not only tensors
-    ckpt = torch.load(path, map_location="cpu", weights_only=False)
+    # weights only: a crafted file is refused before any of its objects is built
+    ckpt = safe_load(path)
     meta = ckpt.get("minklocpp", {})
     if meta.get("model_config") is None:
         raise ValueError(f"ckpt_path: {path} was not written by minklocpp's train.py (no stored model config)")
@@ -39,6 +42,8 @@ def load_checkpoint_module(path: Path, loss: torch.nn.Module, output_dir: str | 
 
 def evaluate(cfg: DictConfig) -> dict:
     """Test ``cfg.ckpt_path`` on ``cfg.data`` (set ``eval_set``: test | val); writes results.json."""
+    # every config check (corruption names included) before the checkpoint or the data are read
+    corruption_names = check_eval_config(cfg)
     path = selected_checkpoint(str(cfg.ckpt_path), cfg.paths.log_dir, "train")
     setup_runtime(cfg)
     module, ckpt_meta = load_checkpoint_module(path, hydra.utils.instantiate(cfg.loss), cfg.paths.output_dir, cfg.data.name)
@@ -48,12 +53,12 @@ def evaluate(cfg: DictConfig) -> dict:
             cfg.modality = OmegaConf.create(modality)
     apply_checkpoint_inputs(cfg, ckpt_meta)
     datamodule = build_datamodule(cfg)
-    trainer = hydra.utils.instantiate(cfg.trainer, logger=build_logger(cfg), callbacks=[])
+    trainer = hydra.utils.instantiate(cfg.trainer, logger=build_logger(cfg), callbacks=[], plugins=[SafeCheckpointIO()])
     module.checkpoint_path = str(path)
     trainer.test(module, datamodule=datamodule)
     print(f"\n{cfg.data.name} / {cfg.data.loader.test_set} set, checkpoint {path}")
     print(results_table(module.last_results))
-    corruptions = select_corruptions(cfg)
+    corruptions = select_corruptions(cfg, corruption_names)
     if corruptions:
         table = run_robustness(module, datamodule, cfg.data.loader.test_set, corruptions)
         path = Path(cfg.paths.output_dir) / "results.json"
@@ -68,16 +73,11 @@ def evaluate(cfg: DictConfig) -> dict:
     return {k: v.to_dict() for k, v in module.last_results.items()}
 
 
-def select_corruptions(cfg: DictConfig) -> dict:
-    """The corruptions named in ``eval.corruptions`` (``[all]`` for every one in ``eval.available``)."""
-    names = list(cfg.eval.get("corruptions") or [])
-    available = cfg.eval.available
-    if names == ["all"]:
-        names = list(available)
-    unknown = [n for n in names if n not in available]
-    if unknown:
-        raise ValueError(f"eval.corruptions: unknown {unknown}; available: {list(available)} (or [all])")
-    return {n: hydra.utils.instantiate(available[n]) for n in names}
+def select_corruptions(cfg: DictConfig, names: list[str] | None = None) -> dict:
+    """The corruptions named in ``eval.corruptions`` (``[all]`` for every one in ``eval.available``),
+    checked by :func:`minklocpp.config_checks.check_eval_config` unless ``names`` were checked already."""
+    names = check_eval_config(cfg) if names is None else names
+    return {n: hydra.utils.instantiate(cfg.eval.available[n]) for n in names}
 
 
 @torch.no_grad()

@@ -3,53 +3,90 @@
 from __future__ import annotations
 
 import logging
+import os
 from pathlib import Path
 
 import hydra
 from omegaconf import DictConfig, OmegaConf
 
-from minklocpp.tasks.common import (
-    build_callbacks,
-    build_datamodule,
-    build_logger,
-    build_module,
-    find_checkpoint,
-    redirect_outputs,
-    results_table,
-    setup_runtime,
-)
+from minklocpp.config_checks import check_train_config
+from minklocpp.resume import FINISHED_FILE, ResumeError, check_weights_fit, mark_finished, prepare_resume
+from minklocpp.tasks.common import build_callbacks, build_datamodule, build_logger, build_module, results_table, setup_runtime
+from minklocpp.training.checkpoint_guard import CheckpointGuard, SafeCheckpointIO, checkpoint_dirs, probe_writable
 
 log = logging.getLogger(__name__)
 
 
 def train(cfg: DictConfig) -> float | None:
-    """Fit and test; returns ``cfg.optimized_metric`` (for sweeps), or None if it was not logged."""
-    ckpt = None
+    """Fit and test; returns ``cfg.optimized_metric`` (for sweeps), or None if it was not logged.
+
+    With ``ckpt_path`` the run continues with its own saved config (:mod:`minklocpp.resume`)."""
+    resume = None
     if cfg.get("ckpt_path"):
-        ckpt = find_checkpoint(str(cfg.ckpt_path), cfg.paths.log_dir, cfg.task_name)
-        run_dir = ckpt.parent.parent
-        redirect_outputs(cfg, run_dir)
-        log.info("resuming %s from %s", run_dir, ckpt)
+        resume = prepare_resume(cfg)
+        cfg = resume.cfg
+        log.info("resuming %s from %s with the run's config", resume.run_dir, resume.ckpt)
+    # a resumed run's group choices were checked when it started
+    check_train_config(cfg, overrides=[] if resume else None)
+    out = Path(cfg.paths.output_dir)
+    if resume is None:
+        refuse_existing_run(out)
     setup_runtime(cfg)
+    callbacks = build_callbacks(cfg) + [CheckpointGuard()]
+    if not cfg.trainer.get("fast_dev_run"):
+        for d in checkpoint_dirs(callbacks):
+            probe_writable(d)
     datamodule = build_datamodule(cfg)
     module = build_module(cfg)
-    trainer = hydra.utils.instantiate(cfg.trainer, callbacks=build_callbacks(cfg), logger=build_logger(cfg))
+    if resume is not None:
+        check_weights_fit(module.state_dict(), resume.checkpoint.get("state_dict", {}), resume.ckpt)
+    plugins = [SafeCheckpointIO()]
+    if cfg.trainer.get("plugins"):
+        plugins = list(hydra.utils.instantiate(cfg.trainer.plugins)) + plugins
+    trainer = hydra.utils.instantiate(cfg.trainer, callbacks=callbacks, logger=build_logger(cfg), plugins=plugins)
     if trainer.logger:
         trainer.logger.log_hyperparams(_flat_hparams(cfg))
-    trainer.fit(module, datamodule=datamodule, ckpt_path=str(ckpt) if ckpt else None)
+    trainer.fit(module, datamodule=datamodule, ckpt_path=str(resume.ckpt) if resume else None)
 
     value = trainer.callback_metrics.get(cfg.optimized_metric)
     value = float(value) if value is not None else None
+    best = _best_checkpoint(trainer)
     if cfg.get("test"):
-        best = trainer.checkpoint_callback.best_model_path if trainer.checkpoint_callback else ""
+        if best:
+            # results.json names the checkpoint relative to the run directory (which may move)
+            module.checkpoint_path = os.path.relpath(best, out.resolve()) if _inside(best, out) else best
         trainer.test(module, datamodule=datamodule, ckpt_path=best or None)
         if not trainer.is_global_zero:
             return value
-        out = Path(cfg.paths.output_dir)
         print("\nTest set (" + datamodule.name + "), checkpoint: " + (best or "final weights"))
         print(results_table(module.last_results))
         print(f"\nrun directory: {out.resolve()}\nTensorBoard:   tensorboard --logdir {out.resolve()}")
+    if trainer.is_global_zero:
+        mark_finished(out, "test" if cfg.get("test") else "fit", os.path.relpath(best, out.resolve()) if best and _inside(best, out) else best)
     return value
+
+
+def refuse_existing_run(out: Path) -> None:
+    """A new run never writes into a directory that already holds a run (its results or checkpoints)."""
+    held = [p for p in ("results.json", FINISHED_FILE) if (out / p).is_file()] + [p.name for p in sorted((out / "checkpoints").glob("*.ckpt"))][:3]
+    if held:
+        raise ResumeError(f"hydra.run.dir={out} already holds a run ({', '.join(held)}); a new run does not write over it. "
+                          f"Choose another directory, or resume an unfinished run with ckpt_path={out}.")
+
+
+def _inside(path: str, directory: Path) -> bool:
+    real, base = os.path.realpath(path), os.path.realpath(directory)
+    return real.startswith(base + os.sep)
+
+
+def _best_checkpoint(trainer) -> str:  # noqa: ANN001 - a lightning.Trainer
+    """The validation-selected checkpoint of the first ModelCheckpoint, found beside the checkpoints if
+    the stored path is stale (a run directory moved between epochs)."""
+    cb = trainer.checkpoint_callback
+    best = cb.best_model_path if cb else ""
+    if best and not Path(best).is_file() and cb.dirpath and (Path(cb.dirpath) / Path(best).name).is_file():
+        best = str(Path(cb.dirpath) / Path(best).name)
+    return best
 
 
 def _flat_hparams(cfg: DictConfig) -> dict:

@@ -1,0 +1,247 @@
+"""Checkpoint files: loading without running code, relocatable paths inside them, the selection sidecar,
+and which checkpoint of a run directory its training selected.
+
+Trust model: a checkpoint is read with ``torch.load(weights_only=True)``, which only rebuilds tensors,
+plain containers and numbers (plus the classes in :data:`SAFE_GLOBALS`); any other object in the pickle is
+refused before it is created, so a crafted file cannot run code. The suite writes only such plain types
+(see :func:`to_plain`), and every write is read back the same way (:mod:`minklocpp.training.checkpoint_guard`).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import pickle
+import re
+from collections import OrderedDict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from omegaconf import OmegaConf
+
+log = logging.getLogger(__name__)
+
+# Classes beyond torch's weights-only defaults (tensors, dict / OrderedDict / Counter, numbers, strings)
+# that the suite's checkpoints may contain. None are needed: the suite stores configs and statistics as
+# plain containers (to_plain), so this allow-list is deliberately empty; add a class here only if it is
+# a plain-data class of this suite whose unpickling cannot run code.
+SAFE_GLOBALS: tuple[type, ...] = ()
+
+# checkpoints/selection.json: the checkpoint the run selected, written next to the checkpoints after
+# every save, so a damaged last.ckpt does not hide the selection
+SELECTION_FILE = "selection.json"
+LAST = "last.ckpt"
+# the score in a checkpoint name: "epoch003-val_ar1_11.29.ckpt" (the separator keeps the metric name apart)
+_SCORE_IN_NAME = re.compile(r"val_ar1_(-?\d+(?:\.\d+)?)")
+_EPOCH_IN_NAME = re.compile(r"epoch(\d+)")
+# path-valued fields of a ModelCheckpoint state
+_PATH_FIELDS = ("best_model_path", "kth_best_model_path", "last_model_path")
+
+
+class CheckpointError(RuntimeError):
+    """A checkpoint file is missing, truncated or otherwise unreadable."""
+
+
+class UnsafeCheckpointError(CheckpointError):
+    """A checkpoint file holds objects that would run code or build arbitrary classes when loaded."""
+
+
+def safe_load(path: str | os.PathLike, map_location: Any = "cpu", mmap: bool = False) -> dict:
+    """Load a Lightning checkpoint with ``weights_only=True`` and the allow-list :data:`SAFE_GLOBALS`.
+
+    Raises :class:`UnsafeCheckpointError` (nothing in the file is executed) for a file that holds other
+    objects, :class:`CheckpointError` for a missing, truncated or non-checkpoint file; both name the file.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"{path}: no such checkpoint file")
+    try:
+        with torch.serialization.safe_globals(list(SAFE_GLOBALS)):
+            obj = torch.load(path, map_location=map_location, weights_only=True, mmap=mmap)
+    except pickle.UnpicklingError as e:
+        reason = str(e).strip().splitlines()
+        detail = next((line.strip() for line in reason if "GLOBAL" in line or "Unsupported" in line), reason[0] if reason else "")
+        raise UnsafeCheckpointError(
+            f"{path}: refused to load: it holds objects other than tensors and plain data ({detail}); "
+            "loading it could run code, so it was not loaded (only checkpoints written by this suite, or "
+            "other weights-only files, are accepted)"
+        ) from None
+    except (RuntimeError, EOFError, OSError, ValueError) as e:
+        raise CheckpointError(f"{path}: unreadable checkpoint (truncated or damaged?): {str(e).strip().splitlines()[0]}") from None
+    if not isinstance(obj, dict):
+        raise CheckpointError(f"{path}: not a Lightning checkpoint (it holds a {type(obj).__name__}, not a dict)")
+    return obj
+
+
+def to_plain(obj: Any) -> Any:
+    """``obj`` with numpy scalars / arrays, OmegaConf containers and paths turned into plain types that
+    ``weights_only`` loading accepts; tensors and other values are kept."""
+    if isinstance(obj, torch.Tensor):
+        return obj
+    if OmegaConf.is_config(obj):
+        return OmegaConf.to_container(obj, resolve=True)
+    if type(obj) in (dict, OrderedDict):
+        out = type(obj)()
+        for k, v in obj.items():
+            out[to_plain(k)] = to_plain(v)
+        return out
+    if type(obj) in (list, tuple):
+        return type(obj)(to_plain(v) for v in obj)
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return torch.from_numpy(np.ascontiguousarray(obj))
+    if isinstance(obj, os.PathLike):
+        return os.fspath(obj)
+    return obj
+
+
+# ----------------------------------------------------------------------------- relocatable paths
+
+
+def _model_checkpoint_states(checkpoint: dict) -> list[tuple[str, dict]]:
+    return [(k, v) for k, v in (checkpoint.get("callbacks") or {}).items() if str(k).startswith("ModelCheckpoint") and isinstance(v, dict)]
+
+
+def relativize_paths(checkpoint: dict, ckpt_dir: str | os.PathLike) -> dict:
+    """A copy of ``checkpoint`` whose ModelCheckpoint states name files inside ``ckpt_dir`` relative to it."""
+    base = os.path.realpath(ckpt_dir)
+
+    def rel(p: Any) -> Any:
+        if not isinstance(p, str) or not p or not os.path.isabs(p):
+            return p
+        real = os.path.realpath(p)
+        return os.path.relpath(real, base) if real == base or real.startswith(base + os.sep) else p
+
+    out = dict(checkpoint)
+    callbacks = dict(out.get("callbacks") or {})
+    for key, state in _model_checkpoint_states(checkpoint):
+        s = dict(state)
+        s["dirpath"] = rel(s.get("dirpath"))
+        for f in _PATH_FIELDS:
+            s[f] = rel(s.get(f))
+        if isinstance(s.get("best_k_models"), dict):
+            s["best_k_models"] = {rel(k): v for k, v in s["best_k_models"].items()}
+        callbacks[key] = s
+    if callbacks:
+        out["callbacks"] = callbacks
+    return out
+
+
+def absolutize_paths(checkpoint: dict, ckpt_dir: str | os.PathLike) -> dict:
+    """``checkpoint`` (changed in place) with the ModelCheckpoint paths resolved against ``ckpt_dir``, the
+    directory the file lies in now: relative paths are joined to it, and absolute ones under a stored
+    ``dirpath`` that no longer exists (a moved run directory) are moved into it."""
+    base = os.path.realpath(ckpt_dir)
+    for _, state in _model_checkpoint_states(checkpoint):
+        stored = state.get("dirpath")
+        old = None
+        if isinstance(stored, str) and os.path.isabs(stored) and os.path.realpath(stored) != base and not os.path.isdir(stored):
+            old = stored.rstrip(os.sep)
+
+        def fix(p: Any) -> Any:
+            if not isinstance(p, str) or not p:
+                return p
+            if not os.path.isabs(p):
+                return os.path.realpath(os.path.join(base, p))
+            if old and (p == old or p.startswith(old + os.sep)):
+                return os.path.join(base, os.path.relpath(p, old))
+            return p
+
+        if isinstance(stored, str):
+            state["dirpath"] = fix(stored) if not old else base
+        for f in _PATH_FIELDS:
+            state[f] = fix(state.get(f))
+        if isinstance(state.get("best_k_models"), dict):
+            state["best_k_models"] = {fix(k): v for k, v in state["best_k_models"].items()}
+    return checkpoint
+
+
+# ----------------------------------------------------------------------------- selection
+
+
+def selection_from_checkpoint(checkpoint: dict) -> dict | None:
+    """What the checkpoint's callbacks selected: the best file of the first monitored ModelCheckpoint
+    (else of the first one), its score and monitor; None without a ModelCheckpoint state."""
+    states = _model_checkpoint_states(checkpoint)
+    monitored = [s for s in states if s[1].get("monitor")]
+    for key, state in monitored + [s for s in states if not s[1].get("monitor")]:
+        best = state.get("best_model_path")
+        if not best:
+            continue
+        score = state.get("best_model_score")
+        score = float(score) if score is not None else None
+        mode = "max" if "'mode': 'max'" in key else "min"
+        return {"selected": Path(best).name, "monitor": state.get("monitor"), "mode": mode, "score": score,
+                "epoch": checkpoint.get("epoch"), "global_step": checkpoint.get("global_step")}
+    return None
+
+
+def write_selection(ckpt_dir: str | os.PathLike, selection: dict) -> Path:
+    """Write ``checkpoints/selection.json`` atomically."""
+    path = Path(ckpt_dir) / SELECTION_FILE
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps({**selection, "last": LAST}, indent=2))
+    tmp.replace(path)
+    return path
+
+
+def score_from_name(name: str) -> float | None:
+    """The validation score in a checkpoint file name (``epoch003-val_ar1_11.29.ckpt`` -> 11.29), or None."""
+    m = _SCORE_IN_NAME.search(name)
+    return float(m.group(1)) if m else None
+
+
+def _from_names(ckpt_dir: Path) -> Path | None:
+    """The selected checkpoint judged by file names alone: the only non-last one, else the best score
+    in the names (``val_ar1_<score>``), else the highest epoch."""
+    cands = sorted(p for p in ckpt_dir.glob("*.ckpt") if p.name != LAST)
+    if not cands:
+        return None
+    if len(cands) == 1:
+        return cands[0]
+    scored = [(score_from_name(p.name), p) for p in cands]
+    if all(s is not None for s, _ in scored):
+        return max(scored, key=lambda t: t[0])[1]
+    def epoch(p: Path) -> int:
+        m = _EPOCH_IN_NAME.search(p.name)
+        return int(m.group(1)) if m else -1
+    return max(cands, key=epoch)
+
+
+def selected_in_run(run_dir: str | os.PathLike) -> Path:
+    """The checkpoint a run's training selected: from ``checkpoints/selection.json``, else from the callback
+    state in ``last.ckpt`` (loaded safely), else from the checkpoint file names; ``last.ckpt`` if nothing
+    else. A damaged ``last.ckpt`` is only needed when neither the sidecar nor the names decide."""
+    ckpt_dir = Path(run_dir) / "checkpoints"
+    if not ckpt_dir.is_dir():
+        raise FileNotFoundError(f"{run_dir}: no checkpoints/ directory (not a training run directory)")
+    sidecar = ckpt_dir / SELECTION_FILE
+    if sidecar.is_file():
+        try:
+            name = json.loads(sidecar.read_text()).get("selected")
+        except (OSError, ValueError) as e:
+            log.warning("%s unreadable (%s); looking at the checkpoints themselves", sidecar, e)
+            name = None
+        if name and (ckpt_dir / Path(name).name).is_file():
+            return ckpt_dir / Path(name).name
+    last = ckpt_dir / LAST
+    if last.is_file():
+        try:
+            sel = selection_from_checkpoint(absolutize_paths(safe_load(last, mmap=True), ckpt_dir))
+        except UnsafeCheckpointError:
+            raise
+        except CheckpointError as e:
+            log.warning("%s; choosing the selected checkpoint by its file name", e)
+            sel = None
+        if sel and (ckpt_dir / sel["selected"]).is_file():
+            return ckpt_dir / sel["selected"]
+    by_name = _from_names(ckpt_dir)
+    if by_name is not None:
+        return by_name
+    if last.is_file():
+        return last
+    raise FileNotFoundError(f"{ckpt_dir}: no checkpoint files")

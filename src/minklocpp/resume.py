@@ -1,0 +1,282 @@
+"""Resuming a training run from its own config.
+
+``ckpt_path=<run dir> | <run>/checkpoints/<file>.ckpt | last`` continues the run with the config saved in
+``<run>/.hydra/config.yaml``; overrides on the resume command line that would change that config are
+refused with a diff, unless ``resume_allow_overrides=true`` (the change is then written to the run's
+config and recorded in ``<run>/resume_overrides.yaml``). A finished run (``results.json`` or
+``finished.json``) is never resumed, so its results are never overwritten.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import logging
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import yaml
+from omegaconf import DictConfig, OmegaConf, open_dict
+
+from minklocpp.checkpoints import LAST, safe_load
+
+log = logging.getLogger(__name__)
+
+FINISHED_FILE = "finished.json"
+RESUME_RECORD = "resume_overrides.yaml"
+# keys of the command line that steer the resume itself, not the run
+RESUME_KEYS = {"ckpt_path", "resume_allow_overrides"}
+# keys that differ between launches by construction (Hydra's output directory)
+_IGNORED = {"ckpt_path", "resume_allow_overrides", "paths.output_dir"}
+
+
+class ResumeError(RuntimeError):
+    """A resume request that cannot be honoured (finished run, changed config, no run directory...)."""
+
+
+@dataclass
+class Resume:
+    """A resolved resume: the run directory, the checkpoint to continue from, the run's config."""
+
+    run_dir: Path
+    ckpt: Path
+    cfg: DictConfig
+    checkpoint: dict
+
+
+def is_finished(run_dir: Path) -> bool:
+    """A run is finished once it wrote results.json (test) or finished.json (the end of train.py)."""
+    return (run_dir / "results.json").is_file() or (run_dir / FINISHED_FILE).is_file()
+
+
+def mark_finished(run_dir: Path, stage: str, checkpoint: str | None) -> None:
+    """Write ``finished.json``: the run is complete and is not resumed by ``ckpt_path=last``."""
+    run_dir.mkdir(parents=True, exist_ok=True)
+    tmp = run_dir / (FINISHED_FILE + ".tmp")
+    tmp.write_text(json.dumps({"stage": stage, "checkpoint": checkpoint, "time": _dt.datetime.now().isoformat(timespec="seconds")}, indent=2))
+    tmp.replace(run_dir / FINISHED_FILE)
+
+
+def newest_unfinished_run(log_dir: str | os.PathLike, task_name: str = "train") -> Path:
+    """The most recently written run under ``<log_dir>/<task>/`` that has ``checkpoints/last.ckpt`` and is
+    not finished."""
+    root = Path(log_dir, task_name)
+    cands = sorted(root.glob("**/checkpoints/" + LAST), key=lambda p: p.stat().st_mtime)
+    unfinished = [c.parent.parent for c in cands if not is_finished(c.parent.parent)]
+    if not unfinished:
+        skipped = len(cands) - len(unfinished)
+        raise ResumeError(f"ckpt_path=last: no unfinished run with checkpoints/{LAST} under {root}"
+                          + (f" ({skipped} finished run(s) skipped: they are not resumed)" if skipped else ""))
+    return unfinished[-1]
+
+
+def locate(spec: str, log_dir: str | os.PathLike, task_name: str = "train") -> tuple[Path, Path]:
+    """``(run_dir, checkpoint)`` of a resume request (``last``, a run directory, or a .ckpt in one)."""
+    if spec == "last":
+        run = newest_unfinished_run(log_dir, task_name)
+        return run, run / "checkpoints" / LAST
+    p = Path(spec)
+    if p.is_dir():
+        ckpt = p / "checkpoints" / LAST
+        if not ckpt.is_file():
+            raise ResumeError(f"ckpt_path={spec}: no checkpoints/{LAST} in this run directory")
+        return p, ckpt
+    if p.is_file():
+        run = p.parent.parent
+        if p.parent.name != "checkpoints" or not (run / ".hydra" / "config.yaml").is_file():
+            raise ResumeError(f"ckpt_path={spec}: not inside a run directory (<run>/checkpoints/*.ckpt next to <run>/.hydra/config.yaml), "
+                              "so there is no config to resume with; to evaluate it use eval.py")
+        return run, p
+    raise ResumeError(f"ckpt_path={spec}: neither a checkpoint file, a run directory, nor `last`")
+
+
+# ----------------------------------------------------------------------------- config diff
+
+
+def flatten(node: Any, prefix: str = "") -> dict[str, Any]:
+    """Leaf values of a (plain or OmegaConf) container by dotted key, interpolations unresolved; lists are leaves."""
+    if OmegaConf.is_config(node):
+        node = OmegaConf.to_container(node, resolve=False)
+    out: dict[str, Any] = {}
+    if isinstance(node, dict):
+        if not node and prefix:
+            out[prefix] = {}
+        for k, v in node.items():
+            out.update(flatten(v, f"{prefix}.{k}" if prefix else str(k)))
+    else:
+        out[prefix] = node
+    return out
+
+
+_MISSING = object()
+
+
+def config_diff(old: dict[str, Any], new: dict[str, Any]) -> dict[str, tuple[Any, Any]]:
+    """``key -> (old, new)`` over flattened configs (a missing side is :data:`_MISSING`), ignoring the
+    keys that steer the resume."""
+    keys = sorted((set(old) | set(new)) - _IGNORED)
+    return {k: (old.get(k, _MISSING), new.get(k, _MISSING)) for k in keys if old.get(k, _MISSING) != new.get(k, _MISSING)}
+
+
+def format_diff(diff: dict[str, tuple[Any, Any]]) -> str:
+    def show(v: Any) -> str:
+        return "(absent)" if v is _MISSING else json.dumps(v, default=str)
+
+    return "\n".join(f"  {k}: {show(a)} -> {show(b)}" for k, (a, b) in diff.items())
+
+
+def _override_key(o: str) -> str:
+    return o.split("=", 1)[0].lstrip("+~")
+
+
+def command_line_overrides() -> list[str]:
+    """The task overrides of the running Hydra app, less the resume keys."""
+    from hydra.core.hydra_config import HydraConfig
+
+    if not HydraConfig.initialized():
+        return []
+    return [o for o in HydraConfig.get().overrides.task if _override_key(o) not in RESUME_KEYS]
+
+
+def _merge_overrides(base: list[str], extra: list[str]) -> list[str]:
+    """``base`` with every key given again in ``extra`` replaced by ``extra``'s entry, then the new keys."""
+    extra_by_key = {_override_key(o): o for o in extra}
+    merged = [extra_by_key.pop(_override_key(o), o) for o in base]
+    return merged + list(extra_by_key.values())
+
+
+def _compose(config_name: str, overrides: list[str]) -> dict[str, Any]:
+    from hydra import compose
+
+    return flatten(compose(config_name=config_name, overrides=overrides))
+
+
+def resume_changes(saved: DictConfig, original_overrides: list[str], new_overrides: list[str], config_name: str = "train") -> dict[str, tuple[Any, Any]]:
+    """What ``new_overrides`` would change in the run's saved config: the keys where composing the run's
+    original overrides plus the new ones differs from composing the original ones alone (so edits to the
+    config files since the run do not count), with their values taken against ``saved``."""
+    if not new_overrides:
+        return {}
+    base = _compose(config_name, [o for o in original_overrides if _override_key(o) not in RESUME_KEYS])
+    changed = _compose(config_name, _merge_overrides([o for o in original_overrides if _override_key(o) not in RESUME_KEYS], new_overrides))
+    effect = config_diff(base, changed)
+    saved_flat = flatten(saved)
+    diff = {}
+    for key, (_, new) in effect.items():
+        old = saved_flat.get(key, _MISSING)
+        if old != new:
+            diff[key] = (old, new)
+    return diff
+
+
+def apply_changes(saved: DictConfig, diff: dict[str, tuple[Any, Any]]) -> DictConfig:
+    """A copy of ``saved`` with the diff's new values set (and keys absent on the new side removed)."""
+    cfg = OmegaConf.create(OmegaConf.to_container(saved, resolve=False))
+    for key, (_, new) in diff.items():
+        if new is _MISSING:
+            parent, _, leaf = key.rpartition(".")
+            node = OmegaConf.select(cfg, parent) if parent else cfg
+            if node is not None and leaf in node:
+                del node[leaf]
+        else:
+            OmegaConf.update(cfg, key, new, merge=False, force_add=True)
+    return cfg
+
+
+def _record(run_dir: Path, overrides: list[str], diff: dict[str, tuple[Any, Any]], new_cfg: DictConfig) -> None:
+    """Write the allowed change: resume_overrides.yaml (appended), .hydra/config.yaml (the config the run
+    now uses; the first one is kept as config.initial.yaml) and .hydra/overrides.yaml."""
+    hydra_dir = run_dir / ".hydra"
+    initial = hydra_dir / "config.initial.yaml"
+    if not initial.is_file():
+        initial.write_text((hydra_dir / "config.yaml").read_text())
+    record_path = run_dir / RESUME_RECORD
+    history = yaml.safe_load(record_path.read_text()) if record_path.is_file() else None
+    history = history if isinstance(history, list) else []
+    history.append({
+        "time": _dt.datetime.now().isoformat(timespec="seconds"),
+        "overrides": list(overrides),
+        "changes": {k: {"old": None if a is _MISSING else a, "new": None if b is _MISSING else b} for k, (a, b) in diff.items()},
+    })
+    _atomic_write(record_path, yaml.safe_dump(history, sort_keys=False))
+    _atomic_write(hydra_dir / "config.yaml", OmegaConf.to_yaml(new_cfg))
+    ov_path = hydra_dir / "overrides.yaml"
+    original = list(OmegaConf.load(ov_path)) if ov_path.is_file() else []
+    _atomic_write(ov_path, yaml.safe_dump(_merge_overrides([str(o) for o in original], overrides)))
+
+
+def _atomic_write(path: Path, text: str) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text)
+    tmp.replace(path)
+
+
+def prepare_resume(cfg: DictConfig, config_name: str = "train") -> Resume:
+    """Resolve ``cfg.ckpt_path`` to a run and build the config to continue it with (see the module doc).
+
+    Raises :class:`ResumeError` for a finished run, a run without its saved config, or overrides that
+    change the config without ``resume_allow_overrides=true``."""
+    run_dir, ckpt = locate(str(cfg.ckpt_path), cfg.paths.log_dir, cfg.get("task_name", "train"))
+    run_dir = run_dir.resolve()
+    ckpt = ckpt.resolve()
+    if is_finished(run_dir):
+        which = "results.json" if (run_dir / "results.json").is_file() else FINISHED_FILE
+        raise ResumeError(f"ckpt_path={cfg.ckpt_path}: the run {run_dir} is finished ({which}); it is not resumed, so its "
+                          "results stay as they are. Evaluate it with eval.py, or start a new run.")
+    saved_path = run_dir / ".hydra" / "config.yaml"
+    if not saved_path.is_file():
+        raise ResumeError(f"ckpt_path={cfg.ckpt_path}: {saved_path} is missing, so the run's config is unknown")
+    checkpoint = safe_load(ckpt, mmap=True)
+    saved = OmegaConf.load(saved_path)
+    ov_path = run_dir / ".hydra" / "overrides.yaml"
+    original = [str(o) for o in OmegaConf.load(ov_path)] if ov_path.is_file() else []
+    new = command_line_overrides()
+    try:
+        diff = resume_changes(saved, original, new, config_name)
+    except Exception as e:  # noqa: BLE001 - composition errors of the user's overrides
+        raise ResumeError(f"ckpt_path={cfg.ckpt_path}: cannot check the overrides {new} against the run's config: {e}") from e
+    allowed = bool(cfg.get("resume_allow_overrides", False))
+    if diff and not allowed:
+        raise ResumeError(
+            f"ckpt_path={cfg.ckpt_path}: resuming {run_dir} with overrides that change its config ({saved_path}):\n"
+            f"{format_diff(diff)}\n"
+            "A resumed run keeps its own config. Drop these overrides (they are not needed to resume), start a new run, "
+            f"or pass resume_allow_overrides=true to apply them (recorded in {run_dir / RESUME_RECORD})."
+        )
+    run_cfg = apply_changes(saved, diff) if diff else OmegaConf.create(OmegaConf.to_container(saved, resolve=False))
+    if diff:
+        log.warning("resume_allow_overrides=true: changing the config of %s:\n%s", run_dir, format_diff(diff))
+        _record(run_dir, new, diff, run_cfg)
+    with open_dict(run_cfg):
+        run_cfg.paths.output_dir = str(run_dir)
+        run_cfg.ckpt_path = str(ckpt)
+        run_cfg.resume_allow_overrides = allowed
+    OmegaConf.set_struct(run_cfg, True)
+    return Resume(run_dir, ckpt, run_cfg, checkpoint)
+
+
+# ----------------------------------------------------------------------------- architecture
+
+
+def check_weights_fit(model_state: dict, ckpt_state: dict, ckpt: Path, changed_keys: list[str] | None = None, limit: int = 5) -> None:
+    """Raise :class:`ResumeError` with a readable summary if the checkpoint's weights do not fit the model
+    (missing / unexpected keys, shape mismatches), instead of a raw state_dict error."""
+    missing = [k for k in model_state if k not in ckpt_state]
+    unexpected = [k for k in ckpt_state if k not in model_state]
+    shapes = [(k, tuple(ckpt_state[k].shape), tuple(v.shape)) for k, v in model_state.items()
+              if k in ckpt_state and hasattr(v, "shape") and hasattr(ckpt_state[k], "shape") and tuple(ckpt_state[k].shape) != tuple(v.shape)]
+    if not (missing or unexpected or shapes):
+        return
+    lines = [f"the checkpoint {ckpt} does not fit the model of this config: "
+             f"{len(missing)} missing, {len(unexpected)} unexpected and {len(shapes)} differently shaped weights"]
+    lines += [f"  shape {k}: checkpoint {a} vs model {b}" for k, a, b in shapes[:limit]]
+    lines += [f"  missing in the checkpoint: {k}" for k in missing[:limit]]
+    lines += [f"  not in the model: {k}" for k in unexpected[:limit]]
+    model_keys = [k for k in (changed_keys or []) if k.split(".")[0] in ("model", "modality")]
+    if model_keys:
+        lines.append(f"The architecture changed on resume ({', '.join(model_keys)}): a run cannot continue with another network; start a new run.")
+    else:
+        lines.append("The network was built from the run's config; the model code may have changed since the run.")
+    raise ResumeError("\n".join(lines))
