@@ -3,7 +3,8 @@
     python src/localize.py --index logs/index/synthetic_test --cloud query.bin --image query.png -k 5
 
 The cloud is a submap in the PointNetVLAD representation (.bin float64 N x 3, .npy or .ply, in [-1, 1]);
-with one sensor only, the model answers with that sensor's descriptor.
+with one sensor only, the model answers with that sensor's descriptor. A cloud whose point count or
+spread is not that of the submaps the model was trained on (e.g. a float32 file) is refused.
 """
 
 import argparse
@@ -22,12 +23,14 @@ def main() -> int:
     ap.add_argument("-k", type=int, default=5, help="number of matches (default 5)")
     ap.add_argument("--ckpt", help="the checkpoint, if not where the index says")
     ap.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    ap.add_argument("--no-input-check", action="store_true",
+                    help="accept a cloud whose point count or spread differs from the submaps the model was trained on")
     args = ap.parse_args()
     if not args.cloud and not args.image:
         ap.error("give --cloud, --image or both")
     try:
         loc = Localizer.load(args.index, args.ckpt)
-        res = loc.localize(cloud=args.cloud, image=args.image, k=args.k)
+        res = loc.localize(cloud=args.cloud, image=args.image, k=args.k, check_input=not args.no_input_check)
     except (DataFormatError, IndexMismatchError, FileNotFoundError, ValueError) as e:
         print(f"localize: {e}", file=sys.stderr)
         return 1

@@ -184,7 +184,7 @@ class PlaceIndex:
             for name, dim in expect_dims.items():
                 if name in meta["dims"] and meta["dims"][name] != dim:
                     raise IndexMismatchError(f"{d}: '{name}' descriptors have size {meta['dims'][name]} in the index, the model gives {dim}")
-        with np.load(d / "elements.npz") as z:
+        with np.load(d / "elements.npz", allow_pickle=False) as z:  # data only: an object array is refused
             vecs = {k[len("vectors_"):]: z[k] for k in z.files if k.startswith("vectors_")}
             idx = cls(vecs, z["positions"], z["runs"], z["rel_paths"], meta)
         for name in vecs:

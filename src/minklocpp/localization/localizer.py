@@ -82,6 +82,67 @@ def read_query_cloud(path: str | os.PathLike) -> np.ndarray:
     return check_submap(pts, path)
 
 
+# a PointNetVLAD submap is centred and scaled into [-1, 1]: the mean distance of its points from their
+# centroid lies well inside these bounds (used when an index does not record its database's spread)
+DEFAULT_SPREAD = (0.05, 1.8)
+
+
+def cloud_spread(points: np.ndarray) -> float:
+    """Mean distance of the (N, 3) points from their centroid (0.5 for a PointNetVLAD-normalised submap)."""
+    return float(np.linalg.norm(points - points.mean(axis=0), axis=1).mean())
+
+
+@dataclass(frozen=True)
+class QueryCheck:
+    """What a query submap must look like for the model: what it was trained and indexed on.
+
+    Attributes:
+        num_points: points per submap in the training / database data (None: not recorded, not checked).
+        spread: (low, high) bounds of :func:`cloud_spread` accepted (a margin around the database's).
+    """
+
+    num_points: int | None = None
+    spread: tuple[float, float] = DEFAULT_SPREAD
+
+    @classmethod
+    def from_meta(cls, meta: dict) -> "QueryCheck":
+        """From an index's ``meta.json`` (``meta["cloud"]``, written by ``src/index.py``)."""
+        c = meta.get("cloud") or {}
+        lo, hi = c.get("spread_min"), c.get("spread_max")
+        spread = (0.5 * float(lo), 2.0 * float(hi)) if lo is not None and hi is not None else DEFAULT_SPREAD
+        return cls(int(c["num_points"]) if c.get("num_points") else None, spread)
+
+    def __call__(self, points: np.ndarray, where: object) -> np.ndarray:
+        """``points`` if the count and spread are those of the training data; else DataFormatError
+        naming ``where`` (a float32 file read as float64 halves the count and shrinks the cloud to ~0)."""
+        n = int(points.shape[0])
+        spread = cloud_spread(points)
+        hint = ""
+        if self.num_points and n * 2 == self.num_points:
+            hint = "; half the expected count: is it a float32 file? PointNetVLAD .bin files are float64"
+        elif self.num_points and n == self.num_points * 2:
+            hint = "; twice the expected count: were float64 values read as float32?"
+        elif spread < self.spread[0]:
+            hint = "; is it float32 data read as float64, or a cloud not normalised to the [-1, 1] submap frame?"
+        trained = (f"the model was trained and indexed on {self.num_points}-point submaps with a spread (mean distance from "
+                   f"the centroid) of {self.spread[0]:.3g}..{self.spread[1]:.3g}")
+        if self.num_points and not self.num_points / 1.5 <= n <= self.num_points * 1.5:
+            raise DataFormatError(f"{where}: {n} points (spread {spread:.3g}); {trained}{hint}")
+        if not self.spread[0] <= spread <= self.spread[1]:
+            raise DataFormatError(f"{where}: spread {spread:.3g} of {n} points is outside {self.spread[0]:.3g}..{self.spread[1]:.3g}; {trained}{hint}")
+        return points
+
+
+def index_cloud_stats(paths: list[str | os.PathLike], num_points: int | None, limit: int = 256) -> dict:
+    """``meta["cloud"]`` of a place index: the stored point count and the range of :func:`cloud_spread`
+    over up to ``limit`` database submaps evenly spaced in ``paths``."""
+    if not paths:
+        return {"num_points": num_points}
+    pick = np.unique(np.linspace(0, len(paths) - 1, min(limit, len(paths))).round().astype(int))
+    spreads = [cloud_spread(read_cloud_bin(paths[i], num_points)) for i in pick]
+    return {"num_points": num_points, "spread_min": float(min(spreads)), "spread_max": float(max(spreads)), "spread_sampled": len(spreads)}
+
+
 @dataclass(frozen=True)
 class Match:
     rank: int
@@ -119,6 +180,7 @@ class Localizer:
             if dims.get(name) != d:
                 raise IndexMismatchError(f"'{name}' descriptors: size {d} in the index, {dims.get(name)} from the model")
         self.net, self.index, self.pipeline, self.device = net.eval().to(device), index, pipeline, device
+        self.query_check = QueryCheck.from_meta(index.meta)
 
     @classmethod
     def load(cls, index_dir: str | os.PathLike, ckpt_path: str | os.PathLike | None = None, device: str = "cpu") -> "Localizer":
@@ -150,10 +212,22 @@ class Localizer:
         out = self.net(self.pipeline.batch(cloud, image, self.device)).as_dict()
         return used, out[used][0].float().cpu().numpy()
 
-    def localize(self, cloud: np.ndarray | str | os.PathLike | None = None, image: np.ndarray | str | os.PathLike | None = None, k: int = 5) -> Localization:
-        """Top-``k`` database places for a query (arrays, or file paths)."""
+    def localize(self, cloud: np.ndarray | str | os.PathLike | None = None, image: np.ndarray | str | os.PathLike | None = None, k: int = 5,
+                 check_input: bool = True) -> Localization:
+        """Top-``k`` database places for a query (arrays, or file paths).
+
+        ``check_input``: refuse (DataFormatError) a cloud whose point count or spread is not that of the
+        submaps the model was trained and indexed on (:class:`QueryCheck`), e.g. a float32 file."""
+        where = cloud if isinstance(cloud, (str, os.PathLike)) else "query cloud"
         if isinstance(cloud, (str, os.PathLike)):
             cloud = read_query_cloud(cloud)
+        if cloud is not None:
+            cloud = np.asarray(cloud, dtype=np.float64)
+            if cloud.ndim != 2 or cloud.shape[1] != 3:
+                raise DataFormatError(f"{where}: expected an (N, 3) cloud, got shape {cloud.shape}")
+            check_submap(cloud, where)
+            if check_input:
+                self.query_check(cloud, where)
         if isinstance(image, (str, os.PathLike)):
             image = read_image(image)
         used, desc = self.describe(cloud, image)

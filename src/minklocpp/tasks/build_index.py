@@ -12,7 +12,7 @@ from omegaconf import DictConfig, OmegaConf, open_dict
 from tqdm import tqdm
 
 from minklocpp.localization.index import PlaceIndex
-from minklocpp.localization.localizer import model_fingerprint
+from minklocpp.localization.localizer import index_cloud_stats, model_fingerprint
 from minklocpp.tasks.common import apply_checkpoint_inputs, build_datamodule, selected_checkpoint, setup_runtime
 from minklocpp.tasks.evaluate import load_checkpoint_module
 
@@ -49,6 +49,8 @@ def build_index(cfg: DictConfig) -> Path:
     size = dm.eval_image_transform.size
     meta = {"model_fingerprint": model_fingerprint(net), "checkpoint": str(ckpt.resolve()), "dataset": cfg.data.name, "set": cfg.index_set,
             "pipeline": {"quantization_step": dm.quantization_step, "max_points": dm.max_points, "image_size": list(size) if size else None, "seed": dm.seed}}
+    if dm.use_cloud:  # what a query submap must look like (localize.py refuses others, e.g. a float32 file)
+        meta["cloud"] = index_cloud_stats([Path(dm.files.cloud_root) / layout.rel_path[i] for i in db], dm.num_points)
     index = PlaceIndex.build({k: np.concatenate(v) for k, v in vectors.items()}, layout.position[db], runs, [layout.rel_path[i] for i in db], index_type, meta)
     out = index.save(cfg.out)
     print(f"place index of {len(index)} places ({', '.join(f'{k}: {d}-d' for k, d in index.meta['dims'].items())}, "
