@@ -2,6 +2,9 @@
 
     python src/report.py logs/train/multiruns/<date> [more dirs ...] [--out report.md] [--plots DIR]
 
+Training-free baselines (``src/baseline.py`` runs) appear below every table of their dataset; they are
+read from ``--baselines`` (default: ``logs/baseline`` when it exists) and from the given directories.
+
 ``--plots DIR`` also draws, for each loss-weight table, the active triplets of each modality per
 epoch (train and validation) as ``DIR/active_triplets_<dataset>.png``.
 """
@@ -18,10 +21,15 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("dirs", nargs="+", help="run or multirun directories (searched recursively for results.json)")
     ap.add_argument("--out", help="also write the Markdown here")
+    ap.add_argument("--baselines", nargs="*", default=None,
+                    help="directories of training-free baseline runs (default: logs/baseline if it exists; none: --baselines)")
     ap.add_argument("--plots", help="also write the figures of the loss-weight tables into this folder")
     args = ap.parse_args()
     try:
         runs = find_runs(args.dirs)
+        extra = args.baselines if args.baselines is not None else (["logs/baseline"] if Path("logs/baseline").is_dir() else [])
+        known = {r.path.resolve() for r in runs}
+        runs += [r for r in find_runs(extra) if r.path.resolve() not in known and r.results.get("baseline")]
     except FileNotFoundError as e:
         print(f"report: {e}", file=sys.stderr)
         return 2

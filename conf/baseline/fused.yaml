@@ -4,16 +4,14 @@ name: fused
 descriptor:
   _target_: minklocpp.baselines.DistanceFusion
   cloud:
-    _target_: minklocpp.baselines.ScanContext
-    rings: 20
-    sectors: 60
-    max_radius: 1.0
-    num_candidates: 10
+    _target_: minklocpp.baselines.BEVGrid
+    cells: 24
+    height_weight: 0.0
   image:
     _target_: minklocpp.baselines.HOG
     height: 48
     width: 64
-    cell: 8
+    cell: 4
     bins: 9
   image_weight: 0.5
 grid:

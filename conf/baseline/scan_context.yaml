@@ -11,3 +11,4 @@ grid:
   rings: [10, 20, 40]
   sectors: [30, 60, 120]
   max_radius: [0.8, 1.0, 1.4]
+  num_candidates: [10, 25]

@@ -32,3 +32,7 @@ diagnostics:
   _target_: minklocpp.training.diagnostics.DominatingModalityDiagnostics
   output_dir: ${paths.output_dir}
   tolerance: 0.05
+# learning curves: val AR@1 per head, batch size, LR, active triplets per epoch (history.json)
+history:
+  _target_: minklocpp.training.history.EpochHistory
+  output_dir: ${paths.output_dir}

@@ -4,6 +4,10 @@ A run belongs to a table when its config has ``ablation.table`` (the sweeps in `
 its row and column are read from the run's own config (modality, pooling, fusion, loss weights), so
 no file names or labels need to agree. Cells are mean ± std over the runs that share them (seeds).
 Runs without a table are listed in a plain table of AR@1 / AR@1% per descriptor.
+
+Training-free baselines (``src/baseline.py`` runs, found among the given directories) are the floor
+of every table: each table of a dataset is followed by the baselines scored on the same test set,
+and the modality table has them as rows.
 """
 
 from __future__ import annotations
@@ -108,13 +112,21 @@ def verdicts(runs: list[Run]) -> str:
     return ", ".join(f"{k} {v}/{len(runs)}" for k, v in sorted(counts.items()))
 
 
-def table_modality(runs: list[Run]) -> str:
-    """Tab. IV: RGB, 3D, RGB + 3D: AR@1%, AR@1 of each model's own descriptor."""
+def table_modality(runs: list[Run], baselines: list[Run] | None = None) -> str:
+    """Tab. IV: RGB, 3D, RGB + 3D: AR@1%, AR@1 of each model's own descriptor; after each learned row,
+    the best training-free baseline of that modality (on the same test set)."""
     groups: dict[str, list[Run]] = defaultdict(list)
     for r in runs:
         groups[r.config.modality.name].append(r)
-    rows = [[MODALITY_LABEL.get(m, m), mean_std(_primary(r)["ar1p"] for r in groups[m]), mean_std(_primary(r)["ar1"] for r in groups[m]), str(len(groups[m]))]
-            for m in ("image", "cloud", "multimodal") if m in groups]
+    best = best_baselines(baselines or [])
+    rows = []
+    for m, head in (("image", "image"), ("cloud", "cloud"), ("multimodal", "fused")):
+        if m not in groups:
+            continue
+        rows.append([MODALITY_LABEL.get(m, m), mean_std(_primary(r)["ar1p"] for r in groups[m]), mean_std(_primary(r)["ar1"] for r in groups[m]), str(len(groups[m]))])
+        if head in best:
+            b = best[head]
+            rows.append([f"{MODALITY_LABEL.get(m, m)}, training-free ({baseline_name(b)})", f"{b.results[head]['ar1p']:.1f}", f"{b.results[head]['ar1']:.1f}", "—"])
     return _md(["Modality", "AR@1%", "AR@1", "runs"], rows)
 
 
@@ -171,16 +183,84 @@ TABLES: dict[str, tuple[str, Callable[[list[Run]], str]]] = {
 }
 
 
+def is_baseline(run: Run) -> bool:
+    """A training-free baseline run (src/baseline.py) rather than a trained model."""
+    return bool(run.results.get("baseline"))
+
+
+def baseline_name(run: Run) -> str:
+    return str(run.results["baseline"]["name"])
+
+
+def best_baselines(baselines: list[Run]) -> dict[str, Run]:
+    """Head (cloud / image / fused) -> the baseline run with the highest test AR@1 for it."""
+    best: dict[str, Run] = {}
+    for b in baselines:
+        head = b.results["primary"]
+        if head not in best or b.results[head]["ar1"] > best[head].results[head]["ar1"]:
+            best[head] = b
+    return best
+
+
+def table_baselines(baselines: list[Run]) -> str:
+    """Every training-free baseline: its head, AR@1, AR@1%, the parameters it was scored with."""
+    best = {id(b) for b in best_baselines(baselines).values()}
+    rows = []
+    for b in sorted(baselines, key=lambda b: (["cloud", "image", "fused"].index(b.results["primary"]) if b.results["primary"] in ("cloud", "image", "fused") else 3,
+                                              -b.results[b.results["primary"]]["ar1"])):
+        head = b.results["primary"]
+        info = b.results["baseline"]
+        params = ", ".join(f"{k} {v}" for k, v in info["params"].items() if not isinstance(v, dict))
+        parts = "; ".join(f"{k}: {v['name']}" for k, v in info["params"].items() if isinstance(v, dict))
+        tuned = f" (best of {len(info['tuning'])} on val)" if info.get("tuning") else ""
+        mark = " (best)" if id(b) in best else ""
+        rows.append([f"{info['name']}{mark}", head, f"{b.results[head]['ar1']:.1f}", f"{b.results[head]['ar1p']:.1f}",
+                     "; ".join(x for x in (parts, params) if x) + tuned])
+    return _md(["training-free baseline", "descriptor", "AR@1", "AR@1%", "parameters"], rows)
+
+
+def latest_per_baseline(baselines: list[Run]) -> list[Run]:
+    """One run per (dataset, eval set, baseline name): the most recently written."""
+    latest: dict[tuple, Run] = {}
+    for b in sorted(baselines, key=lambda b: (b.path / "results.json").stat().st_mtime):
+        latest[(b.results.get("dataset"), b.results.get("eval_set", "test"), baseline_name(b))] = b
+    return list(latest.values())
+
+
+def baselines_for(baselines: list[Run], dataset: str, num_queries: set[int]) -> list[Run]:
+    """The baselines scored on the test set of ``dataset`` with the same number of evaluated queries."""
+    out = []
+    for b in baselines:
+        if b.results.get("dataset") != dataset or b.results.get("eval_set", "test") != "test":
+            continue
+        if num_queries and b.results[b.results["primary"]]["num_queries"] not in num_queries:
+            continue
+        out.append(b)
+    return out
+
+
 def report(runs: list[Run]) -> str:
-    """Markdown: one section per table found among the runs (datasets kept apart)."""
+    """Markdown: one section per table found among the runs (datasets kept apart), each followed by the
+    training-free baselines of its dataset and test set."""
+    baselines = latest_per_baseline([r for r in runs if is_baseline(r)])
+    learned = [r for r in runs if not is_baseline(r)]
     by_table: dict[tuple[str, str], list[Run]] = defaultdict(list)
-    for r in runs:
+    for r in learned:
         table = (r.config.get("ablation") or {}).get("table")
         by_table[(table or "runs", r.results.get("dataset", ""))].append(r)
     parts = []
     for (table, dataset), rs in sorted(by_table.items(), key=lambda kv: (kv[0][0] == "runs", kv[0])):
         title, fn = TABLES.get(table, ("Runs", table_runs))
-        parts.append(f"### {title} — {dataset or 'unknown dataset'}, {len(rs)} runs\n\n{fn(rs)}")
+        queries = {res["num_queries"] for r in rs for k, res in r.results.items() if isinstance(res, dict) and "num_queries" in res}
+        floor = baselines_for(baselines, dataset, queries)
+        body = fn(rs, floor) if fn is table_modality else fn(rs)
+        if floor:
+            body += "\n\nTraining-free baselines on the same test set:\n\n" + table_baselines(floor)
+        parts.append(f"### {title} — {dataset or 'unknown dataset'}, {len(rs)} runs\n\n{body}")
+    if baselines and not learned:
+        for dataset in sorted({b.results.get("dataset", "") for b in baselines}):
+            bs = [b for b in baselines if b.results.get("dataset", "") == dataset]
+            parts.append(f"### Training-free baselines — {dataset or 'unknown dataset'}\n\n{table_baselines(bs)}")
     return "\n\n".join(parts) + "\n"
 
 

@@ -100,10 +100,19 @@ def test_netvlad_masked_padding_ignores_padding_rows(sets):
     extra = torch.rand(9, 4, dtype=torch.float64)
     out2 = nv(torch.cat([feats, extra]), torch.cat([index, torch.full((9,), 3)]), 4)
     torch.testing.assert_close(out2[:3], out)
+    # the authors' mode lets the padding in only in training; in evaluation a descriptor does not
+    # depend on its batch either (the authors embed one element at a time)
     unmasked = NetVLAD(4, 6, cluster_size=3, mask_padding=False).double().eval()
     unmasked.load_state_dict(nv.state_dict())
     out3 = unmasked(torch.cat([feats, extra]), torch.cat([index, torch.full((9,), 3)]), 4)
-    assert not torch.allclose(out3[:3], unmasked(feats, index, b))
+    torch.testing.assert_close(out3[:3], unmasked(feats, index, b))
+    alone = torch.cat([unmasked(feats[index == i], torch.zeros(int((index == i).sum()), dtype=torch.long), 1) for i in range(b)])
+    torch.testing.assert_close(alone, out)
+    unmasked.train()
+    padded_in = unmasked(torch.cat([feats, extra]), torch.cat([index, torch.full((9,), 3)]), 4)
+    masked_train = NetVLAD(4, 6, cluster_size=3, mask_padding=True).double().train()
+    masked_train.load_state_dict(nv.state_dict())
+    assert not torch.allclose(padded_in, masked_train(torch.cat([feats, extra]), torch.cat([index, torch.full((9,), 3)]), 4))
 
 
 def test_fusions_against_formulas():

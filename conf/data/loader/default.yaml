@@ -46,5 +46,8 @@ train_image_transform:
 eval_image_transform:
   _target_: minklocpp.data.transforms.ImageTransform
   size: ${..train_image_transform.size}
-# training draws one of the N closest images of a submap (the code: 20; the paper says 15)
+# training draws one of the N closest images of a submap (the code: 20; the paper says 15)...
 train_image_choices: 20
+# ...among those taken within +- this many seconds of the submap (null: any of the N). The authors'
+# 20 frames at Oxford's 16 Hz span +-0.6 s; the validation tuples draw the same way (fixed seed)
+train_image_window_s: null

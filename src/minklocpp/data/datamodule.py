@@ -11,6 +11,7 @@ from torch.utils.data import DataLoader, DistributedSampler
 from minklocpp.data.benchmark import Benchmark, PreparedFiles
 from minklocpp.data.datasets import Collate, Element, ImageLookup, PlaceDataset
 from minklocpp.data.formats import read_lidar2image_index
+from minklocpp.data.preflight import preflight_datamodule
 from minklocpp.data.sampler import PairBatchSampler
 from minklocpp.data.transforms import ComposeCloud, ImageTransform
 from minklocpp.data.tuples import TrainingTuple, load_evaluation_sets, load_training_tuples
@@ -36,7 +37,10 @@ class PlaceRecognitionDataModule(L.LightningDataModule):
         cloud_augment / batch_augment / val_batch_augment: per-element and per-batch cloud
             augmentation (training), and the per-batch one of the validation tuples.
         train_image_transform / eval_image_transform: image transforms.
-        train_image_choices: in training an image is drawn among this many closest (20).
+        train_image_choices: in training an image is drawn among this many closest (20)...
+        train_image_window_s: ...taken within ± this many seconds of the submap (null: any); the
+            validation tuples draw the same way, with a fixed seed, so the validation loss and
+            active triplets measure what training optimises.
         skip_bad: skip (and count) elements that fail to load instead of stopping.
         prepare_if_missing: build missing prepared files in :meth:`prepare_data`; otherwise fail.
         test_set: the evaluation set the test loop uses (``test``, or ``val``).
@@ -62,6 +66,7 @@ class PlaceRecognitionDataModule(L.LightningDataModule):
         train_image_transform: ImageTransform | None = None,
         eval_image_transform: ImageTransform | None = None,
         train_image_choices: int = 20,
+        train_image_window_s: float | None = None,
         skip_bad: bool = False,
         prepare_if_missing: bool = True,
         pin_memory: bool = False,
@@ -87,6 +92,9 @@ class PlaceRecognitionDataModule(L.LightningDataModule):
         self.train_image_transform = train_image_transform or ImageTransform()
         self.eval_image_transform = eval_image_transform or ImageTransform()
         self.train_image_choices = int(train_image_choices)
+        if train_image_window_s is not None and not float(train_image_window_s) >= 0:
+            raise ValueError(f"data.loader.train_image_window_s must be >= 0 or null, got {train_image_window_s}")
+        self.train_image_window_s = None if train_image_window_s is None else float(train_image_window_s)
         self.skip_bad, self.prepare_if_missing, self.pin_memory = skip_bad, prepare_if_missing, pin_memory
         self.test_set = test_set
         self.files: PreparedFiles | None = None
@@ -120,6 +128,7 @@ class PlaceRecognitionDataModule(L.LightningDataModule):
             self.val_tuples = load_training_tuples(f.val_tuples, f.cloud_root)
         for name, files in f.eval_sets.items():
             self.layouts[name] = EvalLayout.from_pnv(*load_evaluation_sets(files.database, files.query))
+        preflight_datamodule(self, stage)  # every file the loaders will read, before the first batch
 
     # ------------------------------------------------------------------ state (checkpointed)
     def state_dict(self) -> dict:
@@ -148,7 +157,7 @@ class PlaceRecognitionDataModule(L.LightningDataModule):
         return PlaceDataset(
             elements, self.files.cloud_root, self._images, self.use_cloud, self.use_image, self.num_points, self.max_points,
             cloud_transform=self.cloud_augment if train else None, image_transform=image_transform,
-            image_choices=image_choices, train=train, seed=self.seed, skip_bad=self.skip_bad,
+            image_choices=image_choices, image_window_s=self.train_image_window_s, train=train, seed=self.seed, skip_bad=self.skip_bad,
         )
 
     def _loader(self, dataset: PlaceDataset, collate: Collate, **kw) -> DataLoader:
@@ -174,7 +183,7 @@ class PlaceRecognitionDataModule(L.LightningDataModule):
     def val_tuple_dataloader(self) -> DataLoader:
         """Validation tuples in fixed pair batches (the loss and active-triplet statistics)."""
         rank, world = self._world()
-        ds = self._dataset(self._elements(self.val_tuples), False, self.eval_image_transform, 1)
+        ds = self._dataset(self._elements(self.val_tuples), False, self.eval_image_transform, self.train_image_choices)
         sampler = PairBatchSampler([t.positives for t in self.val_tuples.values()], self.val_batch_size, self.seed + 1, 0, rank, world)
         return self._loader(ds, Collate(self.quantization_step, self.val_tuples, self.val_batch_augment, self.seed + 1), batch_sampler=sampler)
 
@@ -199,7 +208,6 @@ class PlaceRecognitionDataModule(L.LightningDataModule):
         ds = self._dataset(elements, False, self.eval_image_transform, 1)
         ds.corruption = corruption
         ds.corrupt = np.ones(len(elements), dtype=bool) if corruption is not None else None
-        ds.keys = sel  # the same per-element randomness (point subsets) as the full evaluation set
         return self._loader(ds, Collate(self.quantization_step), batch_size=self.eval_batch_size, shuffle=False)
 
     def val_dataloader(self) -> list[DataLoader]:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
@@ -56,11 +57,22 @@ class ImageLookup:
         self.pattern = pattern
         self.index = index
 
-    def candidates(self, element: Element) -> list[Path]:
+    def candidates(self, element: Element, window_s: float | None = None) -> list[Path]:
+        """Image files of ``element``, closest in time first; with ``window_s``, only those taken within
+        ± ``window_s`` seconds of the submap's timestamp (the closest always, whatever its distance).
+        Timestamps are in microseconds (Oxford, the synthetic benchmark)."""
         ts = self.index.get(element.timestamp)
         if not ts:
             raise DataFormatError(f"lidar2image index: no images for lidar timestamp {element.timestamp} ({element.rel_path})")
+        if window_s is not None:
+            ts = [ts[0]] + [t for t in ts[1:] if abs(int(t) - element.timestamp) <= window_s * 1e6]
         return [self.image_root / self.pattern.format(run=element.run, timestamp=t) for t in ts]
+
+
+def element_key(rel_path: str) -> int:
+    """A stable 32-bit key of a submap (its relative path): every random choice made for an element at
+    evaluation (its point subset) depends on the submap alone, not on its set, position or batch."""
+    return zlib.crc32(rel_path.replace("\\", "/").encode("utf-8"))
 
 
 def _rng(*key: int) -> np.random.Generator:
@@ -81,6 +93,8 @@ class PlaceDataset(Dataset):
         image_transform: image transform (augmenting in training).
         image_choices: pick uniformly among this many closest images (training: the authors use
             all 20); 1 takes the closest (evaluation).
+        image_window_s: and only among those taken within ± this many seconds of the submap (None:
+            no limit). The authors' 20 frames at Oxford's 16 Hz span ± 0.6 s.
         train: True draws fresh randomness every epoch; False is the same every call.
         skip_bad: return None for an unreadable element (counted by the collate function)
             instead of raising the error naming its file.
@@ -100,6 +114,7 @@ class PlaceDataset(Dataset):
         cloud_transform: ComposeCloud | None = None,
         image_transform: ImageTransform | None = None,
         image_choices: int = 1,
+        image_window_s: float | None = None,
         train: bool = False,
         seed: int = 0,
         skip_bad: bool = False,
@@ -118,12 +133,13 @@ class PlaceDataset(Dataset):
         self.cloud_transform = cloud_transform
         self.image_transform = image_transform or ImageTransform()
         self.image_choices = max(int(image_choices), 1)
+        self.image_window_s = None if image_window_s is None else float(image_window_s)
         self.train, self.seed, self.skip_bad = train, int(seed), skip_bad
         self.corruption = corruption
         self.corrupt = np.ones(len(self.elements), dtype=bool) if corrupt is None and corruption is not None else corrupt
-        # per-element random streams are keyed by these (default: the index), so a subset of a set
-        # can reproduce the full set's point subsets
-        self.keys = np.arange(len(self.elements))
+        # per-element random streams are keyed by the submap's identity (its relative path), so a submap
+        # gets the same point subset in every set, at every position, in every batch
+        self.keys = np.asarray([element_key(e.rel_path) for e in self.elements], dtype=np.int64)
         self.epoch = 0
 
     def set_epoch(self, epoch: int) -> None:
@@ -138,7 +154,7 @@ class PlaceDataset(Dataset):
         return keep_points(check_submap(read_cloud_bin(path, self.num_points), path), self.max_points, rng)
 
     def load_image(self, i: int, rng: np.random.Generator) -> np.ndarray:
-        cands = self.images.candidates(self.elements[i])
+        cands = self.images.candidates(self.elements[i], self.image_window_s if self.image_choices > 1 else None)
         k = min(self.image_choices, len(cands))
         return read_image(cands[int(rng.integers(0, k))] if k > 1 else cands[0])
 

@@ -78,8 +78,10 @@ class NetVLAD(nn.Module):
         cluster_size: K (64 in MinkLoc3D).
         gating: add context gating (NetVLAD-CG).
         mask_padding: the authors zero-pad sparse samples to a common length and let the padding
-            rows take part in the soft assignment (and the assignment BatchNorm statistics);
-            ``False`` reproduces that, ``True`` ignores the padding rows.
+            rows take part in the soft assignment (and the assignment BatchNorm statistics) in
+            training; ``False`` reproduces that, ``True`` ignores the padding rows. Outside training
+            the padding is always ignored, so a descriptor does not depend on the other elements of
+            its batch (as in the authors' evaluation, which embeds one element at a time).
     """
 
     def __init__(self, feature_size: int, output_dim: int, cluster_size: int = 64, gating: bool = False, mask_padding: bool = False) -> None:
@@ -99,7 +101,7 @@ class NetVLAD(nn.Module):
         x, mask = segment_pad(feats, index, batch_size)  # (B, M, C), (B, M)
         b, m, c = x.shape
         logits = x @ self.cluster_weights  # (B, M, K)
-        if self.mask_padding:
+        if self.mask_padding or not self.training:
             flat = logits[mask]
             assign = torch.zeros_like(logits)
             assign[mask] = torch.softmax(self.bn1(flat), dim=-1)
