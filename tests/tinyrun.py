@@ -57,13 +57,14 @@ def run_script(script: str, overrides: list[str], timeout: float = 600, extra_en
 
 class KillAfterEpoch(L.Callback):
     """Test only: SIGKILL this process during the epoch after ``epoch`` (after its first batch), i.e.
-    once epoch ``epoch`` and its checkpoints are complete and some later work is lost."""
+    once epoch ``epoch`` and its checkpoints are complete and some later work is lost. A resumed fit (the
+    run keeps its config, this callback included) is not killed."""
 
     def __init__(self, epoch: int) -> None:
         self.epoch = int(epoch)
 
     def on_train_batch_end(self, trainer: L.Trainer, pl_module: L.LightningModule, outputs, batch, batch_idx: int) -> None:  # noqa: ANN001
-        if trainer.current_epoch == self.epoch + 1 and batch_idx == 0:
+        if trainer.current_epoch == self.epoch + 1 and batch_idx == 0 and trainer.ckpt_path is None:
             import signal
 
             os.kill(os.getpid(), signal.SIGKILL)

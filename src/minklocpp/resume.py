@@ -3,7 +3,8 @@
 ``ckpt_path=<run dir> | <run>/checkpoints/<file>.ckpt | last`` continues the run with the config saved in
 ``<run>/.hydra/config.yaml``; overrides on the resume command line that would change that config are
 refused with a diff, unless ``resume_allow_overrides=true`` (the change is then written to the run's
-config and recorded in ``<run>/resume_overrides.yaml``). A finished run (``results.json`` or
+config and recorded in ``<run>/resume_overrides.yaml``). Locations (``paths.*``) and how this machine runs
+the job (``threads``, progress bar) may change without it; they are recorded too. A finished run (``results.json`` or
 ``finished.json``) is never resumed, so its results are never overwritten.
 """
 
@@ -13,7 +14,7 @@ import datetime as _dt
 import json
 import logging
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -30,6 +31,15 @@ RESUME_RECORD = "resume_overrides.yaml"
 RESUME_KEYS = {"ckpt_path", "resume_allow_overrides"}
 # keys that differ between launches by construction (Hydra's output directory)
 _IGNORED = {"ckpt_path", "resume_allow_overrides", "paths.output_dir"}
+# where things are on this machine, and how it runs here: taken from the resume command line without a
+# refusal (a moved log or data folder, another machine), and recorded like any other change
+LOCATION_PREFIXES = ("paths.",)
+RUNTIME_KEYS = {"threads", "trainer.enable_progress_bar", "trainer.enable_model_summary"}
+
+
+def is_location(key: str) -> bool:
+    """A key that says where files are or how this machine runs the job, not what the run computes."""
+    return key in RUNTIME_KEYS or key.startswith(LOCATION_PREFIXES)
 
 
 class ResumeError(RuntimeError):
@@ -44,6 +54,14 @@ class Resume:
     ckpt: Path
     cfg: DictConfig
     checkpoint: dict
+    # allowed changes to the run's config (key -> (old, new)) and the overrides that made them
+    changes: dict[str, tuple[Any, Any]] = field(default_factory=dict)
+    overrides: list[str] = field(default_factory=list)
+
+    def record(self) -> None:
+        """Write the allowed changes into the run directory (call once the new config is known to work)."""
+        if self.changes:
+            _record(self.run_dir, self.overrides, self.changes, self.cfg)
 
 
 def is_finished(run_dir: Path) -> bool:
@@ -188,6 +206,12 @@ def apply_changes(saved: DictConfig, diff: dict[str, tuple[Any, Any]]) -> DictCo
 def _record(run_dir: Path, overrides: list[str], diff: dict[str, tuple[Any, Any]], new_cfg: DictConfig) -> None:
     """Write the allowed change: resume_overrides.yaml (appended), .hydra/config.yaml (the config the run
     now uses; the first one is kept as config.initial.yaml) and .hydra/overrides.yaml."""
+    new_cfg = new_cfg.copy()
+    with open_dict(new_cfg):
+        # as Hydra saves it: the output directory is the launch's, the resume keys are unset
+        new_cfg.paths.output_dir = "${hydra:runtime.output_dir}"
+        new_cfg.ckpt_path = None
+        new_cfg.resume_allow_overrides = False
     hydra_dir = run_dir / ".hydra"
     initial = hydra_dir / "config.initial.yaml"
     if not initial.is_file():
@@ -238,23 +262,23 @@ def prepare_resume(cfg: DictConfig, config_name: str = "train") -> Resume:
     except Exception as e:  # noqa: BLE001 - composition errors of the user's overrides
         raise ResumeError(f"ckpt_path={cfg.ckpt_path}: cannot check the overrides {new} against the run's config: {e}") from e
     allowed = bool(cfg.get("resume_allow_overrides", False))
-    if diff and not allowed:
+    refused = {k: v for k, v in diff.items() if not is_location(k)}
+    if refused and not allowed:
         raise ResumeError(
             f"ckpt_path={cfg.ckpt_path}: resuming {run_dir} with overrides that change its config ({saved_path}):\n"
-            f"{format_diff(diff)}\n"
+            f"{format_diff(refused)}\n"
             "A resumed run keeps its own config. Drop these overrides (they are not needed to resume), start a new run, "
             f"or pass resume_allow_overrides=true to apply them (recorded in {run_dir / RESUME_RECORD})."
         )
     run_cfg = apply_changes(saved, diff) if diff else OmegaConf.create(OmegaConf.to_container(saved, resolve=False))
     if diff:
-        log.warning("resume_allow_overrides=true: changing the config of %s:\n%s", run_dir, format_diff(diff))
-        _record(run_dir, new, diff, run_cfg)
+        log.warning("changing the config of %s on resume:\n%s", run_dir, format_diff(diff))
     with open_dict(run_cfg):
         run_cfg.paths.output_dir = str(run_dir)
         run_cfg.ckpt_path = str(ckpt)
         run_cfg.resume_allow_overrides = allowed
     OmegaConf.set_struct(run_cfg, True)
-    return Resume(run_dir, ckpt, run_cfg, checkpoint)
+    return Resume(run_dir, ckpt, run_cfg, checkpoint, diff, new)
 
 
 # ----------------------------------------------------------------------------- architecture

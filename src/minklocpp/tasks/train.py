@@ -39,7 +39,9 @@ def train(cfg: DictConfig) -> float | None:
     datamodule = build_datamodule(cfg)
     module = build_module(cfg)
     if resume is not None:
-        check_weights_fit(module.state_dict(), resume.checkpoint.get("state_dict", {}), resume.ckpt)
+        check_weights_fit(module.state_dict(), resume.checkpoint.get("state_dict", {}), resume.ckpt, list(resume.changes))
+        if trainer_is_rank_zero():
+            resume.record()
     plugins = [SafeCheckpointIO()]
     if cfg.trainer.get("plugins"):
         plugins = list(hydra.utils.instantiate(cfg.trainer.plugins)) + plugins
@@ -64,6 +66,11 @@ def train(cfg: DictConfig) -> float | None:
     if trainer.is_global_zero:
         mark_finished(out, "test" if cfg.get("test") else "fit", os.path.relpath(best, out.resolve()) if best and _inside(best, out) else best)
     return value
+
+
+def trainer_is_rank_zero() -> bool:
+    """True outside DDP child processes (Lightning sets LOCAL_RANK / NODE_RANK in the processes it launches)."""
+    return os.environ.get("LOCAL_RANK", "0") == "0" and os.environ.get("NODE_RANK", "0") == "0"
 
 
 def refuse_existing_run(out: Path) -> None:
