@@ -58,7 +58,7 @@ def test_index_refuses_another_model_or_size_and_bad_input(tmp_path):
 def built_index(trained_run, tiny_pnv):
     tmp, run, _ = trained_run
     out = tmp / "index"
-    ckpt = json.loads((run / "results.json").read_text())["checkpoint"]
+    ckpt = str(run / json.loads((run / "results.json").read_text())["checkpoint"])  # relative to the run dir
     proc = run_script("index.py", tiny_overrides(tiny_pnv, tmp, tmp / "index_run", data_only=True) + [f"ckpt_path={ckpt}", f"out={out}"])
     assert proc.returncode == 0, proc.stderr[-3000:]
     return out, ckpt
@@ -127,7 +127,7 @@ def test_eval_robustness_table_and_fallback(trained_run, tiny_pnv):
     tmp, run, _ = trained_run
     res = json.loads((run / "results.json").read_text())
     out = tmp / "robust"
-    proc = run_script("eval.py", tiny_overrides(tiny_pnv, tmp, out) + [f"ckpt_path={res['checkpoint']}", "eval.corruptions=[all]"])
+    proc = run_script("eval.py", tiny_overrides(tiny_pnv, tmp, out) + [f"ckpt_path={run / res['checkpoint']}", "eval.corruptions=[all]"])
     assert proc.returncode == 0, proc.stderr[-3000:]
     doc = json.loads((out / "results.json").read_text())
     rows = {r["corruption"]: r for r in doc["robustness"]}

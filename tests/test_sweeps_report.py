@@ -144,8 +144,8 @@ def test_optuna_two_trials_persist_and_resume(tiny_pnv, tmp_path):
     study = optuna.load_study(study_name="minklocpp_loss_weights", storage=f"sqlite:///{db}")
     assert len(study.trials) == 2 and all(t.state == optuna.trial.TrialState.COMPLETE for t in study.trials)
     assert all(t.params["loss.alpha"] + t.params["loss.beta"] <= 1 + 1e-12 for t in study.trials)
-    # the same command continues the stored study
-    proc = run_script("train.py", ov + ["hydra.sweeper.n_trials=1"], timeout=900)
+    # the same command continues the stored study: n_trials is the study's total
+    proc = run_script("train.py", ov + ["hydra.sweeper.n_trials=3"], timeout=900)
     assert proc.returncode == 0, proc.stderr[-4000:]
     assert len(optuna.load_study(study_name="minklocpp_loss_weights", storage=f"sqlite:///{db}").trials) == 3
 

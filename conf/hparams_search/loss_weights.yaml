@@ -4,8 +4,10 @@
 # be resumed and shared by several workers (any SQLAlchemy URL: hydra.sweeper.storage=postgresql://...):
 #   python src/train.py hparams_search=loss_weights
 #   python src/train.py hparams_search=loss_weights hydra.sweeper.n_trials=20 hydra/launcher=parallel_cpu threads=1
+# n_trials is the total of the study: rerunning the command continues it up to that many trials (a killed
+# worker's RUNNING trials are marked failed and redone); each trial's sampler seed is seed + trial number.
 defaults:
-  - override /hydra/sweeper: optuna
+  - override /hydra/sweeper: resumable_optuna
   - override /preset: sweep
 
 optimized_metric: val/ar1_best
@@ -15,7 +17,6 @@ ablation:
 hydra:
   mode: MULTIRUN
   sweeper:
-    _target_: hydra_plugins.hydra_optuna_sweeper.optuna_sweeper.OptunaSweeper
     storage: sqlite:///${mkdir:${paths.log_dir}/optuna}/loss_weights.db
     study_name: minklocpp_loss_weights
     direction: maximize
@@ -23,6 +24,7 @@ hydra:
     n_jobs: 1
     sampler:
       _target_: optuna.samplers.TPESampler
+      _partial_: true
       seed: 42
       n_startup_trials: 4
     params:

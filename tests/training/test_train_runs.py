@@ -38,7 +38,8 @@ def test_train_writes_results_descriptors_diagnostics_and_checkpoints(trained_ru
         r = res[name]
         assert len(r["recall_at_n"]) == 25 and 0 <= r["ar1"] <= 100 and r["num_pairs"] > 0
         assert np.all(np.diff(r["recall_at_n"]) >= -1e-9)
-    assert res["checkpoint"] and Path(res["checkpoint"]).is_file() and "val_ar1" in Path(res["checkpoint"]).name
+    # the checkpoint is named relative to the run directory (which may move)
+    assert res["checkpoint"] and (run / res["checkpoint"]).is_file() and "val_ar1_" in Path(res["checkpoint"]).name
     d = np.load(run / "descriptors.npz")
     assert d["fused"].shape[1] == 256 and d["cloud"].shape[1] == 128 and d["image"].shape[1] == 128
     assert d["run"].shape[0] == d["fused"].shape[0] == d["position"].shape[0] == d["is_query"].shape[0]
@@ -79,7 +80,7 @@ def test_eval_reproduces_the_test_results_of_the_checkpoint(trained_run, tiny_pn
     tmp, run, _ = trained_run
     res = _results(run)
     out = tmp / "eval"
-    proc = run_script("eval.py", tiny_overrides(tiny_pnv, tmp, out) + [f"ckpt_path={res['checkpoint']}"])
+    proc = run_script("eval.py", tiny_overrides(tiny_pnv, tmp, out) + [f"ckpt_path={run / res['checkpoint']}"])
     _ok(proc)
     ev = _results(out)
     for name in ("fused", "cloud", "image"):
@@ -162,7 +163,7 @@ def test_ddp_two_processes_and_gathered_metrics(tiny_pnv, tmp_path):
     assert res["fused"]["num_pairs"] > 0
     # the 2-process test metric equals a single-process evaluation of the same checkpoint
     out = tmp_path / "eval"
-    ev = run_script("eval.py", tiny_overrides(tiny_pnv, tmp_path, out) + [f"ckpt_path={res['checkpoint']}"])
+    ev = run_script("eval.py", tiny_overrides(tiny_pnv, tmp_path, out) + [f"ckpt_path={run / res['checkpoint']}"])
     _ok(ev)
     single = _results(out)
     for name in ("fused", "cloud", "image"):
@@ -178,7 +179,7 @@ def test_kill_and_resume_matches_an_uninterrupted_run(tiny_pnv, tmp_path):
     part = tmp_path / "part"
     killed = run_script("train.py", common + [f"hydra.run.dir={part}", "+callbacks.kill._target_=tinyrun.KillAfterEpoch", "+callbacks.kill.epoch=1"])
     assert killed.returncode == -9, killed.stderr[-2000:]
-    assert torch.load(part / "checkpoints" / "last.ckpt", weights_only=False)["epoch"] == 1
+    assert torch.load(part / "checkpoints" / "last.ckpt", weights_only=True)["epoch"] == 1
     assert not (part / "results.json").exists()
     resumed = run_script("train.py", common + [f"hydra.run.dir={tmp_path / 'resume_launch'}", f"ckpt_path={part}"])
     _ok(resumed)
@@ -188,8 +189,8 @@ def test_kill_and_resume_matches_an_uninterrupted_run(tiny_pnv, tmp_path):
         assert b[name]["recall_at_n"] == pytest.approx(a[name]["recall_at_n"], abs=1e-9)
     da, db = np.load(full / "descriptors.npz"), np.load(part / "descriptors.npz")
     np.testing.assert_allclose(db["fused"], da["fused"], rtol=1e-5, atol=1e-6)
-    ca = torch.load(full / "checkpoints" / "last.ckpt", weights_only=False)
-    cb = torch.load(part / "checkpoints" / "last.ckpt", weights_only=False)
+    ca = torch.load(full / "checkpoints" / "last.ckpt", weights_only=True)
+    cb = torch.load(part / "checkpoints" / "last.ckpt", weights_only=True)
     assert ca["epoch"] == cb["epoch"] == 2 and ca["global_step"] == cb["global_step"] > 0
     assert ca["PlaceRecognitionDataModule"]["batch_size"] == cb["PlaceRecognitionDataModule"]["batch_size"]
     # the final weights, optimizer moments and LR schedule are those of the uninterrupted run

@@ -1,0 +1,167 @@
+"""The Optuna sweeper, for studies that resume and are shared by several workers.
+
+On top of ``hydra-optuna-sweeper`` (``hydra/sweeper: resumable_optuna``):
+
+- **stale trials**: while its jobs run, the sweeper records a heartbeat on each of its RUNNING trials
+  (every ``heartbeat_interval_s``); at start, a RUNNING trial whose last heartbeat (or start, if it has
+  none) is older than ``stale_after_s`` belongs to a worker that died, and is marked FAIL;
+- **sampler seed from the study**: the sampler (configured with ``_partial_: true``) is built afresh for
+  each trial with ``seed + trial.number``, so a restart or a second worker never re-proposes the points
+  of earlier trials, while one study stays reproducible;
+- **n_trials is the study's total**: trials already COMPLETE or PRUNED, and RUNNING ones of live workers,
+  count toward it; a worker runs only the trials still to go (0 when the study is done).
+"""
+
+from __future__ import annotations
+
+import functools
+import logging
+import threading
+import time
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+import optuna
+from hydra_plugins.hydra_optuna_sweeper._impl import OptunaSweeperImpl
+from hydra_plugins.hydra_optuna_sweeper.optuna_sweeper import OptunaSweeper
+from omegaconf import DictConfig, OmegaConf
+from optuna.trial import Trial, TrialState
+
+log = logging.getLogger(__name__)
+
+HEARTBEAT = "minklocpp:heartbeat"
+SEED = "minklocpp:sampler_seed"
+FAIL_REASON = "minklocpp:fail_reason"
+
+
+def fail_stale_trials(study: optuna.Study, stale_after_s: float, now: float | None = None) -> list[int]:
+    """Mark FAIL every RUNNING trial without a heartbeat (or, lacking one, a start) in the last
+    ``stale_after_s`` seconds; returns their trial numbers."""
+    now = time.time() if now is None else now
+    storage = study._storage
+    failed = []
+    for t in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
+        beat = t.system_attrs.get(HEARTBEAT)
+        last = float(beat) if beat is not None else (t.datetime_start.timestamp() if t.datetime_start else now)
+        if now - last > stale_after_s:
+            storage.set_trial_system_attr(t._trial_id, FAIL_REASON, f"stale: no heartbeat for {now - last:.0f} s (> {stale_after_s:g} s)")
+            storage.set_trial_state(t._trial_id, TrialState.FAIL)
+            failed.append(t.number)
+    return failed
+
+
+def counted_trials(study: optuna.Study) -> dict[str, int]:
+    """Trials that count toward ``n_trials``: finished (COMPLETE, PRUNED) and running elsewhere."""
+    states = [t.state for t in study.get_trials(deepcopy=False)]
+    return {"complete": states.count(TrialState.COMPLETE), "pruned": states.count(TrialState.PRUNED),
+            "running": states.count(TrialState.RUNNING), "failed": states.count(TrialState.FAIL)}
+
+
+class _Heartbeat:
+    """A daemon thread that stamps :data:`HEARTBEAT` on the trials this worker runs."""
+
+    def __init__(self, storage: Any, interval_s: float) -> None:
+        self.storage, self.interval_s = storage, float(interval_s)
+        self.trial_ids: set[int] = set()
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="optuna-heartbeat", daemon=True)
+
+    def add(self, trial_id: int) -> None:
+        with self._lock:
+            self.trial_ids.add(trial_id)
+        self.beat(trial_id)
+
+    def beat(self, trial_id: int) -> None:
+        try:
+            self.storage.set_trial_system_attr(trial_id, HEARTBEAT, time.time())
+        except Exception:  # noqa: BLE001 - a finished trial cannot be updated: stop beating for it
+            with self._lock:
+                self.trial_ids.discard(trial_id)
+
+    def _run(self) -> None:
+        while not self._stop.wait(self.interval_s):
+            with self._lock:
+                ids = list(self.trial_ids)
+            for i in ids:
+                self.beat(i)
+
+    def __enter__(self) -> "_Heartbeat":
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._stop.set()
+        self._thread.join(timeout=5)
+
+
+class _ResumableImpl(OptunaSweeperImpl):
+    def __init__(self, *args: Any, heartbeat_interval_s: float, stale_after_s: float, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        if not float(heartbeat_interval_s) > 0 or not float(stale_after_s) > float(heartbeat_interval_s):
+            raise ValueError(f"hydra.sweeper: need 0 < heartbeat_interval_s < stale_after_s, got {heartbeat_interval_s}, {stale_after_s}")
+        self.heartbeat_interval_s, self.stale_after_s = float(heartbeat_interval_s), float(stale_after_s)
+        self.total_trials = int(self.n_trials)
+        self.sampler_factory: Callable[..., optuna.samplers.BaseSampler] | None = None
+        self.base_seed = 0
+        sampler = self.sampler
+        if isinstance(sampler, functools.partial) and sampler.func is not optuna.samplers.GridSampler:
+            self.sampler_factory = sampler
+            self.base_seed = int(sampler.keywords.get("seed") or 0)
+            self.sampler = sampler(seed=self.base_seed)
+        elif not isinstance(sampler, functools.partial):
+            log.warning("hydra.sweeper.sampler is not a partial (_partial_: true): its seed cannot follow the study, "
+                        "so a restarted study may re-propose earlier points")
+        self._heartbeat: _Heartbeat | None = None
+
+    def _configure_trials(self, trials: list[Trial], search_space_distributions: dict, fixed_params: dict) -> Sequence[Sequence[str]]:
+        overrides: list[Sequence[str]] = []
+        for trial in trials:
+            if self.sampler_factory is not None:
+                seed = self.base_seed + trial.number
+                trial.study.sampler = self.sampler_factory(seed=seed)
+                trial.set_system_attr(SEED, seed)
+            if self._heartbeat is not None:
+                self._heartbeat.add(trial._trial_id)
+            overrides.extend(super()._configure_trials([trial], search_space_distributions, fixed_params))
+        return overrides
+
+    def sweep(self, arguments: list[str]) -> None:
+        study = optuna.create_study(study_name=self.study_name, storage=self.storage, sampler=self.sampler,
+                                    directions=self._get_directions(), load_if_exists=True)
+        stale = fail_stale_trials(study, self.stale_after_s)
+        if stale:
+            log.warning("study %s: trials %s were RUNNING without a heartbeat for over %g s (their worker died): marked FAIL",
+                        study.study_name, stale, self.stale_after_s)
+        counts = counted_trials(study)
+        done = counts["complete"] + counts["pruned"] + counts["running"]
+        to_go = max(self.total_trials - done, 0)
+        log.info("study %s: %d complete, %d pruned, %d running elsewhere, %d failed; n_trials=%d in total: %d to run here",
+                 study.study_name, counts["complete"], counts["pruned"], counts["running"], counts["failed"], self.total_trials, to_go)
+        if to_go == 0:
+            if counts["complete"]:
+                best = study.best_trial
+                Path(self.config.hydra.sweep.dir).mkdir(parents=True, exist_ok=True)
+                OmegaConf.save(OmegaConf.create({"name": "optuna", "best_params": best.params, "best_value": best.value}),
+                               f"{self.config.hydra.sweep.dir}/optimization_results.yaml")
+            log.info("study %s already has n_trials=%d trials: nothing to run (raise hydra.sweeper.n_trials to continue it)",
+                     study.study_name, self.total_trials)
+            return
+        self.n_trials = to_go
+        with _Heartbeat(study._storage, self.heartbeat_interval_s) as hb:
+            self._heartbeat = hb
+            try:
+                super().sweep(arguments)
+            finally:
+                self._heartbeat = None
+
+
+class ResumableOptunaSweeper(OptunaSweeper):
+    """``OptunaSweeper`` with heartbeats, stale-trial cleanup, a study-derived sampler seed and
+    ``n_trials`` as the study's total (see the module doc)."""
+
+    def __init__(self, sampler: Any, direction: Any, storage: Any | None, study_name: str | None, n_trials: int, n_jobs: int,
+                 max_failure_rate: float = 0.0, search_space: DictConfig | None = None, custom_search_space: str | None = None,
+                 params: DictConfig | None = None, heartbeat_interval_s: float = 30.0, stale_after_s: float = 300.0) -> None:
+        self.sweeper = _ResumableImpl(sampler, direction, storage, study_name, n_trials, n_jobs, max_failure_rate, search_space,
+                                      custom_search_space, params, heartbeat_interval_s=heartbeat_interval_s, stale_after_s=stale_after_s)

@@ -1,0 +1,64 @@
+"""Studies that resume: a dead worker's RUNNING trial is marked failed at start, a restart proposes new
+points (the sampler seed follows the trial number), and n_trials is the study's total."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import optuna
+import pytest
+from optuna.trial import TrialState
+
+from run_helpers import ok, run
+from tinyrun import tiny_overrides
+
+STUDY = "minklocpp_loss_weights"
+
+
+def _sweep(tiny_pnv: dict, tmp_path: Path, db: Path, n_trials: int, name: str) -> None:
+    ok(run("train.py", tiny_overrides(tiny_pnv, tmp_path) + [
+        "hparams_search=loss_weights", "debug=fast_dev_run", f"hydra.sweeper.storage=sqlite:///{db}",
+        f"hydra.sweep.dir={tmp_path / name}", f"hydra.sweeper.n_trials={n_trials}"], timeout=900))
+
+
+def test_stale_trials_fail_new_points_are_proposed_and_n_trials_is_the_total(tiny_pnv, tmp_path):
+    from hydra_plugins.minklocpp_study.resumable_optuna import HEARTBEAT, SEED
+
+    db = tmp_path / "study.db"
+    storage = f"sqlite:///{db}"
+    study = optuna.create_study(study_name=STUDY, storage=storage, direction="maximize")
+    dead = study.ask()  # a worker that died an hour ago
+    study._storage.set_trial_system_attr(dead._trial_id, HEARTBEAT, time.time() - 3600)
+    alive = study.ask()  # a worker that is still running (fresh heartbeat)
+    study._storage.set_trial_system_attr(alive._trial_id, HEARTBEAT, time.time())
+
+    _sweep(tiny_pnv, tmp_path, db, n_trials=3, name="first")
+    trials = optuna.load_study(study_name=STUDY, storage=storage).trials
+    assert trials[dead.number].state == TrialState.FAIL and "stale" in trials[dead.number].system_attrs["minklocpp:fail_reason"]
+    assert trials[alive.number].state == TrialState.RUNNING
+    done = [t for t in trials if t.state == TrialState.COMPLETE]
+    assert len(done) == 2  # 3 in total: the live trial elsewhere counts, the dead one does not
+
+    # the same command again with a larger total continues the study by the difference
+    _sweep(tiny_pnv, tmp_path, db, n_trials=4, name="second")
+    trials = optuna.load_study(study_name=STUDY, storage=storage).trials
+    done = [t for t in trials if t.state == TrialState.COMPLETE]
+    assert len(done) == 3 and len(trials) == 5
+    assert [t.system_attrs[SEED] for t in done] == [42 + t.number for t in done]
+    alphas = [t.params["loss.alpha"] for t in done]
+    assert len(set(alphas)) == len(alphas), alphas  # a restart does not re-propose earlier points
+
+    # a study that has its total runs nothing more
+    _sweep(tiny_pnv, tmp_path, db, n_trials=4, name="third")
+    assert len(optuna.load_study(study_name=STUDY, storage=storage).trials) == 5
+
+
+def test_fail_stale_trials_uses_the_start_time_without_a_heartbeat(tmp_path):
+    from hydra_plugins.minklocpp_study.resumable_optuna import fail_stale_trials
+
+    study = optuna.create_study(storage=f"sqlite:///{tmp_path / 's.db'}")
+    t = study.ask()
+    assert fail_stale_trials(study, stale_after_s=300, now=time.time() + 60) == []
+    assert fail_stale_trials(study, stale_after_s=300, now=time.time() + 600) == [t.number]
+    assert study.trials[0].state == TrialState.FAIL
