@@ -59,3 +59,53 @@ def active_triplet_curves(runs: list[Run]) -> Figure:
     axes[0][-1].legend(fontsize=7, loc="lower left")
     fig.tight_layout()
     return fig
+
+
+HEADS_SHOWN = (("fused", "fused"), ("cloud", "cloud (PC)"), ("image", "image (RGB)"))
+
+
+def learning_curves(runs: list[Run], baselines: dict[str, Run], label) -> Figure:  # noqa: ANN001 - label: Run -> str
+    """One panel per descriptor (fused, cloud, image): validation AR@1 per epoch of every run (runs with
+    the same label averaged over seeds), and the best training-free baseline of that descriptor on the
+    validation set (its tuned setting) as a dashed horizontal line; test AR@1 of each are in the legend.
+
+    Raises:
+        ValueError: when no run has a learning curve (history.json).
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    groups: dict[str, list[Run]] = {}
+    for r in runs:
+        if r.history:
+            groups.setdefault(label(r), []).append(r)
+    if not groups:
+        raise ValueError("no run has a learning curve (history.json)")
+    heads = [(h, t) for h, t in HEADS_SHOWN if any(h in r.results for rs in groups.values() for r in rs)]
+    fig, axes = plt.subplots(1, len(heads), figsize=(5.2 * len(heads), 4.2), squeeze=False)
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for ax, (head, title) in zip(axes[0], heads):
+        for k, (name, rs) in enumerate(groups.items()):
+            series = [{h["epoch"]: h["val"].get(f"ar1_{head}") for h in r.history if h["val"].get(f"ar1_{head}") is not None} for r in rs]
+            epochs = sorted(set.intersection(*(set(s) for s in series)))
+            if not epochs:
+                continue
+            mean = [float(np.mean([s[e] for s in series])) for e in epochs]
+            test = [r.results[head]["ar1"] for r in rs if r.results.get(head)]
+            ax.plot(np.array(epochs) + 1, mean, marker=".", color=colours[k % len(colours)],
+                    label=f"{name} (test {np.mean(test):.1f})" if test else name)
+        tuning = baselines[head].results["baseline"].get("tuning") if head in baselines else None
+        if tuning:
+            b = baselines[head]
+            val = max(t["val_ar1"] for t in tuning)
+            ax.axhline(val, color="black", ls="--", lw=1,
+                       label=f"training-free {b.results['baseline']['name']} (val {val:.1f}, test {b.results[head]['ar1']:.1f})")
+        ax.set_title(f"{title}: validation AR@1 per epoch")
+        ax.set_xlabel("epoch")
+        ax.set_ylabel("AR@1 (%)")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    return fig

@@ -162,6 +162,47 @@ def table_optuna(runs: list[Run]) -> str:
     return head + _md(["α", "β", "val AR@1 (objective)", "test AR@1", "test AR@1%"], rows)
 
 
+def run_label(run: Run) -> str:
+    """The learning-study lever of a run (``lever.name``), else its preset/experiment and seed."""
+    lever = run.config.get("lever")
+    if lever is not None and lever.get("name"):
+        return str(lever.name)
+    return f"{run.path.name} (seed {run.config.get('seed')})"
+
+
+def plateau_gain(history: list[dict], key: str = "ar1") -> float | None:
+    """Gain of validation ``key`` (primary) over the last 20 % of the epochs: best of the whole run minus
+    best before that stretch (points); None with fewer than 5 epochs."""
+    vals = [h["val"].get(key) for h in history if h.get("val", {}).get(key) is not None]
+    if len(vals) < 5:
+        return None
+    cut = len(vals) - max(1, round(0.2 * len(vals)))
+    return float(max(vals) - max(vals[:cut]))
+
+
+def table_learning(runs: list[Run]) -> str:
+    """The learning study: per lever (mean over seeds), test AR@1 per head, best validation AR@1,
+    its epoch, the validation gain over the last 20 % of the epochs, the last batch size, minutes."""
+    groups: dict[str, list[Run]] = defaultdict(list)
+    for r in runs:
+        groups[run_label(r)].append(r)
+    rows = []
+    for label, rs in groups.items():
+        def head(name: str) -> str:
+            return mean_std(r.results[name]["ar1"] if r.results.get(name) else None for r in rs)
+
+        hist = [r.history for r in rs if r.history]
+        best_epoch = [int(np.argmax([h["val"].get("ar1", -1) for h in H])) for H in hist]
+        minutes = [sum(h.get("seconds") or 0 for h in H) / 60 for H in hist]
+        changes = str((rs[0].config.get("lever") or {}).get("changes", ""))
+        rows.append([label, changes, head("fused"), head("cloud"), head("image"),
+                     mean_std(r.results.get("val_ar1_best") for r in rs), mean_std(best_epoch),
+                     mean_std(plateau_gain(H) for H in hist), mean_std(H[-1].get("batch_size") for H in hist),
+                     mean_std(minutes), str(len(rs))])
+    return _md(["lever", "change", "test AR@1 fused", "cloud", "image", "best val AR@1", "at epoch", "val gain, last 20 %",
+                "last batch", "train min", "runs"], rows)
+
+
 def table_runs(runs: list[Run]) -> str:
     """Any runs: AR@1 / AR@1% per descriptor."""
     rows = []
@@ -180,6 +221,7 @@ TABLES: dict[str, tuple[str, Callable[[list[Run]], str]]] = {
     "pooling": ("Pooling (paper Tab. V)", table_pooling),
     "aggregation": ("Aggregation of the descriptors (paper Tab. VI)", table_aggregation),
     "optuna_loss_weights": ("Optuna study over the loss weights", table_optuna),
+    "learning": ("Learning study: one lever at a time (docs/learning.md)", table_learning),
 }
 
 
@@ -265,17 +307,32 @@ def report(runs: list[Run]) -> str:
 
 
 def write_plots(runs: list[Run], folder: Path) -> list[Path]:
-    """``active_triplets_<dataset>.png`` in ``folder`` for each loss-weight table with per-epoch diagnostics."""
+    """``active_triplets_<dataset>.png`` in ``folder`` for each loss-weight table with per-epoch diagnostics,
+    and ``learning_curves_<dataset>.png`` for the runs with learning curves (history.json), one line per
+    lever or run, with the training-free baselines of the dataset as horizontal lines."""
     import matplotlib.pyplot as plt
 
-    from minklocpp.plots import active_triplet_curves
+    from minklocpp.plots import active_triplet_curves, learning_curves
 
-    by_dataset: dict[str, list[Run]] = defaultdict(list)
-    for r in runs:
-        if (r.config.get("ablation") or {}).get("table") == "loss_weights" and (r.diagnostics or {}).get("epochs"):
-            by_dataset[r.results.get("dataset") or "unknown"].append(r)
+    learned = [r for r in runs if not is_baseline(r)]
+    baselines = latest_per_baseline([r for r in runs if is_baseline(r)])
+    curves: dict[str, list[Run]] = defaultdict(list)
+    for r in learned:
+        if r.history:
+            curves[r.results.get("dataset") or "unknown"].append(r)
     folder.mkdir(parents=True, exist_ok=True)
     written = []
+    for dataset, rs in sorted(curves.items()):
+        fig = learning_curves(rs, best_baselines([b for b in baselines if b.results.get("dataset") == dataset]), run_label)
+        path = folder / f"learning_curves_{dataset}.png"
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        written.append(path)
+
+    by_dataset: dict[str, list[Run]] = defaultdict(list)
+    for r in learned:
+        if (r.config.get("ablation") or {}).get("table") == "loss_weights" and (r.diagnostics or {}).get("epochs"):
+            by_dataset[r.results.get("dataset") or "unknown"].append(r)
     for dataset, rs in sorted(by_dataset.items()):
         fig = active_triplet_curves(rs)
         path = folder / f"active_triplets_{dataset}.png"

@@ -18,6 +18,7 @@ class Run:
     config: DictConfig
     results: dict
     diagnostics: dict | None = None
+    history: list[dict] = field(default_factory=list)
     _descriptors: dict | None = field(default=None, repr=False)
 
     @property
@@ -62,7 +63,9 @@ def load_run(path: str | Path) -> Run:
         if launch_dir and not root.is_absolute():
             cfg.paths.root_dir = str(Path(launch_dir) / root)
     diag = path / "diagnostics.json"
-    return Run(path, cfg, json.loads(res_path.read_text()), json.loads(diag.read_text()) if diag.is_file() else None)
+    hist = path / "history.json"
+    return Run(path, cfg, json.loads(res_path.read_text()), json.loads(diag.read_text()) if diag.is_file() else None,
+               json.loads(hist.read_text()).get("epochs", []) if hist.is_file() else [])
 
 
 def find_runs(paths: list[str | Path]) -> list[Run]:

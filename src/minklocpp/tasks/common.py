@@ -36,6 +36,7 @@ def build_datamodule(cfg: DictConfig) -> L.LightningDataModule:
 
 def build_module(cfg: DictConfig) -> L.LightningModule:
     """Network, loss, optimiser and scheduler wrapped in the LightningModule of ``cfg.module``."""
+    warn_fine_tuning_rate_from_scratch(cfg)
     net = hydra.utils.instantiate(cfg.model)
     loss = hydra.utils.instantiate(cfg.loss)
     optimizer = hydra.utils.instantiate(cfg.optimizer)
@@ -45,6 +46,21 @@ def build_module(cfg: DictConfig) -> L.LightningModule:
     module.modality_config = OmegaConf.to_container(cfg.modality, resolve=True)
     module.input_config = input_config(cfg)
     return module
+
+
+def warn_fine_tuning_rate_from_scratch(cfg: DictConfig) -> None:
+    """Warn when the image branch starts from random weights (``model.image.weights`` null) but gets a
+    learning rate below the rest of the network (the paper's 1e-4 is a fine-tuning rate for ImageNet weights)."""
+    image = cfg.model.get("image") if cfg.get("model") else None
+    if not (cfg.get("modality") and cfg.modality.get("use_image")) or image is None or image.get("weights") is not None:
+        return
+    image_lr = (cfg.get("module") or {}).get("lr_overrides", {}).get("image")
+    base_lr = (cfg.get("optimizer") or {}).get("lr")
+    if image_lr is not None and base_lr is not None and float(image_lr) < float(base_lr):
+        log.warning("model.image.weights is null, so the image branch starts from random weights, but "
+                    "module.lr_overrides.image=%g is below optimizer.lr=%g (a fine-tuning rate for ImageNet weights); "
+                    "from scratch, set module.lr_overrides.image=%g or give model.image.weights=<resnet18.pth>",
+                    float(image_lr), float(base_lr), float(base_lr))
 
 
 # how a model sees its input: stored in every checkpoint, reapplied by eval.py / index.py
