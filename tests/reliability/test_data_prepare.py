@@ -145,3 +145,32 @@ def test_outputs_of_the_earlier_layout_are_rebuilt_in_place(tmp_path):
     assert len(load_training_tuples(prepared / "training_queries_baseline.pickle")) > 0
     db, q = load_evaluation_sets(*[getattr(bench.files().eval_sets["test"], k) for k in ("database", "query")])
     assert len(db) == len(q) == len(info["runs"])
+
+
+def test_in_a_generated_dataset_every_prepared_file_is_the_suites_own(tmp_path):
+    """The synthetic benchmark's folder (synthetic.json) is the suite's: a lidar->image index there is
+    rebuilt with the dataset, never frozen as a source; elsewhere the same file is a source."""
+    from minklocpp.data.benchmark import SyntheticBenchmark
+
+    class _Generated:  # the generator's contract: the dataset in root is complete
+        def is_complete(self, root, image_root) -> bool:  # noqa: ANN001
+            return True
+
+    info = plant_authors_layout(tmp_path, with_index=False)
+    (info["root"] / "synthetic.json").write_text("{}")
+    stale = info["root"] / "lidar2image_ndx.pickle"
+    stale.write_bytes(pickle.dumps({1: [2]}))
+    index = str(stale)
+    synthetic = SyntheticBenchmark(_Generated(), _bench(info, info["root"], index_path=index))
+    for name in ("training_queries_baseline.pickle", "oxford_evaluation_database.pickle", "oxford_evaluation_query.pickle"):
+        (info["root"] / name).unlink()  # the authors' files are not part of a generated dataset
+    assert synthetic.prepare(progress=False)["prepared"]["lidar2image"]["source"] == "built"
+    assert pickle.loads(stale.read_bytes()) != {1: [2]}
+    other = tmp_path / "plain"
+    shutil.copytree(info["root"], other)
+    (other / "synthetic.json").unlink()
+    (other / MANIFEST).unlink()
+    (other / "lidar2image_ndx.pickle").write_bytes(pickle.dumps({1: [2]}))
+    plain = _bench({**info, "root": other, "image_root": other / "images"}, tmp_path / "p2", index_path=str(other / "lidar2image_ndx.pickle"))
+    with pytest.raises(ValueError, match=r"lidar2image_ndx\.pickle: no images for"):
+        plain.prepare(progress=False)

@@ -229,6 +229,9 @@ class PNVBenchmark:
     image_pattern: str = "{run}/{timestamp}.png"
     train_file: str = "training_queries_baseline.pickle"
     val_file: str = "val_queries_baseline.pickle"
+    # set by SyntheticBenchmark: root is a dataset the suite generated (synthetic.json), so every file
+    # prepare writes there is its own and is rebuilt, never used as a source
+    generated: bool = False
 
     def __post_init__(self) -> None:
         for key in ("train_runs", "eval_runs", "test_regions", "val_regions"):
@@ -261,7 +264,14 @@ class PNVBenchmark:
         return m if isinstance(m, dict) else None
 
     def _owned(self, path: Path, manifest: dict | None) -> bool:
-        """Whether ``path`` is a file an earlier ``prepare`` wrote (the manifest lists it)."""
+        """Whether ``path`` is a file an earlier ``prepare`` wrote (the manifest lists it), or lies in a
+        dataset the suite generated itself."""
+        if self.generated:
+            from minklocpp.data.synthetic.generator import MANIFEST as GENERATED
+
+            root = os.path.normpath(Path(self.root).absolute())
+            if (Path(root) / GENERATED).is_file() and os.path.normpath(path.absolute()).startswith(root + os.sep):
+                return True
         if manifest is None:
             return False
         if manifest.get("format") == MANIFEST_FORMAT:
@@ -305,7 +315,7 @@ class PNVBenchmark:
     def _spec(self) -> dict:
         """The configuration that determines the prepared files (no paths: the dataset may move)."""
         d = asdict(self)
-        for k in ("root", "image_root", "prepared_dir", "index_path"):
+        for k in ("root", "image_root", "prepared_dir", "index_path", "generated"):
             d.pop(k)
         d["images"] = bool(self.image_root)
         return json.loads(json.dumps(d))
@@ -461,7 +471,8 @@ class PNVBenchmark:
         prepared = self._prepared
         old = self._read_manifest()
         for path in build.outputs:
-            if path.exists() and not self._owned(path, old):
+            # re-read once before refusing: a concurrent prepare (parallel sweep jobs) may have claimed it since
+            if path.exists() and not self._owned(path, old) and not self._owned(path, self._read_manifest()):
                 raise SourceFileError(
                     f"{path}: exists and was not written by minklocpp prepare (a source file?); nothing was written. "
                     f"Set data.prepared_dir to a folder of its own (now {prepared})"
@@ -529,6 +540,9 @@ class SyntheticBenchmark:
 
     generator: object
     benchmark: PNVBenchmark
+
+    def __post_init__(self) -> None:
+        self.benchmark.generated = True
 
     def files(self) -> PreparedFiles:
         return self.benchmark.files()
