@@ -45,6 +45,19 @@ def test_prepare_writes_its_own_folder_and_leaves_every_source_byte(tmp_path):
     proc = run_script("validate.py", oxford_pickles_overrides(info, tmp_path))
     assert proc.returncode == 0, proc.stdout[-3000:]
     assert " 0 errors" in proc.stdout.splitlines()[-1]
+    # and its data module loads them (pre-flight included) without writing anything
+    from hydra import compose, initialize_config_dir
+
+    from minklocpp.tasks.common import build_datamodule
+    from tinydata import CONF
+
+    with initialize_config_dir(version_base="1.3", config_dir=str(CONF)):
+        cfg = compose("train", overrides=oxford_pickles_overrides(info, tmp_path) + ["callbacks.checkpoint.monitor=null"])
+    dm = build_datamodule(cfg)
+    dm.prepare_data()
+    dm.setup()
+    assert len(dm.train_tuples) == len(pickle.loads((info["root"] / "training_queries_baseline.pickle").read_bytes()))
+    assert snapshot(info["root"], info["image_root"]) == before
 
 
 def test_failing_prepare_leaves_nothing_behind(tmp_path):
