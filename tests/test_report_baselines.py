@@ -65,3 +65,20 @@ def test_learning_table_and_curves(tmp_path):
     assert "fused (best)" in table
     paths = write_plots(find_runs([tmp_path]), tmp_path / "figs")
     assert [p.name for p in paths] == ["learning_curves_synthetic.png"] and paths[0].stat().st_size > 10_000
+
+
+def test_floor_table_beside_a_trained_model(tmp_path):
+    from minklocpp.evaluation.protocol import RecallResult
+    from minklocpp.report import floor_table
+
+    def rr(ar1: float) -> RecallResult:
+        return RecallResult(ar1=ar1, ar1p=ar1, recall_at_n=[ar1], num_pairs=2, num_queries=100, pair_ar1=None,
+                            pair_ar1p=None, pair_num_queries=None, average_similarity=0.0)
+
+    assert "no baseline run" in floor_table({"fused": rr(50.0)}, "synthetic", "test", tmp_path)
+    _baseline(tmp_path / "baseline", "fused", "fused", 40.0)
+    _baseline(tmp_path / "baseline", "bev_grid", "cloud", 25.0)
+    text = floor_table({"fused": rr(50.0), "cloud": rr(20.0), "image": rr(10.0)}, "synthetic", "test", tmp_path)
+    assert "fused        50.00   40.00   1.25x  fused" in text
+    assert "cloud        20.00   25.00   0.80x  bev_grid" in text
+    assert "image" not in text.split("\n", 1)[1]

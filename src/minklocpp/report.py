@@ -340,3 +340,28 @@ def write_plots(runs: list[Run], folder: Path) -> list[Path]:
         plt.close(fig)
         written.append(path)
     return written
+
+
+def floor_table(results: dict, dataset: str, eval_set: str, log_dir: str | Path) -> str:
+    """Text table of a trained model's results (descriptor -> RecallResult) beside the best training-free
+    baseline of each descriptor found under ``<log_dir>/baseline`` for the same dataset and test set, with
+    the ratio learned / baseline; a hint with the command when none was run."""
+    from minklocpp.runs import find_runs
+
+    root = Path(log_dir) / "baseline"
+    found = [r for r in find_runs([root]) if is_baseline(r)] if root.is_dir() else []
+    queries = {int(r.num_queries) for r in results.values()}
+    same_set = {id(b) for b in baselines_for(found, dataset, queries)}
+    floor = best_baselines([b for b in latest_per_baseline(found) if id(b) in same_set and b.results.get("eval_set", "test") == eval_set])
+    if not floor:
+        return ("training-free floor: no baseline run for this test set yet; "
+                "python src/baseline.py -m baseline=bev_grid,scan_context,tiny_image,hog,fused")
+    lines = [f"{'descriptor':<10} {'AR@1':>7} {'floor':>7}  {'ratio':>6}  training-free baseline (src/baseline.py)"]
+    for name, r in results.items():
+        b = floor.get(name)
+        if b is None:
+            continue
+        f = float(b.results[name]["ar1"])
+        ratio = f"{r.ar1 / f:5.2f}x" if f > 0 else "   inf"
+        lines.append(f"{name:<10} {r.ar1:7.2f} {f:7.2f}  {ratio:>6}  {baseline_name(b)}")
+    return "\n".join(lines)

@@ -11,6 +11,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from minklocpp.config_checks import check_train_config
 from minklocpp.resume import FINISHED_FILE, ResumeError, check_weights_fit, mark_finished, prepare_resume
+from minklocpp.report import floor_table
 from minklocpp.tasks.common import build_callbacks, build_datamodule, build_logger, build_module, results_table, setup_runtime
 from minklocpp.training.checkpoint_guard import CheckpointGuard, SafeCheckpointIO, checkpoint_dirs, probe_writable
 
@@ -62,6 +63,8 @@ def train(cfg: DictConfig) -> float | None:
             return value
         print("\nTest set (" + datamodule.name + "), checkpoint: " + (best or "final weights"))
         print(results_table(module.last_results))
+        print("\nAgainst the training-free baselines on the same test set:")
+        print(floor_table(module.last_results, datamodule.name, datamodule.test_set, cfg.paths.log_dir))
         print(f"\nrun directory: {out.resolve()}\nTensorBoard:   tensorboard --logdir {out.resolve()}")
     if trainer.is_global_zero:
         mark_finished(out, "test" if cfg.get("test") else "fit", os.path.relpath(best, out.resolve()) if best and _inside(best, out) else best)
