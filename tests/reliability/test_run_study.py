@@ -7,7 +7,6 @@ import time
 from pathlib import Path
 
 import optuna
-import pytest
 from optuna.trial import TrialState
 
 from run_helpers import ok, run
@@ -40,8 +39,13 @@ def test_stale_trials_fail_new_points_are_proposed_and_n_trials_is_the_total(tin
     done = [t for t in trials if t.state == TrialState.COMPLETE]
     assert len(done) == 2  # 3 in total: the live trial elsewhere counts, the dead one does not
 
-    # the same command again with a larger total continues the study by the difference
-    _sweep(tiny_pnv, tmp_path, db, n_trials=4, name="second")
+    # the same command again (same sweep directory) with a larger total continues the study by the
+    # difference, in new job directories: the first runs' results stay
+    first_results = {p: p.read_bytes() for p in sorted((tmp_path / "first").glob("*/results.json"))}
+    assert len(first_results) == 2
+    _sweep(tiny_pnv, tmp_path, db, n_trials=4, name="first")
+    assert {p: p.read_bytes() for p in first_results} == first_results
+    assert len(list((tmp_path / "first").glob("*/results.json"))) == 3
     trials = optuna.load_study(study_name=STUDY, storage=storage).trials
     done = [t for t in trials if t.state == TrialState.COMPLETE]
     assert len(done) == 3 and len(trials) == 5

@@ -9,7 +9,9 @@ On top of ``hydra-optuna-sweeper`` (``hydra/sweeper: resumable_optuna``):
   each trial with ``seed + trial.number``, so a restart or a second worker never re-proposes the points
   of earlier trials, while one study stays reproducible;
 - **n_trials is the study's total**: trials already COMPLETE or PRUNED, and RUNNING ones of live workers,
-  count toward it; a worker runs only the trials still to go (0 when the study is done).
+  count toward it; a worker runs only the trials still to go (0 when the study is done);
+- **earlier trials' runs are kept**: continuing a study in the same ``hydra.sweep.dir`` numbers the new
+  jobs after the existing job directories.
 """
 
 from __future__ import annotations
@@ -48,6 +50,12 @@ def fail_stale_trials(study: optuna.Study, stale_after_s: float, now: float | No
             storage.set_trial_state(t._trial_id, TrialState.FAIL)
             failed.append(t.number)
     return failed
+
+
+def next_free_job_idx(sweep_dir: Path) -> int:
+    """One past the highest numbered job directory in ``sweep_dir`` (0 for a new sweep)."""
+    nums = [int(p.name) for p in sweep_dir.iterdir() if p.is_dir() and p.name.isdigit()] if sweep_dir.is_dir() else []
+    return max(nums) + 1 if nums else 0
 
 
 def counted_trials(study: optuna.Study) -> dict[str, int]:
@@ -115,6 +123,9 @@ class _ResumableImpl(OptunaSweeperImpl):
         self._heartbeat: _Heartbeat | None = None
 
     def _configure_trials(self, trials: list[Trial], search_space_distributions: dict, fixed_params: dict) -> Sequence[Sequence[str]]:
+        # called right before each launch: a continued study in the same sweep directory gets new job
+        # directories instead of writing over the earlier trials' runs
+        self.job_idx = max(self.job_idx, next_free_job_idx(Path(str(self.config.hydra.sweep.dir))))
         overrides: list[Sequence[str]] = []
         for trial in trials:
             if self.sampler_factory is not None:

@@ -117,8 +117,8 @@ def build_logger(cfg: DictConfig) -> Any:
 
 def find_checkpoint(spec: str, log_dir: str | os.PathLike, task_name: str = "train") -> Path:
     """``last`` -> the newest ``checkpoints/last.ckpt`` under ``<log_dir>/<task>/``; a run
-    directory -> its ``checkpoints/last.ckpt`` (to resume; see :func:`selected_checkpoint` to evaluate);
-    a file -> itself."""
+    directory -> its ``checkpoints/last.ckpt`` (see :func:`selected_checkpoint` to evaluate, and
+    :mod:`minklocpp.resume` for resuming, which skips finished runs); a file -> itself."""
     if spec == "last":
         cands = sorted(Path(log_dir, task_name).glob("**/checkpoints/last.ckpt"), key=lambda p: p.stat().st_mtime)
         if not cands:
