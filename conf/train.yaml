@@ -15,11 +15,12 @@ defaults:
   - scheduler: multistep
   - trainer: default
   - callbacks: default
-  # after model, loss, optimizer and callbacks: it sets their modality-specific values
+  # cpu (the embedded default, <= 10 min on 2 cores) | converged (a plateau, <= 60 min) | sweep | shortcut | paper
+  - preset: cpu
+  # after model, loss, optimizer, callbacks and preset: it sets their modality-specific values
+  # (a single-modality model trains its own head: loss.alpha / loss.beta)
   - modality: multimodal
   - logger: tensorboard
-  # cpu (the embedded default, <= 10 min on 2 cores) | sweep (fast, for ablation sweeps) | paper
-  - preset: cpu
   - experiment: null
   - hparams_search: null
   - debug: null

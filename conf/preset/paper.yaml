@@ -8,6 +8,9 @@ scheduler:
   milestones: [40]
 data:
   loader:
+    # the authors' 20 closest frames at Oxford's 16 Hz span +-0.6 s; the window keeps a lower-rate
+    # camera (the synthetic 3 Hz one) to the same time span
+    train_image_window_s: 0.65
     max_points: null
     quantization_step: 0.01
     batch_size: 8

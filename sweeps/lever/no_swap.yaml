@@ -1,10 +1,10 @@
 # @package _global_
 # Triplet loss without the distance swap (the authors' code uses swap=True).
+defaults:
+  - default
+  - _self_
 lever:
   name: no_swap
   changes: loss.swap=false
-data:
-  loader:
-    train_image_window_s: null
 loss:
   swap: false
