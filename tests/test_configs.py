@@ -13,7 +13,7 @@ from tinydata import CONF, REPO
 
 SKIP_GROUPS = {"hydra", "pooling"}  # pooling files are reached through cloud_pooling / image_pooling
 # groups that belong to another primary config than train.yaml
-PRIMARY = {"index": ("index_build", ["ckpt_path=x.ckpt"])}
+PRIMARY = {"index": ("index_build", ["ckpt_path=x.ckpt"]), "baseline": ("baseline", [])}
 
 
 def _options():
@@ -54,6 +54,12 @@ def test_every_option_composes_and_instantiates(group, option, tmp_path):
         assert sum(p.numel() for p in net.parameters()) > 0
     if group in {"loss", "modality", "experiment"}:
         hydra.utils.instantiate(cfg.loss)
+    if group == "baseline":
+        from minklocpp.tasks.baseline import build, grid_points
+
+        assert build(cfg.baseline.descriptor, {}).modality in ("cloud", "image", "fused")
+        for point in grid_points(cfg.baseline.grid):  # every setting of the tuning grid builds
+            build(cfg.baseline.descriptor, point)
     if group in {"optimizer", "scheduler"}:
         opt = hydra.utils.instantiate(cfg.optimizer)(params=[torch.nn.Parameter(torch.zeros(1))])
         hydra.utils.instantiate(cfg.scheduler)(opt)

@@ -148,3 +148,25 @@ def test_distance_fusion_weights_select_a_modality():
     np.testing.assert_array_equal(fusion.rank(d, d, 5), l2_rank(d[:, 32:], d[:, 32:], 5))
     with pytest.raises(ValueError, match="image_weight"):
         DistanceFusion(cloud=BEVGrid(), image=TinyImage(), image_weight=1.5)
+
+
+def test_baseline_command_writes_a_run_tuned_on_val(tiny_pnv, tmp_path):
+    import json
+
+    from tinyrun import run_script, tiny_overrides
+
+    run = tmp_path / "run"
+    proc = run_script("baseline.py", tiny_overrides(tiny_pnv, tmp_path, run, data_only=True)
+                      + ["baseline=bev_grid", "baseline.grid.cells=[2,4]", "baseline.grid.height_weight=[0.0,1.0]", f"hydra.run.dir={run}"])
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    doc = json.loads((run / "results.json").read_text())
+    assert doc["primary"] == "cloud" and doc["baseline"]["tuned_on"] == "val" and len(doc["baseline"]["tuning"]) == 4
+    best = max(doc["baseline"]["tuning"], key=lambda t: (t["val_ar1"], t["val_ar1p"]))["params"]
+    assert doc["baseline"]["params"] == {**best}
+    assert 0 <= doc["cloud"]["ar1"] <= 100 and doc["cloud"]["num_queries"] > 0
+    d = np.load(run / "descriptors.npz")
+    assert d["cloud"].shape == (len(d["run"]), 2 * best["cells"] ** 2)
+    assert "AR@1" in proc.stdout
+    bad = run_script("baseline.py", tiny_overrides(tiny_pnv, tmp_path, tmp_path / "bad", data_only=True)
+                     + ["baseline=bev_grid", "baseline.grid.nope=[1]"])
+    assert bad.returncode != 0 and "baseline.grid.nope" in bad.stderr
