@@ -76,6 +76,35 @@ def safe_load(path: str | os.PathLike, map_location: Any = "cpu", mmap: bool = F
     return obj
 
 
+# the only classes a checkpoint's stored model config may name: the suite's own network parts
+MODEL_TARGET_PREFIXES = ("minklocpp.models.", "minklocpp.sparse.")
+
+
+def check_model_config(config: Any, source: str | os.PathLike) -> None:
+    """Refuse a stored model config that names anything but the suite's network classes.
+
+    A weights-only checkpoint holds plain data, but its model config is instantiated; a ``_target_`` such
+    as ``os.system`` would run. Every ``_target_`` must lie under :data:`MODEL_TARGET_PREFIXES`.
+
+    Raises:
+        UnsafeCheckpointError: naming ``source`` and the offending key and target.
+    """
+    def walk(node: Any, key: str) -> None:
+        if isinstance(node, dict):
+            for k, v in node.items():
+                where = f"{key}.{k}" if key else str(k)
+                if k == "_target_" and not (isinstance(v, str) and v.startswith(MODEL_TARGET_PREFIXES)):
+                    raise UnsafeCheckpointError(
+                        f"{source}: refused: its stored model config names {v!r} at {where}, which is not one of the "
+                        f"suite's network classes ({', '.join(p + '*' for p in MODEL_TARGET_PREFIXES)}); building it could run code")
+                walk(v, where)
+        elif isinstance(node, (list, tuple)):
+            for i, v in enumerate(node):
+                walk(v, f"{key}[{i}]")
+
+    walk(config, "model")
+
+
 def to_plain(obj: Any) -> Any:
     """``obj`` with numpy scalars / arrays, OmegaConf containers and paths turned into plain types that
     ``weights_only`` loading accepts; tensors and other values are kept."""

@@ -18,7 +18,9 @@ STUDY = "minklocpp_loss_weights"
 def _sweep(tiny_pnv: dict, tmp_path: Path, db: Path, n_trials: int, name: str) -> None:
     ok(run("train.py", tiny_overrides(tiny_pnv, tmp_path) + [
         "hparams_search=loss_weights", "debug=fast_dev_run", f"hydra.sweeper.storage=sqlite:///{db}",
-        f"hydra.sweep.dir={tmp_path / name}", f"hydra.sweeper.n_trials={n_trials}"], timeout=900))
+        f"hydra.sweep.dir={tmp_path / name}", f"hydra.sweeper.n_trials={n_trials}",
+        # the "alive" trial's single heartbeat must outlive the test however slow the machine is
+        "hydra.sweeper.stale_after_s=7200"], timeout=900))
 
 
 def test_stale_trials_fail_new_points_are_proposed_and_n_trials_is_the_total(tiny_pnv, tmp_path):
@@ -27,8 +29,8 @@ def test_stale_trials_fail_new_points_are_proposed_and_n_trials_is_the_total(tin
     db = tmp_path / "study.db"
     storage = f"sqlite:///{db}"
     study = optuna.create_study(study_name=STUDY, storage=storage, direction="maximize")
-    dead = study.ask()  # a worker that died an hour ago
-    study._storage.set_trial_system_attr(dead._trial_id, HEARTBEAT, time.time() - 3600)
+    dead = study.ask()  # a worker that died a day ago
+    study._storage.set_trial_system_attr(dead._trial_id, HEARTBEAT, time.time() - 86400)
     alive = study.ask()  # a worker that is still running (fresh heartbeat)
     study._storage.set_trial_system_attr(alive._trial_id, HEARTBEAT, time.time())
 
@@ -66,3 +68,34 @@ def test_fail_stale_trials_uses_the_start_time_without_a_heartbeat(tmp_path):
     assert fail_stale_trials(study, stale_after_s=300, now=time.time() + 60) == []
     assert fail_stale_trials(study, stale_after_s=300, now=time.time() + 600) == [t.number]
     assert study.trials[0].state == TrialState.FAIL
+
+
+def test_heartbeat_survives_a_transient_storage_error_and_an_interrupted_worker_fails_its_trials():
+    from hydra_plugins.minklocpp_study.resumable_optuna import FAIL_REASON, _Heartbeat
+
+    study = optuna.create_study()
+    trial = study.ask()
+    storage = study._storage
+    hb = _Heartbeat(storage, 60.0)
+    real = storage.set_trial_system_attr
+    calls = {"n": 0}
+
+    def flaky(trial_id, key, value):  # noqa: ANN001, ANN202 - the first write fails like a locked database
+        calls["n"] += 1
+        if calls["n"] == 1:
+            raise RuntimeError("database is locked")
+        return real(trial_id, key, value)
+
+    storage.set_trial_system_attr = flaky
+    hb.add(trial._trial_id)
+    assert trial._trial_id in hb.trial_ids  # still beating: the trial is RUNNING
+    storage.set_trial_system_attr = real
+    hb.beat(trial._trial_id)
+    assert storage.get_trial(trial._trial_id).system_attrs["minklocpp:heartbeat"] > 0
+    assert hb.fail_unfinished("interrupted") == [trial._trial_id]
+    t = storage.get_trial(trial._trial_id)
+    assert t.state == TrialState.FAIL and t.system_attrs[FAIL_REASON] == "interrupted"
+    done = study.ask()
+    study.tell(done, 1.0)
+    hb.add(done._trial_id)  # a finished trial cannot be stamped: it leaves the heartbeat
+    assert done._trial_id not in hb.trial_ids and hb.fail_unfinished("x") == []

@@ -83,9 +83,32 @@ class _Heartbeat:
     def beat(self, trial_id: int) -> None:
         try:
             self.storage.set_trial_system_attr(trial_id, HEARTBEAT, time.time())
-        except Exception:  # noqa: BLE001 - a finished trial cannot be updated: stop beating for it
-            with self._lock:
-                self.trial_ids.discard(trial_id)
+        except Exception:  # noqa: BLE001
+            # a finished trial cannot be updated: stop beating for it; any other failure (a locked
+            # SQLite database, a dropped connection) is transient: keep the trial and beat again later
+            try:
+                finished = self.storage.get_trial(trial_id).state.is_finished()
+            except Exception:  # noqa: BLE001
+                finished = False
+            if finished:
+                with self._lock:
+                    self.trial_ids.discard(trial_id)
+
+    def fail_unfinished(self, reason: str) -> list[int]:
+        """Mark FAIL this worker's trials that are still RUNNING (the sweep was interrupted), so a restart
+        does not count them as running elsewhere; returns their trial ids."""
+        failed = []
+        with self._lock:
+            ids = list(self.trial_ids)
+        for i in ids:
+            try:
+                if self.storage.get_trial(i).state == TrialState.RUNNING:
+                    self.storage.set_trial_system_attr(i, FAIL_REASON, reason)
+                    self.storage.set_trial_state(i, TrialState.FAIL)
+                    failed.append(i)
+            except Exception:  # noqa: BLE001 - best effort on the way out; the heartbeat expiry covers the rest
+                log.warning("could not mark trial %d failed after the interruption", i)
+        return failed
 
     def _run(self) -> None:
         while not self._stop.wait(self.interval_s):
@@ -163,6 +186,11 @@ class _ResumableImpl(OptunaSweeperImpl):
             self._heartbeat = hb
             try:
                 super().sweep(arguments)
+            except BaseException:
+                failed = hb.fail_unfinished("interrupted: the sweep of this worker stopped before the trial finished")
+                if failed:
+                    log.warning("study %s: trials (ids) %s of this worker were interrupted: marked FAIL", study.study_name, failed)
+                raise
             finally:
                 self._heartbeat = None
 

@@ -146,7 +146,8 @@ def files_to_read(dm: Any, stage: str | None = None) -> tuple[list[str], list[st
             choices[rel] = max(choices.get(rel, 0), k)
         for rel, k in choices.items():
             try:
-                cands = lookup.candidates(Element(rel, (0.0, 0.0)))
+                window = getattr(dm, "train_image_window_s", None) if k > 1 else None
+                cands = lookup.candidates(Element(rel, (0.0, 0.0)), window)
             except DataFormatError:
                 no_index.append((str(root / rel), "no images for this submap in the lidar->image index"))
                 continue

@@ -3,6 +3,7 @@ evaluation set, written like any run (results.json, descriptors.npz)."""
 
 from __future__ import annotations
 
+import io
 import itertools
 import json
 import logging
@@ -17,6 +18,7 @@ from tqdm import tqdm
 from minklocpp.baselines.base import Baseline
 from minklocpp.data.datasets import Element
 from minklocpp.data.formats import read_cloud_bin, read_image
+from minklocpp.io import atomic_write_bytes, atomic_write_json
 from minklocpp.evaluation.protocol import EvalLayout, RecallResult, evaluate
 from minklocpp.tasks.common import build_datamodule, setup_runtime
 
@@ -118,14 +120,12 @@ def run_baseline(cfg: DictConfig) -> dict[str, Any]:
                      "tuned_on": "val" if tuning else None, "tuning": tuning},
         head: result.to_dict(),
     }
-    out.mkdir(parents=True, exist_ok=True)
     layout = raw.layout
-    np.savez(out / "descriptors.npz.tmp.npz", run=layout.run, is_query=layout.is_query, position=layout.position,
-             rel_path=np.asarray(layout.rel_path), **{head: desc})
-    (out / "descriptors.npz.tmp.npz").replace(out / "descriptors.npz")
-    tmp = out / "results.json.tmp"
-    tmp.write_text(json.dumps(doc, indent=2))
-    tmp.replace(out / "results.json")
+    buf = io.BytesIO()
+    np.savez_compressed(buf, run=layout.run, is_query=layout.is_query, position=layout.position,
+                        rel_path=np.asarray(layout.rel_path, dtype=str), **{head: desc.astype(np.float32)})
+    atomic_write_bytes(out / "descriptors.npz", buf.getvalue())
+    atomic_write_json(out / "results.json", doc)
     print(f"\n{cfg.data.name} / {cfg.eval_set} set, training-free baseline {cfg.baseline.name} ({head}): "
           f"AR@1 {result.ar1:.2f}  AR@1% {result.ar1p:.2f}  ({result.num_pairs} pairs, {result.num_queries} queries)")
     print(f"parameters: {json.dumps(baseline.params())}" + (f" (best of {len(tuning)} on val)" if tuning else ""))

@@ -31,7 +31,7 @@ def build_index(cfg: DictConfig) -> Path:
     apply_checkpoint_inputs(cfg, meta)
     dm = build_datamodule(cfg)
     dm.prepare_data()
-    dm.setup()
+    dm.setup("test")  # the pre-flight then checks the evaluation sets only, not the training tuples
     if cfg.index_set not in dm.layouts:
         raise ValueError(f"index_set={cfg.index_set}: this dataset has the evaluation sets {sorted(dm.layouts)}")
     layout = dm.layouts[cfg.index_set]

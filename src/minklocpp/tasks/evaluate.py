@@ -12,7 +12,7 @@ import torch
 from tqdm import tqdm
 from omegaconf import DictConfig, OmegaConf, open_dict
 
-from minklocpp.checkpoints import safe_load
+from minklocpp.checkpoints import check_model_config, safe_load
 from minklocpp.config_checks import check_eval_config
 from minklocpp.evaluation.robustness import evaluate_corrupted
 from minklocpp.training.checkpoint_guard import SafeCheckpointIO
@@ -29,6 +29,7 @@ def load_checkpoint_module(path: Path, loss: torch.nn.Module, output_dir: str | 
     meta = ckpt.get("minklocpp", {})
     if meta.get("model_config") is None:
         raise ValueError(f"ckpt_path: {path} was not written by minklocpp's train.py (no stored model config)")
+    check_model_config(meta["model_config"], path)
     net = hydra.utils.instantiate(OmegaConf.create(meta["model_config"]))
     module = PlaceRecognitionModule(net, loss, optimizer=torch.optim.Adam, primary=meta.get("modality_config", {}).get("primary"),
                                     output_dir=output_dir, dataset_name=dataset_name)

@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 
 import lightning as L
 
+from minklocpp.io import atomic_write_json
 from minklocpp.training.stats import HeadEpochSummary
 
 class EpochHistory(L.Callback):
@@ -55,7 +55,4 @@ class EpochHistory(L.Callback):
         }
         self.rows = [r for r in self.rows if r["epoch"] != row["epoch"]] + [row]
         if trainer.is_global_zero:
-            self.output_dir.mkdir(parents=True, exist_ok=True)
-            tmp = self.output_dir / "history.json.tmp"
-            tmp.write_text(json.dumps({"epochs": self.rows}, indent=1))
-            tmp.replace(self.output_dir / "history.json")
+            atomic_write_json(self.output_dir / "history.json", {"epochs": self.rows}, indent=1)
