@@ -50,15 +50,16 @@ def build_module(cfg: DictConfig) -> L.LightningModule:
 
 def warn_fine_tuning_rate_from_scratch(cfg: DictConfig) -> None:
     """Warn when the image branch starts from random weights (``model.image.weights`` null) but gets a
-    learning rate below the rest of the network (the paper's 1e-4 is a fine-tuning rate for ImageNet weights)."""
+    fine-tuning learning rate: a tenth of the rest of the network's or less (the paper's 1e-4 against 1e-3,
+    meant for ImageNet weights). The CPU presets' 1e-3 against 3e-3 is a from-scratch rate (docs/learning.md)."""
     image = cfg.model.get("image") if cfg.get("model") else None
     if not (cfg.get("modality") and cfg.modality.get("use_image")) or image is None or image.get("weights") is not None:
         return
     image_lr = (cfg.get("module") or {}).get("lr_overrides", {}).get("image")
     base_lr = (cfg.get("optimizer") or {}).get("lr")
-    if image_lr is not None and base_lr is not None and float(image_lr) < float(base_lr):
+    if image_lr is not None and base_lr is not None and float(image_lr) <= 0.1 * float(base_lr) * (1 + 1e-9):
         log.warning("model.image.weights is null, so the image branch starts from random weights, but "
-                    "module.lr_overrides.image=%g is below optimizer.lr=%g (a fine-tuning rate for ImageNet weights); "
+                    "module.lr_overrides.image=%g is a tenth of optimizer.lr=%g or less (a fine-tuning rate for ImageNet weights); "
                     "from scratch, set module.lr_overrides.image=%g or give model.image.weights=<resnet18.pth>",
                     float(image_lr), float(base_lr), float(base_lr))
 
