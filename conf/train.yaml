@@ -4,6 +4,8 @@ defaults:
   - _self_
   - paths: default
   - data: synthetic
+  # training augmentation: authors | none
+  - augment: authors
   - model: minklocpp
   - cloud_block: eca
   - sparse_backend: torch

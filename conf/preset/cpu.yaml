@@ -12,7 +12,11 @@
 #    image branch learns only through the fused descriptor; the loss-weight table still sweeps it);
 #  - learning rate 3e-3 for the cloud branch and the fusion, 1e-3 for the image branch, which starts from
 #    random weights (no ImageNet weights can be downloaded here), so not the fine-tuning rate 1e-4 (study);
+#  - no training augmentation (study: at 12 epochs it slows learning; preset=converged and preset=sweep
+#    keep the authors' augmentations);
 #  - 12 epochs, LR x0.1 at epoch 9; batches start at 16 elements (8 pairs) instead of 8.
+defaults:
+  - override /augment: none
 trainer:
   max_epochs: 12
 scheduler:

@@ -10,6 +10,7 @@
 #    place code is a colour code.
 defaults:
   - cpu
+  - override /augment: authors
   - _self_
 trainer:
   max_epochs: 10

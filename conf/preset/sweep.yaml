@@ -1,11 +1,12 @@
 # @package _global_
-# The preset of the ablation sweeps: the CPU default (preset=cpu: its levers and its 12 epochs, LR x0.1
-# at epoch 9), without the progress bar. A sweep row is thus the default run, the first fifth of a
-# converged run (preset=converged: the same settings for 60 epochs) with the schedule compressed, not a
-# different regime. One multimodal run takes about 8 minutes on one core (two jobs on 2 cores); for
-# tables that must tell variants apart, sweep with preset=converged (docs/learning.md).
+# The preset of the ablation sweeps: a converged run (preset=converged: the CPU default's levers with the
+# authors' augmentations) cut to the default's 12 epochs (LR x0.1 at epoch 9), without the progress bar:
+# a smaller version of a converged run, not a different regime. One multimodal run takes about 8 minutes
+# on one core (two jobs on 2 cores); for tables that must tell variants apart, sweep with
+# preset=converged (docs/learning.md).
 defaults:
   - cpu
+  - override /augment: authors
   - _self_
 trainer:
   enable_progress_bar: false
