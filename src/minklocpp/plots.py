@@ -84,8 +84,10 @@ def learning_curves(runs: list[Run], baselines: dict[str, Run], label) -> Figure
     if not groups:
         raise ValueError("no run has a learning curve (history.json)")
     heads = [(h, t) for h, t in HEADS_SHOWN if any(h in r.results for rs in groups.values() for r in rs)]
-    fig, axes = plt.subplots(1, len(heads), figsize=(5.2 * len(heads), 4.2), squeeze=False)
-    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    rows = len(groups) + 1
+    fig, axes = plt.subplots(1, len(heads), figsize=(5.4 * len(heads), 3.6 + 0.17 * rows), squeeze=False)
+    cmap = plt.get_cmap("tab20")
+    colours = [cmap(i) for i in (0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 1, 3, 5, 7, 9, 11, 13, 15, 17, 19)]
     for ax, (head, title) in zip(axes[0], heads):
         for k, (name, rs) in enumerate(groups.items()):
             series = [{h["epoch"]: h["val"].get(f"ar1_{head}") for h in r.history if h["val"].get(f"ar1_{head}") is not None} for r in rs]
@@ -94,8 +96,8 @@ def learning_curves(runs: list[Run], baselines: dict[str, Run], label) -> Figure
                 continue
             mean = [float(np.mean([s[e] for s in series])) for e in epochs]
             test = [r.results[head]["ar1"] for r in rs if r.results.get(head)]
-            ax.plot(np.array(epochs) + 1, mean, marker=".", color=colours[k % len(colours)],
-                    label=f"{name} (test {np.mean(test):.1f})" if test else name)
+            ax.plot(np.array(epochs) + 1, mean, marker=".", ms=3, lw=1.2, color=colours[k % len(colours)],
+                    ls="-" if k < len(colours) else "--", label=f"{name} (test {np.mean(test):.1f})" if test else name)
         tuning = baselines[head].results["baseline"].get("tuning") if head in baselines else None
         if tuning:
             b = baselines[head]
@@ -106,6 +108,6 @@ def learning_curves(runs: list[Run], baselines: dict[str, Run], label) -> Figure
         ax.set_xlabel("epoch")
         ax.set_ylabel("AR@1 (%)")
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
+        ax.legend(fontsize=6.5, loc="upper left", bbox_to_anchor=(0.0, -0.16), ncol=2, frameon=False)
     fig.tight_layout()
     return fig
