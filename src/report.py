@@ -27,9 +27,10 @@ def main() -> int:
     args = ap.parse_args()
     try:
         runs = find_runs(args.dirs)
-        extra = args.baselines if args.baselines is not None else (["logs/baseline"] if Path("logs/baseline").is_dir() else [])
-        known = {r.path.resolve() for r in runs}
-        runs += [r for r in find_runs(extra) if r.path.resolve() not in known and r.results.get("baseline")]
+        if runs:
+            extra = args.baselines if args.baselines is not None else (["logs/baseline"] if Path("logs/baseline").is_dir() else [])
+            known = {r.path.resolve() for r in runs}
+            runs += [r for r in find_runs(extra) if r.path.resolve() not in known and r.results.get("baseline")]
     except FileNotFoundError as e:
         print(f"report: {e}", file=sys.stderr)
         return 2

@@ -137,6 +137,10 @@ def test_a_moved_dataset_is_recognised_not_reprepared(tmp_path):
     assert bench2.files().cloud_root == str(moved["root"].resolve())
     tuples = load_training_tuples(bench2.files().train_tuples)
     assert (Path(bench2.files().cloud_root) / tuples[0].rel_scan_filepath).is_file()
+    # a copy of it elsewhere is the same dataset too
+    shutil.copytree(tmp_path / "b", tmp_path / "c")
+    copied = {**info, "root": tmp_path / "c" / "benchmark_datasets", "image_root": tmp_path / "c" / "benchmark_datasets" / "images"}
+    assert _bench(copied, prepared).is_prepared()
     # a changed source (one location CSV) is not the same dataset any more
     csv = moved["root"] / "oxford" / info["runs"][0] / "pointcloud_locations_20m.csv"
     lines = csv.read_text().splitlines()

@@ -24,9 +24,11 @@ def work(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def test_resume_with_a_changed_value_is_refused_with_a_diff(tiny_pnv, work, tmp_path):
     run_dir = copy_run(unfinished_run(tiny_pnv, work), tmp_path / "run")
     before = tree_digest(run_dir)
-    proc = run("train.py", common(tiny_pnv, work) + [f"hydra.run.dir={tmp_path / 'launch'}", f"ckpt_path={run_dir}", "loss.margin=0.5", "seed=8"])
+    proc = run("train.py", common(tiny_pnv, work) + [f"hydra.run.dir={tmp_path / 'launch'}", f"ckpt_path={run_dir}", "loss.margin=0.5", "seed=8",
+                                                     "data.loader.quantization_step=0.07"])
     out = failed(proc)
     assert "loss.margin: 0.3 -> 0.5" in out and "seed: 7 -> 8" in out and "resume_allow_overrides=true" in out
+    assert "data.loader.quantization_step: 0.05 -> 0.07" in out  # the voxel size of the example
     assert tree_digest(run_dir) == before  # nothing in the run changed: no epoch ran, no file was written
 
 

@@ -69,7 +69,7 @@ def test_tensorboard_has_the_promised_scalars(trained_run):
         assert t in tags, f"{t} not logged; have {sorted(tags)[:50]}"
     assert "test/recall_at_n" in ea.Tags()["images"]
     lr = [e.value for e in ea.Scalars("lr-Adam/default")]
-    assert lr[0] == pytest.approx(1e-3) and lr[-1] == pytest.approx(1e-4)  # milestone at epoch 1
+    assert lr[0] == pytest.approx(3e-3) and lr[-1] == pytest.approx(3e-4)  # preset=cpu's 3e-3; milestone at epoch 1
     from omegaconf import OmegaConf
 
     image_lr = OmegaConf.load(run / ".hydra" / "config.yaml").module.lr_overrides.image
