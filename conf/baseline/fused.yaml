@@ -13,6 +13,6 @@ descriptor:
     width: 64
     cell: 4
     bins: 9
-  image_weight: 0.5
+  image_weight: 0.8  # the best of the grid on the synthetic validation set
 grid:
   image_weight: [0.0, 0.2, 0.35, 0.5, 0.65, 0.8, 1.0]

@@ -64,7 +64,7 @@ def test_scan_context_shift_distance_matches_brute_force_and_is_rotation_invaria
     sc = ScanContext(rings=5, sectors=12, max_radius=1.0)
     clouds = [rng.uniform(-1, 1, (300, 3)) for _ in range(4)]
     d = np.stack([sc.describe(c) for c in clouds])
-    full = sc.shift_distance(d[:2], d)
+    full = sc.distances(d[:2], d)
     for i in range(2):
         for j in range(4):
             ref = brute_shift_distance(d[i].reshape(5, 12), d[j].reshape(5, 12))
@@ -78,7 +78,7 @@ def test_scan_context_shift_distance_matches_brute_force_and_is_rotation_invaria
     base = np.c_[rho * np.cos(theta), rho * np.sin(theta), rng.uniform(-1, 1, 300)]
     q, r = sc.describe(base), sc.describe(base @ rot.T)
     assert not np.allclose(q, r)
-    assert sc.shift_distance(q[None], r[None])[0, 0] == pytest.approx(0.0, abs=1e-9)
+    assert sc.distances(q[None], r[None])[0, 0] == pytest.approx(0.0, abs=1e-9)
 
 
 def test_scan_context_rank_reranks_ring_key_candidates():
@@ -89,7 +89,7 @@ def test_scan_context_rank_reranks_ring_key_candidates():
     ranks = sc.rank(q, db, 6)
     keys = np.square(sc.ring_keys(q)[:, None] - sc.ring_keys(db)[None]).sum(-1)[0]
     cands = np.argsort(keys, kind="stable")[:3]
-    full = sc.shift_distance(q, db)[0]
+    full = sc.distances(q, db)[0]
     assert ranks[0, 0] == 4
     assert list(ranks[0, :3]) == sorted(cands, key=lambda j: (full[j], j))
     assert list(ranks[0, 3:]) == list(np.argsort(keys, kind="stable")[3:])

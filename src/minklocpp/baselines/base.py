@@ -12,7 +12,8 @@ class Baseline:
     submap frame; ``image``: (H, W, 3) uint8 RGB).
 
     Subclasses are dataclasses whose fields are the descriptor's parameters; they implement
-    :meth:`describe` and, when the distance is not L2, :meth:`rank`.
+    :meth:`describe` and, when the distance is not L2, :meth:`distances` (and :meth:`rank` when retrieval
+    is not a plain sort by that distance).
     """
 
     modality: str = ""
@@ -21,9 +22,13 @@ class Baseline:
         """One element -> (D,) float32 descriptor."""
         raise NotImplementedError(f"{type(self).__name__} must implement describe()")
 
+    def distances(self, queries: np.ndarray, db: np.ndarray) -> np.ndarray:
+        """(Q, D), (M, D) -> (Q, M) float64 distances; squared L2 unless the descriptor defines its own."""
+        return squared_l2(queries, db)
+
     def rank(self, queries: np.ndarray, db: np.ndarray, k: int) -> np.ndarray:
-        """(Q, D), (M, D) -> (Q, k) int64 database positions by increasing L2 distance (ties: lower index)."""
-        return l2_rank(queries, db, k)
+        """(Q, D), (M, D) -> (Q, k) int64 database positions by increasing distance (ties: lower index)."""
+        return rank_by_distance(self.distances(queries, db), k)
 
     def params(self) -> dict:
         """The descriptor's parameters (recorded in results.json)."""

@@ -63,7 +63,7 @@ class ScanContext(Baseline):
         """(N, rings * sectors) -> (N, rings): the mean of each ring."""
         return desc.reshape(len(desc), self.rings, self.sectors).mean(axis=2)
 
-    def shift_distance(self, queries: np.ndarray, db: np.ndarray) -> np.ndarray:
+    def distances(self, queries: np.ndarray, db: np.ndarray) -> np.ndarray:
         """(Q, R*S), (M, R*S) -> (Q, M): the column-shift distance, minimised over all S shifts.
 
         Circular cross-correlation over sectors by FFT: for each shift s,
@@ -89,7 +89,7 @@ class ScanContext(Baseline):
         order = np.argsort(key_dist, axis=1, kind="stable")
         c = min(max(self.num_candidates, 1), db.shape[0])
         cand = order[:, :c]
-        full = self.shift_distance(queries, db)  # (Q, M); cheap at benchmark sizes, so computed for all
+        full = self.distances(queries, db)  # (Q, M); cheap at benchmark sizes, so computed for all
         cand_dist = np.take_along_axis(full, cand, axis=1)
         resorted = np.take_along_axis(cand, np.lexsort((cand, cand_dist), axis=-1), axis=1)
         return np.concatenate([resorted, order[:, c:]], axis=1)[:, :k]

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from minklocpp.baselines.base import Baseline, rank_by_distance, squared_l2
+from minklocpp.baselines.base import Baseline
 
 
 @dataclass
@@ -58,16 +58,9 @@ class DistanceFusion(Baseline):
         for part, w, q, d in ((self.cloud, 1.0 - self.image_weight, qc, dc), (self.image, self.image_weight, qi, di)):
             if w == 0:
                 continue
-            dist = modality_distance(part, q, d)
+            dist = part.distances(q, d)
             med = float(np.median(dist))
             out += w * dist / (med if med > 0 else 1.0)
         return out
 
-    def rank(self, queries: np.ndarray, db: np.ndarray, k: int) -> np.ndarray:
-        return rank_by_distance(self.distances(queries, db), k)
 
-
-def modality_distance(baseline: Baseline, queries: np.ndarray, db: np.ndarray) -> np.ndarray:
-    """(Q, M) distances of one baseline: its own distance when it defines one, else squared L2."""
-    own = getattr(baseline, "shift_distance", None)
-    return own(queries, db) if own is not None else squared_l2(queries, db)
