@@ -1,6 +1,6 @@
 # @package _global_
 # The controlled dominating-modality experiment (sweeps/sweep/loss_weights_shortcut.yaml): the CPU
-# default on the synthetic benchmark with the image shortcut on, in its own data folder, 10 epochs
+# default on the synthetic benchmark with the image shortcut on (data=synthetic_shortcut, its own folder), 10 epochs
 # (LR x0.1 at epoch 8), about 10 minutes per run on one core. Two image settings differ from the
 # standard benchmark, so that the image branch can find the shortcut within this budget:
 #  - a training image is drawn among the 4 frames closest to the submap instead of 20: the synthetic
@@ -11,6 +11,7 @@
 defaults:
   - cpu
   - override /augment: authors
+  - override /data: synthetic_shortcut
   - _self_
 trainer:
   max_epochs: 10
@@ -18,11 +19,6 @@ trainer:
 scheduler:
   milestones: [8]
 data:
-  # its own name, so that report.py never pools these runs with the standard benchmark's
-  name: synthetic_shortcut
-  root: ${paths.data_dir}/synthetic_shortcut
-  generator:
-    image_shortcut: true
   loader:
     train_image_choices: 4
     train_image_transform:
