@@ -18,6 +18,10 @@ val_batch_size: 160
 eval_batch_size: 32
 num_workers: 0
 pin_memory: false
+# MB of memory for the element cache the training and validation loaders share across epochs (each submap
+# read and each image decoded and resized once; the random subset, augmentation and normalisation stay per
+# epoch, so batches are identical to uncached ones); 0: off. Each DataLoader worker fills its own copy.
+cache_mb: 512
 seed: ${seed}
 # elements that fail to load: false stops with an error naming the file, true skips and counts them
 skip_bad: false

@@ -9,7 +9,7 @@ import numpy as np
 from torch.utils.data import DataLoader, DistributedSampler
 
 from minklocpp.data.benchmark import Benchmark, PreparedFiles
-from minklocpp.data.datasets import Collate, Element, ImageLookup, PlaceDataset
+from minklocpp.data.datasets import Collate, Element, ElementCache, ImageLookup, PlaceDataset
 from minklocpp.data.formats import read_lidar2image_index
 from minklocpp.data.preflight import preflight_datamodule
 from minklocpp.data.quantize import quantizer_from_spec
@@ -47,6 +47,9 @@ class PlaceRecognitionDataModule(L.LightningDataModule):
         skip_bad: skip (and count) elements that fail to load instead of stopping.
         prepare_if_missing: build missing prepared files in :meth:`prepare_data`; otherwise fail.
         test_set: the evaluation set the test loop uses (``test``, or ``val``).
+        cache_mb: memory budget of the :class:`ElementCache` the training and validation loaders share across
+            epochs (each submap file read and each image decoded and resized once; the random point subset,
+            augmentation and normalisation stay per epoch, so batches are the same as without it); 0: off.
     """
 
     def __init__(
@@ -75,6 +78,7 @@ class PlaceRecognitionDataModule(L.LightningDataModule):
         pin_memory: bool = False,
         test_set: str = "test",
         quantizer=None,  # noqa: ANN001 - a quantiser or its spec
+        cache_mb: float = 512.0,
     ) -> None:
         super().__init__()
         for key, v in (("batch_size", batch_size), ("val_batch_size", val_batch_size), ("eval_batch_size", eval_batch_size)):
@@ -102,6 +106,9 @@ class PlaceRecognitionDataModule(L.LightningDataModule):
         self.train_image_window_s = None if train_image_window_s is None else float(train_image_window_s)
         self.skip_bad, self.prepare_if_missing, self.pin_memory = skip_bad, prepare_if_missing, pin_memory
         self.test_set = test_set
+        if not float(cache_mb) >= 0:
+            raise ValueError(f"data.loader.cache_mb must be >= 0, got {cache_mb}")
+        self.element_cache = ElementCache(cache_mb) if float(cache_mb) > 0 else None
         self.files: PreparedFiles | None = None
         self.train_tuples: dict[int, TrainingTuple] | None = None
         self.val_tuples: dict[int, TrainingTuple] | None = None
@@ -158,11 +165,13 @@ class PlaceRecognitionDataModule(L.LightningDataModule):
     def _epoch(self) -> int:
         return self.trainer.current_epoch if self.trainer is not None else 0
 
-    def _dataset(self, elements: list[Element], train: bool, image_transform: ImageTransform, image_choices: int) -> PlaceDataset:
+    def _dataset(self, elements: list[Element], train: bool, image_transform: ImageTransform, image_choices: int,
+                 cached: bool = False) -> PlaceDataset:
         return PlaceDataset(
             elements, self.files.cloud_root, self._images, self.use_cloud, self.use_image, self.num_points, self.max_points,
             cloud_transform=self.cloud_augment if train else None, image_transform=image_transform,
             image_choices=image_choices, image_window_s=self.train_image_window_s, train=train, seed=self.seed, skip_bad=self.skip_bad,
+            cache=self.element_cache if cached else None,
         )
 
     def _loader(self, dataset: PlaceDataset, collate: Collate, **kw) -> DataLoader:
@@ -177,7 +186,7 @@ class PlaceRecognitionDataModule(L.LightningDataModule):
             raise ValueError("this benchmark has no training tuples (evaluation only)")
         epoch = self._epoch()
         rank, world = self._world()
-        ds = self._dataset(self._elements(self.train_tuples), True, self.train_image_transform, self.train_image_choices)
+        ds = self._dataset(self._elements(self.train_tuples), True, self.train_image_transform, self.train_image_choices, cached=True)
         ds.set_epoch(epoch)
         self.train_sampler = PairBatchSampler([t.positives for t in self.train_tuples.values()], self.batch_size, self.seed, None, rank, world)
         self.train_sampler.set_epoch(epoch)
@@ -188,7 +197,7 @@ class PlaceRecognitionDataModule(L.LightningDataModule):
     def val_tuple_dataloader(self) -> DataLoader:
         """Validation tuples in fixed pair batches (the loss and active-triplet statistics)."""
         rank, world = self._world()
-        ds = self._dataset(self._elements(self.val_tuples), False, self.eval_image_transform, self.train_image_choices)
+        ds = self._dataset(self._elements(self.val_tuples), False, self.eval_image_transform, self.train_image_choices, cached=True)
         sampler = PairBatchSampler([t.positives for t in self.val_tuples.values()], self.val_batch_size, self.seed + 1, 0, rank, world)
         return self._loader(ds, Collate(self.quantization_step, self.val_tuples, self.val_batch_augment, self.seed + 1, self.quantizer), batch_sampler=sampler)
 
@@ -198,7 +207,7 @@ class PlaceRecognitionDataModule(L.LightningDataModule):
             raise KeyError(f"unknown evaluation set '{name}'; this benchmark has {sorted(self.layouts)}")
         layout = self.layouts[name]
         elements = [Element(p, (float(x[0]), float(x[1]))) for p, x in zip(layout.rel_path, layout.position)]
-        ds = self._dataset(elements, False, self.eval_image_transform, 1)
+        ds = self._dataset(elements, False, self.eval_image_transform, 1, cached=name == "val")  # read every epoch
         rank, world = self._world()
         sampler = DistributedSampler(ds, num_replicas=world, rank=rank, shuffle=False) if world > 1 else None
         return self._loader(ds, Collate(self.quantization_step, quantizer=self.quantizer), batch_size=self.eval_batch_size, sampler=sampler, shuffle=False)

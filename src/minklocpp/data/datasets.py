@@ -79,6 +79,57 @@ def _rng(*key: int) -> np.random.Generator:
     return np.random.default_rng([int(k) & 0xFFFFFFFF for k in key])
 
 
+class ElementCache:
+    """What loading an element computes that does not change between epochs, kept in memory: the
+    checked cloud of a submap file (before its random point subset and augmentation) and the decoded,
+    resized uint8 image of an image file (before colour jitter, erasing and normalisation). Everything
+    random is drawn after it, from the same generator as without the cache, so a cached element equals
+    an uncached one exactly. Entries are added until ``max_mb`` are held, then no more (the data module
+    keeps one cache across epochs; each DataLoader worker process fills its own copy).
+
+    Args:
+        max_mb: memory budget in MB (0 caches nothing).
+    """
+
+    def __init__(self, max_mb: float = 512.0) -> None:
+        self.max_bytes = int(float(max_mb) * 2**20)
+        self.bytes = 0
+        self.clouds: dict[str, np.ndarray] = {}
+        self.images: dict[tuple[str, tuple[int, int] | None], torch.Tensor] = {}
+        self.hits = self.misses = 0
+
+    def _room(self, nbytes: int) -> bool:
+        if self.bytes + nbytes > self.max_bytes:
+            return False
+        self.bytes += nbytes
+        return True
+
+    def cloud(self, key: str, load) -> np.ndarray:  # noqa: ANN001 - a callable () -> (N, 3) array
+        """The cloud stored under ``key``, else ``load()`` (stored read-only while the budget lasts)."""
+        pts = self.clouds.get(key)
+        if pts is not None:
+            self.hits += 1
+            return pts
+        self.misses += 1
+        pts = load()
+        if self._room(pts.nbytes):
+            pts.flags.writeable = False  # shared between epochs: transforms must copy, never write in place
+            self.clouds[key] = pts
+        return pts
+
+    def image(self, key: tuple[str, tuple[int, int] | None], load) -> torch.Tensor:  # noqa: ANN001 - () -> uint8 tensor
+        """The prepared image stored under ``key`` (path, size), else ``load()`` (stored while the budget lasts)."""
+        x = self.images.get(key)
+        if x is not None:
+            self.hits += 1
+            return x
+        self.misses += 1
+        x = load().contiguous()
+        if self._room(x.numel() * x.element_size()):
+            self.images[key] = x
+        return x
+
+
 class PlaceDataset(Dataset):
     """Loads element ``i``: its cloud (float32 (P, 3)) and/or image (float32 (3, H, W)).
 
@@ -100,6 +151,8 @@ class PlaceDataset(Dataset):
             instead of raising the error naming its file.
         corruption, corrupt: degrade the raw data of the elements where ``corrupt`` (bool (N,)) is
             True (robustness evaluation); a modality it removes is flagged ``has_cloud`` / ``has_image`` False.
+        cache: an :class:`ElementCache` kept across epochs (files are read and images resized once), or
+            None. Not used while a corruption is set (it degrades the raw data).
     """
 
     def __init__(
@@ -120,6 +173,7 @@ class PlaceDataset(Dataset):
         skip_bad: bool = False,
         corruption=None,  # noqa: ANN001 - a minklocpp.evaluation.corruptions.Corruption
         corrupt: np.ndarray | None = None,
+        cache: ElementCache | None = None,
     ) -> None:
         if use_image and images is None:
             raise ValueError("use_image is set but the benchmark has no images (image_root)")
@@ -141,6 +195,7 @@ class PlaceDataset(Dataset):
         # gets the same point subset in every set, at every position, in every batch
         self.keys = np.asarray([element_key(e.rel_path) for e in self.elements], dtype=np.int64)
         self.epoch = 0
+        self.cache = cache
 
     def set_epoch(self, epoch: int) -> None:
         self.epoch = int(epoch)
@@ -148,15 +203,28 @@ class PlaceDataset(Dataset):
     def __len__(self) -> int:
         return len(self.elements)
 
+    def _cached(self) -> bool:
+        return self.cache is not None and self.corruption is None
+
     def load_cloud(self, i: int, rng: np.random.Generator) -> np.ndarray:
         """(P, 3) float64 in [-1, 1]; raises DataFormatError naming the file."""
-        path = self.cloud_root / self.elements[i].rel_path
-        return keep_points(check_submap(read_cloud_bin(path, self.num_points), path), self.max_points, rng)
+        rel = self.elements[i].rel_path
+        path = self.cloud_root / rel
 
-    def load_image(self, i: int, rng: np.random.Generator) -> np.ndarray:
+        def read() -> np.ndarray:
+            return check_submap(read_cloud_bin(path, self.num_points), path)
+
+        pts = self.cache.cloud(rel, read) if self._cached() else read()
+        return keep_points(pts, self.max_points, rng)
+
+    def image_path(self, i: int, rng: np.random.Generator) -> Path:
+        """The image file of element ``i``: drawn among the closest (training) or the closest."""
         cands = self.images.candidates(self.elements[i], self.image_window_s if self.image_choices > 1 else None)
         k = min(self.image_choices, len(cands))
-        return read_image(cands[int(rng.integers(0, k))] if k > 1 else cands[0])
+        return cands[int(rng.integers(0, k))] if k > 1 else cands[0]
+
+    def load_image(self, i: int, rng: np.random.Generator) -> np.ndarray:
+        return read_image(self.image_path(i, rng))
 
     def __getitem__(self, i: int) -> dict | None:
         key = int(self.keys[i])
@@ -164,7 +232,11 @@ class PlaceDataset(Dataset):
         try:
             sample: dict = {"id": i, "position": self.elements[i].position}
             pts = self.load_cloud(i, rng) if self.use_cloud else None
-            img = self.load_image(i, rng) if self.use_image else None
+            if self.use_image and self._cached():
+                path, tf = self.image_path(i, rng), self.image_transform
+                img = self.cache.image((str(path), tf.size), lambda: tf.prepare(read_image(path)))
+            else:
+                img = self.load_image(i, rng) if self.use_image else None
             if self.corruption is not None and self.corrupt[i]:
                 pts_c, img_c = self.corruption(pts, img, _rng(self.seed, key, 0xC0AA))
                 if self.use_cloud:
@@ -178,7 +250,8 @@ class PlaceDataset(Dataset):
                     pts = self.cloud_transform(pts, rng)
                 sample["cloud"] = pts.astype(np.float32)
             if self.use_image:
-                sample["image"] = self.image_transform(img, rng if self.train else None)
+                rng_image = rng if self.train else None
+                sample["image"] = self.image_transform.finish(img, rng_image) if self._cached() else self.image_transform(img, rng_image)
             return sample
         except DataFormatError as e:
             if self.skip_bad:

@@ -157,9 +157,19 @@ class ImageTransform:
         return self.color_jitter is not None or self.erasing is not None
 
     def __call__(self, image: np.ndarray, rng: np.random.Generator | None = None) -> torch.Tensor:
+        return self.finish(self.prepare(image), rng)
+
+    def prepare(self, image: np.ndarray) -> torch.Tensor:
+        """The deterministic first part: uint8 (H, W, 3) -> uint8 (3, H', W'), resized. It depends on the
+        image and ``size`` alone, so its result can be cached between epochs (augmentation comes after)."""
         x = torch.from_numpy(np.ascontiguousarray(image)).permute(2, 0, 1)
         if self.size is not None and tuple(x.shape[1:]) != self.size:
             x = T.functional.resize(x, list(self.size), antialias=True)
+        return x
+
+    def finish(self, x: torch.Tensor, rng: np.random.Generator | None = None) -> torch.Tensor:
+        """The rest, on the output of :meth:`prepare` (not modified): to float, colour jitter and random
+        erasing (training), ImageNet normalisation."""
         x = x.float().div_(255.0)
         if self.random:
             seed = int(rng.integers(0, 2**63 - 1)) if rng is not None else int(torch.randint(0, 2**62, (1,)))
