@@ -10,7 +10,8 @@ import hydra
 from omegaconf import DictConfig, OmegaConf
 
 from minklocpp.tasks.config_checks import check_train_config
-from minklocpp.tasks.resume import FINISHED_FILE, ResumeError, check_weights_fit, mark_finished, prepare_resume
+from minklocpp.tasks.resume import FINISHED_FILE, Resume, ResumeError, check_weights_fit, mark_finished, prepare_resume
+from minklocpp.tasks.run_lock import RunLock
 from minklocpp.reporting.report import floor_table
 from minklocpp.tasks.common import build_callbacks, build_datamodule, build_logger, build_module, results_table, setup_runtime
 from minklocpp.training.checkpoint_guard import CheckpointGuard, SafeCheckpointIO, checkpoint_dirs, probe_writable
@@ -30,8 +31,18 @@ def train(cfg: DictConfig) -> float | None:
     # a resumed run's group choices were checked when it started
     check_train_config(cfg, overrides=[] if resume else None)
     out = Path(cfg.paths.output_dir)
-    if resume is None:
-        refuse_existing_run(out)
+    # DDP's child processes share the directory of rank zero, which holds the claim
+    lock = RunLock(out).acquire() if trainer_is_rank_zero() else None
+    try:
+        if resume is None:
+            refuse_existing_run(out)
+        return _fit_and_test(cfg, resume, out)
+    finally:
+        if lock is not None:
+            lock.release()
+
+
+def _fit_and_test(cfg: DictConfig, resume: Resume | None, out: Path) -> float | None:
     setup_runtime(cfg)
     callbacks = build_callbacks(cfg) + [CheckpointGuard()]
     if not cfg.trainer.get("fast_dev_run"):
