@@ -36,15 +36,19 @@ import torch
 from minklocpp.models.cloud import MinkFPN
 from minklocpp.sparse import SparseTensor, SpconvBackend, SubmanifoldConv3d, TorchBackend, segment_mean
 from minklocpp.sparse.kernel_map import strided_map, submanifold_map
+from minklocpp.training.threads import apply_threads
 
 # name -> (backend, intra-op threads, extra environment of its subprocess)
-IMPLEMENTATIONS: dict[str, tuple[str, int, dict[str, str]]] = {
+IMPLEMENTATIONS: dict[str, tuple[str, int | str, dict[str, str]]] = {
     "torch_1thread": ("torch", 1, {}),
     "torch_2threads": ("torch", 2, {}),
     "spconv_1thread": ("spconv", 1, {}),
     # libgomp's default active waiting spins when another process holds a core; passive waiting
     # does not (slower on an idle machine, far faster on a contended one). Opt-in via --only.
     "torch_2threads_passive_wait": ("torch", 2, {"OMP_WAIT_POLICY": "PASSIVE"}),
+    # the suite's default (threads=auto): the cores other processes leave free, chosen when the worker
+    # starts (minklocpp.training.threads); OMP_NUM_THREADS is left unset for it
+    "torch_auto": ("torch", "auto", {}),
 }
 DEFAULT_IMPLEMENTATIONS = ["torch_1thread", "torch_2threads", "spconv_1thread"]
 
@@ -107,7 +111,7 @@ def _rss_mb() -> float:
 def _worker(impl: str, args: argparse.Namespace, out_dir: Path) -> None:
     """Serve timed iterations of one implementation: one line "step" in, one line of ms out."""
     backend_name, threads, _ = IMPLEMENTATIONS[impl]
-    torch.set_num_threads(threads)
+    threads = apply_threads(threads)
     coords, feats = make_batch(args.batch, args.points, args.seed)
     backend = TorchBackend() if backend_name == "torch" else SpconvBackend()
     torch.manual_seed(0)
@@ -177,6 +181,8 @@ def _measure(impls: list[str], args: argparse.Namespace, out_dir: Path) -> dict:
                "--points", str(args.points), "--warmup", str(args.warmup), "--seed", str(args.seed)]
         _, threads, extra_env = IMPLEMENTATIONS[impl]
         env = dict(os.environ, OMP_NUM_THREADS=str(threads), **extra_env)
+        if threads == "auto":
+            env.pop("OMP_NUM_THREADS")
         with open(out_dir / f"{impl}.err", "w") as err:
             workers[impl] = subprocess.Popen(cmd, env=env, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                                              stderr=err, text=True)

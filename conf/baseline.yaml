@@ -13,7 +13,8 @@ defaults:
 
 task_name: baseline
 seed: 42
-threads: null
+# torch intra-op threads: auto (the cores other processes leave free) | an int | null (torch's default)
+threads: auto
 # the evaluation set that is scored: test | val
 eval_set: test
 # pick the parameters on the validation set (baseline.grid) before scoring; false uses baseline.descriptor as is

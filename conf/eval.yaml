@@ -12,7 +12,8 @@ defaults:
 
 task_name: eval
 seed: 42
-threads: null
+# torch intra-op threads: auto (the cores other processes leave free) | an int | null (torch's default)
+threads: auto
 ckpt_path: ???
 # which evaluation set of the dataset: test | val
 eval_set: test

@@ -7,7 +7,8 @@ defaults:
 
 task_name: export
 seed: 42
-threads: null
+# torch intra-op threads: auto (the cores other processes leave free) | an int | null (torch's default)
+threads: auto
 ckpt_path: ???
 # onnx (ONNX Runtime; safe to load) | torchscript (torch.jit; code: a trusted artefact only)
 format: onnx

@@ -10,7 +10,8 @@ defaults:
 
 task_name: index
 seed: 42
-threads: null
+# torch intra-op threads: auto (the cores other processes leave free) | an int | null (torch's default)
+threads: auto
 ckpt_path: ???
 # the evaluation set whose database elements (all runs) form the index: test | val
 index_set: test

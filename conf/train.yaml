@@ -31,8 +31,10 @@ defaults:
 
 task_name: train
 seed: 42
-# torch intra-op threads (null: torch's default, one per core)
-threads: null
+# torch intra-op threads: auto (the cores other processes leave free, at least one, measured at start and
+# every 20 training batches: minklocpp/training/threads.py) | an int (fixed; bitwise reproducible) | null
+# (torch's default, one per core: collapses when another process holds a core)
+threads: auto
 # resume: null | last (the newest unfinished run) | a .ckpt file in a run directory | a run directory
 ckpt_path: null
 # resuming runs the run's own config (.hydra/config.yaml): overrides that would change it are refused

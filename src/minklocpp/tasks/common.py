@@ -17,15 +17,16 @@ from minklocpp.checkpoints import CheckpointMeta, build_network, load_network, s
 from minklocpp.reporting.runs import Run
 from minklocpp.tasks.overrides import command_line_keys
 from minklocpp.training.checkpoint_guard import name_checkpoints
+from minklocpp.training.threads import AdaptiveThreads, apply_threads
 
 log = logging.getLogger(__name__)
 
 
 def setup_runtime(cfg: DictConfig) -> None:
-    """Seed everything, set the torch thread count, quieten chatty third-party loggers."""
+    """Seed everything, set the torch thread count (``threads``: null, an int, or auto: the cores other
+    processes leave free, :mod:`minklocpp.training.threads`), quieten chatty third-party loggers."""
     logging.getLogger("faiss.loader").setLevel(logging.WARNING)
-    if cfg.get("threads"):
-        torch.set_num_threads(int(cfg.threads))
+    apply_threads(cfg.get("threads") or None)
     L.seed_everything(int(cfg.seed), workers=True, verbose=False)
 
 
@@ -133,6 +134,8 @@ def apply_checkpoint_inputs(cfg: DictConfig, meta: CheckpointMeta) -> None:
 
 def build_callbacks(cfg: DictConfig) -> list[L.Callback]:
     callbacks = [hydra.utils.instantiate(c) for c in (cfg.get("callbacks") or {}).values() if c is not None]
+    if str(cfg.get("threads")).lower() == "auto":  # follow the free cores during training too
+        callbacks.append(AdaptiveThreads())
     name_checkpoints(callbacks)
     return callbacks
 
