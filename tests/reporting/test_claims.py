@@ -87,6 +87,21 @@ def test_dominating_modality_claim_reads_the_active_triplet_gaps(gaps, verdict, 
     assert claim.verdict == verdict and named in claim.evidence
 
 
+@pytest.mark.parametrize("gaps, verdict", [
+    # (train, val) RGB minus 3D active fractions; the claim reads val - train, in points
+    ([(-0.50, 0.24), (-0.45, 0.20), (-0.55, 0.30)], HOLDS),  # +74, +65, +85
+    ([(-0.30, -0.20), (-0.35, -0.24), (-0.25, -0.13)], HOLDS),  # same sign on both splits, RGB still overfits more
+    ([(0.30, -0.20), (0.35, -0.25), (0.25, -0.15)], FAILS),  # 3D overfits more
+    ([(-0.30, 0.20), (0.30, -0.20), (-0.05, 0.01)], UNRESOLVED),  # +50, -50, +6
+])
+def test_overfitting_gap_claim_names_rgb_only_when_its_gap_is_resolved_larger(gaps, verdict):
+    runs = [_run("a0", s, {"fused": 0.5}, alpha=0.0, gaps=g) for s, g in zip(SEEDS, gaps)]
+    claim = next(c for c in check_claims({"loss_weights": runs}, []) if "overfitting gap" in c.text)
+    assert claim.verdict == verdict
+    assert (verdict == FAILS) == ("names 3D" in claim.evidence)
+    assert check_claims({"loss_weights": runs[:1]}, [])[-1].verdict == UNRESOLVED
+
+
 def test_multi_head_loss_claim_compares_alpha_05_with_the_fused_loss_alone():
     runs = [_run("a0", s, {"fused": 0.5}, alpha=0.0) for s in SEEDS] + [_run("a5", s, {"fused": 0.8}, alpha=0.5) for s in SEEDS]
     claim = next(c for c in check_claims({"loss_weights": runs}, []) if "multi-head" in c.text)

@@ -115,6 +115,7 @@ def _loss_weight_claims(runs: list[Run]) -> list[Claim]:
                          "96.7 vs 94.4 AR@1 (Tab. III)", verdict, evidence, _where(groups[(0.5, 0.0)] + groups[(0.0, 0.0)])))
     if (0.0, 0.0) in groups:
         out.append(_dominating_claim(groups[(0.0, 0.0)]))
+        out.append(_overfitting_gap_claim(groups[(0.0, 0.0)]))
     return out
 
 
@@ -143,6 +144,30 @@ def _dominating_claim(runs: list[Run]) -> Claim:
     else:
         verdict = HOLDS
         evidence += "; dominating: " + ("RGB (as in the paper)" if sign["train"] < 0 else "3D (PC), not RGB as in the paper")
+    return Claim(text, paper, verdict, evidence, _where(runs))
+
+
+def _overfitting_gap(run: Run) -> float | None:
+    """RGB's overfitting gap (val minus train active triplets) minus 3D's, points; the suite's diagnostic
+    names the modality with the larger gap as the dominating one."""
+    train, val = _gap(run, "train"), _gap(run, "val")
+    return None if train is None or val is None else val - train
+
+
+def _overfitting_gap_claim(runs: list[Run]) -> Claim:
+    gap = summarize(_overfitting_gap(r) for r in runs)
+    text = ("with the fused loss alone (α = β = 0) the active-triplet gap names RGB as the dominating modality: "
+            "its overfitting gap (val − train active triplets) exceeds 3D's")
+    paper = "RGB gap − PC gap = +24 − (−52) = +76 points (Tab. III)"
+    evidence = f"RGB gap − PC gap {gap} (mean ± std [95 % CI], points)"
+    if gap.n < 2:
+        return Claim(text, paper, UNRESOLVED, evidence + "; fewer than 2 runs with diagnostics", _where(runs))
+    if gap.low > 0:
+        verdict = HOLDS
+    elif gap.high < 0:
+        verdict, evidence = FAILS, evidence + "; 3D (PC) overfits more: the diagnostic names 3D, not RGB as in the paper"
+    else:
+        verdict = UNRESOLVED
     return Claim(text, paper, verdict, evidence, _where(runs))
 
 
