@@ -1,0 +1,3 @@
+- baseline=bev_grid
+- data=synthetic_val3
+- threads=1

@@ -1,0 +1,3 @@
+- baseline=scan_context
+- data=synthetic_val3
+- threads=1

@@ -1,0 +1,3 @@
+- baseline=tiny_image
+- data=synthetic_val3
+- threads=1

@@ -1,0 +1,3 @@
+- baseline=hog
+- data=synthetic_val3
+- threads=1

@@ -1,0 +1,3 @@
+- baseline=fused
+- data=synthetic_val3
+- threads=1

@@ -1,0 +1,3 @@
+- baseline=bev_grid
+- data=synthetic_shortcut
+- threads=1

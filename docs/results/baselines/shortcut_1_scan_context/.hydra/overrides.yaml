@@ -1,0 +1,3 @@
+- baseline=scan_context
+- data=synthetic_shortcut
+- threads=1

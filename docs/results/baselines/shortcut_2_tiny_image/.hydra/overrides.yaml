@@ -1,0 +1,3 @@
+- baseline=tiny_image
+- data=synthetic_shortcut
+- threads=1

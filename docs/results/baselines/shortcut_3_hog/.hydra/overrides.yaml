@@ -1,0 +1,3 @@
+- baseline=hog
+- data=synthetic_shortcut
+- threads=1

@@ -1,0 +1,3 @@
+- baseline=fused
+- data=synthetic_shortcut
+- threads=1
