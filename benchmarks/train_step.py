@@ -101,8 +101,10 @@ def measure(steps: int, rounds: int, batch: int, overrides: list[str]) -> dict:
     cfg = suite_config("default", [f"data.loader.batch_size={batch}", "callbacks.checkpoint=null", "callbacks.last_checkpoint=null",
                                    "callbacks.batch_size=null", *overrides], output_dir=str(out_dir))
     load_before = os.getloadavg()
-    if cfg.get("threads"):
-        torch.set_num_threads(int(cfg.threads))
+    from minklocpp.training.threads import apply_threads
+
+    apply_threads(cfg.get("threads") or None)  # as every task does (setup_runtime): auto by default
+    threads_at_start = torch.get_num_threads()
     torch.manual_seed(0)
     dm = build_datamodule(cfg)
     dm.prepare_data()
@@ -185,7 +187,9 @@ def measure(steps: int, rounds: int, batch: int, overrides: list[str]) -> dict:
     return {
         "benchmark": "train_step",
         "overrides": overrides,
-        "threads": torch.get_num_threads(),
+        "threads_config": str(cfg.get("threads")),
+        "threads_at_start": threads_at_start,
+        "threads_at_end": torch.get_num_threads(),
         "omp_wait_policy": os.environ.get("OMP_WAIT_POLICY", "unset"),
         "num_workers": dm.num_workers,
         "batch": batch,
