@@ -36,7 +36,8 @@ _IGNORED = {"ckpt_path", "resume_allow_overrides", "paths.output_dir"}
 # where things are on this machine, and how it runs here: taken from the resume command line without a
 # refusal (a moved log or data folder, another machine), and recorded like any other change
 LOCATION_PREFIXES = ("paths.",)
-RUNTIME_KEYS = {"threads", "trainer.enable_progress_bar", "trainer.enable_model_summary"}
+# (the element cache's budget changes no batch: tests/data/test_element_cache.py)
+RUNTIME_KEYS = {"threads", "trainer.enable_progress_bar", "trainer.enable_model_summary", "data.loader.cache_mb"}
 
 
 def is_location(key: str) -> bool:
