@@ -202,3 +202,15 @@ def test_image_descriptors_do_not_depend_on_the_thread_count() -> None:
     finally:
         torch.set_num_threads(previous)
     assert float((out[1] - out[2]).abs().max()) <= 1e-5 * float(out[1].abs().max())
+
+
+def test_a_training_run_with_threads_auto(tiny_pnv, tmp_path) -> None:
+    """The default threads=auto through the entry script: the count is chosen (and logged) at start, and
+    the run, with the AdaptiveThreads callback among its callbacks, completes."""
+    from tinyrun import run_script, tiny_overrides
+
+    overrides = [o for o in tiny_overrides(tiny_pnv, tmp_path, tmp_path / "run") if o != "threads=1"]
+    proc = run_script("train.py", overrides + ["trainer.max_epochs=1", "test=false"], extra_env={"OMP_NUM_THREADS": ""})
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    log = proc.stdout + proc.stderr
+    assert "threads=auto:" in log and "intra-op thread" in log
