@@ -8,8 +8,8 @@ the step's time goes (loading, collate and quantisation, kernel maps, forward, l
 optimiser, Lightning overhead). Prints one JSON object (with ``os.getloadavg()`` before and after).
 
     python benchmarks/train_step.py [--steps 12] [--rounds 3] [--override key=value ...]
-    # without the element cache and the multi-tensor Adam, with torch's default threads (the suite before them):
-    python benchmarks/train_step.py --override data.loader.cache_mb=0 optimizer.foreach=false threads=null
+    # without the element cache, with torch's default threads (the suite before them):
+    python benchmarks/train_step.py --override data.loader.cache_mb=0 threads=null
 
 The step's rounds run on the element cache the earlier rounds filled, as every epoch after the first does;
 the breakdown gives the loading time without it too.

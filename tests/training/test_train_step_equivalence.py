@@ -1,10 +1,7 @@
-"""The training step's speed-ups change no number: a batch from the element cache gives the loss and the
-gradients of the uncached one exactly, and the optimiser of the config (Adam, multi-tensor ``foreach``)
-updates the parameters exactly as the per-parameter loop does."""
+"""The training step's speed-up changes no number: a batch from the element cache gives the loss and the
+gradients of the uncached one exactly."""
 
 from __future__ import annotations
-
-import copy
 
 import hydra
 import torch
@@ -21,10 +18,9 @@ def _cfg():  # noqa: ANN202
         return compose("train", overrides=["data=oxford", "data.root=/x", "model.cloud_dim=16", "model.image_dim=16"])
 
 
-def _module(cfg, **optimizer_kw) -> PlaceRecognitionModule:  # noqa: ANN001
+def _module(cfg) -> PlaceRecognitionModule:  # noqa: ANN001
     torch.manual_seed(0)
-    return PlaceRecognitionModule(hydra.utils.instantiate(cfg.model), hydra.utils.instantiate(cfg.loss),
-                                  optimizer=hydra.utils.instantiate(cfg.optimizer, **optimizer_kw), lr_overrides=dict(cfg.module.lr_overrides))
+    return PlaceRecognitionModule(hydra.utils.instantiate(cfg.model), hydra.utils.instantiate(cfg.loss))
 
 
 def _dm(benchmark, cache_mb: float) -> PlaceRecognitionDataModule:  # noqa: ANN001
@@ -56,22 +52,3 @@ def test_a_cached_batch_gives_the_loss_and_gradients_of_the_uncached_one(tiny_be
     assert ga.keys() == gb.keys() and len(ga) > 10
     assert all(torch.equal(ga[k], gb[k]) for k in ga)
 
-
-def test_the_configured_adam_updates_as_the_per_parameter_loop() -> None:
-    cfg = _cfg()
-    assert cfg.optimizer.foreach is True
-    runs = []
-    for kw in ({}, {"foreach": False}):
-        module = _module(cfg, **kw)
-        opt = module.configure_optimizers()
-        opt = opt["optimizer"] if isinstance(opt, dict) else opt
-        assert len(opt.param_groups) == 2  # the image branch has its own rate
-        g = torch.Generator().manual_seed(1)
-        for _ in range(3):
-            for p in module.parameters():
-                p.grad = torch.randn(p.shape, generator=g)
-            opt.step()
-        runs.append(copy.deepcopy(module.state_dict()))
-    a, b = runs
-    assert all(torch.equal(a[k], b[k]) for k in a)
-    assert not all(torch.equal(a[k], v) for k, v in _module(cfg).state_dict().items())  # the steps moved the weights
