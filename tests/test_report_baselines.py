@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import json
 
+import pytest
+
 from test_sweeps_report import _fake_run, _res
 
 
@@ -84,3 +86,28 @@ def test_floor_table_beside_a_trained_model(tmp_path):
     assert "fused        50.00   40.00   1.25x  fused" in text
     assert "cloud        20.00   25.00   0.80x  bev_grid" in text
     assert "image" not in text.split("\n", 1)[1]
+
+
+def test_optuna_scatter_plots_every_trial_with_its_rank_correlation_and_the_floor(tmp_path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from minklocpp.reporting.plots import optuna_scatter, write_plots
+    from minklocpp.reporting.runs import find_runs
+
+    # test AR@1 ranks the trials as the objective does, except the last two swap: rho = 1 - 6 * 2 / (4 * 15) = 0.8
+    for k, (val, test) in enumerate([(20.0, 25.0), (30.0, 33.0), (40.0, 48.0), (50.0, 45.0)]):
+        res = _res(test, test + 10)
+        res["val_ar1_best"] = val
+        _fake_run(tmp_path, f"t{k}", {"ablation": {"table": "optuna_loss_weights"}, "loss": {"alpha": 0.1 * k, "beta": 0.2}}, res)
+    _baseline(tmp_path, "fused", "fused", 41.0)
+    runs = find_runs([tmp_path])
+    fig = optuna_scatter([r for r in runs if r.path.name.startswith("t")])
+    ax = fig.axes[0]
+    assert ax.get_title() == "4 trials, Spearman ρ = 0.80"
+    assert sorted(map(tuple, ax.collections[0].get_offsets().tolist())) == [(20.0, 25.0), (30.0, 33.0), (40.0, 48.0), (50.0, 45.0)]
+    assert [t.get_text() for t in ax.texts][:2] == ["α 0.00, β 0.20", "α 0.10, β 0.20"]
+    paths = write_plots(runs, tmp_path / "figs")
+    assert [p.name for p in paths] == ["optuna_synthetic.png"] and paths[0].stat().st_size > 10_000
+    with pytest.raises(ValueError, match="at least 2 trials"):
+        optuna_scatter([r for r in runs if r.path.name == "t0"])

@@ -1,5 +1,6 @@
 """Figures (matplotlib, headless): the recall curve of one evaluation (TensorBoard), and from run directories
-(``src/report.py --plots DIR``) the learning curves and the dominating-modality diagnostics per epoch."""
+(``src/report.py --plots DIR``) the learning curves, the dominating-modality diagnostics per epoch and the
+Optuna study's objective against test AR@1."""
 
 from __future__ import annotations
 
@@ -142,9 +143,46 @@ def learning_curves(runs: list[Run], baselines: dict[str, Run], label) -> Figure
     return fig
 
 
+def optuna_scatter(runs: list[Run], floor: Run | None = None) -> Figure:
+    """The trials of an Optuna study: the objective (best validation AR@1 of the fused descriptor) against
+    test AR@1, each trial labelled with its (alpha, beta), the best training-free fused baseline's test AR@1 as
+    a dashed line; the title gives Spearman's rho.
+
+    Raises:
+        ValueError: with fewer than 2 trials that have both numbers.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from scipy import stats
+
+    pts = [(float(r.results["val_ar1_best"]), float(r.results["fused"]["ar1"]), float(r.config.loss.alpha), float(r.config.loss.beta))
+           for r in runs if r.results.get("val_ar1_best") is not None and (r.results.get("fused") or {}).get("ar1") is not None]
+    if len(pts) < 2:
+        raise ValueError(f"an Optuna scatter needs at least 2 trials with a validation and a test AR@1, got {len(pts)}")
+    val, test = np.array([p[0] for p in pts]), np.array([p[1] for p in pts])
+    rho = stats.spearmanr(val, test)[0] if len(pts) >= 3 else float("nan")
+    fig, ax = plt.subplots(figsize=(5.2, 4.2))
+    ax.scatter(val, test, color=COLOURS["fused"], zorder=3)
+    for v, t, a, b in pts:
+        ax.annotate(f"α {a:.2f}, β {b:.2f}", (v, t), fontsize=6, xytext=(3, 3), textcoords="offset points")
+    if floor is not None:
+        ax.axhline(floor.results["fused"]["ar1"], color="black", ls="--", lw=1,
+                   label=f"training-free {floor.results['baseline']['name']} (test {floor.results['fused']['ar1']:.1f})")
+        ax.legend(fontsize=7, loc="lower right")
+    ax.set_xlabel("objective: best validation AR@1 (fused)")
+    ax.set_ylabel("test AR@1 (fused)")
+    ax.set_title(f"{len(pts)} trials, Spearman ρ = {rho:.2f}", fontsize=10)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    return fig
+
+
 def write_plots(runs: list[Run], folder: Path) -> list[Path]:
     """``active_triplets_<dataset>.png`` in ``folder`` for each loss-weight table with per-epoch diagnostics,
-    and ``learning_curves_<dataset>.png`` for the runs with learning curves (history.json), one line per
+    ``optuna_<dataset>.png`` for each Optuna study (:func:`optuna_scatter`), and ``learning_curves_<dataset>.png``
+    for the runs with learning curves (history.json), one line per
     lever or run, with the training-free baselines of the dataset as horizontal lines."""
     import matplotlib
 
@@ -173,6 +211,18 @@ def write_plots(runs: list[Run], folder: Path) -> list[Path]:
     for dataset, rs in sorted(by_dataset.items()):
         fig = active_triplet_curves(rs)
         path = folder / f"active_triplets_{dataset}.png"
+        atomic_write(path, lambda f, fig=fig: fig.savefig(f, format="png", dpi=110))
+        plt.close(fig)
+        written.append(path)
+
+    studies: dict[str, list[Run]] = defaultdict(list)
+    for r in learned:
+        if (r.config.get("ablation") or {}).get("table") == "optuna_loss_weights":
+            studies[r.results.get("dataset") or "unknown"].append(r)
+    for dataset, rs in sorted(studies.items()):
+        floor = best_baselines([b for b in baselines if b.results.get("dataset") == dataset]).get("fused")
+        fig = optuna_scatter(rs, floor)
+        path = folder / f"optuna_{dataset}.png"
         atomic_write(path, lambda f, fig=fig: fig.savefig(f, format="png", dpi=110))
         plt.close(fig)
         written.append(path)
