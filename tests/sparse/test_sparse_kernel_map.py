@@ -9,7 +9,8 @@ import torch
 from sparse_helpers import random_voxels
 
 from minklocpp.sparse import SparseTensor, StridedConv3d, SubmanifoldConv3d, TransposedConv3d
-from minklocpp.sparse.kernel_map import offset_index, strided_map, submanifold_map
+from minklocpp.sparse import kernel_map
+from minklocpp.sparse.kernel_map import build_submanifold_map, offset_index, strided_map, submanifold_map
 
 
 def _brute_force_pairs(coords: torch.Tensor, kernel_size: int, stride: int) -> set[tuple[int, int, int]]:
@@ -25,9 +26,16 @@ def _brute_force_pairs(coords: torch.Tensor, kernel_size: int, stride: int) -> s
     return pairs
 
 
+@pytest.fixture(params=["search", "dense_table"])
+def map_builder(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch) -> str:
+    """Both ways of building submanifold maps: sorted-key search (any grid) and the dense table (coarse grids)."""
+    monkeypatch.setattr(kernel_map, "DENSE_TABLE_CELLS_PER_VOXEL", 10**9 if request.param == "dense_table" else 0)
+    return request.param
+
+
 @pytest.mark.parametrize("kernel_size", [3, 5, 7])
 @pytest.mark.parametrize("pooled", [False, True])
-def test_submanifold_map_matches_brute_force(kernel_size: int, pooled: bool) -> None:
+def test_submanifold_map_matches_brute_force(kernel_size: int, pooled: bool, map_builder: str) -> None:
     coords, feats = random_voxels(2, 9, 0.3, seed=kernel_size, low=-4)
     cs = SparseTensor.from_batch(coords, feats).coordinates
     if pooled:
@@ -44,6 +52,56 @@ def test_submanifold_map_matches_brute_force(kernel_size: int, pooled: bool) -> 
             found.add((o_neg, j, i))
     assert found == _brute_force_pairs(cs.coords, kernel_size, cs.stride)
     assert kmap.num_pairs == len(cs) + len(found)
+
+
+def _hand_made_sets() -> list:
+    """Coordinate sets where the two builders could differ: voxels on the edges of the bounding box
+    of one sample next to another sample's (batch boundaries in key space), a sample without voxels,
+    lines with most offsets empty, isolated voxels, negative coordinates, and a pooled (stride-2) set."""
+    line = [[0, 0, 0, z] for z in range(-3, 4)]  # only the +-z offsets have pairs
+    edges = [[0, -4, -4, -4], [0, 4, 4, 4], [0, 4, 4, 3], [2, -4, -4, -4], [2, -4, -4, -3], [2, 4, -4, 4]]
+    isolated = [[1, -4, 0, 4], [1, 4, 0, -4]]
+    block = [[3, x, y, 0] for x in range(2) for y in range(3)]  # a plate: no offset with dz != 0
+    coords = torch.tensor(line + edges + isolated + block)
+    sets = [SparseTensor.from_batch(coords, torch.ones(len(coords), 1), batch_size=5).coordinates]
+    dense, feats = random_voxels(2, 12, 0.2, seed=3, low=-6)
+    fine = SparseTensor.from_batch(dense, feats).coordinates
+    sets += [fine, strided_map(fine)[0]]
+    return sets
+
+
+@pytest.mark.parametrize("kernel_size", [3, 5])
+def test_dense_table_map_equals_search_map(kernel_size: int, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The dense-table builder gives the same pairs in the same order and groups (so the same sums)."""
+    for i, cs in enumerate(_hand_made_sets()):
+        monkeypatch.setattr(kernel_map, "DENSE_TABLE_CELLS_PER_VOXEL", 0)
+        search = build_submanifold_map(cs, kernel_size)
+        monkeypatch.setattr(kernel_map, "DENSE_TABLE_CELLS_PER_VOXEL", 10**9)
+        table = build_submanifold_map(cs, kernel_size)
+        assert table.groups == search.groups
+        assert torch.equal(table.out_index, search.out_index) and torch.equal(table.in_index, search.in_index)
+        if i == 0:
+            assert 0 < len(search.groups) < kernel_size**3 // 2, "some offsets should be empty"
+        assert found_pairs(table) == _brute_force_pairs(cs.coords, kernel_size, cs.stride)
+
+
+def test_dense_table_only_for_coarse_grids() -> None:
+    """The table is built only while the grid has few cells per voxel (it would cost memory otherwise)."""
+    sparse = torch.tensor([[0, 0, 0, 0], [0, 100, 100, 100]])
+    cs = SparseTensor.from_batch(sparse, torch.ones(2, 1)).coordinates
+    assert kernel_map._dense_table(cs, 1) is None
+    full = torch.tensor([[0, x, y, z] for x in range(4) for y in range(4) for z in range(4)])
+    cs = SparseTensor.from_batch(full, torch.ones(64, 1)).coordinates
+    table, cells, codec = kernel_map._dense_table(cs, 1)
+    assert table.numel() == 6**3 and torch.equal(table[cells].long(), torch.arange(64))
+
+
+def found_pairs(kmap: kernel_map.SubmanifoldMap) -> set[tuple[int, int, int]]:
+    found = set()
+    for o, o_neg, a, b in kmap.groups:
+        for i, j in zip(kmap.out_index[a:b].tolist(), kmap.in_index[a:b].tolist()):
+            found |= {(o, i, j), (o_neg, j, i)}
+    return found
 
 
 def test_strided_map_parents_and_offsets() -> None:

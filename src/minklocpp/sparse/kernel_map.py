@@ -86,7 +86,9 @@ def build_submanifold_map(coordinates: CoordinateSet, kernel_size: int) -> Subma
     The look-up walks columns ``(dx, dy)``: one ``searchsorted`` per column finds the first voxel at
     or above ``z - r*s`` in the neighbouring column, then consecutive entries give every ``dz`` at
     once (keys are sorted, so a column's voxels are contiguous and ordered by z). Only the half of
-    the columns after ``(0, 0)`` is searched; the other half is the same pairs reversed.
+    the columns after ``(0, 0)`` is searched; the other half is the same pairs reversed. On a coarse
+    grid (``DENSE_TABLE_CELLS_PER_VOXEL``) one look-up per offset in a dense table of the grid gives the
+    same map, pair for pair.
     """
     if kernel_size % 2 != 1 or kernel_size < 1:
         raise ValueError(f"submanifold kernels must be odd, got {kernel_size}")
@@ -97,6 +99,9 @@ def build_submanifold_map(coordinates: CoordinateSet, kernel_size: int) -> Subma
     empty = torch.empty(0, dtype=torch.int64, device=device)
     if r == 0 or n < 2:
         return SubmanifoldMap(kernel_size, n, empty, empty, ())
+    table = _dense_table(coordinates, r)
+    if table is not None:
+        return _table_submanifold_map(coordinates, kernel_size, *table)
     keys, codec = coordinates.keys(margin=r * s)
     reach = r * s
     outs: list[torch.Tensor] = []
@@ -148,6 +153,57 @@ def build_submanifold_map(coordinates: CoordinateSet, kernel_size: int) -> Subma
             groups.append((o, volume - 1 - o, start, start + count))
             start += count
     return SubmanifoldMap(kernel_size, n, out_index, in_index, tuple(groups))
+
+
+# Submanifold maps use a dense look-up table of the voxel grid (int32, so at most 256 bytes per voxel)
+# while the grid has at most this many cells per voxel: the coarse strides of MinkFPN (13-50 cells per
+# voxel at strides 4 and 8 on 0.01-quantised clouds) build 2-4x faster that way than by searching
+# sorted keys, while the search is faster on the fine grids (stride 2: ~270 cells per voxel).
+DENSE_TABLE_CELLS_PER_VOXEL = 64
+
+
+def _dense_table(coordinates: CoordinateSet, r: int) -> tuple[torch.Tensor, torch.Tensor, KeyCodec] | None:
+    """``(table, cells, codec)``: the row of every cell of the voxel grid (in units of the stride, ``r``
+    cells of margin on every side; -1 where there is no voxel) and every voxel's cell, when that grid
+    has at most ``DENSE_TABLE_CELLS_PER_VOXEL`` cells per voxel (coarse strides); else None."""
+    n, s = len(coordinates), coordinates.stride
+    grid = torch.cat([coordinates.coords[:, :1], torch.div(coordinates.coords[:, 1:], s, rounding_mode="floor")], dim=1)
+    lo = grid[:, 1:].amin(0).tolist()
+    hi = grid[:, 1:].amax(0).tolist()
+    volume = max(coordinates.batch_size, 1)
+    for low, high in zip(lo, hi):
+        volume *= high - low + 1 + 2 * r
+    if volume > DENSE_TABLE_CELLS_PER_VOXEL * n:
+        return None
+    codec = KeyCodec.covering(grid, coordinates.batch_size, margin=r)
+    cells = codec.encode(grid)
+    dtype = torch.int32 if n < 2**31 else torch.int64
+    table = torch.full((volume,), -1, dtype=dtype, device=grid.device)
+    table[cells] = torch.arange(n, dtype=dtype, device=grid.device)
+    return table, cells, codec
+
+
+def _table_submanifold_map(
+    coordinates: CoordinateSet, kernel_size: int, table: torch.Tensor, cells: torch.Tensor, codec: KeyCodec
+) -> SubmanifoldMap:
+    """``build_submanifold_map`` by one table look-up per offset after the centre (same pairs, same order)."""
+    r = kernel_size // 2
+    volume = kernel_size**3
+    outs, ins, groups = [], [], []
+    start = 0
+    for o in range(volume // 2 + 1, volume):
+        dx, dy, dz = o // kernel_size**2 - r, o // kernel_size % kernel_size - r, o % kernel_size - r
+        neighbour = table.index_select(0, cells + codec.delta(dx, dy, dz))
+        out_i = torch.nonzero(neighbour >= 0).squeeze(1)
+        if out_i.numel():
+            outs.append(out_i)
+            ins.append(neighbour.index_select(0, out_i).long())
+            groups.append((o, volume - 1 - o, start, start + out_i.numel()))
+            start += out_i.numel()
+    empty = torch.empty(0, dtype=torch.int64, device=cells.device)
+    out_index = torch.cat(outs) if outs else empty
+    in_index = torch.cat(ins) if ins else empty
+    return SubmanifoldMap(kernel_size, len(coordinates), out_index, in_index, tuple(groups))
 
 
 def submanifold_map(coordinates: CoordinateSet, kernel_size: int) -> SubmanifoldMap:
