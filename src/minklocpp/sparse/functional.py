@@ -12,6 +12,7 @@ to 8 mantissa bits; backward does the same. Index arithmetic (keys, maps) is int
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from typing import Any
 
 import torch
@@ -33,14 +34,54 @@ def _acc(t: torch.Tensor) -> torch.Tensor:
     return t.float() if t.dtype in (torch.float16, torch.bfloat16) else t
 
 
+# Rows per gather -> product -> scatter step. Every group of pairs is cut into pieces of at most this many
+# rows, gathered into and multiplied into two work buffers allocated once per call, instead of fresh
+# tensors of a whole group's rows (megabytes at batch 32: cache misses and page faults). Measured on
+# MinkFPN's k3 convolutions, fwd+bwd at batch 32 x 4096 points, 1 thread: 0.84-0.97x the time of whole
+# groups, pieces of 1024 to 8192 rows alike; no difference at batch 8, where groups are short.
+CHUNK_ROWS = 2048
+
+
+def _chunks(groups: tuple[tuple[int, ...], ...]) -> Iterator[tuple[tuple[int, ...], int, int]]:
+    """``(group, a, b)``: the rows ``[start, end)`` of every group (its last two fields) in pieces of at
+    most ``CHUNK_ROWS``, in order."""
+    for group in groups:
+        start, end = group[-2], group[-1]
+        for a in range(start, end, CHUNK_ROWS):
+            yield group, a, min(a + CHUNK_ROWS, end)
+
+
+def _scratch(like: torch.Tensor, groups: tuple[tuple[int, ...], ...], cols: int) -> torch.Tensor:
+    """One work buffer of ``like``'s dtype for the pieces of ``groups`` (``[:n]`` of it is contiguous)."""
+    rows = min(max((g[-1] - g[-2] for g in groups), default=0), CHUNK_ROWS)
+    return like.new_empty(rows, cols)
+
+
+def _weight_grad(like: torch.Tensor) -> torch.Tensor:
+    """A zero weight gradient in the accumulation dtype (the pieces of a group are summed there)."""
+    return torch.zeros(like.shape, dtype=_acc(like[:0]).dtype, device=like.device)
+
+
+def _add_product(acc: torch.Tensor, a: torch.Tensor, b: torch.Tensor) -> None:
+    """``acc += a @ b``; with reduced-precision ``a``, ``b`` the product is in their dtype, the sum in ``acc``'s."""
+    if acc.dtype == a.dtype:
+        acc.addmm_(a, b)
+    else:
+        acc.add_(torch.mm(a, b))
+
+
 def _submanifold_forward(x: torch.Tensor, w: torch.Tensor, kmap: SubmanifoldMap) -> torch.Tensor:
     """y_i = sum_d x_{i+d} W_d over existing neighbours; (N, C_in) -> (N, C_out)."""
     y = _acc(torch.mm(x, w[kmap.kernel_volume // 2]))
-    for o, o_neg, a, b in kmap.groups:
+    gathered, product = _scratch(x, kmap.groups, x.shape[1]), _scratch(x, kmap.groups, w.shape[2])
+    for (o, o_neg, _, _), a, b in _chunks(kmap.groups):
+        n = b - a
         out_i = kmap.out_index[a:b]
         in_i = kmap.in_index[a:b]
-        y.index_add_(0, out_i, _acc(torch.mm(x.index_select(0, in_i), w[o])))
-        y.index_add_(0, in_i, _acc(torch.mm(x.index_select(0, out_i), w[o_neg])))
+        rows = torch.mm(torch.index_select(x, 0, in_i, out=gathered[:n]), w[o], out=product[:n])
+        y.index_add_(0, out_i, _acc(rows))
+        rows = torch.mm(torch.index_select(x, 0, out_i, out=gathered[:n]), w[o_neg], out=product[:n])
+        y.index_add_(0, in_i, _acc(rows))
     return y
 
 
@@ -65,27 +106,34 @@ class SubmanifoldConvFunction(torch.autograd.Function):
         gx = _acc(torch.mm(grad, w[c].t())) if need_x else None
         gw = None
         if need_w:
-            gw = torch.zeros_like(w)
-            torch.mm(x.t(), grad, out=gw[c])
-        for o, o_neg, a, b in kmap.groups:
+            gw = _weight_grad(w)
+            _add_product(gw[c], x.t(), grad)
+        groups = kmap.groups
+        g_out_buf, g_in_buf = _scratch(grad, groups, grad.shape[1]), _scratch(grad, groups, grad.shape[1])
+        x_buf = _scratch(x, groups, x.shape[1]) if need_w else None
+        product = _scratch(x, groups, x.shape[1]) if need_x else None
+        for (o, o_neg, _, _), a, b in _chunks(groups):
+            n = b - a
             out_i = kmap.out_index[a:b]
             in_i = kmap.in_index[a:b]
-            g_out = grad.index_select(0, out_i)
-            g_in = grad.index_select(0, in_i)
+            g_out = torch.index_select(grad, 0, out_i, out=g_out_buf[:n])
+            g_in = torch.index_select(grad, 0, in_i, out=g_in_buf[:n])
             if gx is not None:
-                gx.index_add_(0, in_i, _acc(torch.mm(g_out, w[o].t())))
-                gx.index_add_(0, out_i, _acc(torch.mm(g_in, w[o_neg].t())))
+                gx.index_add_(0, in_i, _acc(torch.mm(g_out, w[o].t(), out=product[:n])))
+                gx.index_add_(0, out_i, _acc(torch.mm(g_in, w[o_neg].t(), out=product[:n])))
             if gw is not None:
-                torch.mm(x.index_select(0, in_i).t(), g_out, out=gw[o])
-                torch.mm(x.index_select(0, out_i).t(), g_in, out=gw[o_neg])
-        return gx, gw, None
+                _add_product(gw[o], torch.index_select(x, 0, in_i, out=x_buf[:n]).t(), g_out)
+                _add_product(gw[o_neg], torch.index_select(x, 0, out_i, out=x_buf[:n]).t(), g_in)
+        return gx, None if gw is None else gw.to(w.dtype), None
 
 
 def _pool(x: torch.Tensor, w: torch.Tensor, smap: StridedMap) -> torch.Tensor:
     """Fine -> coarse: y_o = sum_q x_{o + q s} W_q; (N_f, C_in) -> (N_c, C_out)."""
     y = _acc(x.new_zeros(smap.num_coarse, w.shape[2]))
-    for q, a, b in smap.groups:
-        rows = torch.mm(x.index_select(0, smap.fine_index[a:b]), w[q])
+    gathered, product = _scratch(x, smap.groups, x.shape[1]), _scratch(x, smap.groups, w.shape[2])
+    for (q, _, _), a, b in _chunks(smap.groups):
+        n = b - a
+        rows = torch.mm(torch.index_select(x, 0, smap.fine_index[a:b], out=gathered[:n]), w[q], out=product[:n])
         y.index_add_(0, smap.coarse_index[a:b], _acc(rows))
     return y
 
@@ -93,8 +141,10 @@ def _pool(x: torch.Tensor, w: torch.Tensor, smap: StridedMap) -> torch.Tensor:
 def _unpool(x: torch.Tensor, w: torch.Tensor, smap: StridedMap) -> torch.Tensor:
     """Coarse -> fine: y_f = x_{parent(f)} W_{q(f)}; (N_c, C_in) -> (N_f, C_out)."""
     y = _acc(x.new_empty(smap.num_fine, w.shape[2]))
-    for q, a, b in smap.groups:
-        rows = torch.mm(x.index_select(0, smap.coarse_index[a:b]), w[q])
+    gathered, product = _scratch(x, smap.groups, x.shape[1]), _scratch(x, smap.groups, w.shape[2])
+    for (q, _, _), a, b in _chunks(smap.groups):
+        n = b - a
+        rows = torch.mm(torch.index_select(x, 0, smap.coarse_index[a:b], out=gathered[:n]), w[q], out=product[:n])
         y.index_copy_(0, smap.fine_index[a:b], _acc(rows))
     return y
 
@@ -103,15 +153,17 @@ def _strided_weight_grad(
     fine: torch.Tensor, coarse: torch.Tensor, like: torch.Tensor, smap: StridedMap, fine_first: bool
 ) -> torch.Tensor:
     """Per offset q: fine[f]^T coarse[parent(f)] (or its transpose order), stacked like ``like``."""
-    gw = torch.zeros_like(like)
-    for q, a, b in smap.groups:
-        f = fine.index_select(0, smap.fine_index[a:b])
-        c = coarse.index_select(0, smap.coarse_index[a:b])
+    gw = _weight_grad(like)
+    fine_buf, coarse_buf = _scratch(fine, smap.groups, fine.shape[1]), _scratch(coarse, smap.groups, coarse.shape[1])
+    for (q, _, _), a, b in _chunks(smap.groups):
+        n = b - a
+        f = torch.index_select(fine, 0, smap.fine_index[a:b], out=fine_buf[:n])
+        c = torch.index_select(coarse, 0, smap.coarse_index[a:b], out=coarse_buf[:n])
         if fine_first:
-            torch.mm(f.t(), c, out=gw[q])
+            _add_product(gw[q], f.t(), c)
         else:
-            torch.mm(c.t(), f, out=gw[q])
-    return gw
+            _add_product(gw[q], c.t(), f)
+    return gw.to(like.dtype)
 
 
 class StridedConvFunction(torch.autograd.Function):
