@@ -23,6 +23,7 @@ from dataclasses import dataclass
 from minklocpp.reporting.comparisons import ar1_summary, compare
 from minklocpp.reporting.report import (
     MODALITY_LABEL, _fusion, _md, _pooling, baseline_name, baselines_for, best_baselines, by_loss_weights, is_baseline, latest_per_baseline, shared_rows,
+    uses_v2_recipe,
 )
 from minklocpp.reporting.runs import Run
 from minklocpp.reporting.statistics import BETTER, WORSE, summarize
@@ -205,11 +206,30 @@ def _aggregation_claims(runs: list[Run]) -> list[Claim]:
     return out
 
 
+def _recipe_claims(runs: list[Run]) -> list[Claim]:
+    """The follow-up's claims (MinkLoc3Dv2, ICPR 2022) and the question it raises for MinkLoc++: does the fusion
+    still help on top of the v2 recipe?"""
+    groups: dict[tuple[str, bool], list[Run]] = defaultdict(list)
+    for r in runs:
+        groups[(r.config.modality.name, uses_v2_recipe(r))].append(r)
+    out = []
+    for a, b, a_label, b_label, a_head, b_head, paper in (
+        (("cloud", True), ("cloud", False), "MinkLoc3Dv2", "MinkLoc3D", "cloud", "cloud", "96.3 vs 93.0 AR@1 on Oxford (the MinkLoc3Dv2 paper)"),
+        (("multimodal", True), ("cloud", True), "MinkLoc++, v2 recipe", "MinkLoc3Dv2", "fused", "cloud", "— (not in either paper)"),
+        (("multimodal", True), ("multimodal", False), "MinkLoc++, v2 recipe", "MinkLoc++", "fused", "fused", "— (not in either paper)"),
+    ):
+        if groups.get(a) and groups.get(b):
+            verdict, evidence = _beats(a_label, groups[a], a_head, b_label, groups[b], b_head)
+            out.append(Claim(f"{a_label} beats {b_label}", paper, verdict, evidence, _where(groups[a] + groups[b])))
+    return out
+
+
 CLAIMS: dict[str, Callable[..., list[Claim]]] = {
     "modality": _modality_claims,
     "loss_weights": _loss_weight_claims,
     "pooling": _pooling_claims,
     "aggregation": _aggregation_claims,
+    "recipes": _recipe_claims,
 }
 
 

@@ -200,6 +200,46 @@ def table_optuna(runs: list[Run]) -> str:
     return head + _md(["α", "β", "val AR@1 (objective)", "test AR@1", "test AR@1%"], rows)
 
 
+RECIPE_ROWS = (("cloud", False, "MinkLoc3D"), ("cloud", True, "MinkLoc3Dv2"), ("multimodal", False, "MinkLoc++"),
+               ("multimodal", True, "MinkLoc++, v2 recipe"))
+
+
+def uses_v2_recipe(run: Run) -> bool:
+    """Trained with the MinkLoc3Dv2 recipe, told by its defining piece: the truncated Smooth-AP loss."""
+    return "SmoothAP" in str((run.config.get("loss") or {}).get("_target_", ""))
+
+
+def table_recipes(runs: list[Run], baselines: list[Run] | None = None) -> str:
+    """MinkLoc3D, MinkLoc3Dv2, MinkLoc++ and MinkLoc++ on the v2 recipe: AR@1%, AR@1 of each model's own
+    descriptor, each paired with the model it changes (v2 recipe vs v1, fusion vs LiDAR only), then the best
+    training-free cloud and fused baselines on the same test set."""
+    groups: dict[tuple[str, bool], list[Run]] = defaultdict(list)
+    for r in runs:
+        groups[(r.config.modality.name, uses_v2_recipe(r))].append(r)
+    labels = {(m, v2): label for m, v2, label in RECIPE_ROWS}
+    head_of = {"cloud": "cloud", "multimodal": "fused"}
+    rows = []
+    for modality, v2, label in RECIPE_ROWS:
+        rs = groups.get((modality, v2))
+        if not rs or modality not in head_of:
+            continue
+        head = head_of[modality]
+        against = [(modality, not v2)] if v2 else []
+        if modality == "multimodal":
+            against.append(("cloud", v2))
+        cells = [f"− {labels[k]}: {comparison_cell(rs, head, groups[k], head_of[k[0]])}" for k in against if groups.get(k)]
+        rows.append([label, mean_std(_primary(r)["ar1p"] for r in rs), str(ar1_summary(rs, head)), "; ".join(cells) or "—", str(len(rs))])
+    best = best_baselines(baselines or [])
+    for head in ("cloud", "fused"):
+        if head in best:
+            b = best[head]
+            rows.append([f"training-free {head} ({baseline_name(b)})", f"{b.results[head]['ar1p']:.1f}", f"{b.results[head]['ar1']:.1f}", "—", "—"])
+    note = ("AR@1: the model's own descriptor (fused for the multimodal models), mean ± std [95 % CI] over the runs; paired "
+            "comparisons: this model minus the named one, " + PAIRED_NOTE + " The v2 recipe: truncated Smooth-AP, the wider "
+            "ECA-FPN, fixed batches trained with the staged backward (docs/minkloc3dv2.md).")
+    return _md(["model", "AR@1%", "AR@1", "paired comparison", "runs"], rows) + "\n\n" + note
+
+
 def run_label(run: Run) -> str:
     """The learning-study lever of a run (``lever.name``), else its preset/experiment and seed."""
     lever = run.config.get("lever")
@@ -260,7 +300,10 @@ TABLES: dict[str, tuple[str, Callable[[list[Run]], str]]] = {
     "aggregation": ("Aggregation of the descriptors (paper Tab. VI)", table_aggregation),
     "optuna_loss_weights": ("Optuna study over the loss weights", table_optuna),
     "learning": ("Learning study: one lever at a time (docs/learning.md)", table_learning),
+    "recipes": ("The MinkLoc3Dv2 recipe and MinkLoc++", table_recipes),
 }
+# the tables that put the training-free baselines among their rows
+TABLES_WITH_FLOOR = (table_modality, table_recipes)
 
 
 def is_baseline(run: Run) -> bool:
@@ -324,6 +367,8 @@ SETUP_KEYS = ("data", "model", "trainer", "optimizer", "scheduler", "module", "l
 VARIED_BY = {  # what each table varies: left out when comparing the setups of two runs
     "loss_weights": ("loss.alpha", "loss.beta"),
     "pooling": ("model.cloud.pooling", "model.image.pooling"),
+    # the v2 recipe's pieces (docs/minkloc3dv2.md): its loss, backbone and fixed batches in chunks
+    "recipes": ("loss", "model.cloud.backbone", "data.loader.batch_size", "data.loader.val_batch_size", "module.batch_split_size"),
 }
 
 
@@ -352,7 +397,8 @@ def shared_rows(tables: Mapping[str, list[Run]]) -> dict[str, list[Run]]:
     """The tables, with the row of the paper's choice taken from the modality table when a sweep did not run it
     and the modality table's runs were trained with the same setup (in the paper, one model is Tab. III's
     alpha = 0.5 row, Tab. IV's RGB + 3D row and Tab. V's GeM row):
-    loss weights (alpha = 0.5, beta = 0) from the RGB + 3D runs, 3D / RGB pooling GeM from the 3D / RGB runs."""
+    loss weights (alpha = 0.5, beta = 0) from the RGB + 3D runs, 3D / RGB pooling GeM from the 3D / RGB runs; and
+    the recipe table's MinkLoc3D / MinkLoc++ rows from the 3D / RGB + 3D runs of the same budget."""
     out = {k: list(v) for k, v in tables.items()}
     mod = out.get("modality")
     if not mod:
@@ -361,6 +407,9 @@ def shared_rows(tables: Mapping[str, list[Run]]) -> dict[str, list[Run]]:
     if lw and PAPER_LOSS_WEIGHTS not in by_loss_weights(lw):
         out["loss_weights"] = lw + _borrow(lw, [r for r in mod if r.config.modality.name == "multimodal"
                                                 and (float(r.config.loss.alpha), float(r.config.loss.beta)) == PAPER_LOSS_WEIGHTS], "loss_weights")
+    rec = out.get("recipes")
+    if rec and not any(not uses_v2_recipe(r) for r in rec):
+        out["recipes"] = rec + _borrow(rec, [r for r in mod if r.config.modality.name in ("cloud", "multimodal") and not uses_v2_recipe(r)], "recipes")
     pool = out.get("pooling")
     for modality in ("cloud", "image"):
         if not pool:
@@ -388,7 +437,7 @@ def report(runs: list[Run]) -> str:
         title, fn = TABLES.get(table, ("Runs", table_runs))
         queries = {res["num_queries"] for r in rs for k, res in r.results.items() if isinstance(res, dict) and "num_queries" in res}
         floor = baselines_for(baselines, dataset, queries)
-        body = fn(rs, floor) if fn is table_modality else fn(rs)
+        body = fn(rs, floor) if fn in TABLES_WITH_FLOOR else fn(rs)
         if floor:
             body += "\n\nTraining-free baselines on the same test set:\n\n" + table_baselines(floor)
         parts.append(f"### {title} — {dataset or 'unknown dataset'}, {len(rs)} runs\n\n{body}")

@@ -1,0 +1,66 @@
+"""The recipe table (MinkLoc3D / MinkLoc3Dv2 / MinkLoc++ / MinkLoc++ on the v2 recipe) on hand-made runs: rows
+told apart by the loss, paired comparisons with known answers, the v1 rows borrowed from the modality table only
+when the setups match up to the recipe's pieces."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from omegaconf import OmegaConf
+
+from minklocpp.reporting.report import report, shared_rows, table_recipes, uses_v2_recipe
+from minklocpp.reporting.runs import Run
+from test_claims import _baseline, _head
+
+TRIPLET = "minklocpp.losses.triplet.MultiHeadBatchHardTripletLoss"
+SMOOTHAP = "minklocpp.losses.smoothap.MultiHeadTruncatedSmoothAP"
+
+
+def _run(name: str, seed: int, modality: str, rate: float, v2: bool, table: str = "recipes", epochs: int = 12) -> Run:
+    head = "cloud" if modality == "cloud" else "fused"
+    cfg = OmegaConf.create({
+        "seed": seed, "ablation": {"table": table}, "modality": {"name": modality},
+        "loss": {"_target_": SMOOTHAP if v2 else TRIPLET, "alpha": 0.5, "beta": 0.0, **({"tau": 0.01} if v2 else {"margin": 0.2})},
+        "model": {"cloud": {"backbone": {"planes": [64, 128, 64, 32] if v2 else [32, 64, 64]}}},
+        "data": {"loader": {"batch_size": 128 if v2 else 16, "max_points": 1024}},
+        "module": {"batch_split_size": 32 if v2 else None}, "trainer": {"max_epochs": epochs},
+    })
+    results = {"dataset": "synthetic", "primary": head, head: _head(rate, seed)}
+    return Run(Path(f"runs/{name}_s{seed}"), cfg, results)
+
+
+SEEDS = (1, 2, 3)
+
+
+def test_rows_are_told_apart_by_the_loss_and_paired_with_what_they_change():
+    runs = ([_run("3d", s, "cloud", 0.5, False) for s in SEEDS] + [_run("3dv2", s, "cloud", 0.5, True) for s in SEEDS]
+            + [_run("pp", s, "multimodal", 0.9, False) for s in SEEDS] + [_run("ppv2", s, "multimodal", 0.2, True) for s in SEEDS])
+    assert [uses_v2_recipe(r) for r in runs[2:4]] == [False, True]
+    text = table_recipes(runs, [_baseline("cloud", 0.3), _baseline("fused", 0.4)])
+    rows = {line.split(" | ")[0].lstrip("| "): line for line in text.splitlines() if line.startswith("| ")}
+    assert "| 50.0 ± 0.0 [50.0, 50.0] |" in rows["MinkLoc3Dv2"] and "− MinkLoc3D: +0.0" in rows["MinkLoc3Dv2"]
+    assert "not resolved" in rows["MinkLoc3Dv2"]  # the same hit rate: no difference
+    assert "− MinkLoc3D: +40.0" in rows["MinkLoc++"] and "better" in rows["MinkLoc++"]
+    # on the v2 recipe the fusion loses to LiDAR only and to MinkLoc++
+    v2 = rows["MinkLoc++, v2 recipe"]
+    assert "− MinkLoc++: -70.0" in v2 and "− MinkLoc3Dv2: -30.0" in v2 and v2.count("worse") == 2
+    assert "training-free cloud (base_cloud)" in rows and "training-free fused (base_fused)" in rows
+
+
+def test_v1_rows_are_borrowed_from_the_modality_table_only_at_the_same_budget():
+    rec = [_run("3dv2", s, "cloud", 0.5, True) for s in SEEDS]
+    same = [_run("3d", s, "cloud", 0.4, False, table="modality") for s in SEEDS]
+    longer = [_run("3d60", s, "cloud", 0.4, False, table="modality", epochs=60) for s in SEEDS]
+    got = shared_rows({"recipes": rec, "modality": same + longer})["recipes"]
+    assert sorted(r.path.name for r in got) == sorted([r.path.name for r in rec + same])
+    assert "### The MinkLoc3Dv2 recipe and MinkLoc++ — synthetic, 6 runs" in report(rec + same)
+
+
+def test_recipe_claims_ask_whether_the_fusion_still_helps_on_the_v2_recipe():
+    from minklocpp.reporting.claims import FAILS, HOLDS, UNRESOLVED, check_claims
+
+    runs = ([_run("3d", s, "cloud", 0.5, False) for s in SEEDS] + [_run("3dv2", s, "cloud", 0.52, True) for s in SEEDS]
+            + [_run("pp", s, "multimodal", 0.9, False) for s in SEEDS] + [_run("ppv2", s, "multimodal", 0.8, True) for s in SEEDS])
+    claims = {c.text: c.verdict for c in check_claims({"recipes": runs}, [])}
+    assert claims == {"MinkLoc3Dv2 beats MinkLoc3D": UNRESOLVED,  # 31 vs 30 hits of 60 per pair
+                      "MinkLoc++, v2 recipe beats MinkLoc3Dv2": HOLDS, "MinkLoc++, v2 recipe beats MinkLoc++": FAILS}
