@@ -367,8 +367,6 @@ SETUP_KEYS = ("data", "model", "trainer", "optimizer", "scheduler", "module", "l
 VARIED_BY = {  # what each table varies: left out when comparing the setups of two runs
     "loss_weights": ("loss.alpha", "loss.beta"),
     "pooling": ("model.cloud.pooling", "model.image.pooling"),
-    # the v2 recipe's pieces (docs/minkloc3dv2.md): its loss, backbone and fixed batches in chunks
-    "recipes": ("loss", "model.cloud.backbone", "data.loader.batch_size", "data.loader.val_batch_size", "module.batch_split_size"),
 }
 
 
@@ -385,6 +383,23 @@ def setup_of(run: Run, varied: tuple[str, ...] = ()) -> dict:
         if isinstance(node, dict):
             node.pop(leaf, None)
     return setup
+
+
+# what a comparison of recipes holds fixed (each recipe sets its loss, backbone and batches): the schedule, the
+# optimiser, the per-branch learning rates, the input scale, the augmentations and the loss weights
+BUDGET_KEYS = ("trainer.max_epochs", "scheduler", "optimizer", "module.lr_overrides", "data.loader.num_points", "data.loader.max_points",
+               "data.loader.quantization_step", "data.loader.cloud_augment", "data.loader.batch_augment", "data.loader.train_image_transform",
+               "data.loader.train_image_choices", "data.loader.train_image_window_s", "loss.alpha", "loss.beta")
+
+
+def budget_of(run: Run) -> dict:
+    """The :data:`BUDGET_KEYS` of a run's config (interpolations unresolved): two recipes compared at the same budget
+    agree on all of them. Unlike :func:`setup_of`, it survives config keys added to the suite between the runs."""
+    return {k: _plain(OmegaConf.select(run.config, k, throw_on_resolution_failure=False)) for k in BUDGET_KEYS}
+
+
+def _plain(node: object) -> object:
+    return OmegaConf.to_container(node, resolve=False) if OmegaConf.is_config(node) else node
 
 
 def _borrow(table: list[Run], donors: list[Run], name: str) -> list[Run]:
@@ -409,7 +424,8 @@ def shared_rows(tables: Mapping[str, list[Run]]) -> dict[str, list[Run]]:
                                                 and (float(r.config.loss.alpha), float(r.config.loss.beta)) == PAPER_LOSS_WEIGHTS], "loss_weights")
     rec = out.get("recipes")
     if rec and not any(not uses_v2_recipe(r) for r in rec):
-        out["recipes"] = rec + _borrow(rec, [r for r in mod if r.config.modality.name in ("cloud", "multimodal") and not uses_v2_recipe(r)], "recipes")
+        budgets = [budget_of(r) for r in rec]
+        out["recipes"] = rec + [r for r in mod if r.config.modality.name in ("cloud", "multimodal") and not uses_v2_recipe(r) and budget_of(r) in budgets]
     pool = out.get("pooling")
     for modality in ("cloud", "image"):
         if not pool:
