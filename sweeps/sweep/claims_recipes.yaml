@@ -6,7 +6,9 @@
 # same preset, budget and seeds. The published recipe's batch of 2048 is twice the benchmark's 1014 training
 # tuples (one step per epoch), so the batch is 128 (9 steps per epoch), trained with the staged backward in
 # chunks of 32; about 30 s per epoch on one core (minkloc3dv2: 28 s, minklocpp_v2: 33 s, measured with
-# another job running).
+# another job running). Measured: at this budget the v2 recipe does not learn yet (validation AR@1 4-12, below
+# the floor; docs/minkloc3dv2.md), so run it with trainer.max_epochs=60 scheduler.milestones=[40] (and the
+# v1 rows at the same budget) or on a GPU with preset=paper.
 #   python src/train.py -m --config-dir sweeps +sweep=claims_recipes hydra/launcher=parallel_cpu threads=1
 defaults:
   - override /preset: cpu
