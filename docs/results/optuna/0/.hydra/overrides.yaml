@@ -1,0 +1,5 @@
+- loss.alpha=0.3745401188473625
+- loss.beta=0.5946336570972584
+- hparams_search=loss_weights
+- threads=1
+- paths.data_dir=/work/main/data

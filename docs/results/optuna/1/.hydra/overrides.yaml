@@ -1,0 +1,5 @@
+- loss.alpha=0.11505456638977896
+- loss.beta=0.5389906527001574
+- hparams_search=loss_weights
+- threads=1
+- paths.data_dir=/work/main/data

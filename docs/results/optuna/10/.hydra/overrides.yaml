@@ -1,0 +1,5 @@
+- loss.alpha=0.303506211866045
+- loss.beta=0.34320277429927537
+- hparams_search=loss_weights
+- threads=1
+- paths.data_dir=/work/main/data

@@ -1,0 +1,5 @@
+- loss.alpha=0.2812608594225102
+- loss.beta=0.345795416839554
+- hparams_search=loss_weights
+- threads=1
+- paths.data_dir=/work/main/data

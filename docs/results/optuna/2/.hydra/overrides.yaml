@@ -1,0 +1,5 @@
+- loss.alpha=0.8348421486656494
+- loss.beta=0.017307899425938033
+- hparams_search=loss_weights
+- threads=1
+- paths.data_dir=/work/main/data

@@ -1,0 +1,5 @@
+- loss.alpha=0.9890115134756001
+- loss.beta=0.006038664825488277
+- hparams_search=loss_weights
+- threads=1
+- paths.data_dir=/work/main/data

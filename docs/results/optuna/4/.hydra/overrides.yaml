@@ -1,0 +1,5 @@
+- loss.alpha=0.014142376034801549
+- loss.beta=0.8530336414712058
+- hparams_search=loss_weights
+- threads=1
+- paths.data_dir=/work/main/data

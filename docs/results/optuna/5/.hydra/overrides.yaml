@@ -1,0 +1,5 @@
+- loss.alpha=0.011498492258454507
+- loss.beta=0.9515729564510247
+- hparams_search=loss_weights
+- threads=1
+- paths.data_dir=/work/main/data

@@ -1,0 +1,5 @@
+- loss.alpha=0.3805679189731509
+- loss.beta=0.37413104969120925
+- hparams_search=loss_weights
+- threads=1
+- paths.data_dir=/work/main/data

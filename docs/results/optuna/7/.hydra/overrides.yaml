@@ -1,0 +1,5 @@
+- loss.alpha=0.30969054943153185
+- loss.beta=0.38915045161047296
+- hparams_search=loss_weights
+- threads=1
+- paths.data_dir=/work/main/data

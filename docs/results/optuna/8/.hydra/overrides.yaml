@@ -1,0 +1,5 @@
+- loss.alpha=0.6443970379823358
+- loss.beta=0.14414063670143282
+- hparams_search=loss_weights
+- threads=1
+- paths.data_dir=/work/main/data

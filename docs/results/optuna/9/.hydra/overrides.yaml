@@ -1,0 +1,5 @@
+- loss.alpha=0.6440394496104015
+- loss.beta=0.14391670925301667
+- hparams_search=loss_weights
+- threads=1
+- paths.data_dir=/work/main/data

@@ -1,0 +1,6 @@
+- loss.alpha=0.5
+- loss.beta=0.0
+- seed=2
+- +sweep=claims_shortcut
+- threads=1
+- paths.data_dir=/work/main/data
