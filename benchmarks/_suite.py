@@ -30,6 +30,21 @@ def suite_config(size: str, overrides: list[str] | None = None, output_dir: str 
     return cfg
 
 
+def prepared_suite(cfg: DictConfig) -> tuple:
+    """(datamodule set up, LightningModule in train mode) of ``cfg``, the weights drawn with seed 0."""
+    import torch
+
+    from minklocpp.tasks.common import build_datamodule, build_module
+
+    torch.manual_seed(0)
+    dm = build_datamodule(cfg)
+    dm.prepare_data()
+    dm.setup()
+    module = build_module(cfg)
+    module.train()
+    return dm, module
+
+
 def peak_rss_mb() -> float:
     """Peak resident set size of this process in MB."""
     r = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss

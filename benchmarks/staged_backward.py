@@ -15,20 +15,14 @@ import time
 
 import torch
 
-from _suite import peak_rss_mb, suite_config
+from _suite import peak_rss_mb, prepared_suite, suite_config
 
 
 def measure(experiment: str, batch: int, chunk: int | None) -> dict:
-    from minklocpp.tasks.common import build_datamodule, build_module
     from minklocpp.training.staged_backward import staged_backward
 
     cfg = suite_config("default", [f"experiment={experiment}", f"data.loader.batch_size={batch}", "augment=none"])
-    torch.manual_seed(0)
-    dm = build_datamodule(cfg)
-    dm.prepare_data()
-    dm.setup()
-    module = build_module(cfg)
-    module.train()
+    dm, module = prepared_suite(cfg)
     b = next(iter(dm.train_dataloader()))
     base = peak_rss_mb()
     t0 = time.perf_counter()

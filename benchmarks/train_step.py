@@ -27,7 +27,7 @@ from pathlib import Path
 
 import torch
 
-from _suite import peak_rss_mb, suite_config
+from _suite import peak_rss_mb, prepared_suite, suite_config
 
 
 class StepTimer:
@@ -100,7 +100,6 @@ def _trainer(cfg, steps: int, timer: StepTimer):  # noqa: ANN001, ANN202
 
 
 def measure(steps: int, rounds: int, batch: int, overrides: list[str]) -> dict:
-    from minklocpp.tasks.common import build_datamodule, build_module
 
     out_dir = Path("/tmp/minklocpp_bench_train_step")
     cfg = suite_config("default", [f"data.loader.batch_size={batch}", "callbacks.checkpoint=null", "callbacks.last_checkpoint=null",
@@ -110,12 +109,7 @@ def measure(steps: int, rounds: int, batch: int, overrides: list[str]) -> dict:
 
     apply_threads(cfg.get("threads") or None)  # as every task does (setup_runtime): auto by default
     threads_at_start = torch.get_num_threads()
-    torch.manual_seed(0)
-    dm = build_datamodule(cfg)
-    dm.prepare_data()
-    dm.setup()
-    module = build_module(cfg)
-    module.train()
+    dm, module = prepared_suite(cfg)
     opt = module.configure_optimizers()
     opt = opt["optimizer"] if isinstance(opt, dict) else opt
     # pre-collated batches: the first ``steps`` of an epoch, as the trainer sees them

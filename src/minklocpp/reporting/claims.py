@@ -23,7 +23,7 @@ from dataclasses import dataclass
 from minklocpp.reporting.comparisons import ar1_summary, compare
 from minklocpp.reporting.report import (
     MODALITY_LABEL, _fusion, _md, _pooling, baseline_name, baselines_for, best_baselines, by_loss_weights, is_baseline, latest_per_baseline, shared_rows,
-    uses_v2_recipe,
+    by_recipe,
 )
 from minklocpp.reporting.runs import Run
 from minklocpp.reporting.statistics import BETTER, WORSE, summarize
@@ -209,9 +209,7 @@ def _aggregation_claims(runs: list[Run]) -> list[Claim]:
 def _recipe_claims(runs: list[Run]) -> list[Claim]:
     """The follow-up's claims (MinkLoc3Dv2, ICPR 2022) and the question it raises for MinkLoc++: does the fusion
     still help on top of the v2 recipe?"""
-    groups: dict[tuple[str, bool], list[Run]] = defaultdict(list)
-    for r in runs:
-        groups[(r.config.modality.name, uses_v2_recipe(r))].append(r)
+    groups = by_recipe(runs)
     out = []
     for a, b, a_label, b_label, a_head, b_head, paper in (
         (("cloud", True), ("cloud", False), "MinkLoc3Dv2", "MinkLoc3D", "cloud", "cloud", "96.3 vs 93.0 AR@1 on Oxford (the MinkLoc3Dv2 paper)"),

@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from minklocpp.io import atomic_write
-from minklocpp.reporting.report import best_baselines, by_loss_weights, is_baseline, latest_per_baseline, run_label, verdicts
+from minklocpp.reporting.report import best_baselines, by_loss_weights, is_baseline, latest_per_baseline, run_label, trial_points, verdicts
 from minklocpp.reporting.runs import Run
 
 if TYPE_CHECKING:
@@ -157,8 +157,8 @@ def optuna_scatter(runs: list[Run], floor: Run | None = None) -> Figure:
     import matplotlib.pyplot as plt
     from scipy import stats
 
-    pts = [(float(r.results["val_ar1_best"]), float(r.results["fused"]["ar1"]), float(r.config.loss.alpha), float(r.config.loss.beta))
-           for r in runs if r.results.get("val_ar1_best") is not None and (r.results.get("fused") or {}).get("ar1") is not None]
+    pts = [(v, t, float(r.config.loss.alpha), float(r.config.loss.beta))
+           for r in runs for v, t in trial_points([r])]
     if len(pts) < 2:
         raise ValueError(f"an Optuna scatter needs at least 2 trials with a validation and a test AR@1, got {len(pts)}")
     val, test = np.array([p[0] for p in pts]), np.array([p[1] for p in pts])

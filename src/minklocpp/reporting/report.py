@@ -184,6 +184,12 @@ def _versus(cells: dict, key: tuple[str, str], ref_key: tuple[str, str], head: s
     return comparison_cell(cells[key], head, cells[ref_key], head)
 
 
+def trial_points(runs: list[Run]) -> list[tuple[float, float]]:
+    """(objective: best validation AR@1, test AR@1) of the fused descriptor, for the trials that have both."""
+    return [(float(r.results["val_ar1_best"]), float(r.results["fused"]["ar1"])) for r in runs
+            if r.results.get("val_ar1_best") is not None and (r.results.get("fused") or {}).get("ar1") is not None]
+
+
 def table_optuna(runs: list[Run]) -> str:
     """Trials of an Optuna study over (alpha, beta): best validation AR@1 (the objective) and test AR@1."""
     rows = sorted(([f"{float(r.config.loss.alpha):.3f}", f"{float(r.config.loss.beta):.3f}",
@@ -191,7 +197,7 @@ def table_optuna(runs: list[Run]) -> str:
                    for r in runs), key=lambda row: -float(row[2]) if row[2] != "nan" else 0.0)
     best = rows[0] if rows else None
     head = f"{len(runs)} trials; best: α = {best[0]}, β = {best[1]} (validation AR@1 {best[2]})" if best else ""
-    pairs = [(float(r[2]), float(r[3])) for r in rows if r[2] != "nan"]
+    pairs = trial_points(runs)
     if len(pairs) >= 3:
         rho, p = stats.spearmanr([v for v, _ in pairs], [t for _, t in pairs])
         head += (f"; rank correlation of the objective with test AR@1: Spearman ρ = {rho:.2f} (p = {p:.3f}, {len(pairs)} trials)"
@@ -209,13 +215,19 @@ def uses_v2_recipe(run: Run) -> bool:
     return "SmoothAP" in str((run.config.get("loss") or {}).get("_target_", ""))
 
 
+def by_recipe(runs: list[Run]) -> dict[tuple[str, bool], list[Run]]:
+    """(modality name, trained with the v2 recipe) -> runs."""
+    groups: dict[tuple[str, bool], list[Run]] = defaultdict(list)
+    for r in runs:
+        groups[(r.config.modality.name, uses_v2_recipe(r))].append(r)
+    return groups
+
+
 def table_recipes(runs: list[Run], baselines: list[Run] | None = None) -> str:
     """MinkLoc3D, MinkLoc3Dv2, MinkLoc++ and MinkLoc++ on the v2 recipe: AR@1%, AR@1 of each model's own
     descriptor, each paired with the model it changes (v2 recipe vs v1, fusion vs LiDAR only), then the best
     training-free cloud and fused baselines on the same test set."""
-    groups: dict[tuple[str, bool], list[Run]] = defaultdict(list)
-    for r in runs:
-        groups[(r.config.modality.name, uses_v2_recipe(r))].append(r)
+    groups = by_recipe(runs)
     labels = {(m, v2): label for m, v2, label in RECIPE_ROWS}
     head_of = {"cloud": "cloud", "multimodal": "fused"}
     rows = []
