@@ -29,7 +29,8 @@ def _head(rate: float, seed: int) -> dict:
 def _run(name: str, seed: int, rates: dict[str, float], modality: str = "multimodal", alpha: float = 0.5, beta: float = 0.0,
          pooling: str = "GeM", fusion: str = "ConcatFusion", head: str | None = None, gaps: tuple[float, float] | None = None) -> Run:
     cfg = OmegaConf.create({
-        "seed": seed, "modality": {"name": modality}, "loss": {"alpha": alpha, "beta": beta},
+        "seed": seed, "modality": {"name": modality}, "loss": {"alpha": alpha, "beta": beta}, "trainer": {"max_epochs": 12},
+        "data": {"name": "synthetic", "loader": {"max_points": 1024}},
         "model": {"cloud": {"pooling": {"_target_": POOL[pooling]}}, "image": {"pooling": {"_target_": POOL[pooling]}},
                   "fusion": {"_target_": f"minklocpp.models.fusion.{fusion}", "head": None if head is None else {"_target_": f"x.{head}"}}},
     })
@@ -185,7 +186,7 @@ def test_the_papers_loss_weight_row_is_shared_with_the_modality_table_only_when_
     fused = [_run("pp", s, {"fused": 0.8}) for s in SEEDS]
     other = [_run("pp_other", s, {"fused": 0.8}) for s in SEEDS]
     for r in other:
-        r.config.trainer = {"max_epochs": 60}  # another preset: never pooled
+        r.config.trainer.max_epochs = 60  # another preset: never pooled
     tables = shared_rows({"loss_weights": alpha0, "modality": fused + other})
     assert [r.path.name for r in tables["loss_weights"][3:]] == ["pp_s1", "pp_s2", "pp_s3"]
     claim = next(c for c in check_claims({"loss_weights": alpha0, "modality": fused}, []) if "multi-head" in c.text)
@@ -202,5 +203,36 @@ def test_the_gem_pooling_row_is_shared_with_the_modality_tables_3d_runs():
     assert [r.path.name for r in tables["pooling"][3:]] == ["3d_s1", "3d_s2", "3d_s3"]
     assert check_claims({"pooling": mac, "modality": gem}, [])[-1].verdict == HOLDS
     for r in gem:
-        r.config.data = {"loader": {"max_points": 4096}}  # another input: not the same model
+        r.config.data.loader.max_points = 4096  # another input: not the same model
     assert len(shared_rows({"pooling": mac, "modality": gem})["pooling"]) == 3
+
+
+def test_the_plain_concatenation_row_is_shared_with_the_modality_tables_rgb_3d_runs():
+    from minklocpp.reporting.report import shared_rows
+
+    fc = [_run("fc", s, {"fused": 0.5}, head="FCHead") for s in SEEDS]
+    add = [_run("add", s, {"fused": 0.7}, fusion="AddFusion") for s in SEEDS]
+    concat = [_run("pp", s, {"fused": 0.8}) for s in SEEDS]
+    unimodal = [_run("3d", s, {"cloud": 0.7}, modality="cloud") for s in SEEDS]
+    tables = shared_rows({"aggregation": fc + add, "modality": concat + unimodal})
+    assert [r.path.name for r in tables["aggregation"][6:]] == ["pp_s1", "pp_s2", "pp_s3"]
+    claims = _by_text(check_claims({"aggregation": fc + add, "modality": concat + unimodal}, []))
+    assert claims["plain concatenation is the best aggregation"].verdict == HOLDS
+    assert claims["an FC layer or an MLP after the concatenation does not help (it lowers AR@1)"].verdict == HOLDS
+    for r in concat:
+        r.config.loss.alpha = 0.0  # another loss: not the same model
+    assert len(shared_rows({"aggregation": fc + add, "modality": concat})["aggregation"]) == 6
+
+
+def test_a_setting_added_to_the_suite_after_a_run_does_not_keep_its_row_apart_but_another_test_set_does():
+    from minklocpp.reporting.report import same_setup
+
+    old, new = _run("old", 1, {"fused": 0.8}), _run("new", 2, {"fused": 0.8}, head="FCHead")
+    new.config.data.loader.cache_mb = 512  # a key the older run's config lacks
+    assert same_setup(old, new, ("model.fusion",))
+    assert not same_setup(old, new)  # the fusion differs
+    new.config.data.name = "synthetic_val3"  # another validation set
+    assert not same_setup(old, new, ("model.fusion",))
+    new.config.data.name = "synthetic"
+    new.results["fused"]["num_queries"] = 2 * QUERIES + 1  # another test set under the same name
+    assert not same_setup(old, new, ("model.fusion",))

@@ -379,7 +379,11 @@ SETUP_KEYS = ("data", "model", "trainer", "optimizer", "scheduler", "module", "l
 VARIED_BY = {  # what each table varies: left out when comparing the setups of two runs
     "loss_weights": ("loss.alpha", "loss.beta"),
     "pooling": ("model.cloud.pooling", "model.image.pooling"),
+    "aggregation": ("model.fusion",),
 }
+# the test set's construction, whose layout in the config moved between versions of the suite: two runs are
+# compared on it by the dataset's name (data.name, part of the setup) and the number of test queries instead
+TEST_SET_KEYS = ("data.generator.", "data.benchmark.")
 
 
 def setup_of(run: Run, varied: tuple[str, ...] = ()) -> dict:
@@ -414,18 +418,50 @@ def _plain(node: object) -> object:
     return OmegaConf.to_container(node, resolve=False) if OmegaConf.is_config(node) else node
 
 
+_SECTION = object()  # the value of a key that holds a section: a section and a value (e.g. None) differ
+
+
+def _leaves(node: object, prefix: str = "") -> dict[str, object]:
+    """A nested config section as ``{dotted key: value}``, each section itself included; lists are values."""
+    if not isinstance(node, dict):
+        return {prefix[:-1]: node}
+    out: dict[str, object] = {prefix[:-1]: _SECTION} if prefix else {}
+    for k, v in node.items():
+        out.update(_leaves(v, f"{prefix}{k}."))
+    return out
+
+
+def _test_queries(run: Run) -> int | None:
+    head = run.results.get(run.results.get("primary", FUSED))
+    return head.get("num_queries") if isinstance(head, dict) else None
+
+
+def same_setup(a: Run, b: Run, varied: tuple[str, ...] = ()) -> bool:
+    """Whether two runs were trained alike up to the ``varied`` dotted keys and tested on the same test set.
+
+    Every setting both configs have must agree (:func:`setup_of`, interpolations unresolved), the test set is
+    told by ``data.name`` and its query count. A setting only one of them has was added to the suite between
+    the two runs; the suite adds settings with defaults that keep the earlier behaviour (the element cache,
+    the quantiser choice, batch splitting: each tested to give the same batches or gradients), so it does not
+    tell the runs apart."""
+    la, lb = _leaves(setup_of(a, varied)), _leaves(setup_of(b, varied))
+    shared = [k for k in la.keys() & lb.keys() if not k.startswith(TEST_SET_KEYS)]
+    return all(la[k] == lb[k] for k in shared) and _test_queries(a) == _test_queries(b)
+
+
 def _borrow(table: list[Run], donors: list[Run], name: str) -> list[Run]:
-    """The donor runs trained with the setup of one of ``table``'s runs, up to what table ``name`` varies."""
-    setups = [setup_of(r, VARIED_BY[name]) for r in table]
-    return [r for r in donors if setup_of(r, VARIED_BY[name]) in setups]
+    """The donor runs trained with the setup of one of ``table``'s runs (:func:`same_setup`), up to what table
+    ``name`` varies."""
+    return [d for d in donors if any(same_setup(d, r, VARIED_BY[name]) for r in table)]
 
 
 def shared_rows(tables: Mapping[str, list[Run]]) -> dict[str, list[Run]]:
     """The tables, with the row of the paper's choice taken from the modality table when a sweep did not run it
     and the modality table's runs were trained with the same setup (in the paper, one model is Tab. III's
     alpha = 0.5 row, Tab. IV's RGB + 3D row and Tab. V's GeM row):
-    loss weights (alpha = 0.5, beta = 0) from the RGB + 3D runs, 3D / RGB pooling GeM from the 3D / RGB runs; and
-    the recipe table's MinkLoc3D / MinkLoc++ rows from the 3D / RGB + 3D runs of the same budget."""
+    loss weights (alpha = 0.5, beta = 0) from the RGB + 3D runs, 3D / RGB pooling GeM from the 3D / RGB runs,
+    plain concatenation from the RGB + 3D runs; and the recipe table's MinkLoc3D / MinkLoc++ rows from the 3D /
+    RGB + 3D runs of the same budget."""
     out = {k: list(v) for k, v in tables.items()}
     mod = out.get("modality")
     if not mod:
@@ -445,6 +481,9 @@ def shared_rows(tables: Mapping[str, list[Run]]) -> dict[str, list[Run]]:
         rows = [r for r in pool if r.config.modality.name == modality]
         if rows and not any(_pooling(r) == PAPER_POOLING for r in rows):
             out["pooling"] = out["pooling"] + _borrow(rows, [r for r in mod if r.config.modality.name == modality and _pooling(r) == PAPER_POOLING], "pooling")
+    agg = out.get("aggregation")
+    if agg and PAPER_AGGREGATION not in {_fusion(r) for r in agg}:
+        out["aggregation"] = agg + _borrow(agg, [r for r in mod if r.config.modality.name == "multimodal" and _fusion(r) == PAPER_AGGREGATION], "aggregation")
     return out
 
 
