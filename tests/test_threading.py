@@ -9,6 +9,8 @@ import copy
 import os
 import subprocess
 import sys
+from collections.abc import Callable
+from typing import TypeVar
 
 import numpy as np
 import torch
@@ -18,6 +20,21 @@ from minklocpp.models.cloud import MinkFPN
 from minklocpp.models.encoders import CloudEncoder
 from minklocpp.models.pooling import GeM
 from minklocpp.tasks.export import surface_cloud
+
+T = TypeVar("T")
+
+
+def at_thread_counts(fn: Callable[[], T], counts: tuple[int, ...]) -> list[T]:
+    """``fn()`` run once at each intra-op thread count, in order; torch's count restored after."""
+    previous = torch.get_num_threads()
+    try:
+        out = []
+        for threads in counts:
+            torch.set_num_threads(threads)
+            out.append(fn())
+        return out
+    finally:
+        torch.set_num_threads(previous)
 
 
 def _policy(env: dict) -> str:
@@ -42,19 +59,15 @@ def test_cloud_descriptors_do_not_depend_on_the_thread_count() -> None:
     feats = torch.ones(coords.shape[0], 1)
     torch.manual_seed(0)
     net = CloudEncoder(MinkFPN(out_channels=64), GeM(), 64).train()
-    previous = torch.get_num_threads()
-    out = {}
-    try:
-        for threads in (1, 2):
-            torch.set_num_threads(threads)
-            with torch.no_grad():
-                d = net(coords, feats, 4)
-            net64 = copy.deepcopy(net).double()  # gradients of a batch-norm net are ill-conditioned in fp32
-            net64(coords, feats.double(), 4).square().sum().backward()
-            out[threads] = (d, net64.backbone.conv0.weight.grad)
-    finally:
-        torch.set_num_threads(previous)
-    (d1, g1), (d2, g2) = out[1], out[2]
+
+    def descriptors_and_gradient() -> tuple[torch.Tensor, torch.Tensor]:
+        with torch.no_grad():
+            d = net(coords, feats, 4)
+        net64 = copy.deepcopy(net).double()  # gradients of a batch-norm net are ill-conditioned in fp32
+        net64(coords, feats.double(), 4).square().sum().backward()
+        return d, net64.backbone.conv0.weight.grad
+
+    (d1, g1), (d2, g2) = at_thread_counts(descriptors_and_gradient, (1, 2))
     # fp32 sums in another order (batch-norm statistics over ~16k voxels): ~1e-5 relative; a race
     # (spconv's with 2 threads) gives O(1) errors
     assert float((d1 - d2).abs().max()) <= 1e-4 * float(d1.abs().max())
@@ -192,16 +205,9 @@ def test_image_descriptors_do_not_depend_on_the_thread_count() -> None:
     torch.manual_seed(0)
     net = ImageEncoder(GeM(), 64).eval()
     images = torch.randn(4, 3, 48, 64)
-    previous = torch.get_num_threads()
-    out = {}
-    try:
-        for threads in (1, 2):
-            torch.set_num_threads(threads)
-            with torch.no_grad():
-                out[threads] = net(images)
-    finally:
-        torch.set_num_threads(previous)
-    assert float((out[1] - out[2]).abs().max()) <= 1e-5 * float(out[1].abs().max())
+    with torch.no_grad():
+        d1, d2 = at_thread_counts(lambda: net(images), (1, 2))
+    assert float((d1 - d2).abs().max()) <= 1e-5 * float(d1.abs().max())
 
 
 def test_a_training_run_with_threads_auto(tiny_pnv, tmp_path) -> None:
