@@ -14,6 +14,9 @@ starved. Prints one JSON object.
 
     python benchmarks/sparse_conv.py            # batch 32 x 4096 points, a few minutes on 2 cores
     python benchmarks/sparse_conv.py --quick    # small, < 30 s
+    python benchmarks/sparse_conv.py --batch 8 --hog --only torch_auto --only torch_2threads --only torch_1thread
+        # rounds alternate between an idle machine and one whose core a busy-looping process holds; auto
+        # re-chooses its thread count before every iteration, as training re-checks it every 20 batches
 """
 
 from __future__ import annotations
@@ -133,9 +136,11 @@ def _worker(impl: str, args: argparse.Namespace, out_dir: Path) -> None:
     for line in sys.stdin:
         if line.strip() != "step":
             break
+        if IMPLEMENTATIONS[impl][1] == "auto":
+            threads = apply_threads("auto")  # a fresh look at the free cores (its 0.25 s window is not timed)
         start, cpu = time.perf_counter(), time.process_time()
         step()
-        print(f"{1e3 * (time.perf_counter() - start):.3f} {1e3 * (time.process_time() - cpu):.3f}", flush=True)
+        print(f"{1e3 * (time.perf_counter() - start):.3f} {1e3 * (time.process_time() - cpu):.3f} {threads}", flush=True)
     torch.save({"descriptor": result["descriptor"], "conv0_grad": model.conv0.weight.grad}, out_dir / f"{impl}.pt")
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     stats = {
@@ -165,9 +170,13 @@ def _time_kernel_maps(coords: torch.Tensor, feats: torch.Tensor, batch: int) -> 
     return 1e3 * statistics.median(times)
 
 
+HOG = "import time\nwhile True: time.perf_counter()"  # holds one core, as another user's job would
+
+
 def _measure(impls: list[str], args: argparse.Namespace, out_dir: Path) -> dict:
     """Interleaved rounds: every round times one iteration of each implementation (rotating order),
-    so load changes on a shared machine hit all implementations alike."""
+    so load changes on a shared machine hit all implementations alike. With ``--hog`` every second round
+    runs beside a busy-looping process, and the times of both kinds of round are reported apart."""
     workers: dict[str, subprocess.Popen] = {}
     errors: dict[str, str] = {}
 
@@ -190,20 +199,32 @@ def _measure(impls: list[str], args: argparse.Namespace, out_dir: Path) -> dict:
             fail(impl)
     times: dict[str, list[float]] = {i: [] for i in workers}
     cpu: dict[str, list[float]] = {i: [] for i in workers}
+    hogged: dict[str, list[bool]] = {i: [] for i in workers}
+    chosen: dict[str, list[int]] = {i: [] for i in workers}
     stopped: set[str] = set()
-    for r in range(args.repeats):
-        live = [i for i in workers if i not in stopped]
-        for impl in live[r % max(len(live), 1):] + live[: r % max(len(live), 1)]:
-            workers[impl].stdin.write("step\n")
-            workers[impl].stdin.flush()
-            reply = workers[impl].stdout.readline().split()
-            if len(reply) != 2:
-                fail(impl)
-                continue
-            times[impl].append(float(reply[0]))
-            cpu[impl].append(float(reply[1]))
-            if times[impl][-1] > 1e3 * args.iteration_limit:
-                stopped.add(impl)  # starved (e.g. spinning OpenMP threads on a contended machine)
+    for r in range(args.repeats * (2 if args.hog else 1)):
+        hog = subprocess.Popen([sys.executable, "-c", HOG]) if args.hog and r % 2 else None
+        if hog is not None:
+            time.sleep(0.5)
+        try:
+            live = [i for i in workers if i not in stopped]
+            for impl in live[r % max(len(live), 1):] + live[: r % max(len(live), 1)]:
+                workers[impl].stdin.write("step\n")
+                workers[impl].stdin.flush()
+                reply = workers[impl].stdout.readline().split()
+                if len(reply) != 3:
+                    fail(impl)
+                    continue
+                times[impl].append(float(reply[0]))
+                cpu[impl].append(float(reply[1]))
+                chosen[impl].append(int(reply[2]))
+                hogged[impl].append(hog is not None)
+                if times[impl][-1] > 1e3 * args.iteration_limit:
+                    stopped.add(impl)  # starved (e.g. spinning OpenMP threads on a contended machine)
+        finally:
+            if hog is not None:
+                hog.kill()
+                hog.wait()
     results: dict = {impl: {"error": message} for impl, message in errors.items()}
     for impl, proc in workers.items():
         proc.communicate("finish\n")
@@ -214,6 +235,14 @@ def _measure(impls: list[str], args: argparse.Namespace, out_dir: Path) -> dict:
         stats.update(median_ms=round(statistics.median(times[impl]), 1), min_ms=round(min(times[impl]), 1),
                      times_ms=[round(t, 1) for t in times[impl]],
                      cpu_per_wall=[round(c / t, 2) for c, t in zip(cpu[impl], times[impl])])
+        if args.hog:
+            for label, on in (("idle", False), ("hog", True)):
+                ts = [t for t, h in zip(times[impl], hogged[impl]) if h == on]
+                if ts:
+                    stats[f"median_ms_{label}"] = round(statistics.median(ts), 1)
+                    stats[f"threads_{label}"] = sorted({n for n, h in zip(chosen[impl], hogged[impl]) if h == on})
+            if "median_ms_idle" in stats and "median_ms_hog" in stats:
+                stats["hog_over_idle"] = round(stats["median_ms_hog"] / stats["median_ms_idle"], 3)
         if impl in stopped:
             stats["stopped_early"] = f"an iteration exceeded --iteration-limit {args.iteration_limit} s"
         results[impl] = stats
@@ -289,6 +318,8 @@ def main() -> None:
     parser.add_argument("--iteration-limit", type=float, default=60.0,
                         help="stop timing an implementation after an iteration slower than this (s)")
     parser.add_argument("--only", choices=sorted(IMPLEMENTATIONS), action="append", help="run a subset")
+    parser.add_argument("--hog", action="store_true",
+                        help="alternate rounds without and with a busy-looping process on one core (--repeats of each)")
     parser.add_argument("--worker", choices=sorted(IMPLEMENTATIONS), help=argparse.SUPPRESS)
     parser.add_argument("--out-dir", type=Path, help=argparse.SUPPRESS)
     args = parser.parse_args()
