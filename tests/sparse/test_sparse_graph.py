@@ -6,8 +6,8 @@ import pytest
 import torch
 
 from minklocpp.sparse import SparseTensor, StridedConv3d, SubmanifoldConv3d, TorchBackend, TransposedConv3d
-from minklocpp.sparse.graph import GraphBackend, GraphTensor, graph_strided_map, graph_submanifold_map, lookup
-from minklocpp.sparse.kernel_map import strided_map, submanifold_map
+from minklocpp.sparse.graph import GraphBackend, GraphTensor, graph_child_table, graph_neighbour_table, graph_strided_map, graph_submanifold_map, lookup
+from minklocpp.sparse.kernel_map import offset_index, strided_map, submanifold_map
 from sparse_helpers import random_voxels
 
 
@@ -55,6 +55,50 @@ def test_maps_equal_the_eager_maps_at_every_stride(kernel_size: int, low: int) -
         e_set, g_set = e_coarse, g_coarse
 
 
+def _oracle_neighbours(coords: torch.Tensor, kernel_size: int, stride: int) -> torch.Tensor:
+    """Brute force: for every voxel and offset, the row at coord + offset * stride, or N."""
+    r, rows = kernel_size // 2, {tuple(c): i for i, c in enumerate(coords.tolist())}
+    n = coords.shape[0]
+    table = torch.full((n, kernel_size**3), n, dtype=torch.int64)
+    for i, (b, x, y, z) in enumerate(coords.tolist()):
+        for dx in range(-r, r + 1):
+            for dy in range(-r, r + 1):
+                for dz in range(-r, r + 1):
+                    j = rows.get((b, x + dx * stride, y + dy * stride, z + dz * stride), n)
+                    table[i, offset_index(dx, dy, dz, kernel_size)] = j
+    return table
+
+
+def test_neighbour_table_of_a_hand_made_set() -> None:
+    # a z column, x / y / diagonal neighbours, voxels just outside the k3 and k5 windows, a lone voxel that
+    # sorts last (its column windows run past the last key, onto the sentinels)
+    voxels = torch.tensor(
+        [[0, 0, 0], [0, 0, 1], [0, 0, 2], [0, 0, -1], [1, 0, 0], [0, -1, 1], [1, 1, 1], [-1, -1, -1], [5, 5, 5], [0, 0, 3], [2, 0, 0], [0, 2, 0]]
+    )
+    t = GraphTensor.from_voxels(voxels)
+    for k in (3, 5):
+        assert torch.equal(graph_neighbour_table(t.coordinates, k), _oracle_neighbours(t.coordinates.coords, k, 1))
+
+
+@pytest.mark.parametrize("low", [-7, 3])
+@pytest.mark.parametrize("kernel_size", [3, 5])
+def test_tables_equal_brute_force_at_every_stride(kernel_size: int, low: int) -> None:
+    voxels, _ = _one_sample(14, 0.3, seed=kernel_size + low + 1, low=low)
+    g_set = GraphTensor.from_voxels(voxels).coordinates
+    for stride in (1, 2, 4):
+        assert g_set.stride == stride
+        coords = g_set.coords
+        assert torch.equal(graph_neighbour_table(g_set, kernel_size), _oracle_neighbours(coords, kernel_size, stride))
+        coarse, children = graph_child_table(g_set)
+        rows = {tuple(c): i for i, c in enumerate(coords.tolist())}
+        expect = [
+            [rows.get((b, x + qx * stride, y + qy * stride, z + qz * stride), coords.shape[0]) for qx in (0, 1) for qy in (0, 1) for qz in (0, 1)]
+            for b, x, y, z in coarse.coords.tolist()
+        ]
+        assert children.tolist() == expect
+        g_set = coarse
+
+
 def test_graph_convolutions_equal_the_eager_backend() -> None:
     torch.manual_seed(0)
     voxels, feats = _one_sample(12, 0.35, seed=3, low=-6)
@@ -71,7 +115,7 @@ def test_graph_convolutions_equal_the_eager_backend() -> None:
         graph = m(graph)
         m.backend = TorchBackend()
         assert torch.equal(graph.coordinates.coords, eager.C)
-        assert torch.equal(graph.F, eager.F)  # same pairs, same accumulation order per row
+        torch.testing.assert_close(graph.F, eager.F, rtol=0, atol=1e-12)  # same pairs, another summation order
 
 
 def test_duplicate_voxels_keep_the_first_row() -> None:

@@ -6,18 +6,29 @@ whose trip counts depend on the data (``.tolist()``, ``while idx.numel()``); nei
 the same convolutions from maps built with ops that every exporter and ONNX Runtime support:
 
 * look-up of neighbour keys in the sorted keys of a coordinate set by one sort-merge
-  (``sort`` + ``cumsum`` + ``scatter`` on int64 keys) for all kernel columns at once;
-* pooled coordinates by ``unique(..., return_inverse=True)``;
-* convolutions by ``index_select`` -> ``mm`` -> ``index_put(accumulate=True)`` over a fixed list of
-  offsets (``minklocpp.models.export`` writes it as one ScatterND with ``reduction="add"``; in ONNX
-  Runtime that measured faster than the exporter's ``index_add`` / ``scatter_add`` translations).
-  Within one call every target row appears at most once (one pair per voxel and offset).
+  (``sort`` + ``cumsum`` + ``scatter`` on int64 keys) for all columns of the half-kernel at once,
+  written by one scatter into a dense neighbour table per coordinate set and kernel size
+  (:func:`graph_neighbour_table`, (N, k^3) rows, pad N), built once per stride and cached;
+* unique voxels and pooled coordinates by one sort (:func:`unique_rows`); the kernel-2 stride-2 map
+  as a (M, 8) table of the fine rows of every coarse voxel (:func:`graph_child_table`, pad N);
+* every convolution as one gather and one matrix product (:func:`_gather_mm`): the features with
+  an appended zero row (the pad) gathered by the table, (M, K * C_in) @ (K * C_in, C_out); the
+  transposed convolution as (M, C_in) @ (C_in, 8 * C_out), reshaped to one row per (coarse voxel,
+  offset) and gathered by every fine voxel's ``8 * parent + q``. No scatter-add in any convolution.
 
-Every loop runs over the kernel's offsets (known when the graph is built), never over the data, so a
-traced graph accepts any number of points. The pairs of every map equal the eager backend's (tests in
-``tests/sparse/test_sparse_graph.py``) and the accumulation order per output row is the same, so eager
-results do not change. Built for inference on one element (``batch_size`` is a build-time constant);
-gradients flow through it like through any autograd op, but training should use ``TorchBackend``.
+The dense form multiplies the pad rows too: on the synthetic submaps 10% of a k5 table at stride 1
+and 23-35% of the k3 tables and of the child tables are neighbours. Measured in ONNX Runtime (1
+thread, paper size), that still beat gather -> mm -> scatter-add per offset (2-4 nodes per offset,
+about 2500 nodes per cloud): per offset at stride 1 (the k5 conv) measured slower, at any of strides
+2, 4, 8 within noise (+-5%) of the dense form, so every layer is dense.
+
+Every loop runs over the kernel's offsets or columns (known when the graph is built), never over the
+data, so a traced graph accepts any number of points. The tables hold the same pairs as the eager
+backend's maps (tests in ``tests/sparse/test_sparse_graph.py``, also against brute force); the sums
+over a row's neighbours run in another order than the eager backend's (one matrix product over all
+offsets), so results equal it to float rounding, not bitwise. Built for inference on one element
+(``batch_size`` is a build-time constant); gradients flow through it like through any autograd op,
+but training should use ``TorchBackend``.
 """
 
 from __future__ import annotations
@@ -85,11 +96,27 @@ def count_below(keys: torch.Tensor, queries: torch.Tensor) -> torch.Tensor:
     return torch.zeros_like(before).scatter(0, order, before)[n:].reshape(queries.shape)
 
 
+def take(values: torch.Tensor, index: torch.Tensor) -> torch.Tensor:
+    """``values[index]`` for a 1-D ``values``, shaped like ``index``; written as ``gather`` (ONNX
+    GatherElements, which ONNX Runtime runs about 4x faster than Gather for single-element rows)."""
+    return torch.gather(values, 0, index.reshape(-1)).reshape(index.shape)
+
+
+def unique_rows(keys: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """(N,) int64 keys -> (U,) one row of every distinct key, in increasing key order, and (N,) the
+    position of every row's key among them; ``unique(..., return_inverse=True)`` by one sort (ONNX
+    Runtime's Unique measured 2-3x slower than these sort + cumsum + scatter ops)."""
+    ordered, order = torch.sort(keys)
+    new = torch.cat([torch.ones_like(ordered[:1], dtype=torch.bool), ordered[1:] != ordered[:-1]])
+    rank = torch.cumsum(new.to(torch.int64), 0) - 1
+    return take(order, torch.nonzero(new).squeeze(1)), torch.zeros_like(rank).scatter(0, order, rank)
+
+
 def lookup(keys: torch.Tensor, queries: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """Positions of ``queries`` in the sorted unique ``keys``: (pos, found), both shaped like ``queries``;
     ``pos`` is only meaningful where ``found``."""
     pos = count_below(keys, queries).clamp(max=keys.shape[0] - 1)
-    return pos, keys[pos] == queries
+    return pos, take(keys, pos) == queries
 
 
 def _positive_offsets(kernel_size: int) -> list[tuple[int, int, int]]:
@@ -112,53 +139,70 @@ def _columns(r: int) -> list[tuple[int, int]]:
     return [(dx, dy) for dx in range(0, r + 1) for dy in range(-r, r + 1) if dx > 0 or dy >= 0]
 
 
-def graph_submanifold_map(coordinates: GraphCoordinates, kernel_size: int) -> GraphSubmanifoldMap:
-    """The submanifold map of an odd ``kernel_size`` (cached on ``coordinates``).
+def graph_neighbour_table(coordinates: GraphCoordinates, kernel_size: int) -> torch.Tensor:
+    """(N, k^3) int64 neighbour table of an odd ``kernel_size`` (cached on ``coordinates``): entry
+    ``[i, o]`` is the row ``j`` with ``coord[j] = coord[i] + d_o * stride``, or ``N`` (the pad) if there
+    is none; ``o`` in offset-index order (so column ``k^3 // 2`` is ``i`` itself).
 
     One look-up per voxel and column ``(dx, dy)`` of the half-kernel (not per offset): the keys of a
     column are contiguous and sorted by z, so the first key at or above ``z - r s`` and the ``2r`` keys
-    after it hold every neighbour of that column; each is matched to its ``dz`` by comparing key
-    differences, all columns at once.
+    after it hold every neighbour of that column. A found key gives its ``dz`` by its key difference,
+    and ``j = T[i, o]`` also gives ``T[j, -o] = i``; one scatter writes both for every found key into a
+    table of pads (the centre column's ``dz < 0`` entries are written twice, with the same row, so the
+    scatter's order is irrelevant).
     """
-    key = ("graph.submanifold", kernel_size)
+    key = ("graph.neighbours", kernel_size)
     if key in coordinates.cache:
         return coordinates.cache[key]
     r, s = kernel_size // 2, coordinates.stride
     volume = kernel_size**3
+    keys, size = coordinates.keys(margin=r * s)
+    n = keys.shape[0]
+    columns = _columns(r)
+    table = torch.tensor(columns, dtype=torch.int64, device=keys.device) * s
+    base = keys.unsqueeze(0) + ((table[:, 0] * size[2] + table[:, 1]) * size[3]).unsqueeze(1)  # (C, N)
+    first = count_below(keys, base - r * s)  # (C, N), in 0..N
+    window = torch.arange(kernel_size, dtype=torch.int64, device=keys.device).reshape(-1, 1, 1)
+    idx = first.unsqueeze(0) + window  # (T, C, N): the t-th key of each column window, T = k
+    # k sentinels after the keys, above every base + r s (bases are keys of the radix with margin r s)
+    padded = torch.cat([keys, (size.prod() + r * s).expand(kernel_size)])
+    diff = take(padded, idx) - base.unsqueeze(0)  # >= -r s (keys[first] >= base - r s)
+    hit = torch.nonzero((diff <= r * s).reshape(-1)).squeeze(1)  # (P,): the found neighbours, flat (T, C, N)
+    row, j = hit % n, take(idx.reshape(-1), hit)  # coord[j] = coord[row] + (dx, dy, dz) * s
+    start = torch.tensor([((dx + r) * kernel_size + dy + r) * kernel_size for dx, dy in columns], dtype=torch.int64, device=keys.device)
+    offset = take(start, torch.div(hit, n, rounding_mode="trunc") % len(columns)) + torch.div(
+        take(diff.reshape(-1), hit) + r * s, s, rounding_mode="trunc"
+    )  # (P,) offset index of (dx, dy, dz)
+    place = torch.cat([row * volume + offset, j * volume + (volume - 1 - offset)])
+    flat = torch.full_like(keys, n).repeat(volume).scatter(0, place, torch.cat([j, row]))
+    coordinates.cache[key] = flat.reshape(n, volume)
+    return coordinates.cache[key]
+
+
+def graph_submanifold_map(coordinates: GraphCoordinates, kernel_size: int) -> GraphSubmanifoldMap:
+    """The submanifold pairs of an odd ``kernel_size`` (cached on ``coordinates``), read off
+    :func:`graph_neighbour_table`: per offset ``o`` after the centre, the rows with a neighbour."""
+    key = ("graph.submanifold", kernel_size)
+    if key in coordinates.cache:
+        return coordinates.cache[key]
+    volume = kernel_size**3
     pairs: list[tuple[int, int, torch.Tensor, torch.Tensor]] = []
-    if r > 0:
-        keys, size = coordinates.keys(margin=r * s)
-        last = keys.shape[0] - 1
-        columns = _columns(r)
-        table = torch.tensor(columns, dtype=torch.int64, device=keys.device) * s
-        base = keys.unsqueeze(0) + ((table[:, 0] * size[2] + table[:, 1]) * size[3]).unsqueeze(1)  # (C, N)
-        first = count_below(keys, base - r * s)
-        found: dict[int, list[torch.Tensor]] = {}
-        at: dict[int, list[torch.Tensor]] = {}
-        for t in range(2 * r + 1):  # the t-th key of each column window
-            idx = first + t
-            ok = idx <= last
-            idx = idx.clamp(max=last)
-            diff = keys[idx] - base
-            for dz in range(-r, r + 1):
-                hit = ok & (diff == dz * s)
-                found.setdefault(dz, []).append(hit)
-                at.setdefault(dz, []).append(torch.where(hit, idx, torch.zeros_like(idx)))
-        hits = {dz: torch.stack(v).any(0) for dz, v in found.items()}  # (C, N): at most one t matches
-        where = {dz: torch.stack(v).sum(0) for dz, v in at.items()}
+    if kernel_size > 1:
+        table = graph_neighbour_table(coordinates, kernel_size)
+        n = table.shape[0]
         for dx, dy, dz in _positive_offsets(kernel_size):
-            c = columns.index((dx, dy))
-            out = torch.nonzero(hits[dz][c]).squeeze(1)
             o = offset_index(dx, dy, dz, kernel_size)
-            pairs.append((o, volume - 1 - o, out, where[dz][c].index_select(0, out)))
+            out = torch.nonzero(table[:, o] < n).squeeze(1)
+            pairs.append((o, volume - 1 - o, out, take(table[:, o], out)))
     coordinates.cache[key] = GraphSubmanifoldMap(kernel_size, pairs)
     return coordinates.cache[key]
 
 
-def graph_strided_map(coordinates: GraphCoordinates) -> tuple[GraphCoordinates, list[tuple[int, torch.Tensor, torch.Tensor]]]:
-    """The coarse set of a kernel-2 stride-2 conv and, per offset ``q`` in 0..7, ``(q, fine, coarse)`` rows."""
+def _pool(coordinates: GraphCoordinates) -> tuple[GraphCoordinates, torch.Tensor]:
+    """The coarse set of a kernel-2 stride-2 conv (cached as ``coordinates.child``) and, per fine row,
+    ``8 * parent + q`` (N,) int64: its coarse row and offset ``q`` in 0..7 (unique per fine row)."""
     if coordinates.child is not None:
-        return coordinates.child, coordinates.child.cache["graph.strided_from_parent"]
+        return coordinates.child, coordinates.child.cache["graph.slot_from_parent"]
     s = coordinates.stride
     fine = coordinates.coords
     # floor(c / 2s) * 2s with truncating division on shifted, non-negative coordinates
@@ -167,16 +211,36 @@ def graph_strided_map(coordinates: GraphCoordinates) -> tuple[GraphCoordinates, 
     offset = q[:, 0] * 4 + q[:, 1] * 2 + q[:, 2]
     pooled = torch.cat([fine[:, :1], spatial], dim=1)
     keys, _ = encode(pooled, 0)
-    uniq, parent = torch.unique(keys, sorted=True, return_inverse=True)
-    coarse_coords = torch.zeros_like(pooled[: uniq.shape[0]]).index_copy(0, parent, pooled)
+    rows, parent = unique_rows(keys)
+    coarse_coords = pooled.index_select(0, rows)
     coarse = GraphCoordinates(coarse_coords, 2 * s, coordinates.batch_size, parent=coordinates)
-    groups = []
-    for g in range(8):
-        rows = torch.nonzero(offset == g).squeeze(1)
-        groups.append((g, rows, parent.index_select(0, rows)))
-    coarse.cache["graph.strided_from_parent"] = groups
+    coarse.cache["graph.slot_from_parent"] = parent * 8 + offset
     coordinates.child = coarse
-    return coarse, groups
+    return coarse, coarse.cache["graph.slot_from_parent"]
+
+
+def graph_child_table(coordinates: GraphCoordinates) -> tuple[GraphCoordinates, torch.Tensor]:
+    """The coarse set of a kernel-2 stride-2 conv and its (M, 8) int64 table: entry ``[c, q]`` is the
+    fine row at ``coord[c] + q * stride`` (``q`` = 4 qx + 2 qy + qz), or ``N`` (the pad) if none."""
+    coarse, slot = _pool(coordinates)
+    if "graph.children" not in coarse.cache:
+        n, m = slot.shape[0], coarse.coords.shape[0]
+        rows = torch.arange(n, dtype=torch.int64, device=slot.device)
+        table = torch.full_like(rows[:1], n).expand(8 * m).contiguous().scatter(0, slot, rows)
+        coarse.cache["graph.children"] = table.reshape(m, 8)
+    return coarse, coarse.cache["graph.children"]
+
+
+def graph_strided_map(coordinates: GraphCoordinates) -> tuple[GraphCoordinates, list[tuple[int, torch.Tensor, torch.Tensor]]]:
+    """The coarse set of a kernel-2 stride-2 conv and, per offset ``q`` in 0..7, ``(q, fine, coarse)`` rows."""
+    coarse, slot = _pool(coordinates)
+    if "graph.strided_from_parent" not in coarse.cache:
+        groups = []
+        for g in range(8):
+            rows = torch.nonzero(slot % 8 == g).squeeze(1)
+            groups.append((g, rows, torch.div(slot.index_select(0, rows), 8, rounding_mode="trunc")))
+        coarse.cache["graph.strided_from_parent"] = groups
+    return coarse, coarse.cache["graph.strided_from_parent"]
 
 
 class GraphTensor:
@@ -198,13 +262,13 @@ class GraphTensor:
         v = voxels.to(torch.int64)
         coords = torch.cat([torch.zeros_like(v[:, :1]), v], dim=1)
         keys, _ = encode(coords, 0)
-        uniq, inverse = torch.unique(keys, sorted=True, return_inverse=True)
-        unique_coords = torch.zeros_like(coords[: uniq.shape[0]]).index_copy(0, inverse, coords)
+        some, inverse = unique_rows(keys)
+        unique_coords = coords.index_select(0, some)
         if feats is None:
             f = torch.ones_like(unique_coords[:, :1], dtype=torch.float32)
         else:
             rows = torch.arange(v.shape[0], device=v.device)
-            first = torch.full_like(uniq, v.shape[0]).scatter_reduce(0, inverse, rows, "amin")
+            first = torch.full_like(some, v.shape[0]).scatter_reduce(0, inverse, rows, "amin")
             f = feats.index_select(0, first)
         return cls(f, GraphCoordinates(unique_coords, 1, 1))
 
@@ -231,41 +295,39 @@ class GraphTensor:
         return GraphTensor(self.F + other.F, self.coordinates)
 
 
-def _add_rows(y: torch.Tensor, index: torch.Tensor, rows: torch.Tensor) -> torch.Tensor:
-    """``y.index_add(0, index, rows)`` for an ``index`` without repeats (see the module docstring)."""
-    return y.index_put((index,), rows, accumulate=True)
+def _gather_mm(feats: torch.Tensor, table: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:
+    """``y[i] = sum_k feats[table[i, k]] @ weight[k]`` with ``feats`` padded by one zero row (index N):
+    (N, C_in), (M, K) int64, (K, C_in, C_out) -> (M, C_out); one gather and one matrix product."""
+    padded = torch.cat([feats, torch.zeros_like(feats[:1])], 0)
+    m, k = table.shape
+    if feats.shape[1] == 1:  # rows of one element: a gather of the flat features
+        gathered = take(padded.reshape(-1), table)
+    else:
+        gathered = padded.index_select(0, table.reshape(-1)).reshape(m, k * feats.shape[1])
+    return torch.mm(gathered, weight.reshape(k * feats.shape[1], weight.shape[2]))
 
 
 class GraphBackend(SparseBackend):
     """The three convolutions on :class:`GraphTensor` inputs, with :mod:`minklocpp.sparse.graph`'s maps.
 
-    Same weights and results as ``TorchBackend``; use it through ``minklocpp.models.export``, which
-    swaps it into a copy of a trained network for tracing.
+    Same weights and results (to rounding) as ``TorchBackend``; use it through
+    ``minklocpp.models.export``, which swaps it into a copy of a trained network for tracing.
     """
 
     def submanifold_conv(self, x: GraphTensor, weight: torch.Tensor, kernel_size: int) -> GraphTensor:  # type: ignore[override]
         if kernel_size == 1:
             return x.replace_feats(torch.mm(x.F, weight[0]))
-        kmap = graph_submanifold_map(x.coordinates, kernel_size)
-        y = torch.mm(x.F, weight[kernel_size**3 // 2])
-        for o, o_neg, out, inp in kmap.pairs:
-            y = _add_rows(y, out, torch.mm(x.F.index_select(0, inp), weight[o]))
-            y = _add_rows(y, inp, torch.mm(x.F.index_select(0, out), weight[o_neg]))
-        return x.replace_feats(y)
+        return x.replace_feats(_gather_mm(x.F, graph_neighbour_table(x.coordinates, kernel_size), weight))
 
     def strided_conv(self, x: GraphTensor, weight: torch.Tensor) -> GraphTensor:  # type: ignore[override]
-        coarse, groups = graph_strided_map(x.coordinates)
-        y = torch.zeros_like(x.F[:1, :1]).expand(coarse.coords.shape[0], weight.shape[2]).contiguous()
-        for q, fine_rows, coarse_rows in groups:
-            y = _add_rows(y, coarse_rows, torch.mm(x.F.index_select(0, fine_rows), weight[q]))
-        return GraphTensor(y, coarse)
+        coarse, table = graph_child_table(x.coordinates)
+        return GraphTensor(_gather_mm(x.F, table, weight), coarse)
 
     def transposed_conv(self, x: GraphTensor, weight: torch.Tensor) -> GraphTensor:  # type: ignore[override]
         fine = x.coordinates.parent
         if fine is None:
             raise ValueError("a transposed convolution needs a tensor made by a strided convolution")
-        _, groups = graph_strided_map(fine)
-        y = torch.zeros_like(x.F[:1, :1]).expand(fine.coords.shape[0], weight.shape[2]).contiguous()
-        for q, fine_rows, coarse_rows in groups:
-            y = _add_rows(y, fine_rows, torch.mm(x.F.index_select(0, coarse_rows), weight[q]))
-        return GraphTensor(y, fine)
+        _, slot = _pool(fine)  # y[f] = x[parent(f)] @ weight[q(f)]: all 8 products of every coarse row, one read
+        m, c_in, c_out = x.F.shape[0], weight.shape[1], weight.shape[2]
+        y = torch.mm(x.F, weight.permute(1, 0, 2).reshape(c_in, 8 * c_out)).reshape(m * 8, c_out)
+        return GraphTensor(y.index_select(0, slot), fine)
