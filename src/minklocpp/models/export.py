@@ -143,31 +143,12 @@ SIGNATURES: dict[str, tuple[list[str], list[str]]] = {
 _DYNAMIC = {"points": {0: "num_points"}, "voxels": {0: "num_voxels"}, "image": {2: "height", 3: "width"}}
 
 
-def _index_put_accumulate(g, self, indices, values, accumulate=False):  # noqa: ANN001, ANN202 - exporter symbolic
-    """``self.index_put((index,), values, accumulate=True)`` as one ScatterND with ``reduction="add"``.
-
-    The exporter's own translation scatters into a fresh zero tensor and adds it (N x C work per call,
-    wrong for repeated rows); this one adds the rows in place (work of the rows only), and is exact for
-    repeated rows too. Measured 1.17x faster on the paper-size cloud graph, bit-identical outputs."""
-    from torch.onnx import symbolic_helper
-
-    index = symbolic_helper._unpack_list(indices)
-    if len(index) != 1 or not symbolic_helper._maybe_get_const(accumulate, "b"):
-        raise RuntimeError("export: only index_put((index,), values, accumulate=True) on one dimension is supported in these graphs")
-    rows = g.op("Unsqueeze", index[0], g.op("Constant", value_t=torch.tensor([1])))
-    return g.op("ScatterND", self, rows, values, reduction_s="add")
-
-
 def to_onnx(graph: nn.Module, name: str, example: tuple[torch.Tensor, ...]) -> bytes:
     """The ONNX model (opset :data:`ONNX_OPSET`) of one graph of :func:`export_graphs`, traced on ``example``."""
     inputs, outputs = SIGNATURES[name]
     graph.eval()  # the exporter restores the mode it found, for every submodule
     buf = io.BytesIO()
-    torch.onnx.register_custom_op_symbolic("aten::index_put", _index_put_accumulate, ONNX_OPSET)
-    try:
-        _export(graph, example, buf, inputs, outputs)
-    finally:
-        torch.onnx.unregister_custom_op_symbolic("aten::index_put", ONNX_OPSET)
+    _export(graph, example, buf, inputs, outputs)
     return buf.getvalue()
 
 
