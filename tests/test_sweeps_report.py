@@ -57,7 +57,7 @@ def test_report_tables_have_the_paper_shape_with_mean_and_std(tmp_path):
     _fake_run(tmp_path, "plain", {}, _res(12.0, 20.0, cloud=10.0))
     text = report(find_runs([tmp_path]))
     pooling = text.split("### Pooling")[1].split("###")[0]
-    assert "|  | MAC | NetVLAD-GC |" in pooling
+    assert "|  | MAC | NetVLAD-CG |" in pooling
     # 3D MAC: 70, 74 -> mean 72, std 2.83, 95 % t-interval 72 +- 12.706 * 2.83 / sqrt(2) = [46.6, 97.4]
     assert "| RGB | — | 50.0 |" in pooling and "| 3D | 72.0 ± 2.8 [46.6, 97.4] | — |" in pooling
     # no GeM runs: the paired table says there is no reference; these fakes have no per-query hits either

@@ -1,5 +1,5 @@
 # @package _global_
-# Paper Tab. V: SPoC, MAC, GeM, NetVLAD, NetVLAD-GC for each single modality; AR@1. Each row is a modality and
+# Paper Tab. V: SPoC, MAC, GeM, NetVLAD, NetVLAD-CG for each single modality; AR@1. Each row is a modality and
 # its branch's pooling (two choices: conf/experiment/minklocrgb_<pooling>, minkloc3d_<pooling>).
 #   python src/train.py -m --config-dir sweeps +sweep=pooling
 #   python src/report.py logs/train/multiruns/<date>

@@ -33,7 +33,7 @@ PAIRED_NOTE = ("differences in AR@1 points with the 95 % CI of a paired bootstra
                "when the CI excludes 0 with at least 2 paired seeds, else not resolved.")
 MODALITY_LABEL = {"image": "RGB", "cloud": "3D", "multimodal": "RGB + 3D"}
 DOMINATING_LABEL = {"image": "RGB", "cloud": "PC"}
-POOLING_LABEL = {"SPoC": "SPoC", "MAC": "MAC", "GeM": "GeM", "NetVLAD": "NetVLAD", "NetVLAD-CG": "NetVLAD-GC"}
+POOLING_LABEL = {"SPoC": "SPoC", "MAC": "MAC", "GeM": "GeM", "NetVLAD": "NetVLAD", "NetVLAD-CG": "NetVLAD-CG"}
 
 
 def mean_std(values: Iterable[float | None]) -> str:

@@ -1,0 +1,5 @@
+- seed=1
+- experiment=minkloc3d_spoc
+- +sweep=claims_pooling
+- threads=1
+- paths.data_dir=/work/main/data

@@ -1,0 +1,5 @@
+- seed=2
+- experiment=minkloc3d_mac
+- +sweep=claims_pooling
+- threads=1
+- paths.data_dir=/work/main/data
