@@ -1,0 +1,5 @@
+- seed=1
+- experiment=minklocrgb_netvlad_cg
+- +sweep=claims_pooling_rgb
+- threads=1
+- paths.data_dir=/work/main/data
