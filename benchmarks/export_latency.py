@@ -2,8 +2,9 @@
 side by side in one run, at the CPU default size (1024 points at voxel 0.02, 48x64 images) and at the
 paper size (4096 points at 0.01, 240x320), for the cloud branch (raw points in, kernel maps included)
 and the fused model. The calls of the runtimes alternate, so load from other processes hits them
-alike. Clouds are submaps of the synthetic benchmark if it is generated (data/synthetic), else
-surface clouds; weights are random (latency does not depend on them). Prints one JSON object.
+alike; each runtime's largest descriptor difference from eager over the clouds is reported beside.
+Clouds are submaps of the synthetic benchmark if it is generated (data/synthetic), else surface
+clouds; weights are random (latency does not depend on them). Prints one JSON object.
 
     OMP_NUM_THREADS=1 python benchmarks/export_latency.py [--threads 1] [--repeats 30]
 """
@@ -93,6 +94,15 @@ def measure(size: str, threads: int, repeats: int) -> dict:
                     if i >= 3:
                         times[k].append((time.perf_counter() - t0) * 1000)
         med = {k: round(statistics.median(v), 2) for k, v in times.items()}
+        with torch.no_grad():  # the descriptor each runtime gives for every cloud, against eager's
+            for k in ("onnxruntime", "torchscript"):
+                diffs = []
+                for c in clouds:
+                    ref = runs["eager_ms"](c)
+                    got = runs[f"{k}_ms"](c)
+                    got = torch.as_tensor(got[0] if isinstance(got, (list, tuple)) else got)
+                    diffs.append(float((got.reshape(ref.shape) - ref).abs().max()))
+                med[f"{k}_max_abs_diff"] = float(f"{max(diffs):.2g}")
         med["onnxruntime_vs_eager"] = round(med["onnxruntime_ms"] / med["eager_ms"], 3)
         med["torchscript_vs_eager"] = round(med["torchscript_ms"] / med["eager_ms"], 3)
         out[name] = med
