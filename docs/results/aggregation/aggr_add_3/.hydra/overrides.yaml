@@ -1,0 +1,6 @@
+- seed=2
+- experiment=minklocpp
+- fusion=add_mlp
+- +sweep=claims_aggregation
+- threads=1
+- paths.data_dir=/work/main/data

@@ -1,0 +1,6 @@
+- seed=3
+- experiment=minklocpp
+- fusion=add_fc
+- +sweep=claims_aggregation
+- threads=1
+- paths.data_dir=/work/main/data

@@ -1,0 +1,6 @@
+- loss.alpha=0.0
+- loss.beta=0.0
+- seed=7
+- +sweep=claims_loss_weights
+- threads=1
+- paths.data_dir=/work/main/data
