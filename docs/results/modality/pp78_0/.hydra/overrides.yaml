@@ -1,0 +1,5 @@
+- experiment=minklocpp
+- seed=7
+- +sweep=claims_modality
+- threads=1
+- paths.data_dir=/work/main/data
