@@ -1,0 +1,6 @@
+- experiment=minkloc3dv2
+- seed=1
+- +sweep=claims_recipes
+- threads=1
+- loss.tau=1.0
+- paths.data_dir=/work/main/data
