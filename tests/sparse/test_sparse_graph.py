@@ -6,7 +6,7 @@ import pytest
 import torch
 
 from minklocpp.sparse import SparseTensor, StridedConv3d, SubmanifoldConv3d, TorchBackend, TransposedConv3d
-from minklocpp.sparse.graph import GraphBackend, GraphTensor, graph_child_table, graph_neighbour_table, graph_strided_map, graph_submanifold_map, lookup
+from minklocpp.sparse.graph import GraphBackend, GraphTensor, count_below, graph_child_table, graph_neighbour_table
 from minklocpp.sparse.kernel_map import offset_index, strided_map, submanifold_map
 from sparse_helpers import random_voxels
 
@@ -23,19 +23,17 @@ def _pairs_eager(kmap) -> set[tuple[int, int, int]]:
     return out
 
 
-def _pairs_graph(gmap) -> set[tuple[int, int, int]]:
-    return {(o, i, j) for o, _, out, inp in gmap.pairs for i, j in zip(out.tolist(), inp.tolist())}
+def _pairs_graph(table: torch.Tensor) -> set[tuple[int, int, int]]:
+    """The (offset, out, in) pairs of a neighbour table's offsets after the centre (the eager map's half)."""
+    n, volume = table.shape
+    return {(o, i, j) for i, row in enumerate(table.tolist()) for o, j in enumerate(row) if o > volume // 2 and j < n}
 
 
-def test_lookup_matches_searchsorted() -> None:
+def test_count_below_matches_searchsorted() -> None:
     gen = torch.Generator().manual_seed(0)
     keys = torch.unique(torch.randint(-50, 50, (60,), generator=gen))
     queries = torch.randint(-60, 60, (5, 40), generator=gen)
-    pos, found = lookup(keys, queries)
-    ref = torch.searchsorted(keys, queries).clamp(max=keys.numel() - 1)
-    expect = keys[ref] == queries
-    assert torch.equal(found, expect)
-    assert torch.equal(pos[found], ref[found])
+    assert torch.equal(count_below(keys, queries), torch.searchsorted(keys, queries))
 
 
 @pytest.mark.parametrize("low", [-7, 3])
@@ -47,11 +45,12 @@ def test_maps_equal_the_eager_maps_at_every_stride(kernel_size: int, low: int) -
     e_set, g_set = eager.coordinates, graph.coordinates
     for _ in range(3):  # strides 1, 2, 4
         assert torch.equal(e_set.coords, g_set.coords)
-        assert _pairs_graph(graph_submanifold_map(g_set, kernel_size)) == _pairs_eager(submanifold_map(e_set, kernel_size))
+        assert _pairs_graph(graph_neighbour_table(g_set, kernel_size)) == _pairs_eager(submanifold_map(e_set, kernel_size))
         e_coarse, smap = strided_map(e_set)
-        g_coarse, groups = graph_strided_map(g_set)
+        g_coarse, children = graph_child_table(g_set)
         eager_pairs = {(q, int(f), int(c)) for q, a, b in smap.groups for f, c in zip(smap.fine_index[a:b], smap.coarse_index[a:b])}
-        assert {(q, int(f), int(c)) for q, fr, cr in groups for f, c in zip(fr, cr)} == eager_pairs
+        n = g_set.coords.shape[0]
+        assert {(q, f, c) for c, row in enumerate(children.tolist()) for q, f in enumerate(row) if f < n} == eager_pairs
         e_set, g_set = e_coarse, g_coarse
 
 

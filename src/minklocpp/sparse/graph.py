@@ -36,7 +36,6 @@ from __future__ import annotations
 import torch
 
 from minklocpp.sparse.backends import SparseBackend
-from minklocpp.sparse.kernel_map import offset_index
 
 # Added to coordinates before truncating division so that it acts as floor division: a multiple of
 # every tensor stride (powers of two up to 2**29), larger than any voxel coordinate in practice.
@@ -112,28 +111,6 @@ def unique_rows(keys: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     return take(order, torch.nonzero(new).squeeze(1)), torch.zeros_like(rank).scatter(0, order, rank)
 
 
-def lookup(keys: torch.Tensor, queries: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """Positions of ``queries`` in the sorted unique ``keys``: (pos, found), both shaped like ``queries``;
-    ``pos`` is only meaningful where ``found``."""
-    pos = count_below(keys, queries).clamp(max=keys.shape[0] - 1)
-    return pos, take(keys, pos) == queries
-
-
-def _positive_offsets(kernel_size: int) -> list[tuple[int, int, int]]:
-    """Offsets after the centre, in offset-index order (the eager map's group order)."""
-    r = kernel_size // 2
-    rng = range(-r, r + 1)
-    return [(dx, dy, dz) for dx in rng for dy in rng for dz in rng if (dx, dy, dz) > (0, 0, 0)]
-
-
-class GraphSubmanifoldMap:
-    """Per offset ``o`` after the centre: ``(o, -o, out, in)`` with ``coord[in] = coord[out] + o * stride``."""
-
-    def __init__(self, kernel_size: int, pairs: list[tuple[int, int, torch.Tensor, torch.Tensor]]) -> None:
-        self.kernel_size = kernel_size
-        self.pairs = pairs
-
-
 def _columns(r: int) -> list[tuple[int, int]]:
     """The ``(dx, dy)`` columns of the half-kernel: ``(0, 0)`` and those after it."""
     return [(dx, dy) for dx in range(0, r + 1) for dy in range(-r, r + 1) if dx > 0 or dy >= 0]
@@ -179,25 +156,6 @@ def graph_neighbour_table(coordinates: GraphCoordinates, kernel_size: int) -> to
     return coordinates.cache[key]
 
 
-def graph_submanifold_map(coordinates: GraphCoordinates, kernel_size: int) -> GraphSubmanifoldMap:
-    """The submanifold pairs of an odd ``kernel_size`` (cached on ``coordinates``), read off
-    :func:`graph_neighbour_table`: per offset ``o`` after the centre, the rows with a neighbour."""
-    key = ("graph.submanifold", kernel_size)
-    if key in coordinates.cache:
-        return coordinates.cache[key]
-    volume = kernel_size**3
-    pairs: list[tuple[int, int, torch.Tensor, torch.Tensor]] = []
-    if kernel_size > 1:
-        table = graph_neighbour_table(coordinates, kernel_size)
-        n = table.shape[0]
-        for dx, dy, dz in _positive_offsets(kernel_size):
-            o = offset_index(dx, dy, dz, kernel_size)
-            out = torch.nonzero(table[:, o] < n).squeeze(1)
-            pairs.append((o, volume - 1 - o, out, take(table[:, o], out)))
-    coordinates.cache[key] = GraphSubmanifoldMap(kernel_size, pairs)
-    return coordinates.cache[key]
-
-
 def _pool(coordinates: GraphCoordinates) -> tuple[GraphCoordinates, torch.Tensor]:
     """The coarse set of a kernel-2 stride-2 conv (cached as ``coordinates.child``) and, per fine row,
     ``8 * parent + q`` (N,) int64: its coarse row and offset ``q`` in 0..7 (unique per fine row)."""
@@ -229,18 +187,6 @@ def graph_child_table(coordinates: GraphCoordinates) -> tuple[GraphCoordinates, 
         table = torch.full_like(rows[:1], n).expand(8 * m).contiguous().scatter(0, slot, rows)
         coarse.cache["graph.children"] = table.reshape(m, 8)
     return coarse, coarse.cache["graph.children"]
-
-
-def graph_strided_map(coordinates: GraphCoordinates) -> tuple[GraphCoordinates, list[tuple[int, torch.Tensor, torch.Tensor]]]:
-    """The coarse set of a kernel-2 stride-2 conv and, per offset ``q`` in 0..7, ``(q, fine, coarse)`` rows."""
-    coarse, slot = _pool(coordinates)
-    if "graph.strided_from_parent" not in coarse.cache:
-        groups = []
-        for g in range(8):
-            rows = torch.nonzero(slot % 8 == g).squeeze(1)
-            groups.append((g, rows, torch.div(slot.index_select(0, rows), 8, rounding_mode="trunc")))
-        coarse.cache["graph.strided_from_parent"] = groups
-    return coarse, coarse.cache["graph.strided_from_parent"]
 
 
 class GraphTensor:
