@@ -380,6 +380,9 @@ VARIED_BY = {  # what each table varies: left out when comparing the setups of t
     "loss_weights": ("loss.alpha", "loss.beta"),
     "pooling": ("model.cloud.pooling", "model.image.pooling"),
     "aggregation": ("model.fusion",),
+    # what a recipe sets (conf/experiment/minkloc3dv2.yaml): its loss (settings only one loss has are left out by
+    # same_setup anyway), its cloud backbone, its batches and their staged backward
+    "recipes": ("loss._target_", "model.cloud.backbone", "data.loader.batch_size", "data.loader.val_batch_size", "module.batch_split_size"),
 }
 # the test set's construction, whose layout in the config moved between versions of the suite: two runs are
 # compared on it by the dataset's name (data.name, part of the setup) and the number of test queries instead
@@ -399,23 +402,6 @@ def setup_of(run: Run, varied: tuple[str, ...] = ()) -> dict:
         if isinstance(node, dict):
             node.pop(leaf, None)
     return setup
-
-
-# what a comparison of recipes holds fixed (each recipe sets its loss, backbone and batches): the schedule, the
-# optimiser, the per-branch learning rates, the input scale, the augmentations and the loss weights
-BUDGET_KEYS = ("trainer.max_epochs", "scheduler", "optimizer", "module.lr_overrides", "data.loader.num_points", "data.loader.max_points",
-               "data.loader.quantization_step", "data.loader.cloud_augment", "data.loader.batch_augment", "data.loader.train_image_transform",
-               "data.loader.train_image_choices", "data.loader.train_image_window_s", "loss.alpha", "loss.beta")
-
-
-def budget_of(run: Run) -> dict:
-    """The :data:`BUDGET_KEYS` of a run's config (interpolations unresolved): two recipes compared at the same budget
-    agree on all of them. Unlike :func:`setup_of`, it survives config keys added to the suite between the runs."""
-    return {k: _plain(OmegaConf.select(run.config, k, throw_on_resolution_failure=False)) for k in BUDGET_KEYS}
-
-
-def _plain(node: object) -> object:
-    return OmegaConf.to_container(node, resolve=False) if OmegaConf.is_config(node) else node
 
 
 _SECTION = object()  # the value of a key that holds a section: a section and a value (e.g. None) differ
@@ -461,7 +447,7 @@ def shared_rows(tables: Mapping[str, list[Run]]) -> dict[str, list[Run]]:
     alpha = 0.5 row, Tab. IV's RGB + 3D row and Tab. V's GeM row):
     loss weights (alpha = 0.5, beta = 0) from the RGB + 3D runs, 3D / RGB pooling GeM from the 3D / RGB runs,
     plain concatenation from the RGB + 3D runs; and the recipe table's MinkLoc3D / MinkLoc++ rows from the 3D /
-    RGB + 3D runs of the same budget."""
+    RGB + 3D runs trained alike up to the recipe's pieces."""
     out = {k: list(v) for k, v in tables.items()}
     mod = out.get("modality")
     if not mod:
@@ -472,8 +458,7 @@ def shared_rows(tables: Mapping[str, list[Run]]) -> dict[str, list[Run]]:
                                                 and (float(r.config.loss.alpha), float(r.config.loss.beta)) == PAPER_LOSS_WEIGHTS], "loss_weights")
     rec = out.get("recipes")
     if rec and not any(not uses_v2_recipe(r) for r in rec):
-        budgets = [budget_of(r) for r in rec]
-        out["recipes"] = rec + [r for r in mod if r.config.modality.name in ("cloud", "multimodal") and not uses_v2_recipe(r) and budget_of(r) in budgets]
+        out["recipes"] = rec + _borrow(rec, [r for r in mod if r.config.modality.name in ("cloud", "multimodal") and not uses_v2_recipe(r)], "recipes")
     pool = out.get("pooling")
     for modality in ("cloud", "image"):
         if not pool:
