@@ -95,14 +95,14 @@ def measure(size: str, threads: int, repeats: int) -> dict:
                         times[k].append((time.perf_counter() - t0) * 1000)
         med = {k: round(statistics.median(v), 2) for k, v in times.items()}
         with torch.no_grad():  # the descriptor each runtime gives for every cloud, against eager's
-            for k in ("onnxruntime", "torchscript"):
-                diffs = []
-                for c in clouds:
-                    ref = runs["eager_ms"](c)
+            diffs: dict[str, list[float]] = {"onnxruntime": [], "torchscript": []}
+            for c in clouds:
+                ref = runs["eager_ms"](c)
+                for k, d in diffs.items():
                     got = runs[f"{k}_ms"](c)
                     got = torch.as_tensor(got[0] if isinstance(got, (list, tuple)) else got)
-                    diffs.append(float((got.reshape(ref.shape) - ref).abs().max()))
-                med[f"{k}_max_abs_diff"] = float(f"{max(diffs):.2g}")
+                    d.append(float((got.reshape(ref.shape) - ref).abs().max()))
+            med.update({f"{k}_max_abs_diff": float(f"{max(d):.2g}") for k, d in diffs.items()})
         med["onnxruntime_vs_eager"] = round(med["onnxruntime_ms"] / med["eager_ms"], 3)
         med["torchscript_vs_eager"] = round(med["torchscript_ms"] / med["eager_ms"], 3)
         out[name] = med
