@@ -6,6 +6,8 @@ image_dim: 128
 cloud:
   _target_: minklocpp.models.encoders.CloudEncoder
   feature_size: ${model.cloud_dim}
+  # L2-normalise the cloud descriptor (MinkLoc3Dv2's normalize_embeddings; off in the authors' configs)
+  normalize: false
   # backbone: group cloud_backbone (minkloc | minkloc3dv2)
   # pooling: group cloud_pooling
 image:
@@ -14,5 +16,7 @@ image:
   # a local torchvision ResNet18 state dict (e.g. ImageNet weights); null: random init
   weights: null
   channels_last: true
+  # L2-normalise the image descriptor
+  normalize: false
   # pooling: group image_pooling
 # fusion: group fusion

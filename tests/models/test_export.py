@@ -139,11 +139,13 @@ def test_torchscript_descriptors_equal_eager(net, tmp_path) -> None:
         assert _worst(got, ref) <= TOL
 
 
-@pytest.mark.parametrize("pooling", ["mac", "netvlad"])
-def test_cloud_graph_of_other_poolings(pooling: str) -> None:
+@pytest.mark.parametrize(
+    ("pooling", "extra"), [("mac", []), ("netvlad", []), ("gem", ["model.cloud.normalize=true"]), ("netvlad", ["model.cloud.normalize=true"])]
+)
+def test_cloud_graph_of_other_poolings(pooling: str, extra: list[str]) -> None:
     import onnxruntime as ort
 
-    net = _net(["modality=cloud", f"cloud_pooling={pooling}"])
+    net = _net(["modality=cloud", f"cloud_pooling={pooling}", *extra])
     graph = CloudGraph(net.cloud, 0.01).eval()
     session = ort.InferenceSession(to_onnx(graph, "cloud", (torch.from_numpy(surface_cloud(1000, seed=0)),)))
     for n in (1500, 300):

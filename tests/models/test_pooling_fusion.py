@@ -177,3 +177,27 @@ def test_no_code_path_downloads(monkeypatch):
     monkeypatch.setattr(torch.hub, "load_state_dict_from_url", refuse)
     monkeypatch.setattr(torch.hub, "download_url_to_file", refuse)
     ImageEncoder(GeM(), 16)(torch.rand(1, 3, 32, 32))
+
+
+def test_encoders_normalize_gives_unit_rows_of_the_same_direction() -> None:
+    """model.*.normalize: the descriptor is the unnormalised one divided by its norm (both branches)."""
+    from minklocpp.models.cloud import MinkFPN
+    from minklocpp.models.encoders import CloudEncoder
+
+    torch.manual_seed(0)
+    images = torch.rand(3, 3, 32, 32)
+    plain = ImageEncoder(GeM(), 16).eval()
+    unit = ImageEncoder(GeM(), 16, normalize=True).eval()
+    unit.load_state_dict(plain.state_dict())
+    raw, out = plain(images), unit(images)
+    torch.testing.assert_close(out, raw / raw.norm(dim=1, keepdim=True))
+    torch.testing.assert_close(out.norm(dim=1), torch.ones(3))
+
+    coords = torch.cat([torch.tensor([[b]] * 40) for b in range(2)]).int()
+    coords = torch.cat([coords, torch.randint(0, 6, (80, 3)).int()], 1).unique(dim=0)
+    feats = torch.ones(coords.shape[0], 1)
+    plain_c = CloudEncoder(MinkFPN(out_channels=16), GeM(), 16).eval()
+    unit_c = CloudEncoder(MinkFPN(out_channels=16), GeM(), 16, normalize=True).eval()
+    unit_c.load_state_dict(plain_c.state_dict())
+    raw_c, out_c = plain_c(coords, feats, 2), unit_c(coords, feats, 2)
+    torch.testing.assert_close(out_c, raw_c / raw_c.norm(dim=1, keepdim=True))

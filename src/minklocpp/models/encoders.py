@@ -7,6 +7,7 @@ import os
 from pathlib import Path
 
 import torch
+import torch.nn.functional as F
 from torch import nn
 from torchvision.models import resnet18
 
@@ -24,16 +25,23 @@ class CloudEncoder(nn.Module):
             (:class:`minklocpp.models.cloud.MinkFPN`).
         pooling: a pooling module of :mod:`minklocpp.models.pooling`.
         feature_size: channels of the backbone output (also D for MAC/SPoC/GeM).
+        normalize: L2-normalise the descriptor (unit rows; MinkLoc3Dv2's ``normalize_embeddings``,
+            off in the authors' configurations).
     """
 
-    def __init__(self, backbone: nn.Module, pooling: nn.Module, feature_size: int) -> None:
+    def __init__(self, backbone: nn.Module, pooling: nn.Module, feature_size: int, normalize: bool = False) -> None:
         super().__init__()
         self.backbone, self.pooling, self.feature_size = backbone, pooling, int(feature_size)
+        self.normalize = bool(normalize)
 
     def forward(self, coords: torch.Tensor, feats: torch.Tensor, batch_size: int) -> torch.Tensor:
         """coords (M, 4) int [b, x, y, z], feats (M, 1) -> (batch_size, D)."""
         x = self.backbone(SparseTensor.from_batch(coords, feats, batch_size))
-        return self.pooling(x.F, x.batch_index, x.batch_size)
+        return self.finish(self.pooling(x.F, x.batch_index, x.batch_size))
+
+    def finish(self, descriptor: torch.Tensor) -> torch.Tensor:
+        """(B, D) pooled -> (B, D) descriptor: unit rows when ``normalize``, unchanged otherwise."""
+        return F.normalize(descriptor, p=2, dim=1) if self.normalize else descriptor
 
 
 class ResNet18Features(nn.Sequential):
@@ -96,6 +104,7 @@ class ImageEncoder(nn.Module):
         weights: local torchvision ResNet18 state dict for the default backbone, or None.
         backbone: a 2-D feature extractor with ``out_channels``; default :class:`ResNet18Features`.
         channels_last: run convolutions in channels-last memory format (faster on CPU).
+        normalize: L2-normalise the descriptor (unit rows).
     """
 
     def __init__(
@@ -105,6 +114,7 @@ class ImageEncoder(nn.Module):
         weights: str | os.PathLike | None = None,
         backbone: nn.Module | None = None,
         channels_last: bool = True,
+        normalize: bool = False,
     ) -> None:
         super().__init__()
         if backbone is not None and weights is not None:
@@ -114,9 +124,15 @@ class ImageEncoder(nn.Module):
         self.pooling = pooling
         self.feature_size = int(feature_size)
         self.channels_last = channels_last
+        self.normalize = bool(normalize)
 
     def forward(self, images: torch.Tensor) -> torch.Tensor:
+        """(B, 3, H, W) -> (B, D)."""
         if self.channels_last:
             images = images.contiguous(memory_format=torch.channels_last)
         fmap = self.conv1x1(self.backbone(images))
-        return self.pooling(*flatten_dense(fmap))
+        return self.finish(self.pooling(*flatten_dense(fmap)))
+
+    def finish(self, descriptor: torch.Tensor) -> torch.Tensor:
+        """(B, D) pooled -> (B, D) descriptor: unit rows when ``normalize``, unchanged otherwise."""
+        return F.normalize(descriptor, p=2, dim=1) if self.normalize else descriptor

@@ -75,8 +75,8 @@ class CloudGraph(nn.Module):
             x = torch.floor(x.to(torch.float32) / self.quantization_step)
         y = self.encoder.backbone(GraphTensor.from_voxels(x.to(torch.int64)))
         if isinstance(self.encoder.pooling, NetVLAD):
-            return _netvlad_one(self.encoder.pooling, y.F)
-        return self.encoder.pooling(y.F, y.batch_index, 1)
+            return self.encoder.finish(_netvlad_one(self.encoder.pooling, y.F))
+        return self.encoder.finish(self.encoder.pooling(y.F, y.batch_index, 1))
 
 
 class ImageGraph(nn.Module):
@@ -93,7 +93,7 @@ class ImageGraph(nn.Module):
             if self.encoder.channels_last:
                 image = image.contiguous(memory_format=torch.channels_last)
             fmap = self.encoder.conv1x1(self.encoder.backbone(image))
-            return _netvlad_one(self.encoder.pooling, fmap[0].flatten(1).t())
+            return self.encoder.finish(_netvlad_one(self.encoder.pooling, fmap[0].flatten(1).t()))
         return self.encoder(image)
 
 
