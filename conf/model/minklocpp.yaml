@@ -3,10 +3,12 @@
 _target_: minklocpp.models.minklocpp.MinkLocPP
 cloud_dim: 128
 image_dim: 128
+# L2-normalise every branch's descriptor (MinkLoc3Dv2's normalize_embeddings; off in the authors' configs);
+# model.cloud.normalize / model.image.normalize set one branch
+normalize_descriptors: false
 cloud:
   _target_: minklocpp.models.encoders.CloudEncoder
   feature_size: ${model.cloud_dim}
-  # L2-normalise the cloud descriptor (MinkLoc3Dv2's normalize_embeddings; off in the authors' configs)
   normalize: false
   # backbone: group cloud_backbone (minkloc | minkloc3dv2)
   # pooling: group cloud_pooling
@@ -16,7 +18,6 @@ image:
   # a local torchvision ResNet18 state dict (e.g. ImageNet weights); null: random init
   weights: null
   channels_last: true
-  # L2-normalise the image descriptor
   normalize: false
   # pooling: group image_pooling
 # fusion: group fusion

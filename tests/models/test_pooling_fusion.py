@@ -201,3 +201,18 @@ def test_encoders_normalize_gives_unit_rows_of_the_same_direction() -> None:
     unit_c.load_state_dict(plain_c.state_dict())
     raw_c, out_c = plain_c(coords, feats, 2), unit_c(coords, feats, 2)
     torch.testing.assert_close(out_c, raw_c / raw_c.norm(dim=1, keepdim=True))
+
+
+def test_model_normalize_descriptors_normalises_both_branches() -> None:
+    """model.normalize_descriptors=true: unit cloud and image descriptors, the fused one built from them."""
+    import hydra
+    from hydra import compose, initialize_config_dir
+
+    from tinydata import CONF
+
+    with initialize_config_dir(version_base="1.3", config_dir=str(CONF)):
+        on = compose("train", overrides=["model.normalize_descriptors=true", "data=oxford", "data.root=/x"])
+        off = compose("train", overrides=["data=oxford", "data.root=/x"])
+    net_on, net_off = hydra.utils.instantiate(on.model), hydra.utils.instantiate(off.model)
+    assert net_on.cloud.normalize and net_on.image.normalize
+    assert not net_off.cloud.normalize and not net_off.image.normalize

@@ -34,6 +34,8 @@ class MinkLocPP(nn.Module):
         image: image branch or None (cloud-only model).
         fusion: fuses (cloud, image) descriptors; required iff both branches exist.
         cloud_dim, image_dim: descriptor sizes of the branches (checked against the encoders).
+        normalize_descriptors: L2-normalise both branches' descriptors (sets the encoders' ``normalize``;
+            False leaves each encoder's own setting), so the fused one is built from unit descriptors.
     """
 
     def __init__(
@@ -43,6 +45,7 @@ class MinkLocPP(nn.Module):
         fusion: nn.Module | None,
         cloud_dim: int | None = None,
         image_dim: int | None = None,
+        normalize_descriptors: bool = False,
     ) -> None:
         super().__init__()
         if cloud is None and image is None:
@@ -50,6 +53,10 @@ class MinkLocPP(nn.Module):
         if (cloud is not None and image is not None) != (fusion is not None):
             raise ValueError("model.fusion must be set exactly when both model.cloud and model.image are set")
         self.cloud, self.image, self.fusion = cloud, image, fusion
+        if normalize_descriptors:
+            for encoder in (cloud, image):
+                if encoder is not None:
+                    encoder.normalize = True
         self.cloud_dim = int(cloud_dim) if cloud is not None else None
         self.image_dim = int(image_dim) if image is not None else None
 
