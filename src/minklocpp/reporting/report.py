@@ -248,7 +248,8 @@ def table_recipes(runs: list[Run], baselines: list[Run] | None = None) -> str:
             rows.append([f"training-free {head} ({baseline_name(b)})", f"{b.results[head]['ar1p']:.1f}", f"{b.results[head]['ar1']:.1f}", "—", "—"])
     note = ("AR@1: the model's own descriptor (fused for the multimodal models), mean ± std [95 % CI] over the runs; paired "
             "comparisons: this model minus the named one, " + PAIRED_NOTE + " The v2 recipe: truncated Smooth-AP, the wider "
-            "ECA-FPN, fixed batches trained with the staged backward (docs/minkloc3dv2.md).")
+            "ECA-FPN, fixed batches (docs/minkloc3dv2.md; the runs' batch size and descriptor normalisation are in their "
+            "configs).")
     return _md(["model", "AR@1%", "AR@1", "paired comparison", "runs"], rows) + "\n\n" + note
 
 
@@ -380,9 +381,13 @@ VARIED_BY = {  # what each table varies: left out when comparing the setups of t
     "loss_weights": ("loss.alpha", "loss.beta"),
     "pooling": ("model.cloud.pooling", "model.image.pooling"),
     "aggregation": ("model.fusion",),
-    # what a recipe sets (conf/experiment/minkloc3dv2.yaml): its loss (settings only one loss has are left out by
-    # same_setup anyway), its cloud backbone, its batches and their staged backward
-    "recipes": ("loss._target_", "model.cloud.backbone", "data.loader.batch_size", "data.loader.val_batch_size", "module.batch_split_size"),
+    # what a recipe sets (conf/experiment/minkloc3dv2.yaml, sweeps/sweep/claims_recipes.yaml): its loss (settings
+    # only one loss has are left out by same_setup anyway), its cloud backbone, its batches and their staged
+    # backward, and unit descriptors
+    "recipes": (
+        "loss._target_", "model.cloud.backbone", "data.loader.batch_size", "data.loader.val_batch_size",
+        "module.batch_split_size", "model.normalize_descriptors", "model.cloud.normalize", "model.image.normalize",
+    ),
 }
 # the test set's construction, whose layout in the config moved between versions of the suite: two runs are
 # compared on it by the dataset's name (data.name, part of the setup) and the number of test queries instead
