@@ -6,9 +6,11 @@ distances and, for several temperatures tau, the share of (anchor, selected posi
 sigmoid sigma((s_j - s_i) / tau) is in its active band (slope above 1 % of its maximum: |s_j - s_i| < ~9.2 tau),
 the share of negatives ranked above a selected positive, and the loss. The loss and its gradient are carried by
 the terms in the band only, so a tau far below the distances' scale leaves most of the batch without gradient.
-Prints one JSON object.
+With ``--normalize`` the descriptors are L2-normalised (``model.normalize_descriptors=true``, as
+``+sweep=claims_recipes`` trains them since the raw-descriptor recipe did not learn at that budget). Prints one
+JSON object.
 
-    OMP_NUM_THREADS=1 python benchmarks/smoothap_band.py [--taus 0.01 0.1 1.0] [--batches 3]
+    OMP_NUM_THREADS=1 python benchmarks/smoothap_band.py [--taus 0.01 0.1 1.0] [--batches 3] [--normalize]
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ sys.path.insert(0, os.path.dirname(__file__))
 
 from _suite import prepared_suite, suite_config  # noqa: E402
 
-from minklocpp.losses.smoothap import TruncatedSmoothAPHead  # noqa: E402
+from minklocpp.losses.smoothap import TruncatedSmoothAPHead, select_positives  # noqa: E402
 
 RECIPE = ["experiment=minkloc3dv2", "data.loader.batch_size=128", "module.batch_split_size=32", "data.loader.max_points=1024"]
 BAND = 0.01 * 0.25  # 1 % of the sigmoid's largest slope, sigma'(0) = 1/4
@@ -37,8 +39,8 @@ def band_statistics(embeddings: torch.Tensor, positives: torch.Tensor, negatives
     and the loss, over the anchors with a positive and their k most similar positives (as the loss selects them)."""
     sim = -torch.cdist(embeddings, embeddings)
     anchors = positives.any(dim=1)
-    top = sim.masked_fill(~positives, float("-inf")).topk(min(k, sim.shape[0]), dim=1).indices  # (B, k)
-    valid = positives.gather(1, top) & anchors.unsqueeze(1)  # (B, k)
+    top, valid = select_positives(sim, positives, k)  # (B, k): the positives the loss ranks
+    valid = valid & anchors.unsqueeze(1)
     diff = sim.unsqueeze(1) - sim.gather(1, top).unsqueeze(2)  # (B, k, B): s_j - s_i
     terms = valid.unsqueeze(2) & negatives.unsqueeze(1)  # (anchor, selected positive, negative)
     sig = torch.sigmoid(diff / tau)
@@ -56,9 +58,11 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--taus", type=float, nargs="+", default=[0.01, 0.1, 1.0])
     ap.add_argument("--batches", type=int, default=3)
+    ap.add_argument("--normalize", action="store_true", help="unit descriptors (model.normalize_descriptors=true)")
     args = ap.parse_args()
     torch.set_num_threads(1)
-    cfg = suite_config("default", RECIPE)
+    recipe = RECIPE + (["model.normalize_descriptors=true"] if args.normalize else [])
+    cfg = suite_config("default", recipe)
     dm, module = prepared_suite(cfg)
     k = int(cfg.loss.positives_per_query)
     per_tau: dict[float, list[dict]] = {t: [] for t in args.taus}
@@ -78,7 +82,7 @@ def main() -> None:
                 per_tau[t].append(band_statistics(e, p, n, t, k))
     med = statistics.median
     print(json.dumps({
-        "benchmark": "smoothap_band", "recipe": RECIPE, "batches": len(norms), "batch_size": int(cfg.data.loader.batch_size),
+        "benchmark": "smoothap_band", "recipe": recipe, "batches": len(norms), "batch_size": int(cfg.data.loader.batch_size),
         "positives_per_query": k, "descriptor_norm": round(med(norms), 2), "positive_distance": round(med(pos_d), 2),
         "negative_distance": round(med(neg_d), 2), "positives_per_anchor": round(med(positives_per_anchor), 2),
         "per_tau": {str(t): {key: round(med(s[key] for s in v), 4) for key in ("in_band", "negative_above_positive", "loss")}

@@ -31,6 +31,13 @@ import torch
 from minklocpp.losses.triplet import HeadStats, MultiHeadTripletLoss
 
 
+def select_positives(sim: torch.Tensor, positives_mask: torch.Tensor, k: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """(B, B) similarities, (B, B) bool positives -> (B, k') indices of each anchor's k' = min(k, B) most similar
+    positives (chosen on detached similarities) and (B, k') bool, False where an anchor has fewer than k'."""
+    top = sim.detach().masked_fill(~positives_mask, float("-inf")).topk(min(k, sim.shape[0]), dim=1).indices
+    return top, positives_mask.gather(1, top)
+
+
 class TruncatedSmoothAPHead:
     """One head: truncated Smooth-AP on one descriptor, with the statistics of :class:`HeadStats`.
 
@@ -68,11 +75,8 @@ class TruncatedSmoothAPHead:
             return HeadStats(embeddings.sum() * 0.0, 0, 0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), norm)
         dist = torch.cdist(embeddings, embeddings)  # (B, B)
         sim = -dist
-        k = min(self.positives_per_query, b)
         # the k most similar positives of each anchor (padding entries, where an anchor has fewer, are masked below)
-        masked = sim.detach().masked_fill(~pos_mask, float("-inf"))
-        top = masked.topk(k, dim=1).indices  # (B, k)
-        valid = pos_mask.gather(1, top)  # (B, k)
+        top, valid = select_positives(sim, pos_mask, self.positives_per_query)  # (B, k), (B, k)
         s_top = sim.gather(1, top)  # (B, k)
         # sigma((s(q, j) - s(q, i)) / tau) for every anchor q, selected positive i and element j: (B, k, B)
         soft = torch.sigmoid((sim.unsqueeze(1) - s_top.unsqueeze(2)) / self.tau)
