@@ -16,12 +16,16 @@ TRIPLET = "minklocpp.losses.triplet.MultiHeadBatchHardTripletLoss"
 SMOOTHAP = "minklocpp.losses.smoothap.MultiHeadTruncatedSmoothAP"
 
 
-def _run(name: str, seed: int, modality: str, rate: float, v2: bool, table: str = "recipes", epochs: int = 12) -> Run:
+def _run(name: str, seed: int, modality: str, rate: float, v2: bool, table: str = "recipes", epochs: int = 12,
+         v2_backbone: bool | None = None) -> Run:
+    """A hand-made run: the v2 training (Smooth-AP, batches of 128 in chunks) when ``v2``, the v2 backbone when
+    ``v2_backbone`` (default: ``v2``)."""
     head = "cloud" if modality == "cloud" else "fused"
+    wide = v2 if v2_backbone is None else v2_backbone
     cfg = OmegaConf.create({
         "seed": seed, "ablation": {"table": table}, "modality": {"name": modality},
         "loss": {"_target_": SMOOTHAP if v2 else TRIPLET, "alpha": 0.5, "beta": 0.0, **({"tau": 0.01} if v2 else {"margin": 0.2})},
-        "model": {"cloud": {"backbone": {"planes": [64, 128, 64, 32] if v2 else [32, 64, 64]}}},
+        "model": {"cloud": {"backbone": {"planes": [64, 128, 64, 32] if wide else [32, 64, 64]}}},
         "data": {"loader": {"batch_size": 128 if v2 else 16, "max_points": 1024}},
         "module": {"batch_split_size": 32 if v2 else None}, "trainer": {"max_epochs": epochs},
     })
@@ -64,3 +68,22 @@ def test_recipe_claims_ask_whether_the_fusion_still_helps_on_the_v2_recipe():
     claims = {c.text: c.verdict for c in check_claims({"recipes": runs}, [])}
     assert claims == {"MinkLoc3Dv2 beats MinkLoc3D": UNRESOLVED,  # 31 vs 30 hits of 60 per pair
                       "MinkLoc++, v2 recipe beats MinkLoc3Dv2": HOLDS, "MinkLoc++, v2 recipe beats MinkLoc++": FAILS}
+
+
+def test_the_halves_of_the_v2_recipe_are_rows_of_their_own_paired_with_minkloc3d():
+    """The v2 backbone with MinkLoc3D's training and the v2 training with MinkLoc3D's backbone are told apart from
+    MinkLoc3D and MinkLoc3Dv2, each compared with MinkLoc3D; the MinkLoc3D row is still borrowed when only they
+    and the v2 models were run."""
+    rec = ([_run("3dv2", s, "cloud", 0.5, True) for s in SEEDS]
+           + [_run("bb", s, "cloud", 0.6, False, v2_backbone=True) for s in SEEDS]
+           + [_run("tr", s, "cloud", 0.3, True, v2_backbone=False) for s in SEEDS])
+    v1 = [_run("3d", s, "cloud", 0.4, False, table="modality") for s in SEEDS]
+    got = shared_rows({"recipes": rec, "modality": v1})["recipes"]
+    assert sorted(r.path.name for r in got) == sorted(r.path.name for r in rec + v1)
+    text = table_recipes(got)
+    rows = {line.split(" | ")[0].lstrip("| "): line for line in text.splitlines() if line.startswith("| ")}
+    assert "− MinkLoc3D: +20.0" in rows["MinkLoc3D + the v2 backbone"] and "better" in rows["MinkLoc3D + the v2 backbone"]
+    assert "− MinkLoc3D: -10.0" in rows["MinkLoc3D + the v2 training"] and "worse" in rows["MinkLoc3D + the v2 training"]
+    assert "− MinkLoc3D: +10.0" in rows["MinkLoc3Dv2"]
+    assert [r.split(" | ")[0].lstrip("| ") for r in text.splitlines() if r.startswith("| ") and "runs" not in r] == [
+        "MinkLoc3D", "MinkLoc3D + the v2 backbone", "MinkLoc3D + the v2 training", "MinkLoc3Dv2"]

@@ -212,9 +212,9 @@ def _recipe_claims(runs: list[Run]) -> list[Claim]:
     groups = by_recipe(runs)
     out = []
     for a, b, a_label, b_label, a_head, b_head, paper in (
-        (("cloud", True), ("cloud", False), "MinkLoc3Dv2", "MinkLoc3D", "cloud", "cloud", "96.3 vs 93.0 AR@1 on Oxford (the MinkLoc3Dv2 paper)"),
-        (("multimodal", True), ("cloud", True), "MinkLoc++, v2 recipe", "MinkLoc3Dv2", "fused", "cloud", "— (not in either paper)"),
-        (("multimodal", True), ("multimodal", False), "MinkLoc++, v2 recipe", "MinkLoc++", "fused", "fused", "— (not in either paper)"),
+        (("cloud", True, True), ("cloud", False, False), "MinkLoc3Dv2", "MinkLoc3D", "cloud", "cloud", "96.3 vs 93.0 AR@1 on Oxford (the MinkLoc3Dv2 paper)"),
+        (("multimodal", True, True), ("cloud", True, True), "MinkLoc++, v2 recipe", "MinkLoc3Dv2", "fused", "cloud", "— (not in either paper)"),
+        (("multimodal", True, True), ("multimodal", False, False), "MinkLoc++, v2 recipe", "MinkLoc++", "fused", "fused", "— (not in either paper)"),
     ):
         if groups.get(a) and groups.get(b):
             verdict, evidence = _beats(a_label, groups[a], a_head, b_label, groups[b], b_head)

@@ -206,39 +206,52 @@ def table_optuna(runs: list[Run]) -> str:
     return head + _md(["α", "β", "val AR@1 (objective)", "test AR@1", "test AR@1%"], rows)
 
 
-RECIPE_ROWS = (("cloud", False, "MinkLoc3D"), ("cloud", True, "MinkLoc3Dv2"), ("multimodal", False, "MinkLoc++"),
-               ("multimodal", True, "MinkLoc++, v2 recipe"))
+# (modality, v2 training, v2 backbone, label, the rows it is compared with): the two recipes' models, and the two
+# halves of the v2 recipe on their own (its backbone with MinkLoc3D's training; its training with MinkLoc3D's backbone)
+RECIPE_ROWS = (
+    ("cloud", False, False, "MinkLoc3D", ()),
+    ("cloud", False, True, "MinkLoc3D + the v2 backbone", (("cloud", False, False),)),
+    ("cloud", True, False, "MinkLoc3D + the v2 training", (("cloud", False, False),)),
+    ("cloud", True, True, "MinkLoc3Dv2", (("cloud", False, False),)),
+    ("multimodal", False, False, "MinkLoc++", (("cloud", False, False),)),
+    ("multimodal", True, True, "MinkLoc++, v2 recipe", (("multimodal", False, False), ("cloud", True, True))),
+)
+# MinkLoc3Dv2's cloud backbone (conf/cloud_backbone/minkloc3dv2.yaml), told by its planes
+V2_BACKBONE_PLANES = [64, 128, 64, 32]
 
 
 def uses_v2_recipe(run: Run) -> bool:
-    """Trained with the MinkLoc3Dv2 recipe, told by its defining piece: the truncated Smooth-AP loss."""
+    """Trained the MinkLoc3Dv2 way, told by its defining piece: the truncated Smooth-AP loss."""
     return "SmoothAP" in str((run.config.get("loss") or {}).get("_target_", ""))
 
 
-def by_recipe(runs: list[Run]) -> dict[tuple[str, bool], list[Run]]:
-    """(modality name, trained with the v2 recipe) -> runs."""
-    groups: dict[tuple[str, bool], list[Run]] = defaultdict(list)
+def uses_v2_backbone(run: Run) -> bool:
+    """The cloud branch is MinkLoc3Dv2's wider FPN (planes 64-128-64-32)."""
+    backbone = ((run.config.get("model") or {}).get("cloud") or {}).get("backbone") or {}
+    return list(backbone.get("planes") or []) == V2_BACKBONE_PLANES
+
+
+def by_recipe(runs: list[Run]) -> dict[tuple[str, bool, bool], list[Run]]:
+    """(modality name, trained the v2 way, v2 backbone) -> runs."""
+    groups: dict[tuple[str, bool, bool], list[Run]] = defaultdict(list)
     for r in runs:
-        groups[(r.config.modality.name, uses_v2_recipe(r))].append(r)
+        groups[(r.config.modality.name, uses_v2_recipe(r), uses_v2_backbone(r))].append(r)
     return groups
 
 
 def table_recipes(runs: list[Run], baselines: list[Run] | None = None) -> str:
-    """MinkLoc3D, MinkLoc3Dv2, MinkLoc++ and MinkLoc++ on the v2 recipe: AR@1%, AR@1 of each model's own
-    descriptor, each paired with the model it changes (v2 recipe vs v1, fusion vs LiDAR only), then the best
+    """MinkLoc3D, its two halves of the v2 recipe, MinkLoc3Dv2, MinkLoc++ and MinkLoc++ on the v2 recipe: AR@1%,
+    AR@1 of each model's own descriptor, each paired with the models it changes (RECIPE_ROWS), then the best
     training-free cloud and fused baselines on the same test set."""
     groups = by_recipe(runs)
-    labels = {(m, v2): label for m, v2, label in RECIPE_ROWS}
+    labels = {(m, t, b): label for m, t, b, label, _ in RECIPE_ROWS}
     head_of = {"cloud": "cloud", "multimodal": "fused"}
     rows = []
-    for modality, v2, label in RECIPE_ROWS:
-        rs = groups.get((modality, v2))
-        if not rs or modality not in head_of:
+    for modality, training, backbone, label, against in RECIPE_ROWS:
+        rs = groups.get((modality, training, backbone))
+        if not rs:
             continue
         head = head_of[modality]
-        against = [(modality, not v2)] if v2 else []
-        if modality == "multimodal":
-            against.append(("cloud", v2))
         cells = [f"− {labels[k]}: {comparison_cell(rs, head, groups[k], head_of[k[0]])}" for k in against if groups.get(k)]
         rows.append([label, mean_std(_primary(r)["ar1p"] for r in rs), str(ar1_summary(rs, head)), "; ".join(cells) or "—", str(len(rs))])
     best = best_baselines(baselines or [])
@@ -247,9 +260,9 @@ def table_recipes(runs: list[Run], baselines: list[Run] | None = None) -> str:
             b = best[head]
             rows.append([f"training-free {head} ({baseline_name(b)})", f"{b.results[head]['ar1p']:.1f}", f"{b.results[head]['ar1']:.1f}", "—", "—"])
     note = ("AR@1: the model's own descriptor (fused for the multimodal models), mean ± std [95 % CI] over the runs; paired "
-            "comparisons: this model minus the named one, " + PAIRED_NOTE + " The v2 recipe: truncated Smooth-AP, the wider "
-            "ECA-FPN, fixed batches (docs/minkloc3dv2.md; the runs' batch size and descriptor normalisation are in their "
-            "configs).")
+            "comparisons: this model minus the named one, " + PAIRED_NOTE + " The v2 backbone: the wider ECA-FPN; the v2 "
+            "training: truncated Smooth-AP on fixed batches (docs/minkloc3dv2.md; the runs' batch size and descriptor "
+            "normalisation are in their configs).")
     return _md(["model", "AR@1%", "AR@1", "paired comparison", "runs"], rows) + "\n\n" + note
 
 
@@ -462,8 +475,10 @@ def shared_rows(tables: Mapping[str, list[Run]]) -> dict[str, list[Run]]:
         out["loss_weights"] = lw + _borrow(lw, [r for r in mod if r.config.modality.name == "multimodal"
                                                 and (float(r.config.loss.alpha), float(r.config.loss.beta)) == PAPER_LOSS_WEIGHTS], "loss_weights")
     rec = out.get("recipes")
-    if rec and not any(not uses_v2_recipe(r) for r in rec):
-        out["recipes"] = rec + _borrow(rec, [r for r in mod if r.config.modality.name in ("cloud", "multimodal") and not uses_v2_recipe(r)], "recipes")
+    v1 = [r for r in rec or [] if not uses_v2_recipe(r) and not uses_v2_backbone(r)]
+    if rec and not v1:
+        donors = [r for r in mod if r.config.modality.name in ("cloud", "multimodal") and not uses_v2_recipe(r) and not uses_v2_backbone(r)]
+        out["recipes"] = rec + _borrow(rec, donors, "recipes")
     pool = out.get("pooling")
     for modality in ("cloud", "image"):
         if not pool:
