@@ -1,0 +1,5 @@
+- experiment=minkloc3dv2
+- seed=2
+- +sweep=claims_recipes
+- threads=1
+- paths.data_dir=/work/main/data

@@ -1,0 +1,5 @@
+- experiment=minklocpp_v2
+- seed=1
+- +sweep=claims_recipes
+- threads=1
+- paths.data_dir=/work/main/data

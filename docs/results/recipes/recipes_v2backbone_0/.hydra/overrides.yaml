@@ -1,0 +1,7 @@
+- experiment=minkloc3d_gem
+- seed=1
+- +sweep=claims_modality
+- cloud_backbone=minkloc3dv2
+- ablation.table=recipes
+- threads=1
+- paths.data_dir=/work/main/data

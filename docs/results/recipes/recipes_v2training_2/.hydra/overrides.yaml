@@ -1,0 +1,6 @@
+- experiment=minkloc3dv2
+- seed=3
+- +sweep=claims_recipes
+- cloud_backbone=minkloc
+- threads=1
+- paths.data_dir=/work/main/data
