@@ -87,3 +87,21 @@ def test_the_halves_of_the_v2_recipe_are_rows_of_their_own_paired_with_minkloc3d
     assert "− MinkLoc3D: +10.0" in rows["MinkLoc3Dv2"]
     assert [r.split(" | ")[0].lstrip("| ") for r in text.splitlines() if r.startswith("| ") and "runs" not in r] == [
         "MinkLoc3D", "MinkLoc3D + the v2 backbone", "MinkLoc3D + the v2 training", "MinkLoc3Dv2"]
+
+
+def test_the_converged_table_keeps_its_rows_and_claims_apart_from_the_standard_budget():
+    """Runs of ablation.table=recipes_converged make a table and claims of their own; none of them joins the
+    12-epoch table's rows, and no 12-epoch run is borrowed into it."""
+    from minklocpp.reporting.claims import FAILS, check_claims
+
+    short = [_run("3dv2", s, "cloud", 0.5, True) for s in SEEDS] + [_run("3d", s, "cloud", 0.4, False, table="modality") for s in SEEDS]
+    long_ = ([_run("c3dv2", s, "cloud", 0.3, True, table="recipes_converged", epochs=60) for s in SEEDS]
+             + [_run("c3d", s, "cloud", 0.6, False, table="recipes_converged", epochs=60) for s in SEEDS])
+    text = report(short + long_)
+    assert "### The MinkLoc3Dv2 recipe and MinkLoc++ — synthetic, 6 runs" in text
+    assert "### The MinkLoc3Dv2 recipe and MinkLoc++, 60 epochs — synthetic, 6 runs" in text
+    converged = text.split("60 epochs — synthetic", 1)[1]
+    assert "− MinkLoc3D: -30.0" in converged
+    claims = {c.text: c.verdict for c in check_claims({"recipes": short[:3], "modality": short[3:], "recipes_converged": long_}, [])}
+    assert claims["MinkLoc3Dv2 beats MinkLoc3D, 60 epochs"] == FAILS
+    assert "MinkLoc3Dv2 beats MinkLoc3D" in claims

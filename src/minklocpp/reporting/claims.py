@@ -206,9 +206,9 @@ def _aggregation_claims(runs: list[Run]) -> list[Claim]:
     return out
 
 
-def _recipe_claims(runs: list[Run]) -> list[Claim]:
+def _recipe_claims(runs: list[Run], budget: str = "") -> list[Claim]:
     """The follow-up's claims (MinkLoc3Dv2, ICPR 2022) and the question it raises for MinkLoc++: does the fusion
-    still help on top of the v2 recipe?"""
+    still help on top of the v2 recipe? ``budget`` is appended to each claim's text (a table trained longer)."""
     groups = by_recipe(runs)
     out = []
     for a, b, a_label, b_label, a_head, b_head, paper in (
@@ -218,8 +218,13 @@ def _recipe_claims(runs: list[Run]) -> list[Claim]:
     ):
         if groups.get(a) and groups.get(b):
             verdict, evidence = _beats(a_label, groups[a], a_head, b_label, groups[b], b_head)
-            out.append(Claim(f"{a_label} beats {b_label}", paper, verdict, evidence, _where(groups[a] + groups[b])))
+            out.append(Claim(f"{a_label} beats {b_label}{budget}", paper, verdict, evidence, _where(groups[a] + groups[b])))
     return out
+
+
+def _converged_recipe_claims(runs: list[Run]) -> list[Claim]:
+    """The recipe claims on the runs of the 60-epoch table (preset=converged)."""
+    return _recipe_claims(runs, budget=", 60 epochs")
 
 
 CLAIMS: dict[str, Callable[..., list[Claim]]] = {
@@ -228,6 +233,7 @@ CLAIMS: dict[str, Callable[..., list[Claim]]] = {
     "pooling": _pooling_claims,
     "aggregation": _aggregation_claims,
     "recipes": _recipe_claims,
+    "recipes_converged": _converged_recipe_claims,
 }
 
 

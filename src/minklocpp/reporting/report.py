@@ -327,6 +327,8 @@ TABLES: dict[str, tuple[str, Callable[[list[Run]], str]]] = {
     "optuna_loss_weights": ("Optuna study over the loss weights", table_optuna),
     "learning": ("Learning study: one lever at a time (docs/learning.md)", table_learning),
     "recipes": ("The MinkLoc3Dv2 recipe and MinkLoc++", table_recipes),
+    # the same rows trained longer (preset=converged: 60 epochs), a table of its own so budgets never share a row
+    "recipes_converged": ("The MinkLoc3Dv2 recipe and MinkLoc++, 60 epochs", table_recipes),
 }
 # the tables that put the training-free baselines among their rows
 TABLES_WITH_FLOOR = (table_modality, table_recipes)
