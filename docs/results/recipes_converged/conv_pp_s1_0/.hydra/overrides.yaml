@@ -1,0 +1,6 @@
+- experiment=minklocpp
+- preset=converged
+- seed=1
+- +ablation.table=recipes_converged
+- threads=1
+- paths.data_dir=/work/main/data

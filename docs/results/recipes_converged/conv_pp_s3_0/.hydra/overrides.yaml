@@ -1,0 +1,6 @@
+- experiment=minklocpp
+- preset=converged
+- seed=3
+- +ablation.table=recipes_converged
+- threads=1
+- paths.data_dir=/work/main/data

@@ -1,0 +1,6 @@
+- experiment=minkloc3d_gem
+- preset=converged
+- seed=3
+- +ablation.table=recipes_converged
+- threads=1
+- paths.data_dir=/work/main/data

@@ -1,0 +1,11 @@
+- experiment=minkloc3dv2
+- preset=converged
+- trainer.max_epochs=60
+- scheduler.milestones=[40]
+- data.loader.batch_size=32
+- module.batch_split_size=null
+- model.normalize_descriptors=True
+- seed=1
+- +ablation.table=recipes_converged
+- threads=1
+- paths.data_dir=/work/main/data
