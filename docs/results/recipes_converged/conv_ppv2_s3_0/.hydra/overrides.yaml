@@ -1,0 +1,11 @@
+- experiment=minklocpp_v2
+- trainer.max_epochs=60
+- scheduler.milestones=[40]
+- data.loader.batch_size=32
+- module.batch_split_size=null
+- model.normalize_descriptors=True
+- preset=converged
+- seed=3
+- +ablation.table=recipes_converged
+- threads=1
+- paths.data_dir=/work/main/data
