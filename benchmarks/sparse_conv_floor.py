@@ -154,6 +154,15 @@ def _gemm_replay(records: list[tuple[int, list[int], int, int, int, bool]]) -> C
     return run
 
 
+def gemm_flops(records: list[tuple[int, list[int], int, int, int, bool]]) -> int:
+    """FLOPs of the recorded products: per row the forward's, the weight gradient's and, when the input needs
+    one, the input gradient's, each ``2 C_in C_out``."""
+    return sum(
+        2 * c_in * c_out * (2 + need_x) * (centre + sum(pieces) * per_piece)
+        for centre, pieces, per_piece, c_in, c_out, need_x in records
+    )
+
+
 def _median_ms(times: list[float]) -> float:
     return round(1e3 * statistics.median(times), 1)
 
@@ -203,11 +212,7 @@ def main() -> None:
     ms = {name: _median_ms(t) for name, t in times.items()}
     floor = ms["convs_free"] + ms["gemms"]
     target = args.target * ms["spconv"]
-    # per row: the forward product, the weight gradient's and (when the input needs one) the input gradient's
-    flops = sum(
-        2 * c_in * c_out * (2 + need_x) * (centre + sum(pieces) * per_piece)
-        for centre, pieces, per_piece, c_in, c_out, need_x in recorder.records
-    )
+    flops = gemm_flops(recorder.records)
     result = {
         "workload": f"MinkFPN(F=128, ECA) forward+backward, batch {args.batch} x {args.points} surface points, "
         "quantised at 0.01, float32, CPU, one process, rounds interleaved",
