@@ -105,3 +105,15 @@ def test_the_converged_table_keeps_its_rows_and_claims_apart_from_the_standard_b
     claims = {c.text: c.verdict for c in check_claims({"recipes": short[:3], "modality": short[3:], "recipes_converged": long_}, [])}
     assert claims["MinkLoc3Dv2 beats MinkLoc3D, 60 epochs"] == FAILS
     assert "MinkLoc3Dv2 beats MinkLoc3D" in claims
+
+
+def test_the_converged_table_is_labelled_with_the_epochs_its_runs_recorded():
+    """The longer table's title and claims name the runs' trainer.max_epochs, not a fixed budget."""
+    from minklocpp.reporting.claims import check_claims
+
+    long_ = ([_run("c3dv2", s, "cloud", 0.3, True, table="recipes_converged", epochs=90) for s in SEEDS]
+             + [_run("c3d", s, "cloud", 0.6, False, table="recipes_converged", epochs=90) for s in SEEDS])
+    assert "### The MinkLoc3Dv2 recipe and MinkLoc++, 90 epochs — synthetic, 6 runs" in report(long_)
+    assert "MinkLoc3Dv2 beats MinkLoc3D, 90 epochs" in {c.text for c in check_claims({"recipes_converged": long_}, [])}
+    mixed = long_[:3] + [_run("c3d", s, "cloud", 0.6, False, table="recipes_converged", epochs=60) for s in SEEDS]
+    assert "### The MinkLoc3Dv2 recipe and MinkLoc++, 60–90 epochs — synthetic, 6 runs" in report(mixed)

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 from minklocpp.reporting.comparisons import ar1_summary, compare
 from minklocpp.reporting.report import (
     MODALITY_LABEL, _fusion, _md, _pooling, baseline_name, baselines_for, best_baselines, by_loss_weights, is_baseline, latest_per_baseline, shared_rows,
-    by_recipe,
+    by_recipe, epochs_label,
 )
 from minklocpp.reporting.runs import Run
 from minklocpp.reporting.statistics import BETTER, WORSE, summarize
@@ -223,8 +223,8 @@ def _recipe_claims(runs: list[Run], budget: str = "") -> list[Claim]:
 
 
 def _converged_recipe_claims(runs: list[Run]) -> list[Claim]:
-    """The recipe claims on the runs of the 60-epoch table (preset=converged)."""
-    return _recipe_claims(runs, budget=", 60 epochs")
+    """The recipe claims on the runs of the longer table (preset=converged), suffixed with the epochs they recorded."""
+    return _recipe_claims(runs, budget=f", {epochs_label(runs)}")
 
 
 CLAIMS: dict[str, Callable[..., list[Claim]]] = {

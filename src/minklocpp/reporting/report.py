@@ -327,9 +327,18 @@ TABLES: dict[str, tuple[str, Callable[[list[Run]], str]]] = {
     "optuna_loss_weights": ("Optuna study over the loss weights", table_optuna),
     "learning": ("Learning study: one lever at a time (docs/learning.md)", table_learning),
     "recipes": ("The MinkLoc3Dv2 recipe and MinkLoc++", table_recipes),
-    # the same rows trained longer (preset=converged: 60 epochs), a table of its own so budgets never share a row
-    "recipes_converged": ("The MinkLoc3Dv2 recipe and MinkLoc++, 60 epochs", table_recipes),
+    # the same rows trained longer (preset=converged), a table of its own so budgets never share a row; its title
+    # names the epochs its runs recorded ({epochs}: epochs_label)
+    "recipes_converged": ("The MinkLoc3Dv2 recipe and MinkLoc++, {epochs}", table_recipes),
 }
+
+
+def epochs_label(runs: list[Run]) -> str:
+    """``"60 epochs"`` (``"40–60 epochs"`` when they differ): the ``trainer.max_epochs`` the runs recorded."""
+    epochs = sorted({int(r.config.trainer.max_epochs) for r in runs})
+    return f"{epochs[0] if len(epochs) == 1 else f'{epochs[0]}–{epochs[-1]}'} epochs"
+
+
 # the tables that put the training-free baselines among their rows
 TABLES_WITH_FLOOR = (table_modality, table_recipes)
 
@@ -509,6 +518,7 @@ def report(runs: list[Run]) -> str:
     parts = []
     for (table, dataset), rs in sorted(by_table.items(), key=lambda kv: (kv[0][0] == "runs", kv[0])):
         title, fn = TABLES.get(table, ("Runs", table_runs))
+        title = title.format(epochs=epochs_label(rs)) if "{epochs}" in title else title
         queries = {res["num_queries"] for r in rs for k, res in r.results.items() if isinstance(res, dict) and "num_queries" in res}
         floor = baselines_for(baselines, dataset, queries)
         body = fn(rs, floor) if fn in TABLES_WITH_FLOOR else fn(rs)
