@@ -16,8 +16,9 @@ one intra-op thread, which is spconv's only correct CPU setting. Timed rounds ar
 
 ``floor_ms = convs_free + gemms``. No exact fp32 implementation that does these FLOPs with these GEMMs can be
 faster, and a fused gather-GEMM-scatter kernel would still pay it. What the target leaves for gathers,
-scatter-adds and kernel maps is ``0.6 x spconv - floor``. Today's cost of those three is ``torch - floor``. Prints
-one JSON object.
+scatter-adds and kernel maps is ``0.6 x spconv - floor``. Today's cost of those three is ``torch - floor``.
+``piece_bandwidth`` is how fast one piece's gather and scatter-add run alone, in GB/s read + written. Prints one
+JSON object.
 
     OMP_NUM_THREADS=1 python benchmarks/sparse_conv_floor.py            # batch 32 x 4096, ~2 min
     OMP_NUM_THREADS=1 python benchmarks/sparse_conv_floor.py --quick    # batch 4 x 2048, seconds
@@ -154,6 +155,25 @@ def _gemm_replay(records: list[tuple[int, list[int], int, int, int, bool]]) -> C
     return run
 
 
+def _piece_bandwidth(rows: int, table_rows: int, channels: int, repeats: int = 200) -> dict[str, float]:
+    """GB/s (bytes read + written) of one piece's gather (``index_select``) and scatter-add (``index_add_``):
+    ``rows`` random, sorted rows of a ``(table_rows, channels)`` float32 table, as in a kernel-map group."""
+    table, out = torch.randn(table_rows, channels), torch.zeros(table_rows, channels)
+    index = torch.randperm(table_rows)[:rows].sort().values
+    piece = torch.empty(rows, channels)
+    moved = {"gather": 2 * rows * channels * 4, "scatter_add": 3 * rows * channels * 4}  # scatter-add reads its target
+    ops = {"gather": lambda: torch.index_select(table, 0, index, out=piece),
+           "scatter_add": lambda: out.index_add_(0, index, piece)}
+    result = {}
+    for name, op in ops.items():
+        op()
+        start = time.perf_counter()
+        for _ in range(repeats):
+            op()
+        result[f"{name}_gb_per_s"] = round(moved[name] * repeats / (time.perf_counter() - start) / 1e9, 1)
+    return result
+
+
 def gemm_flops(records: list[tuple[int, list[int], int, int, int, bool]]) -> int:
     """FLOPs of the recorded products: per row the forward's, the weight gradient's and, when the input needs
     one, the input gradient's, each ``2 C_in C_out``."""
@@ -224,6 +244,8 @@ def main() -> None:
         "gemm_gflop": round(flops / 1e9, 2),
         "gemm_gflop_per_s": round(flops / 1e9 / (ms["gemms"] / 1e3), 1),
         "floor_ms": round(floor, 1),
+        "piece_bandwidth": {"what": f"one {CHUNK_ROWS}-row piece, 64 channels, of a 50768-row table (the stride-8 set of the default batch)",
+                            **_piece_bandwidth(CHUNK_ROWS, 50768, 64)},
         "ratio_vs_spconv": {
             "torch": round(ms["torch"] / ms["spconv"], 3),
             "floor": round(floor / ms["spconv"], 3),
