@@ -1,14 +1,16 @@
-"""Sparse 3-D tensors and convolutions in pure PyTorch, with spconv as an optional backend.
+"""Sparse 3-D tensors and convolutions in pure PyTorch, with spconv and fused CPU kernels as optional backends.
 
 Public API:
     SparseTensor, CoordinateSet                      -- tensor.py, coordinates.py
-    TorchBackend (default), SpconvBackend, SparseBackend -- backends.py, spconv_backend.py
+    TorchBackend (default), SpconvBackend, FusedCpuBackend, SparseBackend -- backends.py, spconv_backend.py,
+                                                                             fused_backend.py (+ cpu_kernels.cpp)
     SubmanifoldConv3d, StridedConv3d, TransposedConv3d, SparseBatchNorm, SparseReLU, ECALayer -- nn.py
     segment_sum, segment_mean, segment_max, segment_pad, segment_count -- segment.py
 """
 
 from minklocpp.sparse.backends import SparseBackend, TorchBackend
 from minklocpp.sparse.coordinates import CoordinateSet, KeyCodec
+from minklocpp.sparse.fused_backend import FusedCpuBackend
 from minklocpp.sparse.nn import (
     ECALayer,
     SparseBatchNorm,
@@ -26,6 +28,7 @@ from minklocpp.sparse.tensor import SparseTensor
 __all__ = [
     "CoordinateSet",
     "ECALayer",
+    "FusedCpuBackend",
     "KeyCodec",
     "SparseBackend",
     "SparseBatchNorm",
