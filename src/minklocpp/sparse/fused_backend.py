@@ -7,11 +7,11 @@ traffic is most of the time the convolutions take (``benchmarks/sparse_conv_floo
 
 Opt-in, like spconv (``sparse_backend=fused_cpu``). The kernels are compiled by ``torch.utils.cpp_extension``
 when the backend is built on a machine without CUDA (on one with CUDA, at the first CPU convolution). That needs
-a C++ compiler, Python's headers and an AVX-512 CPU; without them a RuntimeError names what is missing. The build is cached in ``TORCH_EXTENSIONS_DIR`` (by default
-``~/.cache/torch_extensions``). The kernels run float32 on one thread; the centre offset's product is a
-``torch.mm`` and uses the intra-op threads. Whatever the kernels do not cover runs the torch backend's code, with
-the same maps and the same results up to float32 rounding: CUDA tensors, other dtypes (autocast), and channel
-counts that are not multiples of 16.
+a C++ compiler, Python's headers and an AVX-512 CPU; without them a RuntimeError names what is missing. The
+build is cached in ``TORCH_EXTENSIONS_DIR`` (by default ``~/.cache/torch_extensions``). The kernels run float32
+on one thread; the centre offset's product is a ``torch.mm`` and uses the intra-op threads. Whatever the
+kernels do not cover runs the torch backend's code, with the same maps and the same results up to float32
+rounding: CUDA tensors, other dtypes (autocast), and channel counts that are not multiples of 16.
 """
 
 from __future__ import annotations
