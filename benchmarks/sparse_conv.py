@@ -6,7 +6,8 @@ voxel). One iteration = build a fresh SparseTensor (so kernel maps are built ins
 in training) + MinkFPN forward + backward of a loss on the per-sample mean descriptor.
 
 Each implementation runs in its own subprocess (honest peak RSS, clean thread settings):
-torch backend at 1 and 2 threads, spconv at 1 thread (its only correct CPU setting). Same inputs
+torch backend at 1 and 2 threads, spconv at 1 thread (its only correct CPU setting), and the fused CPU
+kernels (FusedCpuBackend) at 1 thread. Same inputs
 and weights everywhere. Timed iterations are interleaved round-robin across the subprocesses, so
 load from other users of a shared machine hits all implementations alike; ``cpu_per_wall`` (process
 CPU time / wall time per iteration, about 1.6 for an unhindered 2-thread run) shows when a run was
@@ -37,7 +38,7 @@ import numpy as np
 import torch
 
 from minklocpp.models.cloud import MinkFPN
-from minklocpp.sparse import SparseTensor, SpconvBackend, SubmanifoldConv3d, TorchBackend, segment_mean
+from minklocpp.sparse import FusedCpuBackend, SparseTensor, SpconvBackend, SubmanifoldConv3d, TorchBackend, segment_mean
 from minklocpp.sparse.kernel_map import strided_map, submanifold_map
 from minklocpp.training.threads import apply_threads
 
@@ -46,6 +47,8 @@ IMPLEMENTATIONS: dict[str, tuple[str, int | str, dict[str, str]]] = {
     "torch_1thread": ("torch", 1, {}),
     "torch_2threads": ("torch", 2, {}),
     "spconv_1thread": ("spconv", 1, {}),
+    # the torch backend's maps with the fused AVX-512 kernels (FusedCpuBackend, compiled on first use)
+    "fused_1thread": ("fused", 1, {}),
     # libgomp's default active waiting spins when another process holds a core; passive waiting
     # does not (slower on an idle machine, far faster on a contended one). Opt-in via --only.
     "torch_2threads_passive_wait": ("torch", 2, {"OMP_WAIT_POLICY": "PASSIVE"}),
@@ -53,7 +56,7 @@ IMPLEMENTATIONS: dict[str, tuple[str, int | str, dict[str, str]]] = {
     # starts (minklocpp.training.threads); OMP_NUM_THREADS is left unset for it
     "torch_auto": ("torch", "auto", {}),
 }
-DEFAULT_IMPLEMENTATIONS = ["torch_1thread", "torch_2threads", "spconv_1thread"]
+DEFAULT_IMPLEMENTATIONS = ["torch_1thread", "torch_2threads", "spconv_1thread", "fused_1thread"]
 
 
 def _plane(origin: list[float], u: list[float], v: list[float]) -> tuple[str, tuple]:
@@ -116,7 +119,7 @@ def _worker(impl: str, args: argparse.Namespace, out_dir: Path) -> None:
     backend_name, threads, _ = IMPLEMENTATIONS[impl]
     threads = apply_threads(threads)
     coords, feats = make_batch(args.batch, args.points, args.seed)
-    backend = TorchBackend() if backend_name == "torch" else SpconvBackend()
+    backend = {"torch": TorchBackend, "spconv": SpconvBackend, "fused": FusedCpuBackend}[backend_name]()
     torch.manual_seed(0)
     model = MinkFPN(out_channels=128, backend=backend)
     rss_before = _rss_mb()
@@ -150,7 +153,7 @@ def _worker(impl: str, args: argparse.Namespace, out_dir: Path) -> None:
         "peak_rss_mb": round(peak, 1),
         "peak_rss_increase_mb": round(peak - rss_before, 1),
     }
-    if backend_name == "torch":
+    if backend_name in ("torch", "fused"):
         stats["kernel_maps_ms"] = round(_time_kernel_maps(coords, feats, args.batch), 1)
     (out_dir / f"{impl}.json").write_text(json.dumps(stats))
 

@@ -6,6 +6,8 @@ one intra-op thread, which is spconv's only correct CPU setting. Timed rounds ar
 
 - ``torch``: the pure-PyTorch backend as it is.
 - ``spconv``: spconv 2.x at one thread, the reference of the issue's target.
+- ``fused``: ``FusedCpuBackend``, the torch backend's maps with fused gather-multiply-scatter kernels (left out,
+  with the reason, where they cannot be built).
 - ``convs_free``: every k > 1 convolution replaced by a stand-in. Its forward hands back a precomputed tensor of
   the right shape, and its backward a zero gradient, one memset. The time left is that of everything else: batch
   norms, ReLUs, ECA, 1x1 convolutions, the residual adds, autograd and the descriptor. Any backend pays it.
@@ -14,9 +16,11 @@ one intra-op thread, which is spconv's only correct CPU setting. Timed rounds ar
   there are no gathers, no scatters and no kernel maps. These are the FLOPs the convolutions need, at the rate
   MKL reaches on these shapes.
 
-``floor_ms = convs_free + gemms``. No exact fp32 implementation that does these FLOPs with these GEMMs can be
-faster, and a fused gather-GEMM-scatter kernel would still pay it. What the target leaves for gathers,
-scatter-adds and kernel maps is ``0.6 x spconv - floor``. Today's cost of those three is ``torch - floor``.
+``floor_ms = convs_free + gemms``: what a backend pays that runs these products as fast as MKL does on these
+pieces, even with gathers, scatter-adds and kernel maps for free. The fused kernels multiply with their own
+register-blocked code, not MKL, and so are not bound by it. What the target leaves for gathers,
+scatter-adds and kernel maps is ``0.6 x spconv - floor``. A backend's cost of those three is its time less the
+floor.
 ``piece_bandwidth`` is how fast one piece's gather and scatter-add run alone, in GB/s read + written. Prints one
 JSON object.
 
@@ -38,7 +42,7 @@ import torch
 from sparse_conv import make_batch
 
 from minklocpp.models.cloud import MinkFPN
-from minklocpp.sparse import SparseTensor, SpconvBackend, TorchBackend, segment_mean
+from minklocpp.sparse import FusedCpuBackend, SparseTensor, SpconvBackend, TorchBackend, segment_mean
 from minklocpp.sparse.functional import CHUNK_ROWS
 from minklocpp.sparse.coordinates import CoordinateSet
 from minklocpp.sparse.kernel_map import strided_map, submanifold_map, transposed_map
@@ -207,15 +211,20 @@ def main() -> None:
     free_backend = _ConvsFree()
     free_input = SparseTensor.from_batch(coords, feats, args.batch)
     models = {}
-    for name, backend in (("torch", TorchBackend()), ("spconv", SpconvBackend()), ("convs_free", free_backend)):
+    backends: dict[str, object] = {"torch": TorchBackend(), "spconv": SpconvBackend(), "convs_free": free_backend}
+    skipped = {}
+    try:
+        backends["fused"] = FusedCpuBackend()
+    except RuntimeError as error:
+        skipped["fused"] = str(error)
+    for name, backend in backends.items():
         torch.manual_seed(0)
         models[name] = MinkFPN(out_channels=128, backend=backend)
     runs: dict[str, Callable[[], None]] = {
-        "torch": lambda: _step(models["torch"], coords, feats, args.batch, None),
-        "spconv": lambda: _step(models["spconv"], coords, feats, args.batch, None),
-        "convs_free": lambda: _step(models["convs_free"], coords, feats, args.batch, free_input),
-        "gemms": _gemm_replay(recorder.records),
+        name: (lambda m=models[name]: _step(m, coords, feats, args.batch, None)) for name in backends if name != "convs_free"
     }
+    runs["convs_free"] = lambda: _step(models["convs_free"], coords, feats, args.batch, free_input)
+    runs["gemms"] = _gemm_replay(recorder.records)
     for run in runs.values():  # warm-up: allocator, MKL, the stand-ins' outputs and coarse sets
         run()
         run()
@@ -247,13 +256,13 @@ def main() -> None:
         "piece_bandwidth": {"what": f"one {CHUNK_ROWS}-row piece, 64 channels, of a 50768-row table (the stride-8 set of the default batch)",
                             **_piece_bandwidth(CHUNK_ROWS, 50768, 64)},
         "ratio_vs_spconv": {
-            "torch": round(ms["torch"] / ms["spconv"], 3),
+            **{name: round(ms[name] / ms["spconv"], 3) for name in ("torch", "fused", "convs_free") if name in ms},
             "floor": round(floor / ms["spconv"], 3),
-            "convs_free": round(ms["convs_free"] / ms["spconv"], 3),
         },
+        "skipped": skipped,
         "target_ms": round(target, 1),
         "gathers_scatters_maps_ms": {
-            "today (torch - floor)": round(ms["torch"] - floor, 1),
+            **{f"{name} (its time - floor)": round(ms[name] - floor, 1) for name in ("torch", "fused") if name in ms},
             "left by the target (target - floor)": round(target - floor, 1),
         },
         "load_average_before_after": [round(load_before, 2), round(os.getloadavg()[0], 2)],
