@@ -49,6 +49,7 @@ IMPLEMENTATIONS: dict[str, tuple[str, int | str, dict[str, str]]] = {
     "spconv_1thread": ("spconv", 1, {}),
     # the torch backend's maps with the fused AVX-512 kernels (FusedCpuBackend, compiled on first use)
     "fused_1thread": ("fused", 1, {}),
+    "fused_2threads": ("fused", 2, {}),  # the kernels run on one thread; the centre products, BN, ECA on two
     # libgomp's default active waiting spins when another process holds a core; passive waiting
     # does not (slower on an idle machine, far faster on a contended one). Opt-in via --only.
     "torch_2threads_passive_wait": ("torch", 2, {"OMP_WAIT_POLICY": "PASSIVE"}),

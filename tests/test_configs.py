@@ -50,6 +50,13 @@ def test_every_option_composes_and_instantiates(group, option, tmp_path):
     if group in {"model", "cloud_pooling", "image_pooling", "fusion", "modality", "cloud_block", "sparse_backend", "experiment"}:
         if group == "sparse_backend" and option == "spconv":
             pytest.importorskip("spconv")
+        if group == "sparse_backend" and option == "fused_cpu":
+            from minklocpp.sparse import fused_backend
+
+            try:
+                fused_backend.kernels()
+            except RuntimeError as error:  # no AVX-512 CPU or no compiler here
+                pytest.skip(str(error))
         net = hydra.utils.instantiate(cfg.model)
         assert sum(p.numel() for p in net.parameters()) > 0
     if group in {"loss", "modality", "experiment"}:
