@@ -8,7 +8,7 @@
 //   gather_outer_add(a, b, ia, ib, acc):    acc += sum_p a[ia[p]]^T b[ib[p]]   a (N_a, C_a), b (N_b, C_b),
 //                                                                              acc (C_a, C_b)
 // C_out (resp. C_b) must be a multiple of 16; the other width is any. Pairs are processed in order, so
-// an output row may repeat among the pairs of one call.
+// an output row may repeat among the pairs of one call. Indices are not bounds-checked: they are the kernel maps'.
 
 #include <immintrin.h>
 #include <torch/extension.h>
