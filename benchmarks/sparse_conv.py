@@ -38,7 +38,15 @@ import numpy as np
 import torch
 
 from minklocpp.models.cloud import MinkFPN
-from minklocpp.sparse import FusedCpuBackend, SparseTensor, SpconvBackend, SubmanifoldConv3d, TorchBackend, segment_mean
+from minklocpp.sparse import (
+    FusedCpuBackend,
+    SparseTensor,
+    SpconvBackend,
+    SubmanifoldConv3d,
+    TorchBackend,
+    fused_backend,
+    segment_mean,
+)
 from minklocpp.sparse.kernel_map import strided_map, submanifold_map
 from minklocpp.training.threads import apply_threads
 
@@ -120,6 +128,8 @@ def _worker(impl: str, args: argparse.Namespace, out_dir: Path) -> None:
     backend_name, threads, _ = IMPLEMENTATIONS[impl]
     threads = apply_threads(threads)
     coords, feats = make_batch(args.batch, args.points, args.seed)
+    if backend_name == "fused":
+        fused_backend.kernels()  # fail (with the reason) where they cannot be built, rather than time the torch code
     backend = {"torch": TorchBackend, "spconv": SpconvBackend, "fused": FusedCpuBackend}[backend_name]()
     torch.manual_seed(0)
     model = MinkFPN(out_channels=128, backend=backend)

@@ -12,15 +12,15 @@ one intra-op thread, which is spconv's only correct CPU setting. Timed rounds ar
   the right shape, and its backward a zero gradient, one memset. The time left is that of everything else: batch
   norms, ReLUs, ECA, 1x1 convolutions, the residual adds, autograd and the descriptor. Any backend pays it.
 - ``gemms``: the matrix products the torch backend issues for those convolutions, forward and backward, on the
-  same piece sizes (``functional.CHUNK_ROWS`` rows). Their operands are contiguous buffers allocated once, so
-  there are no gathers, no scatters and no kernel maps. These are the FLOPs the convolutions need, at the rate
+  same piece sizes (``functional.CHUNK_ROWS`` rows). Their operands are the leading rows and columns of buffers
+  allocated once, so there are no gathers, no scatters and no kernel maps. These are the FLOPs the convolutions need, at the rate
   MKL reaches on these shapes.
 
 ``floor_ms = convs_free + gemms``: what a backend pays that runs these products as fast as MKL does on these
 pieces, even with gathers, scatter-adds and kernel maps for free. The fused kernels multiply with their own
 register-blocked code, not MKL, and so are not bound by it. What the target leaves for gathers,
-scatter-adds and kernel maps is ``0.6 x spconv - floor``. A backend's cost of those three is its time less the
-floor.
+scatter-adds and kernel maps is ``0.6 x spconv - floor`` (``above_floor_ms``, beside each backend's time less
+the floor).
 ``piece_bandwidth`` is how fast one piece's gather and scatter-add run alone, in GB/s read + written. Prints one
 JSON object.
 
@@ -42,7 +42,7 @@ import torch
 from sparse_conv import make_batch
 
 from minklocpp.models.cloud import MinkFPN
-from minklocpp.sparse import FusedCpuBackend, SparseTensor, SpconvBackend, TorchBackend, segment_mean
+from minklocpp.sparse import FusedCpuBackend, SparseTensor, SpconvBackend, TorchBackend, fused_backend, segment_mean
 from minklocpp.sparse.functional import CHUNK_ROWS
 from minklocpp.sparse.coordinates import CoordinateSet
 from minklocpp.sparse.kernel_map import strided_map, submanifold_map, transposed_map
@@ -211,9 +211,14 @@ def main() -> None:
     free_backend = _ConvsFree()
     free_input = SparseTensor.from_batch(coords, feats, args.batch)
     models = {}
-    backends: dict[str, object] = {"torch": TorchBackend(), "spconv": SpconvBackend(), "convs_free": free_backend}
+    try:
+        spconv = SpconvBackend()
+    except ImportError as error:
+        raise SystemExit(f"sparse_conv_floor.py measures against spconv, the target's reference: {error}") from error
+    backends: dict[str, object] = {"torch": TorchBackend(), "spconv": spconv, "convs_free": free_backend}
     skipped = {}
     try:
+        fused_backend.kernels()  # raises where they cannot be built (the backend would run the torch code)
         backends["fused"] = FusedCpuBackend()
     except RuntimeError as error:
         skipped["fused"] = str(error)
@@ -261,9 +266,11 @@ def main() -> None:
         },
         "skipped": skipped,
         "target_ms": round(target, 1),
-        "gathers_scatters_maps_ms": {
-            **{f"{name} (its time - floor)": round(ms[name] - floor, 1) for name in ("torch", "fused") if name in ms},
-            "left by the target (target - floor)": round(target - floor, 1),
+        # torch: its gathers, scatter-adds and kernel maps; fused: its kernel maps and what its own products cost
+        # beyond MKL's; the target: what it leaves above the floor
+        "above_floor_ms": {
+            **{name: round(ms[name] - floor, 1) for name in ("torch", "fused") if name in ms},
+            "left by the target": round(target - floor, 1),
         },
         "load_average_before_after": [round(load_before, 2), round(os.getloadavg()[0], 2)],
     }

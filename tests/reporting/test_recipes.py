@@ -16,7 +16,7 @@ TRIPLET = "minklocpp.losses.triplet.MultiHeadBatchHardTripletLoss"
 SMOOTHAP = "minklocpp.losses.smoothap.MultiHeadTruncatedSmoothAP"
 
 
-def _run(name: str, seed: int, modality: str, rate: float, v2: bool, table: str = "recipes", epochs: int = 12,
+def _run(name: str, seed: int, modality: str, rate: float, v2: bool, table: str = "recipes", epochs: int | None = 12,
          v2_backbone: bool | None = None) -> Run:
     """A hand-made run: the v2 training (Smooth-AP, batches of 128 in chunks) when ``v2``, the v2 backbone when
     ``v2_backbone`` (default: ``v2``)."""
@@ -117,3 +117,6 @@ def test_the_converged_table_is_labelled_with_the_epochs_its_runs_recorded():
     assert "MinkLoc3Dv2 beats MinkLoc3D, 90 epochs" in {c.text for c in check_claims({"recipes_converged": long_}, [])}
     mixed = long_[:3] + [_run("c3d", s, "cloud", 0.6, False, table="recipes_converged", epochs=60) for s in SEEDS]
     assert "### The MinkLoc3Dv2 recipe and MinkLoc++, 60–90 epochs — synthetic, 6 runs" in report(mixed)
+    assert check_claims({"recipes_converged": []}, []) == []
+    unrecorded = [_run("c3d", s, "cloud", 0.6, False, table="recipes_converged", epochs=None) for s in SEEDS]
+    assert "### The MinkLoc3Dv2 recipe and MinkLoc++, epochs not recorded — synthetic, 3 runs" in report(unrecorded)

@@ -33,7 +33,8 @@ def ops():
 
 # pair counts around every block size the kernels use (6, 8, 12 pairs at a time) and their tails
 @pytest.mark.parametrize("pairs", [0, 1, 5, 13, 97])
-@pytest.mark.parametrize("c_in,c_out", [(1, 32), (7, 16), (32, 48), (64, 64), (40, 80), (128, 144)])
+# widths above 64 run in column blocks of 64 and a narrower last block (80, 96, 112, 144)
+@pytest.mark.parametrize("c_in,c_out", [(1, 32), (7, 16), (32, 48), (64, 64), (40, 80), (24, 96), (16, 112), (128, 144)])
 def test_kernels_equal_index_add_references(ops, pairs: int, c_in: int, c_out: int) -> None:
     gen = torch.Generator().manual_seed(pairs * 1000 + c_out)
     x, w = torch.randn(50, c_in, generator=gen), torch.randn(c_in, c_out, generator=gen)
@@ -58,6 +59,20 @@ def test_kernels_refuse_rows_that_are_not_whole_registers(ops) -> None:
         ops.gather_gemm_scatter(x, w, i, i, torch.zeros(4, 24))
     with pytest.raises(RuntimeError, match="float32"):
         ops.gather_gemm_scatter(x.double(), w.double(), i, i, torch.zeros(4, 24, dtype=torch.float64))
+    with pytest.raises(RuntimeError, match="multiple of 16, got 24"):
+        ops.gather_outer_add(x, torch.randn(4, 24), i, i, torch.zeros(8, 24))
+    with pytest.raises(RuntimeError, match="shapes"):
+        ops.gather_outer_add(x, torch.randn(4, 32), i, i, torch.zeros(7, 32))
+    with pytest.raises(RuntimeError, match="one length"):
+        ops.gather_gemm_scatter(x, torch.randn(8, 32), i, i[:1], torch.zeros(4, 32))
+
+
+def test_a_weight_of_the_wrong_shape_is_refused_as_the_torch_backend_refuses_it(ops) -> None:
+    coords, feats = random_voxels(1, 8, 0.3, seed=1, channels=16, dtype=torch.float32)
+    x = SparseTensor.from_batch(coords, feats)
+    for backend in (TorchBackend(), FusedCpuBackend()):
+        with pytest.raises(ValueError, match=r"weight must be \(27, 16, C_out\)"):
+            backend.submanifold_conv(x, torch.randn(125, 16, 16), 3)
 
 
 def _layers(backend, widths: tuple[int, ...]) -> list[torch.nn.Module]:
@@ -100,7 +115,10 @@ def test_convolutions_equal_the_torch_backend(ops, monkeypatch: pytest.MonkeyPat
         torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-5 * float(b.abs().max()))
 
 
-def test_minkfpn_descriptor_and_gradients_equal_the_torch_backend(ops) -> None:
+def test_minkfpn_descriptor_and_gradients_equal_the_torch_backend(ops, monkeypatch: pytest.MonkeyPatch) -> None:
+    calls = []
+    apply = fused_backend.FusedPairConvFunction.apply
+    monkeypatch.setattr(fused_backend.FusedPairConvFunction, "apply", lambda *a: calls.append(1) or apply(*a))
     coords, _ = random_voxels(3, 24, 0.08, seed=5)
     feats = torch.ones(coords.shape[0], 1)
     grads, descriptors = [], []
@@ -112,6 +130,7 @@ def test_minkfpn_descriptor_and_gradients_equal_the_torch_backend(ops) -> None:
         d.pow(2).sum().backward()
         descriptors.append(d.detach())
         grads.append({n: p.grad for n, p in model.named_parameters() if n.endswith("weight") and p.dim() == 3})
+    assert len(calls) == 11  # conv0, 3 strided, 2 per block at 3 strides, 1 transposed: every k > 1 convolution
     torch.testing.assert_close(descriptors[1], descriptors[0], rtol=1e-5, atol=1e-6)
     for name, g in grads[0].items():  # batch norm makes float32 weight gradients ill-conditioned: 1e-3 relative
         assert float((grads[1][name] - g).abs().max()) <= 1e-3 * float(g.abs().max()), name
@@ -129,9 +148,16 @@ def test_autocast_runs_the_torch_backends_code(ops) -> None:
     assert torch.equal(fused, plain)
 
 
-def test_a_cpu_without_avx512_is_told_what_to_use(monkeypatch: pytest.MonkeyPatch) -> None:
+def test_without_avx512_a_warning_says_why_and_the_torch_backends_code_runs(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(fused_backend, "_kernels", None)
+    monkeypatch.setattr(fused_backend, "_unavailable", None)
     monkeypatch.setattr(torch.backends.cpu, "get_cpu_capability", lambda: "AVX2")
     monkeypatch.setattr(torch.cuda, "is_available", lambda: False)
-    with pytest.raises(RuntimeError, match=r"needs an AVX-512 CPU; this one offers AVX2.*TorchBackend"):
-        FusedCpuBackend()
+    with pytest.raises(RuntimeError, match=r"needs an AVX-512 CPU; this one offers AVX2.*sparse_backend=torch"):
+        fused_backend.kernels()
+    with pytest.warns(RuntimeWarning, match=r"offers AVX2.*the torch backend's code runs"):
+        backend = FusedCpuBackend()
+    coords, feats = random_voxels(1, 8, 0.3, seed=1, channels=16, dtype=torch.float32)
+    x = SparseTensor.from_batch(coords, feats)
+    weight = torch.randn(27, 16, 32)
+    assert torch.equal(backend.submanifold_conv(x, weight, 3).F, TorchBackend().submanifold_conv(x, weight, 3).F)

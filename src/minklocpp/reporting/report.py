@@ -334,8 +334,11 @@ TABLES: dict[str, tuple[str, Callable[[list[Run]], str]]] = {
 
 
 def epochs_label(runs: list[Run]) -> str:
-    """``"60 epochs"`` (``"40–60 epochs"`` when they differ): the ``trainer.max_epochs`` the runs recorded."""
-    epochs = sorted({int(r.config.trainer.max_epochs) for r in runs})
+    """``"60 epochs"`` (``"40–60 epochs"`` when they differ): the ``trainer.max_epochs`` the runs recorded;
+    ``"epochs not recorded"`` when none did."""
+    epochs = sorted({int(e) for r in runs if (e := OmegaConf.select(r.config, "trainer.max_epochs")) is not None})
+    if not epochs:
+        return "epochs not recorded"
     return f"{epochs[0] if len(epochs) == 1 else f'{epochs[0]}–{epochs[-1]}'} epochs"
 
 

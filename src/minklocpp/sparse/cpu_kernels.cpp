@@ -154,6 +154,7 @@ void by_column_blocks(const float* x, int64_t cin, const float* w, const int64_t
 }
 
 void check_pairs(const torch::Tensor& i, const torch::Tensor& j) {
+  TORCH_CHECK(i.device().is_cpu() && j.device().is_cpu(), "pair indices must be CPU tensors");
   TORCH_CHECK(i.scalar_type() == torch::kInt64 && j.scalar_type() == torch::kInt64, "pair indices must be int64");
   TORCH_CHECK(i.dim() == 1 && i.is_contiguous() && j.dim() == 1 && j.is_contiguous() && i.numel() == j.numel(),
               "pair indices must be two contiguous 1-D tensors of one length");
@@ -193,6 +194,8 @@ void gather_outer_add(const torch::Tensor& a, const torch::Tensor& b, const torc
 }
 
 PYBIND11_MODULE(TORCH_EXTENSION_NAME, m) {
-  m.def("gather_gemm_scatter", &gather_gemm_scatter, "y[out[p]] += x[in[p]] @ w over the pairs, in order");
-  m.def("gather_outer_add", &gather_outer_add, "acc += sum_p a[ia[p]]^T b[ib[p]]");
+  m.def("gather_gemm_scatter", &gather_gemm_scatter, "y[out[p]] += x[in[p]] @ w over the pairs, in order",
+        py::call_guard<py::gil_scoped_release>());
+  m.def("gather_outer_add", &gather_outer_add, "acc += sum_p a[ia[p]]^T b[ib[p]]",
+        py::call_guard<py::gil_scoped_release>());
 }

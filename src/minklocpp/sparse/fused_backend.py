@@ -7,8 +7,8 @@ traffic is most of the time the convolutions take (``benchmarks/sparse_conv_floo
 
 Opt-in, like spconv (``sparse_backend=fused_cpu``). The kernels are compiled by ``torch.utils.cpp_extension``
 when the backend is built on a machine without CUDA (on one with CUDA, at the first CPU convolution). That needs
-a C++ compiler, Python's headers and an AVX-512 CPU; without them a RuntimeError names what is missing. The
-build is cached in ``TORCH_EXTENSIONS_DIR`` (by default ``~/.cache/torch_extensions``). The kernels run float32
+a C++ compiler, Python's headers and an AVX-512 CPU; without them a RuntimeWarning names what is missing, and the
+torch backend's code runs every convolution. The build is cached in ``TORCH_EXTENSIONS_DIR`` (by default ``~/.cache/torch_extensions``). The kernels run float32
 on one thread; the centre offset's product is a ``torch.mm`` and uses the intra-op threads. Whatever the
 kernels do not cover runs the torch backend's code, with the same maps and the same results up to float32
 rounding: CUDA tensors, other dtypes (autocast), and channel counts that are not multiples of 16.
@@ -16,19 +16,23 @@ rounding: CUDA tensors, other dtypes (autocast), and channel counts that are not
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
 from typing import Any
 
 import torch
+from torch.autograd.function import once_differentiable
 
+from minklocpp.sparse import functional
 from minklocpp.sparse.backends import TorchBackend
 from minklocpp.sparse.kernel_map import strided_map, submanifold_map, transposed_map
 from minklocpp.sparse.tensor import SparseTensor
 
 SOURCE = Path(__file__).with_name("cpu_kernels.cpp")
 _kernels: ModuleType | None = None
+_unavailable: str | None = None  # why the kernels cannot be built here, once that is known
 
 
 def kernels() -> ModuleType:
@@ -52,6 +56,23 @@ def kernels() -> ModuleType:
                 "compiler (g++) and Python's headers. Use minklocpp.sparse.TorchBackend (sparse_backend=torch)."
             ) from error
     return _kernels
+
+
+def available() -> bool:
+    """Whether the kernels run here. The first time they cannot be built, a RuntimeWarning gives the reason and
+    says that the torch backend's code runs instead; later calls answer at once."""
+    global _unavailable
+    if _kernels is not None:
+        return True
+    if _unavailable is None:
+        try:
+            kernels()
+            return True
+        except RuntimeError as error:
+            _unavailable = str(error)
+            warnings.warn(f"{error} Until then the torch backend's code runs (the same results up to float32 "
+                          "rounding, at its speed).", RuntimeWarning, stacklevel=2)
+    return False
 
 
 def _width_ok(channels: int) -> bool:
@@ -94,6 +115,7 @@ class FusedPairConvFunction(torch.autograd.Function):
         return y
 
     @staticmethod
+    @once_differentiable  # the kernels write in place, outside autograd: no gradient of the gradient
     def backward(ctx: Any, grad: torch.Tensor) -> tuple[torch.Tensor | None, torch.Tensor | None, None]:
         ops = kernels()
         x, w = ctx.saved_tensors
@@ -120,18 +142,21 @@ class FusedCpuBackend(TorchBackend):
 
     def __init__(self) -> None:
         if not torch.cuda.is_available():
-            kernels()  # a CPU-only machine will run them: compile (or load the build) now, so errors come at start
+            available()  # a CPU-only machine will run them: build (or load) them now, so a warning comes at start
 
     @staticmethod
-    def _fused(x: SparseTensor, weight: torch.Tensor) -> bool:
-        """Whether the kernels cover this call; the torch backend's code runs it otherwise."""
+    def _fused(x: SparseTensor, weight: torch.Tensor, volume: int) -> bool:
+        """Whether the kernels cover this call; the torch backend's code runs it otherwise. A weight of the
+        wrong shape for the features is refused as the torch backend refuses it."""
         feats = x.F
-        return (feats.device.type == "cpu" and feats.dtype == torch.float32 and weight.dtype == torch.float32
+        functional._check(feats, weight, volume)
+        input_grad = feats.requires_grad and torch.is_grad_enabled()
+        return (feats.device.type == "cpu" and x.coordinates.device.type == "cpu" and feats.dtype == torch.float32
                 and not torch.is_autocast_enabled("cpu") and _width_ok(weight.shape[2])
-                and (_width_ok(weight.shape[1]) or not feats.requires_grad))
+                and (_width_ok(weight.shape[1]) or not input_grad) and available())
 
     def submanifold_conv(self, x: SparseTensor, weight: torch.Tensor, kernel_size: int) -> SparseTensor:
-        if kernel_size == 1 or not self._fused(x, weight):
+        if kernel_size == 1 or not self._fused(x, weight, kernel_size**3):
             return super().submanifold_conv(x, weight, kernel_size)
         kmap = submanifold_map(x.coordinates, kernel_size)
         pairs = []
@@ -141,14 +166,14 @@ class FusedCpuBackend(TorchBackend):
         return x.replace_feats(FusedPairConvFunction.apply(x.F, weight, plan))
 
     def strided_conv(self, x: SparseTensor, weight: torch.Tensor) -> SparseTensor:
-        if not self._fused(x, weight):
+        if not self._fused(x, weight, 8):
             return super().strided_conv(x, weight)
         coarse, smap = strided_map(x.coordinates)
         pairs = tuple((q, smap.fine_index[a:b], smap.coarse_index[a:b]) for q, a, b in smap.groups)
         return SparseTensor(FusedPairConvFunction.apply(x.F, weight, PairPlan(smap.num_coarse, None, pairs)), coarse)
 
     def transposed_conv(self, x: SparseTensor, weight: torch.Tensor) -> SparseTensor:
-        if not self._fused(x, weight):
+        if not self._fused(x, weight, 8):
             return super().transposed_conv(x, weight)
         fine, smap = transposed_map(x.coordinates)
         pairs = tuple((q, smap.coarse_index[a:b], smap.fine_index[a:b]) for q, a, b in smap.groups)
