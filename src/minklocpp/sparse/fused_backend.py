@@ -27,7 +27,8 @@ from torch.autograd.function import once_differentiable
 
 from minklocpp.sparse import functional
 from minklocpp.sparse.backends import TorchBackend
-from minklocpp.sparse.kernel_map import strided_map, submanifold_map, transposed_map
+from minklocpp.sparse.coordinates import CoordinateSet
+from minklocpp.sparse.kernel_map import StridedMap, strided_map, submanifold_map, transposed_map
 from minklocpp.sparse.tensor import SparseTensor
 
 SOURCE = Path(__file__).with_name("cpu_kernels.cpp")
@@ -165,16 +166,20 @@ class FusedCpuBackend(TorchBackend):
         plan = PairPlan(kmap.num_points, kmap.kernel_volume // 2, tuple(pairs))
         return x.replace_feats(FusedPairConvFunction.apply(x.F, weight, plan))
 
+    @staticmethod
+    def _kernel2(x: SparseTensor, weight: torch.Tensor, target: CoordinateSet, smap: StridedMap, pool: bool) -> SparseTensor:
+        """The kernel-2 stride-2 convolution over ``smap`` onto ``target``: fine -> coarse when ``pool``, else back."""
+        rows_in, rows_out = (smap.fine_index, smap.coarse_index) if pool else (smap.coarse_index, smap.fine_index)
+        pairs = tuple((q, rows_in[a:b], rows_out[a:b]) for q, a, b in smap.groups)
+        plan = PairPlan(smap.num_coarse if pool else smap.num_fine, None, pairs)
+        return SparseTensor(FusedPairConvFunction.apply(x.F, weight, plan), target)
+
     def strided_conv(self, x: SparseTensor, weight: torch.Tensor) -> SparseTensor:
         if not self._fused(x, weight, 8):
             return super().strided_conv(x, weight)
-        coarse, smap = strided_map(x.coordinates)
-        pairs = tuple((q, smap.fine_index[a:b], smap.coarse_index[a:b]) for q, a, b in smap.groups)
-        return SparseTensor(FusedPairConvFunction.apply(x.F, weight, PairPlan(smap.num_coarse, None, pairs)), coarse)
+        return self._kernel2(x, weight, *strided_map(x.coordinates), pool=True)
 
     def transposed_conv(self, x: SparseTensor, weight: torch.Tensor) -> SparseTensor:
         if not self._fused(x, weight, 8):
             return super().transposed_conv(x, weight)
-        fine, smap = transposed_map(x.coordinates)
-        pairs = tuple((q, smap.coarse_index[a:b], smap.fine_index[a:b]) for q, a, b in smap.groups)
-        return SparseTensor(FusedPairConvFunction.apply(x.F, weight, PairPlan(smap.num_fine, None, pairs)), fine)
+        return self._kernel2(x, weight, *transposed_map(x.coordinates), pool=False)
