@@ -71,8 +71,8 @@ def available() -> bool:
             return True
         except RuntimeError as error:
             _unavailable = str(error)
-            warnings.warn(f"{error} Until then the torch backend's code runs (the same results up to float32 "
-                          "rounding, at its speed).", RuntimeWarning, stacklevel=2)
+            warnings.warn(f"{error} Meanwhile the torch backend's code runs every convolution (the same results "
+                          "up to float32 rounding, at its speed).", RuntimeWarning, stacklevel=2)
     return False
 
 
