@@ -23,7 +23,9 @@ import multiprocessing
 import os
 import re
 import shutil
+import signal
 import sys
+import threading
 import time
 from collections.abc import Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -101,7 +103,8 @@ class SyntheticTownGenerator:
         first_date: date of the first traversal; later ones follow 5-40 days apart.
         workers: processes used by :meth:`generate` (0 or 1: in this process). Does not change the output.
             Workers are spawned, so a script calling :meth:`generate` needs the usual
-            ``if __name__ == "__main__":`` guard.
+            ``if __name__ == "__main__":`` guard. They never outlive the call: SIGTERM, SIGINT or an
+            error stops them, and on Linux they die with the calling process however it dies.
     """
 
     seed: int = 2014
@@ -262,8 +265,7 @@ class SyntheticTownGenerator:
             for task, _ in tasks:
                 bar.update(_run_task(key, task, str(root), str(image_root)))
         else:
-            ctx = multiprocessing.get_context("spawn")
-            with ProcessPoolExecutor(max_workers=self.workers, mp_context=ctx) as pool:
+            with _WorkerPool(self.workers) as pool:
                 futures = [pool.submit(_run_task, key, task, str(root), str(image_root)) for task, _ in tasks]
                 for fut in as_completed(futures):
                     bar.update(fut.result())
@@ -515,16 +517,103 @@ def _run_task(key: str, task: tuple, root: str, image_root: str) -> int:
     return i1 - i0
 
 
+# ---------------------------------------------------------------------- the worker pool
+
+_PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
+
+
+def _worker_init(parent_pid: int) -> None:
+    """Runs first in every worker: the worker dies with its parent and leaves Ctrl-C to it.
+
+    On Linux the kernel sends the worker SIGTERM when the parent dies (``prctl(PR_SET_PDEATHSIG)``), however it
+    dies (SIGKILL included); a parent that died before this line ran is caught by the ``getppid`` check. SIGINT
+    (Ctrl-C reaches the whole process group) is ignored here: the parent stops the pool on it."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    if sys.platform.startswith("linux"):
+        import ctypes
+
+        try:
+            ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
+        except (OSError, AttributeError):  # no prctl in this libc: the parent's handlers still stop the pool
+            pass
+    if os.getppid() != parent_pid:
+        os._exit(1)
+
+
+class _Terminated(SystemExit):
+    """SIGTERM (or SIGHUP) reached the generating process; the exit status is 128 + the signal number."""
+
+
+class _WorkerPool:
+    """A spawn-context process pool whose workers never outlive :meth:`SyntheticTownGenerator.generate`.
+
+    While it is open, SIGTERM and SIGHUP raise :class:`_Terminated` in the main thread (SIGINT raises
+    KeyboardInterrupt as usual); any exception leaving the ``with`` block terminates the workers (SIGTERM,
+    then SIGKILL after 5 s) and waits for them before it propagates. The parent's death (even SIGKILL, where
+    no handler runs) is covered by the workers' ``PR_SET_PDEATHSIG``. A worker stopped mid-file leaves no
+    half-written file: every file is written atomically (``minklocpp.io.atomic_write``)."""
+
+    _SIGNALS = ("SIGTERM", "SIGHUP")
+
+    def __init__(self, workers: int) -> None:
+        self.executor = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
+                                            initializer=_worker_init, initargs=(os.getpid(),))
+        self._previous: dict[int, object] = {}
+
+    def submit(self, fn, *args):  # noqa: ANN001, ANN201 - ProcessPoolExecutor.submit
+        return self.executor.submit(fn, *args)
+
+    def __enter__(self) -> "_WorkerPool":
+        if threading.current_thread() is threading.main_thread():
+            for name in self._SIGNALS:
+                sig = getattr(signal, name, None)
+                if sig is not None:
+                    self._previous[sig] = signal.signal(sig, self._on_signal)
+        return self
+
+    @staticmethod
+    def _on_signal(signum: int, frame: object) -> None:
+        raise _Terminated(128 + signum)
+
+    def __exit__(self, exc_type, exc, tb) -> None:  # noqa: ANN001
+        try:
+            if exc_type is None:
+                self.executor.shutdown(wait=True)
+            else:
+                self.terminate()
+        finally:
+            for sig, handler in self._previous.items():
+                signal.signal(sig, handler)
+
+    def terminate(self, grace_s: float = 5.0) -> None:
+        """Stop every worker now (queued work is dropped) and wait until they are gone."""
+        procs = list((getattr(self.executor, "_processes", None) or {}).values())
+        self.executor.shutdown(wait=False, cancel_futures=True)
+        for p in procs:
+            if p.is_alive():
+                p.terminate()
+        deadline = time.monotonic() + grace_s
+        for p in procs:
+            p.join(max(0.0, deadline - time.monotonic()))
+            if p.is_alive():
+                p.kill()
+                p.join()
+
+
 # ---------------------------------------------------------------------- helpers
 
 _TS_FILE = re.compile(r"^\d{16}\.(bin|png)$")
+# what a writer killed mid-file leaves: the temporary name of minklocpp.io.atomic_write
+_TS_TMP = re.compile(r"^\.\d{16}\.(bin|png)\.\d+\.[0-9a-f]+\.tmp$")
 
 
 def _remove_stale(folder: Path, keep: set[str]) -> None:
-    """Delete timestamp-named files in a generated folder that this config does not produce."""
+    """Delete timestamp-named files in a generated folder that this config does not produce, and the
+    temporary files of writers that were killed mid-file."""
     if folder.is_dir():
         for f in folder.iterdir():
-            if _TS_FILE.match(f.name) and f.name not in keep:
+            if (_TS_FILE.match(f.name) and f.name not in keep) or _TS_TMP.match(f.name):
                 f.unlink()
 
 
