@@ -194,3 +194,61 @@ def bytes_fingerprint(data: bytes) -> dict[str, Any]:
     import hashlib
 
     return {"size": len(data), "sha256": hashlib.sha256(data).hexdigest()}
+
+
+# --------------------------------------------------------------------------- process identity
+
+
+def _proc_start_ticks(pid: int) -> int | None:
+    """Start time of ``pid`` in clock ticks since boot (Linux ``/proc/<pid>/stat`` field 22), or None."""
+    try:
+        return int(Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[19])
+    except (OSError, ValueError, IndexError):
+        return None
+
+
+def _boot_id() -> str | None:
+    try:
+        return Path("/proc/sys/kernel/random/boot_id").read_text().strip()
+    except OSError:
+        return None
+
+
+def process_identity(pid: int | None = None) -> dict[str, Any]:
+    """``{"host", "pid", "boot", "start"}`` naming a process (this one by default) across PID reuse: the host
+    name, the PID, the kernel's boot id and the process start time (None where the system does not tell)."""
+    import socket
+
+    pid = os.getpid() if pid is None else int(pid)
+    return {"host": socket.gethostname(), "pid": pid, "boot": _boot_id(), "start": _proc_start_ticks(pid)}
+
+
+def process_is_gone(identity: Mapping[str, Any]) -> bool | None:
+    """Whether the process an :func:`process_identity` names has ended: True (same host, and the PID is free,
+    belongs to a later process, or the machine rebooted), False (it still runs), None (another host: unknown)."""
+    import socket
+
+    if identity.get("host") != socket.gethostname():
+        return None
+    boot = _boot_id()
+    if identity.get("boot") and boot and identity["boot"] != boot:
+        return True
+    try:
+        pid = int(identity["pid"])
+    except (KeyError, TypeError, ValueError):
+        return None
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    except PermissionError:  # alive, another user's
+        pass
+    start = _proc_start_ticks(pid)
+    if identity.get("start") is not None and start is not None and start != identity["start"]:
+        return True  # the PID was reused
+    state = None
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (OSError, IndexError):
+        pass
+    return state == "Z"  # a zombie has ended; it only waits for its parent

@@ -49,6 +49,7 @@ from minklocpp.data.custom.submaps import CloudPipeline, SingleScan
 from minklocpp.data.formats import DataFormatError, write_cloud_bin
 from minklocpp.data.tuples import build_training_tuples
 from minklocpp.io import atomic_write_bytes, atomic_write_json, file_fingerprint
+from minklocpp.io import process_identity, process_is_gone
 
 log = logging.getLogger(__name__)
 
@@ -114,6 +115,49 @@ def _raise(where: str, message: str) -> None:
 
 def _us(t: np.ndarray) -> np.ndarray:
     return np.round(np.asarray(t, dtype=np.float64) * 1e6).astype(np.int64)
+
+
+# the submaps are built in <prepared_dir>/.staging-<pid>/, which holds STAGING_MARKER (who builds it) first
+STAGING_PREFIX = ".staging-"
+STAGING_MARKER = "minklocpp_staging.json"
+
+
+def clean_staging(out: Path) -> list[Path]:
+    """Remove what a killed prepare left in ``out``: every ``.staging-<pid>`` folder whose marker names a
+    process of this host that has ended (a folder of the old, markerless scheme: its PID is free here and it
+    holds nothing but ``.bin`` submaps). Returns the folders removed; raises ``FileExistsError`` naming a
+    staging folder that a running prepare (or one on another host, which cannot be checked) still owns."""
+    removed: list[Path] = []
+    if not out.is_dir():
+        return removed
+    for folder in sorted(out.glob(f"{STAGING_PREFIX}*")):
+        if not folder.is_dir() or not folder.name[len(STAGING_PREFIX):].isdigit():
+            continue
+        marker = folder / STAGING_MARKER
+        try:
+            owner = json.loads(marker.read_text()) if marker.is_file() else None
+        except (OSError, json.JSONDecodeError):
+            owner = None
+        if not isinstance(owner, dict):
+            pid = int(folder.name[len(STAGING_PREFIX):])
+            files = [f for f in folder.rglob("*") if f.is_file()]
+            ours = all(f.suffix == ".bin" or (f.name.startswith(".") and f.name.endswith(".tmp")) for f in files
+                       if f.name != STAGING_MARKER)
+            if not ours or process_is_gone(process_identity(pid)) is not True or pid == os.getpid():
+                continue  # not recognisably a dead prepare's: left alone (the next check names the folder)
+        else:
+            gone = process_is_gone(owner)
+            if gone is not True:
+                who = f"pid {owner.get('pid')} on host {owner.get('host')}"
+                why = ("is preparing this folder now; wait for it to finish" if gone is False else
+                       "may still be preparing this folder (another host: it cannot be checked from here); "
+                       "delete the folder if that prepare is gone")
+                raise FileExistsError(f"{folder}: a prepare ({who}) {why}")
+        shutil.rmtree(folder, ignore_errors=True)
+        log.warning("%s: removed the staging folder of a prepare that was killed (%s)", folder,
+                    f"pid {owner.get('pid')}" if isinstance(owner, dict) else "no marker")
+        removed.append(folder)
+    return removed
 
 
 @dataclass
@@ -529,6 +573,7 @@ class CustomBenchmark:
         surveys = self.survey()
         build = self.build(surveys)
         out = self._out
+        clean_staging(out)  # a killed prepare's leftovers are its own, not files prepare did not write
         if out.exists() and any(out.iterdir()) and self._manifest(any_format=True) is None:
             raise FileExistsError(f"{out}: holds files minklocpp prepare did not write (no {MANIFEST}); nothing was written. "
                                   "Set data.prepared_dir to an empty or new folder")
@@ -564,9 +609,10 @@ class CustomBenchmark:
         n_total = sum(len(e) for e in elements)
         raw_points = []
         created = not out.exists()
-        staging = out / f".staging-{os.getpid()}"
+        staging = out / f"{STAGING_PREFIX}{os.getpid()}"
         bar = tqdm(total=n_total, desc="submaps", unit="submap", disable=not progress)
         try:
+            atomic_write_json(staging / STAGING_MARKER, process_identity(), indent=None)
             for s, e in zip(surveys, elements):
                 for plan, rel, ts in zip(plans[s.name], e.rel_paths, e.timestamps.tolist()):
                     cloud = self.make_submap(s, plan, ts)
