@@ -121,35 +121,48 @@ def test_bad_config_values_fail_at_start_naming_the_key(tiny_pnv, tmp_path):
     assert proc.returncode != 0 and "fusion" in proc.stderr and "concat" in proc.stderr
 
 
-def test_overfit_one_batch(tiny_pnv, tmp_path):
-    """A few dozen steps on one batch: the loss falls clearly, and no element's nearest neighbour is
-    one of its negatives any more (pairs 10-50 m apart are neither, so they may be nearest)."""
+@pytest.mark.parametrize("threads", [1, 2])
+def test_overfit_one_batch(tiny_pnv, tmp_path, threads):
+    """A few dozen steps on one batch, at a pinned thread count: the loss falls clearly, and no element's nearest
+    neighbour is one of its negatives any more (pairs 10-50 m apart are neither, so they may be nearest).
+
+    Batch-hard mining makes the trajectory chaotic: at a constant learning rate the last loss depended on the thread
+    count and the CPU (5.61 -> 0.14 -> 1.86 at 2 threads on an AMD EPYC). The learning rate therefore anneals to zero
+    (cosine) so that the last steps settle, and the criterion is the best of the last five losses."""
     from minklocpp.tasks.common import build_datamodule, build_module
 
     with initialize_config_dir(version_base="1.3", config_dir=str(CONF)):
-        cfg = compose("train", overrides=tiny_overrides(tiny_pnv, tmp_path) + [f"paths.output_dir={tmp_path}", "data.loader.batch_size=12",
-                                                                               "data.loader.cloud_augment=null", "data.loader.batch_augment=null",
-                                                                               "data.loader.train_image_transform.color_jitter=null",
-                                                                               "data.loader.train_image_transform.erasing_p=0"], return_hydra_config=True)
+        cfg = compose("train", overrides=tiny_overrides(tiny_pnv, tmp_path) + [
+            f"paths.output_dir={tmp_path}", "data.loader.batch_size=12", "data.loader.cloud_augment=null",
+            "data.loader.batch_augment=null", "data.loader.train_image_transform.color_jitter=null",
+            "data.loader.train_image_transform.erasing_p=0"], return_hydra_config=True)
     HydraConfig.instance().set_config(cfg)
-    torch.manual_seed(0)
-    dm = build_datamodule(cfg)
-    dm.prepare_data()
-    dm.setup()
-    batch = next(iter(dm.train_dataloader()))
-    module = build_module(cfg)
-    opt = torch.optim.Adam(module.net.parameters(), lr=1e-3)
-    losses = []
-    for _ in range(40):
-        out = module.loss(module.net(batch).as_dict(), batch.positives_mask, batch.negatives_mask)
-        opt.zero_grad()
-        out.total.backward()
-        opt.step()
-        losses.append(float(out.total.detach()))
-    assert losses[-1] < 0.2 * losses[0], losses
-    module.net.train()
-    with torch.no_grad():
-        emb = module.net(batch).fused
+    previous = torch.get_num_threads()
+    torch.set_num_threads(threads)
+    try:
+        torch.manual_seed(0)
+        dm = build_datamodule(cfg)
+        dm.prepare_data()
+        dm.setup()
+        batch = next(iter(dm.train_dataloader()))
+        module = build_module(cfg)
+        steps = 40
+        opt = torch.optim.Adam(module.net.parameters(), lr=1e-3)
+        schedule = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=steps)
+        losses = []
+        for _ in range(steps):
+            out = module.loss(module.net(batch).as_dict(), batch.positives_mask, batch.negatives_mask)
+            opt.zero_grad()
+            out.total.backward()
+            opt.step()
+            schedule.step()
+            losses.append(float(out.total.detach()))
+        assert min(losses[-5:]) < 0.2 * losses[0], losses
+        module.net.train()
+        with torch.no_grad():
+            emb = module.net(batch).fused
+    finally:
+        torch.set_num_threads(previous)
     d = torch.cdist(emb, emb) + torch.eye(len(emb)) * 1e9
     nearest = d.argmin(dim=1)
     assert not any(batch.negatives_mask[i, nearest[i]] for i in range(len(emb)))
