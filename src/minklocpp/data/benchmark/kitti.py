@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import logging
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -10,7 +11,10 @@ import numpy as np
 
 from minklocpp.data.benchmark.base import MANIFEST, EvalSetFiles, PreparedFiles
 from minklocpp.data.formats import DataFormatError
+from minklocpp.data.sources import changed_sources, record_sources, relative_name
 from minklocpp.io import atomic_write_json
+
+log = logging.getLogger(__name__)
 
 
 @dataclass
@@ -73,25 +77,64 @@ class KittiBenchmark:
         d.pop("prepared_dir")
         return d
 
-    def is_prepared(self) -> bool:
-        m = Path(self.prepared_dir) / MANIFEST
+    def _source_files(self) -> dict[str, Path]:
+        """The raw files the prepared clouds and sets are made from (relative to ``root`` -> path): the poses,
+        the times and every Velodyne scan of the sequence (the images are read from ``root`` when used)."""
+        from minklocpp.data.kitti import kitti_poses_path, kitti_times_path
+
+        root, seq = Path(self.root), self._seq()
+        velodyne = root / "sequences" / seq / "velodyne"
+        files = [kitti_poses_path(root, seq), kitti_times_path(root, seq)]
+        files += sorted(velodyne.glob("*.bin")) if velodyne.is_dir() else []
+        return {relative_name(p, root): p for p in files if p.is_file()}
+
+    def _manifest(self) -> dict | None:
         try:
-            return m.is_file() and json.loads(m.read_text()).get("spec") == self._spec()
+            m = json.loads((Path(self.prepared_dir) / MANIFEST).read_text())
         except (OSError, json.JSONDecodeError):
+            return None
+        return m if isinstance(m, dict) else None
+
+    def prepared_state(self, full: bool = False) -> tuple[str, list[tuple[str, str]]]:
+        """(state, changes): ``"current"``, ``"missing"``, ``"spec"`` (the config changed), ``"old"`` (a manifest
+        of an earlier version, without content hashes) or ``"sources"`` with the changed raw files
+        (:func:`minklocpp.data.sources.changed_sources`; ``full``: hash every file)."""
+        m = self._manifest()
+        if m is None:
+            return "missing", []
+        if m.get("spec") != self._spec():
+            return "spec", []
+        if "sources" not in m:
+            return "old", []
+        changes = changed_sources(m["sources"], self._source_files(), full)
+        return ("sources", changes) if changes else ("current", [])
+
+    def is_prepared(self, full: bool = False) -> bool:
+        try:
+            return self.prepared_state(full)[0] == "current"
+        except OSError:
             return False
 
     def prepare(self, force: bool = False, progress: bool = True) -> dict:
         from minklocpp.data.kitti import prepare_kitti
         from minklocpp.data.preprocess import SubmapPreprocessor
 
-        if self.is_prepared() and not force:
-            return json.loads((Path(self.prepared_dir) / MANIFEST).read_text())["summary"]
+        state, changes = self.prepared_state(full=True)
+        if state == "current" and not force:
+            return self._manifest()["summary"]
+        because = [f"{where}: {why}" for where, why in changes]
+        if state == "old":
+            because = [f"{Path(self.prepared_dir) / MANIFEST}: written by an earlier version (no content hashes of the sources)"]
+        if because:
+            log.warning("%s: prepared from other sources (%s%s); preparing again", self.prepared_dir, "; ".join(because[:5]),
+                        f"; ... {len(because) - 5} more" if len(because) > 5 else "")
+        sources = record_sources(self._source_files())  # hashed before the scans are read
         pre = SubmapPreprocessor(num_points=self.num_points, max_range=self.max_range, min_range=self.min_range, ground_removal=self.ground_removal)
         summary = prepare_kitti(self.root, self._seq(), self.prepared_dir, pre, self.database_time, self.positive_radius,
                                 self.min_displacement, progress=progress, seed=self.seed, num_workers=self.num_workers,
                                 require_images=self.require_images)
-        summary = json.loads(json.dumps(summary, default=str))
-        atomic_write_json(Path(self.prepared_dir) / MANIFEST, {"spec": self._spec(), "summary": summary})
+        summary = json.loads(json.dumps({**summary, **({"reprepared_because": because} if because else {})}, default=str))
+        atomic_write_json(Path(self.prepared_dir) / MANIFEST, {"spec": self._spec(), "sources": sources, "summary": summary})
         return summary
 
     def validate_raw(self, report) -> None:  # noqa: ANN001 - a minklocpp.data.validate.Report
@@ -120,3 +163,9 @@ class KittiBenchmark:
                 continue
             if not np.isfinite(pts).all():
                 report.error(path, "NaN or inf values")
+        state, changes = self.prepared_state(full=True)
+        for where, why in changes:
+            report.error(where, f"{why}; the prepared clouds in {self.prepared_dir} were made from the old one: run prepare.py again")
+        if state == "old":
+            report.info(Path(self.prepared_dir) / MANIFEST, "written by an earlier version (without content hashes of the sources): "
+                                                           "prepare.py prepares the sequence again")

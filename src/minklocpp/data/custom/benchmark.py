@@ -17,7 +17,8 @@ reads; stems are microseconds)::
     custom_evaluation_{database,query}.pickle          the test set
     custom_val_evaluation_{database,query}.pickle      the validation set
     custom_trajectory_evaluation_{...}.pickle          every submap of the evaluation runs (loop closure)
-    minklocpp_prepared.json                            the manifest, written last
+    minklocpp_prepared.json                            the manifest, written last (with a SHA-256 of every source
+                                                       scan, pose file and image: a changed source is re-prepared)
 
 Every check (poses in time order, a pose for every scan, an image for every submap, the areas,
 tuples and sets) passes before anything is written; the submaps are built in a staging folder and
@@ -27,7 +28,6 @@ moved into place only once every scan made one; each file is written atomically,
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import json
 import logging
 import os
@@ -48,13 +48,15 @@ from minklocpp.data.custom.splits import RunElements, TimeSplit, densest_square,
 from minklocpp.data.custom.submaps import CloudPipeline, SingleScan
 from minklocpp.data.formats import DataFormatError, write_cloud_bin
 from minklocpp.data.tuples import build_training_tuples
-from minklocpp.io import atomic_write_bytes, atomic_write_json, file_fingerprint
+from minklocpp.data.sources import changed_sources, record_sources, relative_name
+from minklocpp.io import atomic_write_bytes, atomic_write_json
 from minklocpp.io import process_identity, process_is_gone
 
 log = logging.getLogger(__name__)
 
 MANIFEST = "minklocpp_prepared.json"
-MANIFEST_FORMAT = "custom-2"
+# 3: sources fingerprinted by content (a SHA-256 per scan, pose file and image), not by names and sizes
+MANIFEST_FORMAT = "custom-3"
 LOCATION = "custom"
 
 
@@ -279,30 +281,48 @@ class CustomBenchmark:
         d.pop("root"), d.pop("prepared_dir")
         return json.loads(json.dumps(d, default=str))
 
-    def _sources(self) -> dict:
-        """Fingerprint of the raw data: per run, the pose file(s) hashed and the scan / image listings
-        (names and sizes), so a changed file or folder makes the prepared files stale."""
-        out = {}
-        for name, folder in self.list_runs():
-            h = hashlib.sha256()
+    def _source_files(self) -> dict[str, Path]:
+        """Every raw file the prepared layout is made from (name relative to ``root`` -> path): each run's
+        scans, pose file(s) and images."""
+        root = Path(self.root)
+        files: dict[str, Path] = {}
+        for _, folder in self.list_runs():
             scan_dir = folder / self.scan_dir
-            for p in self.scans.list(scan_dir) if scan_dir.is_dir() else []:
-                h.update(f"{p.name}:{p.stat().st_size};".encode())
+            found = list(self.scans.list(scan_dir)) if scan_dir.is_dir() else []
             if self.images is not None and (folder / self.images.folder).is_dir():
-                for p in sorted((folder / self.images.folder).iterdir()):
-                    h.update(f"{p.name}:{p.stat().st_size};".encode())
-            pose_files = {}
+                found += [p for p in sorted((folder / self.images.folder).iterdir())
+                          if p.is_file() and p.suffix.lower() in self.images.suffixes and not p.name.startswith(".")]
             for attr in ("file", "times_file"):
                 rel = getattr(self.poses, attr, None)
                 if rel and (folder / rel).is_file():
-                    pose_files[rel] = file_fingerprint(folder / rel)["sha256"]
-            out[name] = {"listing": h.hexdigest(), "poses": pose_files}
-        return out
+                    found.append(folder / rel)
+            files.update({relative_name(p, root): p for p in found})
+        return files
 
-    def is_prepared(self) -> bool:
+    def _sources(self) -> dict:
+        """Content fingerprints of the raw data (:mod:`minklocpp.data.sources`): a record with the SHA-256 of
+        every scan, pose file and image, so a changed, new or removed file makes the prepared files stale."""
+        return record_sources(self._source_files())
+
+    def prepared_state(self, full: bool = False) -> tuple[str, list[tuple[str, str]]]:
+        """(state, changes) of ``prepared_dir``: ``"current"``; ``"missing"`` (no manifest, or one that is not
+        complete); ``"old"`` (an earlier manifest format, without content hashes: prepare again); ``"spec"`` (the
+        config changed); ``"sources"`` with the changed sources (path, what changed). ``full``: hash every
+        source (else an unchanged size and modification time is trusted, :func:`changed_sources`)."""
+        old = self._manifest(any_format=True)
+        if old is not None and old.get("format") != MANIFEST_FORMAT:
+            return "old", []
         m = self._manifest()
+        if not m or m.get("complete") is not True:
+            return "missing", []
+        if m.get("spec") != self._spec():
+            return "spec", []
+        changes = changed_sources(m.get("sources") or {}, self._source_files(), full)
+        return ("sources", changes) if changes else ("current", [])
+
+    def is_prepared(self, full: bool = False) -> bool:
         try:
-            return bool(m) and m.get("complete") is True and m.get("spec") == self._spec() and m.get("sources") == self._sources()
+            return self.prepared_state(full)[0] == "current"
         except (OSError, DataFormatError):
             return False
 
@@ -566,9 +586,20 @@ class CustomBenchmark:
             raise DataFormatError(f"{s.files[plan.anchor]}: cannot make a submap ({e}; data.benchmark.pipeline)") from e
 
     def prepare(self, force: bool = False, progress: bool = True) -> dict:
-        """Check everything, then write the clouds, the image copies, the pickles and the manifest."""
-        if self.is_prepared() and not force:
+        """Check everything, then write the clouds, the image copies, the pickles and the manifest. Prepared
+        files whose sources all hash as recorded are kept (unless ``force``); a changed source is named in
+        the log and in the summary's ``reprepared_because``, and everything is prepared again."""
+        state, changes = self.prepared_state(full=True)
+        if state == "current" and not force:
             return self._manifest()["summary"]
+        because = [f"{where}: {why}" for where, why in changes]
+        if changes:
+            log.warning("%s: %d source file(s) changed since it was prepared (%s%s); preparing again", self.prepared_dir, len(changes),
+                        "; ".join(because[:5]), f"; ... {len(because) - 5} more" if len(because) > 5 else "")
+        elif state == "old":
+            because = [f"{self._out / MANIFEST}: written by an earlier version (format {self._manifest(any_format=True).get('format')}, "
+                       f"no content hashes of the sources; this version writes {MANIFEST_FORMAT})"]
+            log.warning("%s; preparing again", because[0])
         t0 = time.perf_counter()
         surveys = self.survey()
         build = self.build(surveys)
@@ -637,7 +668,7 @@ class CustomBenchmark:
         for path, data in pickles.items():
             atomic_write_bytes(path, data)
         summary = {**build["summary"], "submaps": n_total, "points_per_submap": {"min": int(min(raw_points)), "max": int(max(raw_points))},
-                   "seconds": round(time.perf_counter() - t0, 2)}
+                   "seconds": round(time.perf_counter() - t0, 2), **({"reprepared_because": because} if because else {})}
         summary = json.loads(json.dumps(summary, default=str))
         atomic_write_json(out / MANIFEST, {**head, "complete": True, "summary": summary,
                                            "prepared_from": str(Path(self.root).absolute())})
@@ -674,6 +705,16 @@ class CustomBenchmark:
             where, sep, msg = str(e).partition(": ")
             report.error(where if sep else "data.benchmark", msg if sep else str(e))
         else:
-            if not self.is_prepared():
-                what = "the submaps, tuples, evaluation sets" + (" and the image index" if self.images else "")
-                report.info(self.prepared_dir, f"prepare.py builds {what} here")
+            self._validate_prepared(report)
+
+    def _validate_prepared(self, report) -> None:  # noqa: ANN001 - a minklocpp.data.validate.Report
+        """Whether the prepared files are those of the raw data now: every source hashed against the manifest."""
+        state, changes = self.prepared_state(full=True)
+        for where, why in changes:
+            report.error(where, f"{why}; the prepared files in {self.prepared_dir} were made from the old one: run prepare.py again")
+        if state == "old":
+            report.info(self._out / MANIFEST, f"written by an earlier version (format {self._manifest(any_format=True).get('format')}, without "
+                                              "content hashes of the sources): prepare.py prepares the data again")
+        elif state in ("missing", "spec"):
+            what = "the submaps, tuples, evaluation sets" + (" and the image index" if self.images else "")
+            report.info(self.prepared_dir, f"prepare.py builds {what} here")
