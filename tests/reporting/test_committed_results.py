@@ -1,6 +1,6 @@
 """Figures regenerate: docs/results/tables.md and claims.md are what report.py writes from the run summaries
 committed under docs/results/ (the folders `make tables` reads, from the Makefile), and every row of the
-README's results tables is one of theirs."""
+results page's tables (docs/results.md) is one of theirs."""
 
 from __future__ import annotations
 
@@ -53,13 +53,21 @@ def _tables(text: str) -> list[list[str]]:
     return tables
 
 
-def test_every_results_table_of_the_readme_is_regenerated():
-    readme = (ROOT / "README.md").read_text()
-    section = readme.split("### The paper's claims, decided with statistics", 1)[1].split("\n### ", 1)[0]
+def test_every_results_table_of_the_results_page_is_regenerated():
+    page = (ROOT / "docs" / "results.md").read_text()
+    section = page.split("## The paper's claims, decided with statistics", 1)[1].split("\n## ", 1)[0]
     generated = (RESULTS / "tables.md").read_text() + (RESULTS / "claims.md").read_text()
     # a table is one of report.py's when its header row is; the section's other tables (which sweep made which
     # folder, in how long) are written by hand
     theirs = [t for t in _tables(section) if t[0] in generated]
-    assert len(theirs) >= 5, "the README's results section holds the regenerated tables"
+    assert len(theirs) >= 5, "docs/results.md's claims section holds the regenerated tables"
     stale = [row for t in theirs for row in t[1:] if row not in generated]
-    assert not stale, "README rows not in docs/results (copy them from `make tables`):\n" + "\n".join(stale[:5])
+    assert not stale, "docs/results.md rows not in docs/results (copy them from `make tables`):\n" + "\n".join(stale[:5])
+
+
+def test_the_readme_copies_no_results_table():
+    """The README is a front door: its claims are a short summary, the tables live in docs/ (one copy each)."""
+    readme = (ROOT / "README.md").read_text()
+    generated = (RESULTS / "tables.md").read_text() + (RESULTS / "claims.md").read_text()
+    copied = [t[0] for t in _tables(readme) if t[0] in generated]
+    assert not copied, f"the README copies generated tables (link docs/results.md instead): {copied}"
