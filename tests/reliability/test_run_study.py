@@ -19,12 +19,14 @@ def _sweep(tiny_pnv: dict, tmp_path: Path, db: Path, n_trials: int, name: str) -
     ok(run("train.py", tiny_overrides(tiny_pnv, tmp_path) + [
         "hparams_search=loss_weights", "debug=fast_dev_run", f"hydra.sweeper.storage=sqlite:///{db}",
         f"hydra.sweep.dir={tmp_path / name}", f"hydra.sweeper.n_trials={n_trials}",
-        # the "alive" trial's single heartbeat must outlive the test however slow the machine is
-        "hydra.sweeper.stale_after_s=7200"], timeout=900))
+        # the "alive" trial's single heartbeat must outlive the test however slow the machine is (its worker,
+        # this test process, is alive on this host, which the sweeper checks first)
+        "hydra.sweeper.heartbeat_interval_s=7200"], timeout=900))
 
 
 def test_stale_trials_fail_new_points_are_proposed_and_n_trials_is_the_total(tiny_pnv, tmp_path):
-    from hydra_plugins.minklocpp_study.resumable_optuna import HEARTBEAT, SEED
+    from hydra_plugins.minklocpp_study.resumable_optuna import HEARTBEAT, SEED, WORKER
+    from minklocpp.io import process_identity
 
     db = tmp_path / "study.db"
     storage = f"sqlite:///{db}"
@@ -33,6 +35,7 @@ def test_stale_trials_fail_new_points_are_proposed_and_n_trials_is_the_total(tin
     study._storage.set_trial_system_attr(dead._trial_id, HEARTBEAT, time.time() - 86400)
     alive = study.ask()  # a worker that is still running (fresh heartbeat)
     study._storage.set_trial_system_attr(alive._trial_id, HEARTBEAT, time.time())
+    study._storage.set_trial_system_attr(alive._trial_id, WORKER, process_identity())
 
     _sweep(tiny_pnv, tmp_path, db, n_trials=3, name="first")
     trials = optuna.load_study(study_name=STUDY, storage=storage).trials

@@ -2,9 +2,13 @@
 
 On top of ``hydra-optuna-sweeper`` (``hydra/sweeper: resumable_optuna``):
 
-- **stale trials**: while its jobs run, the sweeper records a heartbeat on each of its RUNNING trials
-  (every ``heartbeat_interval_s``); at start, a RUNNING trial whose last heartbeat (or start, if it has
-  none) is older than ``stale_after_s`` belongs to a worker that died, and is marked FAIL;
+- **stale trials**: while its jobs run, the sweeper records on each of its RUNNING trials the worker
+  process (host, PID, boot id, start time) and a heartbeat every ``heartbeat_interval_s``. At start, a RUNNING
+  trial belongs to a worker that died, and is marked FAIL, when its worker process on this host has ended
+  (found at once: a sweep killed with -9 and restarted immediately gets its trial back), or when it has had no
+  heartbeat (or, lacking one, no start) for one heartbeat interval (:func:`stale_window`); a trial of a
+  worker on another host with a recent heartbeat is watched for up to that window, and is counted as running
+  elsewhere only if its heartbeat advances;
 - **sampler seed from the study**: the sampler (configured with ``_partial_: true``) is built afresh for
   each trial with ``seed + trial.number``, so a restart or a second worker never re-proposes the points
   of earlier trials, while one study stays reproducible;
@@ -29,26 +33,76 @@ from hydra_plugins.hydra_optuna_sweeper.optuna_sweeper import OptunaSweeper
 from omegaconf import DictConfig, OmegaConf
 from optuna.trial import Trial, TrialState
 
+from minklocpp.io import process_identity, process_is_gone
+
 log = logging.getLogger(__name__)
 
 HEARTBEAT = "minklocpp:heartbeat"
 SEED = "minklocpp:sampler_seed"
 FAIL_REASON = "minklocpp:fail_reason"
+WORKER = "minklocpp:worker"
+# a live worker stamps a heartbeat every interval: its last one is never older than an interval plus the
+# time of one storage write, for which this fraction of the interval is allowed
+STALE_SLACK = 0.25
 
 
-def fail_stale_trials(study: optuna.Study, stale_after_s: float, now: float | None = None) -> list[int]:
-    """Mark FAIL every RUNNING trial without a heartbeat (or, lacking one, a start) in the last
-    ``stale_after_s`` seconds; returns their trial numbers."""
-    now = time.time() if now is None else now
+def stale_window(heartbeat_interval_s: float) -> float:
+    """Seconds without a heartbeat after which a RUNNING trial's worker is taken for dead: one heartbeat
+    interval, plus :data:`STALE_SLACK` of it for the write."""
+    return float(heartbeat_interval_s) * (1.0 + STALE_SLACK)
+
+
+def _last_beat(trial: optuna.trial.FrozenTrial, now: float) -> float:
+    beat = trial.system_attrs.get(HEARTBEAT)
+    return float(beat) if beat is not None else (trial.datetime_start.timestamp() if trial.datetime_start else now)
+
+
+def _fail(storage: Any, trial: optuna.trial.FrozenTrial, reason: str) -> None:
+    storage.set_trial_system_attr(trial._trial_id, FAIL_REASON, reason)
+    storage.set_trial_state(trial._trial_id, TrialState.FAIL)
+
+
+def fail_stale_trials(study: optuna.Study, stale_after_s: float, now: float | None = None, wait: bool = False,
+                      poll_s: float | None = None) -> list[int]:
+    """Mark FAIL every RUNNING trial whose worker is dead; returns their trial numbers.
+
+    Dead: the worker process it records (:data:`WORKER`) ran on this host and has ended, or it has had no
+    heartbeat (or, lacking one, no start) for ``stale_after_s`` seconds. With ``wait``, a trial with a recent
+    heartbeat whose worker cannot be checked from here (another host, or none recorded) is watched until
+    ``stale_after_s`` after that heartbeat (polling every ``poll_s``, default a tenth of it, at most 1 s) and
+    marked FAIL if its heartbeat has not advanced by then."""
+    clock = (lambda: now) if now is not None else time.time
     storage = study._storage
-    failed = []
+    failed: list[int] = []
+    watch: dict[int, tuple[optuna.trial.FrozenTrial, float]] = {}
     for t in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
-        beat = t.system_attrs.get(HEARTBEAT)
-        last = float(beat) if beat is not None else (t.datetime_start.timestamp() if t.datetime_start else now)
-        if now - last > stale_after_s:
-            storage.set_trial_system_attr(t._trial_id, FAIL_REASON, f"stale: no heartbeat for {now - last:.0f} s (> {stale_after_s:g} s)")
-            storage.set_trial_state(t._trial_id, TrialState.FAIL)
-            failed.append(t.number)
+        worker = t.system_attrs.get(WORKER)
+        gone = process_is_gone(worker) if isinstance(worker, dict) else None
+        last = _last_beat(t, clock())
+        if gone is True:
+            _fail(storage, t, f"stale: its worker (pid {worker.get('pid')} on host {worker.get('host')}) has ended")
+        elif clock() - last > stale_after_s:
+            _fail(storage, t, f"stale: no heartbeat for {clock() - last:.0f} s (> {stale_after_s:g} s)")
+        else:
+            if gone is None:
+                watch[t._trial_id] = (t, last)
+            continue
+        failed.append(t.number)
+    if not wait or not watch:
+        return failed
+    poll = min(1.0, stale_after_s / 10) if poll_s is None else float(poll_s)
+    log.info("trials %s are RUNNING with a recent heartbeat, from workers that cannot be checked from this host: "
+             "waiting up to %.1f s for their next heartbeat", sorted(t.number for t, _ in watch.values()), stale_after_s)
+    while watch:
+        time.sleep(poll)
+        for trial_id, (t, last) in list(watch.items()):
+            current = storage.get_trial(trial_id)
+            if current.state != TrialState.RUNNING or _last_beat(current, last) > last:
+                del watch[trial_id]  # finished meanwhile, or beating: alive
+            elif time.time() - last > stale_after_s:
+                _fail(storage, current, f"stale: no heartbeat for {time.time() - last:.1f} s (> {stale_after_s:g} s)")
+                failed.append(t.number)
+                del watch[trial_id]
     return failed
 
 
@@ -76,8 +130,13 @@ class _Heartbeat:
         self._thread = threading.Thread(target=self._run, name="optuna-heartbeat", daemon=True)
 
     def add(self, trial_id: int) -> None:
+        """Beat for ``trial_id`` from now on, after recording this process as its worker (:data:`WORKER`)."""
         with self._lock:
             self.trial_ids.add(trial_id)
+        try:
+            self.storage.set_trial_system_attr(trial_id, WORKER, process_identity())
+        except Exception:  # noqa: BLE001 - without it the trial is judged by its heartbeat alone
+            log.warning("could not record the worker of trial %d", trial_id)
         self.beat(trial_id)
 
     def beat(self, trial_id: int) -> None:
@@ -127,11 +186,12 @@ class _Heartbeat:
 
 
 class _ResumableImpl(OptunaSweeperImpl):
-    def __init__(self, *args: Any, heartbeat_interval_s: float, stale_after_s: float, **kwargs: Any) -> None:
+    def __init__(self, *args: Any, heartbeat_interval_s: float, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
-        if not float(heartbeat_interval_s) > 0 or not float(stale_after_s) > float(heartbeat_interval_s):
-            raise ValueError(f"hydra.sweeper: need 0 < heartbeat_interval_s < stale_after_s, got {heartbeat_interval_s}, {stale_after_s}")
-        self.heartbeat_interval_s, self.stale_after_s = float(heartbeat_interval_s), float(stale_after_s)
+        if not float(heartbeat_interval_s) > 0:
+            raise ValueError(f"hydra.sweeper.heartbeat_interval_s must be > 0, got {heartbeat_interval_s}")
+        self.heartbeat_interval_s = float(heartbeat_interval_s)
+        self.stale_after_s = stale_window(self.heartbeat_interval_s)
         self.total_trials = int(self.n_trials)
         self.sampler_factory: Callable[..., optuna.samplers.BaseSampler] | None = None
         self.base_seed = 0
@@ -163,9 +223,9 @@ class _ResumableImpl(OptunaSweeperImpl):
     def sweep(self, arguments: list[str]) -> None:
         study = optuna.create_study(study_name=self.study_name, storage=self.storage, sampler=self.sampler,
                                     directions=self._get_directions(), load_if_exists=True)
-        stale = fail_stale_trials(study, self.stale_after_s)
+        stale = fail_stale_trials(study, self.stale_after_s, wait=True)
         if stale:
-            log.warning("study %s: trials %s were RUNNING without a heartbeat for over %g s (their worker died): marked FAIL",
+            log.warning("study %s: trials %s were RUNNING, but their worker died (it ended, or no heartbeat for %g s): marked FAIL",
                         study.study_name, stale, self.stale_after_s)
         counts = counted_trials(study)
         done = counts["complete"] + counts["pruned"] + counts["running"]
@@ -201,6 +261,6 @@ class ResumableOptunaSweeper(OptunaSweeper):
 
     def __init__(self, sampler: Any, direction: Any, storage: Any | None, study_name: str | None, n_trials: int, n_jobs: int,
                  max_failure_rate: float = 0.0, search_space: DictConfig | None = None, custom_search_space: str | None = None,
-                 params: DictConfig | None = None, heartbeat_interval_s: float = 30.0, stale_after_s: float = 300.0) -> None:
+                 params: DictConfig | None = None, heartbeat_interval_s: float = 30.0) -> None:
         self.sweeper = _ResumableImpl(sampler, direction, storage, study_name, n_trials, n_jobs, max_failure_rate, search_space,
-                                      custom_search_space, params, heartbeat_interval_s=heartbeat_interval_s, stale_after_s=stale_after_s)
+                                      custom_search_space, params, heartbeat_interval_s=heartbeat_interval_s)
