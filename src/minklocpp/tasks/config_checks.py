@@ -117,7 +117,7 @@ def check_loss(cfg: DictConfig) -> None:
 
 # config groups (and a key of each) that only matter for one branch of the model
 _BRANCH_GROUPS = {"cloud_pooling": "cloud", "cloud_backbone": "cloud", "cloud_block": "cloud", "sparse_backend": "cloud",
-                  "image_pooling": "image", "fusion": "fused"}
+                  "image_pooling": "image", "fusion": "fused", "modality_dropout": "fused"}
 
 
 def check_unused_choices(cfg: DictConfig, overrides: list[str]) -> None:
@@ -133,6 +133,26 @@ def check_unused_choices(cfg: DictConfig, overrides: list[str]) -> None:
                               f"drop {group}=... or choose a modality that uses it")
 
 
+# the top-level submodules of the network (minklocpp.models.minklocpp.MinkLocPP): what module.lr_overrides may name
+LR_OVERRIDE_NAMES = ("cloud", "image", "fusion")
+
+
+def check_lr_overrides(cfg: DictConfig) -> None:
+    """``module.lr_overrides`` is a free-form map: a key that names no submodule of the network (a typo) would
+    be ignored and that branch trained at ``optimizer.lr``, so it is refused, and every rate must be > 0."""
+    rates = _get(cfg, "module.lr_overrides")
+    if rates in (None, _ABSENT):
+        return
+    if not OmegaConf.is_dict(rates):
+        raise ConfigError(f"module.lr_overrides must map submodule names ({', '.join(LR_OVERRIDE_NAMES)}) to learning rates, "
+                          f"got {rates!r}")
+    for name in rates:
+        if name not in LR_OVERRIDE_NAMES:
+            raise ConfigError(f"module.lr_overrides.{name}: unknown submodule; the network's are {', '.join(LR_OVERRIDE_NAMES)} "
+                              "(a misspelt name would train that branch at optimizer.lr)")
+        _number(cfg, f"module.lr_overrides.{name}", minimum=0, strict_min=True)
+
+
 def check_train_config(cfg: DictConfig, overrides: list[str] | None = None) -> None:
     """Every cross-field and type check of a training config, before any data is read."""
     check_loader(cfg)
@@ -141,6 +161,7 @@ def check_train_config(cfg: DictConfig, overrides: list[str] | None = None) -> N
     _number(cfg, "seed", integer=True)
     _number(cfg, "optimizer.lr", minimum=0, strict_min=True)
     _number(cfg, "trainer.max_epochs", integer=True, minimum=-1)
+    check_lr_overrides(cfg)
     check_unused_choices(cfg, command_line_overrides() if overrides is None else overrides)
 
 

@@ -38,7 +38,9 @@ class PlaceRecognitionModule(L.LightningModule):
             the module only evaluates).
         scheduler: a partial LR scheduler taking the optimizer, stepped once per epoch, or None.
         lr_overrides: learning rate per top-level submodule of ``net`` (``{"image": 1e-4}`` gives
-            the image branch its own parameter group; everything else uses the optimizer's lr).
+            the image branch its own parameter group; everything else uses the optimizer's lr). A name that is
+            not a submodule of ``net`` is refused (ValueError naming it and the submodules); a branch this
+            model does not have (``image`` of a cloud-only model, an attribute that is None) is skipped.
         primary: which descriptor selects checkpoints (``val/ar1`` is its validation AR@1);
             None picks fused, else the only branch.
         output_dir: where test results (results.json, descriptors.npz) are written.
@@ -74,6 +76,11 @@ class PlaceRecognitionModule(L.LightningModule):
         self.automatic_optimization = self.batch_split_size is None
         self.optimizer_factory, self.scheduler_factory = optimizer, scheduler
         self.lr_overrides = dict(lr_overrides or {})
+        branches = dict(net.named_children())
+        unknown = [k for k in self.lr_overrides if k not in branches and getattr(net, str(k), 0) is not None]
+        if unknown:
+            raise ValueError(f"module.lr_overrides.{unknown[0]}: not a submodule of the network; it has "
+                             f"{', '.join(branches)} (a typo would train every parameter at optimizer.lr)")
         dims = net.descriptor_dims
         self.descriptor_names = list(dims)
         self.primary = primary or ("fused" if "fused" in dims else self.descriptor_names[0])
