@@ -10,9 +10,11 @@ from omegaconf import DictConfig
 
 import minklocpp.resolvers  # noqa: F401  (config resolvers)
 from minklocpp.tasks.baseline import run_baseline
+from minklocpp.tasks.errors import clear_errors
 
 
 @hydra.main(version_base="1.3", config_path="../conf", config_name="baseline")
+@clear_errors
 def main(cfg: DictConfig) -> None:
     run_baseline(cfg)
 

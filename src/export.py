@@ -9,9 +9,11 @@ from omegaconf import DictConfig
 
 import minklocpp.resolvers  # noqa: F401  (config resolvers)
 from minklocpp.tasks.export import export
+from minklocpp.tasks.errors import clear_errors
 
 
 @hydra.main(version_base="1.3", config_path="../conf", config_name="export")
+@clear_errors
 def main(cfg: DictConfig) -> None:
     export(cfg)
 

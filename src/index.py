@@ -9,9 +9,11 @@ from omegaconf import DictConfig
 
 import minklocpp.resolvers  # noqa: F401  (config resolvers)
 from minklocpp.tasks.build_index import build_index
+from minklocpp.tasks.errors import clear_errors
 
 
 @hydra.main(version_base="1.3", config_path="../conf", config_name="index_build")
+@clear_errors
 def main(cfg: DictConfig) -> None:
     build_index(cfg)
 

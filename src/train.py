@@ -11,9 +11,11 @@ from omegaconf import DictConfig
 
 import minklocpp.resolvers  # noqa: F401  (config resolvers)
 from minklocpp.tasks.train import train
+from minklocpp.tasks.errors import clear_errors
 
 
 @hydra.main(version_base="1.3", config_path="../conf", config_name="train")
+@clear_errors
 def main(cfg: DictConfig) -> float | None:
     return train(cfg)
 

@@ -9,9 +9,11 @@ import hydra
 from omegaconf import DictConfig
 
 from minklocpp.tasks.validate import validate
+from minklocpp.tasks.errors import clear_errors
 
 
 @hydra.main(version_base="1.3", config_path="../conf", config_name="prepare")
+@clear_errors
 def main(cfg: DictConfig) -> None:
     status = validate(cfg)
     if status:

@@ -40,6 +40,10 @@ def sha256_bytes(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()
 
 
+# what every reader of an export needs from its manifest (src/export.py writes them all)
+MANIFEST_KEYS = ("format", "graphs", "descriptor_dims", "model_fingerprint", "input_pipeline")
+
+
 def read_manifest(directory: str | os.PathLike) -> dict:
     """The ``manifest.json`` of an export folder (DataFormatError if absent, unreadable or of another version)."""
     path = Path(directory) / MANIFEST
@@ -52,6 +56,16 @@ def read_manifest(directory: str | os.PathLike) -> dict:
     if not isinstance(manifest, dict) or manifest.get("manifest_version") != MANIFEST_VERSION:
         raise DataFormatError(f"{path}: manifest version {manifest.get('manifest_version') if isinstance(manifest, dict) else '?'}, "
                               f"this version reads {MANIFEST_VERSION}")
+    missing = [k for k in MANIFEST_KEYS if k not in manifest]
+    if missing:
+        raise DataFormatError(f"{path}: no {', '.join(repr(k) for k in missing)} (a manifest of src/export.py has "
+                              f"{', '.join(MANIFEST_KEYS)}); export the checkpoint again")
+    graphs = manifest["graphs"]
+    bad = [str(n) for n, e in graphs.items() if not isinstance(e, dict) or not {"file", "sha256"} <= set(e)] \
+        if isinstance(graphs, dict) else None
+    if bad is None or bad:
+        raise DataFormatError(f"{path}: 'graphs' must map each graph name to its 'file' and 'sha256'"
+                              + (f" ({', '.join(bad)} lacks them)" if bad else f", got {type(graphs).__name__}"))
     return manifest
 
 
@@ -90,7 +104,11 @@ class ExportedModel:
             data = path.read_bytes()
             if sha256_bytes(data) != entry["sha256"]:
                 raise DataFormatError(f"{path}: SHA-256 differs from the manifest (changed after export?)")
-            sessions[name] = ort.InferenceSession(data, options, providers=["CPUExecutionProvider"])
+            try:
+                sessions[name] = ort.InferenceSession(data, options, providers=["CPUExecutionProvider"])
+            except Exception as e:  # noqa: BLE001 - onnxruntime raises its own classes for a file it cannot read
+                why = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+                raise DataFormatError(f"{path}: ONNX Runtime cannot load this graph ({why[:300]}); export the checkpoint again") from e
         return cls(manifest, sessions)
 
     @property

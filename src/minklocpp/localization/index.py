@@ -13,6 +13,7 @@ from __future__ import annotations
 import abc
 import json
 import os
+import re
 import shutil
 import time
 from dataclasses import dataclass, field
@@ -191,7 +192,12 @@ class PlaceIndex:
             path = d / f"{name}.faiss"
             if not path.is_file():
                 raise DataFormatError(f"{path}: missing")
-            idx.indexes[name] = faiss.read_index(str(path))
+            try:
+                idx.indexes[name] = faiss.read_index(str(path))
+            except RuntimeError as e:  # FAISS reports a damaged file as a RuntimeError with its C++ trace
+                why = re.sub(r"^Error in .*? at \S+:\d+: ", "", (str(e).strip().splitlines() or [""])[0])
+                raise DataFormatError(f"{path}: not a readable FAISS index (damaged or truncated{': ' + why[:200] if why else ''}); "
+                                      "rebuild the index with src/index.py") from e
             if idx.indexes[name].ntotal != len(idx):
                 raise DataFormatError(f"{path}: holds {idx.indexes[name].ntotal} vectors, meta.json says {len(idx)}")
         return idx

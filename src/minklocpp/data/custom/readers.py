@@ -125,6 +125,14 @@ def read_pcd(path: str | os.PathLike) -> np.ndarray:
             seen.add(name)
             cols.append((name, dt))
     body = raw[pos:]
+    if points < 0:
+        raise DataFormatError(f"{path}: PCD header gives {points} points")
+    if kind == "ascii":
+        # every point is a line of the body: a header claiming more than that is refused before any allocation
+        lines = body.count(b"\n") + (0 if body.endswith(b"\n") or not body else 1)
+        if points > lines:
+            raise DataFormatError(f"{path}: PCD header says {points} points (POINTS / WIDTH x HEIGHT), the ascii body has "
+                                  f"only {lines} lines")
     try:
         if kind == "ascii":
             table = np.loadtxt(io.BytesIO(body), dtype=np.float64, ndmin=2, max_rows=points) if points else np.zeros((0, len(cols)))
@@ -329,6 +337,35 @@ def _finite_rows(path: Path, table: np.ndarray, first_line: int = 1) -> None:
         raise DataFormatError(f"{path}:{int(bad[0]) + first_line}: non-finite value ({bad.size} rows)")
 
 
+# a pose beyond this is no place on (or near) Earth in any frame (ECEF radius 6.4e6 m): a unit or column mix-up
+MAX_COORDINATE_M = 1.0e8
+# times beyond this do not fit the prepared layout's int64 microsecond timestamps
+MAX_TIME_S = 9.0e12
+
+
+def _plausible_rows(path: Path, table: np.ndarray, lines: Sequence[int] | int, coords: Sequence[int],
+                    time_col: int | None = None, time_unit_s: float = 1.0) -> None:
+    """Refuse a pose file whose positions (columns ``coords``, metres) or times (column ``time_col`` in units
+    of ``time_unit_s``) are out of any plausible range, naming the first such line. ``lines``: the file line
+    of each row, or the line of the first row (rows follow one per line)."""
+
+    def line(i: int) -> int:
+        return int(lines[i]) if not isinstance(lines, int) else int(lines) + i
+
+    far = np.abs(table[:, list(coords)]) > MAX_COORDINATE_M
+    if far.any():
+        i = int(np.flatnonzero(far.any(axis=1))[0])
+        value = float(table[i, list(coords)][far[i]][0])
+        raise DataFormatError(f"{path}:{line(i)}: position {value:g} m is beyond +-{MAX_COORDINATE_M:g} m, no place in any "
+                              f"frame on Earth ({int(far.any(axis=1).sum())} rows; a unit or column mix-up?)")
+    if time_col is not None:
+        late = np.abs(table[:, time_col] * float(time_unit_s)) > MAX_TIME_S
+        if late.any():
+            i = int(np.flatnonzero(late)[0])
+            raise DataFormatError(f"{path}:{line(i)}: time {float(table[i, time_col]):g} x {float(time_unit_s):g} s is beyond "
+                                  f"+-{MAX_TIME_S:g} s ({int(late.sum())} rows; data.benchmark.poses.time_unit_s?)")
+
+
 def _read_rows(path: Path, columns: int, what: str) -> tuple[np.ndarray, list[int]]:
     """Whitespace-separated floats (``#`` comments and blank lines skipped) -> (N, columns) and line numbers."""
     try:
@@ -396,6 +433,7 @@ class CsvPoses:
             except (ValueError, IndexError):
                 raise DataFormatError(f"{path}:{r + 2}: cannot parse row {row}") from None
         _finite_rows(path, table, 2)
+        _plausible_rows(path, table, 2, coords=(1, 2, 3), time_col=0, time_unit_s=float(self.time_unit_s))
         yaw = np.deg2rad(table[:, 4]) if self.yaw_degrees else table[:, 4]
         poses = _homogeneous(_rot_z(yaw), table[:, 1:4])
         return Trajectory(table[:, 0] * float(self.time_unit_s), poses, _axes(self.planar, path), str(path))
@@ -417,6 +455,7 @@ class TumPoses:
         path = Path(run_dir) / self.file
         table, lines = _read_rows(path, 8, "TUM: timestamp tx ty tz qx qy qz qw")
         _finite_rows(path, table)
+        _plausible_rows(path, table, lines, coords=(1, 2, 3), time_col=0, time_unit_s=float(self.time_unit_s))
         try:
             rot = quaternion_to_matrix(table[:, 4:8])
         except ValueError:
@@ -444,13 +483,16 @@ class KittiPoses:
 
     def __call__(self, run_dir: str | os.PathLike) -> Trajectory:
         path = Path(run_dir) / self.file
-        table, _ = _read_rows(path, 12, "KITTI: 3x4 row-major pose, 12 numbers")
+        table, lines = _read_rows(path, 12, "KITTI: 3x4 row-major pose, 12 numbers")
         _finite_rows(path, table)
+        _plausible_rows(path, table, lines, coords=(3, 7, 11))
         poses = np.tile(np.eye(4), (table.shape[0], 1, 1))
         poses[:, :3, :] = table.reshape(-1, 3, 4)
         if self.times_file:
             tpath = Path(run_dir) / self.times_file
-            times, _ = _read_rows(tpath, 1, "one time in seconds per line")
+            times, tlines = _read_rows(tpath, 1, "one time in seconds per line")
+            _finite_rows(tpath, times)
+            _plausible_rows(tpath, times, tlines, coords=(), time_col=0)
             if times.shape[0] != table.shape[0]:
                 raise DataFormatError(f"{tpath}: {times.shape[0]} times for the {table.shape[0]} poses of {path}; expected one per pose")
             times = times[:, 0]
