@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from omegaconf import OmegaConf
 
-from minklocpp.reporting.claims import FAILS, HOLDS, UNRESOLVED, check_claims, claims_table
+from minklocpp.reporting.claims import EQUIVALENT, FAILS, HOLDS, UNRESOLVED, check_claims, claims_table
 from minklocpp.reporting.runs import Run
 
 QUERIES = 60
@@ -109,24 +109,39 @@ def test_multi_head_loss_claim_compares_alpha_05_with_the_fused_loss_alone():
     assert claim.verdict == HOLDS
 
 
+JITTER = {1: -1 / QUERIES, 2: 2 / QUERIES, 3: 0.0}  # seeds that differ by a query or two: a seed spread of ~2 points
+
+
 def test_best_pooling_holds_only_when_gem_beats_every_other_and_fails_when_one_beats_it():
     def table(mac_rate: float) -> list[Run]:
         return ([_run("gem", s, {"cloud": 0.8}, modality="cloud") for s in SEEDS]
-                + [_run("mac", s, {"cloud": mac_rate}, modality="cloud", pooling="MAC") for s in SEEDS]
-                + [_run("spoc", s, {"cloud": 0.3}, modality="cloud", pooling="SPoC") for s in SEEDS])
+                + [_run("mac", s, {"cloud": mac_rate + JITTER[s]}, modality="cloud", pooling="MAC") for s in SEEDS]
+                + [_run("spoc", s, {"cloud": 0.3 + JITTER[s]}, modality="cloud", pooling="SPoC") for s in SEEDS])
     assert check_claims({"pooling": table(0.5)}, [])[0].verdict == HOLDS
     assert check_claims({"pooling": table(0.79)}, [])[0].verdict == UNRESOLVED
     assert check_claims({"pooling": table(0.95)}, [])[0].verdict == FAILS
 
 
 def test_aggregation_claims_and_the_rendered_table():
-    runs = ([_run("cat", s, {"fused": 0.8}) for s in SEEDS] + [_run("fc", s, {"fused": 0.5}, head="FCHead") for s in SEEDS]
-            + [_run("add", s, {"fused": 0.79}, fusion="AddFusion") for s in SEEDS])
+    runs = ([_run("cat", s, {"fused": 0.8}) for s in SEEDS] + [_run("fc", s, {"fused": 0.5 + JITTER[s]}, head="FCHead") for s in SEEDS]
+            + [_run("add", s, {"fused": 0.79 + JITTER[s]}, fusion="AddFusion") for s in SEEDS])
     claims = _by_text(check_claims({"aggregation": runs}, []))
-    assert claims["plain concatenation is the best aggregation"].verdict == UNRESOLVED  # addition is within noise
-    assert claims["an FC layer or an MLP after the concatenation does not help (it lowers AR@1)"].verdict == HOLDS
+    alike = claims["concatenation and addition are alike: within ±3 AR@1"]
+    assert alike.verdict == UNRESOLVED and "TOST ±3" in alike.evidence and "MDE at 3 seeds" in alike.evidence
+    fc = claims["an FC layer or an MLP after the concatenation does not help (it lowers AR@1)"]
+    assert fc.verdict == HOLDS and fc.family == "Tab. VI, 12 epochs (2 claims)"
     text = claims_table(list(claims.values()))
     assert text.count("\n|") == 3 and "**not resolved**" in text and "**holds**" in text
+
+
+def test_a_tie_is_equivalent_within_its_margin_and_does_not_hold_beyond_it():
+    seeds = range(1, 7)
+    cat = [_run("cat", s, {"fused": 0.8}) for s in seeds]
+    close = [_run("add", s, {"fused": 0.8 + (1 if s % 2 else -1) / QUERIES}, fusion="AddFusion") for s in seeds]
+    far = [_run("add", s, {"fused": 0.6 + (1 if s % 2 else -1) / QUERIES}, fusion="AddFusion") for s in seeds]
+    text = "concatenation and addition are alike: within ±3 AR@1"
+    assert _by_text(check_claims({"aggregation": cat + close}, []))[text].verdict == EQUIVALENT
+    assert _by_text(check_claims({"aggregation": cat + far}, []))[text].verdict == FAILS
 
 
 def test_tables_pair_every_row_with_the_papers_choice():
@@ -136,11 +151,11 @@ def test_tables_pair_every_row_with_the_papers_choice():
             + [_run("3d", s, {"cloud": 0.7}, modality="cloud") for s in SEEDS])
     table = table_modality(runs, [_baseline("cloud", 0.3)])
     assert "| RGB + 3D | 90.0 ± 0.0 | 90.0 ± 0.0 [90.0, 90.0] | reference | 3 |" in table
-    assert "| 3D | 70.0 ± 0.0 | 70.0 ± 0.0 [70.0, 70.0] | RGB + 3D − this: +20.0 [" in table and "] better | 3 |" in table
+    assert "| 3D | 70.0 ± 0.0 | 70.0 ± 0.0 [70.0, 70.0] | RGB + 3D − this: +20.0 [" in table and ", 3/3 better | 3 |" in table
     assert "| 3D, training-free (base_cloud) | 30.0 | 30.0 | learned − this: +40.0 [" in table
     pooling = table_pooling([_run("gem", s, {"cloud": 0.8}, modality="cloud") for s in SEEDS]
                             + [_run("mac", s, {"cloud": 0.3}, modality="cloud", pooling="MAC") for s in SEEDS])
-    assert "| 3D | -50.0 [" in pooling and "] worse | reference |" in pooling
+    assert "| 3D | -50.0 [" in pooling and ", 3/3 worse | reference |" in pooling
     lw = table_loss_weights([_run("a0", s, {"fused": 0.5}, alpha=0.0, gaps=(0.1, 0.2)) for s in SEEDS]
                             + [_run("a5", s, {"fused": 0.5}, alpha=0.5, gaps=(0.1, 0.2)) for s in SEEDS])
     assert "| +0.0 [" in lw and "not resolved" in lw and "| reference |" in lw
@@ -217,7 +232,6 @@ def test_the_plain_concatenation_row_is_shared_with_the_modality_tables_rgb_3d_r
     tables = shared_rows({"aggregation": fc + add, "modality": concat + unimodal})
     assert [r.path.name for r in tables["aggregation"][6:]] == ["pp_s1", "pp_s2", "pp_s3"]
     claims = _by_text(check_claims({"aggregation": fc + add, "modality": concat + unimodal}, []))
-    assert claims["plain concatenation is the best aggregation"].verdict == HOLDS
     assert claims["an FC layer or an MLP after the concatenation does not help (it lowers AR@1)"].verdict == HOLDS
     for r in concat:
         r.config.loss.alpha = 0.0  # another loss: not the same model

@@ -1,4 +1,5 @@
-"""Statistics of ablation tables on hand-made results whose answers are known."""
+"""Statistics of ablation tables on hand-made results whose answers are known: closed-form t-intervals, the
+seeds x places ANOVA by hand, a brute-force place bootstrap, TOST, Holm, the minimal detectable effect."""
 
 from __future__ import annotations
 
@@ -6,16 +7,16 @@ import math
 
 import numpy as np
 import pytest
+from scipy import stats
 
-from minklocpp.reporting.statistics import BETTER, NOT_RESOLVED, WORSE, Hits, paired_bootstrap, summarize
+from minklocpp.reporting.statistics import (
+    BETTER, NOT_RESOLVED, WORSE, Hits, crossed_variance, equivalence_p, format_p, holm, minimal_detectable_effect,
+    one_sample_t, paired_t, place_bootstrap_se, seed_place_table, summarize,
+)
 
 
 def _hits(rows: list[list[str | None]]) -> Hits:
     return Hits.from_result({"pair_top1": rows})
-
-
-def _random_hits(rng: np.random.Generator, p: float, pairs: int = 6, queries: int = 40) -> Hits:
-    return Hits({(m, m + 1): rng.random(queries) < p for m in range(pairs)})
 
 
 def test_hits_from_result_reads_bits_and_gives_the_protocols_ar1():
@@ -44,74 +45,200 @@ def test_summarize_matches_the_t_interval_by_hand():
     assert str(summarize([])) == "—"
 
 
+def _seeded(bits_by_seed: dict[int, list[str]]) -> dict[int, Hits]:
+    """seed -> Hits of one pair per string ((0, 1), (1, 0), (0, 2), ...)."""
+    keys = [(0, 1), (1, 0), (0, 2), (2, 0)]
+    return {s: Hits({keys[i]: np.array([c == "1" for c in b]) for i, b in enumerate(bits)}) for s, bits in bits_by_seed.items()}
+
+
+def test_without_places_the_rule_is_the_t_interval_over_seeds_of_the_per_seed_differences_plus_the_query_part():
+    """Each query its own place: the ANOVA of the seeds x queries table by hand, the t-interval with S - 1 df."""
+    a = _seeded({1: ["1101", "1110"], 2: ["1111", "0110"], 3: ["1001", "1111"]})
+    b = _seeded({1: ["0101", "1100"], 2: ["1011", "0100"], 3: ["0001", "1101"]})
+    c = paired_t(a, b)
+    # per-seed differences: mean over the two pairs of the hit-rate differences, in points
+    d = np.array([100 * (0.25 + 0.25) / 2, 100 * (0.25 + 0.25) / 2, 100 * (0.25 + 0.25) / 2])
+    assert c.per_seed == pytest.approx(tuple(d)) and c.diff == pytest.approx(25.0)
+    # x[s, q] = P * weight * (a - b) with P = 8 queries, weight 100 / (2 pairs * 4 queries)
+    diff = np.array([[1, 0, 0, 0, 0, 0, 1, 0], [0, 1, 0, 0, 0, 0, 1, 0], [1, 0, 0, 0, 0, 0, 1, 0]], float)
+    x = diff * 8 * 100 / 8
+    S, P = x.shape
+    ms_s = P * x.mean(1).var(ddof=1)
+    ms_p = S * x.mean(0).var(ddof=1)
+    resid = x - x.mean(1, keepdims=True) - x.mean(0) + x.mean()
+    ms_e = (resid ** 2).sum() / ((S - 1) * (P - 1))
+    se = math.sqrt((ms_s + max(ms_p - ms_e, 0)) / (S * P))
+    assert c.seed_se == pytest.approx(0.0) and c.place_se == pytest.approx(math.sqrt((ms_p - ms_e) / (S * P)))
+    half = stats.t.ppf(0.975, 2) * se
+    assert (c.low, c.high) == (pytest.approx(25 - half), pytest.approx(25 + half))
+    assert c.p_value == pytest.approx(2 * stats.t.sf(25 / se, 2))
+    assert c.df == 2 and c.same_sign == 3 and not c.places_known
+
+
+def test_seed_spread_alone_gives_the_textbook_paired_t():
+    """One place: the interval is exactly scipy's paired t over the per-seed differences."""
+    rng = np.random.default_rng(1)
+    a = {s: Hits({(0, 1): rng.random(40) < 0.6 + 0.05 * s}) for s in range(1, 6)}
+    b = {s: Hits({(0, 1): rng.random(40) < 0.5}) for s in range(1, 6)}
+    c = paired_t(a, b, places={(0, 1): np.zeros(40, int)})
+    d = np.array([a[s].ar1 - b[s].ar1 for s in range(1, 6)])
+    res = stats.ttest_1samp(d, 0.0)
+    ci = res.confidence_interval(0.95)
+    assert c.diff == pytest.approx(d.mean()) and c.p_value == pytest.approx(res.pvalue)
+    assert (c.low, c.high) == (pytest.approx(ci.low), pytest.approx(ci.high))
+    assert c.place_se == 0.0 and c.n_places == 1 and c.places_known
+
+
+def test_a_place_every_seed_favours_widens_the_interval_beyond_the_seed_spread():
+    """Two places; A wins place 0 and loses place 1 in every seed by a little more in one: the seed spread is small,
+    the part every seed shares (the test places) is not, and it enters the variance."""
+    places = {(0, 1): np.array([0, 0, 0, 0, 1, 1, 1, 1])}
+    a = {s: Hits({(0, 1): np.array([1, 1, 1, 1, 0, 0, 0, s == 1], bool)}) for s in (1, 2, 3)}
+    b = {s: Hits({(0, 1): np.array([0, 0, 0, 0, 1, 1, 1, 1], bool)}) for s in (1, 2, 3)}
+    c = paired_t(a, b, places=places)
+    x = seed_place_table(a, b, places).x
+    np.testing.assert_allclose(x, [[100, -75], [100, -100], [100, -100]])
+    v = crossed_variance(x)
+    assert c.place_se == pytest.approx(float(np.sqrt(v.place_var))) and c.place_se > 5 * c.seed_se
+
+
+def test_crossed_variance_is_vectorised_over_leading_axes():
+    rng = np.random.default_rng(2)
+    x = rng.normal(size=(4, 3, 5, 7))
+    v = crossed_variance(x)
+    one = crossed_variance(x[2, 1])
+    assert v.mean.shape == (4, 3)
+    assert (v.mean[2, 1], v.seed_var[2, 1], v.place_var[2, 1]) == pytest.approx((one.mean, one.seed_var, one.place_var))
+
+
+def _brute_place_bootstrap(a: dict[int, Hits], b: dict[int, Hits], places: dict, draws: np.ndarray) -> np.ndarray:
+    """(S, B) AR@1 differences of explicitly resampled test sets: for each draw, every pair keeps the queries of the
+    drawn places, as often as each place is drawn, and AR@1 is the mean over the pairs that kept a query."""
+    uniq = np.unique(np.concatenate(list(places.values())))
+    out = np.zeros((len(a), len(draws)))
+    for j, drawn in enumerate(draws):
+        for i, s in enumerate(sorted(a)):
+            rates = []
+            for key in sorted(places):
+                idx = np.concatenate([np.flatnonzero(places[key] == uniq[p]) for p in drawn])
+                if len(idx):
+                    rates.append(a[s].pairs[key][idx].mean() - b[s].pairs[key][idx].mean())
+            out[i, j] = 100 * np.mean(rates)
+    return out
+
+
+def test_place_bootstrap_matches_a_brute_force_resampling_of_places():
+    rng = np.random.default_rng(4)
+    places = {(0, 1): np.array([0, 0, 1, 1, 2, 3]), (1, 0): np.array([0, 1, 1, 2, 3, 3, 3]), (0, 2): np.array([2, 2, 4])}
+    a = {s: Hits({k: rng.random(len(v)) < 0.7 for k, v in places.items()}) for s in (1, 2)}
+    b = {s: Hits({k: rng.random(len(v)) < 0.4 for k, v in places.items()}) for s in (1, 2)}
+    table = seed_place_table(a, b, places)
+    n_boot = 300
+    se = place_bootstrap_se(table, n_boot=n_boot, rng_seed=9)
+    draws = np.random.default_rng(9).integers(0, 5, size=(n_boot, 5))  # the same draws as the function's
+    brute = _brute_place_bootstrap(a, b, places, draws)
+    np.testing.assert_allclose(se, brute.std(axis=1, ddof=1), rtol=1e-12)
+
+
+def test_place_bootstrap_is_wider_than_a_query_bootstrap_when_a_place_decides_its_queries():
+    """Queries of a place hit or miss together: clustering by place gives a larger standard error than treating
+    the 40 queries as independent (each its own place)."""
+    rng = np.random.default_rng(6)
+    place = np.repeat(np.arange(8), 5)
+    wins = rng.random(8) < 0.5
+    a = {s: Hits({(0, 1): wins[place]}) for s in (1, 2)}
+    b = {s: Hits({(0, 1): ~wins[place]}) for s in (1, 2)}
+    clustered = place_bootstrap_se(seed_place_table(a, b, {(0, 1): place}), 2000)
+    independent = place_bootstrap_se(seed_place_table(a, b, None), 2000)
+    assert np.all(clustered > 1.8 * independent)
+
+
 def test_a_configuration_that_always_wins_is_better_and_the_reverse_worse():
     all_hit = {s: Hits({(0, 1): np.ones(30, bool), (1, 0): np.ones(30, bool)}) for s in (1, 2, 3)}
     all_miss = {s: Hits({(0, 1): np.zeros(30, bool), (1, 0): np.zeros(30, bool)}) for s in (1, 2, 3)}
-    c = paired_bootstrap(all_hit, all_miss)
-    assert (c.diff, c.low, c.high, c.verdict, c.n_seeds) == (100.0, 100.0, 100.0, BETTER, 3)
-    assert c.p_value < 0.001
-    assert paired_bootstrap(all_miss, all_hit).verdict == WORSE
+    c = paired_t(all_hit, all_miss)
+    assert (c.diff, c.low, c.high, c.verdict, c.n_seeds, c.p_value) == (100.0, 100.0, 100.0, BETTER, 3, 0.0)
+    assert paired_t(all_miss, all_hit).verdict == WORSE
 
 
 def test_identical_results_are_not_resolved_with_p_one():
     rng = np.random.default_rng(0)
-    a = {s: _random_hits(rng, 0.6) for s in (1, 2, 3)}
-    c = paired_bootstrap(a, a)
-    assert (c.diff, c.low, c.high, c.p_value, c.verdict) == (0.0, 0.0, 0.0, 1.0, NOT_RESOLVED)
+    a = {s: Hits({(0, 1): rng.random(40) < 0.6}) for s in (1, 2, 3)}
+    c = paired_t(a, a)
+    assert (c.diff, c.low, c.high, c.p_value, c.verdict, c.same_sign) == (0.0, 0.0, 0.0, 1.0, NOT_RESOLVED, 0)
 
 
-def test_one_query_of_forty_is_not_resolved_a_large_gap_is():
-    base = np.zeros(40, bool)
-    one_more = base.copy()
-    one_more[0] = True
-    a = {s: Hits({(0, 1): one_more}) for s in (1, 2, 3)}
-    b = {s: Hits({(0, 1): base}) for s in (1, 2, 3)}
-    c = paired_bootstrap(a, b)
-    assert c.diff == pytest.approx(2.5) and c.verdict == NOT_RESOLVED and c.low <= 0
-    many_more = base.copy()
-    many_more[:20] = True
-    assert paired_bootstrap({s: Hits({(0, 1): many_more}) for s in (1, 2, 3)}, b).verdict == BETTER
-
-
-def test_interval_over_queries_matches_the_normal_approximation():
-    """One seed, one pair: the bootstrap interval of a mean difference is about +-1.96 sd / sqrt(Q)."""
-    rng = np.random.default_rng(3)
-    q = 400
-    x, y = rng.random(q) < 0.7, rng.random(q) < 0.5
-    c = paired_bootstrap({0: Hits({(0, 1): x})}, {0: Hits({(0, 1): y})}, n_boot=8000, min_seeds=1)
-    d = 100.0 * (x.astype(float) - y.astype(float))
-    half = 1.96 * d.std(ddof=0) / math.sqrt(q)
-    assert c.diff == pytest.approx(d.mean())
-    assert c.high - c.low == pytest.approx(2 * half, rel=0.1)
-    assert c.verdict == BETTER
-
-
-def test_seed_spread_widens_the_interval():
-    """Seeds that disagree (one gains, one loses) leave the difference unresolved even with many queries."""
-    q = 200
-    ones, zeros = np.ones(q, bool), np.zeros(q, bool)
-    half = np.arange(q) < q // 2
-    a = {1: Hits({(0, 1): ones}), 2: Hits({(0, 1): zeros}), 3: Hits({(0, 1): half})}
-    b = {1: Hits({(0, 1): half}), 2: Hits({(0, 1): half}), 3: Hits({(0, 1): half})}
-    c = paired_bootstrap(a, b)
-    assert c.diff == pytest.approx(0.0)
-    assert c.low < -20 and c.high > 20 and c.verdict == NOT_RESOLVED
-
-
-def test_a_single_seed_is_never_resolved_by_default_and_a_baseline_pairs_with_every_seed():
+def test_one_seed_is_never_resolved_and_a_baseline_pairs_with_every_seed():
     ones, zeros = np.ones(50, bool), np.zeros(50, bool)
-    assert paired_bootstrap({7: Hits({(0, 1): ones})}, {7: Hits({(0, 1): zeros})}).verdict == NOT_RESOLVED
-    baseline = Hits({(0, 1): zeros})
-    c = paired_bootstrap({1: Hits({(0, 1): ones}), 2: Hits({(0, 1): ones})}, baseline)
-    assert (c.n_seeds, c.verdict) == (2, BETTER)
+    one = paired_t({7: Hits({(0, 1): ones})}, {7: Hits({(0, 1): zeros})})
+    assert one.verdict == NOT_RESOLVED and math.isnan(one.p_value) and math.isnan(one.mde())
+    half = np.arange(50) < 30
+    c = paired_t({1: Hits({(0, 1): ones}), 2: Hits({(0, 1): half})}, Hits({(0, 1): zeros}))
+    assert c.n_seeds == 2 and c.per_seed == (100.0, 60.0)
 
 
-def test_pairing_uses_common_seeds_and_rejects_different_queries():
+def test_pairing_uses_common_seeds_and_rejects_different_queries_or_places():
     h = Hits({(0, 1): np.ones(10, bool)})
-    assert paired_bootstrap({1: h, 2: h, 9: h}, {1: h, 2: h, 5: h}).n_seeds == 2
+    assert paired_t({1: h, 2: h, 9: h}, {1: h, 2: h, 5: h}).n_seeds == 2
     with pytest.raises(ValueError, match="no common seed"):
-        paired_bootstrap({1: h}, {2: h})
+        paired_t({1: h}, {2: h})
     with pytest.raises(ValueError, match="pair"):
-        paired_bootstrap({1: h}, {1: Hits({(1, 0): np.ones(10, bool)})})
+        paired_t({1: h}, {1: Hits({(1, 0): np.ones(10, bool)})})
     with pytest.raises(ValueError, match="10 queries, B has 9"):
-        paired_bootstrap({1: h}, {1: Hits({(0, 1): np.ones(9, bool)})})
+        paired_t({1: h}, {1: Hits({(0, 1): np.ones(9, bool)})})
+    with pytest.raises(ValueError, match="no place labels for pair"):
+        paired_t({1: h, 2: h}, {1: h, 2: h}, places={(1, 0): np.zeros(10, int)})
+    with pytest.raises(ValueError, match="3 place labels for 10 queries"):
+        paired_t({1: h, 2: h}, {1: h, 2: h}, places={(0, 1): np.zeros(3, int)})
+    with pytest.raises(ValueError, match="margin must be > 0"):
+        paired_t({1: h, 2: h}, {1: h, 2: h}, margin=0.0)
+
+
+def test_tost_against_the_two_one_sided_t_tests_by_hand():
+    mean, se, df, m = 0.8, 1.1, 4, 3.0
+    eq, beyond = equivalence_p(mean, se, df, m)
+    assert eq == pytest.approx(max(stats.t.sf((mean + m) / se, df), stats.t.cdf((mean - m) / se, df)))
+    assert beyond == pytest.approx(stats.t.sf((abs(mean) - m) / se, df))
+    # TOST at 0.05 rejects exactly when the 90 % interval lies inside the margin
+    half90 = stats.t.ppf(0.95, df) * se
+    assert (eq < 0.05) == (mean - half90 > -m and mean + half90 < m)
+    far_eq, far_beyond = equivalence_p(-9.0, 1.0, 4, 3.0)
+    assert far_eq > 0.99 and far_beyond < 0.01
+
+
+def test_equivalence_of_two_alike_configurations_within_a_margin():
+    rng = np.random.default_rng(8)
+    base = rng.random((6, 400)) < 0.6
+    a = {s: Hits({(0, 1): base[s]}) for s in range(6)}
+    nudged = base.copy()
+    nudged[:, :4] = ~nudged[:, :4]  # 4 of 400 queries flip: at most 1 point apart in every seed
+    b = {s: Hits({(0, 1): nudged[s]}) for s in range(6)}
+    c = paired_t(a, b, margin=3.0)
+    assert c.equivalence < 0.05 and c.nonequivalence > 0.5 and abs(c.diff) <= 1.0
+    wide = paired_t(a, b, margin=0.01)
+    assert wide.equivalence > 0.05
+
+
+def test_holm_against_the_step_down_by_hand():
+    p = [0.01, 0.04, 0.03, 0.005, math.nan]
+    # sorted 0.005, 0.01, 0.03, 0.04 times 4, 3, 2, 1 -> 0.02, 0.03, 0.06, 0.04 -> running max 0.02, 0.03, 0.06, 0.06
+    assert holm(p)[:4] == pytest.approx([0.03, 0.06, 0.06, 0.02]) and math.isnan(holm(p)[4])
+    assert holm([0.2, 0.9]) == pytest.approx([0.4, 0.9])
+    assert holm([]) == []
+
+
+def test_minimal_detectable_effect_is_the_power_formula_and_has_a_floor_from_the_places():
+    sd, s = 6.0, 5
+    expected = (stats.t.ppf(0.975, 4) + stats.t.ppf(0.8, 4)) * sd / math.sqrt(s)
+    assert minimal_detectable_effect(sd, 0.0, s) == pytest.approx(expected)
+    with_places = [minimal_detectable_effect(sd, 4.0, n) for n in (5, 50, 5000)]
+    assert with_places[0] > expected and with_places[-1] > (stats.norm.ppf(0.975) + stats.norm.ppf(0.8)) * 2.0 * 0.99
+    assert math.isnan(minimal_detectable_effect(sd, 0.0, 1))
+
+
+def test_p_values_print_at_the_resolution_the_t_distribution_gives():
+    assert format_p(0.0123) == "p = 0.012" and format_p(0.0004) == "p < 0.001" and format_p(0.001) == "p = 0.001"
+    assert format_p(math.nan) == "p —"
+    gap = one_sample_t([10.0, 11.0, 12.0])
+    assert gap.p_value == pytest.approx(stats.ttest_1samp([10, 11, 12], 0).pvalue) and gap.verdict == BETTER
+    assert "p = 0.0" in str(gap) and "3/3 seeds" in str(gap)

@@ -1,46 +1,113 @@
 """The paper's claims (Section IV, the ablation study) checked against the suite's runs.
 
-Each claim is one row: *holds*, *does not hold* or *not resolved*, with the suite's numbers and the run
-directories they came from. Comparisons of AR@1 are paired bootstraps over seeds and queries
-(`minklocpp.reporting.statistics.paired_bootstrap`); a claim "A beats B" holds when A is resolved
-better, does not hold when A is resolved worse, and is not resolved otherwise. "X is the best of a
-group" holds when X is resolved better than every other member and does not hold when any member is
-resolved better than X. The dominating-modality claim reads the active-triplet gaps of the
-diagnostics and their Student-t intervals over seeds.
+Each claim is one row: *holds*, *does not hold*, *equivalent* (a claim the paper states as a tie) or *not
+resolved* (with the minimal detectable effect at the planned seeds), or *pending* (its plan is not done yet),
+with the suite's numbers and the run folders they came from. A claim is made of elementary tests:
+
+* "A beats B": the paired t over seeds of `minklocpp.reporting.statistics.paired_t` (seeds x places); holds
+  when the difference is resolved positive, does not hold when resolved negative.
+* "X is the best of a group": one test per other member; holds when X is resolved better than every one
+  (an intersection-union test), does not hold when any one is resolved better than X.
+* "A and B are alike (within +-m AR@1 points)": per pair, a TOST with the margin m and the test that the
+  difference lies beyond it; *equivalent* when every TOST rejects, does not hold when one difference is
+  resolved beyond the margin.
+* the dominating-modality claims: one-sample t-tests over seeds of the active-triplet gaps of the diagnostics.
+
+A claim gets one p-value from its tests (`claim_p`: the intersection-union test for "best" and "alike"), and
+"resolved" is at alpha = 0.05 after Holm's correction over its *family*: the claims of one table (Tab. III, IV,
+V, VI, the recipe table) at one budget, named in the claims table. A table with a plan
+(`minklocpp.reporting.plans`) is judged on its planned runs only; its other runs are listed as exploratory; an
+unfinished plan gives pending verdicts (with the interim numbers, outside the family). The claims table prints
+each claim's verdict at every budget side by side and flags a claim whose verdict depends on the budget.
 
 The runs are those of the ablation sweeps (``ablation.table`` in their config: modality, loss_weights,
-pooling, aggregation), of one dataset; training-free baselines (``src/baseline.py``) of the same test
-set give the floor rows.
+pooling, aggregation, recipes, and their ``*_converged`` repeats), of one dataset; training-free baselines
+(``src/baseline.py``) of the same test set give the floor rows.
 """
 
 from __future__ import annotations
 
+import math
 import os
 from collections import defaultdict
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 
-from minklocpp.reporting.comparisons import ar1_summary, compare
+from minklocpp.reporting.comparisons import PLACE_BOOTSTRAP, ar1_summary, compare
+from minklocpp.reporting.plans import Plan, find_plans
 from minklocpp.reporting.report import (
-    MODALITY_LABEL, _fusion, _md, _pooling, baseline_name, baselines_for, best_baselines, by_loss_weights, is_baseline, latest_per_baseline, shared_rows,
-    by_recipe, epochs_label,
+    CONVERGED, MODALITY_LABEL, _fusion, _md, _pooling, baseline_name, baselines_for, best_baselines, by_loss_weights, by_recipe,
+    epochs_label, is_baseline, latest_per_baseline, row_of, shared_rows_by_budget,
 )
 from minklocpp.reporting.runs import Run
-from minklocpp.reporting.statistics import BETTER, WORSE, summarize
+from minklocpp.reporting.statistics import ALPHA, Comparison, format_p, holm, one_sample_t
 
-HOLDS, FAILS, UNRESOLVED = "holds", "does not hold", "not resolved"
+HOLDS, FAILS, UNRESOLVED, EQUIVALENT, PENDING = "holds", "does not hold", "not resolved", "equivalent", "pending"
 PRIMARY_HEAD = {"image": "image", "cloud": "cloud", "multimodal": "fused"}
+DEFAULT_MARGIN = 3.0  # AR@1 points: the equivalence margin of a tie claim when no plan states one
+# the rules that combine a claim's tests (module docstring)
+BEATS, BEST, ALIKE, POSITIVE, OPPOSITE = "beats", "best", "alike", "positive", "opposite"
 
 
-@dataclass(frozen=True)
+@dataclass
+class Test:
+    """One elementary test of a claim: a paired comparison (or a one-sample test over seeds)."""
+
+    label: str
+    comparison: Comparison | None
+    error: str = ""
+
+
+@dataclass
 class Claim:
-    """One claim of the paper and the suite's verdict on it."""
+    """One claim of the paper and the suite's verdict on it at one budget."""
 
     text: str
     paper: str
-    verdict: str
-    evidence: str
+    rule: str
+    tests: list[Test]
     runs: tuple[str, ...]
+    budget: str = ""
+    planned_seeds: int | None = None
+    context: str = ""  # what the tests compare (AR@1 of each arm)
+    exploratory: str = ""
+    pending: str = ""
+    verdict: str = ""
+    evidence: str = ""
+    extra: str = ""  # a sentence the verdict adds (e.g. which modality the diagnostic names)
+    family: str = ""
+    table: str = ""  # the table the claim is about (its Holm family at its budget)
+    p_value: float = math.nan  # the claim's p-value (its tests combined by its rule), before the family's correction
+    adjusted: float = math.nan  # after Holm over the family
+    direction: str = ""  # what a rejection says: "+" / "-" (a difference), "alike" / "beyond" (a tie), "opposite" / "same"
+
+
+PAPER = {
+    "RGB + 3D beats 3D only": "96.7 vs 94.5 AR@1 (Tab. IV)",
+    "RGB + 3D beats RGB only": "96.7 vs 86.8 AR@1 (Tab. IV)",
+    "3D only beats RGB only": "94.5 vs 86.8 AR@1 (Tab. IV)",
+    "the multi-head loss helps: α = 0.5, β = 0 beats the fused loss alone (α = β = 0)": "96.7 vs 94.4 AR@1 (Tab. III)",
+    "GeM is the best 3D pooling": "GeM 94.5; MAC 91.6, NetVLAD-CG 89.8, NetVLAD 89.2, SPoC 86.7 AR@1 (Tab. V)",
+    "GeM beats SPoC for RGB": "86.8 vs 76.9 AR@1 (Tab. V)",
+    "an FC layer or an MLP after the concatenation does not help (it lowers AR@1)": "96.7 → 87.8 (FC), 86.6 (MLP) (Tab. VI)",
+    "MinkLoc3Dv2 beats MinkLoc3D": "96.3 vs 93.0 AR@1 on Oxford (the MinkLoc3Dv2 paper)",
+    "MinkLoc++, v2 recipe beats MinkLoc3Dv2": "— (not in either paper)",
+    "MinkLoc++, v2 recipe beats MinkLoc++": "— (not in either paper)",
+}
+DOMINATES = ("with the fused loss alone (α = β = 0) one modality dominates: fewer active triplets than the other "
+             "on training data, more on validation data")
+OVERFITS = ("with the fused loss alone (α = β = 0) the active-triplet gap names RGB as the dominating modality: "
+            "its overfitting gap (val − train active triplets) exceeds 3D's")
+PAPER[DOMINATES] = "RGB dominates: RGB − PC = −52 (train), +24 (val) (Tab. III)"
+PAPER[OVERFITS] = "RGB gap − PC gap = +24 − (−52) = +76 points (Tab. III)"
+
+
+def rgb_pooling_alike(margin: float) -> str:
+    return f"RGB poolings other than SPoC are alike: GeM within ±{margin:g} AR@1 of MAC, NetVLAD and NetVLAD-CG"
+
+
+def concat_addition_alike(margin: float) -> str:
+    return f"concatenation and addition are alike: within ±{margin:g} AR@1"
 
 
 def _where(runs: Iterable[Run]) -> tuple[str, ...]:
@@ -52,71 +119,64 @@ def _where(runs: Iterable[Run]) -> tuple[str, ...]:
     return tuple(sorted(out))
 
 
-def _beats(a_label: str, a: list[Run], a_head: str, b_label: str, b: list[Run] | Run, b_head: str) -> tuple[str, str]:
-    """(verdict, evidence) of the claim "A beats B"."""
-    try:
-        c = compare(a, a_head, b, b_head)
-    except ValueError as e:
-        return UNRESOLVED, str(e)
-    verdict = HOLDS if c.verdict == BETTER else FAILS if c.verdict == WORSE else UNRESOLVED
+def _test(a_label: str, a: list[Run], a_head: str, b_label: str, b: list[Run] | Run, b_head: str,
+          margin: float | None = None) -> tuple[Test, str]:
+    """(the test of A against B, 'A 61.1 ± 4.2 [..] vs B ...': the arms' AR@1)."""
     b_sum = ar1_summary([b] if isinstance(b, Run) else b, b_head)
-    return verdict, f"{a_label} {ar1_summary(a, a_head)} vs {b_label} {b_sum}: {c}"
+    context = f"{a_label} {ar1_summary(a, a_head)} vs {b_label} {b_sum}"
+    label = f"{a_label} − {b_label}"
+    try:
+        return Test(label, compare(a, a_head, b, b_head, margin=margin, n_boot=PLACE_BOOTSTRAP)), context
+    except ValueError as e:
+        return Test(label, None, str(e)), context
 
 
-def _best_of(label: str, group: Mapping[str, list[Run]], head_of: Callable[[list[Run]], str]) -> tuple[str, str]:
-    """(verdict, evidence) of the claim "``label`` is the best member of ``group``"."""
+def _beats(text: str, a_label: str, a: list[Run], a_head: str, b_label: str, b: list[Run] | Run, b_head: str,
+           paper: str | None = None) -> Claim:
+    t, context = _test(a_label, a, a_head, b_label, b, b_head)
+    runs = a + ([b] if isinstance(b, Run) else b)
+    return Claim(text, paper or PAPER[text], BEATS, [t], _where(runs), context=context)
+
+
+def _group(text: str, rule: str, label: str, group: Mapping[str, list[Run]], head: str, margin: float | None = None) -> Claim:
+    """``label`` against every other member of ``group`` (rule BEST or ALIKE)."""
     ref = group[label]
-    verdicts, lines = [], [f"{label} {ar1_summary(ref, head_of(ref))}"]
+    tests, lines = [], [f"{label} {ar1_summary(ref, head)}"]
     for other, runs in group.items():
         if other == label:
             continue
-        try:
-            c = compare(ref, head_of(ref), runs, head_of(runs))
-        except ValueError as e:
-            verdicts.append(UNRESOLVED)
-            lines.append(f"vs {other}: {e}")
-            continue
-        verdicts.append(c.verdict)
-        lines.append(f"vs {other} {ar1_summary(runs, head_of(runs))}: {c}")
-    if not verdicts:
-        return UNRESOLVED, "no other member was run"
-    verdict = FAILS if WORSE in verdicts else HOLDS if all(v == BETTER for v in verdicts) else UNRESOLVED
-    return verdict, "; ".join(lines)
+        t, _ = _test(label, ref, head, other, runs, head, margin)
+        tests.append(t)
+        lines.append(f"{other} {ar1_summary(runs, head)}")
+    return Claim(text, PAPER.get(text, ""), rule, tests, _where(sum(group.values(), [])), context="; ".join(lines))
 
 
-def _modality_claims(runs: list[Run], baselines: list[Run]) -> list[Claim]:
+def _modality_claims(runs: list[Run], baselines: list[Run], margin: Callable[[Callable[[float], str], float], float]) -> list[Claim]:
     groups: dict[str, list[Run]] = defaultdict(list)
     for r in runs:
         groups[r.config.modality.name].append(r)
     out = []
-    for a, b, text, paper in (
-        ("multimodal", "cloud", "RGB + 3D beats 3D only", "96.7 vs 94.5 AR@1 (Tab. IV)"),
-        ("multimodal", "image", "RGB + 3D beats RGB only", "96.7 vs 86.8 AR@1 (Tab. IV)"),
-        ("cloud", "image", "3D only beats RGB only", "94.5 vs 86.8 AR@1 (Tab. IV)"),
-    ):
+    for a, b, text in (("multimodal", "cloud", "RGB + 3D beats 3D only"), ("multimodal", "image", "RGB + 3D beats RGB only"),
+                       ("cloud", "image", "3D only beats RGB only")):
         if a in groups and b in groups:
-            verdict, evidence = _beats(MODALITY_LABEL[a], groups[a], PRIMARY_HEAD[a], MODALITY_LABEL[b], groups[b], PRIMARY_HEAD[b])
-            out.append(Claim(text, paper, verdict, evidence, _where(groups[a] + groups[b])))
+            out.append(_beats(text, MODALITY_LABEL[a], groups[a], PRIMARY_HEAD[a], MODALITY_LABEL[b], groups[b], PRIMARY_HEAD[b]))
     best = best_baselines(baselines)
     for modality, head in PRIMARY_HEAD.items():
         if modality in groups and head in best:
             b = best[head]
-            verdict, evidence = _beats(MODALITY_LABEL[modality], groups[modality], head, baseline_name(b), b, head)
-            out.append(Claim(f"the learned {head} descriptor beats the best training-free one ({baseline_name(b)})",
-                             "— (the suite's floor)", verdict, evidence, _where(groups[modality] + [b])))
+            out.append(_beats(f"the learned {head} descriptor beats the best training-free one ({baseline_name(b)})",
+                              MODALITY_LABEL[modality], groups[modality], head, baseline_name(b), b, head, "— (the suite's floor)"))
     return out
 
 
-def _loss_weight_claims(runs: list[Run]) -> list[Claim]:
+def _loss_weight_claims(runs: list[Run], margin: Callable[[Callable[[float], str], float], float]) -> list[Claim]:
     groups = by_loss_weights(runs)
     out = []
     if (0.5, 0.0) in groups and (0.0, 0.0) in groups:
-        verdict, evidence = _beats("α = 0.5, β = 0", groups[(0.5, 0.0)], "fused", "α = β = 0", groups[(0.0, 0.0)], "fused")
-        out.append(Claim("the multi-head loss helps: α = 0.5, β = 0 beats the fused loss alone (α = β = 0)",
-                         "96.7 vs 94.4 AR@1 (Tab. III)", verdict, evidence, _where(groups[(0.5, 0.0)] + groups[(0.0, 0.0)])))
+        out.append(_beats("the multi-head loss helps: α = 0.5, β = 0 beats the fused loss alone (α = β = 0)",
+                          "α = 0.5, β = 0", groups[(0.5, 0.0)], "fused", "α = β = 0", groups[(0.0, 0.0)], "fused"))
     if (0.0, 0.0) in groups:
-        out.append(_dominating_claim(groups[(0.0, 0.0)]))
-        out.append(_overfitting_gap_claim(groups[(0.0, 0.0)]))
+        out += [_dominating_claim(groups[(0.0, 0.0)]), _overfitting_gap_claim(groups[(0.0, 0.0)])]
     return out
 
 
@@ -129,23 +189,8 @@ def _gap(run: Run, split: str) -> float | None:
 
 
 def _dominating_claim(runs: list[Run]) -> Claim:
-    train, val = summarize(_gap(r, "train") for r in runs), summarize(_gap(r, "val") for r in runs)
-    text = ("with the fused loss alone (α = β = 0) one modality dominates: fewer active triplets than the other "
-            "on training data, more on validation data")
-    paper = "RGB dominates: RGB − PC = −52 (train), +24 (val) (Tab. III)"
-    evidence = f"RGB − PC active triplets, train {train}, val {val} (mean ± std [95 % CI], points)"
-    if train.n < 2 or val.n < 2:
-        return Claim(text, paper, UNRESOLVED, evidence + "; fewer than 2 runs with diagnostics", _where(runs))
-    sign = {name: (1 if s.low > 0 else -1 if s.high < 0 else 0) for name, s in (("train", train), ("val", val))}
-    if sign["train"] == 0 or sign["val"] == 0:
-        verdict = UNRESOLVED
-    elif sign["train"] == sign["val"]:
-        verdict = FAILS
-        evidence += "; the same sign on both splits: one modality is harder throughout, none overfits more"
-    else:
-        verdict = HOLDS
-        evidence += "; dominating: " + ("RGB (as in the paper)" if sign["train"] < 0 else "3D (PC), not RGB as in the paper")
-    return Claim(text, paper, verdict, evidence, _where(runs))
+    tests = [Test(f"RGB − PC active triplets, {split}", one_sample_t(_gap(r, split) for r in runs)) for split in ("train", "val")]
+    return Claim(DOMINATES, PAPER[DOMINATES], OPPOSITE, tests, _where(runs), context="points, mean [95 % CI] over seeds")
 
 
 def _overfitting_gap(run: Run) -> float | None:
@@ -156,120 +201,299 @@ def _overfitting_gap(run: Run) -> float | None:
 
 
 def _overfitting_gap_claim(runs: list[Run]) -> Claim:
-    gap = summarize(_overfitting_gap(r) for r in runs)
-    text = ("with the fused loss alone (α = β = 0) the active-triplet gap names RGB as the dominating modality: "
-            "its overfitting gap (val − train active triplets) exceeds 3D's")
-    paper = "RGB gap − PC gap = +24 − (−52) = +76 points (Tab. III)"
-    evidence = f"RGB gap − PC gap {gap} (mean ± std [95 % CI], points)"
-    if gap.n < 2:
-        return Claim(text, paper, UNRESOLVED, evidence + "; fewer than 2 runs with diagnostics", _where(runs))
-    if gap.low > 0:
-        verdict = HOLDS
-    elif gap.high < 0:
-        verdict, evidence = FAILS, evidence + "; 3D (PC) overfits more: the diagnostic names 3D, not RGB as in the paper"
-    else:
-        verdict = UNRESOLVED
-    return Claim(text, paper, verdict, evidence, _where(runs))
+    test = Test("RGB gap − PC gap", one_sample_t(_overfitting_gap(r) for r in runs))
+    return Claim(OVERFITS, PAPER[OVERFITS], POSITIVE, [test], _where(runs), context="points, mean [95 % CI] over seeds")
 
 
-def _pooling_claims(runs: list[Run]) -> list[Claim]:
+def _pooling_claims(runs: list[Run], margin: Callable[[Callable[[float], str], float], float]) -> list[Claim]:
     out = []
-    for modality, label, paper in (
-        ("cloud", "3D", "GeM 94.5; MAC 91.6, NetVLAD-CG 89.8, NetVLAD 89.2, SPoC 86.7 AR@1 (Tab. V)"),
-        ("image", "RGB", "GeM 86.8; MAC, NetVLAD 86.9, NetVLAD-CG 86.1, SPoC 76.9 AR@1 (Tab. V): all but SPoC alike"),
-    ):
-        group: dict[str, list[Run]] = defaultdict(list)
-        for r in runs:
-            if r.config.modality.name == modality:
-                group[_pooling(r)].append(r)
-        if "GeM" in group:
-            verdict, evidence = _best_of("GeM", group, lambda _: PRIMARY_HEAD[modality])
-            out.append(Claim(f"GeM is the best {label} pooling", paper, verdict, evidence, _where(sum(group.values(), []))))
+    groups: dict[str, dict[str, list[Run]]] = {m: defaultdict(list) for m in ("cloud", "image")}
+    for r in runs:
+        if r.config.modality.name in groups:
+            groups[r.config.modality.name][_pooling(r)].append(r)
+    cloud, image = groups["cloud"], groups["image"]
+    if "GeM" in cloud and len(cloud) > 1:
+        out.append(_group("GeM is the best 3D pooling", BEST, "GeM", cloud, "cloud"))
+    if "GeM" in image:
+        if "SPoC" in image:
+            out.append(_beats("GeM beats SPoC for RGB", "GeM", image["GeM"], "image", "SPoC", image["SPoC"], "image"))
+        alike = {k: v for k, v in image.items() if k in ("GeM", "MAC", "NetVLAD", "NetVLAD-CG")}
+        if len(alike) > 1:
+            m = margin(rgb_pooling_alike, DEFAULT_MARGIN)
+            claim = _group(rgb_pooling_alike(m), ALIKE, "GeM", alike, "image", margin=m)
+            claim.paper = "GeM 86.8; MAC, NetVLAD 86.9, NetVLAD-CG 86.1 AR@1 (Tab. V): all but SPoC (76.9) alike"
+            out.append(claim)
     return out
 
 
-def _aggregation_claims(runs: list[Run]) -> list[Claim]:
+def _aggregation_claims(runs: list[Run], margin: Callable[[Callable[[float], str], float], float]) -> list[Claim]:
     group: dict[str, list[Run]] = defaultdict(list)
     for r in runs:
         kind, head = _fusion(r)
         group[kind if head == "-" else f"{kind} + {head}"].append(r)
     out = []
-    if "Concatenation" in group:
-        verdict, evidence = _best_of("Concatenation", group, lambda _: "fused")
-        out.append(Claim("plain concatenation is the best aggregation", "96.7 (addition 96.7; + FC 87.8 / 90.7, + MLP 86.6 / 85.0) (Tab. VI)",
-                         verdict, evidence, _where(sum(group.values(), []))))
-        heads = {k: v for k, v in group.items() if k in ("Concatenation", "Concatenation + FC", "Concatenation + MLP")}
-        if len(heads) > 1:
-            verdict, evidence = _best_of("Concatenation", heads, lambda _: "fused")
-            out.append(Claim("an FC layer or an MLP after the concatenation does not help (it lowers AR@1)",
-                             "96.7 → 87.8 (FC), 86.6 (MLP) (Tab. VI)", verdict, evidence, _where(sum(heads.values(), []))))
+    if "Concatenation" in group and "Addition" in group:
+        m = margin(concat_addition_alike, DEFAULT_MARGIN)
+        claim = _group(concat_addition_alike(m), ALIKE, "Concatenation",
+                       {k: group[k] for k in ("Concatenation", "Addition")}, "fused", margin=m)
+        claim.paper = "96.7 vs 96.7 AR@1 (Tab. VI)"
+        out.append(claim)
+    heads = {k: v for k, v in group.items() if k in ("Concatenation", "Concatenation + FC", "Concatenation + MLP")}
+    if "Concatenation" in heads and len(heads) > 1:
+        out.append(_group("an FC layer or an MLP after the concatenation does not help (it lowers AR@1)", BEST,
+                          "Concatenation", heads, "fused"))
     return out
 
 
-def _recipe_claims(runs: list[Run], budget: str = "") -> list[Claim]:
+def _recipe_claims(runs: list[Run], margin: Callable[[Callable[[float], str], float], float]) -> list[Claim]:
     """The follow-up's claims (MinkLoc3Dv2, ICPR 2022) and the question it raises for MinkLoc++: does the fusion
-    still help on top of the v2 recipe? ``budget`` is appended to each claim's text (a table trained longer)."""
+    still help on top of the v2 recipe?"""
     groups = by_recipe(runs)
     out = []
-    for a, b, a_label, b_label, a_head, b_head, paper in (
-        (("cloud", True, True), ("cloud", False, False), "MinkLoc3Dv2", "MinkLoc3D", "cloud", "cloud", "96.3 vs 93.0 AR@1 on Oxford (the MinkLoc3Dv2 paper)"),
-        (("multimodal", True, True), ("cloud", True, True), "MinkLoc++, v2 recipe", "MinkLoc3Dv2", "fused", "cloud", "— (not in either paper)"),
-        (("multimodal", True, True), ("multimodal", False, False), "MinkLoc++, v2 recipe", "MinkLoc++", "fused", "fused", "— (not in either paper)"),
+    for a, b, a_label, b_label, a_head, b_head in (
+        (("cloud", True, True), ("cloud", False, False), "MinkLoc3Dv2", "MinkLoc3D", "cloud", "cloud"),
+        (("multimodal", True, True), ("cloud", True, True), "MinkLoc++, v2 recipe", "MinkLoc3Dv2", "fused", "cloud"),
+        (("multimodal", True, True), ("multimodal", False, False), "MinkLoc++, v2 recipe", "MinkLoc++", "fused", "fused"),
     ):
         if groups.get(a) and groups.get(b):
-            verdict, evidence = _beats(a_label, groups[a], a_head, b_label, groups[b], b_head)
-            out.append(Claim(f"{a_label} beats {b_label}{budget}", paper, verdict, evidence, _where(groups[a] + groups[b])))
+            out.append(_beats(f"{a_label} beats {b_label}", a_label, groups[a], a_head, b_label, groups[b], b_head))
     return out
 
 
-def _converged_recipe_claims(runs: list[Run]) -> list[Claim]:
-    """The recipe claims on the runs of the longer table (preset=converged), suffixed with the epochs they recorded."""
-    return _recipe_claims(runs, budget=f", {epochs_label(runs)}")
-
-
+# the Holm families: the claims of one table at one budget
+FAMILY = {"modality": "Tab. IV", "loss_weights": "Tab. III", "pooling": "Tab. V", "aggregation": "Tab. VI",
+          "recipes": "MinkLoc3Dv2 recipe"}
 CLAIMS: dict[str, Callable[..., list[Claim]]] = {
     "modality": _modality_claims,
     "loss_weights": _loss_weight_claims,
     "pooling": _pooling_claims,
     "aggregation": _aggregation_claims,
     "recipes": _recipe_claims,
-    "recipes_converged": _converged_recipe_claims,
 }
 
 
-def check_claims(tables: Mapping[str, list[Run]], baselines: list[Run]) -> list[Claim]:
-    """Every claim whose table is among ``tables`` (table name -> learned runs of one dataset)."""
-    tables = shared_rows(tables)
+def _builder(table: str) -> Callable[..., list[Claim]] | None:
+    return CLAIMS.get(table.removesuffix(CONVERGED))
+
+
+# --------------------------------------------------------------------------- verdicts
+
+
+def claim_p(claim: Claim) -> tuple[float, str]:
+    """(p-value, direction) of a claim from its tests, one p-value per claim in the family.
+
+    One difference (BEATS, POSITIVE): its p and sign. BEST: an intersection-union test, the largest p when every
+    difference is positive (rejecting it resolves all), else the smallest p of a negative difference times the
+    number of tests (Bonferroni within the claim: some member beats the reference). ALIKE: the largest TOST p
+    (every pair within the margin) or the smallest beyond-the-margin p times the number of pairs, whichever is
+    smaller (the two reject disjoint sets of outcomes). OPPOSITE: the larger of the two splits' p-values, with
+    whether their means have opposite signs."""
+    cs = [t.comparison for t in claim.tests]
+    if not cs or any(c is None or c.p_value != c.p_value for c in cs):
+        return math.nan, ""
+    k = len(cs)
+    if claim.rule in (BEATS, POSITIVE):
+        return cs[0].p_value, "+" if cs[0].diff > 0 else "-"
+    if claim.rule == BEST:
+        if all(c.diff > 0 for c in cs):
+            return max(c.p_value for c in cs), "+"
+        return min(1.0, k * min(c.p_value for c in cs if c.diff <= 0)), "-"
+    if claim.rule == ALIKE:
+        inside = max(c.equivalence for c in cs)
+        beyond = min(1.0, k * min(c.nonequivalence for c in cs))
+        return (inside, "alike") if inside <= beyond else (beyond, "beyond")
+    if claim.rule == OPPOSITE:
+        return max(c.p_value for c in cs), "opposite" if cs[0].diff * cs[1].diff < 0 else "same"
+    raise ValueError(f"unknown claim rule {claim.rule!r}")
+
+
+def _decide(claim: Claim, alpha: float = ALPHA) -> str:
+    """The verdict of a claim from its Holm-adjusted p-value and direction (the module docstring's rules)."""
+    if not claim.adjusted < alpha:
+        return UNRESOLVED
+    d = claim.direction
+    if claim.rule in (BEATS, BEST):
+        return HOLDS if d == "+" else FAILS
+    if claim.rule == ALIKE:
+        return EQUIVALENT if d == "alike" else FAILS
+    if claim.rule == POSITIVE:
+        if d == "-":
+            claim.extra = "3D (PC) overfits more: the diagnostic names 3D, not RGB as in the paper"
+        return HOLDS if d == "+" else FAILS
+    if d == "same":
+        claim.extra = "the same sign on both splits: one modality is harder throughout, none overfits more"
+        return FAILS
+    claim.extra = "dominating: " + ("RGB (as in the paper)" if claim.tests[0].comparison.diff < 0 else "3D (PC), not RGB as in the paper")
+    return HOLDS
+
+
+def _test_text(t: Test, planned: int | None, verdict: str, interim: bool) -> str:
+    if t.comparison is None:
+        return f"{t.label}: {t.error}"
+    c = t.comparison
+    if c.n_seeds < 2:
+        return f"{t.label}: {c.diff:+.1f} from 1 seed (no interval)"
+    text = f"{t.label} {c.diff:+.1f} [{c.low:+.1f}, {c.high:+.1f}], {format_p(c.p_value)}"
+    if c.margin is not None:
+        text += f", TOST ±{c.margin:g} {format_p(c.equivalence)}, beyond ±{c.margin:g} {format_p(c.nonequivalence)}"
+    text += f"; same sign {c.same_sign}/{c.n_seeds}"
+    if c.bootstrap_se:
+        text += f"; place-bootstrap SE per seed {min(c.bootstrap_se):.1f}–{max(c.bootstrap_se):.1f}"
+    if verdict in (UNRESOLVED, PENDING) and c.place_se == c.place_se:
+        s = planned or c.n_seeds
+        text += f"; MDE at {s} seeds {c.mde(s):.1f}"
+    return text
+
+
+def judge(claims: list[Claim], family: str, alpha: float = ALPHA) -> None:
+    """Holm over the claims that are not pending (one family, one p-value per claim: `claim_p`), then each claim's
+    verdict and evidence, in place."""
+    judged = [c for c in claims if not c.pending]
+    for c in judged:
+        c.p_value, c.direction = claim_p(c)
+    for c, adj in zip(judged, holm([c.p_value for c in judged])):
+        c.adjusted = adj
+    named = f"{family} ({sum(1 for c in judged if c.p_value == c.p_value)} claims)"
+    for c in claims:
+        c.family = "" if c.pending else named
+        c.verdict = PENDING if c.pending else _decide(c, alpha)
+        parts = [c.context] if c.context else []
+        parts += [_test_text(t, c.planned_seeds, c.verdict, bool(c.pending)) for t in c.tests]
+        if not c.pending and c.p_value == c.p_value:
+            combined = f"claim {format_p(c.p_value)}, " if len(c.tests) > 1 else ""
+            parts.append(f"{combined}Holm {format_p(c.adjusted)}")
+        if c.extra and not c.pending:
+            parts.append(c.extra)
+        if c.pending:
+            parts.insert(0, f"{c.pending}; interim numbers, no verdict" if c.tests else c.pending)
+        if c.exploratory:
+            parts.append(f"exploratory, not in the verdict: {c.exploratory}")
+        c.evidence = "; ".join(p for p in parts if p)
+
+
+# --------------------------------------------------------------------------- tables of one dataset
+
+
+def _exploratory_text(table: str, runs: list[Run]) -> str:
+    by_row: dict[str, list[int]] = defaultdict(list)
+    for r in runs:
+        by_row[row_of(table, r)].append(int(r.seed) if r.seed is not None else 0)
+    return ", ".join(f"{row} seed{'s' if len(s) > 1 else ''} {', '.join(map(str, sorted(s)))}" for row, s in sorted(by_row.items()))
+
+
+def check_claims(tables: Mapping[str, list[Run]], baselines: list[Run], plans: Iterable[Plan] = ()) -> list[Claim]:
+    """Every claim whose table is among ``tables`` (table name -> learned runs of one dataset), judged: Holm over
+    the claims of one table at one budget (`judge`), ordered by budget and table.
+
+    ``plans``: the plans of these tables (`minklocpp.reporting.plans`); a planned table is judged on its
+    planned runs. A plan's claim that no runs form yet is listed as pending.
+    """
+    plan_of = {p.table: p for p in plans}
+    tables = shared_rows_by_budget({**{t: [] for t in plan_of}, **tables})
     out: list[Claim] = []
-    for name, fn in CLAIMS.items():
-        if name in tables:
-            out += fn(tables[name], baselines) if name == "modality" else fn(tables[name])
+    for name, runs in tables.items():
+        fn = _builder(name)
+        plan = plan_of.get(name)
+        if fn is None or (not runs and plan is None):
+            continue
+        planned, exploratory = plan.split(runs) if plan else (runs, [])
+
+        def margin(text_of: Callable[[float], str], default: float, plan: Plan | None = plan) -> float:
+            """The margin the plan states for the claim worded by ``text_of`` (``default`` without a plan)."""
+            if plan is None:
+                return default
+            return next((m for t, m in plan.margins.items() if m is not None and text_of(m) == t), default)
+
+        made = fn(planned, baselines, margin) if fn is _modality_claims else fn(planned, margin)
+        budget = plan.budget if plan else epochs_label(runs)
+        for c in made:
+            c.budget = budget
+            c.table = name.removesuffix(CONVERGED)
+            if plan is not None:
+                if c.text not in plan.margins:
+                    raise ValueError(f"{plan.path}: the claim '{c.text}' of table '{name}' is not among the plan's claims")
+                c.planned_seeds = len(plan.seeds)
+                if not plan.complete:
+                    c.pending = f"pending: {plan.progress}"
+            if exploratory:
+                c.exploratory = _exploratory_text(name, exploratory)
+        if plan is not None:
+            missing = [t for t in plan.margins if t not in {c.text for c in made}]
+            if missing and plan.complete:
+                raise ValueError(f"{plan.path}: the plan is done but its claim '{missing[0]}' cannot be formed from its runs")
+            for text in missing:
+                out.append(Claim(text, PAPER.get(text, ""), BEATS, [], (os.path.relpath(plan.path.parent),), budget,
+                                 len(plan.seeds), pending=f"pending: {plan.progress}", table=name.removesuffix(CONVERGED)))
+        out += made
+    order = {t: i for i, t in enumerate(FAMILY)}
+    out.sort(key=lambda c: (_budget_order(c.budget), order.get(c.table, len(order))))
+    for budget in sorted({c.budget for c in out}, key=_budget_order):
+        for table, name in FAMILY.items():
+            judge([c for c in out if c.budget == budget and c.table == table], f"{name}, {budget}")
     return out
 
 
+def _budget_order(budget: str) -> tuple[int, str]:
+    return (1 if "converged" in budget else 0, budget)
+
+
 def claims_table(claims: list[Claim]) -> str:
-    """Markdown: claim, the paper's numbers, verdict, the suite's evidence, the run folders."""
-    rows = [[c.text, c.paper, f"**{c.verdict}**", c.evidence, ", ".join(f"`{p}`" for p in c.runs)] for c in claims]
-    note = ("Evidence: AR@1 mean ± std [95 % CI] (runs); differences A − B in AR@1 points with the 95 % CI of a paired "
-            "bootstrap over seeds and queries, its p-value, and the verdict (resolved only with ≥ 2 seeds and a CI "
-            "that excludes 0).")
-    return _md(["claim (paper, Sec. IV)", "paper", "verdict", "suite", "runs"], rows) + "\n\n" + note
+    """Markdown: claim, the paper's numbers, verdict, the suite's evidence, the run folders (one budget)."""
+    rows = [[c.text, c.paper, f"**{c.verdict}**", c.family or "—", c.evidence, ", ".join(f"`{p}`" for p in c.runs)]
+            for c in claims]
+    note = ("Family: the claims whose p-values Holm's correction adjusts together (one table at one budget). " +
+        "Evidence: AR@1 mean ± std [95 % CI] over seeds of each arm; each test: the difference A − B in AR@1 points, "
+        "its 95 % t-interval over seeds (seeds × places, docs/statistics.md), p-value and Holm-adjusted p over the "
+        "family, in how many seeds the difference has the mean's sign, the place-clustered bootstrap SE of each seed's "
+        "difference (a diagnostic) and, for a claim not resolved, the minimal detectable effect (80 % power, α = 0.05) "
+        "at the planned seeds.")
+    return _md(["claim (paper, Sec. IV)", "paper", "verdict", "family (Holm)", "suite", "runs"], rows) + "\n\n" + note
 
 
-def claims_report(runs: list[Run]) -> str:
-    """Markdown: one claims table per dataset, from the ablation runs and the baselines among ``runs``."""
+def summary_table(claims: list[Claim]) -> str:
+    """Markdown: each claim's verdict at every budget side by side, flagged where the verdict depends on it."""
+    budgets = sorted({c.budget for c in claims}, key=_budget_order)
+    by_text: dict[str, dict[str, Claim]] = defaultdict(dict)
+    for c in claims:
+        by_text[c.text][c.budget] = c
+    rows = []
+    final = (HOLDS, FAILS, EQUIVALENT)
+    for text, per in by_text.items():
+        verdicts = [per[b].verdict if b in per else "—" for b in budgets]
+        decided = {v for v in verdicts if v in final}
+        flag = "**yes**" if len(decided) > 1 else "no" if len(decided) == 1 and all(v in final for v in verdicts) else "—"
+        paper = next(iter(per.values())).paper
+        rows.append([text, paper] + verdicts + [flag])
+    note = ("Verdict depends on the budget: yes when two budgets give different final verdicts (holds / does not hold / "
+            "equivalent), no when every budget gives the same, — when a budget has none yet.")
+    return _md(["claim", "paper"] + budgets + ["depends on the budget"], rows) + "\n\n" + note
+
+
+def claims_report(runs: list[Run], plans: list[Plan] | None = None) -> str:
+    """Markdown: per dataset, the verdicts side by side per budget, then one claims table per budget (its Holm
+    family), from the ablation runs and the baselines among ``runs``; ``plans``: default `find_plans(runs)`."""
+    plans = find_plans(runs) if plans is None else plans
     baselines = latest_per_baseline([r for r in runs if is_baseline(r)])
     by_dataset: dict[str, dict[str, list[Run]]] = defaultdict(lambda: defaultdict(list))
     for r in runs:
         table = (r.config.get("ablation") or {}).get("table")
-        if not is_baseline(r) and table in CLAIMS:
+        if not is_baseline(r) and table and _builder(table):
             by_dataset[r.results.get("dataset", "")][table].append(r)
+    for p in plans:
+        if p.dataset in by_dataset:
+            by_dataset[p.dataset].setdefault(p.table, [])
     parts = []
     for dataset, tables in sorted(by_dataset.items()):
         queries = {res["num_queries"] for rs in tables.values() for r in rs for res in r.results.values()
                    if isinstance(res, dict) and "num_queries" in res}
-        claims = check_claims(tables, baselines_for(baselines, dataset, queries))
-        body = claims_table(claims) if claims else (
-            "no claim can be checked: each compares rows (modalities, loss weights, poolings, aggregations) not all run")
-        parts.append(f"### The paper's claims — {dataset or 'unknown dataset'}\n\n{body}")
+        claims = check_claims(tables, baselines_for(baselines, dataset, queries), [p for p in plans if p.dataset == dataset])
+        if not claims:
+            parts.append(f"### The paper's claims — {dataset or 'unknown dataset'}\n\nno claim can be checked: each compares "
+                         "rows (modalities, loss weights, poolings, aggregations) not all run")
+            continue
+        budgets = sorted({c.budget for c in claims}, key=_budget_order)
+        body = [f"### The paper's claims — {dataset or 'unknown dataset'}", summary_table(claims)]
+        for b in budgets:
+            body += [f"#### {dataset}, {b}", claims_table([c for c in claims if c.budget == b])]
+        parts.append("\n\n".join(body))
     return "\n\n".join(parts) + "\n" if parts else "no ablation runs (ablation.table: modality, loss_weights, pooling, aggregation)\n"

@@ -13,6 +13,7 @@ and the modality table has them as rows.
 from __future__ import annotations
 
 import math
+import os
 from collections import defaultdict
 from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
@@ -23,17 +24,22 @@ from scipy import stats
 
 from minklocpp.heads import BRANCHES, FUSED, HEADS
 from minklocpp.reporting.comparisons import ar1_summary, comparison_cell
+from minklocpp.reporting.plans import Plan, find_plans
+from minklocpp.reporting.rows import (  # noqa: F401  (re-exported: the claims and notebooks read them here)
+    CONVERGED, MODALITY_LABEL, POOLING_LABEL, RECIPE_ROWS, V2_BACKBONE_PLANES, _fusion, _pooling, by_loss_weights, by_recipe,
+    row_of, uses_v2_backbone, uses_v2_recipe,
+)
 from minklocpp.reporting.runs import Run, find_runs
 
 # The paper's chosen configuration of each table: the reference of its paired comparisons.
 PAPER_LOSS_WEIGHTS = (0.5, 0.0)
 PAPER_POOLING = "GeM"
 PAPER_AGGREGATION = ("Concatenation", "-")
-PAIRED_NOTE = ("differences in AR@1 points with the 95 % CI of a paired bootstrap over seeds and queries; better / worse "
-               "when the CI excludes 0 with at least 2 paired seeds, else not resolved.")
-MODALITY_LABEL = {"image": "RGB", "cloud": "3D", "multimodal": "RGB + 3D"}
+PAIRED_NOTE = ("differences in AR@1 points with the 95 % t-interval over seeds (seeds × places, docs/statistics.md), "
+               "its p-value and in how many seeds the difference has the mean's sign; better / worse when the interval "
+               "excludes 0, each comparison on its own (the claims table corrects a table's claims for multiplicity).")
+
 DOMINATING_LABEL = {"image": "RGB", "cloud": "PC"}
-POOLING_LABEL = {"SPoC": "SPoC", "MAC": "MAC", "GeM": "GeM", "NetVLAD": "NetVLAD", "NetVLAD-CG": "NetVLAD-CG"}
 
 
 def mean_std(values: Iterable[float | None]) -> str:
@@ -51,34 +57,10 @@ def _primary(run: Run) -> dict:
     return run.results[run.results.get("primary", "fused")]
 
 
-def _pooling(run: Run) -> str:
-    branch = "cloud" if run.config.modality.name == "cloud" else "image"
-    pool = run.config.model[branch].pooling
-    name = pool._target_.rsplit(".", 1)[-1]
-    if name == "NetVLAD" and pool.get("gating"):
-        name = "NetVLAD-CG"
-    return POOLING_LABEL.get(name, name)
-
-
-def _fusion(run: Run) -> tuple[str, str]:
-    f = run.config.model.fusion
-    kind = "Concatenation" if f._target_.endswith("ConcatFusion") else "Addition"
-    head = f.get("head")
-    return kind, ("-" if head is None else {"FCHead": "FC", "MLPHead": "MLP"}.get(head._target_.rsplit(".", 1)[-1], head._target_))
-
-
 def _md(header: list[str], rows: list[list[str]]) -> str:
     out = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
     out += ["| " + " | ".join(r) + " |" for r in rows]
     return "\n".join(out)
-
-
-def by_loss_weights(runs: list[Run]) -> dict[tuple[float, float], list[Run]]:
-    """(alpha, beta) -> the runs (seeds) trained with those loss weights."""
-    groups: dict[tuple[float, float], list[Run]] = defaultdict(list)
-    for r in runs:
-        groups[(float(r.config.loss.alpha), float(r.config.loss.beta))].append(r)
-    return groups
 
 
 def table_loss_weights(runs: list[Run]) -> str:
@@ -206,39 +188,6 @@ def table_optuna(runs: list[Run]) -> str:
     return head + _md(["α", "β", "val AR@1 (objective)", "test AR@1", "test AR@1%"], rows)
 
 
-# (modality, v2 training, v2 backbone, label, the rows it is compared with): the two recipes' models, and the two
-# halves of the v2 recipe on their own (its backbone with MinkLoc3D's training; its training with MinkLoc3D's backbone)
-RECIPE_ROWS = (
-    ("cloud", False, False, "MinkLoc3D", ()),
-    ("cloud", False, True, "MinkLoc3D + the v2 backbone", (("cloud", False, False),)),
-    ("cloud", True, False, "MinkLoc3D + the v2 training", (("cloud", False, False),)),
-    ("cloud", True, True, "MinkLoc3Dv2", (("cloud", False, False),)),
-    ("multimodal", False, False, "MinkLoc++", (("cloud", False, False),)),
-    ("multimodal", True, True, "MinkLoc++, v2 recipe", (("multimodal", False, False), ("cloud", True, True))),
-)
-# MinkLoc3Dv2's cloud backbone (conf/cloud_backbone/minkloc3dv2.yaml), told by its planes
-V2_BACKBONE_PLANES = [64, 128, 64, 32]
-
-
-def uses_v2_recipe(run: Run) -> bool:
-    """Trained the MinkLoc3Dv2 way, told by its defining piece: the truncated Smooth-AP loss."""
-    return "SmoothAP" in str((run.config.get("loss") or {}).get("_target_", ""))
-
-
-def uses_v2_backbone(run: Run) -> bool:
-    """The cloud branch is MinkLoc3Dv2's wider FPN (planes 64-128-64-32)."""
-    backbone = ((run.config.get("model") or {}).get("cloud") or {}).get("backbone") or {}
-    return list(backbone.get("planes") or []) == V2_BACKBONE_PLANES
-
-
-def by_recipe(runs: list[Run]) -> dict[tuple[str, bool, bool], list[Run]]:
-    """(modality name, trained the v2 way, v2 backbone) -> runs."""
-    groups: dict[tuple[str, bool, bool], list[Run]] = defaultdict(list)
-    for r in runs:
-        groups[(r.config.modality.name, uses_v2_recipe(r), uses_v2_backbone(r))].append(r)
-    return groups
-
-
 def table_recipes(runs: list[Run], baselines: list[Run] | None = None) -> str:
     """MinkLoc3D, its two halves of the v2 recipe, MinkLoc3Dv2, MinkLoc++ and MinkLoc++ on the v2 recipe: AR@1%,
     AR@1 of each model's own descriptor, each paired with the models it changes (RECIPE_ROWS), then the best
@@ -330,6 +279,9 @@ TABLES: dict[str, tuple[str, Callable[[list[Run]], str]]] = {
     # the same rows trained longer (preset=converged), a table of its own so budgets never share a row; its title
     # names the epochs its runs recorded ({epochs}: epochs_label)
     "recipes_converged": ("The MinkLoc3Dv2 recipe and MinkLoc++, {epochs}", table_recipes),
+    # the paper's Tab. III and IV at the converged budget (preset=converged; docs/results/*_converged/plan.yaml)
+    "modality_converged": ("Modalities (paper Tab. IV), converged", table_modality),
+    "loss_weights_converged": ("Loss weights and active triplets (paper Tab. III), converged", table_loss_weights),
 }
 
 
@@ -506,9 +458,37 @@ def shared_rows(tables: Mapping[str, list[Run]]) -> dict[str, list[Run]]:
     return out
 
 
-def report(runs: list[Run]) -> str:
+def shared_rows_by_budget(tables: Mapping[str, list[Run]]) -> dict[str, list[Run]]:
+    """`shared_rows` within each budget: the ``*_converged`` tables share rows among themselves (the converged
+    RGB + 3D model is the converged Tab. III's alpha = 0.5 row), never with the 12-epoch tables."""
+    out: dict[str, list[Run]] = {}
+    base = {k: v for k, v in tables.items() if not k.endswith(CONVERGED)}
+    converged = {k.removesuffix(CONVERGED): v for k, v in tables.items() if k.endswith(CONVERGED)}
+    out.update(shared_rows(base))
+    out.update({f"{k}{CONVERGED}": v for k, v in shared_rows(converged).items()})
+    return out
+
+
+def _exploratory_table(table: str, runs: list[Run]) -> str:
+    """Markdown: the runs beyond a table's plan, per row: seeds and AR@1 of the row's own descriptor."""
+    rows: dict[str, list[Run]] = defaultdict(list)
+    for r in runs:
+        rows[row_of(table, r)].append(r)
+    body = []
+    for label, rs in sorted(rows.items()):
+        head = rs[0].results.get("primary", "fused")
+        seeds = ", ".join(str(s) for s in sorted(int(r.seed) if r.seed is not None else 0 for r in rs))
+        body.append([label, seeds, mean_std(r.results[head]["ar1"] if r.results.get(head) else None for r in rs)])
+    return _md(["row", "seeds", "AR@1"], body)
+
+
+def report(runs: list[Run], plans: list[Plan] | None = None) -> str:
     """Markdown: one section per table found among the runs (datasets kept apart), each followed by the
-    training-free baselines of its dataset and test set."""
+    training-free baselines of its dataset and test set. A table with a plan (``plans``, default `find_plans`)
+    shows its planned runs, the runs beyond the plan in a table of their own (exploratory), and its budget; a
+    plan without runs yet gets a line with its progress."""
+    plans = find_plans(runs) if plans is None else plans
+    plan_of = {(p.table, p.dataset): p for p in plans}
     baselines = latest_per_baseline([r for r in runs if is_baseline(r)])
     learned = [r for r in runs if not is_baseline(r)]
     by_table: dict[tuple[str, str], list[Run]] = defaultdict(list)
@@ -516,18 +496,30 @@ def report(runs: list[Run]) -> str:
         table = (r.config.get("ablation") or {}).get("table")
         by_table[(table or "runs", r.results.get("dataset", ""))].append(r)
     for dataset in {d for _, d in by_table}:
-        tables = shared_rows({t: rs for (t, d), rs in by_table.items() if d == dataset})
+        tables = shared_rows_by_budget({t: rs for (t, d), rs in by_table.items() if d == dataset})
         by_table.update({(t, dataset): rs for t, rs in tables.items()})
     parts = []
     for (table, dataset), rs in sorted(by_table.items(), key=lambda kv: (kv[0][0] == "runs", kv[0])):
         title, fn = TABLES.get(table, ("Runs", table_runs))
         title = title.format(epochs=epochs_label(rs)) if "{epochs}" in title else title
+        plan = plan_of.get((table, dataset))
+        planned, exploratory = plan.split(rs) if plan else (rs, [])
         queries = {res["num_queries"] for r in rs for k, res in r.results.items() if isinstance(res, dict) and "num_queries" in res}
         floor = baselines_for(baselines, dataset, queries)
-        body = fn(rs, floor) if fn in TABLES_WITH_FLOOR else fn(rs)
+        body = fn(planned, floor) if fn in TABLES_WITH_FLOOR else fn(planned)
+        if exploratory:
+            body += ("\n\nExploratory runs, beyond the plan (in no comparison above):\n\n"
+                     + _exploratory_table(table, exploratory))
         if floor:
             body += "\n\nTraining-free baselines on the same test set:\n\n" + table_baselines(floor)
-        parts.append(f"### {title} — {dataset or 'unknown dataset'}, {len(rs)} runs\n\n{body}")
+        what = (f"{plan.budget}, {len(planned)} planned runs" + (f" (+{len(exploratory)} exploratory)" if exploratory else "")
+                + (f", {plan.progress}" if not plan.complete else "")) if plan else f"{len(rs)} runs"
+        parts.append(f"### {title} — {dataset or 'unknown dataset'}, {what}\n\n{body}")
+    for p in plans:
+        if (p.table, p.dataset) not in by_table:
+            title = TABLES.get(p.table, (p.table, None))[0]
+            parts.append(f"### {title} — {p.dataset}, {p.budget}: planned, {p.progress}\n\n"
+                         f"The plan, its arms and their commands: `{Path(os.path.relpath(p.path))}`.")
     if baselines and not learned:
         for dataset in sorted({b.results.get("dataset", "") for b in baselines}):
             bs = [b for b in baselines if b.results.get("dataset", "") == dataset]

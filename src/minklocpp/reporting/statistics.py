@@ -1,32 +1,61 @@
-"""Statistics for ablation tables: spread over seeds and paired comparisons over seeds and queries.
+"""Statistics for ablation tables: the seed is the unit of replication, the places of the test set its second factor.
 
 A learned configuration is measured by several runs (seeds); each run's test result holds, for every
-(database run, query run) pair of the protocol, one top-1 hit (0/1) per evaluated query
+(database run m, query run n) pair of the protocol, one top-1 hit (0/1) per evaluated query
 (``pair_top1`` in ``results.json``, see `minklocpp.evaluation.protocol.RecallResult`). AR@1 is the mean
-over pairs of the pair's hit rate in %.
+over pairs of the pair's hit rate in %. The queries are not independent: each is one visit of a *place*
+(about 42 places give the 808 query evaluations of the synthetic test set, `minklocpp.reporting.places`).
 
-Two configurations A and B are compared on the same seeds and the same queries with a two-level paired
-bootstrap: each replicate draws the seeds with replacement and, within every seed and pair, the queries
-with replacement (the same draw for A and B), and takes the mean over the drawn seeds of
-AR@1(A) - AR@1(B). The percentile interval of the replicates is the confidence interval of the
-difference; the two-sided p-value is the bootstrap's ``2 min(P(d <= 0), P(d >= 0))``. A row is *better*
-or *worse* when the interval excludes 0 and at least ``min_seeds`` seeds were paired (one seed says
-nothing about the spread between trainings), otherwise *not resolved*. A training-free baseline is one
-deterministic result; it is paired with every seed of the learned configuration.
+**The rule** (`paired_t`). Configurations A and B are compared on their common seeds and the same queries.
+For each seed s the paired difference splits over places: ``D_s = sum_p c_sp`` with ``c_sp`` the
+contribution of place p's queries to AR@1(A) - AR@1(B) (each query weighs ``1 / (pairs * Q_mn)``, as in
+AR@1). With ``x_sp = P c_sp`` (so ``D_s = mean_p x_sp``) the S x P table is a crossed design, seeds x
+places, as subjects x items in psycholinguistics (Clark 1973, "the language-as-fixed-effect fallacy"):
+
+    x_sp = delta + a_s + b_p + e_sp,   Var(mean x) = s_a^2 / S + s_b^2 / P + s_e^2 / (S P)
+
+``a_s`` is the seed (training) effect, ``b_p`` the part of the difference a place shows in every seed (a place
+RGB finds easy and 3D hard), ``e_sp`` the rest (seed x place interaction and the query draws). The spread of
+the per-seed differences ``D_s`` over seeds, ``MS_S / P``, estimates ``s_a^2 + s_e^2 / P`` and so already
+holds the within-seed query noise; it misses ``s_b^2 / P``, which every seed shares because every seed is
+tested on the same 42 places. The variance of the mean difference is therefore the ANOVA estimate
+
+    V = (MS_S + max(MS_P - MS_E, 0)) / (S P) = var(D_s) / S + max(MS_P - MS_E, 0) / (S P)
+
+(the seed part and the shared place part), and the interval is ``mean D_s +- t(0.975, S - 1) sqrt(V)``, a
+Student t with ``S - 1`` degrees of freedom: exact for the seed part, conservative for the place part (it has
+``P - 1``). Without place labels each query is its own place. The two-sided p-value is the t-distribution's,
+printed as it is (``p < 0.001`` only when t gives it, never ``0.000``). One seed gives no interval (not
+resolved). A training-free baseline is one deterministic result, paired with every seed.
+
+Beside the rule: the per-seed differences and how many share the mean's sign (``k of S``); per seed the
+place-clustered bootstrap standard error of ``D_s`` (`place_bootstrap_se`: places drawn with replacement,
+AR@1 recomputed as the protocol defines it), a diagnostic of the within-seed noise; the minimal detectable
+effect at a planned number of seeds (`minimal_detectable_effect`: 80 % power, alpha 0.05, from the observed
+seed spread and place part); the equivalence test (`Comparison.equivalence`, two one-sided t-tests, TOST, with
+a stated margin); and Holm's step-down correction over a family of tests (`holm`).
+
+`docs/statistics.md` has the calibration: false-positive rates of this rule and of the old one (a two-level
+query bootstrap) on simulated runs with no true difference, from variance components of the committed runs.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Mapping
-from dataclasses import dataclass
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy import stats
 
 BETTER, WORSE, NOT_RESOLVED = "better", "worse", "not resolved"
+EQUIVALENT, DIFFERENT = "equivalent", "different"
+ALPHA = 0.05
+POWER = 0.8
 
 PairKey = tuple[int, int]
+Places = Mapping[PairKey, np.ndarray]
+"""(database run m, query run n) -> (Q_mn,) int place label of each evaluated query of the pair."""
 
 
 @dataclass(frozen=True)
@@ -95,9 +124,195 @@ def summarize(values: Iterable[float | None], level: float = 0.95) -> Summary:
     return Summary(mean, std, n, mean - half, mean + half)
 
 
+def format_p(p: float) -> str:
+    """'p = 0.012', 'p < 0.001' (only when p is below 0.001), 'p = 1.000'; '—' for NaN."""
+    if p is None or math.isnan(p):
+        return "p —"
+    return "p < 0.001" if p < 0.001 else f"p = {p:.3f}"
+
+
+# --------------------------------------------------------------------------- the seed x place table
+
+
+@dataclass(frozen=True)
+class SeedPlaceTable:
+    """Per-seed, per-place contributions to a paired AR@1 difference (points, A minus B).
+
+    Attributes:
+        seeds: (S,) the paired seeds.
+        x: (S, P) ``P * c_sp``: the per-seed difference is ``x.mean(axis=1)``.
+        hits: (pair key -> (S, Q) float difference of hits A - B): the per-query data, for the place bootstrap.
+        place_index: pair key -> (Q,) int index in ``[0, P)`` of each query's place.
+        places_known: whether places came from the test set's positions (else each query is its own place).
+    """
+
+    seeds: tuple[int, ...]
+    x: np.ndarray
+    hits: Mapping[PairKey, np.ndarray] = field(repr=False)
+    place_index: Mapping[PairKey, np.ndarray] = field(repr=False)
+    places_known: bool = True
+
+
+def seed_place_table(a: Mapping[int, Hits], b: Mapping[int, Hits] | Hits,
+                     places: Places | None = None) -> SeedPlaceTable:
+    """The S x P table of `paired_t` for A against B on their common seeds.
+
+    Args:
+        a: seed -> `Hits` of A's run with that seed.
+        b: seed -> `Hits` of B, or one `Hits` (a deterministic baseline) paired with every seed of A.
+        places: place labels of the evaluated queries of every pair; None: each query is its own place.
+
+    Raises:
+        ValueError: no common seed, the runs hold different pairs or query counts, or ``places`` does not
+            cover the pairs with one label per query.
+    """
+    b_by_seed = {s: b for s in a} if isinstance(b, Hits) else dict(b)
+    seeds = tuple(sorted(set(a) & set(b_by_seed)))
+    if not seeds:
+        raise ValueError(f"no common seed to pair (A: {sorted(a)}, B: {sorted(b_by_seed)})")
+    keys = sorted(a[seeds[0]].pairs)
+    sizes = {k: len(a[seeds[0]].pairs[k]) for k in keys}
+    for s in seeds:
+        ha, hb = a[s], b_by_seed[s]
+        if set(ha.pairs) != set(hb.pairs) or set(ha.pairs) != set(keys):
+            raise ValueError(f"seed {s}: A and B were evaluated on different run pairs")
+        for key in keys:
+            x, y = ha.pairs[key], hb.pairs[key]
+            if len(x) != len(y) or len(x) != sizes[key]:
+                raise ValueError(f"seed {s}, pair {key}: A has {len(x)} queries, B has {len(y)} "
+                                 f"(seed {seeds[0]}: {sizes[key]})")
+    diffs: dict[PairKey, np.ndarray] = {}
+    for key in keys:
+        diffs[key] = np.stack([a[s].pairs[key].astype(np.float64) - b_by_seed[s].pairs[key].astype(np.float64)
+                               for s in seeds])
+    if places is None:
+        labels, offset = {}, 0
+        for key in keys:
+            labels[key] = offset + np.arange(diffs[key].shape[1])
+            offset += diffs[key].shape[1]
+    else:
+        missing = [k for k in keys if k not in places]
+        if missing:
+            raise ValueError(f"no place labels for pair {missing[0]}")
+        labels = {k: np.asarray(places[k], dtype=np.int64) for k in keys}
+        bad = [k for k in keys if labels[k].shape != (diffs[k].shape[1],)]
+        if bad:
+            raise ValueError(f"pair {bad[0]}: {labels[bad[0]].size} place labels for {diffs[bad[0]].shape[1]} queries")
+    uniq = np.unique(np.concatenate([labels[k] for k in keys]))
+    index = {k: np.searchsorted(uniq, labels[k]) for k in keys}
+    x = np.zeros((len(seeds), len(uniq)))
+    for key in keys:
+        w = 100.0 * len(uniq) / (len(keys) * diffs[key].shape[1])
+        for i in range(len(seeds)):
+            np.add.at(x[i], index[key], w * diffs[key][i])
+    return SeedPlaceTable(seeds, x, diffs, index, places is not None)
+
+
+@dataclass(frozen=True)
+class Variance:
+    """The ANOVA of seed x place tables (leading axes: independent tables, e.g. simulated replicates).
+
+    Attributes:
+        mean: (...,) the mean difference (points).
+        seed_var: (...,) ``var(D_s) / S``, the seed part of the variance of the mean (NaN for one seed).
+        place_var: (...,) ``max(MS_P - MS_E, 0) / (S P)``, the part every seed shares (0 for one seed).
+        seed_sd: (...,) SD over seeds of the per-seed differences ``D_s``.
+        n_seeds, n_places: S and P.
+    """
+
+    mean: np.ndarray
+    seed_var: np.ndarray
+    place_var: np.ndarray
+    seed_sd: np.ndarray
+    n_seeds: int
+    n_places: int
+
+    @property
+    def se(self) -> np.ndarray:
+        return np.sqrt(self.seed_var + self.place_var)
+
+
+def crossed_variance(x: np.ndarray) -> Variance:
+    """`Variance` of (..., S, P) tables ``x`` (see the module docstring); vectorised over the leading axes."""
+    x = np.asarray(x, dtype=np.float64)
+    s, p = x.shape[-2], x.shape[-1]
+    grand = x.mean(axis=(-2, -1))
+    d = x.mean(axis=-1)  # (..., S) per-seed differences
+    if s < 2:
+        nan = np.full(grand.shape, np.nan)
+        return Variance(grand, nan, np.zeros(grand.shape), nan, s, p)
+    seed_sd = d.std(axis=-1, ddof=1)
+    if p < 2:
+        return Variance(grand, seed_sd ** 2 / s, np.zeros(grand.shape), seed_sd, s, p)
+    col = x.mean(axis=-2)  # (..., P) per-place differences averaged over seeds
+    ms_p = s * ((col - grand[..., None]) ** 2).sum(axis=-1) / (p - 1)
+    resid = x - d[..., :, None] - col[..., None, :] + grand[..., None, None]
+    ms_e = (resid ** 2).sum(axis=(-2, -1)) / ((s - 1) * (p - 1))
+    shared = ms_p > ms_e
+    return Variance(grand, seed_sd ** 2 / s, np.where(shared, ms_p - ms_e, 0.0) / (s * p), seed_sd, s, p)
+
+
+def t_test(mean: np.ndarray, se: np.ndarray, df: float | np.ndarray,
+           level: float = 0.95) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(low, high, two-sided p) of a Student-t interval of ``mean`` with standard error ``se`` and ``df`` degrees
+    of freedom; vectorised. A zero standard error gives a zero-width interval and p = 0 (1 when the mean is 0)."""
+    mean, se = np.asarray(mean, dtype=np.float64), np.asarray(se, dtype=np.float64)
+    df = np.asarray(df, dtype=np.float64)
+    if np.any(df <= 0):
+        raise ValueError(f"a t-test needs positive degrees of freedom, got {df.min()}")
+    half = stats.t.ppf(0.5 + level / 2, df) * se
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(se > 0, np.abs(mean) / np.where(se > 0, se, 1.0), np.where(mean == 0, 0.0, np.inf))
+    return mean - half, mean + half, 2.0 * stats.t.sf(t, df)
+
+
+def minimal_detectable_effect(seed_sd: float, place_var: float, n_seeds: int, alpha: float = ALPHA,
+                              power: float = POWER) -> float:
+    """The smallest true difference a two-sided t-test at ``alpha`` finds with probability ``power`` at
+    ``n_seeds`` seeds: ``(t(1 - alpha/2) + t(power)) sqrt(seed_sd^2 / S + place_var)`` with ``S - 1`` degrees of
+    freedom. The place part does not shrink with more seeds (the same test places): a floor only more places lower."""
+    if n_seeds < 2 or math.isnan(seed_sd):
+        return math.nan
+    df = n_seeds - 1
+    factor = float(stats.t.ppf(1 - alpha / 2, df) + stats.t.ppf(power, df))
+    return factor * math.sqrt(seed_sd ** 2 / n_seeds + place_var)
+
+
+def place_bootstrap_se(table: SeedPlaceTable, n_boot: int = 2000, rng_seed: int = 0) -> np.ndarray:
+    """(S,) per seed, the standard error of ``D_s`` when the test places are drawn with replacement.
+
+    Each replicate draws P places with replacement (the same draw for every seed and pair) and recomputes the
+    AR@1 difference as the protocol does: per pair, the hit-rate difference over the drawn places' queries (a
+    place drawn k times counts k times), then the mean over the pairs that kept a query."""
+    keys = sorted(table.hits)
+    n_places = table.x.shape[1]
+    rng = np.random.default_rng(rng_seed)
+    mult = np.zeros((n_boot, n_places))
+    np.add.at(mult, (np.arange(n_boot)[:, None], rng.integers(0, n_places, size=(n_boot, n_places))), 1.0)
+    num = np.zeros((len(keys), len(table.seeds), n_boot))
+    den = np.zeros((len(keys), n_boot))
+    for j, key in enumerate(keys):
+        onehot = np.zeros((table.hits[key].shape[1], n_places))
+        onehot[np.arange(table.hits[key].shape[1]), table.place_index[key]] = 1.0
+        per_place = table.hits[key] @ onehot  # (S, P) summed differences of each place's queries
+        num[j] = per_place @ mult.T
+        den[j] = onehot.sum(axis=0) @ mult.T
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rate = np.where(den[:, None, :] > 0, num / np.where(den > 0, den, 1.0)[:, None, :], np.nan)
+    d = 100.0 * np.nanmean(rate, axis=0)  # (S, B)
+    return d.std(axis=1, ddof=1)
+
+
+# --------------------------------------------------------------------------- the comparison
+
+
 @dataclass(frozen=True)
 class Comparison:
-    """Paired comparison of A against B (AR@1 points, A minus B)."""
+    """Paired comparison of A against B (AR@1 points, A minus B), `paired_t`'s rule.
+
+    ``verdict`` is the test's at ``alpha`` on its own; a family of tests corrects ``p_value`` (`holm`).
+    ``equivalence`` is the TOST p-value for the margin (NaN without one).
+    """
 
     diff: float
     low: float
@@ -105,59 +320,114 @@ class Comparison:
     p_value: float
     n_seeds: int
     verdict: str
+    per_seed: tuple[float, ...] = ()
+    seed_sd: float = math.nan
+    seed_se: float = math.nan
+    place_se: float = math.nan
+    df: int = 0
+    n_places: int = 0
+    places_known: bool = False
+    bootstrap_se: tuple[float, ...] = ()
+    margin: float | None = None
+    equivalence: float = math.nan
+    nonequivalence: float = math.nan
+
+    @property
+    def same_sign(self) -> int:
+        """How many seeds' differences have the mean's sign (0 when the mean is 0)."""
+        sign = np.sign(self.diff)
+        return int(sum(1 for d in self.per_seed if np.sign(d) == sign and sign != 0))
+
+    def mde(self, n_seeds: int | None = None) -> float:
+        """Minimal detectable effect at ``n_seeds`` (default: the paired seeds), from this comparison's spreads."""
+        return minimal_detectable_effect(self.seed_sd, self.place_se ** 2, n_seeds or self.n_seeds)
 
     def __str__(self) -> str:
-        return f"{self.diff:+.1f} [{self.low:+.1f}, {self.high:+.1f}], p = {self.p_value:.3f}, {self.verdict}"
+        return (f"{self.diff:+.1f} [{self.low:+.1f}, {self.high:+.1f}], {format_p(self.p_value)}, "
+                f"{self.same_sign}/{self.n_seeds} seeds, {self.verdict}")
 
 
-def paired_bootstrap(
+def paired_t(
     a: Mapping[int, Hits],
     b: Mapping[int, Hits] | Hits,
-    n_boot: int = 4000,
+    places: Places | None = None,
+    margin: float | None = None,
     level: float = 0.95,
-    min_seeds: int = 2,
+    n_boot: int = 0,
     rng_seed: int = 0,
 ) -> Comparison:
-    """Compare configuration A with B over their common seeds and the same queries.
+    """Compare configuration A with B over their common seeds and the same queries (the module's rule).
 
     Args:
         a: seed -> `Hits` of A's run with that seed.
         b: seed -> `Hits` of B, or one `Hits` (a deterministic baseline) paired with every seed of A.
-        n_boot: bootstrap replicates.
+        places: place labels of the queries (`minklocpp.reporting.places`); None: each query its own place.
+        margin: equivalence margin in AR@1 points (TOST at ``1 - level``); None: no equivalence test.
         level: confidence level of the interval.
-        min_seeds: fewest paired seeds for a verdict other than "not resolved".
-        rng_seed: seed of the resampling (results are reproducible).
+        n_boot: replicates of the per-seed place bootstrap (diagnostic; 0: not computed).
+        rng_seed: seed of that bootstrap.
 
     Returns:
-        The `Comparison`; raises ValueError when no seed is common or the two do not hold the same queries.
+        The `Comparison`; ValueError when no seed is common or the runs do not hold the same queries.
     """
-    b_by_seed = {s: b for s in a} if isinstance(b, Hits) else dict(b)
-    seeds = sorted(set(a) & set(b_by_seed))
-    if not seeds:
-        raise ValueError(f"no common seed to pair (A: {sorted(a)}, B: {sorted(b_by_seed)})")
-    rng = np.random.default_rng(rng_seed)
-    per_seed = np.zeros((len(seeds), n_boot))  # (S, B) AR@1 difference of each replicate, per seed
-    observed = np.zeros(len(seeds))
-    for i, s in enumerate(seeds):
-        ha, hb = a[s], b_by_seed[s]
-        if set(ha.pairs) != set(hb.pairs):
-            raise ValueError(f"seed {s}: A and B were evaluated on different run pairs")
-        for key in sorted(ha.pairs):
-            x, y = ha.pairs[key], hb.pairs[key]
-            if len(x) != len(y):
-                raise ValueError(f"seed {s}, pair {key}: A has {len(x)} queries, B has {len(y)}")
-            d = x.astype(np.float64) - y.astype(np.float64)  # (Q,)
-            draw = rng.integers(0, len(d), size=(n_boot, len(d)))
-            per_seed[i] += d[draw].mean(axis=1)
-            observed[i] += d.mean()
-        per_seed[i] *= 100.0 / len(ha.pairs)
-        observed[i] *= 100.0 / len(ha.pairs)
-    pick = rng.integers(0, len(seeds), size=(n_boot, len(seeds)))  # (B, S) seeds drawn per replicate
-    boot = per_seed[pick, np.arange(n_boot)[:, None]].mean(axis=1)  # (B,)
-    low, high = (float(v) for v in np.quantile(boot, [0.5 - level / 2, 0.5 + level / 2]))
-    p = min(1.0, 2.0 * (min(int((boot <= 0).sum()), int((boot >= 0).sum())) + 1) / (n_boot + 1))
-    if len(seeds) < min_seeds or low <= 0 <= high:
-        verdict = NOT_RESOLVED
-    else:
-        verdict = BETTER if low > 0 else WORSE
-    return Comparison(float(observed.mean()), low, high, p, len(seeds), verdict)
+    table = seed_place_table(a, b, places)
+    var = crossed_variance(table.x)
+    s = len(table.seeds)
+    per_seed = tuple(float(v) for v in table.x.mean(axis=1))
+    mean = float(var.mean)
+    if s < 2:
+        return Comparison(mean, math.nan, math.nan, math.nan, s, NOT_RESOLVED, per_seed, n_places=var.n_places,
+                          places_known=table.places_known, margin=margin)
+    se = float(var.se)
+    low, high, p = (float(v) for v in t_test(np.asarray(mean), np.asarray(se), s - 1, level))
+    verdict = NOT_RESOLVED if not (low > 0 or high < 0) else BETTER if low > 0 else WORSE
+    eq, neq = math.nan, math.nan
+    if margin is not None:
+        if not margin > 0:
+            raise ValueError(f"the equivalence margin must be > 0 AR@1 points, got {margin}")
+        eq, neq = equivalence_p(mean, se, s - 1, margin)
+    boot = tuple(float(v) for v in place_bootstrap_se(table, n_boot, rng_seed)) if n_boot else ()
+    return Comparison(mean, low, high, p, s, verdict, per_seed, float(var.seed_sd), math.sqrt(float(var.seed_var)),
+                      math.sqrt(float(var.place_var)), s - 1, var.n_places, table.places_known, boot, margin, eq, neq)
+
+
+def equivalence_p(mean: float, se: float, df: int, margin: float) -> tuple[float, float]:
+    """(TOST p, non-equivalence p) for a margin: TOST rejects |delta| >= margin (the larger of the two one-sided
+    p-values of delta <= -margin and delta >= margin); the other rejects |delta| <= margin on the side of the
+    estimate (the difference is resolved beyond the margin)."""
+    if se <= 0:
+        inside = abs(mean) < margin
+        return (0.0 if inside else 1.0), (0.0 if abs(mean) > margin else 1.0)
+    lower = float(stats.t.sf((mean + margin) / se, df))  # H0: delta <= -margin
+    upper = float(stats.t.cdf((mean - margin) / se, df))  # H0: delta >= +margin
+    beyond = float(stats.t.sf((abs(mean) - margin) / se, df))  # H0: |delta| <= margin, on the estimate's side
+    return max(lower, upper), beyond
+
+
+def holm(p_values: Sequence[float]) -> list[float]:
+    """Holm's step-down adjusted p-values (same order as given; NaN stays NaN and is not counted in the family).
+
+    The i-th smallest of m p-values becomes ``max_{j <= i} min(1, (m - j + 1) p_(j))``."""
+    p = np.asarray(p_values, dtype=np.float64)
+    ok = np.flatnonzero(~np.isnan(p))
+    out = np.full(p.shape, np.nan)
+    if ok.size:
+        order = ok[np.argsort(p[ok], kind="stable")]
+        m = len(order)
+        adj = np.minimum(1.0, (m - np.arange(m)) * p[order])
+        out[order] = np.maximum.accumulate(adj)
+    return [float(v) for v in out]
+
+
+def one_sample_t(values: Iterable[float | None], level: float = 0.95) -> Comparison:
+    """The seed rule for one value per seed (e.g. an active-triplet gap): mean, Student-t interval and two-sided
+    p-value of "the mean is 0" with ``S - 1`` degrees of freedom (None / NaN values skipped)."""
+    vals = [float(v) for v in values if v is not None and not math.isnan(float(v))]
+    s = len(vals)
+    if s < 2:
+        return Comparison(vals[0] if vals else math.nan, math.nan, math.nan, math.nan, s, NOT_RESOLVED, tuple(vals))
+    arr = np.asarray(vals)
+    mean, sd = float(arr.mean()), float(arr.std(ddof=1))
+    low, high, p = (float(v) for v in t_test(np.asarray(mean), np.asarray(sd / math.sqrt(s)), s - 1, level))
+    verdict = NOT_RESOLVED if not (low > 0 or high < 0) else BETTER if low > 0 else WORSE
+    return Comparison(mean, low, high, p, s, verdict, tuple(vals), sd, sd / math.sqrt(s), 0.0, s - 1)

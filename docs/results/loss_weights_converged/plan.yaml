@@ -1,0 +1,34 @@
+# Paper Tab. III at the converged budget (issue 26), planned before its runs: the paper's claim (alpha = 0.5,
+# beta = 0 against the fused loss alone, alpha = beta = 0), seeds 1-5 each, preset=converged; alpha = 0.2 and
+# 0.8 (beta = 0) as descriptive rows with seeds 1-3 (in no claim). The alpha = 0.5 row is the RGB + 3D arm of
+# modality_converged (one model in the paper's Tab. III and IV; report.shared_rows takes it when the setups
+# match), so it is not trained twice. Verdicts stay "pending" until every arm has every planned seed.
+#   python src/train.py experiment=minklocpp preset=converged loss.alpha=<a> loss.beta=0.0 seed=<s> +ablation.table=loss_weights_converged threads=1
+#   python src/report.py logs/train/runs/<date> --archive docs/results/loss_weights_converged
+table: loss_weights_converged
+dataset: synthetic
+budget: converged (preset=converged)
+preset: converged
+epochs: null
+seeds: [1, 2, 3, 4, 5]
+arms:
+  - row: α = 0, β = 0
+    overrides: experiment=minklocpp preset=converged loss.alpha=0.0 loss.beta=0.0 +ablation.table=loss_weights_converged
+    done: []
+  - row: α = 0.5, β = 0
+    overrides: the RGB + 3D arm of modality_converged (experiment=minklocpp preset=converged)
+    done: []
+  - row: α = 0.2, β = 0
+    overrides: experiment=minklocpp preset=converged loss.alpha=0.2 loss.beta=0.0 +ablation.table=loss_weights_converged
+    seeds: [1, 2, 3]
+    descriptive: true
+    done: []
+  - row: α = 0.8, β = 0
+    overrides: experiment=minklocpp preset=converged loss.alpha=0.8 loss.beta=0.0 +ablation.table=loss_weights_converged
+    seeds: [1, 2, 3]
+    descriptive: true
+    done: []
+claims:
+  - text: "the multi-head loss helps: α = 0.5, β = 0 beats the fused loss alone (α = β = 0)"
+  - text: "with the fused loss alone (α = β = 0) one modality dominates: fewer active triplets than the other on training data, more on validation data"
+  - text: "with the fused loss alone (α = β = 0) the active-triplet gap names RGB as the dominating modality: its overfitting gap (val − train active triplets) exceeds 3D's"

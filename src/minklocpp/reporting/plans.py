@@ -1,0 +1,176 @@
+"""Plans before the runs: which runs a table's verdicts are computed over (``docs/results/<table>/plan.yaml``).
+
+A plan names a claims table (``table``: the runs' ``ablation.table``; ``dataset``: their ``data.name``), its
+budget (``budget``: the label the claims table prints; ``preset``; ``epochs``: the ``trainer.max_epochs``
+every planned run must have, or null), the planned ``seeds``, the arms (each a row of the table as the report
+labels it, ``row``; the command-line ``overrides`` that train it; optional ``seeds`` of its own;
+``descriptive: true`` for a row in no claim; ``done``: the planned seeds already run) and the claims
+(``text``, exactly as the claims table words it, and ``margin`` in AR@1 points for an equivalence claim).
+
+The verdict of a planned table is computed over exactly the planned runs: the runs of the table whose row is
+an arm and whose seed is one of the arm's planned seeds. Every other run of the table is *exploratory*: shown,
+never in a verdict. A plan whose arms are not all done gives *pending* verdicts (an interim look would spend
+alpha that no rule here accounts for). ``done`` must list exactly the planned seeds the committed runs hold,
+so a plan file says which runs a later session still has to train.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import yaml
+
+from minklocpp.reporting.rows import row_of
+from minklocpp.reporting.runs import Run
+
+PLAN_FILE = "plan.yaml"
+
+
+@dataclass(frozen=True)
+class Arm:
+    """One planned row: its label in the table, how it is trained, its planned and done seeds."""
+
+    row: str
+    overrides: str
+    seeds: tuple[int, ...]
+    done: tuple[int, ...]
+    descriptive: bool = False
+
+
+@dataclass(frozen=True)
+class Plan:
+    """A table's plan (module docstring); ``path`` is the file it was read from."""
+
+    path: Path
+    table: str
+    dataset: str
+    budget: str
+    preset: str
+    epochs: int | None
+    seeds: tuple[int, ...]
+    arms: tuple[Arm, ...]
+    margins: dict[str, float | None] = field(default_factory=dict)
+    note: str = ""
+
+    @property
+    def complete(self) -> bool:
+        """Every arm has run every planned seed."""
+        return all(set(a.seeds) <= set(a.done) for a in self.arms)
+
+    @property
+    def progress(self) -> str:
+        """'12 of 15 planned runs done'."""
+        return f"{sum(len(a.done) for a in self.arms)} of {sum(len(a.seeds) for a in self.arms)} planned runs done"
+
+    def arm(self, row: str) -> Arm | None:
+        return next((a for a in self.arms if a.row == row), None)
+
+    def margin(self, text: str) -> float | None:
+        """The equivalence margin the plan states for the claim ``text`` (None: not an equivalence claim)."""
+        return self.margins.get(text)
+
+    def split(self, runs: Iterable[Run]) -> tuple[list[Run], list[Run]]:
+        """(planned runs, exploratory runs) of this plan's table.
+
+        Raises:
+            ValueError naming the plan file: a planned run of another budget (``epochs``), two runs of one arm
+                and seed, or ``done`` lists that differ from the planned seeds the runs hold.
+        """
+        planned, exploratory = [], []
+        held: dict[str, set[int]] = {a.row: set() for a in self.arms}
+        for r in runs:
+            arm = self.arm(row_of(self.table, r))
+            seed = int(r.seed) if r.seed is not None else 0
+            if arm is None or seed not in arm.seeds:
+                exploratory.append(r)
+                continue
+            epochs = (r.config.get("trainer") or {}).get("max_epochs")
+            if self.epochs is not None and epochs is not None and int(epochs) != self.epochs:
+                raise ValueError(f"{self.path}: arm '{arm.row}' seed {seed} ({r.path}) trained {epochs} epochs, "
+                                 f"the plan's budget is {self.epochs}")
+            if seed in held[arm.row]:
+                raise ValueError(f"{self.path}: arm '{arm.row}' has two runs with seed {seed} (one is {r.path})")
+            held[arm.row].add(seed)
+            planned.append(r)
+        for a in self.arms:
+            if held[a.row] != set(a.done):
+                raise ValueError(f"{self.path}: arm '{a.row}' lists done seeds {sorted(a.done)}, but the runs hold planned "
+                                 f"seeds {sorted(held[a.row])}; update its 'done' list")
+        return planned, exploratory
+
+
+def _ints(value: object, where: str) -> tuple[int, ...]:
+    if not isinstance(value, list) or not all(isinstance(v, int) and not isinstance(v, bool) for v in value):
+        raise ValueError(f"{where} must be a list of integer seeds, got {value!r}")
+    if len(set(value)) != len(value):
+        raise ValueError(f"{where} lists a seed twice: {value}")
+    return tuple(value)
+
+
+def load_plan(path: str | Path) -> Plan:
+    """Read and check one plan file (the module docstring's keys); ValueError naming the file and key."""
+    path = Path(path)
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as e:
+        raise ValueError(f"{path}: not valid YAML: {e}") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"{path}: expected a mapping with keys table, dataset, budget, seeds, arms, claims")
+    for key in ("table", "dataset", "budget", "preset", "seeds", "arms", "claims"):
+        if key not in data:
+            raise ValueError(f"{path}: no '{key}'")
+    for key in ("table", "dataset", "budget", "preset"):
+        if not isinstance(data[key], str) or not data[key]:
+            raise ValueError(f"{path}: '{key}' must be a non-empty string")
+    epochs = data.get("epochs")
+    if epochs is not None and (not isinstance(epochs, int) or isinstance(epochs, bool) or epochs < 1):
+        raise ValueError(f"{path}: 'epochs' must be a positive integer or null, got {epochs!r}")
+    seeds = _ints(data["seeds"], f"{path}: 'seeds'")
+    if not isinstance(data["arms"], list) or not data["arms"]:
+        raise ValueError(f"{path}: 'arms' must be a non-empty list")
+    arms = []
+    for i, a in enumerate(data["arms"]):
+        where = f"{path}: arms[{i}]"
+        if not isinstance(a, dict) or not isinstance(a.get("row"), str) or not isinstance(a.get("overrides"), str):
+            raise ValueError(f"{where} needs 'row' (the table's row label) and 'overrides' (strings)")
+        arm_seeds = _ints(a["seeds"], f"{where}.seeds") if "seeds" in a else seeds
+        done = _ints(a.get("done", []), f"{where}.done")
+        if set(done) - set(arm_seeds):
+            raise ValueError(f"{where}.done lists seeds {sorted(set(done) - set(arm_seeds))} that are not planned")
+        arms.append(Arm(a["row"], a["overrides"], arm_seeds, done, bool(a.get("descriptive", False))))
+    rows = [a.row for a in arms]
+    if len(set(rows)) != len(rows):
+        raise ValueError(f"{path}: an arm's row is listed twice")
+    margins: dict[str, float | None] = {}
+    if not isinstance(data["claims"], list):
+        raise ValueError(f"{path}: 'claims' must be a list")
+    for i, c in enumerate(data["claims"]):
+        if not isinstance(c, dict) or not isinstance(c.get("text"), str):
+            raise ValueError(f"{path}: claims[{i}] needs 'text' (the claim as the claims table words it)")
+        m = c.get("margin")
+        if m is not None and (isinstance(m, bool) or not isinstance(m, (int, float)) or not m > 0):
+            raise ValueError(f"{path}: claims[{i}].margin must be a positive number of AR@1 points, got {m!r}")
+        margins[c["text"]] = None if m is None else float(m)
+    return Plan(path, data["table"], data["dataset"], data["budget"], data["preset"], epochs, seeds, tuple(arms),
+                margins, str(data.get("note", "")))
+
+
+def find_plans(runs: Iterable[Run]) -> list[Plan]:
+    """The plan files of the runs' tables: ``plan.yaml`` in the folder holding a run (or its multirun folder),
+    and in the folders beside it (``docs/results/*/plan.yaml``: a planned table none of whose runs is done yet)."""
+    folders: set[Path] = set()
+    for r in runs:
+        for parent in list(r.path.resolve().parents)[:2]:
+            if (parent / PLAN_FILE).is_file():
+                folders.add(parent.parent)
+    files = sorted({p.resolve() for f in folders for p in f.glob(f"*/{PLAN_FILE}")})
+    plans = [load_plan(p) for p in files]
+    seen: dict[tuple[str, str], Path] = {}
+    for p in plans:
+        key = (p.dataset, p.table)
+        if key in seen:
+            raise ValueError(f"{p.path}: a second plan for table '{p.table}' of {p.dataset} (the first: {seen[key]})")
+        seen[key] = p.path
+    return plans
