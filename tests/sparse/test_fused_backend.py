@@ -1,8 +1,8 @@
 """FusedCpuBackend: its kernels against index-add references (repeated output rows, tails of every block size),
 and its convolutions, forward and backward, equal to the torch backend's; the calls it does not cover run the
-torch backend's code; a CPU without AVX-512 gets an error that names the way out.
+torch backend's code. The variants, threads and the fallbacks: test_fused_threads.py.
 
-Skipped with the reason when the kernels cannot be built here (no AVX-512 CPU or no C++ compiler)."""
+Skipped with the reason when the kernels cannot be built here (no AVX2 / AVX-512 CPU or no C++ compiler)."""
 
 from __future__ import annotations
 
@@ -146,18 +146,3 @@ def test_autocast_runs_the_torch_backends_code(ops) -> None:
         conv.backend = TorchBackend()
         plain = conv(x).F
     assert torch.equal(fused, plain)
-
-
-def test_without_avx512_a_warning_says_why_and_the_torch_backends_code_runs(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(fused_backend, "_kernels", None)
-    monkeypatch.setattr(fused_backend, "_unavailable", None)
-    monkeypatch.setattr(torch.backends.cpu, "get_cpu_capability", lambda: "AVX2")
-    monkeypatch.setattr(torch.cuda, "is_available", lambda: False)
-    with pytest.raises(RuntimeError, match=r"needs an AVX-512 CPU; this one offers AVX2.*sparse_backend=torch"):
-        fused_backend.kernels()
-    with pytest.warns(RuntimeWarning, match=r"offers AVX2.*the torch backend's code runs"):
-        backend = FusedCpuBackend()
-    coords, feats = random_voxels(1, 8, 0.3, seed=1, channels=16, dtype=torch.float32)
-    x = SparseTensor.from_batch(coords, feats)
-    weight = torch.randn(27, 16, 32)
-    assert torch.equal(backend.submanifold_conv(x, weight, 3).F, TorchBackend().submanifold_conv(x, weight, 3).F)
