@@ -2,6 +2,7 @@
 # Every swappable part of the paper is a config group; see README for the list.
 defaults:
   - _self_
+  - override hydra/job_logging: minklocpp
   - paths: default
   - data: synthetic
   # training augmentation: authors | none
@@ -10,10 +11,13 @@ defaults:
   # the sparse FPN of the cloud branch: minkloc (MinkLoc++) | minkloc3dv2
   - cloud_backbone: minkloc
   - cloud_block: eca
-  - sparse_backend: torch
+  # sparse convolutions: auto (the fastest that works here) | torch | fused_cpu | spconv
+  - sparse_backend: auto
   - cloud_pooling: gem
   - image_pooling: gem
   - fusion: concat
+  # in training, hide one modality from the fused descriptor: none | either | cloud | image (MinkLoc++v2)
+  - modality_dropout: none
   - loss: multi_head
   - optimizer: adam
   - scheduler: multistep
@@ -65,3 +69,6 @@ hydra:
     subdir: ${hydra.job.num}
   job:
     chdir: false
+  # Hydra's own files (.hydra/) are written by the task once its checks passed, and the log file only then
+  # (hydra/job_logging: minklocpp): a refused launch leaves its directory as it was (minklocpp/tasks/launch.py)
+  output_subdir: null

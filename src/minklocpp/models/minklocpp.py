@@ -9,6 +9,7 @@ from torch import nn
 
 from minklocpp.data.batch import Batch
 from minklocpp.models.encoders import CloudEncoder, ImageEncoder
+from minklocpp.models.modality_dropout import ModalityDropout
 
 
 @dataclass
@@ -36,6 +37,8 @@ class MinkLocPP(nn.Module):
         cloud_dim, image_dim: descriptor sizes of the branches (checked against the encoders).
         normalize_descriptors: L2-normalise both branches' descriptors (sets the encoders' ``normalize``;
             False leaves each encoder's own setting), so the fused one is built from unit descriptors.
+        modality_dropout: hides one modality from the fused descriptor for part of each training batch
+            (:class:`ModalityDropout`); needs both branches. None: no dropout.
     """
 
     def __init__(
@@ -46,13 +49,17 @@ class MinkLocPP(nn.Module):
         cloud_dim: int | None = None,
         image_dim: int | None = None,
         normalize_descriptors: bool = False,
+        modality_dropout: ModalityDropout | None = None,
     ) -> None:
         super().__init__()
         if cloud is None and image is None:
             raise ValueError("model: at least one of model.cloud / model.image must be set")
         if (cloud is not None and image is not None) != (fusion is not None):
             raise ValueError("model.fusion must be set exactly when both model.cloud and model.image are set")
+        if modality_dropout is not None and fusion is None:
+            raise ValueError("model.modality_dropout needs both branches (a fused descriptor); set it to null")
         self.cloud, self.image, self.fusion = cloud, image, fusion
+        self.modality_dropout = modality_dropout
         if normalize_descriptors:
             for encoder in (cloud, image):
                 if encoder is not None:
@@ -86,5 +93,8 @@ class MinkLocPP(nn.Module):
         if self.image is not None and batch.images is not None:
             image = self.image(batch.images)
         if self.fusion is not None and cloud is not None and image is not None:
-            fused = self.fusion(cloud, image)
+            if self.modality_dropout is not None:
+                fused = self.fusion(*self.modality_dropout(cloud, image))
+            else:
+                fused = self.fusion(cloud, image)
         return Descriptors(fused=fused, cloud=cloud, image=image)

@@ -1,0 +1,3 @@
+# @package model
+# no modality dropout (the paper's and the authors' MinkLoc++)
+modality_dropout: null
