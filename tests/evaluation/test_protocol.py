@@ -419,8 +419,10 @@ def test_evaluate_rejects_bad_descriptors():
         evaluate(layout, np.zeros((3, 2)))
     x = np.zeros((4, 2))
     x[2, 1] = np.inf
-    with pytest.raises(ValueError, match="element 2 is not"):
+    with pytest.raises(ValueError, match=r"1 of 4 evaluation elements are not finite \(NaN or inf; the first is element 2: "):
         evaluate(layout, x)
+    with pytest.raises(ValueError, match=r"^the 'cloud' descriptors of 1 of 4 .*refused, not scored"):
+        evaluate(layout, x, name="cloud")
 
 
 def test_from_positions_rejects_bad_input():

@@ -10,7 +10,7 @@ from omegaconf import OmegaConf
 
 from minklocpp.reporting.report import report, shared_rows, table_recipes, uses_v2_recipe
 from minklocpp.reporting.runs import Run
-from test_claims import _baseline, _head
+from test_claims import JITTER, _baseline, _head
 
 TRIPLET = "minklocpp.losses.triplet.MultiHeadBatchHardTripletLoss"
 SMOOTHAP = "minklocpp.losses.smoothap.MultiHeadTruncatedSmoothAP"
@@ -63,10 +63,10 @@ def test_v1_rows_are_borrowed_from_the_modality_table_only_at_the_same_budget():
 def test_recipe_claims_ask_whether_the_fusion_still_helps_on_the_v2_recipe():
     from minklocpp.reporting.claims import FAILS, HOLDS, UNRESOLVED, check_claims
 
-    runs = ([_run("3d", s, "cloud", 0.5, False) for s in SEEDS] + [_run("3dv2", s, "cloud", 0.52, True) for s in SEEDS]
+    runs = ([_run("3d", s, "cloud", 0.5, False) for s in SEEDS] + [_run("3dv2", s, "cloud", 0.52 + JITTER[s], True) for s in SEEDS]
             + [_run("pp", s, "multimodal", 0.9, False) for s in SEEDS] + [_run("ppv2", s, "multimodal", 0.8, True) for s in SEEDS])
     claims = {c.text: c.verdict for c in check_claims({"recipes": runs}, [])}
-    assert claims == {"MinkLoc3Dv2 beats MinkLoc3D": UNRESOLVED,  # 31 vs 30 hits of 60 per pair
+    assert claims == {"MinkLoc3Dv2 beats MinkLoc3D": UNRESOLVED,  # 30-33 vs 30 hits of 60 per pair, per seed
                       "MinkLoc++, v2 recipe beats MinkLoc3Dv2": HOLDS, "MinkLoc++, v2 recipe beats MinkLoc++": FAILS}
 
 
@@ -102,19 +102,21 @@ def test_the_converged_table_keeps_its_rows_and_claims_apart_from_the_standard_b
     assert "### The MinkLoc3Dv2 recipe and MinkLoc++, 60 epochs — synthetic, 6 runs" in text
     converged = text.split("60 epochs — synthetic", 1)[1]
     assert "− MinkLoc3D: -30.0" in converged
-    claims = {c.text: c.verdict for c in check_claims({"recipes": short[:3], "modality": short[3:], "recipes_converged": long_}, [])}
-    assert claims["MinkLoc3Dv2 beats MinkLoc3D, 60 epochs"] == FAILS
-    assert "MinkLoc3Dv2 beats MinkLoc3D" in claims
+    tables = {"recipes": short[:3], "modality": short[3:], "recipes_converged": long_}
+    claims = {(c.text, c.budget): c.verdict for c in check_claims(tables, [])}
+    assert claims[("MinkLoc3Dv2 beats MinkLoc3D", "60 epochs")] == FAILS
+    assert ("MinkLoc3Dv2 beats MinkLoc3D", "12 epochs") in claims
 
 
 def test_the_converged_table_is_labelled_with_the_epochs_its_runs_recorded():
-    """The longer table's title and claims name the runs' trainer.max_epochs, not a fixed budget."""
+    """The longer table's title and claims' budget name the runs' trainer.max_epochs (without a plan), not a fixed
+    budget."""
     from minklocpp.reporting.claims import check_claims
 
     long_ = ([_run("c3dv2", s, "cloud", 0.3, True, table="recipes_converged", epochs=90) for s in SEEDS]
              + [_run("c3d", s, "cloud", 0.6, False, table="recipes_converged", epochs=90) for s in SEEDS])
     assert "### The MinkLoc3Dv2 recipe and MinkLoc++, 90 epochs — synthetic, 6 runs" in report(long_)
-    assert "MinkLoc3Dv2 beats MinkLoc3D, 90 epochs" in {c.text for c in check_claims({"recipes_converged": long_}, [])}
+    assert ("MinkLoc3Dv2 beats MinkLoc3D", "90 epochs") in {(c.text, c.budget) for c in check_claims({"recipes_converged": long_}, [])}
     mixed = long_[:3] + [_run("c3d", s, "cloud", 0.6, False, table="recipes_converged", epochs=60) for s in SEEDS]
     assert "### The MinkLoc3Dv2 recipe and MinkLoc++, 60–90 epochs — synthetic, 6 runs" in report(mixed)
     assert check_claims({"recipes_converged": []}, []) == []

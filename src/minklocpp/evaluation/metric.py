@@ -100,7 +100,7 @@ class PlaceRecognitionMetric(Metric):
     def compute(self) -> dict[str, RecallResult]:
         """Results per name over all processes; names never given a descriptor are omitted."""
         ordered = self._ordered()
-        return {name: evaluate(self.evaluated_layout, d, self.num_neighbors) for name, d in ordered.items()}
+        return {name: evaluate(self.evaluated_layout, d, self.num_neighbors, name=name) for name, d in ordered.items()}
 
     @property
     def evaluated_layout(self) -> EvalLayout:

@@ -112,7 +112,24 @@ def one_percent_k(num_db: int) -> int:
 Ranker = Callable[[np.ndarray, np.ndarray, int], np.ndarray]
 
 
-def evaluate(layout: EvalLayout, descriptors: np.ndarray, num_neighbors: int = NUM_NEIGHBORS, ranker: Ranker | None = None) -> RecallResult:
+class NonFiniteDescriptorsError(ValueError):
+    """Some descriptors are NaN or inf: the run is refused, not scored (a NaN ranks nowhere, so a score would lie)."""
+
+
+def check_finite_descriptors(layout: EvalLayout, descriptors: np.ndarray, name: str | None) -> None:
+    """Raise :class:`NonFiniteDescriptorsError` naming the head ``name``, how many elements and the first one's
+    file if a row of the (N, D) ``descriptors`` of ``layout`` holds a NaN or inf."""
+    bad = ~np.isfinite(np.asarray(descriptors, dtype=np.float64)).all(axis=1)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        where = f"element {i}: {layout.rel_path[i]}" if i < len(layout) else f"element {i}"
+        what = f"the '{name}' descriptors" if name else "the descriptors"
+        raise NonFiniteDescriptorsError(f"{what} of {int(bad.sum())} of {len(bad)} evaluation elements are not "
+                                        f"finite (NaN or inf; the first is {where}); the run is refused, not scored")
+
+
+def evaluate(layout: EvalLayout, descriptors: np.ndarray, num_neighbors: int = NUM_NEIGHBORS, ranker: Ranker | None = None,
+             name: str | None = None) -> RecallResult:
     """Run the PointNetVLAD protocol on descriptors of every element of ``layout``.
 
     Args:
@@ -122,6 +139,8 @@ def evaluate(layout: EvalLayout, descriptors: np.ndarray, num_neighbors: int = N
         ranker: retrieval by another distance than L2 (training-free baselines such as Scan Context):
             ``ranker(db_elements, query_elements, k)`` -> (Q, k) int64 database positions, best first.
             The average similarity is then NaN (it is a dot product of descriptors).
+        name: the head the descriptors are of, for the message of :class:`NonFiniteDescriptorsError`
+            (raised if one is NaN or inf).
 
     Returns:
         The `RecallResult` (see the module docstring for the exact definitions).
@@ -134,9 +153,7 @@ def evaluate(layout: EvalLayout, descriptors: np.ndarray, num_neighbors: int = N
     if num_neighbors < 1:
         raise ValueError(f"num_neighbors must be >= 1, got {num_neighbors}")
     x64 = np.ascontiguousarray(x, dtype=np.float64)
-    if not np.isfinite(x64).all():
-        bad = int(np.flatnonzero(~np.isfinite(x64).all(axis=1))[0])
-        raise ValueError(f"descriptors must be finite; element {bad} is not")
+    check_finite_descriptors(layout, x64, name)
     k_max = int(num_neighbors)
     r = layout.num_runs
     pair_recall = np.full((r, r, k_max), np.nan)

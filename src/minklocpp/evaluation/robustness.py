@@ -79,5 +79,5 @@ def evaluate_corrupted(
             continue
         mixed = clean[used].copy()
         mixed[q_idx] = corrupted_queries[used]
-        out[name] = RobustResult(evaluate(layout, mixed), used)
+        out[name] = RobustResult(evaluate(layout, mixed, name=f"{used} (corrupted queries)"), used)
     return out

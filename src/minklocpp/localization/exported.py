@@ -5,8 +5,10 @@
 
 The folder holds one ``.onnx`` file per graph (``cloud``: raw points -> descriptor, ``cloud_voxels``:
 quantised voxels -> descriptor, ``image``, ``fused`` and ``fused_voxels``) and ``manifest.json``: the input pipeline, the
-descriptor sizes, the fingerprint of the network (the one a place index records, so an index refuses
-an export of another model) and the SHA-256 of every file, checked before a file is opened.
+descriptor sizes, the fingerprint of the network and the SHA-256 of every file, checked before a file is
+opened. The manifest is signed by nothing, so a place index does not trust its fingerprint: the localiser
+runs the graphs on the index's probe query and compares them with the descriptors the index's model gave
+(:mod:`minklocpp.localization.probe`).
 
 Trust: an ONNX file is a graph of standard operators that ONNX Runtime interprets; it cannot run Python.
 A TorchScript export (``format=torchscript``) is code: ``torch.jit.load`` runs what it contains, so this
@@ -76,10 +78,12 @@ class ExportedModel:
     Attributes:
         manifest: the parsed ``manifest.json``.
         sessions: graph name -> ``onnxruntime.InferenceSession``.
+        directory: the export folder it was loaded from (None: built in memory).
     """
 
     manifest: dict
     sessions: dict
+    directory: Path | None = None
 
     @classmethod
     def load(cls, directory: str | os.PathLike, threads: int | None = None) -> "ExportedModel":
@@ -109,11 +113,12 @@ class ExportedModel:
             except Exception as e:  # noqa: BLE001 - onnxruntime raises its own classes for a file it cannot read
                 why = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
                 raise DataFormatError(f"{path}: ONNX Runtime cannot load this graph ({why[:300]}); export the checkpoint again") from e
-        return cls(manifest, sessions)
+        return cls(manifest, sessions, directory)
 
     @property
     def fingerprint(self) -> str:
-        """The exported network's :func:`minklocpp.localization.localizer.model_fingerprint`."""
+        """The :func:`minklocpp.localization.localizer.model_fingerprint` the manifest declares (unsigned: a
+        place index checks what the graphs compute instead, :mod:`minklocpp.localization.probe`)."""
         return self.manifest["model_fingerprint"]
 
     @property

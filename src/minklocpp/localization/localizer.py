@@ -34,6 +34,7 @@ from minklocpp.data.transforms import ImageTransform
 from minklocpp.evaluation.robustness import fallback_descriptor
 from minklocpp.localization.exported import ExportedModel, default_export_dir
 from minklocpp.localization.index import IndexMismatchError, PlaceIndex
+from minklocpp.localization.probe import probe_mismatch
 
 
 def model_fingerprint(net: torch.nn.Module) -> str:
@@ -171,12 +172,51 @@ class Localization:
         return self.matches[0].position
 
 
+@torch.no_grad()
+def model_outputs(net: torch.nn.Module | ExportedModel, pipeline: QueryPipeline, cloud: np.ndarray | None, image: np.ndarray | None,
+                  device: torch.device | str = "cpu") -> dict[str, np.ndarray]:
+    """name -> (D,) float32 descriptors of one query (a cloud, an image or both) through ``pipeline``: the
+    eager network, or an export's voxel and image graphs fed with the same voxels and image."""
+    if isinstance(net, ExportedModel):
+        batch = pipeline.batch(cloud, image, "cpu")
+        voxels = None if batch.coords is None else batch.coords[:, 1:].numpy()
+        return net.describe(voxels=voxels, image=None if batch.images is None else batch.images.numpy())
+    out = net(pipeline.batch(cloud, image, device)).as_dict()
+    return {k: v[0].float().cpu().numpy() for k, v in out.items() if v is not None}
+
+
+def export_probe_error(net: ExportedModel, pipeline: QueryPipeline, probe: dict | None) -> str | None:
+    """Why the export ``net`` is not the model whose probe descriptors an index recorded (None: it is)."""
+    if not probe:
+        return "the index records no probe descriptors (it was built by an earlier version), so an export cannot be checked against it"
+    describers = {"voxel and image graphs": lambda c, i: model_outputs(net, pipeline, c, i)}
+    if "cloud" in net.sessions:  # the raw-point graphs (quantisation inside), fed the points the pipeline keeps
+        def raw(c: np.ndarray | None, i: np.ndarray | None) -> dict[str, np.ndarray]:
+            batch = pipeline.batch(None, i, "cpu")
+            return net.describe(points=None if c is None else c.astype(np.float32), image=None if batch.images is None else batch.images.numpy())
+
+        describers["raw-point graphs"] = raw
+    return probe_mismatch(probe, describers)
+
+
+class NonFiniteDescriptorError(ValueError):
+    """The model gave a NaN or inf descriptor for a query."""
+
+
 class Localizer:
     """A trained network, its query pipeline and a place index built by that same network."""
 
-    def __init__(self, net: torch.nn.Module | ExportedModel, index: PlaceIndex, pipeline: QueryPipeline, device: str | torch.device = "cpu") -> None:
-        """``net``: the network, or its ONNX export (:class:`ExportedModel`, run with ONNX Runtime on the CPU)."""
+    def __init__(self, net: torch.nn.Module | ExportedModel, index: PlaceIndex, pipeline: QueryPipeline, device: str | torch.device = "cpu",
+                 model_name: str | None = None) -> None:
+        """``net``: the network, or its ONNX export (:class:`ExportedModel`, run with ONNX Runtime on the CPU).
+        ``model_name``: how messages name the model (default: the export folder, else "the network").
+
+        An export is accepted only if its graphs reproduce the descriptors the index's model gave for the
+        index's probe query (:mod:`minklocpp.localization.probe`); its manifest's fingerprint is not trusted."""
         exported = isinstance(net, ExportedModel)
+        if model_name is None:
+            model_name = f"the export {net.directory}" if exported and net.directory is not None else "the network"
+        self.model_name = model_name
         fp = net.fingerprint if exported else model_fingerprint(net)
         if index.meta.get("model_fingerprint") != fp:
             raise IndexMismatchError(
@@ -187,6 +227,11 @@ class Localizer:
         for name, d in index.meta["dims"].items():
             if dims.get(name) != d:
                 raise IndexMismatchError(f"'{name}' descriptors: size {d} in the index, {dims.get(name)} from the model")
+        if exported:
+            why = export_probe_error(net, pipeline, index.meta.get("probe"))
+            if why is not None:
+                raise IndexMismatchError(f"{model_name} is not the model that built the index: {why}; export the checkpoint "
+                                         f"{index.meta.get('checkpoint')} with src/export.py, or rebuild the index with src/index.py")
         self.net, self.index, self.pipeline, self.device = net if exported else net.eval().to(device), index, pipeline, device
         self.query_check = QueryCheck.from_meta(index.meta)
 
@@ -200,17 +245,18 @@ class Localizer:
         index = PlaceIndex.load(index_dir)
         ckpt = Path(ckpt_path or index.meta.get("checkpoint") or "")
         if runtime == "onnx":
-            net = ExportedModel.load(export_dir or default_export_dir(ckpt, "onnx"))
+            folder = Path(export_dir or default_export_dir(ckpt, "onnx"))
+            net, name = ExportedModel.load(folder), f"the ONNX export {folder}"
         elif runtime != "torch":
             raise ValueError(f"runtime={runtime!r}: choose 'torch' or 'onnx'")
         elif not ckpt.is_file():
             raise FileNotFoundError(f"{index_dir}: the checkpoint {ckpt} that built this index is not there; pass ckpt_path")
         else:
-            net, _ = load_network(ckpt)
+            (net, _), name = load_network(ckpt), f"the checkpoint {ckpt}"
         p = index.meta["pipeline"]
         size = tuple(p["image_size"]) if p.get("image_size") else None
         quantizer = quantizer_from_spec(p.get("quantizer"))  # only the suite's quantisers are built
-        return cls(net, index, QueryPipeline(p["quantization_step"], p["max_points"], size, p.get("seed", 0), quantizer), device)
+        return cls(net, index, QueryPipeline(p["quantization_step"], p["max_points"], size, p.get("seed", 0), quantizer), device, name)
 
     @torch.no_grad()
     def describe(self, cloud: np.ndarray | None = None, image: np.ndarray | None = None) -> tuple[str, np.ndarray]:
@@ -225,12 +271,11 @@ class Localizer:
             used = next(iter(self.index.indexes))
             if (used == "cloud" and cloud is None) or (used == "image" and image is None):
                 raise ValueError(f"this is a {used}-only model: give a {used}")
-        batch = self.pipeline.batch(cloud, image, "cpu" if isinstance(self.net, ExportedModel) else self.device)
-        if isinstance(self.net, ExportedModel):  # the same voxels and image, through the exported graphs
-            voxels = None if batch.coords is None else batch.coords[:, 1:].numpy()
-            return used, self.net.describe(voxels=voxels, image=None if batch.images is None else batch.images.numpy())[used]
-        out = self.net(batch).as_dict()
-        return used, out[used][0].float().cpu().numpy()
+        desc = model_outputs(self.net, self.pipeline, cloud, image, self.device)[used]
+        if not np.isfinite(desc).all():
+            raise NonFiniteDescriptorError(f"{self.model_name} gave a non-finite '{used}' descriptor (NaN or inf) for this query; "
+                                           "no match is reported (is the model diverged, or the query broken?)")
+        return used, desc
 
     def localize(self, cloud: np.ndarray | str | os.PathLike | None = None, image: np.ndarray | str | os.PathLike | None = None, k: int = 5,
                  check_input: bool = True) -> Localization:

@@ -156,3 +156,19 @@ class MultiHeadTripletLoss(nn.Module):
                 term = weights[name] * stats.loss
                 total = term if total is None else total + term
         return LossOutput(total, heads, weights)
+
+
+class NonFiniteLossError(FloatingPointError):
+    """A training loss is NaN or inf: the run stops (its weights would be spoilt by the step)."""
+
+
+def check_finite_loss(out: LossOutput, where: str) -> None:
+    """Raise :class:`NonFiniteLossError` if ``out.total`` is NaN or inf, naming ``where`` (the step) and the heads
+    whose loss is not finite, with their weights; a None total (no weighted head) passes."""
+    if out.total is None or bool(torch.isfinite(out.total.detach()).all()):
+        return
+    bad = [f"'{name}' (weight {out.weights.get(name, 0.0):g}, loss {float(s.loss.detach()):g})"
+           for name, s in out.heads.items() if not bool(torch.isfinite(s.loss.detach()).all())]
+    heads = f"the non-finite head loss: {', '.join(bad)}" if bad else "every head's loss is finite, their weighted sum is not"
+    raise NonFiniteLossError(f"training stopped: the loss is {float(out.total.detach()):g} at {where}; {heads}. No step was taken "
+                             "with it; lower the learning rate, check the data (validate.py) or resume from an earlier checkpoint")

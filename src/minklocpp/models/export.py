@@ -25,6 +25,7 @@ import copy
 import io
 import warnings
 
+import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import nn
@@ -171,3 +172,22 @@ def to_torchscript(graph: nn.Module, example: tuple[torch.Tensor, ...]) -> bytes
         traced = torch.jit.trace(graph, example, check_trace=False)
     torch.jit.save(traced, buf)
     return buf.getvalue()
+
+
+def surface_cloud(num_points: int, seed: int) -> np.ndarray:
+    """(N, 3) float32 points on a ground plane and a few box walls in [-1, 1] (what submaps look like:
+    surfaces, so kernel maps have neighbours), for checking an export."""
+    rng = np.random.default_rng(seed)
+    n_ground = num_points // 3
+    ground = np.c_[rng.uniform(-1, 1, (n_ground, 2)), rng.normal(-0.8, 0.005, n_ground)]
+    walls = []
+    per_box = (num_points - n_ground) // 4
+    for _ in range(4):
+        lo, size = rng.uniform(-0.9, 0.3, 3), rng.uniform(0.2, 0.6, 3)
+        axis = rng.integers(0, 3, per_box)
+        p = lo + rng.uniform(0, 1, (per_box, 3)) * size
+        side = rng.integers(0, 2, per_box)
+        p[np.arange(per_box), axis] = lo[axis] + side * size[axis]
+        walls.append(p)
+    pts = np.concatenate([ground, *walls, rng.uniform(-1, 1, (num_points - n_ground - 4 * per_box, 3))])
+    return np.clip(pts, -1, 1).astype(np.float32)

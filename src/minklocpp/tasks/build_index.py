@@ -13,7 +13,8 @@ from tqdm import tqdm
 
 from minklocpp.data.quantize import spec_of
 from minklocpp.localization.index import PlaceIndex
-from minklocpp.localization.localizer import index_cloud_stats, model_fingerprint
+from minklocpp.localization.localizer import QueryPipeline, index_cloud_stats, model_fingerprint, model_outputs
+from minklocpp.localization.probe import record_probe
 from minklocpp.tasks.common import load_for_evaluation
 
 log = logging.getLogger(__name__)
@@ -44,7 +45,21 @@ def build_index(cfg: DictConfig) -> Path:
                           "max_points": dm.max_points, "image_size": list(size) if size else None, "seed": dm.seed}}
     if dm.use_cloud:  # what a query submap must look like (localize.py refuses others, e.g. a float32 file)
         meta["cloud"] = index_cloud_stats([Path(dm.files.cloud_root) / layout.rel_path[i] for i in db], dm.num_points)
-    index = PlaceIndex.build({k: np.concatenate(v) for k, v in vectors.items()}, layout.position[db], runs, [layout.rel_path[i] for i in db], index_type, meta)
+    vecs = {k: np.concatenate(v) for k, v in vectors.items()}
+    for name, v in vecs.items():  # a diverged checkpoint: refused here, naming it, before anything is written
+        bad = ~np.isfinite(v).all(axis=1)
+        if bad.any():
+            first = layout.rel_path[db[int(np.flatnonzero(bad)[0])]]
+            raise ValueError(f"ckpt_path: {ckpt}: the '{name}' descriptors of {int(bad.sum())} of {len(v)} database places are not finite "
+                             f"(NaN or inf; the first: {first}); no index was written")
+    # the model's answer to the probe query: an ONNX export must reproduce it to be used with this index
+    p = meta["pipeline"]
+    pipeline = QueryPipeline(p["quantization_step"], p["max_points"], tuple(size) if size else None, p["seed"], dm.quantizer)
+    try:
+        meta["probe"] = record_probe(lambda c, i: model_outputs(net, pipeline, c, i), set(net.descriptor_dims), p["max_points"])
+    except ValueError as e:
+        raise ValueError(f"ckpt_path: {ckpt}: {e}; no index was written") from e
+    index = PlaceIndex.build(vecs, layout.position[db], runs, [layout.rel_path[i] for i in db], index_type, meta)
     out = index.save(cfg.out)
     print(f"place index of {len(index)} places ({', '.join(f'{k}: {d}-d' for k, d in index.meta['dims'].items())}, "
           f"{index.meta['index_type']['type']}) written to {out.resolve()}")

@@ -12,6 +12,7 @@ import torch
 from tqdm import tqdm
 from omegaconf import DictConfig
 
+from minklocpp.evaluation.protocol import NonFiniteDescriptorsError
 from minklocpp.evaluation.robustness import evaluate_corrupted
 from minklocpp.heads import HEADS
 from minklocpp.io import atomic_write_json
@@ -35,7 +36,10 @@ def evaluate(cfg: DictConfig) -> dict:
                                     model_config=meta.model_config, modality_config=meta.modality_config, input_config=meta.input_config)
     trainer = hydra.utils.instantiate(cfg.trainer, logger=build_logger(cfg), callbacks=[], plugins=[SafeCheckpointIO()])
     module.checkpoint_path = str(path)
-    trainer.test(module, datamodule=datamodule)
+    try:
+        trainer.test(module, datamodule=datamodule)
+    except NonFiniteDescriptorsError as e:  # a diverged checkpoint: refused before results.json is written
+        raise NonFiniteDescriptorsError(f"ckpt_path: {path}: {e}; no results were written") from e
     print(f"\n{cfg.data.name} / {cfg.data.loader.test_set} set, checkpoint {path}")
     print(results_table(module.last_results))
     corruptions = select_corruptions(cfg, corruption_names)

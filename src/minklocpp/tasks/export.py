@@ -4,13 +4,15 @@ Writes the graphs of :mod:`minklocpp.models.export` (the cloud branch from raw p
 voxels, kernel maps included; the image branch; the fused model) and ``manifest.json``, each file
 atomically, into ``<run>/export/<format>/`` (or ``out``). Before anything is written every graph is run
 on clouds of several sizes and compared with the eager network; an export further than ``tolerance``
-from it is refused. The manifest is written last (an older one is removed first), so a folder with a
-manifest always holds the files it lists.
+from it is refused, and so is one where the network or a graph gives NaN or inf (a diverged checkpoint).
+The manifest is written last (an older one is removed first), so a folder with a manifest always holds
+the files it lists.
 """
 
 from __future__ import annotations
 
 import logging
+import math
 import time
 from pathlib import Path
 from typing import Any
@@ -27,6 +29,7 @@ from minklocpp.io import atomic_write_bytes, atomic_write_json
 from minklocpp.localization.exported import MANIFEST, MANIFEST_VERSION, default_export_dir, sha256_bytes
 from minklocpp.localization.localizer import model_fingerprint
 from minklocpp.models.export import ONNX_OPSET, SIGNATURES, export_graphs, to_onnx, to_torchscript
+from minklocpp.models.export import surface_cloud  # noqa: F401  (the check clouds; imported from here too)
 
 log = logging.getLogger(__name__)
 
@@ -36,25 +39,6 @@ TRUST = {
     "torchscript": "TorchScript files are code: torch.jit.load runs what they contain. Load only files you exported "
                    "yourself (trusted artefacts); the suite itself never loads a TorchScript file it did not just write.",
 }
-
-
-def surface_cloud(num_points: int, seed: int) -> np.ndarray:
-    """(N, 3) float32 points on a ground plane and a few box walls in [-1, 1] (what submaps look like:
-    surfaces, so kernel maps have neighbours), for checking an export."""
-    rng = np.random.default_rng(seed)
-    n_ground = num_points // 3
-    ground = np.c_[rng.uniform(-1, 1, (n_ground, 2)), rng.normal(-0.8, 0.005, n_ground)]
-    walls = []
-    per_box = (num_points - n_ground) // 4
-    for _ in range(4):
-        lo, size = rng.uniform(-0.9, 0.3, 3), rng.uniform(0.2, 0.6, 3)
-        axis = rng.integers(0, 3, per_box)
-        p = lo + rng.uniform(0, 1, (per_box, 3)) * size
-        side = rng.integers(0, 2, per_box)
-        p[np.arange(per_box), axis] = lo[axis] + side * size[axis]
-        walls.append(p)
-    pts = np.concatenate([ground, *walls, rng.uniform(-1, 1, (num_points - n_ground - 4 * per_box, 3))])
-    return np.clip(pts, -1, 1).astype(np.float32)
 
 
 def voxelize(points: np.ndarray, step: float, quantizer: Any = None) -> np.ndarray:
@@ -111,6 +95,24 @@ def _reference(name: str, eager: dict[str, torch.Tensor]) -> list[torch.Tensor]:
     return [eager.get("image")] if name == "image" else [eager.get("cloud")]
 
 
+class NonFiniteExportError(RuntimeError):
+    """The network, or a graph exported from it, gives NaN or inf on the check clouds."""
+
+
+def max_abs_difference(got: list[torch.Tensor], ref: list[torch.Tensor | None]) -> float:
+    """max |g - r| over paired outputs; NaN-aware: ``inf`` if any difference is NaN or inf (Python's
+    ``max(0.0, nan)`` is 0.0, so a plain running maximum would let a NaN pass as 0)."""
+    worst = 0.0
+    for g, r in zip(got, ref):
+        if r is None:
+            continue
+        d = (g.double() - r.double()).abs()
+        if not bool(torch.isfinite(d).all()):
+            return math.inf
+        worst = max(worst, float(d.max()))
+    return worst
+
+
 def export_network(net: torch.nn.Module, input_config: dict, out_dir: str | Path, fmt: str = "onnx", *, checkpoint: str | None = None,
                    primary: str | None = None, check_points: tuple[int, ...] | None = None, tolerance: float = 1e-4) -> Path:
     """Export ``net`` (a MinkLocPP in any mode; it is not changed) with its input pipeline ``input_config``
@@ -136,6 +138,12 @@ def export_network(net: torch.nn.Module, input_config: dict, out_dir: str | Path
         clouds = [surface_cloud(n, seed=i) for i, n in enumerate(sizes)]
         eager = [eager_descriptors(net, c if net.cloud is not None else None, im if net.image is not None else None, step, quantizer)
                  for c, im in zip(clouds, images)]
+        source = checkpoint or "this network"
+        for n, ref in zip(sizes, eager):  # a diverged (NaN / inf) network has nothing to export
+            for head, v in ref.items():
+                if not bool(torch.isfinite(v).all()):
+                    raise NonFiniteExportError(f"export: {source}: the network's '{head}' descriptor of a {n}-point check cloud is "
+                                               f"not finite (NaN or inf); nothing was exported (did its training diverge?)")
         files: dict[str, bytes] = {}
         checks: dict[str, float] = {}
         for name, graph in graphs.items():
@@ -144,10 +152,13 @@ def export_network(net: torch.nn.Module, input_config: dict, out_dir: str | Path
             data = to_onnx(graph, name, example) if fmt == "onnx" else to_torchscript(graph, example)
             run = _runner(fmt, name, data)
             worst = 0.0
-            for cloud, image, ref in zip(clouds, images, eager):
+            for n, cloud, image, ref in zip(sizes, clouds, images, eager):
                 got = run(*_inputs(name, cloud, image, step, quantizer))
-                for g, r in zip(got, _reference(name, ref)):
-                    worst = max(worst, float((g.float() - r.float()).abs().max()))
+                for out, g in zip(SIGNATURES[name][1], got):
+                    if not bool(torch.isfinite(g).all()):
+                        raise NonFiniteExportError(f"export: {source}: the {fmt} graph '{name}' emits non-finite values (NaN or inf) "
+                                                   f"in '{out}' on a {n}-point check cloud; nothing was exported")
+                worst = max(worst, max_abs_difference(got, _reference(name, ref)))
             if not worst <= tolerance:
                 raise RuntimeError(f"export: the {fmt} graph '{name}' differs from the eager network by {worst:.3g} (> {tolerance})")
             log.info("%s graph %s: %d bytes in %.1f s, max |exported - eager| = %.2g", fmt, name, len(data), time.perf_counter() - t0, worst)

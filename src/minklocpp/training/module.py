@@ -18,10 +18,10 @@ from minklocpp.data.layout import EvalLayout
 from minklocpp.evaluation.protocol import RecallResult
 from minklocpp.heads import HEADS
 from minklocpp.io import atomic_write, atomic_write_json
-from minklocpp.losses.triplet import MultiHeadTripletLoss
+from minklocpp.losses.triplet import MultiHeadTripletLoss, check_finite_loss
 from minklocpp.models.minklocpp import MinkLocPP
 from minklocpp.models.pooling import GeM
-from minklocpp.training.staged_backward import manual_staged_step, step_schedulers
+from minklocpp.training.staged_backward import manual_staged_step, step_label, step_schedulers
 from minklocpp.training.stats import EpochStats, HeadEpochSummary
 
 log = logging.getLogger(__name__)
@@ -147,7 +147,8 @@ class PlaceRecognitionModule(L.LightningModule):
             return None
         if self.batch_split_size is None:
             out = self._loss(batch)
-        else:
+            check_finite_loss(out, step_label(self, batch_idx))  # NaN / inf: the run stops before the backward
+        else:  # checked inside, before the optimiser step
             out = manual_staged_step(self, batch, batch_idx, self.batch_split_size)
         self.stats["train"].update(out)
         bs = batch.batch_size

@@ -27,7 +27,7 @@ import torch
 from torch import nn
 
 from minklocpp.data.batch import Batch
-from minklocpp.losses.triplet import LossOutput
+from minklocpp.losses.triplet import LossOutput, check_finite_loss
 
 if TYPE_CHECKING:
     import lightning as L
@@ -137,10 +137,16 @@ def manual_staged_step(module: "L.LightningModule", batch: Batch, batch_idx: int
     opt = module.optimizers()
     opt.zero_grad()
     out = staged_backward(module.net, batch, module.loss, chunk_size, backward=module.manual_backward)
+    check_finite_loss(out, step_label(module, batch_idx))  # before the step: the weights stay as they were
     if out.total is not None:
         opt.step()
     step_schedulers(module, batch_idx)
     return out
+
+
+def step_label(module: "L.LightningModule", batch_idx: int) -> str:
+    """``step <global step> (epoch <e>, batch <b>)``: where a training message happened."""
+    return f"step {module.global_step} (epoch {module.current_epoch}, batch {batch_idx})"
 
 
 def step_schedulers(module: "L.LightningModule", batch_idx: int) -> None:
