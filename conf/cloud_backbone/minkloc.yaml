@@ -8,4 +8,4 @@ planes: [32, 64, 64]
 layers: [1, 1, 1]
 num_top_down: 1
 conv0_kernel_size: 5
-# block: group cloud_block (eca | basic); backend: group sparse_backend (torch | spconv)
+# block: group cloud_block (eca | basic); backend: group sparse_backend (auto | torch | fused_cpu | spconv)

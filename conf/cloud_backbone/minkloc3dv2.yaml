@@ -9,4 +9,4 @@ planes: [64, 128, 64, 32]
 layers: [1, 1, 1, 1]
 num_top_down: 2
 conv0_kernel_size: 5
-# block: group cloud_block (eca | basic); backend: group sparse_backend (torch | spconv)
+# block: group cloud_block (eca | basic); backend: group sparse_backend (auto | torch | fused_cpu | spconv)

@@ -2,12 +2,13 @@
 
 Public API:
     SparseTensor, CoordinateSet                      -- tensor.py, coordinates.py
-    TorchBackend (default), SpconvBackend, FusedCpuBackend, SparseBackend -- backends.py, spconv_backend.py,
-                                                                             fused_backend.py (+ cpu_kernels.cpp)
+    AutoBackend (the default: the fastest that works here), TorchBackend, SpconvBackend, FusedCpuBackend,
+    SparseBackend -- auto_backend.py, backends.py, spconv_backend.py, fused_backend.py (+ cpu_kernels*.{cpp,h})
     SubmanifoldConv3d, StridedConv3d, TransposedConv3d, SparseBatchNorm, SparseReLU, ECALayer -- nn.py
     segment_sum, segment_mean, segment_max, segment_pad, segment_count -- segment.py
 """
 
+from minklocpp.sparse.auto_backend import AutoBackend
 from minklocpp.sparse.backends import SparseBackend, TorchBackend
 from minklocpp.sparse.coordinates import CoordinateSet, KeyCodec
 from minklocpp.sparse.fused_backend import FusedCpuBackend
@@ -26,6 +27,7 @@ from minklocpp.sparse.spconv_backend import SpconvBackend
 from minklocpp.sparse.tensor import SparseTensor
 
 __all__ = [
+    "AutoBackend",
     "CoordinateSet",
     "ECALayer",
     "FusedCpuBackend",

@@ -4,7 +4,7 @@ A backend holds no parameters; the modules in ``minklocpp.sparse.nn`` own the we
 ``(K, C_in, C_out)`` and pass them in. Pick one in a Hydra config with its ``_target_``:
 
     backend:
-      _target_: minklocpp.sparse.TorchBackend      # or SpconvBackend, or FusedCpuBackend (fused CPU kernels)
+      _target_: minklocpp.sparse.AutoBackend      # or TorchBackend, SpconvBackend, FusedCpuBackend (fused CPU kernels)
 """
 
 from __future__ import annotations

@@ -13,6 +13,7 @@ from minklocpp.tasks.config_checks import check_train_config
 from minklocpp.tasks.resume import FINISHED_FILE, Resume, ResumeError, check_weights_fit, mark_finished, prepare_resume
 from minklocpp.tasks.run_lock import RunLock
 from minklocpp.reporting.report import floor_table
+from minklocpp.sparse.auto_backend import write_backend_record
 from minklocpp.tasks.common import build_callbacks, build_datamodule, build_logger, build_module, results_table, setup_runtime
 from minklocpp.training.checkpoint_guard import CheckpointGuard, SafeCheckpointIO, checkpoint_dirs, probe_writable
 
@@ -61,6 +62,8 @@ def _fit_and_test(cfg: DictConfig, resume: Resume | None, out: Path) -> float | 
     if trainer.logger:
         trainer.logger.log_hyperparams(_flat_hparams(cfg))
     trainer.fit(module, datamodule=datamodule, ckpt_path=str(resume.ckpt) if resume else None)
+    if trainer.is_global_zero:  # which sparse-convolution backend ran (sparse_backend=auto chooses per machine)
+        write_backend_record(module.net, out)
 
     value = trainer.callback_metrics.get(cfg.optimized_metric)
     value = float(value) if value is not None else None
