@@ -1,4 +1,4 @@
-"""Benchmark of the MinkFPN cloud branch: pure-PyTorch sparse convs vs spconv, on CPU.
+"""Benchmark of the MinkFPN cloud branch: pure-PyTorch sparse convs and the fused kernels vs spconv, on CPU.
 
 Workload: a batch of synthetic clouds whose points lie on surfaces (ground, building facades,
 boxes, cylinders), coordinates in [-1, 1], quantised at 0.01 as in MinkLoc++ (about one point per
@@ -6,12 +6,13 @@ voxel). One iteration = build a fresh SparseTensor (so kernel maps are built ins
 in training) + MinkFPN forward + backward of a loss on the per-sample mean descriptor.
 
 Each implementation runs in its own subprocess (honest peak RSS, clean thread settings):
-torch backend at 1 and 2 threads, spconv at 1 thread (its only correct CPU setting), and the fused CPU
-kernels (FusedCpuBackend) at 1 thread. Same inputs
-and weights everywhere. Timed iterations are interleaved round-robin across the subprocesses, so
-load from other users of a shared machine hits all implementations alike; ``cpu_per_wall`` (process
-CPU time / wall time per iteration, about 1.6 for an unhindered 2-thread run) shows when a run was
-starved. Prints one JSON object.
+spconv at 1 thread (its only correct CPU setting), the torch backend at 1 and 2 threads, and the fused CPU
+kernels (FusedCpuBackend, on torch's intra-op threads) with their AVX-512 variant at 1 and 2 threads and their
+AVX2 + FMA variant at 1 thread (forced with MINKLOCPP_FUSED_ISA; a worker whose CPU lacks the variant fails
+with the reason). Same inputs and weights everywhere. Timed iterations are interleaved round-robin across the
+subprocesses, so load from other users of a shared machine hits all implementations alike; ``cpu_per_wall``
+(process CPU time / wall time per iteration, about 1.6 for an unhindered 2-thread run; ``median_cpu_per_wall``
+sums it up) and the load averages before and after show when a run was starved. Prints one JSON object.
 
     python benchmarks/sparse_conv.py            # batch 32 x 4096 points, a few minutes on 2 cores
     python benchmarks/sparse_conv.py --quick    # small, < 30 s
@@ -39,6 +40,7 @@ import torch
 
 from minklocpp.models.cloud import MinkFPN
 from minklocpp.sparse import (
+    AutoBackend,
     FusedCpuBackend,
     SparseTensor,
     SpconvBackend,
@@ -55,9 +57,13 @@ IMPLEMENTATIONS: dict[str, tuple[str, int | str, dict[str, str]]] = {
     "torch_1thread": ("torch", 1, {}),
     "torch_2threads": ("torch", 2, {}),
     "spconv_1thread": ("spconv", 1, {}),
-    # the torch backend's maps with the fused AVX-512 kernels (FusedCpuBackend, compiled on first use)
-    "fused_1thread": ("fused", 1, {}),
-    "fused_2threads": ("fused", 2, {}),  # the kernels run on one thread; the centre products, BN, ECA on two
+    # the torch backend's maps with the fused kernels (FusedCpuBackend, compiled on first use), each variant forced
+    "fused_avx512_1thread": ("fused", 1, {"MINKLOCPP_FUSED_ISA": "avx512"}),
+    "fused_avx512_2threads": ("fused", 2, {"MINKLOCPP_FUSED_ISA": "avx512"}),
+    "fused_avx2_1thread": ("fused", 1, {"MINKLOCPP_FUSED_ISA": "avx2"}),
+    "fused_avx2_2threads": ("fused", 2, {"MINKLOCPP_FUSED_ISA": "avx2"}),
+    # sparse_backend=auto, the default: what it chose is in the worker's stats ("auto_choice")
+    "auto_2threads": ("auto", 2, {}),
     # libgomp's default active waiting spins when another process holds a core; passive waiting
     # does not (slower on an idle machine, far faster on a contended one). Opt-in via --only.
     "torch_2threads_passive_wait": ("torch", 2, {"OMP_WAIT_POLICY": "PASSIVE"}),
@@ -65,7 +71,8 @@ IMPLEMENTATIONS: dict[str, tuple[str, int | str, dict[str, str]]] = {
     # starts (minklocpp.training.threads); OMP_NUM_THREADS is left unset for it
     "torch_auto": ("torch", "auto", {}),
 }
-DEFAULT_IMPLEMENTATIONS = ["torch_1thread", "torch_2threads", "spconv_1thread", "fused_1thread"]
+DEFAULT_IMPLEMENTATIONS = ["spconv_1thread", "torch_1thread", "torch_2threads", "fused_avx512_1thread",
+                           "fused_avx512_2threads", "fused_avx2_1thread"]
 
 
 def _plane(origin: list[float], u: list[float], v: list[float]) -> tuple[str, tuple]:
@@ -130,7 +137,12 @@ def _worker(impl: str, args: argparse.Namespace, out_dir: Path) -> None:
     coords, feats = make_batch(args.batch, args.points, args.seed)
     if backend_name == "fused":
         fused_backend.kernels()  # fail (with the reason) where they cannot be built, rather than time the torch code
-    backend = {"torch": TorchBackend, "spconv": SpconvBackend, "fused": FusedCpuBackend}[backend_name]()
+    backends = {"torch": TorchBackend, "spconv": SpconvBackend, "fused": FusedCpuBackend, "auto": AutoBackend}
+    backend = backends[backend_name]()
+    forced = IMPLEMENTATIONS[impl][2].get("MINKLOCPP_FUSED_ISA")
+    if forced and backend.isa != forced:
+        raise RuntimeError(f"{impl}: this CPU runs the {backend.isa} kernels, not {forced} "
+                           f"(it has {fused_backend.cpu_isas()})")
     torch.manual_seed(0)
     model = MinkFPN(out_channels=128, backend=backend)
     rss_before = _rss_mb()
@@ -164,6 +176,10 @@ def _worker(impl: str, args: argparse.Namespace, out_dir: Path) -> None:
         "peak_rss_mb": round(peak, 1),
         "peak_rss_increase_mb": round(peak - rss_before, 1),
     }
+    if backend_name == "fused":
+        stats["isa"] = backend.isa
+    if backend_name == "auto":
+        stats["auto_choice"] = backend.choices
     if backend_name in ("torch", "fused"):
         stats["kernel_maps_ms"] = round(_time_kernel_maps(coords, feats, args.batch), 1)
     (out_dir / f"{impl}.json").write_text(json.dumps(stats))
@@ -356,17 +372,21 @@ def main() -> None:
     }
     coords, feats = make_batch(args.batch, args.points, args.seed)
     results["voxels_per_cloud_by_stride"] = _voxel_stats(coords, feats, args.batch)
-    load_before = os.getloadavg()[0]
+    load_before = os.getloadavg()
     with tempfile.TemporaryDirectory() as tmp:
         out_dir = Path(tmp)
         results.update(_measure(impls, args, out_dir))
         outputs = {i: torch.load(out_dir / f"{i}.pt") for i in impls if (out_dir / f"{i}.pt").exists()}
-    results["load_average_before_after"] = [round(load_before, 2), round(os.getloadavg()[0], 2)]
-    base = results.get("spconv_1thread", {})
-    if "median_ms" in base:
-        for impl in impls:
-            if impl != "spconv_1thread" and "median_ms" in results[impl]:
-                results[impl]["ratio_vs_spconv_1thread"] = round(results[impl]["median_ms"] / base["median_ms"], 3)
+    # 1-, 5- and 15-minute load averages (/proc/loadavg) before and after the timed rounds: other users' work
+    results["load_average_before_after"] = [[round(v, 2) for v in load_before], [round(v, 2) for v in os.getloadavg()]]
+    for ref in ("spconv_1thread", "torch_1thread"):  # the torch backend where spconv is not installed
+        base = results.get(ref, {})
+        if "median_ms" in base:
+            for impl in impls:
+                if impl != ref and "median_ms" in results[impl]:
+                    results[impl][f"ratio_vs_{ref}"] = round(results[impl]["median_ms"] / base["median_ms"], 3)
+    results["median_cpu_per_wall"] = {i: round(statistics.median(r["cpu_per_wall"]), 2) for i, r in results.items()
+                                      if isinstance(r, dict) and r.get("cpu_per_wall")}
     if "spconv_1thread" in outputs:
         ref = outputs["spconv_1thread"]
         for impl, out in outputs.items():
