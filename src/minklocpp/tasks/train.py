@@ -12,6 +12,7 @@ from omegaconf import DictConfig, OmegaConf
 from minklocpp.tasks.config_checks import check_train_config
 from minklocpp.tasks.resume import FINISHED_FILE, Resume, ResumeError, check_weights_fit, mark_finished, prepare_resume
 from minklocpp.tasks.run_lock import RunLock
+from minklocpp.tasks.run_log import follow_run_log
 from minklocpp.reporting.report import floor_table
 from minklocpp.sparse.auto_backend import write_backend_record
 from minklocpp.tasks.common import build_callbacks, build_datamodule, build_logger, build_module, results_table, setup_runtime
@@ -44,6 +45,9 @@ def train(cfg: DictConfig) -> float | None:
 
 
 def _fit_and_test(cfg: DictConfig, resume: Resume | None, out: Path) -> float | None:
+    if resume is not None and trainer_is_rank_zero():
+        # the resumed epochs belong in the run's own train.log, wherever this launch's directory is
+        follow_run_log(resume.run_dir)
     setup_runtime(cfg)
     callbacks = build_callbacks(cfg) + [CheckpointGuard()]
     if not cfg.trainer.get("fast_dev_run"):
