@@ -250,3 +250,20 @@ def test_a_setting_added_to_the_suite_after_a_run_does_not_keep_its_row_apart_bu
     new.config.data.name = "synthetic"
     new.results["fused"]["num_queries"] = 2 * QUERIES + 1  # another test set under the same name
     assert not same_setup(old, new, ("model.fusion",))
+
+
+def test_the_summary_puts_budgets_side_by_side_and_flags_a_verdict_that_depends_on_the_budget():
+    from minklocpp.reporting.claims import PENDING, Claim, summary_table
+
+    def claim(text: str, budget: str, verdict: str) -> Claim:
+        return Claim(text, "paper", "beats", [], (), budget=budget, verdict=verdict)
+
+    text = summary_table([claim("a", "12 epochs", HOLDS), claim("a", "converged", FAILS),
+                          claim("b", "12 epochs", UNRESOLVED), claim("b", "converged", FAILS),
+                          claim("c", "12 epochs", HOLDS), claim("c", "converged", HOLDS),
+                          claim("d", "12 epochs", HOLDS), claim("d", "converged", PENDING), claim("e", "12 epochs", HOLDS)])
+    assert "| claim | paper | 12 epochs | converged | depends on the budget |" in text
+    assert "| a | paper | holds | does not hold | **yes** |" in text
+    assert "| b | paper | not resolved | does not hold | resolved only at converged |" in text
+    assert "| c | paper | holds | holds | no |" in text
+    assert "| d | paper | holds | pending | — |" in text and "| e | paper | holds | — | — |" in text

@@ -461,11 +461,22 @@ def summary_table(claims: list[Claim]) -> str:
     for text, per in by_text.items():
         verdicts = [per[b].verdict if b in per else "—" for b in budgets]
         decided = {v for v in verdicts if v in final}
-        flag = "**yes**" if len(decided) > 1 else "no" if len(decided) == 1 and all(v in final for v in verdicts) else "—"
+        judged = [v for v in verdicts if v != "—"]
+        if PENDING in judged or len(judged) < 2:
+            flag = "—"
+        elif len(decided) > 1:
+            flag = "**yes**"
+        elif decided and all(v in final for v in judged):
+            flag = "no"
+        elif decided:
+            flag = "resolved only at " + ", ".join(b for b, v in zip(budgets, verdicts) if v in final)
+        else:
+            flag = "no (resolved at none)"
         paper = next(iter(per.values())).paper
         rows.append([text, paper] + verdicts + [flag])
-    note = ("Verdict depends on the budget: yes when two budgets give different final verdicts (holds / does not hold / "
-            "equivalent), no when every budget gives the same, — when a budget has none yet.")
+    note = ("Depends on the budget: yes when two budgets give different final verdicts (holds / does not hold / "
+            "equivalent); no when every budget gives the same; resolved only at the budgets named; — while a budget's "
+            "plan is pending or the claim has one budget.")
     return _md(["claim", "paper"] + budgets + ["depends on the budget"], rows) + "\n\n" + note
 
 
