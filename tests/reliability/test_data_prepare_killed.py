@@ -112,3 +112,17 @@ def test_a_markerless_staging_folder_is_removed_only_when_it_is_recognisably_a_d
     (mine / "x" / "1.bin").write_bytes(b"\0" * 24)
     assert clean_staging(tmp_path) == [old]
     assert (foreign / "thesis.txt").read_text() == "not a submap" and (mine / "x" / "1.bin").is_file()
+
+
+def test_temporary_files_of_a_killed_writer_are_removed_and_a_live_ones_kept(tmp_path):
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    (tmp_path / "images" / "run0").mkdir(parents=True)
+    stale = [tmp_path / f".training_queries.pickle.{dead.pid}.0a1b2c3d.tmp",
+             tmp_path / "images" / "run0" / f".1400000000000000.png.{dead.pid}.ffffffff.tmp"]
+    live = tmp_path / f".custom_evaluation_query.pickle.{os.getpid()}.0a1b2c3d.tmp"
+    other = tmp_path / ".notes.tmp"  # not an atomic-write name
+    for f in [*stale, live, other]:
+        f.write_bytes(b"half")
+    assert sorted(clean_staging(tmp_path)) == sorted(stale)
+    assert live.is_file() and other.is_file() and not any(f.exists() for f in stale)

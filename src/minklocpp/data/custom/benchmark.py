@@ -32,6 +32,7 @@ import json
 import logging
 import os
 import pickle
+import re
 import shutil
 import time
 import zlib
@@ -122,13 +123,16 @@ def _us(t: np.ndarray) -> np.ndarray:
 # the submaps are built in <prepared_dir>/.staging-<pid>/, which holds STAGING_MARKER (who builds it) first
 STAGING_PREFIX = ".staging-"
 STAGING_MARKER = "minklocpp_staging.json"
+# .<name>.<pid>.<8 hex>.tmp: the temporary name of minklocpp.io.atomic_write
+_ATOMIC_TMP = re.compile(r"^\..+\.(\d+)\.[0-9a-f]{8}\.tmp$")
 
 
 def clean_staging(out: Path) -> list[Path]:
     """Remove what a killed prepare left in ``out``: every ``.staging-<pid>`` folder whose marker names a
     process of this host that has ended (a folder of the old, markerless scheme: its PID is free here and it
-    holds nothing but ``.bin`` submaps). Returns the folders removed; raises ``FileExistsError`` naming a
-    staging folder that a running prepare (or one on another host, which cannot be checked) still owns."""
+    holds nothing but ``.bin`` submaps), and the temporary files of its atomic writes (the PID in their name
+    is free here) in ``out`` and ``out/images/<run>/``. Returns what was removed; raises ``FileExistsError``
+    naming a staging folder that a running prepare (or one on another host, which cannot be checked) still owns."""
     removed: list[Path] = []
     if not out.is_dir():
         return removed
@@ -159,6 +163,13 @@ def clean_staging(out: Path) -> list[Path]:
         log.warning("%s: removed the staging folder of a prepare that was killed (%s)", folder,
                     f"pid {owner.get('pid')}" if isinstance(owner, dict) else "no marker")
         removed.append(folder)
+    # the temporary files of atomic writes (minklocpp.io.atomic_write) a killed prepare was making
+    for folder in [out, *sorted(p for p in (out / "images").glob("*") if p.is_dir())]:
+        for f in folder.glob(".*.tmp") if folder.is_dir() else []:
+            m = _ATOMIC_TMP.match(f.name)
+            if m and f.is_file() and process_is_gone(process_identity(int(m.group(1)))) is True:
+                f.unlink(missing_ok=True)
+                removed.append(f)
     return removed
 
 
