@@ -36,7 +36,8 @@ def refused(proc: subprocess.CompletedProcess, *needles: str) -> str:
     line = last_line(proc)
     assert proc.returncode == 1, f"exit {proc.returncode}\n{proc.stderr[-3000:]}"
     assert all(n in line for n in needles), f"last line {line!r} lacks {needles}\n{proc.stderr[-3000:]}"
-    assert "Traceback" not in proc.stderr and not line.startswith(("  File", "Set the environment")), proc.stderr[-3000:]
+    assert "Traceback" not in proc.stderr, proc.stderr[-3000:]
+    assert not line.startswith(("  File", "Set the environment")), line
     return line
 
 
@@ -44,7 +45,8 @@ def refused(proc: subprocess.CompletedProcess, *needles: str) -> str:
 
 def custom_overrides(raw: Path, tmp: Path) -> list[str]:
     return ["data=custom", f"data.root={raw}", f"data.prepared_dir={tmp / 'prep'}", "data.loader.num_points=64",
-            "data.benchmark.pipeline.ground_removal=false", "data.benchmark.pipeline.min_range=0", "data.benchmark.test_regions=[]",
+            "data.benchmark.pipeline.ground_removal=false", "data.benchmark.pipeline.min_range=0",
+            "data.benchmark.test_regions=[]",
             "data.benchmark.train_runs=[]", f"paths.log_dir={tmp / 'logs'}", f"paths.data_dir={tmp / 'data'}"]
 
 
@@ -97,7 +99,8 @@ def index_dir(tmp_path: Path) -> Path:
 
 
 def _tree(folder: Path) -> dict[str, str]:
-    return {str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(folder.rglob("*")) if p.is_file()}
+    return {str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(folder.rglob("*")) if p.is_file()}
 
 
 def _localize(index_dir: Path, *args: str) -> subprocess.CompletedProcess:
@@ -119,7 +122,8 @@ def _export(folder: Path, graph: bytes, drop: str | None = None) -> Path:
 
     folder.mkdir(parents=True)
     (folder / "cloud.onnx").write_bytes(graph)
-    manifest = {"manifest_version": MANIFEST_VERSION, "format": "onnx", "model_fingerprint": "0" * 64, "descriptor_dims": {"cloud": 8},
+    manifest = {"manifest_version": MANIFEST_VERSION, "format": "onnx", "model_fingerprint": "0" * 64,
+                "descriptor_dims": {"cloud": 8},
                 "input_pipeline": {"points": {"quantization_step": 0.01}},
                 "graphs": {"cloud": {"file": "cloud.onnx", "sha256": hashlib.sha256(graph).hexdigest()}}}
     manifest.pop(drop, None)
@@ -131,14 +135,16 @@ def _export(folder: Path, graph: bytes, drop: str | None = None) -> Path:
 def test_an_export_manifest_missing_a_key_names_the_manifest_and_the_key(index_dir, tmp_path, key):
     export = _export(tmp_path / "export", b"any", drop=key)
     before = _tree(export)
-    refused(_localize(index_dir, "--runtime", "onnx", "--export", str(export)), f"{export / 'manifest.json'}: no '{key}'")
+    proc = _localize(index_dir, "--runtime", "onnx", "--export", str(export))
+    refused(proc, f"{export / 'manifest.json'}: no '{key}'")
     assert _tree(export) == before
 
 
 def test_a_garbage_onnx_file_names_the_file(index_dir, tmp_path):
     export = _export(tmp_path / "export", b"this is not a protobuf \x00\xff" * 20)
     before = _tree(export)
-    refused(_localize(index_dir, "--runtime", "onnx", "--export", str(export)), f"{export / 'cloud.onnx'}: ONNX Runtime cannot load")
+    proc = _localize(index_dir, "--runtime", "onnx", "--export", str(export))
+    refused(proc, f"{export / 'cloud.onnx'}: ONNX Runtime cannot load")
     assert _tree(export) == before
 
 
@@ -156,8 +162,8 @@ def test_a_full_disk_during_a_checkpoint_save_names_the_checkpoint(tiny_pnv, tmp
 
 def test_an_unknown_lr_override_is_refused_naming_the_key_and_the_submodules(tiny_pnv, tmp_path):
     run_dir = tmp_path / "run"
-    proc = run_script("train.py", tiny_overrides(tiny_pnv, tmp_path, run_dir) + ["trainer.max_epochs=1", "+module.lr_overrides.imgae=1e-3"],
-                      extra_env=ENV)
+    overrides = tiny_overrides(tiny_pnv, tmp_path, run_dir) + ["trainer.max_epochs=1", "+module.lr_overrides.imgae=1e-3"]
+    proc = run_script("train.py", overrides, extra_env=ENV)
     refused(proc, "module.lr_overrides.imgae: unknown submodule", "cloud, image, fusion")
     assert not (run_dir / "checkpoints").exists() and not (tmp_path / "prepared").exists()  # refused before any work
 

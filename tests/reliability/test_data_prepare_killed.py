@@ -55,7 +55,8 @@ def _killed_prepare(raw: Path, prep: Path, tmp: Path) -> Path:
     script = tmp / "killed.py"
     script.write_text(KILLED)
     env = {**os.environ, "PYTHONPATH": str(REPO / "src"), "OMP_NUM_THREADS": "1"}
-    proc = subprocess.run([sys.executable, str(script), str(raw), str(prep)], capture_output=True, text=True, env=env, timeout=300)
+    proc = subprocess.run([sys.executable, str(script), str(raw), str(prep)], capture_output=True, text=True, env=env,
+                          timeout=300)
     assert proc.returncode == -signal.SIGKILL, proc.stderr[-3000:]
     (staging,) = prep.glob(".staging-*")
     assert json.loads((staging / STAGING_MARKER).read_text())["pid"] == int(staging.name.split("-")[1])
@@ -88,7 +89,8 @@ def test_a_live_prepares_staging_folder_is_refused_by_name_and_kept(raw, tmp_pat
         staging.mkdir(parents=True)
         (staging / STAGING_MARKER).write_text(json.dumps(process_identity(live.pid)))
         (staging / "half.bin").write_bytes(b"\0" * 24)
-        with pytest.raises(FileExistsError, match=rf"{staging}: a prepare \(pid {live.pid} on host .*\) is preparing this folder now"):
+        why = rf"{staging}: a prepare \(pid {live.pid} on host .*\) is preparing this folder now"
+        with pytest.raises(FileExistsError, match=why):
             _bench(raw, prep).prepare(progress=False)
         assert sorted(p.name for p in prep.rglob("*")) == sorted([staging.name, STAGING_MARKER, "half.bin"])
     finally:

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import threading
 import time
-from pathlib import Path
 
 import optuna
 import pytest
@@ -30,8 +29,9 @@ def test_a_sweep_killed_with_minus_9_and_restarted_at_once_completes_every_trial
     storage = f"sqlite:///{db}"
     marker = tmp_path / "killed_once"
     command = tiny_overrides(tiny_pnv, tmp_path) + [
-        "hparams_search=loss_weights", "debug=fast_dev_run", f"hydra.sweeper.storage={storage}", f"hydra.sweep.dir={tmp_path / 'sweep'}",
-        "hydra.sweeper.n_trials=1", "+callbacks.kill._target_=fault_helpers.KillOnce", f"+callbacks.kill.marker={marker}"]
+        "hparams_search=loss_weights", "debug=fast_dev_run", f"hydra.sweeper.storage={storage}",
+        f"hydra.sweep.dir={tmp_path / 'sweep'}", "hydra.sweeper.n_trials=1",
+        "+callbacks.kill._target_=fault_helpers.KillOnce", f"+callbacks.kill.marker={marker}"]
     first = run("train.py", command, timeout=900)
     assert first.returncode == -9 and marker.is_file(), first.stderr[-3000:]
     (zombie,) = optuna.load_study(study_name=STUDY, storage=storage).trials
@@ -55,7 +55,8 @@ def _beating(storage, trial_id: int, stop: threading.Event, every_s: float) -> N
 
 
 def test_a_trial_of_another_host_is_judged_by_its_heartbeat_within_one_window(tmp_path):
-    from hydra_plugins.minklocpp_study.resumable_optuna import FAIL_REASON, HEARTBEAT, WORKER, fail_stale_trials, stale_window
+    from hydra_plugins.minklocpp_study.resumable_optuna import (FAIL_REASON, HEARTBEAT, WORKER, fail_stale_trials,
+                                                                 stale_window)
     from minklocpp.io import process_identity
 
     assert stale_window(30) == 37.5

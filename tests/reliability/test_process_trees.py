@@ -78,13 +78,15 @@ def test_killing_the_generator_ends_its_workers_and_their_writes(tmp_path, sig):
     script = tmp_path / "generate.py"
     script.write_text(SCRIPT)
     out = tmp_path / "out"
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(REPO / "src"), os.environ.get("PYTHONPATH", "")]), "OMP_NUM_THREADS": "1"}
+    env = {**os.environ, "OMP_NUM_THREADS": "1",
+           "PYTHONPATH": os.pathsep.join([str(REPO / "src"), os.environ.get("PYTHONPATH", "")])}
     proc = subprocess.Popen([sys.executable, str(script), str(out / "benchmark"), str(out / "images")],
                             env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     workers: set[int] = set()
     try:
         # both workers started and the first files are written: the pool is busy mid-dataset
-        assert _wait(lambda: len(_children(proc.pid)) >= 2 and any(out.rglob("*.png")) and any(out.rglob("*.bin")), 120), \
+        busy = lambda: len(_children(proc.pid)) >= 2 and any(out.rglob("*.png")) and any(out.rglob("*.bin"))  # noqa: E731
+        assert _wait(busy, 120), \
             "the generator wrote nothing in 120 s"
         workers = _children(proc.pid)
         proc.send_signal(sig)
@@ -105,7 +107,8 @@ def test_killing_the_generator_ends_its_workers_and_their_writes(tmp_path, sig):
         assert proc.returncode == -signal.SIGKILL
     else:
         # the parent stopped the pool itself: exit status of the signal, no temporary file left behind
-        assert proc.returncode == (128 + signal.SIGTERM if sig == signal.SIGTERM else -signal.SIGINT), proc.stderr[-2000:]
+        expected = 128 + signal.SIGTERM if sig == signal.SIGTERM else -signal.SIGINT
+        assert proc.returncode == expected, proc.stderr[-2000:]
         assert not [p for p in after if p.endswith(".tmp")]
     assert not (out / "benchmark" / "synthetic.json").exists()  # an interrupted dataset is never marked complete
 

@@ -92,7 +92,8 @@ def fail_stale_trials(study: optuna.Study, stale_after_s: float, now: float | No
         return failed
     poll = min(1.0, stale_after_s / 10) if poll_s is None else float(poll_s)
     log.info("trials %s are RUNNING with a recent heartbeat, from workers that cannot be checked from this host: "
-             "waiting up to %.1f s for their next heartbeat", sorted(t.number for t, _ in watch.values()), stale_after_s)
+             "waiting up to %.1f s for their next heartbeat", sorted(t.number for t, _ in watch.values()),
+             stale_after_s)
     while watch:
         time.sleep(poll)
         for trial_id, (t, last) in list(watch.items()):
@@ -225,8 +226,8 @@ class _ResumableImpl(OptunaSweeperImpl):
                                     directions=self._get_directions(), load_if_exists=True)
         stale = fail_stale_trials(study, self.stale_after_s, wait=True)
         if stale:
-            log.warning("study %s: trials %s were RUNNING, but their worker died (it ended, or no heartbeat for %g s): marked FAIL",
-                        study.study_name, stale, self.stale_after_s)
+            log.warning("study %s: trials %s were RUNNING, but their worker died (it ended, or no heartbeat "
+                        "for %g s): marked FAIL", study.study_name, stale, self.stale_after_s)
         counts = counted_trials(study)
         done = counts["complete"] + counts["pruned"] + counts["running"]
         to_go = max(self.total_trials - done, 0)

@@ -112,7 +112,8 @@ class ExportedModel:
                 sessions[name] = ort.InferenceSession(data, options, providers=["CPUExecutionProvider"])
             except Exception as e:  # noqa: BLE001 - onnxruntime raises its own classes for a file it cannot read
                 why = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
-                raise DataFormatError(f"{path}: ONNX Runtime cannot load this graph ({why[:300]}); export the checkpoint again") from e
+                raise DataFormatError(f"{path}: ONNX Runtime cannot load this graph ({why[:300]}); "
+                                      "export the checkpoint again") from e
         return cls(manifest, sessions, directory)
 
     @property

@@ -196,7 +196,8 @@ class PlaceIndex:
                 idx.indexes[name] = faiss.read_index(str(path))
             except RuntimeError as e:  # FAISS reports a damaged file as a RuntimeError with its C++ trace
                 why = re.sub(r"^Error in .*? at \S+:\d+: ", "", (str(e).strip().splitlines() or [""])[0])
-                raise DataFormatError(f"{path}: not a readable FAISS index (damaged or truncated{': ' + why[:200] if why else ''}); "
+                detail = f": {why[:200]}" if why else ""
+                raise DataFormatError(f"{path}: not a readable FAISS index (damaged or truncated{detail}); "
                                       "rebuild the index with src/index.py") from e
             if idx.indexes[name].ntotal != len(idx):
                 raise DataFormatError(f"{path}: holds {idx.indexes[name].ntotal} vectors, meta.json says {len(idx)}")

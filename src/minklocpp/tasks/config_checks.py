@@ -144,12 +144,12 @@ def check_lr_overrides(cfg: DictConfig) -> None:
     if rates in (None, _ABSENT):
         return
     if not OmegaConf.is_dict(rates):
-        raise ConfigError(f"module.lr_overrides must map submodule names ({', '.join(LR_OVERRIDE_NAMES)}) to learning rates, "
-                          f"got {rates!r}")
+        raise ConfigError(f"module.lr_overrides must map submodule names ({', '.join(LR_OVERRIDE_NAMES)}) to "
+                          f"learning rates, got {rates!r}")
     for name in rates:
         if name not in LR_OVERRIDE_NAMES:
-            raise ConfigError(f"module.lr_overrides.{name}: unknown submodule; the network's are {', '.join(LR_OVERRIDE_NAMES)} "
-                              "(a misspelt name would train that branch at optimizer.lr)")
+            raise ConfigError(f"module.lr_overrides.{name}: unknown submodule; the network's are "
+                              f"{', '.join(LR_OVERRIDE_NAMES)} (a misspelt name would train that branch at optimizer.lr)")
         _number(cfg, f"module.lr_overrides.{name}", minimum=0, strict_min=True)
 
 

@@ -131,8 +131,8 @@ def read_pcd(path: str | os.PathLike) -> np.ndarray:
         # every point is a line of the body: a header claiming more than that is refused before any allocation
         lines = body.count(b"\n") + (0 if body.endswith(b"\n") or not body else 1)
         if points > lines:
-            raise DataFormatError(f"{path}: PCD header says {points} points (POINTS / WIDTH x HEIGHT), the ascii body has "
-                                  f"only {lines} lines")
+            raise DataFormatError(f"{path}: PCD header says {points} points (POINTS / WIDTH x HEIGHT), the ascii "
+                                  f"body has only {lines} lines")
     try:
         if kind == "ascii":
             table = np.loadtxt(io.BytesIO(body), dtype=np.float64, ndmin=2, max_rows=points) if points else np.zeros((0, len(cols)))
@@ -356,14 +356,15 @@ def _plausible_rows(path: Path, table: np.ndarray, lines: Sequence[int] | int, c
     if far.any():
         i = int(np.flatnonzero(far.any(axis=1))[0])
         value = float(table[i, list(coords)][far[i]][0])
-        raise DataFormatError(f"{path}:{line(i)}: position {value:g} m is beyond +-{MAX_COORDINATE_M:g} m, no place in any "
-                              f"frame on Earth ({int(far.any(axis=1).sum())} rows; a unit or column mix-up?)")
+        raise DataFormatError(f"{path}:{line(i)}: position {value:g} m is beyond +-{MAX_COORDINATE_M:g} m, no place "
+                              f"in any frame on Earth ({int(far.any(axis=1).sum())} rows; a unit or column mix-up?)")
     if time_col is not None:
         late = np.abs(table[:, time_col] * float(time_unit_s)) > MAX_TIME_S
         if late.any():
             i = int(np.flatnonzero(late)[0])
-            raise DataFormatError(f"{path}:{line(i)}: time {float(table[i, time_col]):g} x {float(time_unit_s):g} s is beyond "
-                                  f"+-{MAX_TIME_S:g} s ({int(late.sum())} rows; data.benchmark.poses.time_unit_s?)")
+            t = float(table[i, time_col])
+            raise DataFormatError(f"{path}:{line(i)}: time {t:g} x {float(time_unit_s):g} s is beyond +-{MAX_TIME_S:g} s "
+                                  f"({int(late.sum())} rows; data.benchmark.poses.time_unit_s?)")
 
 
 def _read_rows(path: Path, columns: int, what: str) -> tuple[np.ndarray, list[int]]:
