@@ -167,3 +167,11 @@ def test_a_checkpoint_trained_with_fused_cpu_loads_and_runs_under_the_torch_back
         torch.testing.assert_close(descriptor(loaded), descriptor(plain), rtol=0, atol=0)
         monkeypatch.undo()
         torch.testing.assert_close(descriptor(net), descriptor(plain), rtol=1e-5, atol=1e-6)
+
+
+def test_the_probe_runs_inside_validations_inference_mode(fused_ok) -> None:
+    """threads=auto may move to a new thread count during validation: the first convolution there decides."""
+    with torch.inference_mode():
+        assert auto_backend.self_check(FusedCpuBackend()) is None
+        ms = auto_backend.measure({"torch": TorchBackend()}, rounds=1)
+    assert list(ms) == ["torch"] and ms["torch"] > 0

@@ -16,12 +16,14 @@ backends hold no weights), so it loads, evaluates and exports anywhere: the mach
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import os
 import platform
 import statistics
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -96,12 +98,21 @@ class _Probe(torch.nn.Module):
         return [y.F.detach()] + [layer.weight.grad for layer in self.layers]
 
 
+@contextlib.contextmanager
+def _probing() -> Iterator[None]:
+    """Where the probe runs: with autograd (also inside validation's inference mode or no_grad), without
+    autocast, and on a copy of the global random stream (the layers' default initialisation draws from it:
+    the run's own draws stay as they were)."""
+    with torch.random.fork_rng(devices=[]), torch.inference_mode(False), torch.enable_grad(), \
+            torch.autocast("cpu", enabled=False):
+        yield
+
+
 def self_check(backend: SparseBackend, reference: SparseBackend | None = None) -> str | None:
     """None when ``backend`` computes the probe's output and weight gradients as ``reference`` (the torch
     backend) does, within SELF_CHECK_RTOL of each tensor's largest magnitude; else what differs."""
     coords, feats = _surface_voxels(clouds=1, size=24, seed=1)
-    # the layers' default initialisation draws from the global generator: the run's own draws stay as they were
-    with torch.random.fork_rng(devices=[]), torch.enable_grad(), torch.autocast("cpu", enabled=False):
+    with _probing():
         got = _Probe(backend).run(coords, feats)
         want = _Probe(reference or TorchBackend()).run(coords, feats)
     names = ["output"] + [f"weight gradient {i}" for i in range(len(got) - 1)]
@@ -120,7 +131,7 @@ def measure(backends: dict[str, SparseBackend], rounds: int = 5, budget_s: float
     coords, feats = _surface_voxels()
     times: dict[str, list[float]] = {name: [] for name in backends}
     start_all = time.perf_counter()
-    with torch.random.fork_rng(devices=[]), torch.enable_grad(), torch.autocast("cpu", enabled=False):
+    with _probing():
         probes = {name: _Probe(b) for name, b in backends.items()}
         for r in range(rounds + 1):
             for name, probe in probes.items():
