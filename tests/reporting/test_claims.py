@@ -131,7 +131,8 @@ def test_aggregation_claims_and_the_rendered_table():
     fc = claims["an FC layer or an MLP after the concatenation does not help (it lowers AR@1)"]
     assert fc.verdict == HOLDS and fc.family == "Tab. VI, 12 epochs (2 claims)"
     text = claims_table(list(claims.values()))
-    assert text.count("\n|") == 3 and "**not resolved**" in text and "**holds**" in text
+    assert text.count("\n|") == 3 and "**not resolved** (MDE " in text and " at 3 seeds) | 2/3 |" in text and "**holds**" in text
+    assert "| **holds** | 3/3 | Tab. VI, 12 epochs (2 claims) |" in text  # the FC row only (no MLP run)
 
 
 def test_a_tie_is_equivalent_within_its_margin_and_does_not_hold_beyond_it():

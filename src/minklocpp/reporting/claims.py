@@ -439,15 +439,33 @@ def _budget_order(budget: str) -> tuple[int, str]:
 
 def claims_table(claims: list[Claim]) -> str:
     """Markdown: claim, the paper's numbers, verdict, the suite's evidence, the run folders (one budget)."""
-    rows = [[c.text, c.paper, f"**{c.verdict}**", c.family or "—", c.evidence, ", ".join(f"`{p}`" for p in c.runs)]
+    rows = [[c.text, c.paper, _verdict_cell(c), _same_sign(c), c.family or "—", c.evidence, ", ".join(f"`{p}`" for p in c.runs)]
             for c in claims]
     note = ("Family: the claims whose p-values Holm's correction adjusts together (one table at one budget). " +
         "Evidence: AR@1 mean ± std [95 % CI] over seeds of each arm; each test: the difference A − B in AR@1 points, "
         "its 95 % t-interval over seeds (seeds × places, docs/statistics.md), p-value and Holm-adjusted p over the "
-        "family, in how many seeds the difference has the mean's sign, the place-clustered bootstrap SE of each seed's "
-        "difference (a diagnostic) and, for a claim not resolved, the minimal detectable effect (80 % power, α = 0.05) "
-        "at the planned seeds.")
-    return _md(["claim (paper, Sec. IV)", "paper", "verdict", "family (Holm)", "suite", "runs"], rows) + "\n\n" + note
+        "family, in how many seeds the difference has the mean's sign (also the column same sign), the place-clustered "
+        "bootstrap SE of each seed's difference (a diagnostic) and, for a claim not resolved, the minimal detectable "
+        "effect (MDE: 80 % power, α = 0.05) at the planned seeds.")
+    return (_md(["claim (paper, Sec. IV)", "paper", "verdict", "same sign", "family (Holm)", "suite", "runs"], rows)
+            + "\n\n" + note)
+
+
+def _verdict_cell(c: Claim) -> str:
+    """'**holds**', or '**not resolved** (MDE 14.5 at 3 seeds)': the largest minimal detectable effect of its tests
+    (a claim of several tests is resolved only when all are) at the planned seeds."""
+    if c.verdict != UNRESOLVED:
+        return f"**{c.verdict}**"
+    s = c.planned_seeds or max((t.comparison.n_seeds for t in c.tests if t.comparison), default=0)
+    mdes = [t.comparison.mde(s) for t in c.tests if t.comparison is not None]
+    mdes = [m for m in mdes if m == m]
+    return f"**{c.verdict}** (MDE {max(mdes):.1f} at {s} seeds)" if mdes else f"**{c.verdict}**"
+
+
+def _same_sign(c: Claim) -> str:
+    """'3/3' per test: in how many seeds the difference has the mean's sign."""
+    cells = [f"{t.comparison.same_sign}/{t.comparison.n_seeds}" for t in c.tests if t.comparison is not None]
+    return ", ".join(cells) or "—"
 
 
 def summary_table(claims: list[Claim]) -> str:
