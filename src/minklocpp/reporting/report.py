@@ -5,6 +5,11 @@ its row and column are read from the run's own config (modality, pooling, fusion
 no file names or labels need to agree. Cells are mean ± std over the runs that share them (seeds).
 Runs without a table are listed in a plain table of AR@1 / AR@1% per descriptor.
 
+A table with a plan (``docs/results/<table>/plan.yaml``, `minklocpp.reporting.plans`) shows its planned runs,
+its budget, and the runs beyond the plan in a table of their own (exploratory). Paired comparisons are
+`minklocpp.reporting.statistics.paired_t` (seeds x places), each on its own; the claims table corrects for
+multiplicity.
+
 Training-free baselines (``src/baseline.py`` runs, found among the given directories) are the floor
 of every table: each table of a dataset is followed by the baselines scored on the same test set,
 and the modality table has them as rows.
