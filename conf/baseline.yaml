@@ -10,6 +10,8 @@ defaults:
   - data: synthetic
   - modality: multimodal
   - baseline: scan_context
+  # the log file waits until the run directory is claimed (conf/hydra/job_logging/minklocpp.yaml)
+  - override hydra/job_logging: minklocpp
 
 task_name: baseline
 seed: 42
@@ -28,3 +30,6 @@ hydra:
     subdir: ${hydra.job.num}_${baseline.name}
   job:
     chdir: false
+  # Hydra's own files (.hydra/) are written by the task once its checks passed, and the log file only then
+  # (hydra/job_logging: minklocpp): a refused launch leaves its directory as it was (minklocpp/tasks/launch.py)
+  output_subdir: null

@@ -7,6 +7,8 @@ defaults:
   - modality: multimodal
   - index: exact
   - debug: null
+  # the log file waits until the run directory is claimed (conf/hydra/job_logging/minklocpp.yaml)
+  - override hydra/job_logging: minklocpp
 
 task_name: index
 seed: 42
@@ -22,3 +24,6 @@ hydra:
     dir: ${paths.log_dir}/${task_name}/runs/${now:%Y-%m-%d_%H-%M-%S}
   job:
     chdir: false
+  # Hydra's own files (.hydra/) are written by the task once its checks passed, and the log file only then
+  # (hydra/job_logging: minklocpp): a refused launch leaves its directory as it was (minklocpp/tasks/launch.py)
+  output_subdir: null

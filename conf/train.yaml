@@ -2,7 +2,6 @@
 # Every swappable part of the paper is a config group; see README for the list.
 defaults:
   - _self_
-  - override hydra/job_logging: minklocpp
   - paths: default
   - data: synthetic
   # training augmentation: authors | none
@@ -32,6 +31,8 @@ defaults:
   - experiment: null
   - hparams_search: null
   - debug: null
+  # the log file waits until the run directory is claimed (conf/hydra/job_logging/minklocpp.yaml)
+  - override hydra/job_logging: minklocpp
 
 task_name: train
 seed: 42

@@ -19,12 +19,18 @@ import argparse
 import sys
 from pathlib import Path
 
-from minklocpp.io import atomic_write_text
+from minklocpp.io import OutputFolderError, atomic_write_text, check_output_file, check_output_folder, write_artefact_folder
 from minklocpp.reporting.archive import archive_runs
 from minklocpp.reporting.claims import claims_report
 from minklocpp.reporting.plots import write_plots
 from minklocpp.reporting.report import report
 from minklocpp.reporting.runs import find_runs
+
+
+# the last line of a report written with --out (a file that ends otherwise is not replaced), and the
+# artefact kind of a --plots folder
+REPORT_SIGNATURE = "<!-- written by minklocpp src/report.py -->"
+PLOTS_KIND = "report figures"
 
 
 def main() -> int:
@@ -37,6 +43,14 @@ def main() -> int:
     ap.add_argument("--archive", help="copy the runs' summaries (no checkpoints) into this folder, e.g. docs/results/<table>")
     ap.add_argument("--plots", help="also write the figures of the loss-weight tables into this folder")
     args = ap.parse_args()
+    try:  # before anything is read: an --out / --plots that is not this command's own is refused, unchanged
+        if args.out:
+            check_output_file(args.out, REPORT_SIGNATURE, "--out")
+        if args.plots:
+            check_output_folder(args.plots, PLOTS_KIND, "--plots")
+    except OutputFolderError as e:
+        print(f"report: {e}", file=sys.stderr)
+        return 1
     try:
         given = find_runs(args.dirs)
         runs = list(given)
@@ -60,10 +74,16 @@ def main() -> int:
     text = claims_report(runs) if args.claims else report(runs)
     print(text)
     if args.out:
-        atomic_write_text(args.out, text)
+        atomic_write_text(args.out, text.rstrip("\n") + "\n\n" + REPORT_SIGNATURE + "\n")
     if args.plots:
-        for path in write_plots(runs, Path(args.plots)):
-            print(f"report: wrote {path}", file=sys.stderr)
+        written: list[Path] = []
+
+        def figures(folder: Path) -> None:
+            written.extend(p.relative_to(folder) for p in write_plots(runs, folder))
+
+        folder = write_artefact_folder(args.plots, PLOTS_KIND, 1, figures, option="--plots")
+        for path in written:
+            print(f"report: wrote {folder / path}", file=sys.stderr)
     return 0
 
 

@@ -9,6 +9,12 @@
   (dict, list, tuple, set, str, bytes, numbers, numpy arrays and scalars) and the classes the
   caller names can be built. Anything else (``os.system``, ``builtins.exec``, any other callable) is
   refused before it runs, with :class:`ForbiddenPickleError`.
+* :func:`check_output_folder` is the one rule for every folder the suite writes (run directories, place
+  indexes, exports, report figures): new, empty, or the suite's own artefact of the same kind, named by
+  its marker :data:`ARTEFACT_MARKER` (``{"kind", "format", "files"}``); anything else (user files, a
+  training run) is refused with :class:`OutputFolderError` before anything is written.
+  :func:`write_artefact_folder` writes a folder artefact beside its place and swaps it in, and removes
+  the artefact it replaced file by file as its marker lists them, never anything else.
 """
 
 from __future__ import annotations
@@ -194,6 +200,208 @@ def bytes_fingerprint(data: bytes) -> dict[str, Any]:
     import hashlib
 
     return {"size": len(data), "sha256": hashlib.sha256(data).hexdigest()}
+
+
+# --------------------------------------------------------------------------- output folders
+
+ARTEFACT_MARKER = "minklocpp_artefact.json"
+MARKER_FORMAT = 1
+# what a folder holds, recognised by its files, for the messages of a refusal
+_RUN_FILES = ("checkpoints", "results.json", "finished.json", "descriptors.npz", ".run.lock", ".hydra")
+
+
+class OutputFolderError(FileExistsError):
+    """An output folder holds something the suite did not write there as the artefact being written (user
+    files, a training run, an artefact of another kind); nothing was changed."""
+
+
+def read_marker(folder: str | os.PathLike) -> dict[str, Any] | None:
+    """The artefact marker of ``folder`` (``{"kind", "format", "files"?, ...}``), or None (absent, unreadable)."""
+    try:
+        marker = json.loads((Path(folder) / ARTEFACT_MARKER).read_text())
+    except (OSError, ValueError):
+        return None
+    return marker if isinstance(marker, dict) and isinstance(marker.get("kind"), str) else None
+
+
+def write_marker(folder: str | os.PathLike, kind: str, fmt: int | str, files: list[str] | None = None) -> Path:
+    """Mark ``folder`` as the suite's ``kind`` artefact (``files``: the files it consists of, for a folder
+    that is replaced as a whole; None for a run directory, which grows while its command runs)."""
+    import time
+
+    doc: dict[str, Any] = {"kind": kind, "format": fmt, "written_by": "minklocpp",
+                           "created": time.strftime("%Y-%m-%dT%H:%M:%S")}
+    if files is not None:
+        doc["files"] = sorted(files)
+    return atomic_write_json(Path(folder) / ARTEFACT_MARKER, doc)
+
+
+def _files_under(folder: Path) -> list[str]:
+    """Relative paths of every file (and symlink) under ``folder``, the marker excluded."""
+    out = []
+    for dirpath, dirnames, filenames in os.walk(folder):
+        base = Path(dirpath)
+        for name in filenames + [d for d in dirnames if (base / d).is_symlink()]:
+            rel = (base / name).relative_to(folder).as_posix()
+            if rel != ARTEFACT_MARKER:
+                out.append(rel)
+    return sorted(out)
+
+
+def describe_folder(folder: str | os.PathLike, limit: int = 4) -> str:
+    """What ``folder`` holds, in words: the artefact its marker names, a run directory, or its first entries."""
+    folder = Path(folder)
+    marker = read_marker(folder)
+    entries = sorted(p.name + ("/" if p.is_dir() else "") for p in folder.iterdir())
+    shown = ", ".join(entries[:limit]) + (f" and {len(entries) - limit} more" if len(entries) > limit else "")
+    if marker is not None:
+        return f"a minklocpp {marker['kind']} ({ARTEFACT_MARKER}: {shown})"
+    run_files = [n for n in _RUN_FILES if (folder / n).exists()]
+    if (folder / ".hydra" / "config.yaml").is_file() or run_files:
+        training = any((folder / n).exists() for n in ("checkpoints", "finished.json", ".run.lock"))
+        what = "a training run" if training else "a run directory"
+        return f"{what} ({', '.join(n + ('/' if (folder / n).is_dir() else '') for n in run_files) or shown})"
+    return f"files and folders the suite did not write ({shown})"
+
+
+def check_output_folder(folder: str | os.PathLike, kind: str, option: str = "out") -> bool:
+    """The one rule for every folder the suite writes: ``folder`` may be new, empty, or the suite's own
+    ``kind`` artefact (its :data:`ARTEFACT_MARKER` names ``kind``; a folder artefact must hold nothing
+    but the files its marker lists). Anything else raises :class:`OutputFolderError` naming the folder
+    (``option``: the setting that chose it) and what is there.
+
+    Returns:
+        True if ``folder`` holds a ``kind`` artefact (which a write replaces), False if it is new or empty.
+    """
+    folder = Path(folder)
+    refusal = (f"; {option} is written only into a new or empty folder, or over the suite's own {kind} "
+               f"({ARTEFACT_MARKER}), so nothing was changed. Choose another {option}")
+    if not folder.exists() and not folder.is_symlink():
+        return False
+    if not folder.is_dir():
+        raise OutputFolderError(f"{option}={folder}: is a file, not a folder" + refusal)
+    if not any(folder.iterdir()):
+        return False
+    marker = read_marker(folder)
+    if marker is None or marker["kind"] != kind:
+        raise OutputFolderError(f"{option}={folder}: holds {describe_folder(folder)}" + refusal)
+    listed = marker.get("files")
+    if listed is not None:
+        extra = sorted(set(_files_under(folder)) - set(listed))
+        if extra:
+            raise OutputFolderError(f"{option}={folder}: holds files that are not part of its {kind} "
+                                    f"({', '.join(extra[:4])}{' ...' if len(extra) > 4 else ''})" + refusal)
+    return True
+
+
+def refuse_other_artefact(folder: str | os.PathLike, kind: str, option: str) -> None:
+    """For a folder the suite writes files into beside others (prepared data beside its sources): refuse it
+    if it is a run directory or an artefact of another kind (:class:`OutputFolderError`)."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        return
+    marker = read_marker(folder)
+    run_dir = marker is None and (folder / ".hydra" / "config.yaml").is_file()
+    if run_dir or (marker is not None and marker["kind"] != kind):
+        raise OutputFolderError(f"{option}={folder}: holds {describe_folder(folder)}; the {kind} is never written "
+                                f"into it, so nothing was changed. Choose another {option}")
+
+
+def check_output_file(path: str | os.PathLike, signature: str, option: str) -> bool:
+    """The rule of :func:`check_output_folder` for one file the suite writes (a report): ``path`` may be new,
+    or a file the suite wrote, which ends with the line ``signature``. Anything else (a folder, a file
+    written by someone else) raises :class:`OutputFolderError`. Returns True if it exists (is replaced)."""
+    path = Path(path)
+    if not path.exists() and not path.is_symlink():
+        return False
+    if path.is_dir():
+        raise OutputFolderError(f"{option}={path}: is a folder ({describe_folder(path)}); give a file name, "
+                                "nothing was changed")
+    with open(path, "rb") as f:
+        f.seek(max(path.stat().st_size - len(signature) - 64, 0))
+        tail = f.read().decode("utf-8", "replace").rstrip().splitlines()
+    if not tail or tail[-1].strip() != signature:
+        raise OutputFolderError(f"{option}={path}: exists and was not written by this command (its last line is not "
+                                f"{signature!r}), so nothing was changed. Choose another {option}")
+    return True
+
+
+def _exchange(a: Path, b: Path) -> bool:
+    """Swap two paths in one step (Linux ``renameat2(RENAME_EXCHANGE)``); False where it is not available."""
+    import ctypes
+    import errno
+
+    try:
+        fn = ctypes.CDLL(None, use_errno=True).renameat2
+    except (OSError, AttributeError):
+        return False
+    fn.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p, ctypes.c_uint]
+    at_fdcwd, rename_exchange = -100, 2
+    if fn(at_fdcwd, os.fsencode(a), at_fdcwd, os.fsencode(b), rename_exchange) == 0:
+        return True
+    err = ctypes.get_errno()
+    if err in (errno.EINVAL, errno.ENOSYS, errno.EOPNOTSUPP, errno.EXDEV):
+        return False
+    raise OSError(err, os.strerror(err), str(b))
+
+
+def _remove_artefact(folder: Path) -> None:
+    """Delete the files ``folder``'s marker lists, the marker and the folders they leave empty; anything
+    else (a file put there since the check) stays, with the folder."""
+    import logging
+
+    listed = (read_marker(folder) or {}).get("files") or []
+    for rel in listed:
+        (folder / rel).unlink(missing_ok=True)
+    (folder / ARTEFACT_MARKER).unlink(missing_ok=True)
+    for dirpath, _, _ in sorted(os.walk(folder), key=lambda t: -len(t[0])):
+        try:
+            os.rmdir(dirpath)
+        except OSError:
+            pass
+    if folder.exists():
+        logging.getLogger(__name__).warning("%s: kept, it holds files that were not part of the replaced artefact",
+                                            folder)
+
+
+def write_artefact_folder(folder: str | os.PathLike, kind: str, fmt: int | str, fill: Callable[[Path], object],
+                          option: str = "out") -> Path:
+    """Write the folder artefact ``kind`` at ``folder`` as a whole: :func:`check_output_folder` first (before
+    any work), ``fill(staging)`` writes the files into a new folder beside it, which is marked and then
+    swapped in (one ``renameat2`` exchange where the system has it). A ``kind`` artefact that was there is
+    removed file by file as its marker lists them, never anything else. Returns ``folder``."""
+    import shutil
+
+    folder = Path(folder)
+    check_output_folder(folder, kind, option)
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    token = f"{os.getpid()}.{secrets.token_hex(4)}"
+    staging = folder.with_name(f".{folder.name}.{token}.new")
+    staging.mkdir()
+    try:
+        fill(staging)
+        write_marker(staging, kind, fmt, _files_under(staging))
+        had = check_output_folder(folder, kind, option)  # again: the folder may have changed while fill ran
+        if not had:
+            if folder.is_dir():
+                folder.rmdir()  # empty
+            os.rename(staging, folder)
+            return folder
+        if _exchange(staging, folder):
+            old = staging
+        else:
+            old = folder.with_name(f".{folder.name}.{token}.old")
+            os.rename(folder, old)
+            try:
+                os.rename(staging, folder)
+            except BaseException:
+                os.rename(old, folder)
+                raise
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
+    _remove_artefact(old)
+    return folder
 
 
 # --------------------------------------------------------------------------- process identity

@@ -18,6 +18,7 @@ from minklocpp.data.kitti import kitti_preprocessor, preprocess_kitti_scan
 from minklocpp.localization.exported import ExportedModel
 from minklocpp.localization.localizer import model_fingerprint
 from minklocpp.models.export import CloudGraph, to_onnx
+from minklocpp.io import ARTEFACT_MARKER, read_marker
 from minklocpp.tasks.export import eager_descriptors, export_network, surface_cloud
 from tinydata import CONF
 
@@ -110,7 +111,9 @@ def test_manifest_records_pipeline_fingerprint_and_files(net, onnx_dir) -> None:
     assert manifest["input_pipeline"]["image"]["size"] == [32, 48]
     assert set(manifest["graphs"]) == {"cloud", "cloud_voxels", "image", "fused", "fused_voxels"}
     assert max(manifest["check"]["max_abs_diff"].values()) <= TOL
-    assert sorted(p.name for p in onnx_dir.iterdir()) == sorted([e["file"] for e in manifest["graphs"].values()] + ["manifest.json"])
+    listed = [e["file"] for e in manifest["graphs"].values()] + ["manifest.json"]
+    assert sorted(p.name for p in onnx_dir.iterdir()) == sorted(listed + [ARTEFACT_MARKER])
+    assert read_marker(onnx_dir) == {**read_marker(onnx_dir), "kind": "export", "format": "onnx", "files": sorted(listed)}
 
 
 def test_a_changed_file_is_refused(onnx_dir, tmp_path) -> None:

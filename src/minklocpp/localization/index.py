@@ -4,8 +4,9 @@ that was built by another model.
 
 On disk (``<dir>/``): ``meta.json`` (model fingerprint, descriptor sizes, index types, loader
 settings, counts), ``elements.npz`` (positions, run names, relative paths), and ``<name>.faiss`` per
-descriptor (fused, cloud, image). A save writes a temporary folder and renames it, so nothing is ever
-half-written.
+descriptor (fused, cloud, image), and the suite's marker ``minklocpp_artefact.json``. A save writes a
+folder beside it and swaps it in, so nothing is ever half-written, and it replaces only a place index the
+suite wrote (:func:`minklocpp.io.write_artefact_folder`).
 """
 
 from __future__ import annotations
@@ -14,7 +15,6 @@ import abc
 import json
 import os
 import re
-import shutil
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -23,8 +23,11 @@ import faiss
 import numpy as np
 
 from minklocpp.data.formats import DataFormatError
+from minklocpp.io import write_artefact_folder
 
 FORMAT_VERSION = 1
+# the artefact kind of an index folder (its minklocpp_artefact.json)
+INDEX_KIND = "place index"
 
 
 class IndexMismatchError(ValueError):
@@ -143,25 +146,19 @@ class PlaceIndex:
 
     # ------------------------------------------------------------------ persistence
     def save(self, directory: str | os.PathLike) -> Path:
-        """Write to ``directory`` (replacing an existing index there) via a temporary folder."""
-        out = Path(directory)
-        tmp = out.with_name(out.name + f".tmp{os.getpid()}")
-        if tmp.exists():
-            shutil.rmtree(tmp)
-        tmp.mkdir(parents=True)
-        for name, index in self.indexes.items():
-            faiss.write_index(index, str(tmp / f"{name}.faiss"))
-        np.savez(tmp / "elements.npz", positions=self.positions, runs=self.runs, rel_paths=self.rel_paths,
-                 **{f"vectors_{k}": v for k, v in self.vectors.items()})
-        (tmp / "meta.json").write_text(json.dumps(self.meta, indent=2))
-        if out.exists():
-            old = out.with_name(out.name + f".old{os.getpid()}")
-            out.rename(old)
-            tmp.rename(out)
-            shutil.rmtree(old)
-        else:
-            tmp.rename(out)
-        return out
+        """Write to ``directory``: a new or empty folder, or a place index the suite wrote there, which is
+        replaced as a whole (:func:`minklocpp.io.write_artefact_folder`: the files go to a folder beside it,
+        swapped in once complete). Anything else there (user files, a training run) is refused with
+        :class:`minklocpp.io.OutputFolderError` before anything is written."""
+
+        def fill(tmp: Path) -> None:
+            for name, index in self.indexes.items():
+                faiss.write_index(index, str(tmp / f"{name}.faiss"))
+            np.savez(tmp / "elements.npz", positions=self.positions, runs=self.runs, rel_paths=self.rel_paths,
+                     **{f"vectors_{k}": v for k, v in self.vectors.items()})
+            (tmp / "meta.json").write_text(json.dumps(self.meta, indent=2))
+
+        return write_artefact_folder(directory, INDEX_KIND, FORMAT_VERSION, fill, option="out")
 
     @classmethod
     def load(cls, directory: str | os.PathLike, expect_fingerprint: str | None = None, expect_dims: dict[str, int] | None = None) -> "PlaceIndex":

@@ -22,6 +22,7 @@ from minklocpp.io import atomic_write_bytes, atomic_write_json
 from minklocpp.data.layout import EvalLayout
 from minklocpp.evaluation.protocol import RecallResult, evaluate
 from minklocpp.tasks.common import build_datamodule, setup_runtime
+from minklocpp.tasks.launch import Launch
 
 log = logging.getLogger(__name__)
 
@@ -87,7 +88,10 @@ def build(descriptor: DictConfig, point: dict[str, Any]) -> Baseline:
 
 def run_baseline(cfg: DictConfig) -> dict[str, Any]:
     """Tune ``cfg.baseline`` on the validation set (if ``cfg.tune``), score it on ``cfg.eval_set``,
-    write results.json and descriptors.npz into the run directory. Returns results.json's content."""
+    write results.json and descriptors.npz into the run directory (new, or a baseline run's:
+    :mod:`minklocpp.tasks.launch`). Returns results.json's content."""
+    launch = Launch.start(cfg).check()
+    launch.record()
     setup_runtime(cfg)
     out = Path(cfg.paths.output_dir)
     probe = build(cfg.baseline.descriptor, {})

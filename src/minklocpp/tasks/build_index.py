@@ -12,7 +12,9 @@ from omegaconf import DictConfig
 from tqdm import tqdm
 
 from minklocpp.data.quantize import spec_of
-from minklocpp.localization.index import PlaceIndex
+from minklocpp.io import OutputFolderError, check_output_folder
+from minklocpp.localization.index import INDEX_KIND, PlaceIndex
+from minklocpp.tasks.launch import Launch
 from minklocpp.localization.localizer import QueryPipeline, index_cloud_stats, model_fingerprint, model_outputs
 from minklocpp.localization.probe import record_probe
 from minklocpp.tasks.common import load_for_evaluation
@@ -22,7 +24,14 @@ log = logging.getLogger(__name__)
 
 @torch.no_grad()
 def build_index(cfg: DictConfig) -> Path:
-    """Write ``cfg.out``; returns its path."""
+    """Write ``cfg.out`` (new, empty, or a place index the suite wrote: :func:`minklocpp.io.check_output_folder`,
+    checked before the model is read); returns its path."""
+    launch = Launch.start(cfg).check()
+    out = Path(cfg.out)
+    if any(out.absolute() == f.absolute() for f in launch.folders()):
+        raise OutputFolderError(f"out={out}: is this command's run directory; give the place index a folder of its own")
+    check_output_folder(out, INDEX_KIND, "out")
+    launch.record()
     ckpt, net, _, dm = load_for_evaluation(cfg)
     dm.prepare_data()
     dm.setup("test")  # the pre-flight then checks the evaluation sets only, not the training tuples

@@ -16,6 +16,7 @@ from minklocpp.evaluation.protocol import NonFiniteDescriptorsError
 from minklocpp.evaluation.robustness import evaluate_corrupted
 from minklocpp.heads import HEADS
 from minklocpp.io import atomic_write_json
+from minklocpp.tasks.launch import Launch
 from minklocpp.tasks.common import build_logger, load_for_evaluation, results_table
 from minklocpp.tasks.protocols import check_protocols, run_protocols
 from minklocpp.tasks.config_checks import check_eval_config
@@ -26,9 +27,12 @@ log = logging.getLogger(__name__)
 
 
 def evaluate(cfg: DictConfig) -> dict:
-    """Test ``cfg.ckpt_path`` on ``cfg.data`` (set ``eval_set``: test | val); writes results.json."""
+    """Test ``cfg.ckpt_path`` on ``cfg.data`` (set ``eval_set``: test | val); writes results.json into its own
+    run directory (``logs/eval/runs/<date>``), never into a training run's (:mod:`minklocpp.tasks.launch`)."""
+    launch = Launch.start(cfg).check()
     # every config check (corruption names included) before the checkpoint or the data are read
     corruption_names = check_eval_config(cfg)
+    launch.record()
     path, net, meta, datamodule = load_for_evaluation(cfg)
     check_protocols(cfg, list(datamodule.benchmark.files().eval_sets))  # eval.sets, eval.loop_closure
     # evaluation only: no loss, no optimizer

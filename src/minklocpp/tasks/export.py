@@ -25,7 +25,7 @@ from minklocpp.data.batch import Batch
 from minklocpp.data.datasets import quantize
 from minklocpp.data.quantize import quantizer_from_spec, spec_of
 from minklocpp.data.transforms import IMAGENET_MEAN, IMAGENET_STD
-from minklocpp.io import atomic_write_bytes, atomic_write_json
+from minklocpp.io import atomic_write_bytes, atomic_write_json, check_output_folder, write_artefact_folder
 from minklocpp.localization.exported import MANIFEST, MANIFEST_VERSION, default_export_dir, sha256_bytes
 from minklocpp.localization.localizer import model_fingerprint
 from minklocpp.models.export import ONNX_OPSET, SIGNATURES, export_graphs, to_onnx, to_torchscript
@@ -34,6 +34,8 @@ from minklocpp.models.export import surface_cloud  # noqa: F401  (the check clou
 log = logging.getLogger(__name__)
 
 FORMATS = {"onnx": ".onnx", "torchscript": ".pt"}
+# the artefact kind of an export folder (its minklocpp_artefact.json)
+EXPORT_KIND = "export"
 TRUST = {
     "onnx": "ONNX files are operator graphs that ONNX Runtime interprets; they cannot run Python code.",
     "torchscript": "TorchScript files are code: torch.jit.load runs what they contain. Load only files you exported "
@@ -118,10 +120,14 @@ def export_network(net: torch.nn.Module, input_config: dict, out_dir: str | Path
     """Export ``net`` (a MinkLocPP in any mode; it is not changed) with its input pipeline ``input_config``
     (``quantization_step``, ``max_points``, ``image_size``) into ``out_dir``; returns the manifest path.
 
+    ``out_dir`` must be new, empty or an export the suite wrote (checked before the export runs); the
+    graphs and the manifest are written beside it and swapped in whole (:func:`minklocpp.io.write_artefact_folder`).
+
     ``check_points``: cloud sizes the export is compared with the eager network on (default: max_points,
     a quarter of it and 100 points)."""
     if fmt not in FORMATS:
         raise ValueError(f"format={fmt}: choose one of {sorted(FORMATS)}")
+    check_output_folder(out_dir, EXPORT_KIND, "out")
     step = float(input_config["quantization_step"])
     quantizer = quantizer_from_spec(input_config.get("quantizer"))  # only the suite's quantisers are built
     max_points = input_config.get("max_points")
@@ -166,13 +172,9 @@ def export_network(net: torch.nn.Module, input_config: dict, out_dir: str | Path
     finally:
         net.train(was_training)
 
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / MANIFEST).unlink(missing_ok=True)  # no manifest until every file it lists is written
     entries = {}
     for name, data in files.items():
         file = name + FORMATS[fmt]
-        atomic_write_bytes(out_dir / file, data)
         inputs, outputs = SIGNATURES[name]
         entries[name] = {"file": file, "sha256": sha256_bytes(data), "bytes": len(data), "inputs": inputs, "outputs": outputs}
     import onnxruntime
@@ -207,20 +209,30 @@ def export_network(net: torch.nn.Module, input_config: dict, out_dir: str | Path
         "check": {"tolerance": tolerance, "num_points": list(sizes), "max_abs_diff": checks},
         "versions": {"torch": torch.__version__, "onnxruntime": onnxruntime.__version__, "onnx_opset": ONNX_OPSET},
     }
-    return atomic_write_json(out_dir / MANIFEST, manifest)
+
+    def fill(folder: Path) -> None:
+        for name, data in files.items():
+            atomic_write_bytes(folder / entries[name]["file"], data)
+        atomic_write_json(folder / MANIFEST, manifest)
+
+    return write_artefact_folder(out_dir, EXPORT_KIND, fmt, fill, option="out") / MANIFEST
 
 
 def export(cfg: DictConfig) -> Path:
     """``python src/export.py ckpt_path=<run | checkpoint> format=onnx|torchscript [out=<dir>]``."""
     from minklocpp.checkpoints import load_network
     from minklocpp.tasks.common import selected_checkpoint, setup_runtime
+    from minklocpp.tasks.launch import Launch
 
+    launch = Launch.start(cfg).check()
     ckpt = selected_checkpoint(str(cfg.ckpt_path), cfg.paths.log_dir, "train")
     setup_runtime(cfg)
     net, meta = load_network(ckpt)
     if not meta.input_config.get("quantization_step"):
         raise ValueError(f"ckpt_path: {ckpt} stores no input pipeline (quantization_step); re-train or evaluate it with this version first")
     out = Path(cfg.out) if cfg.get("out") else default_export_dir(ckpt, str(cfg.format))
+    check_output_folder(out, EXPORT_KIND, "out")
+    launch.record()
     manifest = export_network(net, meta.input_config, out, str(cfg.format), checkpoint=str(ckpt.resolve()), primary=meta.primary,
                               tolerance=float(cfg.tolerance))
     print(f"{cfg.format} export of {ckpt} ({', '.join(f'{k}: {d}-d' for k, d in net.descriptor_dims.items())}) written to {out.resolve()}"

@@ -7,11 +7,29 @@ import time
 from pathlib import Path
 
 import hydra
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
+
+from minklocpp.io import refuse_other_artefact
+from minklocpp.tasks.launch import Launch
+
+# the artefact kind of a folder prepare.py writes into (the prepared files' manifest decides which files are its own)
+PREPARED_KIND = "prepared data"
+
+
+def check_data_folders(cfg: DictConfig) -> None:
+    """Refuse a ``data.prepared_dir`` or ``data.root`` that is a run directory or another artefact of the
+    suite (an index, an export...): prepare writes into them (:func:`minklocpp.io.refuse_other_artefact`)."""
+    for key in ("data.prepared_dir", "data.root"):
+        folder = OmegaConf.select(cfg, key, default=None)
+        if folder:
+            refuse_other_artefact(folder, PREPARED_KIND, key)
 
 
 def prepare(cfg: DictConfig) -> dict:
     """Prepare ``cfg.data.benchmark``; ``force=true`` rebuilds. Prints and returns the summary."""
+    launch = Launch.start(cfg).check()
+    check_data_folders(cfg)
+    launch.record()
     benchmark = hydra.utils.instantiate(cfg.data.benchmark)
     t0 = time.perf_counter()
     summary = benchmark.prepare(force=bool(cfg.get("force")), progress=True)

@@ -47,6 +47,19 @@ class RunLock:
         self.path = Path(run_dir) / LOCK_FILE
         self.held = False
 
+    def check(self) -> None:
+        """Raise :class:`ResumeError` if a live process on this host holds the lock; reads only (a launch is
+        refused before it writes anything, :mod:`minklocpp.tasks.launch`)."""
+        holder = _holder(self.path) if self.path.is_file() else None
+        if holder is not None and holder.get("host") == socket.gethostname() and _alive(int(holder.get("pid", -1))):
+            raise self._in_use(holder)
+
+    def _in_use(self, holder: dict) -> ResumeError:
+        return ResumeError(
+            f"run directory {self.path.parent} is in use by process {holder['pid']} ({self.path}); two runs must not "
+            "share a directory. Two sweeps started in the same second get the same hydra.sweep.dir: give each its "
+            "own (hydra.sweep.dir=logs/train/multiruns/<name>).")
+
     def acquire(self) -> RunLock:
         """Create the lock file, or take over a stale one; raises :class:`ResumeError` if a live process holds it."""
         self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -57,10 +70,7 @@ class RunLock:
             except FileExistsError:
                 holder = _holder(self.path)
                 if holder is not None and holder.get("host") == me["host"] and _alive(int(holder.get("pid", -1))):
-                    raise ResumeError(
-                        f"run directory {self.path.parent} is in use by process {holder['pid']} ({self.path}); two runs must not "
-                        "share a directory. Two sweeps started in the same second get the same hydra.sweep.dir: give each its "
-                        "own (hydra.sweep.dir=logs/train/multiruns/<name>).") from None
+                    raise self._in_use(holder) from None
                 if holder is not None and holder.get("host") != me["host"]:
                     # a requeued cluster job resumes on another node: its process cannot be checked from here
                     log.warning("taking over %s, left by process %s on %s", self.path, holder.get("pid"), holder.get("host"))

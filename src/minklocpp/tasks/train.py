@@ -11,6 +11,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from minklocpp.tasks.config_checks import check_train_config
 from minklocpp.tasks.resume import FINISHED_FILE, Resume, ResumeError, check_weights_fit, mark_finished, prepare_resume
+from minklocpp.tasks.launch import Launch
 from minklocpp.tasks.run_lock import RunLock
 from minklocpp.tasks.run_log import follow_run_log
 from minklocpp.reporting.report import floor_table
@@ -24,20 +25,39 @@ log = logging.getLogger(__name__)
 def train(cfg: DictConfig) -> float | None:
     """Fit and test; returns ``cfg.optimized_metric`` (for sweeps), or None if it was not logged.
 
-    With ``ckpt_path`` the run continues with its own saved config (:mod:`minklocpp.tasks.resume`)."""
+    With ``ckpt_path`` the run continues with its own saved config (:mod:`minklocpp.tasks.resume`). Every
+    refusal (a run directory that holds a run or is in use, a finished run, a changed config on resume) is
+    decided before anything is written (:mod:`minklocpp.tasks.launch`)."""
+    launch = Launch.start(cfg)
     resume = None
     if cfg.get("ckpt_path"):
         resume = prepare_resume(cfg)
         cfg = resume.cfg
-        log.info("resuming %s from %s with the run's config", resume.run_dir, resume.ckpt)
-    # a resumed run's group choices were checked when it started
-    check_train_config(cfg, overrides=[] if resume else None)
     out = Path(cfg.paths.output_dir)
-    # DDP's child processes share the directory of rank zero, which holds the claim
-    lock = RunLock(out).acquire() if trainer_is_rank_zero() else None
-    try:
+    # DDP's child processes share the directory of rank zero, which checks it and holds the claim
+    rank_zero = trainer_is_rank_zero()
+    # a resume launched with hydra.run.dir=<the run> writes nothing of the launch into the run
+    into_run = resume is not None and launch.run_dir is not None and launch.run_dir.resolve() == resume.run_dir
+    if rank_zero:
+        RunLock(out).check()
         if resume is None:
             refuse_existing_run(out)
+        if not into_run:
+            if launch.run_dir is not None and resume is not None:
+                refuse_existing_run(launch.run_dir)
+            launch.check()
+    # a resumed run's group choices were checked when it started
+    check_train_config(cfg, overrides=[] if resume else None)
+    lock = RunLock(out).acquire() if rank_zero else None
+    try:
+        if rank_zero and resume is None:
+            refuse_existing_run(out)  # again, under the claim
+        if rank_zero and not into_run:
+            launch.record()
+        else:  # nothing of this launch is written into the run, but its log lines are
+            launch.claim()
+        if resume is not None:
+            log.info("resuming %s from %s with the run's config", resume.run_dir, resume.ckpt)
         return _fit_and_test(cfg, resume, out)
     finally:
         if lock is not None:

@@ -6,10 +6,12 @@ import hydra
 from omegaconf import DictConfig
 
 from minklocpp.data.validate import validate_benchmark
+from minklocpp.tasks.launch import Launch
 
 
 def validate(cfg: DictConfig) -> int:
     """Print each problem (one line naming the file or key) and a summary; return the exit status."""
+    Launch.start(cfg).check().record()
     benchmark = hydra.utils.instantiate(cfg.data.benchmark)
     report = validate_benchmark(benchmark, num_points=cfg.data.loader.num_points, progress=True)
     for p in report.problems:
