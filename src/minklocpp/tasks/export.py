@@ -5,8 +5,8 @@ voxels, kernel maps included; the image branch; the fused model) and ``manifest.
 atomically, into ``<run>/export/<format>/`` (or ``out``). Before anything is written every graph is run
 on clouds of several sizes and compared with the eager network; an export further than ``tolerance``
 from it is refused, and so is one where the network or a graph gives NaN or inf (a diverged checkpoint).
-The manifest is written last (an older one is removed first), so a folder with a manifest always holds
-the files it lists.
+The files go into a folder beside ``out``, which is swapped in once complete, and only over an export the
+suite wrote there (:func:`minklocpp.io.write_artefact_folder`; any other folder is refused before the export runs).
 """
 
 from __future__ import annotations
