@@ -240,7 +240,8 @@ def test_kitti_records_its_sources_and_re_prepares_a_changed_scan(tmp_path: Path
     summary = bench.prepare(progress=False)
     assert summary["reprepared_because"] == [f"{path}: changed since the last prepare (same size, different content: SHA-256 differs)"]
     cloud = read_cloud_bin(tmp_path / "prep" / "kitti" / "00" / "pointcloud_4096" / "000001.bin")
-    np.testing.assert_array_equal(cloud, preprocess_kitti_scan(rot, SubmapPreprocessor(num_points=4096, max_range=80.0, min_range=0.0, ground_removal=False), "00", 1))
+    pre = SubmapPreprocessor(num_points=4096, max_range=80.0, min_range=0.0, ground_removal=False)
+    np.testing.assert_array_equal(cloud, preprocess_kitti_scan(rot, pre, "00", 1))
     m = json.loads((tmp_path / "prep" / "minklocpp_prepared.json").read_text())
     del m["sources"]  # a manifest of the previous version
     (tmp_path / "prep" / "minklocpp_prepared.json").write_text(json.dumps(m))
