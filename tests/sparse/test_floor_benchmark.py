@@ -1,4 +1,4 @@
-"""The accounting of ``benchmarks/sparse_conv_floor.py``, checked against FLOPs counted on a real step.
+"""The accounting of ``benchmarks/investigations/sparse_conv_floor.py``, checked against FLOPs counted on a real step.
 
 The floor's ``gemms`` part must issue exactly the matrix products of the torch backend's k > 1 convolutions.
 Those are counted with FlopCounterMode as the products of a real forward + backward, less those of the same
@@ -19,6 +19,7 @@ from minklocpp.models.cloud import MinkFPN
 from minklocpp.sparse import SparseTensor, StridedConv3d, SubmanifoldConv3d, TransposedConv3d
 
 sys.path.insert(0, str(REPO / "benchmarks"))
+sys.path.insert(0, str(REPO / "benchmarks" / "investigations"))
 import sparse_conv_floor as floor  # noqa: E402
 
 

@@ -37,7 +37,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 from tqdm import tqdm
 
-from minklocpp.data.formats import DataFormatError, read_image, read_kitti_bin, write_cloud_bin, write_pickle
+from minklocpp.data.formats import DataFormatError, read_kitti_bin, write_cloud_bin, write_pickle
 from minklocpp.data.preprocess import SubmapPreprocessor
 
 #: Image of a scan, relative to ``<root>/sequences``; ``run`` is the sequence, ``timestamp`` the frame id.
@@ -154,16 +154,6 @@ def read_kitti_sequence(root: str | os.PathLike, seq: str | int) -> tuple[np.nda
             "expected one of each per frame"
         )
     return poses, times
-
-
-def read_kitti_scan(root: str | os.PathLike, seq: str | int, frame: int) -> np.ndarray:
-    """One Velodyne scan: (N, 4) float32 x, y, z (metres, z up), reflectance."""
-    return read_kitti_bin(kitti_scan_path(root, seq, frame))
-
-
-def read_kitti_image(root: str | os.PathLike, seq: str | int, frame: int) -> np.ndarray:
-    """The image_2 (left colour) frame synchronised with scan ``frame``: (H, W, 3) uint8."""
-    return read_image(kitti_image_path(root, seq, frame))
 
 
 # --------------------------------------------------------------------------- split

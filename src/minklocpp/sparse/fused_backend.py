@@ -2,7 +2,7 @@
 
 The pure-PyTorch convolutions gather the rows of each kernel offset into a buffer, multiply it with ``torch.mm``
 and scatter-add the product, so every row crosses memory three times. On the cloud branch at batch 32 that
-traffic is most of the time the convolutions take (``benchmarks/sparse_conv_floor.py``). The kernels of
+traffic is most of the time the convolutions take (``benchmarks/investigations/sparse_conv_floor.py``). The kernels of
 ``cpu_kernels.cpp`` keep a few pairs' rows in vector registers from the gather to the scatter-add, one call per
 convolution, on torch's intra-op threads (``torch.get_num_threads()``, which the suite's ``threads`` sets).
 

@@ -171,12 +171,6 @@ def selected_checkpoint(spec: str, log_dir: str | os.PathLike, task_name: str = 
     return selected_in_run(run_dir)
 
 
-def redirect_outputs(cfg: DictConfig, run_dir: Path) -> None:
-    """Point ``paths.output_dir`` (and so checkpoints, TensorBoard and results) at ``run_dir``."""
-    with open_dict(cfg):
-        cfg.paths.output_dir = str(run_dir)
-
-
 def results_table(results: dict[str, Any]) -> str:
     """A small text table of AR@1 / AR@1% per descriptor."""
     lines = [f"{'descriptor':<10} {'AR@1':>7} {'AR@1%':>7} {'pairs':>6} {'queries':>8}"]

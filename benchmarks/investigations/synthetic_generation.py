@@ -1,7 +1,7 @@
 """Generate the default synthetic benchmark into a temporary folder and print one JSON object:
 wall and CPU seconds, counts per folder, and bytes on disk.
 
-    .venv/bin/python benchmarks/synthetic_generation.py [--workers 2] [--keep DIR]
+    .venv/bin/python benchmarks/investigations/synthetic_generation.py [--workers 2] [--keep DIR]
 """
 
 from __future__ import annotations

@@ -10,7 +10,7 @@ With ``--normalize`` the descriptors are L2-normalised (``model.normalize_descri
 ``+sweep=claims_recipes`` trains them since the raw-descriptor recipe did not learn at that budget). Prints one
 JSON object.
 
-    OMP_NUM_THREADS=1 python benchmarks/smoothap_band.py [--taus 0.01 0.1 1.0] [--batches 3] [--normalize]
+    OMP_NUM_THREADS=1 python benchmarks/investigations/smoothap_band.py [--taus 0.01 0.1 1.0] [--batches 3] [--normalize]
 """
 
 from __future__ import annotations
@@ -23,8 +23,8 @@ import sys
 
 import torch
 
-sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "src"))
-sys.path.insert(0, os.path.dirname(__file__))
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "..", "src"))
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
 from _suite import prepared_suite, suite_config  # noqa: E402
 

@@ -24,8 +24,8 @@ the floor).
 ``piece_bandwidth`` is how fast one piece's gather and scatter-add run alone, in GB/s read + written. Prints one
 JSON object.
 
-    OMP_NUM_THREADS=1 python benchmarks/sparse_conv_floor.py            # batch 32 x 4096, ~2 min
-    OMP_NUM_THREADS=1 python benchmarks/sparse_conv_floor.py --quick    # batch 4 x 2048, seconds
+    OMP_NUM_THREADS=1 python benchmarks/investigations/sparse_conv_floor.py            # batch 32 x 4096, ~2 min
+    OMP_NUM_THREADS=1 python benchmarks/investigations/sparse_conv_floor.py --quick    # batch 4 x 2048, seconds
 """
 
 from __future__ import annotations
@@ -35,11 +35,15 @@ import json
 import os
 import statistics
 import time
+import sys
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import torch
-from sparse_conv import make_batch
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: the shared harness
+from sparse_conv import make_batch  # noqa: E402
 
 from minklocpp.models.cloud import MinkFPN
 from minklocpp.sparse import FusedCpuBackend, SparseTensor, SpconvBackend, TorchBackend, fused_backend, segment_mean
