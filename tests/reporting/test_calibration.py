@@ -1,5 +1,6 @@
 """Calibration of the verdict rule: on simulated runs with no true difference it declares one in at most 5 % of
-cases (within Monte-Carlo error) at 3, 5 and 8 seeds, and the old rule (a two-level query bootstrap) does not.
+cases (within Monte-Carlo error) at 3, 5 and 8 seeds, and the old rule (a two-level query bootstrap) does not;
+S - 1 degrees of freedom for the place part too (the rule's first version) is valid but needlessly strict.
 
 The simulation has the test set's real query/place structure (the 808 query evaluations of the synthetic test
 set and their 43 places, `reporting.places`) and variance components measured on the committed runs
@@ -21,7 +22,7 @@ import numpy as np
 import pytest
 
 from minklocpp.reporting.places import synthetic_places
-from minklocpp.reporting.statistics import Hits, crossed_variance, paired_t, t_test
+from minklocpp.reporting.statistics import Hits, combined_t, crossed_variance, paired_t, t_test
 
 GENERATOR = {"seed": 2014, "conditions": ["day", "overcast", "night", "rain", "snow"], "num_points": 4096,
              "image_shortcut": False, "shortcut_margin_m": 15.0, "camera": {"image_size": [96, 128]},
@@ -65,13 +66,15 @@ def simulate(st: Structure, rng: np.random.Generator, replicates: int, seeds: in
     return rng.random((replicates, 2, seeds, st.n_queries)) < prob[..., st.place]
 
 
-def new_rule(st: Structure, hits: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(p-values, seed-only p-values) of the suite's rule (`crossed_variance`, `t_test`) for (R, 2, S, Q) hits."""
+def new_rule(st: Structure, hits: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(p-values of the suite's rule, of a t over seeds alone, of a t with S - 1 df for the whole variance) for
+    (R, 2, S, Q) hits; the rule is the suite's code (`crossed_variance`, `combined_t`)."""
     d = (hits[:, 0].astype(np.float64) - hits[:, 1]) * st.weight  # (R, S, Q) contributions to AR@1(A) - AR@1(B)
     x = (d @ st.onehot) * st.n_places  # (R, S, P) the seed x place table of seed_place_table
     var = crossed_variance(x)
     df = hits.shape[2] - 1
-    return t_test(var.mean, var.se, df)[2], t_test(var.mean, np.sqrt(var.seed_var), df)[2]
+    rule = combined_t(var.mean, var.seed_var, var.place_var, df, st.n_places - 1)[2]
+    return rule, t_test(var.mean, np.sqrt(var.seed_var), df)[2], t_test(var.mean, var.se, df)[2]
 
 
 def old_rule(st: Structure, hits: np.ndarray, rng: np.random.Generator, n_boot: int = OLD_BOOT) -> np.ndarray:
@@ -108,7 +111,7 @@ def test_the_vectorised_rule_is_the_suites_paired_t(structure):
         return {s + 1: Hits({k: hits[arm, s, structure.pair == j] for j, k in enumerate(structure.keys)}) for s in range(3)}
 
     c = paired_t(as_hits(0), as_hits(1), places=structure.places)
-    p, _ = new_rule(structure, hits[None])
+    p, _, _ = new_rule(structure, hits[None])
     assert c.p_value == pytest.approx(float(p[0]), rel=1e-9)
     assert c.n_places == structure.n_places == 43 and structure.n_queries == 808
 
@@ -116,15 +119,26 @@ def test_the_vectorised_rule_is_the_suites_paired_t(structure):
 @pytest.mark.parametrize("seeds", [3, 5, 8])
 @pytest.mark.parametrize("tau_v", [0.0, TAU_V])
 def test_false_positive_rate_of_the_rule_is_at_most_five_percent(structure, seeds, tau_v):
-    p, _ = new_rule(structure, simulate(structure, np.random.default_rng(seeds), REPLICATES, seeds, tau_v=tau_v))
+    p, _, whole = new_rule(structure, simulate(structure, np.random.default_rng(seeds), REPLICATES, seeds, tau_v=tau_v))
     rate = float((p < ALPHA).mean())
     assert rate <= bound(), f"false-positive rate {rate:.3f} at {seeds} seeds (tau_v {tau_v})"
+    # never stricter than S - 1 df for the whole variance: the place part's quantile is t(P - 1) <= t(S - 1)
+    assert np.all(p <= whole + 1e-12)
+
+
+def test_the_rule_is_not_needlessly_strict_where_places_matter(structure):
+    """S - 1 df for the seed and the place part together (the rule's first version) declares a difference that
+    is not there in well under 5 % of cases when the place part is large, and so misses true ones; the rule's
+    own quantile per part stays valid and comes closer to 5 % (docs/statistics.md)."""
+    p, _, whole = new_rule(structure, simulate(structure, np.random.default_rng(23), REPLICATES, 3, tau_v=TAU_V))
+    rate, strict = float((p < ALPHA).mean()), float((whole < ALPHA).mean())
+    assert strict < 0.015 and rate > strict + 2 * math.sqrt(ALPHA * (1 - ALPHA) / REPLICATES), (rate, strict)
 
 
 def test_a_t_test_over_seeds_alone_is_too_lenient_when_places_favour_one_arm(structure):
     """Why the place part is in the rule: when every seed is tested on the same places and an arm has places of
     its own, the per-seed t-test over seeds declares differences that are not there."""
-    _, seed_only = new_rule(structure, simulate(structure, np.random.default_rng(11), REPLICATES, 8, tau_v=TAU_V))
+    _, seed_only, _ = new_rule(structure, simulate(structure, np.random.default_rng(11), REPLICATES, 8, tau_v=TAU_V))
     assert float((seed_only < ALPHA).mean()) > bound()
 
 
@@ -140,7 +154,7 @@ def test_power_at_the_planned_seeds_for_a_five_point_effect(structure):
     delta = shift_for(structure, 5.0)
     power = {}
     for s in (3, 5, 8):
-        p, _ = new_rule(structure, simulate(structure, np.random.default_rng(100 + s), REPLICATES // 2, s, delta=delta))
+        p, _, _ = new_rule(structure, simulate(structure, np.random.default_rng(100 + s), REPLICATES // 2, s, delta=delta))
         power[s] = float((p < ALPHA).mean())
     assert power[3] < power[5] < power[8]
     assert 0.1 < power[5] < 0.8, f"power at 5 seeds for 5 points: {power[5]:.2f}"
@@ -170,17 +184,18 @@ def main() -> None:
         for tau_v in (0.0, TAU_V):
             rng = np.random.default_rng(1000 * s + int(10 * tau_v))
             hits = simulate(st, rng, REPLICATES, s, tau_v=tau_v)
-            p, seed_only = new_rule(st, hits)
+            p, seed_only, whole = new_rule(st, hits)
             old = old_rule(st, hits[:OLD_REPLICATES], rng).mean()
-            rows.append((s, tau_v, (p < ALPHA).mean(), (seed_only < ALPHA).mean(), old))
-    print("| seeds | place effect of the arms (tau_v) | new rule | t over seeds alone | old rule |")
-    print("|---|---|---|---|---|")
-    for s, tau_v, new, seed_only, old in rows:
-        print(f"| {s} | {tau_v:g} | {new:.3f} | {seed_only:.3f} | {old:.3f} |")
+            rows.append((s, tau_v, (p < ALPHA).mean(), (whole < ALPHA).mean(), (seed_only < ALPHA).mean(), old))
+    print("| seeds | place effect of the arms (tau_v) | the rule | S - 1 df for both parts | t over seeds alone "
+          "| old rule |")
+    print("|---|---|---|---|---|---|")
+    for s, tau_v, new, whole, seed_only, old in rows:
+        print(f"| {s} | {tau_v:g} | {new:.3f} | {whole:.3f} | {seed_only:.3f} | {old:.3f} |")
     delta = shift_for(st, 5.0)
     for s in (3, 5, 8):
-        p, _ = new_rule(st, simulate(st, np.random.default_rng(100 + s), REPLICATES, s, delta=delta))
-        print(f"power for +5 points at {s} seeds: {(p < ALPHA).mean():.3f}")
+        p, _, whole = new_rule(st, simulate(st, np.random.default_rng(100 + s), REPLICATES, s, delta=delta))
+        print(f"power for +5 points at {s} seeds: {(p < ALPHA).mean():.3f} (S - 1 df for both: {(whole < ALPHA).mean():.3f})")
 
 
 if __name__ == "__main__":

@@ -10,8 +10,8 @@ import pytest
 from scipy import stats
 
 from minklocpp.reporting.statistics import (
-    BETTER, NOT_RESOLVED, WORSE, Hits, crossed_variance, equivalence_p, format_p, holm, minimal_detectable_effect,
-    one_sample_t, paired_t, place_bootstrap_se, seed_place_table, summarize,
+    BETTER, NOT_RESOLVED, WORSE, Hits, combined_t, crossed_variance, equivalence_p, format_p, holm,
+    minimal_detectable_effect, one_sample_t, paired_t, place_bootstrap_se, seed_place_table, summarize,
 )
 
 
@@ -67,12 +67,14 @@ def test_without_places_the_rule_is_the_t_interval_over_seeds_of_the_per_seed_di
     ms_p = S * x.mean(0).var(ddof=1)
     resid = x - x.mean(1, keepdims=True) - x.mean(0) + x.mean()
     ms_e = (resid ** 2).sum() / ((S - 1) * (P - 1))
-    se = math.sqrt((ms_s + max(ms_p - ms_e, 0)) / (S * P))
-    assert c.seed_se == pytest.approx(0.0) and c.place_se == pytest.approx(math.sqrt((ms_p - ms_e) / (S * P)))
-    half = stats.t.ppf(0.975, 2) * se
+    assert ms_s == pytest.approx(0.0) and ms_p > ms_e
+    place_se = math.sqrt((ms_p - ms_e) / (S * P))
+    assert c.seed_se == pytest.approx(0.0) and c.place_se == pytest.approx(place_se)
+    # no seed spread: the whole variance is the place part, with its own P - 1 = 7 degrees of freedom
+    half = stats.t.ppf(0.975, 7) * place_se
     assert (c.low, c.high) == (pytest.approx(25 - half), pytest.approx(25 + half))
-    assert c.p_value == pytest.approx(2 * stats.t.sf(25 / se, 2))
-    assert c.df == 2 and c.same_sign == 3 and not c.places_known
+    assert c.p_value == pytest.approx(2 * stats.t.sf(25 / place_se, 7))
+    assert (c.df, c.df_place) == (2, 7) and c.same_sign == 3 and not c.places_known
 
 
 def test_seed_spread_alone_gives_the_textbook_paired_t():
@@ -194,16 +196,42 @@ def test_pairing_uses_common_seeds_and_rejects_different_queries_or_places():
         paired_t({1: h, 2: h}, {1: h, 2: h}, margin=0.0)
 
 
+def test_combined_t_is_the_paired_t_without_a_place_part_and_banerjees_interval_with_one():
+    mean, sv, pv, df_s, df_p = 2.3, 1.7, 0.9, 3, 42
+    low, high, p = combined_t(mean, sv, 0.0, df_s, df_p)
+    assert p == pytest.approx(2 * stats.t.sf(mean / math.sqrt(sv), df_s), rel=1e-9)
+    assert low == pytest.approx(mean - stats.t.ppf(0.975, df_s) * math.sqrt(sv))
+    _, _, p = combined_t(mean, 0.0, pv, df_s, df_p)
+    assert p == pytest.approx(2 * stats.t.sf(mean / math.sqrt(pv), df_p), rel=1e-9)
+    low, high, p = combined_t(mean, sv, pv, df_s, df_p)
+    half = math.sqrt(stats.t.ppf(0.975, df_s) ** 2 * sv + stats.t.ppf(0.975, df_p) ** 2 * pv)
+    assert (low, high) == (pytest.approx(mean - half), pytest.approx(mean + half))
+    # the p-value is the level at which the interval touches 0, by the closed-form half-width
+    q = 1 - p / 2
+    assert math.sqrt(stats.t.ppf(q, df_s) ** 2 * sv + stats.t.ppf(q, df_p) ** 2 * pv) == pytest.approx(mean, rel=1e-9)
+    # between the t with S - 1 df for the whole variance (stricter) and with P - 1 df (laxer)
+    se = math.sqrt(sv + pv)
+    assert 2 * stats.t.sf(mean / se, df_p) < p < 2 * stats.t.sf(mean / se, df_s)
+    assert combined_t(-mean, sv, pv, df_s, df_p)[2] == pytest.approx(p)
+    with pytest.raises(ValueError, match="positive degrees of freedom"):
+        combined_t(mean, sv, pv, 0, df_p)
+
+
 def test_tost_against_the_two_one_sided_t_tests_by_hand():
     mean, se, df, m = 0.8, 1.1, 4, 3.0
-    eq, beyond = equivalence_p(mean, se, df, m)
-    assert eq == pytest.approx(max(stats.t.sf((mean + m) / se, df), stats.t.cdf((mean - m) / se, df)))
-    assert beyond == pytest.approx(stats.t.sf((abs(mean) - m) / se, df))
+    eq, beyond = equivalence_p(mean, se ** 2, 0.0, df, 42, m)
+    assert eq == pytest.approx(max(stats.t.sf((mean + m) / se, df), stats.t.cdf((mean - m) / se, df)), rel=1e-9)
+    assert beyond == pytest.approx(stats.t.sf((abs(mean) - m) / se, df), rel=1e-9)
     # TOST at 0.05 rejects exactly when the 90 % interval lies inside the margin
     half90 = stats.t.ppf(0.95, df) * se
     assert (eq < 0.05) == (mean - half90 > -m and mean + half90 < m)
-    far_eq, far_beyond = equivalence_p(-9.0, 1.0, 4, 3.0)
-    assert far_eq > 0.99 and far_beyond < 0.01
+    far_eq, far_beyond = equivalence_p(-9.0, 1.0, 0.0, 4, 42, 3.0)
+    assert far_eq > 0.99 and far_beyond == pytest.approx(stats.t.sf(6.0, 4), rel=1e-9)
+    # with a place part: TOST at 0.05 is the 90 % combined interval inside the margin
+    for mean in (0.5, 1.9, 2.6, 4.0, 7.5, 9.9):
+        eq, beyond = equivalence_p(mean, 0.6, 0.4, 2, 42, m)
+        low90, high90, _ = combined_t(mean, 0.6, 0.4, 2, 42, level=0.90)
+        assert (eq < 0.05) == (low90 > -m and high90 < m)
 
 
 def test_equivalence_of_two_alike_configurations_within_a_margin():
@@ -230,10 +258,13 @@ def test_holm_against_the_step_down_by_hand():
 def test_minimal_detectable_effect_is_the_power_formula_and_has_a_floor_from_the_places():
     sd, s = 6.0, 5
     expected = (stats.t.ppf(0.975, 4) + stats.t.ppf(0.8, 4)) * sd / math.sqrt(s)
-    assert minimal_detectable_effect(sd, 0.0, s) == pytest.approx(expected)
-    with_places = [minimal_detectable_effect(sd, 4.0, n) for n in (5, 50, 5000)]
-    assert with_places[0] > expected and with_places[-1] > (stats.norm.ppf(0.975) + stats.norm.ppf(0.8)) * 2.0 * 0.99
-    assert math.isnan(minimal_detectable_effect(sd, 0.0, 1))
+    assert minimal_detectable_effect(sd, 0.0, s, 43) == pytest.approx(expected)
+    both = math.sqrt(expected ** 2 + (stats.t.ppf(0.975, 42) + stats.t.ppf(0.8, 42)) ** 2 * 4.0)
+    assert minimal_detectable_effect(sd, 4.0, s, 43) == pytest.approx(both)
+    with_places = [minimal_detectable_effect(sd, 4.0, n, 43) for n in (5, 50, 5000)]
+    assert with_places[0] > with_places[1] > with_places[2] > (stats.t.ppf(0.975, 42) + stats.t.ppf(0.8, 42)) * 2.0
+    assert with_places[2] == pytest.approx((stats.t.ppf(0.975, 42) + stats.t.ppf(0.8, 42)) * 2.0, rel=0.01)
+    assert math.isnan(minimal_detectable_effect(sd, 0.0, 1, 43))
 
 
 def test_p_values_print_at_the_resolution_the_t_distribution_gives():

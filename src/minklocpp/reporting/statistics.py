@@ -22,11 +22,24 @@ tested on the same 42 places. The variance of the mean difference is therefore t
 
     V = (MS_S + max(MS_P - MS_E, 0)) / (S P) = var(D_s) / S + max(MS_P - MS_E, 0) / (S P)
 
-(the seed part and the shared place part), and the interval is ``mean D_s +- t(0.975, S - 1) sqrt(V)``, a
-Student t with ``S - 1`` degrees of freedom: exact for the seed part, conservative for the place part (it has
-``P - 1``). Without place labels each query is its own place. The two-sided p-value is the t-distribution's,
-printed as it is (``p < 0.001`` only when t gives it, never ``0.000``). One seed gives no interval (not
+(the seed part and the shared place part). The two parts are estimated with different degrees of freedom:
+the seed part from ``MS_S`` (``S - 1``), the place part mostly from ``MS_P`` (``P - 1``; ``MS_E`` has
+``(S - 1)(P - 1)``). The interval gives each part its own Student-t quantile (Banerjee 1961, the two-means
+problem with separate variance estimates):
+
+    mean D_s +- sqrt(t(0.975, S - 1)^2 var(D_s) / S + t(0.975, P - 1)^2 max(MS_P - MS_E, 0) / (S P))
+
+which is the t-interval over seeds with ``S - 1`` df when places share nothing (``MS_P <= MS_E``), and
+covers at least its level for every ratio of the two parts when they are independent chi-square estimates
+(Banerjee's inequality); Satterthwaite's pooled df is too lenient at 2-3 seeds and ``S - 1`` df for the sum
+far too strict when the place part is large (docs/statistics.md, the calibration). The two-sided p-value is
+the smallest alpha whose interval excludes 0 (`combined_t`), printed as it is (``p < 0.001`` only when it is
+below, never ``0.000``). Without place labels each query is its own place. One seed gives no interval (not
 resolved). A training-free baseline is one deterministic result, paired with every seed.
+
+The rule generalises over seeds *and places*: "A beats B on places like these", the test set's 43 places a
+sample of the town's. For "A beats B on this test set" the places are fixed and the t over seeds alone
+(``seed_var``, ``S - 1`` df) is the exact test; it is the rule's special case without a shared place part.
 
 Beside the rule: the per-seed differences and how many share the mean's sign (``k of S``); per seed the
 place-clustered bootstrap standard error of ``D_s`` (`place_bootstrap_se`: places drawn with replacement,
@@ -266,16 +279,57 @@ def t_test(mean: np.ndarray, se: np.ndarray, df: float | np.ndarray,
     return mean - half, mean + half, 2.0 * stats.t.sf(t, df)
 
 
-def minimal_detectable_effect(seed_sd: float, place_var: float, n_seeds: int, alpha: float = ALPHA,
-                              power: float = POWER) -> float:
-    """The smallest true difference a two-sided t-test at ``alpha`` finds with probability ``power`` at
-    ``n_seeds`` seeds: ``(t(1 - alpha/2) + t(power)) sqrt(seed_sd^2 / S + place_var)`` with ``S - 1`` degrees of
-    freedom. The place part does not shrink with more seeds (the same test places): a floor only more places lower."""
+def _upper_tail(stat: np.ndarray, seed_var: np.ndarray, place_var: np.ndarray, df_seed: float,
+                df_place: float) -> np.ndarray:
+    """One-sided p-value of ``stat`` (> 0 for the upper tail) under Banerjee's combined t: the alpha at which
+    ``sqrt(t(1 - alpha, df_seed)^2 seed_var + t(1 - alpha, df_place)^2 place_var)`` equals ``stat``; ``1 - p(-stat)``
+    for ``stat <= 0``. Bisection on log alpha (the bound is decreasing in alpha); vectorised."""
+    stat, seed_var, place_var = np.broadcast_arrays(*(np.asarray(v, dtype=np.float64) for v in (stat, seed_var, place_var)))
+    x = np.abs(stat)
+    lo, hi = np.full(x.shape, -745.0), np.full(x.shape, math.log(0.5))  # log alpha; alpha in [5e-324, 0.5]
+    with np.errstate(over="ignore", invalid="ignore"):
+        for _ in range(64):
+            mid = (lo + hi) / 2
+            a = np.exp(mid)
+            bound = np.sqrt(stats.t.isf(a, df_seed) ** 2 * seed_var + stats.t.isf(a, df_place) ** 2 * place_var)
+            inside = bound < x  # alpha's bound is exceeded: the p-value is below alpha
+            hi, lo = np.where(inside, mid, hi), np.where(inside, lo, mid)
+    p = np.exp((lo + hi) / 2)
+    p = np.where(x == 0, 0.5, p)
+    return np.where(stat > 0, p, 1.0 - p)
+
+
+def combined_t(mean: np.ndarray, seed_var: np.ndarray, place_var: np.ndarray, df_seed: float, df_place: float,
+               level: float = 0.95) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(low, high, two-sided p) of the rule's interval for ``mean`` (the module docstring): half-width
+    ``sqrt(t(q, df_seed)^2 seed_var + t(q, df_place)^2 place_var)``, ``q = (1 + level) / 2`` (Banerjee 1961);
+    the p-value is the smallest ``1 - level`` whose interval excludes 0. With ``place_var = 0`` it is `t_test`'s
+    t-interval with ``df_seed``. A zero variance gives a zero-width interval and p = 0 (1 when the mean is 0)."""
+    mean, seed_var, place_var = (np.asarray(v, dtype=np.float64) for v in (mean, seed_var, place_var))
+    if df_seed <= 0 or df_place <= 0:
+        raise ValueError(f"a t-test needs positive degrees of freedom, got {df_seed} and {df_place}")
+    q = 0.5 + level / 2
+    half = np.sqrt(stats.t.ppf(q, df_seed) ** 2 * seed_var + stats.t.ppf(q, df_place) ** 2 * place_var)
+    zero = (seed_var + place_var) <= 0
+    p = np.minimum(1.0, 2.0 * _upper_tail(np.abs(mean), np.where(zero, 1.0, seed_var), place_var, df_seed, df_place))
+    p = np.where(zero, np.where(mean == 0, 1.0, 0.0), p)
+    return mean - half, mean + half, p
+
+
+def minimal_detectable_effect(seed_sd: float, place_var: float, n_seeds: int, n_places: int = 0,
+                              alpha: float = ALPHA, power: float = POWER) -> float:
+    """The smallest true difference the rule (two-sided, ``alpha``) finds with probability ``power`` at
+    ``n_seeds`` seeds, by the normal approximation with each part's t quantiles:
+    ``sqrt((t(1 - alpha/2, S - 1) + t(power, S - 1))^2 seed_sd^2 / S + (t(1 - alpha/2, P - 1) + t(power, P - 1))^2
+    place_var)``; ``n_places`` 0 or 1: the place part with ``S - 1`` df too. The place part does not shrink with
+    more seeds (the same test places): a floor only more places lower."""
     if n_seeds < 2 or math.isnan(seed_sd):
         return math.nan
     df = n_seeds - 1
-    factor = float(stats.t.ppf(1 - alpha / 2, df) + stats.t.ppf(power, df))
-    return factor * math.sqrt(seed_sd ** 2 / n_seeds + place_var)
+    df_p = n_places - 1 if n_places >= 2 else df
+    f_seed = float(stats.t.ppf(1 - alpha / 2, df) + stats.t.ppf(power, df))
+    f_place = float(stats.t.ppf(1 - alpha / 2, df_p) + stats.t.ppf(power, df_p))
+    return math.sqrt(f_seed ** 2 * seed_sd ** 2 / n_seeds + f_place ** 2 * place_var)
 
 
 def place_bootstrap_se(table: SeedPlaceTable, n_boot: int = 2000, rng_seed: int = 0) -> np.ndarray:
@@ -311,7 +365,8 @@ class Comparison:
     """Paired comparison of A against B (AR@1 points, A minus B), `paired_t`'s rule.
 
     ``verdict`` is the test's at ``alpha`` on its own; a family of tests corrects ``p_value`` (`holm`).
-    ``equivalence`` is the TOST p-value for the margin (NaN without one).
+    ``equivalence`` is the TOST p-value for the margin, ``nonequivalence`` the beyond-the-margin one (NaN without
+    a margin). ``df``: the seed part's degrees of freedom (S - 1), ``df_place`` the place part's (P - 1).
     """
 
     diff: float
@@ -331,6 +386,7 @@ class Comparison:
     margin: float | None = None
     equivalence: float = math.nan
     nonequivalence: float = math.nan
+    df_place: int = 0
 
     @property
     def same_sign(self) -> int:
@@ -340,7 +396,7 @@ class Comparison:
 
     def mde(self, n_seeds: int | None = None) -> float:
         """Minimal detectable effect at ``n_seeds`` (default: the paired seeds), from this comparison's spreads."""
-        return minimal_detectable_effect(self.seed_sd, self.place_se ** 2, n_seeds or self.n_seeds)
+        return minimal_detectable_effect(self.seed_sd, self.place_se ** 2, n_seeds or self.n_seeds, self.n_places)
 
     def __str__(self) -> str:
         return (f"{self.diff:+.1f} [{self.low:+.1f}, {self.high:+.1f}], {format_p(self.p_value)}, "
@@ -362,7 +418,7 @@ def paired_t(
         a: seed -> `Hits` of A's run with that seed.
         b: seed -> `Hits` of B, or one `Hits` (a deterministic baseline) paired with every seed of A.
         places: place labels of the queries (`minklocpp.reporting.places`); None: each query its own place.
-        margin: equivalence margin in AR@1 points (TOST at ``1 - level``); None: no equivalence test.
+        margin: equivalence margin in AR@1 points (TOST, `equivalence_p`); None: no equivalence test.
         level: confidence level of the interval.
         n_boot: replicates of the per-seed place bootstrap (diagnostic; 0: not computed).
         rng_seed: seed of that bootstrap.
@@ -378,29 +434,32 @@ def paired_t(
     if s < 2:
         return Comparison(mean, math.nan, math.nan, math.nan, s, NOT_RESOLVED, per_seed, n_places=var.n_places,
                           places_known=table.places_known, margin=margin)
-    se = float(var.se)
-    low, high, p = (float(v) for v in t_test(np.asarray(mean), np.asarray(se), s - 1, level))
+    df_place = var.n_places - 1 if var.n_places >= 2 else s - 1
+    seed_var, place_var = float(var.seed_var), float(var.place_var)
+    low, high, p = (float(v) for v in combined_t(mean, seed_var, place_var, s - 1, df_place, level))
     verdict = NOT_RESOLVED if not (low > 0 or high < 0) else BETTER if low > 0 else WORSE
     eq, neq = math.nan, math.nan
     if margin is not None:
         if not margin > 0:
             raise ValueError(f"the equivalence margin must be > 0 AR@1 points, got {margin}")
-        eq, neq = equivalence_p(mean, se, s - 1, margin)
+        eq, neq = equivalence_p(mean, seed_var, place_var, s - 1, df_place, margin)
     boot = tuple(float(v) for v in place_bootstrap_se(table, n_boot, rng_seed)) if n_boot else ()
-    return Comparison(mean, low, high, p, s, verdict, per_seed, float(var.seed_sd), math.sqrt(float(var.seed_var)),
-                      math.sqrt(float(var.place_var)), s - 1, var.n_places, table.places_known, boot, margin, eq, neq)
+    return Comparison(mean, low, high, p, s, verdict, per_seed, float(var.seed_sd), math.sqrt(seed_var),
+                      math.sqrt(place_var), s - 1, var.n_places, table.places_known, boot, margin, eq, neq, df_place)
 
 
-def equivalence_p(mean: float, se: float, df: int, margin: float) -> tuple[float, float]:
-    """(TOST p, non-equivalence p) for a margin: TOST rejects |delta| >= margin (the larger of the two one-sided
-    p-values of delta <= -margin and delta >= margin); the other rejects |delta| <= margin on the side of the
-    estimate (the difference is resolved beyond the margin)."""
-    if se <= 0:
-        inside = abs(mean) < margin
-        return (0.0 if inside else 1.0), (0.0 if abs(mean) > margin else 1.0)
-    lower = float(stats.t.sf((mean + margin) / se, df))  # H0: delta <= -margin
-    upper = float(stats.t.cdf((mean - margin) / se, df))  # H0: delta >= +margin
-    beyond = float(stats.t.sf((abs(mean) - margin) / se, df))  # H0: |delta| <= margin, on the estimate's side
+def equivalence_p(mean: float, seed_var: float, place_var: float, df_seed: float, df_place: float,
+                  margin: float) -> tuple[float, float]:
+    """(TOST p, beyond-the-margin p) for a margin ``m``, with the rule's combined t (`combined_t`).
+
+    TOST rejects ``|delta| >= m``: the larger of the one-sided p-values of ``delta <= -m`` and ``delta >= m``
+    (each at alpha: equivalent at alpha = 0.05 when the 90 % interval lies inside +-m). The other rejects
+    ``|delta| <= m`` on the side of the estimate (the difference is resolved beyond the margin)."""
+    if seed_var + place_var <= 0:
+        return (0.0 if abs(mean) < margin else 1.0), (0.0 if abs(mean) > margin else 1.0)
+    lower = float(_upper_tail(np.asarray(mean + margin), seed_var, place_var, df_seed, df_place))  # H0: delta <= -m
+    upper = float(_upper_tail(np.asarray(margin - mean), seed_var, place_var, df_seed, df_place))  # H0: delta >= m
+    beyond = float(_upper_tail(np.asarray(abs(mean) - margin), seed_var, place_var, df_seed, df_place))
     return max(lower, upper), beyond
 
 
