@@ -19,7 +19,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from minklocpp.io import OutputFolderError, atomic_write_text, check_output_file, check_output_folder, write_artefact_folder
+from minklocpp.io import OutputFolderError, atomic_write_text, refuse_other_artefact, write_into_shared_folder
 from minklocpp.reporting.archive import archive_runs
 from minklocpp.reporting.claims import claims_report
 from minklocpp.reporting.plots import write_plots
@@ -27,9 +27,7 @@ from minklocpp.reporting.report import report
 from minklocpp.reporting.runs import find_runs
 
 
-# the last line of a report written with --out (a file that ends otherwise is not replaced), and the
-# artefact kind of a --plots folder
-REPORT_SIGNATURE = "<!-- written by minklocpp src/report.py -->"
+# the artefact kind of a --plots folder (figures from different runs accumulate there; its marker lists them)
 PLOTS_KIND = "report figures"
 
 
@@ -43,11 +41,13 @@ def main() -> int:
     ap.add_argument("--archive", help="copy the runs' summaries (no checkpoints) into this folder, e.g. docs/results/<table>")
     ap.add_argument("--plots", help="also write the figures of the loss-weight tables into this folder")
     args = ap.parse_args()
-    try:  # before anything is read: an --out / --plots that is not this command's own is refused, unchanged
+    try:  # before anything is read: never into a run directory or another artefact of the suite
+        if args.out and Path(args.out).is_dir():
+            raise OutputFolderError(f"--out={args.out}: is a folder; give the report a file name, nothing was changed")
         if args.out:
-            check_output_file(args.out, REPORT_SIGNATURE, "--out")
+            refuse_other_artefact(Path(args.out).absolute().parent, PLOTS_KIND, "--out")
         if args.plots:
-            check_output_folder(args.plots, PLOTS_KIND, "--plots")
+            refuse_other_artefact(args.plots, PLOTS_KIND, "--plots")
     except OutputFolderError as e:
         print(f"report: {e}", file=sys.stderr)
         return 1
@@ -74,16 +74,15 @@ def main() -> int:
     text = claims_report(runs) if args.claims else report(runs)
     print(text)
     if args.out:
-        atomic_write_text(args.out, text.rstrip("\n") + "\n\n" + REPORT_SIGNATURE + "\n")
+        atomic_write_text(args.out, text)
     if args.plots:
-        written: list[Path] = []
-
-        def figures(folder: Path) -> None:
-            written.extend(p.relative_to(folder) for p in write_plots(runs, folder))
-
-        folder = write_artefact_folder(args.plots, PLOTS_KIND, 1, figures, option="--plots")
+        try:
+            written = write_into_shared_folder(args.plots, PLOTS_KIND, 1, lambda d: write_plots(runs, d), "--plots")
+        except OutputFolderError as e:
+            print(f"report: {e}", file=sys.stderr)
+            return 1
         for path in written:
-            print(f"report: wrote {folder / path}", file=sys.stderr)
+            print(f"report: wrote {path}", file=sys.stderr)
     return 0
 
 

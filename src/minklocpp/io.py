@@ -10,11 +10,14 @@
   caller names can be built. Anything else (``os.system``, ``builtins.exec``, any other callable) is
   refused before it runs, with :class:`ForbiddenPickleError`.
 * :func:`check_output_folder` is the one rule for every folder the suite writes (run directories, place
-  indexes, exports, report figures): new, empty, or the suite's own artefact of the same kind, named by
+  indexes, exports): new, empty, or the suite's own artefact of the same kind, named by
   its marker :data:`ARTEFACT_MARKER` (``{"kind", "format", "files"}``); anything else (user files, a
   training run) is refused with :class:`OutputFolderError` before anything is written.
   :func:`write_artefact_folder` writes a folder artefact beside its place and swaps it in, and removes
-  the artefact it replaced file by file as its marker lists them, never anything else.
+  the artefact it replaced file by file as its marker lists them, never anything else. A folder filled
+  piece by piece (report figures; prepared data beside its sources) is refused if it is a run directory or
+  another artefact (:func:`refuse_other_artefact`), and a file there is replaced only if its marker lists
+  it (:func:`write_into_shared_folder`).
 """
 
 from __future__ import annotations
@@ -307,23 +310,39 @@ def refuse_other_artefact(folder: str | os.PathLike, kind: str, option: str) -> 
                                 f"into it, so nothing was changed. Choose another {option}")
 
 
-def check_output_file(path: str | os.PathLike, signature: str, option: str) -> bool:
-    """The rule of :func:`check_output_folder` for one file the suite writes (a report): ``path`` may be new,
-    or a file the suite wrote, which ends with the line ``signature``. Anything else (a folder, a file
-    written by someone else) raises :class:`OutputFolderError`. Returns True if it exists (is replaced)."""
-    path = Path(path)
-    if not path.exists() and not path.is_symlink():
-        return False
-    if path.is_dir():
-        raise OutputFolderError(f"{option}={path}: is a folder ({describe_folder(path)}); give a file name, "
-                                "nothing was changed")
-    with open(path, "rb") as f:
-        f.seek(max(path.stat().st_size - len(signature) - 64, 0))
-        tail = f.read().decode("utf-8", "replace").rstrip().splitlines()
-    if not tail or tail[-1].strip() != signature:
-        raise OutputFolderError(f"{option}={path}: exists and was not written by this command (its last line is not "
-                                f"{signature!r}), so nothing was changed. Choose another {option}")
-    return True
+def write_into_shared_folder(folder: str | os.PathLike, kind: str, fmt: int | str, fill: Callable[[Path], object],
+                             option: str) -> list[Path]:
+    """Add files to a folder that is filled piece by piece (report figures drawn from different runs): the
+    folder is refused if it is a run directory or another artefact (:func:`refuse_other_artefact`);
+    ``fill(staging)`` writes the new files into a folder beside it; if one of them exists in ``folder`` and
+    the folder's marker does not list it as the suite's, nothing is moved (:class:`OutputFolderError`);
+    else each is moved in (one rename each) and the marker lists it. Other files there are never touched.
+    Returns the files written, in ``folder``."""
+    import shutil
+
+    folder = Path(folder)
+    refuse_other_artefact(folder, kind, option)
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    staging = folder.with_name(f".{folder.name}.{os.getpid()}.{secrets.token_hex(4)}.new")
+    staging.mkdir()
+    try:
+        fill(staging)
+        new = _files_under(staging)
+        marker = read_marker(folder) if folder.is_dir() else None
+        own = set((marker or {}).get("files") or []) if marker is not None and marker["kind"] == kind else set()
+        clash = [rel for rel in new if (folder / rel).exists() and rel not in own]
+        if clash:
+            raise OutputFolderError(f"{option}={folder}: {', '.join(clash[:4])} exist{'s' if len(clash) == 1 else ''} and "
+                                    f"{'was' if len(clash) == 1 else 'were'} not written there by the suite ({ARTEFACT_MARKER} "
+                                    f"does not list {'it' if len(clash) == 1 else 'them'}), so nothing was changed. "
+                                    f"Choose another {option}")
+        for rel in new:
+            (folder / rel).parent.mkdir(parents=True, exist_ok=True)
+            os.replace(staging / rel, folder / rel)
+        write_marker(folder, kind, fmt, sorted(own | set(new)))
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+    return [folder / rel for rel in new]
 
 
 def _exchange(a: Path, b: Path) -> bool:

@@ -157,20 +157,27 @@ def _report(*args: str | Path) -> subprocess.CompletedProcess:
     return subprocess.run(cmd, capture_output=True, text=True)
 
 
-def test_report_out_and_plots_replace_only_their_own_files(trained, tmp_path):
-    folder = _user_folder(tmp_path)
-    notes = tmp_path / "notes.md"
-    notes.write_text("# my notes\n")
-    before = tree_digest(tmp_path)
-    for flag, target in (("--plots", folder), ("--out", notes), ("--out", folder)):
+def test_report_never_writes_into_a_run_and_replaces_only_its_own_figures(trained, tmp_path):
+    """--out / --plots into a training run, --out naming a folder: refused. --plots adds figures to a folder
+    (figures of different runs accumulate there) and replaces only those its marker lists as its own."""
+    before = tree_digest(trained)
+    for flag, target in (("--plots", trained), ("--out", trained / "report.md"), ("--out", tmp_path)):
         proc = _report(trained, flag, target)
-        assert proc.returncode == 1 and f"{flag}={target}" in proc.stderr, proc.stderr
-    assert tree_digest(tmp_path) == before
-    report = tmp_path / "report.md"
-    for _ in range(2):  # the second run replaces the report the first wrote
-        proc = _report(trained, "--out", report, "--plots", tmp_path / "figs")
+        assert proc.returncode == 1 and f"{flag}={target if flag == '--plots' or target == tmp_path else trained}" in proc.stderr
+    assert tree_digest(trained) == before
+    figs = tmp_path / "figs"
+    for _ in range(2):  # the second run replaces the figures the first wrote
+        proc = _report(trained, "--out", figs / "report.md", "--plots", figs)
         assert proc.returncode == 0, proc.stderr
-    assert report.read_text().count("AR@1") >= 1 and read_marker(tmp_path / "figs")["kind"] == "report figures"
+    drawn = read_marker(figs)["files"]
+    assert read_marker(figs)["kind"] == "report figures" and drawn and all(f.endswith(".png") for f in drawn)
+    assert sorted(p.name for p in figs.iterdir()) == sorted(drawn + [ARTEFACT_MARKER, "report.md"])
+    folder = _user_folder(tmp_path)
+    (folder / drawn[0]).write_bytes(b"my own figure")  # same name, not the suite's
+    mine = tree_digest(folder)
+    proc = _report(trained, "--plots", folder)
+    assert proc.returncode == 1 and f"--plots={folder}: {drawn[0]} exists and was not written there by the suite" in proc.stderr
+    assert tree_digest(folder) == mine and sorted(p.name for p in tmp_path.iterdir()) == ["figs", "thesis"]
 
 
 # ----------------------------------------------------------------------------- the guard itself

@@ -94,7 +94,7 @@ def test_a_second_sweep_in_the_same_sweep_directory_leaves_the_first_sweeps_runs
     out = failed(proc)
     assert proc.returncode == 1
     # Hydra prints the first failed job's error; the second job's refusal shows in its unchanged directory
-    assert f"{sweep / '0'} already holds a run" in out
+    assert f"hydra.sweep.dir/hydra.sweep.subdir={sweep / '0'} already holds a run" in out
     assert {job: tree_digest(sweep / job) for job in ("0", "1")} == before
     assert _seed(sweep / "0") == _seed(sweep / "1") == 42
 

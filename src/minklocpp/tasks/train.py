@@ -38,20 +38,23 @@ def train(cfg: DictConfig) -> float | None:
     rank_zero = trainer_is_rank_zero()
     # a resume launched with hydra.run.dir=<the run> writes nothing of the launch into the run
     into_run = resume is not None and launch.run_dir is not None and launch.run_dir.resolve() == resume.run_dir
+    # the setting that chose the directory a new run writes (a sweep's job directory, paths.output_dir)
+    same = launch.run_dir is None or out.absolute() == launch.run_dir.absolute()
+    option = launch.option if same else "paths.output_dir"
     if rank_zero:
         RunLock(out).check()
         if resume is None:
-            refuse_existing_run(out)
+            refuse_existing_run(out, option)
         if not into_run:
             if launch.run_dir is not None and resume is not None:
-                refuse_existing_run(launch.run_dir)
+                refuse_existing_run(launch.run_dir, launch.option)
             launch.check()
     # a resumed run's group choices were checked when it started
     check_train_config(cfg, overrides=[] if resume else None)
     lock = RunLock(out).acquire() if rank_zero else None
     try:
         if rank_zero and resume is None:
-            refuse_existing_run(out)  # again, under the claim
+            refuse_existing_run(out, option)  # again, under the claim
         if rank_zero and not into_run:
             launch.record()
         else:  # nothing of this launch is written into the run, but its log lines are
@@ -114,11 +117,12 @@ def trainer_is_rank_zero() -> bool:
     return os.environ.get("LOCAL_RANK", "0") == "0" and os.environ.get("NODE_RANK", "0") == "0"
 
 
-def refuse_existing_run(out: Path) -> None:
-    """A new run never writes into a directory that already holds a run (its results or checkpoints)."""
+def refuse_existing_run(out: Path, option: str = "hydra.run.dir") -> None:
+    """A new run never writes into a directory that already holds a run (its results or checkpoints);
+    ``option``: the setting that chose the directory, for the message."""
     held = [p for p in ("results.json", FINISHED_FILE) if (out / p).is_file()] + [p.name for p in sorted((out / "checkpoints").glob("*.ckpt"))][:3]
     if held:
-        raise ResumeError(f"hydra.run.dir={out} already holds a run ({', '.join(held)}); a new run does not write over it. "
+        raise ResumeError(f"{option}={out} already holds a run ({', '.join(held)}); a new run does not write over it. "
                           f"Choose another directory, or resume an unfinished run with ckpt_path={out}.")
 
 
