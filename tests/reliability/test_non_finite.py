@@ -114,6 +114,17 @@ def test_export_refuses_a_graph_that_emits_nan(trained_run, tmp_path, monkeypatc
 # --------------------------------------------------------------------------- the localiser and the place index
 
 
+def test_index_of_a_nan_checkpoint_exits_1_naming_it(nan_checkpoint, trained_run, tiny_pnv) -> None:
+    tmp, _, _ = trained_run
+    out = nan_checkpoint.parent.parent / "nan_index"
+    proc = run_script("index.py", tiny_overrides(tiny_pnv, tmp, nan_checkpoint.parent.parent / "index_run", data_only=True)
+                      + [f"ckpt_path={nan_checkpoint}", f"out={out}"])
+    assert proc.returncode == 1, proc.stdout + proc.stderr[-3000:]
+    assert f"ckpt_path: {nan_checkpoint}: the 'fused' descriptors of " in proc.stderr
+    assert "database places are not finite (NaN or inf; the first: " in proc.stderr and "no index was written" in proc.stderr
+    assert not out.exists()
+
+
 @pytest.fixture(scope="module")
 def index_and_exports(trained_run, tiny_pnv, tmp_path_factory) -> dict:
     """index.py of the trained run (records the probe), the run's ONNX export, and two bad exports:
