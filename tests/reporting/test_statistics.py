@@ -221,17 +221,19 @@ def test_tost_against_the_two_one_sided_t_tests_by_hand():
     mean, se, df, m = 0.8, 1.1, 4, 3.0
     eq, beyond = equivalence_p(mean, se ** 2, 0.0, df, 42, m)
     assert eq == pytest.approx(max(stats.t.sf((mean + m) / se, df), stats.t.cdf((mean - m) / se, df)), rel=1e-9)
-    assert beyond == pytest.approx(stats.t.sf((abs(mean) - m) / se, df), rel=1e-9)
+    # beyond the margin: the one-sided test on the estimate's side, at alpha / 2 (its p doubled)
+    assert beyond == pytest.approx(min(1.0, 2 * stats.t.sf((abs(mean) - m) / se, df)), rel=1e-9)
     # TOST at 0.05 rejects exactly when the 90 % interval lies inside the margin
     half90 = stats.t.ppf(0.95, df) * se
     assert (eq < 0.05) == (mean - half90 > -m and mean + half90 < m)
     far_eq, far_beyond = equivalence_p(-9.0, 1.0, 0.0, 4, 42, 3.0)
-    assert far_eq > 0.99 and far_beyond == pytest.approx(stats.t.sf(6.0, 4), rel=1e-9)
-    # with a place part: TOST at 0.05 is the 90 % combined interval inside the margin
+    assert far_eq > 0.99 and far_beyond == pytest.approx(2 * stats.t.sf(6.0, 4), rel=1e-9)
+    # with a place part: TOST at 0.05 is the 90 % combined interval inside the margin, beyond is the 95 % outside
     for mean in (0.5, 1.9, 2.6, 4.0, 7.5, 9.9):
         eq, beyond = equivalence_p(mean, 0.6, 0.4, 2, 42, m)
         low90, high90, _ = combined_t(mean, 0.6, 0.4, 2, 42, level=0.90)
-        assert (eq < 0.05) == (low90 > -m and high90 < m)
+        low95, _, _ = combined_t(mean, 0.6, 0.4, 2, 42, level=0.95)
+        assert (eq < 0.05) == (low90 > -m and high90 < m) and (beyond < 0.05) == (low95 > m)
 
 
 def test_equivalence_of_two_alike_configurations_within_a_margin():

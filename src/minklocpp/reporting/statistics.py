@@ -454,12 +454,13 @@ def equivalence_p(mean: float, seed_var: float, place_var: float, df_seed: float
 
     TOST rejects ``|delta| >= m``: the larger of the one-sided p-values of ``delta <= -m`` and ``delta >= m``
     (each at alpha: equivalent at alpha = 0.05 when the 90 % interval lies inside +-m). The other rejects
-    ``|delta| <= m`` on the side of the estimate (the difference is resolved beyond the margin)."""
+    ``|delta| <= m``: two one-sided tests at alpha / 2 each (the side is the estimate's, so the one-sided p is
+    doubled): resolved beyond the margin at alpha = 0.05 when the 95 % interval lies outside +-m."""
     if seed_var + place_var <= 0:
         return (0.0 if abs(mean) < margin else 1.0), (0.0 if abs(mean) > margin else 1.0)
     lower = float(_upper_tail(np.asarray(mean + margin), seed_var, place_var, df_seed, df_place))  # H0: delta <= -m
     upper = float(_upper_tail(np.asarray(margin - mean), seed_var, place_var, df_seed, df_place))  # H0: delta >= m
-    beyond = float(_upper_tail(np.asarray(abs(mean) - margin), seed_var, place_var, df_seed, df_place))
+    beyond = min(1.0, 2.0 * float(_upper_tail(np.asarray(abs(mean) - margin), seed_var, place_var, df_seed, df_place)))
     return max(lower, upper), beyond
 
 
