@@ -128,6 +128,10 @@ def test_aggregation_claims_and_the_rendered_table():
     claims = _by_text(check_claims({"aggregation": runs}, []))
     alike = claims["concatenation and addition are alike: within ±3 AR@1"]
     assert alike.verdict == UNRESOLVED and "TOST ±3" in alike.evidence and "MDE at 3 seeds" in alike.evidence
+    assert "smallest margin TOST shows at 3 seeds" in alike.evidence
+    c = alike.tests[0].comparison
+    cell = f"**not resolved** (MDE {c.mde(3):.1f}, margin ≥ {c.equivalence_margin(3):.1f} at 3 seeds)"
+    assert c.equivalence_margin(3) > 3.0 and cell in claims_table([alike])
     fc = claims["an FC layer or an MLP after the concatenation does not help (it lowers AR@1)"]
     assert fc.verdict == HOLDS and fc.family == "Tab. VI, 12 epochs (2 claims)"
     text = claims_table(list(claims.values()))
@@ -141,7 +145,8 @@ def test_a_tie_is_equivalent_within_its_margin_and_does_not_hold_beyond_it():
     close = [_run("add", s, {"fused": 0.8 + (1 if s % 2 else -1) / QUERIES}, fusion="AddFusion") for s in seeds]
     far = [_run("add", s, {"fused": 0.6 + (1 if s % 2 else -1) / QUERIES}, fusion="AddFusion") for s in seeds]
     text = "concatenation and addition are alike: within ±3 AR@1"
-    assert _by_text(check_claims({"aggregation": cat + close}, []))[text].verdict == EQUIVALENT
+    equivalent = _by_text(check_claims({"aggregation": cat + close}, []))[text]
+    assert equivalent.verdict == EQUIVALENT and "| **equivalent** (within ±3) |" in claims_table([equivalent])
     assert _by_text(check_claims({"aggregation": cat + far}, []))[text].verdict == FAILS
 
 

@@ -11,7 +11,8 @@ from scipy import stats
 
 from minklocpp.reporting.statistics import (
     BETTER, NOT_RESOLVED, WORSE, Hits, combined_t, crossed_variance, equivalence_p, format_p, holm,
-    minimal_detectable_effect, one_sample_t, paired_t, place_bootstrap_se, seed_place_table, summarize,
+    minimal_detectable_effect, one_sample_t, paired_t, place_bootstrap_se, seed_place_table,
+    smallest_equivalence_margin, summarize,
 )
 
 
@@ -267,6 +268,21 @@ def test_minimal_detectable_effect_is_the_power_formula_and_has_a_floor_from_the
     assert with_places[0] > with_places[1] > with_places[2] > (stats.t.ppf(0.975, 42) + stats.t.ppf(0.8, 42)) * 2.0
     assert with_places[2] == pytest.approx((stats.t.ppf(0.975, 42) + stats.t.ppf(0.8, 42)) * 2.0, rel=0.01)
     assert math.isnan(minimal_detectable_effect(sd, 0.0, 1, 43))
+
+
+def test_smallest_equivalence_margin_is_the_tost_power_formula():
+    """At delta = 0 TOST rejects when |mean| < m - t(0.95) SE on both sides: 80 % power needs m = (t(0.95) +
+    t(0.9)) SE with one part; with a place part each part takes its own quantiles."""
+    sd, s = 6.0, 5
+    one = (stats.t.ppf(0.95, 4) + stats.t.ppf(0.9, 4)) * sd / math.sqrt(s)
+    assert smallest_equivalence_margin(sd, 0.0, s, 43) == pytest.approx(one)
+    both = math.sqrt(one ** 2 + (stats.t.ppf(0.95, 42) + stats.t.ppf(0.9, 42)) ** 2 * 4.0)
+    assert smallest_equivalence_margin(sd, 4.0, s, 43) == pytest.approx(both)
+    assert math.isnan(smallest_equivalence_margin(sd, 0.0, 1, 43))
+    # the normal-approximation power of TOST at that margin, with known SE, is 80 %
+    se, m = 2.0, smallest_equivalence_margin(2.0 * math.sqrt(10 ** 6), 0.0, 10 ** 6, 43)
+    z = stats.norm.ppf(0.95)
+    assert stats.norm.cdf(m / se - z) - stats.norm.cdf(-m / se + z) == pytest.approx(0.8, abs=1e-4)
 
 
 def test_p_values_print_at_the_resolution_the_t_distribution_gives():

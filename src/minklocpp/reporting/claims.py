@@ -342,6 +342,8 @@ def _test_text(t: Test, planned: int | None, verdict: str, interim: bool) -> str
     if verdict in (UNRESOLVED, PENDING) and c.place_se == c.place_se:
         s = planned or c.n_seeds
         text += f"; MDE at {s} seeds {c.mde(s):.1f}"
+        if c.margin is not None:
+            text += f", smallest margin TOST shows at {s} seeds {c.equivalence_margin(s):.1f}"
     return text
 
 
@@ -446,20 +448,31 @@ def claims_table(claims: list[Claim]) -> str:
         "its 95 % t-interval over seeds (seeds × places, docs/statistics.md), p-value and Holm-adjusted p over the "
         "family, in how many seeds the difference has the mean's sign (also the column same sign), the place-clustered "
         "bootstrap SE of each seed's difference (a diagnostic) and, for a claim not resolved, the minimal detectable "
-        "effect (MDE: 80 % power, α = 0.05) at the planned seeds.")
+        "effect (MDE: 80 % power, α = 0.05) at the planned seeds; for a tie claim also the smallest equivalence margin "
+        "TOST would show there with 80 % power if there were no difference (margin ≥).")
     return (_md(["claim (paper, Sec. IV)", "paper", "verdict", "same sign", "family (Holm)", "suite", "runs"], rows)
             + "\n\n" + note)
 
 
 def _verdict_cell(c: Claim) -> str:
     """'**holds**', or '**not resolved** (MDE 14.5 at 3 seeds)': the largest minimal detectable effect of its tests
-    (a claim of several tests is resolved only when all are) at the planned seeds."""
+    (a claim of several tests is resolved only when all are) at the planned seeds; for a tie claim also the
+    smallest equivalence margin TOST would show there ('**not resolved** (MDE 14.5, margin ≥ 12.0 at 3 seeds)');
+    '**equivalent** (within ±3)' with the claim's margin."""
+    if c.verdict == EQUIVALENT:
+        margins = sorted({t.comparison.margin for t in c.tests if t.comparison is not None and t.comparison.margin})
+        return f"**{c.verdict}** (within ±{margins[-1]:g})" if margins else f"**{c.verdict}**"
     if c.verdict != UNRESOLVED:
         return f"**{c.verdict}**"
     s = c.planned_seeds or max((t.comparison.n_seeds for t in c.tests if t.comparison), default=0)
-    mdes = [t.comparison.mde(s) for t in c.tests if t.comparison is not None]
-    mdes = [m for m in mdes if m == m]
-    return f"**{c.verdict}** (MDE {max(mdes):.1f} at {s} seeds)" if mdes else f"**{c.verdict}**"
+    mdes = [m for m in (t.comparison.mde(s) for t in c.tests if t.comparison is not None) if m == m]
+    if not mdes:
+        return f"**{c.verdict}**"
+    margins = [m for m in (t.comparison.equivalence_margin(s) for t in c.tests
+                           if t.comparison is not None and t.comparison.margin is not None) if m == m]
+    if c.rule == ALIKE and margins:
+        return f"**{c.verdict}** (MDE {max(mdes):.1f}, margin ≥ {max(margins):.1f} at {s} seeds)"
+    return f"**{c.verdict}** (MDE {max(mdes):.1f} at {s} seeds)"
 
 
 def _same_sign(c: Claim) -> str:

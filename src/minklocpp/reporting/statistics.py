@@ -284,7 +284,8 @@ def _upper_tail(stat: np.ndarray, seed_var: np.ndarray, place_var: np.ndarray, d
     """One-sided p-value of ``stat`` (> 0 for the upper tail) under Banerjee's combined t: the alpha at which
     ``sqrt(t(1 - alpha, df_seed)^2 seed_var + t(1 - alpha, df_place)^2 place_var)`` equals ``stat``; ``1 - p(-stat)``
     for ``stat <= 0``. Bisection on log alpha (the bound is decreasing in alpha); vectorised."""
-    stat, seed_var, place_var = np.broadcast_arrays(*(np.asarray(v, dtype=np.float64) for v in (stat, seed_var, place_var)))
+    arrays = (np.asarray(v, dtype=np.float64) for v in (stat, seed_var, place_var))
+    stat, seed_var, place_var = np.broadcast_arrays(*arrays)
     x = np.abs(stat)
     lo, hi = np.full(x.shape, -745.0), np.full(x.shape, math.log(0.5))  # log alpha; alpha in [5e-324, 0.5]
     with np.errstate(over="ignore", invalid="ignore"):
@@ -329,6 +330,22 @@ def minimal_detectable_effect(seed_sd: float, place_var: float, n_seeds: int, n_
     df_p = n_places - 1 if n_places >= 2 else df
     f_seed = float(stats.t.ppf(1 - alpha / 2, df) + stats.t.ppf(power, df))
     f_place = float(stats.t.ppf(1 - alpha / 2, df_p) + stats.t.ppf(power, df_p))
+    return math.sqrt(f_seed ** 2 * seed_sd ** 2 / n_seeds + f_place ** 2 * place_var)
+
+
+def smallest_equivalence_margin(seed_sd: float, place_var: float, n_seeds: int, n_places: int = 0,
+                                alpha: float = ALPHA, power: float = POWER) -> float:
+    """The equivalence analogue of `minimal_detectable_effect`: the smallest margin ``m`` within which TOST (each
+    one-sided test at ``alpha``) shows two configurations with no true difference equivalent with probability
+    ``power`` at ``n_seeds`` seeds, by the normal approximation with each part's t quantiles:
+    ``sqrt((t(1 - alpha, S - 1) + t((1 + power)/2, S - 1))^2 seed_sd^2 / S + (same with P - 1)^2 place_var)``."""
+    if n_seeds < 2 or math.isnan(seed_sd):
+        return math.nan
+    df = n_seeds - 1
+    df_p = n_places - 1 if n_places >= 2 else df
+    q = (1 + power) / 2
+    f_seed = float(stats.t.ppf(1 - alpha, df) + stats.t.ppf(q, df))
+    f_place = float(stats.t.ppf(1 - alpha, df_p) + stats.t.ppf(q, df_p))
     return math.sqrt(f_seed ** 2 * seed_sd ** 2 / n_seeds + f_place ** 2 * place_var)
 
 
@@ -397,6 +414,10 @@ class Comparison:
     def mde(self, n_seeds: int | None = None) -> float:
         """Minimal detectable effect at ``n_seeds`` (default: the paired seeds), from this comparison's spreads."""
         return minimal_detectable_effect(self.seed_sd, self.place_se ** 2, n_seeds or self.n_seeds, self.n_places)
+
+    def equivalence_margin(self, n_seeds: int | None = None) -> float:
+        """`smallest_equivalence_margin` at ``n_seeds`` (default: the paired seeds), from this comparison's spreads."""
+        return smallest_equivalence_margin(self.seed_sd, self.place_se ** 2, n_seeds or self.n_seeds, self.n_places)
 
     def __str__(self) -> str:
         return (f"{self.diff:+.1f} [{self.low:+.1f}, {self.high:+.1f}], {format_p(self.p_value)}, "
