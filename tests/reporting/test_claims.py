@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
 import pytest
 from omegaconf import OmegaConf
+from scipy import stats
 
 from minklocpp.reporting.claims import EQUIVALENT, FAILS, HOLDS, UNRESOLVED, check_claims, claims_table
 from minklocpp.reporting.runs import Run
@@ -195,9 +197,23 @@ def test_optuna_table_reports_the_rank_correlation_of_objective_and_test():
         return Run(Path(f"t{i}"), cfg, {"val_ar1_best": val, "fused": {"ar1": test, "ar1p": test}})
 
     monotone = table_optuna([trial(i, 10.0 + i, 30.0 + 2 * i) for i in range(5)])
-    assert "Spearman ρ = 1.00" in monotone and "5 trials" in monotone
+    # a perfect order of 5 trials: the exact permutation p is 2 / 5! (scipy's t approximation says ~1e-24)
+    assert "Spearman ρ = 1.00 (permutation p = 0.017, 5 trials)" in monotone
     reversed_ = table_optuna([trial(i, 10.0 + i, 30.0 - i) for i in range(5)])
     assert "Spearman ρ = -1.00" in reversed_
+
+
+def test_spearman_permutation_p_is_the_share_of_all_pairings_at_least_as_extreme():
+    import itertools
+
+    from minklocpp.reporting.report import spearman_permutation
+
+    x, y = [3.0, 1.0, 4.0, 1.5, 5.0, 9.0], [2.0, 7.0, 1.0, 8.0, 2.5, 8.5]
+    rho, p = spearman_permutation(x, y)
+    assert rho == pytest.approx(stats.spearmanr(x, y).statistic)
+    perms = [stats.spearmanr(x, perm).statistic for perm in itertools.permutations(y)]
+    assert p == pytest.approx(sum(abs(r) >= abs(rho) - 1e-12 for r in perms) / len(perms))
+    assert all(math.isnan(v) for v in spearman_permutation([1.0, 1.0, 1.0], [1.0, 2.0, 3.0]))
 
 
 def test_the_papers_loss_weight_row_is_shared_with_the_modality_table_only_when_the_setup_matches():

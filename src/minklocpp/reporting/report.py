@@ -35,6 +35,7 @@ from minklocpp.reporting.rows import (  # noqa: F401  (re-exported: the claims a
     row_of, uses_v2_backbone, uses_v2_recipe,
 )
 from minklocpp.reporting.runs import Run, find_runs
+from minklocpp.reporting.statistics import format_p
 
 # The paper's chosen configuration of each table: the reference of its paired comparisons.
 PAPER_LOSS_WEIGHTS = (0.5, 0.0)
@@ -177,6 +178,27 @@ def trial_points(runs: list[Run]) -> list[tuple[float, float]]:
             if r.results.get("val_ar1_best") is not None and (r.results.get("fused") or {}).get("ar1") is not None]
 
 
+def spearman_permutation(x: list[float], y: list[float], n_resamples: int = 20000) -> tuple[float, float]:
+    """(Spearman rho, two-sided permutation p) of paired values: exact over all n! pairings when n! <= n_resamples,
+    else a Monte-Carlo permutation test with a fixed seed (p >= 1 / (n_resamples + 1)). scipy's default p for
+    Spearman is a t approximation that gives p ~ 1e-24 for a perfect order of 5 trials; the exact p is 2 / 120."""
+    def rho(a: np.ndarray, b: np.ndarray, axis: int = -1) -> np.ndarray:
+        ra, rb = stats.rankdata(a, axis=axis), stats.rankdata(b, axis=axis)
+        ra, rb = ra - ra.mean(axis=axis, keepdims=True), rb - rb.mean(axis=axis, keepdims=True)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return (ra * rb).sum(axis=axis) / np.sqrt((ra ** 2).sum(axis=axis) * (rb ** 2).sum(axis=axis))
+
+    xa, ya = np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64)
+    observed = float(rho(xa, ya))
+    if math.isnan(observed):
+        return math.nan, math.nan
+    # one sample permuted against the other fixed: n! pairings (two samples would give (n!)^2, all alike)
+    res = stats.permutation_test((xa,), lambda a, axis=-1: rho(a, np.broadcast_to(ya, a.shape), axis),
+                                 permutation_type="pairings", vectorized=True, n_resamples=n_resamples,
+                                 alternative="two-sided", random_state=0)
+    return observed, float(res.pvalue)
+
+
 def table_optuna(runs: list[Run]) -> str:
     """Trials of an Optuna study over (alpha, beta): best validation AR@1 (the objective) and test AR@1."""
     rows = sorted(([f"{float(r.config.loss.alpha):.3f}", f"{float(r.config.loss.beta):.3f}",
@@ -186,8 +208,9 @@ def table_optuna(runs: list[Run]) -> str:
     head = f"{len(runs)} trials; best: α = {best[0]}, β = {best[1]} (validation AR@1 {best[2]})" if best else ""
     pairs = trial_points(runs)
     if len(pairs) >= 3:
-        rho, p = stats.spearmanr([v for v, _ in pairs], [t for _, t in pairs])
-        head += (f"; rank correlation of the objective with test AR@1: Spearman ρ = {rho:.2f} (p = {p:.3f}, {len(pairs)} trials)"
+        rho, p = spearman_permutation([v for v, _ in pairs], [t for _, t in pairs])
+        head += (f"; rank correlation of the objective with test AR@1: Spearman ρ = {rho:.2f} (permutation {format_p(p)}, "
+                 f"{len(pairs)} trials)"
                  if not math.isnan(rho) else "; rank correlation undefined (constant objective or test AR@1)")
     head += "\n\n" if head else ""
     return head + _md(["α", "β", "val AR@1 (objective)", "test AR@1", "test AR@1%"], rows)
