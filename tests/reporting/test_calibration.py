@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 
 from minklocpp.reporting.places import synthetic_places
-from minklocpp.reporting.statistics import Hits, combined_t, crossed_variance, paired_t, t_test
+from minklocpp.reporting.statistics import Hits, combined_t, crossed_variance, minimal_detectable_effect, paired_t, t_test
 
 GENERATOR = {"seed": 2014, "conditions": ["day", "overcast", "night", "rain", "snow"], "num_points": 4096,
              "image_shortcut": False, "shortcut_margin_m": 15.0, "camera": {"image_size": [96, 128]},
@@ -158,6 +158,19 @@ def test_power_at_the_planned_seeds_for_a_five_point_effect(structure):
         power[s] = float((p < ALPHA).mean())
     assert power[3] < power[5] < power[8]
     assert 0.1 < power[5] < 0.8, f"power at 5 seeds for 5 points: {power[5]:.2f}"
+
+
+def test_the_printed_minimal_detectable_effect_is_found_with_80_percent_power(structure):
+    """The MDE (normal approximation with t quantiles) from the simulated components at 5 seeds: a true effect of
+    that size is resolved in about 80 % of simulated comparisons (1000; MC SE 0.013)."""
+    hits = simulate(structure, np.random.default_rng(55), REPLICATES, 5)
+    d = (hits[:, 0].astype(np.float64) - hits[:, 1]) * structure.weight
+    var = crossed_variance((d @ structure.onehot) * structure.n_places)
+    mde = minimal_detectable_effect(float(np.sqrt(np.mean(var.seed_sd ** 2))), float(np.mean(var.place_var)), 5,
+                                    structure.n_places)
+    p, _, _ = new_rule(structure, simulate(structure, np.random.default_rng(75), REPLICATES, 5,
+                                           delta=shift_for(structure, mde)))
+    assert 0.74 < float((p < ALPHA).mean()) < 0.86, (mde, float((p < ALPHA).mean()))
 
 
 def shift_for(st: Structure, points: float) -> float:
