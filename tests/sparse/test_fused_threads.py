@@ -126,6 +126,12 @@ def test_segment_tables_are_checked(ops) -> None:
         ops.conv_gemm(x, w, i, i, torch.tensor([[0, 0, 3, 0]]), torch.zeros(4, 16), False, 5)
 
 
+def test_the_kernels_run_on_torchs_thread_count(ops) -> None:
+    for threads in (1, 2):
+        torch.set_num_threads(threads)
+        assert ops.parallel_threads() == threads
+
+
 def test_outputs_have_the_same_bits_at_any_thread_count_and_weight_gradients_at_a_fixed_one(ops, isa: str) -> None:
     gen = torch.Generator().manual_seed(3)
     ia, ib, segs = _segments(gen, 20000, 4)

@@ -32,6 +32,7 @@
 #include <torch/extension.h>
 
 #include <algorithm>
+#include <atomic>
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -361,6 +362,14 @@ void gather_outer_add(const torch::Tensor& a, const torch::Tensor& b, const torc
   conv_outer(a, b, ia, ib, one_segment(ia), acc3, false, isa);
 }
 
+// how many pieces at::parallel_for runs at once now: torch's thread count where the module was built with OpenMP
+// (at::parallel_for is inline: without -fopenmp it runs every piece on the calling thread)
+int64_t parallel_threads() {
+  std::atomic<int64_t> pieces{0};
+  at::parallel_for(0, at::get_num_threads(), 1, [&](int64_t, int64_t) { pieces += 1; });
+  return pieces.load();
+}
+
 std::vector<std::string> supported_isas() {
   std::vector<std::string> names;
   for (int64_t i = kNumIsas - 1; i >= 0; --i) {
@@ -382,6 +391,7 @@ PYBIND11_MODULE(TORCH_EXTENSION_NAME, m) {
   m.def("gather_outer_add", &gather_outer_add, "acc += sum_p a[ia[p]]^T b[ib[p]]", arg("a"), arg("b"), arg("ia"),
         arg("ib"), arg("acc"), arg("isa") = -1, py::call_guard<py::gil_scoped_release>());
   m.def("supported_isas", &supported_isas, "the kernel variants this CPU runs, best first");
+  m.def("parallel_threads", &parallel_threads, "the threads at::parallel_for runs on now");
   m.attr("ISAS") = py::make_tuple("avx2", "avx512");  // the `isa` argument indexes this
   m.attr("MIN_WORK_PER_THREAD") = kMinWorkPerThread;
 }

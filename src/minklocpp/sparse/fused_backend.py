@@ -46,13 +46,17 @@ SOURCE = Path(__file__).with_name("cpu_kernels.cpp")
 SOURCES = (SOURCE, Path(__file__).with_name("cpu_kernels_simd.h"))
 ISA_ENV = "MINKLOCPP_FUSED_ISA"
 ISAS = ("avx512", "avx2")  # the variants, best first
+# at::parallel_for is inline OpenMP: without -fopenmp it runs serially. libgomp.so.1 is the one torch loaded.
+CFLAGS = ("-O3", "-fopenmp")
+LDFLAGS = ("-fopenmp",)
 _kernels: ModuleType | None = None
 _unavailable: str | None = None  # why the kernels cannot be built here, once that is known
 
 
 def source_hash() -> str:
-    """The first 12 hex digits of the SHA-256 of the kernels' sources (names their build and the auto cache)."""
-    digest = hashlib.sha256()
+    """The first 12 hex digits of the SHA-256 of the kernels' sources and flags (names their build and the auto
+    cache)."""
+    digest = hashlib.sha256(" ".join(CFLAGS + LDFLAGS).encode())
     for path in SOURCES:
         digest.update(path.read_bytes())
     return digest.hexdigest()[:12]
@@ -69,7 +73,7 @@ def kernels() -> ModuleType:
 
         try:
             module = load(name=f"minklocpp_cpu_kernels_{source_hash()}", sources=[str(SOURCE)],
-                          extra_cflags=["-O3"], verbose=False)
+                          extra_cflags=list(CFLAGS), extra_ldflags=list(LDFLAGS), verbose=False)
         except (OSError, RuntimeError, ImportError) as error:
             raise RuntimeError(
                 f"FusedCpuBackend could not compile {SOURCE} ({type(error).__name__}: {error}). It needs a C++ "
