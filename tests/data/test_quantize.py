@@ -70,7 +70,7 @@ def test_custom_run_with_cylindrical_cells_trains_evaluates_localises(tmp_path):
         json.loads((tmp_path / "run" / "results.json").read_text())["cloud"]["ar1"])
     proc = run_script("index.py", no_q + ["threads=1", f"ckpt_path={tmp_path / 'run'}", f"out={tmp_path / 'index'}", f"hydra.run.dir={tmp_path / 'ix'}"])
     assert proc.returncode == 0, proc.stderr[-4000:]
-    meta = json.loads(next((tmp_path / "index").glob("*.json")).read_text())
+    meta = json.loads((tmp_path / "index" / "meta.json").read_text())
     assert meta["pipeline"]["quantizer"]["_target_"] == "minklocpp.data.quantize.CylindricalQuantizer"
     query = sorted((tmp_path / "prep" / "custom" / "run1" / "submaps").glob("*.bin"))[5]
     proc = run_script("localize.py", ["--index", str(tmp_path / "index"), "--cloud", str(query), "-k", "2", "--json"])

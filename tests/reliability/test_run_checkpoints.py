@@ -14,6 +14,7 @@ import pytest
 import torch
 
 from minklocpp.checkpoints import SELECTION_FILE, safe_load, score_from_name, selected_in_run
+from minklocpp.io import write_marker
 from run_helpers import copy_run, failed, finished_run, ok, run
 from tinyrun import tiny_overrides
 
@@ -26,6 +27,7 @@ def work(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def test_an_unwritable_checkpoint_dir_fails_before_any_training(tiny_pnv, tmp_path):
     run_dir = tmp_path / "run"
     run_dir.mkdir()
+    write_marker(run_dir, "training run", 1)  # a run directory of the suite's (any other folder is refused first)
     (run_dir / "checkpoints").write_text("a file where the checkpoints directory should be")
     out = failed(run("train.py", tiny_overrides(tiny_pnv, tmp_path, run_dir) + ["trainer.max_epochs=1"]))
     assert f"checkpoint directory {run_dir / 'checkpoints'} is not writable" in out and "nothing was trained" in out

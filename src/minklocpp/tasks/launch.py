@@ -4,8 +4,8 @@ Hydra saves the composed config (``.hydra/config.yaml``, ``hydra.yaml``, ``overr
 directory before the task runs, so a launch the suite refuses afterwards (a finished run, a live one, a
 training run given to eval.py) would still relabel that directory. The configs therefore set
 ``hydra.output_subdir: null`` and hold the log file's records until the directory is claimed
-(:class:`RunLogHandler`); each task
-captures Hydra's files at its start (:meth:`Launch.start`), checks its run directory
+(:class:`RunLogHandler`, ``hydra/job_logging: minklocpp``); each task captures Hydra's files at its start
+(:meth:`Launch.start`), checks its run directory
 (:meth:`Launch.check`, :func:`minklocpp.io.check_output_folder`: new, empty, or a run directory of the
 same command) and writes the files itself (:meth:`Launch.record`) once every check passed. The same holds
 for every job of a multirun (``hydra.sweep.dir/<subdir>``): each job checks its own directory.
@@ -35,10 +35,11 @@ def _key(folder: str | os.PathLike) -> str:
 
 
 class RunLogHandler(logging.FileHandler):
-    """Hydra's job log file (``<run>/<task>.log``; conf ``hydra.job_logging.handlers.file.class``) that holds
+    """Hydra's job log file (``<run>/<task>.log``; conf/hydra/job_logging/minklocpp.yaml) that holds
     its records in memory until the task claimed the run directory (:meth:`Launch.record`), then writes them
     and everything after. A refused launch (a finished or live run, a training run given to eval.py) thus
-    never opens, let alone appends to, the log file of the directory it was refused."""
+    never opens, let alone appends to, the log file of the directory it was refused. ``delay`` is always on;
+    at most ``held`` records wait (the oldest are dropped beyond)."""
 
     def __init__(self, filename: str, mode: str = "a", encoding: str | None = None, delay: bool = True,
                  errors: str | None = None, held: int = 10_000) -> None:
