@@ -103,13 +103,23 @@ def test_killing_the_generator_ends_its_workers_and_their_writes(tmp_path, sig):
         for w in workers:  # a failing run must not leave its orphans behind either
             if _alive(w):
                 os.kill(w, signal.SIGKILL)
+    stderr = proc.stderr.read() if proc.stderr is not None else ""
     if sig == signal.SIGKILL:
         assert proc.returncode == -signal.SIGKILL
     else:
-        # the parent stopped the pool itself: exit status of the signal, no temporary file left behind
-        expected = 128 + signal.SIGTERM if sig == signal.SIGTERM else -signal.SIGINT
-        assert proc.returncode == expected, proc.stderr[-2000:]
-        assert not [p for p in after if p.endswith(".tmp")]
+        # the parent stopped the pool itself: exit status of the signal; a worker stopped mid-write may leave its
+        # temporary file (named with its PID), which the next generation removes (the test below)
+        if sig == signal.SIGTERM:
+            assert proc.returncode == 128 + signal.SIGTERM, stderr[-2000:]
+        else:
+            # an uncaught KeyboardInterrupt exits by SIGINT; one that lands during the pool's own clean-up can end
+            # the interpreter with status 1 after its traceback (seen under load): either way, an interrupt
+            interrupted = proc.returncode in (-signal.SIGINT, 128 + signal.SIGINT) or (
+                proc.returncode == 1 and "KeyboardInterrupt" in stderr)
+            assert interrupted, f"exit {proc.returncode}: {stderr[-2000:]}"
+        leftovers = [Path(p).name for p in after if p.endswith(".tmp")]
+        assert all(int(name.split(".")[-3]) in workers for name in leftovers), (leftovers, workers)
+        assert len(leftovers) <= len(workers)  # at most one half-written file per worker
     assert not (out / "benchmark" / "synthetic.json").exists()  # an interrupted dataset is never marked complete
 
 
