@@ -17,23 +17,9 @@ import pytest
 import minklocpp.io as mio
 from minklocpp.io import ARTEFACT_MARKER, OutputFolderError, check_output_folder, read_marker, write_artefact_folder
 from minklocpp.localization import PlaceIndex
-from run_helpers import copy_run, failed, finished_run, ok, run, tree_digest
+from run_helpers import copy_run, failed, ok, run, tree_digest
 from tinydata import REPO
 from tinyrun import tiny_overrides
-
-
-@pytest.fixture(scope="module")
-def work(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    # one path for both modules of these cases (test_refused_launch.py): run_helpers builds the run once
-    path = tmp_path_factory.getbasetemp() / "guard_work"
-    path.mkdir(exist_ok=True)
-    return path
-
-
-@pytest.fixture(scope="module")
-def trained(tiny_pnv, work) -> Path:
-    """A finished training run (checkpoints, results.json, descriptors.npz, TensorBoard, .hydra)."""
-    return finished_run(tiny_pnv, work)
 
 
 def _user_folder(root: Path) -> Path:

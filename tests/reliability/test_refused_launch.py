@@ -17,21 +17,8 @@ import pytest
 import yaml
 
 from minklocpp.tasks.run_lock import LOCK_FILE
-from run_helpers import copy_run, failed, finished_run, run, tree_digest
+from run_helpers import copy_run, failed, run, tree_digest
 from tinyrun import tiny_overrides
-
-
-@pytest.fixture(scope="module")
-def work(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    # the same path as test_output_guard.py's: run_helpers builds the finished run once per session
-    path = tmp_path_factory.getbasetemp() / "guard_work"
-    path.mkdir(exist_ok=True)
-    return path
-
-
-@pytest.fixture(scope="module")
-def trained(tiny_pnv, work) -> Path:
-    return finished_run(tiny_pnv, work)
 
 
 @pytest.fixture
