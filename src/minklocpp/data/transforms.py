@@ -174,7 +174,9 @@ class ImageTransform:
         if self.random:
             seed = int(rng.integers(0, 2**63 - 1)) if rng is not None else int(torch.randint(0, 2**62, (1,)))
             with torch.random.fork_rng(devices=[]):
-                torch.manual_seed(seed)
+                # the CPU generator only: torch.manual_seed also seeds CUDA, which without a GPU queues a lazy
+                # call with a captured stack trace (~1 ms per sample, 17 % of the converged data path)
+                torch.random.default_generator.manual_seed(seed)
                 if self.color_jitter is not None:
                     x = self.color_jitter(x)
                 if self.erasing is not None:
