@@ -3,8 +3,8 @@
 # 0.8 (beta = 0) as descriptive rows with seeds 1-3 (in no claim). The alpha = 0.5 row is the RGB + 3D arm of
 # modality_converged (one model in the paper's Tab. III and IV; report.shared_rows takes it when the setups
 # match), so it is not trained twice. Verdicts stay "pending" until every arm has every planned seed.
-#   python src/train.py experiment=minklocpp preset=converged loss.alpha=<a> loss.beta=0.0 seed=<s> +ablation.table=loss_weights_converged threads=1
-#   python src/report.py logs/train/runs/<date> --archive docs/results/loss_weights_converged
+# src/plan.py trains, archives and records them (python src/plan.py docs/results/loss_weights_converged/plan.yaml;
+# --list prints each run's command); the alpha = 0.5 arm is recorded when modality_converged archives a run.
 table: loss_weights_converged
 dataset: synthetic
 budget: converged (preset=converged)
@@ -16,7 +16,8 @@ arms:
     overrides: experiment=minklocpp preset=converged loss.alpha=0.0 loss.beta=0.0 +ablation.table=loss_weights_converged
     done: []
   - row: α = 0.5, β = 0
-    overrides: the RGB + 3D arm of modality_converged (experiment=minklocpp preset=converged)
+    overrides: experiment=minklocpp preset=converged +ablation.table=modality_converged
+    from: {table: modality_converged, row: RGB + 3D}
     done: []
   - row: α = 0.2, β = 0
     overrides: experiment=minklocpp preset=converged loss.alpha=0.2 loss.beta=0.0 +ablation.table=loss_weights_converged

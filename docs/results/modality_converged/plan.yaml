@@ -1,10 +1,9 @@
 # Paper Tab. IV at the converged budget (issue 26), planned before its runs: RGB, 3D and RGB + 3D, seeds 1-5
 # each, preset=converged (60 epochs, LR x0.1 at epoch 40, the authors' augmentations, 1024 points). Every seed
 # must meet the preset's plateau criterion (train longer where it does not; epochs: null lets the budget differ
-# per run). The verdicts stay "pending" until every arm has every seed. Run one model and seed at a time and
-# archive each run the moment it finishes, then add its seed to the arm's done list:
-#   python src/train.py experiment=<arm's experiment> preset=converged seed=<s> +ablation.table=modality_converged threads=1
-#   python src/report.py logs/train/runs/<date> --archive docs/results/modality_converged
+# per run). The verdicts stay "pending" until every arm has every seed. src/plan.py trains the runs not done
+# yet (seed-major), archives each the moment it finishes and adds its seed to the arm's done list:
+#   python src/plan.py docs/results/modality_converged/plan.yaml [--jobs 2] [--commit] [--list]
 # The 3D and RGB + 3D models of recipes_converged/ (seeds 1-3, df9c900) used these overrides; they are not
 # counted here: this table's runs are trained with the code of the session that runs them.
 table: modality_converged

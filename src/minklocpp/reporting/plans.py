@@ -4,7 +4,8 @@ A plan names a claims table (``table``: the runs' ``ablation.table``; ``dataset`
 budget (``budget``: the label the claims table prints; ``preset``; ``epochs``: the ``trainer.max_epochs``
 every planned run must have, or null), the planned ``seeds``, the arms (each a row of the table as the report
 labels it, ``row``; the command-line ``overrides`` that train it; optional ``seeds`` of its own;
-``descriptive: true`` for a row in no claim; ``done``: the planned seeds already run) and the claims
+``descriptive: true`` for a row in no claim; ``from: {table, row}`` for a row whose runs are another planned
+table's arm, trained once for both; ``done``: the planned seeds already run) and the claims
 (``text``, exactly as the claims table words it, and ``margin`` in AR@1 points for an equivalence claim).
 
 The verdict of a planned table is computed over exactly the planned runs: the runs of the table whose row is
@@ -22,6 +23,7 @@ from pathlib import Path
 
 import yaml
 
+from minklocpp.io import atomic_write_text
 from minklocpp.reporting.rows import row_of
 from minklocpp.reporting.runs import Run
 
@@ -37,6 +39,15 @@ class Arm:
     seeds: tuple[int, ...]
     done: tuple[int, ...]
     descriptive: bool = False
+    source: tuple[str, str] | None = None  # (table, row) of the arm that trains this row's runs
+
+
+@dataclass(frozen=True)
+class PlannedRun:
+    """One run a plan still needs: its arm and seed."""
+
+    arm: Arm
+    seed: int
 
 
 @dataclass(frozen=True)
@@ -63,6 +74,13 @@ class Plan:
     def progress(self) -> str:
         """'12 of 15 planned runs done'."""
         return f"{sum(len(a.done) for a in self.arms)} of {sum(len(a.seeds) for a in self.arms)} planned runs done"
+
+    def pending(self) -> list[PlannedRun]:
+        """The planned runs not done yet that this plan trains itself (not ``from`` another table), seed-major
+        (every arm's seed 1, then every arm's seed 2, ..., so a plan cut short stays balanced across its arms),
+        the descriptive arms after the arms of its claims."""
+        todo = [PlannedRun(a, s) for a in self.arms if a.source is None for s in a.seeds if s not in a.done]
+        return sorted(todo, key=lambda t: (t.arm.descriptive, t.arm.seeds.index(t.seed), self.arms.index(t.arm)))
 
     def arm(self, row: str) -> Arm | None:
         return next((a for a in self.arms if a.row == row), None)
@@ -139,7 +157,12 @@ def load_plan(path: str | Path) -> Plan:
         done = _ints(a.get("done", []), f"{where}.done")
         if set(done) - set(arm_seeds):
             raise ValueError(f"{where}.done lists seeds {sorted(set(done) - set(arm_seeds))} that are not planned")
-        arms.append(Arm(a["row"], a["overrides"], arm_seeds, done, bool(a.get("descriptive", False))))
+        source = a.get("from")
+        if source is not None:
+            if not (isinstance(source, dict) and isinstance(source.get("table"), str) and isinstance(source.get("row"), str)):
+                raise ValueError(f"{where}.from must be a mapping with 'table' and 'row' (the arm that trains these runs)")
+            source = (source["table"], source["row"])
+        arms.append(Arm(a["row"], a["overrides"], arm_seeds, done, bool(a.get("descriptive", False)), source))
     rows = [a.row for a in arms]
     if len(set(rows)) != len(rows):
         raise ValueError(f"{path}: an arm's row is listed twice")
@@ -174,3 +197,40 @@ def find_plans(runs: Iterable[Run]) -> list[Plan]:
             raise ValueError(f"{p.path}: a second plan for table '{p.table}' of {p.dataset} (the first: {seen[key]})")
         seen[key] = p.path
     return plans
+
+
+def record_done(path: str | Path, row: str, seed: int) -> bool:
+    """Add ``seed`` to the ``done`` list of the arm ``row`` in the plan file ``path``, editing only that line
+    (the file's comments and layout stay); False when it was listed already.
+
+    Raises:
+        ValueError naming the file: no such arm, the seed is not planned for it, or the arm is not written in
+            block style with its own ``done: [...]`` line.
+    """
+    path = Path(path)
+    plan = load_plan(path)
+    arm = plan.arm(row)
+    if arm is None:
+        raise ValueError(f"{path}: no arm with row '{row}'")
+    if seed not in arm.seeds:
+        raise ValueError(f"{path}: seed {seed} is not planned for arm '{row}' (planned: {list(arm.seeds)})")
+    if seed in arm.done:
+        return False
+    lines = path.read_text().splitlines(keepends=True)
+    index = plan.arms.index(arm)
+    starts = [i for i, line in enumerate(lines) if line.lstrip().startswith("- row:")]
+    if len(starts) != len(plan.arms):
+        raise ValueError(f"{path}: every arm must start with its own '- row:' line to be updated")
+    end = starts[index + 1] if index + 1 < len(starts) else len(lines)
+    hits = [i for i in range(starts[index], end) if lines[i].lstrip().startswith("done:")]
+    if len(hits) != 1:
+        raise ValueError(f"{path}: arm '{row}' needs exactly one 'done: [...]' line to be updated")
+    line = lines[hits[0]]
+    indent = line[: len(line) - len(line.lstrip())]
+    done = sorted(set(arm.done) | {seed}, key=arm.seeds.index)
+    lines[hits[0]] = f"{indent}done: [{', '.join(map(str, done))}]\n"
+    text = "".join(lines)
+    atomic_write_text(path, text)
+    if load_plan(path).arm(row).done != tuple(done):  # the edit must mean what it says
+        raise ValueError(f"{path}: updating arm '{row}' did not give done = {done}")
+    return True
