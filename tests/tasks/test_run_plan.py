@@ -1,0 +1,193 @@
+"""src/plan.py carries out a plan: pending runs in seed-major order, one folder per run, a finished run archived
+and its seed recorded (also in a plan whose arm comes ``from`` it), an interrupted run resumed or set aside,
+a failed run neither archived nor recorded. Training is stood in for by a fake interpreter that writes the
+files a finished run has."""
+
+from __future__ import annotations
+
+import json
+import stat
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+from minklocpp.reporting.plans import load_plan, record_done
+from minklocpp.tasks.run_plan import Runner, jobs, slug, train_command
+
+PLAN = """\
+# a comment the runner must keep
+table: mod
+dataset: synthetic
+budget: converged (preset=converged)
+preset: converged
+epochs: null
+seeds: [1, 2]
+arms:
+  - row: RGB + 3D
+    overrides: experiment=minklocpp preset=converged '+ablation.table=mod'
+    done: []
+  - row: 3D
+    overrides: experiment=minkloc3d_gem preset=converged +ablation.table=mod
+    done: []   # trailing comment
+  - row: wide
+    overrides: experiment=minklocpp
+    seeds: [1]
+    descriptive: true
+    done: []
+claims:
+  - text: RGB + 3D beats 3D only
+"""
+
+SHARING = """\
+table: lw
+dataset: synthetic
+budget: converged (preset=converged)
+preset: converged
+epochs: null
+seeds: [1, 2]
+arms:
+  - row: a0
+    overrides: experiment=minklocpp loss.alpha=0.0
+    done: []
+  - row: a05
+    overrides: experiment=minklocpp preset=converged
+    from: {table: mod, row: RGB + 3D}
+    done: []
+claims:
+  - text: x
+"""
+
+# the composed config of a committed run (seed 1), so that the archived fakes read like real runs
+REAL_CONFIG = Path(__file__).resolve().parents[2] / "docs/results/recipes_converged/conv_pp_s1_0/.hydra/config.yaml"
+
+# a stand-in for the interpreter: writes a finished run into hydra.run.dir= (exit 3 when seed=2 and FAIL is set)
+FAKE = """\
+#!{python}
+import json, os, sys
+from pathlib import Path
+args = dict(a.split("=", 1) for a in sys.argv[2:] if "=" in a)
+with open(os.environ["CALLS"], "a") as f:
+    f.write(json.dumps(sys.argv[2:]) + "\\n")
+if os.environ.get("FAIL") and args.get("seed") == "2":
+    sys.exit(3)
+run = Path(args.get("hydra.run.dir") or args["ckpt_path"])
+(run / ".hydra").mkdir(parents=True, exist_ok=True)
+seed = int(args.get("seed", 1))
+config = Path(os.environ["REAL_CONFIG"]).read_text().replace("seed: 1\\n", f"seed: {{seed}}\\n")
+(run / ".hydra" / "config.yaml").write_text(config)
+(run / "results.json").write_text(json.dumps({{"dataset": "synthetic", "primary": "fused"}}))
+(run / "finished.json").write_text("{{}}")
+"""
+
+
+@pytest.fixture
+def tree(tmp_path, monkeypatch):
+    results = tmp_path / "docs" / "results"
+    (results / "mod").mkdir(parents=True)
+    (results / "lw").mkdir()
+    (results / "mod" / "plan.yaml").write_text(PLAN)
+    (results / "lw" / "plan.yaml").write_text(SHARING)
+    fake = tmp_path / "fake_python"
+    fake.write_text(FAKE.format(python=sys.executable))
+    fake.chmod(fake.stat().st_mode | stat.S_IEXEC)
+    monkeypatch.setenv("CALLS", str(tmp_path / "calls.jsonl"))
+    monkeypatch.setenv("REAL_CONFIG", str(REAL_CONFIG))
+    return tmp_path, results, str(fake)
+
+
+def _calls(root: Path) -> list[list[str]]:
+    path = root / "calls.jsonl"
+    return [json.loads(line) for line in path.read_text().splitlines()] if path.exists() else []
+
+
+def test_pending_runs_are_seed_major_with_descriptive_arms_last_and_shared_arms_skipped(tree):
+    root, results, _ = tree
+    mod = load_plan(results / "mod" / "plan.yaml")
+    assert [(p.arm.row, p.seed) for p in mod.pending()] == [("RGB + 3D", 1), ("3D", 1), ("RGB + 3D", 2), ("3D", 2), ("wide", 1)]
+    lw = load_plan(results / "lw" / "plan.yaml")
+    assert [(p.arm.row, p.seed) for p in lw.pending()] == [("a0", 1), ("a0", 2)]
+    assert lw.arm("a05").source == ("mod", "RGB + 3D")
+    job = jobs(mod, root / "runs")[0]
+    assert job.run_dir == root / "runs" / "mod" / "rgb_3d_s1"
+    assert train_command(job, 1, "py")[2:] == ["experiment=minklocpp", "preset=converged", "+ablation.table=mod", "seed=1",
+                                                 "threads=1", f"hydra.run.dir={job.run_dir}"]
+    assert slug("α = 0.5, β = 0") == "alpha_0.5_beta_0"
+
+
+def test_record_done_edits_only_the_arms_done_line(tree):
+    _, results, _ = tree
+    path = results / "mod" / "plan.yaml"
+    assert record_done(path, "3D", 2) is True
+    assert record_done(path, "3D", 1) is True
+    assert record_done(path, "3D", 1) is False  # already listed
+    text = path.read_text()
+    assert text.replace("    done: [1, 2]\n", "    done: []   # trailing comment\n") == PLAN
+    assert load_plan(path).arm("3D").done == (1, 2)
+    with pytest.raises(ValueError, match="seed 7 is not planned for arm '3D'"):
+        record_done(path, "3D", 7)
+    with pytest.raises(ValueError, match="no arm with row 'RGB'"):
+        record_done(path, "RGB", 1)
+
+
+def test_the_runner_trains_archives_and_records_each_run_and_the_sharing_plan(tree):
+    root, results, fake = tree
+    mod = load_plan(results / "mod" / "plan.yaml")
+    failed = Runner(threads=1, jobs_at_once=2, python=fake).run(jobs(mod, root / "runs"))
+    assert failed == []
+    assert len(_calls(root)) == 5
+    after = load_plan(results / "mod" / "plan.yaml")
+    assert [a.done for a in after.arms] == [(1, 2), (1, 2), (1,)] and after.complete
+    assert load_plan(results / "lw" / "plan.yaml").arm("a05").done == (1, 2)  # recorded through 'from'
+    for name in ("rgb_3d_s1", "3d_s2", "wide_s1"):
+        assert (results / "mod" / name / "results.json").is_file()
+        assert (results / "mod" / name / ".hydra" / "config.yaml").is_file()
+    assert (results / "mod" / "plan.yaml").read_text().startswith("# a comment the runner must keep\n")
+    # a second call finds nothing to do
+    assert jobs(load_plan(results / "mod" / "plan.yaml"), root / "runs") == []
+
+
+def test_a_failed_run_is_neither_archived_nor_recorded_and_the_others_go_on(tree, monkeypatch):
+    root, results, fake = tree
+    monkeypatch.setenv("FAIL", "1")
+    mod = load_plan(results / "mod" / "plan.yaml")
+    failed = Runner(threads=1, python=fake).run(jobs(mod, root / "runs"))
+    assert failed == ["mod: RGB + 3D, seed 2", "mod: 3D, seed 2"]
+    after = load_plan(results / "mod" / "plan.yaml")
+    assert [a.done for a in after.arms] == [(1,), (1,), (1,)]
+    assert not (results / "mod" / "rgb_3d_s2").exists()
+
+
+def test_an_interrupted_run_resumes_and_one_without_checkpoint_is_set_aside(tree):
+    root, results, fake = tree
+    mod = load_plan(results / "mod" / "plan.yaml")
+    todo = jobs(mod, root / "runs")
+    with_ckpt, without = todo[0].run_dir, todo[1].run_dir
+    (with_ckpt / "checkpoints").mkdir(parents=True)
+    (with_ckpt / "checkpoints" / "last.ckpt").write_bytes(b"x")
+    without.mkdir(parents=True)
+    (without / "train.log").write_text("killed in epoch 0")
+    assert Runner(python=fake).run(todo[:2]) == []
+    calls = _calls(root)
+    assert calls[0] == [f"ckpt_path={with_ckpt}", "threads=1"]
+    assert calls[1][-1] == f"hydra.run.dir={without}"
+    aside = without.with_name(without.name + ".interrupted-1")
+    assert (aside / "train.log").read_text() == "killed in epoch 0"  # moved, never deleted
+
+
+def test_the_plan_command_lists_without_training(tree, monkeypatch, capsys):
+    root, results, _ = tree
+    monkeypatch.chdir(root)
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "src"))
+    try:
+        import plan as plan_cli
+    finally:
+        sys.path.pop(0)
+    monkeypatch.setattr(sys, "argv", ["plan.py", str(results / "mod" / "plan.yaml"), "--list", "--max-runs", "2"])
+    assert plan_cli.main() == 0
+    out = capsys.readouterr().out
+    assert "0 of 5 planned runs done, 5 to train here" in out
+    assert "mod: RGB + 3D, seed 1:" in out and "mod: 3D, seed 1:" in out and "seed 2" not in out
+    assert _calls(root) == []
+    assert yaml.safe_load((results / "mod" / "plan.yaml").read_text())["arms"][0]["done"] == []
