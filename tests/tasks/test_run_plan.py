@@ -191,3 +191,37 @@ def test_the_plan_command_lists_without_training(tree, monkeypatch, capsys):
     assert "mod: RGB + 3D, seed 1:" in out and "mod: 3D, seed 1:" in out and "seed 2" not in out
     assert _calls(root) == []
     assert yaml.safe_load((results / "mod" / "plan.yaml").read_text())["arms"][0]["done"] == []
+
+
+def _git(cwd: Path, *argv: str) -> str:
+    import subprocess
+
+    return subprocess.run(["git", *argv], cwd=cwd, check=True, capture_output=True, text=True).stdout.strip()
+
+
+def test_freeze_runs_from_a_checkout_of_head_and_refuses_uncommitted_code(tree):
+    """--freeze checks HEAD out under <runs>/.code/<commit> and runs the command from there; with src/ changed
+    and not committed it refuses, naming the file."""
+    import shutil
+    import subprocess
+
+    root, results, _ = tree
+    repo = root / "repo"
+    src = Path(__file__).resolve().parents[2]
+    shutil.copytree(src / "src", repo / "src", ignore=shutil.ignore_patterns("__pycache__", "*.egg-info"))
+    shutil.copytree(src / "conf", repo / "conf")
+    shutil.copytree(results, repo / "docs" / "results")
+    _git(repo, "init", "-q")
+    _git(repo, "add", "-A")
+    _git(repo, "-c", "user.name=t", "-c", "user.email=t@t", "commit", "-q", "-m", "init")
+    head = _git(repo, "rev-parse", "HEAD")
+    cmd = [sys.executable, "src/plan.py", "docs/results/mod/plan.yaml", "--freeze", "--list", "--runs", "runs"]
+    out = subprocess.run(cmd, cwd=repo, capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    code = repo / "runs" / ".code" / head[:12]
+    assert f"code of {head[:12]}" in out.stderr
+    assert f"{code}/src/train.py" in out.stdout and "mod: RGB + 3D, seed 1:" in out.stdout
+    assert _git(code, "rev-parse", "HEAD") == head
+    (repo / "src" / "plan.py").write_text((repo / "src" / "plan.py").read_text() + "\n# edited\n")
+    out = subprocess.run(cmd, cwd=repo, capture_output=True, text=True)
+    assert out.returncode == 1 and "uncommitted changes" in out.stderr and "src/plan.py" in out.stderr

@@ -138,8 +138,10 @@ class Runner:
 
     def _commit(self, job: Job, paths: list[Path]) -> None:
         rel = [str(p) for p in paths]
+        code = subprocess.run(["git", "rev-parse", "HEAD"], cwd=TRAIN_SCRIPT.parents[1], capture_output=True, text=True)
         message = (f"results: {job.plan.table} {job.planned.arm.row}, seed {job.planned.seed}\n\n"
-                   f"Planned run of {job.plan.path} ({job.plan.budget}), trained by src/plan.py in {job.run_dir}.")
+                   f"Planned run of {job.plan.path} ({job.plan.budget}), trained by src/plan.py in {job.run_dir}\n"
+                   f"with the code of commit {code.stdout.strip() or 'unknown (not a git checkout)'}.")
         for attempt in range(5):  # another git command may hold the index lock for a moment
             add = subprocess.run(["git", "add", "--", *rel], cwd=self.repo, capture_output=True, text=True)
             done = add.returncode == 0 and subprocess.run(
