@@ -9,7 +9,7 @@ import torch
 
 from minklocpp.data import transforms as T
 from minklocpp.data.datasets import Collate, quantize
-from minklocpp.data.sampler import PairBatchSampler, generate_pair_batches
+from minklocpp.data.sampler import PairBatchSampler, generate_pair_batches, generate_place_batches, positives_per_anchor
 from minklocpp.data.tuples import build_training_tuples
 
 
@@ -64,6 +64,52 @@ def test_ddp_shards_are_disjoint_and_equal():
     assert len(flat) == len(set(flat))
     assert set(flat) <= {tuple(b) for b in full}
 
+
+
+def _positives_in_batch(batch: list[int], positives) -> list[int]:
+    """Brute force: per element of the batch, how many of its positives the batch holds."""
+    return [sum(1 for o in batch if o != x and o in set(positives[x].tolist())) for x in batch]
+
+
+def test_place_batches_give_every_member_of_a_group_its_positives():
+    """Along a route with 4 m spacing and a 10 m radius, i, i+1, i+2 are mutual positives: groups of 3 are
+    cliques where the route allows, so every element has >= 2 positives in its batch, and pairs give fewer."""
+    tuples = _route_tuples(90)
+    positives = [t.positives for t in tuples.values()]
+    batches = generate_place_batches(positives, 12, random.Random(0), 3)
+    for b in batches:
+        assert len(b) == len(set(b)) and len(b) >= 6
+        for g in range(0, len(b), 3):
+            group = b[g:g + 3]
+            assert all(p in tuples[group[0]].positives for p in group[1:])  # the anchor's positives
+    counts = [c for b in batches for c in _positives_in_batch(b, positives)]
+    assert np.mean(counts) >= 2.0 and sum(c >= 2 for c in counts) >= 0.9 * len(counts)
+    assert positives_per_anchor(batches, positives) == np.mean(counts)
+    pairs = generate_pair_batches(positives, 12, random.Random(0))
+    assert positives_per_anchor(pairs, positives) < positives_per_anchor(batches, positives)
+    assert set(x for b in batches for x in b) == set(range(len(tuples)))  # the whole epoch (a short group borrows)
+
+
+def test_place_batches_fill_a_short_group_from_used_positives_never_twice_in_a_batch():
+    # element 0 has positives 1..4; the others only 0: after the first group {0, a, b} the later anchors' only
+    # positive is used, so their groups borrow it (once per batch) and stay short where the batch holds it
+    positives = [np.array([1, 2, 3, 4])] + [np.array([0]) for _ in range(4)] + [np.array([6, 7]), np.array([5, 7]), np.array([5, 6])]
+    for seed in range(20):
+        for b in generate_place_batches(positives, 6, random.Random(seed), 3):
+            assert len(b) == len(set(b))
+            assert all(sum(1 for o in b if o in set(positives[x].tolist())) >= 1 for x in b)
+
+
+def test_place_sampler_option_and_the_pair_default_unchanged():
+    positives = [t.positives for t in _route_tuples().values()]
+    assert list(PairBatchSampler(positives, 8, seed=5)) == generate_pair_batches(positives, 8, random.Random(5 * 1_000_003))
+    s = PairBatchSampler(positives, 12, seed=5, per_place=4)
+    assert list(s) == generate_place_batches(positives, 12, random.Random(5 * 1_000_003), 4)
+    assert list(s) == list(PairBatchSampler(positives, 12, seed=5, per_place=4))  # deterministic per (seed, epoch)
+    import pytest
+
+    with pytest.raises(ValueError, match="positives_per_place"):
+        PairBatchSampler(positives, 8, per_place=1)
 
 def test_quantize_is_floor_and_unique():
     pts = np.array([[0.005, 0.0, 0.0], [0.009, 0.001, 0.0], [-0.001, 0.0, 0.0], [0.0, 0.0, 0.0]])

@@ -14,6 +14,9 @@ quantization_step: 0.01
 quantizer: null
 # initial training batch size; the dynamic batch-size callback grows it
 batch_size: 8
+# training batches are filled this many elements of one place at a time: 2, pairs (the authors' sampler);
+# more, an anchor and that many minus one of its positives (a ranking loss over several positives per anchor)
+positives_per_place: 2
 val_batch_size: 160
 eval_batch_size: 32
 num_workers: 0

@@ -35,6 +35,9 @@ class PlaceRecognitionDataModule(L.LightningDataModule):
             or a spec of one, instead of the cube of ``quantization_step``; None: the cube.
         batch_size: initial training batch size (the dynamic batch-size callback grows it;
             it is saved in checkpoints through :meth:`state_dict`).
+        positives_per_place: training batches are filled this many elements of one place at a time (2: pairs,
+            the authors' sampler; more: an anchor and that many minus one of its positives,
+            :func:`minklocpp.data.sampler.generate_place_batches`); validation batches stay pairs.
         val_batch_size: batch size of the validation tuple batches (never grows).
         eval_batch_size: batch size for embedding evaluation sets.
         cloud_augment / batch_augment / val_batch_augment: per-element and per-batch cloud
@@ -62,6 +65,7 @@ class PlaceRecognitionDataModule(L.LightningDataModule):
         max_points: int | None = None,
         quantization_step: float = 0.01,
         batch_size: int = 8,
+        positives_per_place: int = 2,
         val_batch_size: int = 160,
         eval_batch_size: int = 32,
         num_workers: int = 0,
@@ -81,6 +85,9 @@ class PlaceRecognitionDataModule(L.LightningDataModule):
         cache_mb: float = 512.0,
     ) -> None:
         super().__init__()
+        if isinstance(positives_per_place, bool) or int(positives_per_place) < 2:
+            raise ValueError(f"data.loader.positives_per_place must be an integer >= 2, got {positives_per_place}")
+        self.positives_per_place = int(positives_per_place)
         for key, v in (("batch_size", batch_size), ("val_batch_size", val_batch_size), ("eval_batch_size", eval_batch_size)):
             if int(v) < (4 if key != "eval_batch_size" else 1):
                 raise ValueError(f"data.{key} must be >= {4 if key != 'eval_batch_size' else 1}, got {v}")
@@ -188,7 +195,8 @@ class PlaceRecognitionDataModule(L.LightningDataModule):
         rank, world = self._world()
         ds = self._dataset(self._elements(self.train_tuples), True, self.train_image_transform, self.train_image_choices, cached=True)
         ds.set_epoch(epoch)
-        self.train_sampler = PairBatchSampler([t.positives for t in self.train_tuples.values()], self.batch_size, self.seed, None, rank, world)
+        self.train_sampler = PairBatchSampler([t.positives for t in self.train_tuples.values()], self.batch_size, self.seed, None, rank, world,
+                                              self.positives_per_place)
         self.train_sampler.set_epoch(epoch)
         collate = Collate(self.quantization_step, self.train_tuples, self.batch_augment, self.seed, self.quantizer)
         collate.epoch = epoch
