@@ -152,8 +152,8 @@ def render_frames(scene: RunScene, xy: np.ndarray, heading: np.ndarray, cond: Co
     lit_px = np.nonzero(~sky)[0]
     if cond.headlights > 0 and lit_px.size:
         ah, av = np.arctan(a[wi[lit_px]]), np.arctan(el[vi[lit_px]])
-        cone = np.exp(-((ah / 0.5) ** 2) - ((av + 0.08) / 0.2) ** 2)
-        light[lit_px] += cond.headlights * cone / (1.0 + (dist[lit_px] / 9.0) ** 2)
+        cone = np.exp(-((ah / cond.headlight_width) ** 2) - ((av + cond.headlight_aim) / cond.headlight_height) ** 2)
+        light[lit_px] += cond.headlights * cone / (1.0 + (dist[lit_px] / cond.headlight_falloff_m) ** 2)
     if cond.lamps > 0 and lit_px.size and scene.lamps.size:
         frame_of = fi[lit_px]
         p3 = np.concatenate([px[lit_px], pz[lit_px, None]], axis=1)

@@ -20,6 +20,10 @@ class Condition:
         tint: per-channel colour cast; exposure: global gain; saturation: 1 = unchanged.
         fog_colour, fog_distance_m: exponential haze (``exp(-r / fog_distance_m)`` of the colour survives).
         headlights: strength of the vehicle's headlights (falls off with the squared distance).
+        headlight_aim: elevation of the beam centre below the horizon (radians; about 0.08 lights the road
+            some 20 m ahead, a low beam's 0.2 the road from a few metres on); headlight_width,
+            headlight_height: angular half-widths of the beam (radians, Gaussian);
+            headlight_falloff_m: the distance at which the light has halved (``1 / (1 + (d / falloff)^2)``).
         lamps: strength of street-lamp light pools; lamp_glow: brightness of the lamp heads.
         lit_windows: fraction of windows lit from inside (emissive).
         wet: darkens and smooths the road (rain).
@@ -46,6 +50,10 @@ class Condition:
     fog_colour: tuple[float, float, float] = (0.8, 0.85, 0.9)
     fog_distance_m: float = 300.0
     headlights: float = 0.0
+    headlight_aim: float = 0.08
+    headlight_width: float = 0.5
+    headlight_height: float = 0.2
+    headlight_falloff_m: float = 9.0
     lamps: float = 0.0
     lamp_glow: float = 0.0
     lit_windows: float = 0.0
@@ -98,5 +106,31 @@ CONDITIONS: dict[str, Condition] = {
         fog_colour=(0.85, 0.86, 0.88), fog_distance_m=90.0, snow_cover=0.85,
         hours=(10, 14), noise_std=0.02, snowflakes=220,
         lidar_dropout=0.03, lidar_near=0.02, lidar_near_range_m=(1.0, 15.0),
+    ),
+    # --- conditions of the seasons variant (data=synthetic_seasons, issue 32); the standard town uses none of them
+    "dawn": Condition(
+        sky_top=(0.34, 0.40, 0.62), sky_horizon=(0.98, 0.74, 0.56), cloudiness=0.2,
+        ambient=0.38, sun=0.4, sun_azimuth_deg=10.0, sun_elevation_deg=6.0,
+        tint=(1.08, 0.94, 0.84), exposure=0.9, fog_colour=(0.72, 0.62, 0.6), fog_distance_m=120.0,
+        lamps=0.3, lamp_glow=0.6, lit_windows=0.1, hours=(6, 7), noise_std=0.02,
+    ),
+    # night as a camera sees it from a car: the low beam lights the road and kerbs from a few metres to some
+    # 30 m ahead, beyond it only lamp heads, a few lit windows and weak lamp pools; high gain, so more noise
+    "night_headlights": Condition(
+        sky_top=(0.005, 0.005, 0.015), sky_horizon=(0.03, 0.025, 0.04), cloudiness=0.03,
+        ambient=0.012, sun=0.0, sun_azimuth_deg=0.0, sun_elevation_deg=-20.0,
+        tint=(1.0, 0.92, 0.78), fog_colour=(0.01, 0.01, 0.015), fog_distance_m=45.0,
+        headlights=2.6, headlight_aim=0.22, headlight_width=0.6, headlight_height=0.25, headlight_falloff_m=13.0,
+        lamps=0.3, lamp_glow=1.4, lit_windows=0.08, hours=(22, 23), noise_std=0.06,
+    ),
+    # the same night in rain: a wet road, streaks and drops on the lens; the LiDAR loses returns to the water
+    # and sees spurious near returns from the drops (as "rain")
+    "night_rain": Condition(
+        sky_top=(0.005, 0.005, 0.015), sky_horizon=(0.03, 0.025, 0.04), cloudiness=0.03,
+        ambient=0.012, sun=0.0, sun_azimuth_deg=0.0, sun_elevation_deg=-20.0,
+        tint=(1.0, 0.92, 0.78), fog_colour=(0.01, 0.01, 0.015), fog_distance_m=35.0, wet=1.0,
+        headlights=2.6, headlight_aim=0.22, headlight_width=0.6, headlight_height=0.25, headlight_falloff_m=13.0,
+        lamps=0.3, lamp_glow=1.4, lit_windows=0.08, hours=(22, 23), noise_std=0.07, blur_px=1,
+        rain_streaks=60, drops=5, lidar_dropout=0.15, lidar_near=0.04, lidar_near_range_m=(0.4, 4.0),
     ),
 }
