@@ -6,6 +6,7 @@ Output, in exactly the PointNetVLAD / MinkLoc++ layout (the same readers serve r
     <root>/oxford/<run>/pointcloud_locations_20m_10overlap.csv
     <root>/oxford/<run>/pointcloud_20m/<timestamp>.bin             evaluation submaps, 20 m apart (disjoint)
     <root>/oxford/<run>/pointcloud_locations_20m.csv
+    <root>/oxford/<run>/pointcloud_poses_20m.csv                   true pose of each evaluation submap (``write_poses``)
     <image_root>/<run>/<timestamp>.png                             camera frames along the whole route
     <root>/synthetic.json                                          manifest, written last
 
@@ -36,6 +37,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from minklocpp.data.conditions import POSES_CSV, Poses, write_poses_csv
 from minklocpp.data.formats import Locations, write_cloud_bin, write_image, write_locations_csv
 from minklocpp.data.preprocess import SubmapPreprocessor
 from minklocpp.io import atomic_write_text
@@ -101,6 +103,14 @@ class SyntheticTownGenerator:
         ground_height_m: ground-removal threshold of the preprocessor.
         occupancy: (low, high) fraction of occupied parking slots, drawn per traversal.
         first_date: date of the first traversal; later ones follow 5-40 days apart.
+        reference_spacing_m: a dense reference traversal (the seasons variant, ``data=synthetic_seasons``):
+            traversal ``reference_run`` gets evaluation submaps every this many metres instead of every
+            ``eval_spacing_m``, so that a criterion of a few metres (5 m and 10 degrees) measures descriptors,
+            not sampling; None (the standard town): every traversal is sampled alike.
+        reference_run: the index (into ``conditions``) of that traversal.
+        write_poses: also write ``pointcloud_poses_20m.csv`` per traversal: the true pose of every evaluation
+            submap (northing, easting and heading, without the GPS error of the locations CSV), the ground
+            truth of the pose criterion (:class:`minklocpp.data.conditions.PoseFiles`).
         workers: processes used by :meth:`generate` (0 or 1: in this process). Does not change the output.
             Workers are spawned, so a script calling :meth:`generate` needs the usual
             ``if __name__ == "__main__":`` guard. They never outlive the call: SIGTERM, SIGINT or an
@@ -120,6 +130,9 @@ class SyntheticTownGenerator:
     shortcut_margin_m: float = 15.0
     occupancy: tuple[float, float] = (0.35, 0.85)
     first_date: str = "2014-05-19"
+    reference_spacing_m: float | None = None
+    reference_run: int = 0
+    write_poses: bool = False
     workers: int = 2
     town: TownConfig = field(default_factory=TownConfig)
     trajectory: TrajectoryConfig = field(default_factory=TrajectoryConfig)
@@ -144,6 +157,10 @@ class SyntheticTownGenerator:
             raise ValueError(f"unknown conditions {unknown}; known: {sorted(CONDITIONS)}")
         if not self.conditions:
             raise ValueError("conditions must name at least one traversal")
+        if self.reference_spacing_m is not None and not float(self.reference_spacing_m) > 0:
+            raise ValueError(f"reference_spacing_m must be > 0 or null, got {self.reference_spacing_m}")
+        if not 0 <= int(self.reference_run) < len(self.conditions):
+            raise ValueError(f"reference_run must index one of the {len(self.conditions)} conditions, got {self.reference_run}")
         for name in ("test_regions", "val_regions"):
             if any(len(b) != 3 for b in getattr(self, name)):
                 raise ValueError(f"{name} entries must be [northing, easting, half_size_m]")
@@ -250,6 +267,8 @@ class SyntheticTownGenerator:
             run_dir = root / "oxford" / p.name
             write_locations_csv(run_dir / TRAIN_CSV, Locations(p.train_ts, p.train_pos[:, 0], p.train_pos[:, 1]))
             write_locations_csv(run_dir / EVAL_CSV, Locations(p.eval_ts, p.eval_pos[:, 0], p.eval_pos[:, 1]))
+            if self.write_poses:
+                write_poses_csv(run_dir / POSES_CSV, self._true_poses(p))
             folders += [
                 (run_dir / TRAIN_FOLDER, {f"{t}.bin" for t in p.train_ts}),
                 (run_dir / EVAL_FOLDER, {f"{t}.bin" for t in p.eval_ts}),
@@ -284,6 +303,13 @@ class SyntheticTownGenerator:
             )
         return summary
 
+    def _true_poses(self, plan: RunPlan) -> Poses:
+        """The true poses of the evaluation submaps of one traversal: northing, easting, heading (radians,
+        counter-clockwise from east), at the submap centres (the recorded positions add the GPS error)."""
+        xy, heading = plan.trajectory.pose(plan.eval_s)
+        return Poses(plan.eval_ts, xy[:, 1] + self.town.origin_northing, xy[:, 0] + self.town.origin_easting,
+                     np.angle(np.exp(1j * heading)))
+
     def _tasks(self, plans: list[RunPlan]) -> list[tuple[tuple, int]]:
         """Work items ``((kind, run, lo, hi), files)``, run by run: LiDAR chunks of ~400 m of route
         (submap centres in [lo, hi) metres) and camera chunks of ~150 frames (indices [lo, hi))."""
@@ -314,10 +340,12 @@ class SyntheticTownGenerator:
                 TRAIN_FOLDER: int(p.train_ts.size),
                 EVAL_FOLDER: int(p.eval_ts.size),
                 "images": int(p.image_ts.size),
+                **({"poses": POSES_CSV} if self.write_poses else {}),
                 "training_submaps_in_test_boxes": int(tr_test.sum()),
                 "training_submaps_in_val_boxes": int(tr_val.sum()),
                 "evaluation_submaps_in_test_boxes": int(ev_test.sum()),
                 "evaluation_submaps_in_val_boxes": int(ev_val.sum()),
+                **({"reference": True} if self.reference_spacing_m is not None and p.index == self.reference_run else {}),
             })
         return {
             "root": str(root),
@@ -373,11 +401,17 @@ MURALS_VERSION = 2
 
 def _identity(config: dict) -> dict:
     """A generator config (as JSON data, e.g. from a manifest) without the keys that do not change the
-    output: ``workers``, and the shortcut's settings when the shortcut is off. (With the shortcut on,
+    output: ``workers``, the shortcut's settings when the shortcut is off, and the seasons variant's keys at
+    their defaults (so the standard town's identity, and its manifest, are those of before). (With the shortcut on,
     :meth:`SyntheticTownGenerator.config_dict` records ``murals_version``, so a dataset painted by an
     older mural layout, whose manifest lacks it or has another, is not taken for this one's.)"""
     d = dict(config)
     d.pop("workers", None)
+    if d.get("reference_spacing_m") is None:  # the seasons variant's keys, absent from the standard town's identity
+        d.pop("reference_spacing_m", None)
+        d.pop("reference_run", None)
+    if not d.get("write_poses"):
+        d.pop("write_poses", None)
     if not d.get("image_shortcut"):
         d.pop("shortcut_margin_m", None)
         d.pop("murals_version", None)
@@ -421,7 +455,8 @@ def _plans(key: str) -> list[RunPlan]:
         traj = make_trajectory(pts, tan, route, gen.trajectory, rng, t0_us)
         L = traj.length
         train_s = np.arange(half, L - half + 1e-9, gen.train_spacing_m)
-        eval_s = np.arange(half + gen.train_spacing_m / 2, L - half + 1e-9, gen.eval_spacing_m)
+        dense = gen.reference_spacing_m is not None and i == gen.reference_run
+        eval_s = np.arange(half + gen.train_spacing_m / 2, L - half + 1e-9, gen.reference_spacing_m if dense else gen.eval_spacing_m)
         dt = 1e6 / gen.camera.frame_rate_hz
         image_t = traj.t_us[0] + rng.uniform(0.0, dt) + dt * np.arange(int((traj.t_us[-1] - traj.t_us[0]) // dt))
         image_s = traj.s_at_time(image_t)
@@ -626,7 +661,8 @@ def _is_complete(summary: dict, root: Path, image_root: Path) -> bool:
         run_dir = root / "oxford" / r["name"]
         if (count(run_dir / TRAIN_FOLDER, ".bin") != r[TRAIN_FOLDER] or count(run_dir / EVAL_FOLDER, ".bin") != r[EVAL_FOLDER]
                 or count(image_root / r["name"], ".png") != r["images"]
-                or not (run_dir / TRAIN_CSV).is_file() or not (run_dir / EVAL_CSV).is_file()):
+                or not (run_dir / TRAIN_CSV).is_file() or not (run_dir / EVAL_CSV).is_file()
+                or (r.get("poses") and not (run_dir / POSES_CSV).is_file())):
             return False
     return True
 
