@@ -35,9 +35,14 @@ from dataclasses import dataclass
 
 from minklocpp.reporting.comparisons import PLACE_BOOTSTRAP, ar1_summary, compare
 from minklocpp.reporting.plans import Plan, find_plans
+from minklocpp.reporting.procedure import DIAGNOSE_WEIGHTS, PAPER_WEIGHTS, TRAIN_TABLE, Choice
 from minklocpp.reporting.report import (
     CONVERGED, MODALITY_LABEL, _fusion, _md, _pooling, baseline_name, baselines_for, best_baselines, by_loss_weights, by_recipe,
-    epochs_label, is_baseline, latest_per_baseline, row_of, shared_rows_by_budget,
+    choice_of, epochs_label, is_baseline, latest_per_baseline, planned_tables, recipe_label, row_of, shared_rows_by_budget,
+    with_sources,
+)
+from minklocpp.reporting.rows import (
+    loss_weights, loss_weights_label, matches_published_v2, modality_dropout, uses_v2_backbone, uses_v2_recipe,
 )
 from minklocpp.reporting.runs import Run
 from minklocpp.reporting.statistics import ALPHA, Comparison, format_p, holm, one_sample_t
@@ -100,6 +105,27 @@ OVERFITS = ("with the fused loss alone (α = β = 0) the active-triplet gap name
             "its overfitting gap (val − train active triplets) exceeds 3D's")
 PAPER[DOMINATES] = "RGB dominates: RGB − PC = −52 (train), +24 (val) (Tab. III)"
 PAPER[OVERFITS] = "RGB gap − PC gap = +24 − (−52) = +76 points (Tab. III)"
+# the MinkLoc3Dv2 paper's numbers are for its published recipe: shown only beside a claim whose arm follows it
+# (rows.matches_published_v2); the recipe tables of batches of 32 at LR 3e-3 get this instead
+OXFORD_V2 = "96.3 vs 93.0 AR@1 on Oxford (the MinkLoc3Dv2 paper: batch 2048, LR 1e-3, 400 epochs, raw descriptors)"
+NOT_PUBLISHED_V2 = "— (the MinkLoc3Dv2 paper's Oxford 96.3 vs 93.0 is for its published recipe; this arm: {recipe})"
+# modality dropout against the multi-head loss (issue 26: MinkLoc++v2's remedy, CSIRO's M3GA-Wild recipe)
+DROPOUT_HELPS = "modality dropout helps the fused loss alone: with α = β = 0, dropout beats no dropout"
+DROPOUT_VS_MULTI_HEAD = "modality dropout with the fused loss alone (α = β = 0) beats the multi-head loss (α = 0.5, β = 0)"
+BOTH_VS_MULTI_HEAD = "modality dropout on top of the multi-head loss (α = 0.5, β = 0) beats the multi-head loss alone"
+DROPOUT_PAPER = "— (not in the paper; MinkLoc++v2 uses dropout at rate 0.667)"
+PAPER.update({DROPOUT_HELPS: DROPOUT_PAPER, DROPOUT_VS_MULTI_HEAD: DROPOUT_PAPER, BOTH_VS_MULTI_HEAD: DROPOUT_PAPER})
+# the MinkLoc3Dv2 recipe as published, as far as this machine goes (docs/results/recipes_v2_converged)
+V2_PUBLISHED = ("MinkLoc3Dv2 on its published recipe (batch ≥ 128 through the staged backward, several positives per "
+                "anchor, LR 1e-3) beats MinkLoc3D")
+PP_V2_VS_V2 = "MinkLoc++ on the published v2 recipe beats MinkLoc3Dv2 on it"
+PP_V2_VS_PP = "MinkLoc++ on the published v2 recipe beats MinkLoc++"
+PAPER.update({V2_PUBLISHED: OXFORD_V2, PP_V2_VS_V2: "— (not in either paper)", PP_V2_VS_PP: "— (not in either paper)"})
+# the paper's procedure (Sec. III-B; minklocpp.reporting.procedure)
+PROCEDURE_HELPS = "the paper's procedure (Sec. III-B) helps: the weights it chooses beat the fused loss alone (α = β = 0)"
+PROCEDURE_VS_PAPER = "the weights the procedure chooses beat the paper's (α = 0.5, β = 0)"
+PAPER.update({PROCEDURE_HELPS: "96.7 vs 94.4 AR@1 (Tab. III: the procedure chose α = 0.5, β = 0)",
+              PROCEDURE_VS_PAPER: "— (the paper's weights are its procedure's choice on Oxford)"})
 
 
 def rgb_pooling_alike(margin: float) -> str:
@@ -256,19 +282,91 @@ def _recipe_claims(runs: list[Run], margin: Callable[[Callable[[float], str], fl
         (("multimodal", True, True), ("multimodal", False, False), "MinkLoc++, v2 recipe", "MinkLoc++", "fused", "fused"),
     ):
         if groups.get(a) and groups.get(b):
-            out.append(_beats(f"{a_label} beats {b_label}", a_label, groups[a], a_head, b_label, groups[b], b_head))
+            claim = _beats(f"{a_label} beats {b_label}", a_label, groups[a], a_head, b_label, groups[b], b_head)
+            if claim.text == "MinkLoc3Dv2 beats MinkLoc3D":
+                v2 = groups[a]
+                claim.paper = OXFORD_V2 if all(matches_published_v2(r) for r in v2) else NOT_PUBLISHED_V2.format(
+                    recipe="; ".join(sorted({recipe_label(r) for r in v2})))
+            out.append(claim)
+    return out
+
+
+def _recipe_v2_claims(runs: list[Run], margin: Callable[[Callable[[float], str], float], float]) -> list[Claim]:
+    """The MinkLoc3Dv2 paper's claim on its published recipe (as far as this machine goes: `rows.matches_published_v2`)
+    and the fusion's question on top of it; the MinkLoc3D / MinkLoc++ arms are those models on their own recipe."""
+    groups: dict[tuple[str, bool], list[Run]] = defaultdict(list)
+    for r in runs:
+        published = matches_published_v2(r)
+        if published or (not uses_v2_recipe(r) and not uses_v2_backbone(r)):
+            groups[(r.config.modality.name, published)].append(r)
+    out = []
+    for a, b, text, a_label, b_label, a_head, b_head in (
+        (("cloud", True), ("cloud", False), V2_PUBLISHED, "MinkLoc3Dv2", "MinkLoc3D", "cloud", "cloud"),
+        (("multimodal", True), ("cloud", True), PP_V2_VS_V2, "MinkLoc++, v2", "MinkLoc3Dv2", "fused", "cloud"),
+        (("multimodal", True), ("multimodal", False), PP_V2_VS_PP, "MinkLoc++, v2", "MinkLoc++", "fused", "fused"),
+    ):
+        if groups.get(a) and groups.get(b):
+            out.append(_beats(text, a_label, groups[a], a_head, b_label, groups[b], b_head))
+    return out
+
+
+def _dropout_claims(runs: list[Run], margin: Callable[[Callable[[float], str], float], float]) -> list[Claim]:
+    """Modality dropout against no dropout (both with the fused loss alone), against the multi-head loss, and on top
+    of it; rows told by `rows.modality_dropout` and the loss weights."""
+    groups: dict[tuple[bool, tuple[float, float]], list[Run]] = defaultdict(list)
+    for r in runs:
+        groups[(modality_dropout(r) is not None, loss_weights(r))].append(r)
+    zero, paper = DIAGNOSE_WEIGHTS, PAPER_WEIGHTS
+    out = []
+    for a, b, text, a_label, b_label in (
+        ((True, zero), (False, zero), DROPOUT_HELPS, "dropout, α = β = 0", "α = β = 0"),
+        ((True, zero), (False, paper), DROPOUT_VS_MULTI_HEAD, "dropout, α = β = 0", "α = 0.5, β = 0"),
+        ((True, paper), (False, paper), BOTH_VS_MULTI_HEAD, "dropout, α = 0.5, β = 0", "α = 0.5, β = 0"),
+    ):
+        if groups.get(a) and groups.get(b):
+            out.append(_beats(text, a_label, groups[a], "fused", b_label, groups[b], "fused"))
+    return out
+
+
+def _procedure_claims(runs: list[Run], margin: Callable[[Callable[[float], str], float], float],
+                      choice: Choice | None = None) -> list[Claim]:
+    """The weights the paper's procedure chooses (`procedure.procedure_choice`) against the fused loss alone and
+    against the paper's weights; pending until the procedure has chosen and its arm is in the plan and trained."""
+    groups = by_loss_weights(runs)
+    out = []
+    for text, other, other_label in ((PROCEDURE_HELPS, DIAGNOSE_WEIGHTS, "α = β = 0"),
+                                     (PROCEDURE_VS_PAPER, PAPER_WEIGHTS, "α = 0.5, β = 0")):
+        if choice is None or choice.weights is None:
+            why = choice.text() if choice is not None else "the procedure's steps 1 and 2 have no plans"
+            out.append(Claim(text, PAPER[text], BEATS, [], _where(runs), pending=f"pending: {why}"))
+            continue
+        label = loss_weights_label(choice.weights)
+        if choice.weights == other:
+            t = Test(f"{label} − {other_label}", None, f"the procedure chose {label}: the same runs, nothing to compare")
+            out.append(Claim(text, PAPER[text], BEATS, [t], _where(runs), context=choice.text()))
+        elif not groups.get(choice.weights) or not groups.get(other):
+            out.append(Claim(text, PAPER[text], BEATS, [], _where(runs),
+                             pending=f"pending: step 3's arm {label} has no runs yet ({choice.text()})"))
+        else:
+            claim = _beats(text, label, groups[choice.weights], "fused", other_label, groups[other], "fused", PAPER[text])
+            claim.extra = f"the procedure: {choice.diagnosis}; {choice.tuning}"
+            out.append(claim)
     return out
 
 
 # the Holm families: the claims of one table at one budget
 FAMILY = {"modality": "Tab. IV", "loss_weights": "Tab. III", "pooling": "Tab. V", "aggregation": "Tab. VI",
-          "recipes": "MinkLoc3Dv2 recipe"}
+          "recipes": "MinkLoc3Dv2 recipe", "recipes_v2": "MinkLoc3Dv2 recipe as published",
+          "dropout": "modality dropout", "procedure": "Sec. III-B procedure"}
 CLAIMS: dict[str, Callable[..., list[Claim]]] = {
     "modality": _modality_claims,
     "loss_weights": _loss_weight_claims,
     "pooling": _pooling_claims,
     "aggregation": _aggregation_claims,
     "recipes": _recipe_claims,
+    "recipes_v2": _recipe_v2_claims,
+    "dropout": _dropout_claims,
+    "procedure": _procedure_claims,
 }
 
 
@@ -383,15 +481,21 @@ def _exploratory_text(table: str, runs: list[Run]) -> str:
     return ", ".join(f"{row} seed{'s' if len(s) > 1 else ''} {', '.join(map(str, sorted(s)))}" for row, s in sorted(by_row.items()))
 
 
-def check_claims(tables: Mapping[str, list[Run]], baselines: list[Run], plans: Iterable[Plan] = ()) -> list[Claim]:
+def check_claims(tables: Mapping[str, list[Run]], baselines: list[Run], plans: Iterable[Plan] = (),
+                 procedure: Choice | None = None) -> list[Claim]:
     """Every claim whose table is among ``tables`` (table name -> learned runs of one dataset), judged: Holm over
     the claims of one table at one budget (`judge`), ordered by budget and table.
 
     ``plans``: the plans of these tables (`minklocpp.reporting.plans`); a planned table is judged on its
-    planned runs. A plan's claim that no runs form yet is listed as pending.
+    planned runs, an arm ``from`` another table with that table's runs. A plan's claim that no runs form yet is
+    listed as pending. ``procedure``: the paper's procedure's choice (`procedure.procedure_choice`, whose tuning
+    runs may be of another dataset); None: computed from ``tables`` and ``plans``.
     """
+    plans = list(plans)
     plan_of = {p.table: p for p in plans}
-    tables = shared_rows_by_budget({**{t: [] for t in plan_of}, **tables})
+    tables = with_sources(shared_rows_by_budget({**{t: [] for t in plan_of}, **tables}), plans)
+    if procedure is None and TRAIN_TABLE in plan_of:
+        procedure = choice_of({(t, plan_of[t].dataset if t in plan_of else ""): rs for t, rs in tables.items()}, plans)
     out: list[Claim] = []
     for name, runs in tables.items():
         fn = _builder(name)
@@ -406,7 +510,8 @@ def check_claims(tables: Mapping[str, list[Run]], baselines: list[Run], plans: I
                 return default
             return next((m for t, m in plan.margins.items() if m is not None and text_of(m) == t), default)
 
-        made = fn(planned, baselines, margin) if fn is _modality_claims else fn(planned, margin)
+        made = (fn(planned, baselines, margin) if fn is _modality_claims else fn(planned, margin, procedure)
+                if fn is _procedure_claims else fn(planned, margin))
         budget = plan.budget if plan else epochs_label(runs)
         for c in made:
             c.budget = budget
@@ -416,7 +521,7 @@ def check_claims(tables: Mapping[str, list[Run]], baselines: list[Run], plans: I
                     raise ValueError(f"{plan.path}: the claim '{c.text}' of table '{name}' is not among the plan's claims")
                 c.planned_seeds = len(plan.seeds)
                 if not plan.complete:
-                    c.pending = f"pending: {plan.progress}"
+                    c.pending = f"pending: {plan.progress}" + (f"; {c.pending.removeprefix('pending: ')}" if c.pending else "")
             if exploratory:
                 c.exploratory = _exploratory_text(name, exploratory)
         if plan is not None:
@@ -490,9 +595,9 @@ def summary_table(claims: list[Claim]) -> str:
     rows = []
     final = (HOLDS, FAILS, EQUIVALENT)
     for text, per in by_text.items():
-        verdicts = [per[b].verdict if b in per else "—" for b in budgets]
+        verdicts = [_summary_cell(per[b]) if b in per else "—" for b in budgets]
         decided = {v for v in verdicts if v in final}
-        judged = [v for v in verdicts if v != "—"]
+        judged = [PENDING if v.startswith(PENDING) else v for v in verdicts if v != "—"]
         if PENDING in judged or len(judged) < 2:
             flag = "—"
         elif len(decided) > 1:
@@ -511,6 +616,13 @@ def summary_table(claims: list[Claim]) -> str:
     return _md(["claim", "paper"] + budgets + ["depends on the budget"], rows) + "\n\n" + note
 
 
+def _summary_cell(c: Claim) -> str:
+    """The verdict; for a pending claim with its plan's progress: 'pending (3 of 15 planned runs done)'."""
+    if c.verdict == PENDING and c.pending:
+        return f"{PENDING} ({c.pending.removeprefix('pending: ').split('; ')[0]})"
+    return c.verdict
+
+
 def claims_report(runs: list[Run], plans: list[Plan] | None = None) -> str:
     """Markdown: per dataset, the verdicts side by side per budget, then one claims table per budget (its Holm
     family), from the ablation runs and the baselines among ``runs``; ``plans``: default `find_plans(runs)`."""
@@ -524,11 +636,14 @@ def claims_report(runs: list[Run], plans: list[Plan] | None = None) -> str:
     for p in plans:
         if p.dataset in by_dataset:
             by_dataset[p.dataset].setdefault(p.table, [])
+    flat = planned_tables({(t, d): rs for d, ts in by_dataset.items() for t, rs in ts.items()}, plans)
+    procedure = choice_of(flat, plans) if any(p.table == TRAIN_TABLE for p in plans) else None
     parts = []
     for dataset, tables in sorted(by_dataset.items()):
         queries = {res["num_queries"] for rs in tables.values() for r in rs for res in r.results.values()
                    if isinstance(res, dict) and "num_queries" in res}
-        claims = check_claims(tables, baselines_for(baselines, dataset, queries), [p for p in plans if p.dataset == dataset])
+        claims = check_claims(tables, baselines_for(baselines, dataset, queries), [p for p in plans if p.dataset == dataset],
+                              procedure)
         if not claims:
             parts.append(f"### The paper's claims — {dataset or 'unknown dataset'}\n\nno claim can be checked: each compares "
                          "rows (modalities, loss weights, poolings, aggregations) not all run")

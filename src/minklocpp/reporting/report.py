@@ -30,9 +30,11 @@ from scipy import stats
 from minklocpp.heads import BRANCHES, FUSED, HEADS
 from minklocpp.reporting.comparisons import ar1_summary, comparison_cell
 from minklocpp.reporting.plans import Plan, find_plans
+from minklocpp.reporting.procedure import TRAIN_TABLE, TUNE_TABLE, Choice, check_procedure_plan, procedure_choice
 from minklocpp.reporting.rows import (  # noqa: F401  (re-exported: the claims and notebooks read them here)
     CONVERGED, MODALITY_LABEL, POOLING_LABEL, RECIPE_ROWS, V2_BACKBONE_PLANES, _fusion, _pooling, by_loss_weights, by_recipe,
-    row_of, uses_v2_backbone, uses_v2_recipe,
+    dropout_label, loss_weights, loss_weights_label, matches_published_v2, modality_dropout, recipe_label, row_of,
+    uses_v2_backbone, uses_v2_recipe,
 )
 from minklocpp.reporting.runs import Run, find_runs
 from minklocpp.reporting.statistics import format_p
@@ -101,7 +103,63 @@ def table_loss_weights(runs: list[Run]) -> str:
             "AR@1: the fused descriptor, mean ± std [95 % CI]; " + PAIRED_NOTE + " AR@1 D_PC / D_RGB: the unimodal "
             "descriptors of the same models. dominating: the diagnostics' verdict (RGB = image, PC = cloud) and in "
             "how many of the runs.")
-    return _md(header, rows) + "\n\n" + note
+    return _md(header, rows) + "\n\n" + note + "\n\n" + table_active_counts(runs)
+
+
+COUNT_HEADS = (("fused", "D_F"), ("cloud", "D_PC"), ("image", "D_RGB"))
+
+
+def active_counts(run: Run, split: str) -> dict[str, tuple[float, float]]:
+    """head -> (active triplets per batch, mined triplets per batch) of the last epoch on ``split`` (train / val):
+    the mean over the epoch's batches, as the authors log and the paper's Tab. III counts them. From
+    diagnostics.json: the counts (``<split>_active_triplets``) and the fractions (active / mined)."""
+    final = (run.diagnostics or {}).get("final") or {}
+    counts = final.get(f"{split}_active_triplets") or {}
+    epochs = (run.diagnostics or {}).get("epochs") or []
+    fractions = (epochs[-1].get(f"{split}_active_fraction") if epochs else None) or {}
+    out = {}
+    for head, n in counts.items():
+        f = fractions.get(head)
+        if n is not None and f:
+            out[head] = (float(n), float(n) / float(f))
+    return out
+
+
+def _count_cell(runs: list[Run], split: str, head: str) -> str:
+    """'11.9 ± 1.2 of 16.2 (73 %)': active per batch, mined per batch, and the active fraction, over the seeds."""
+    pairs = [c[head] for c in (active_counts(r, split) for r in runs) if head in c]
+    if not pairs:
+        return "—"
+    active = mean_std(a for a, _ in pairs)
+    mined = float(np.mean([m for _, m in pairs]))
+    return f"{active} of {mined:.1f} ({100 * float(np.mean([a / m for a, m in pairs])):.0f} %)"
+
+
+def _count_gap(runs: list[Run], split: str) -> str:
+    vals = []
+    for c in (active_counts(r, split) for r in runs):
+        if "image" in c and "cloud" in c:
+            vals.append(c["image"][0] - c["cloud"][0])
+    return mean_std(vals)
+
+
+def table_active_counts(runs: list[Run]) -> str:
+    """Tab. III's active triplets as the paper counts them, for every head: active triplets per batch (the mean
+    over the last epoch's batches) of the mined ones, with the fraction, on training and validation batches."""
+    groups = by_loss_weights(runs)
+    rows = []
+    for (a, b), rs in sorted(groups.items()):
+        rows.append([f"{a:g}", f"{b:g}"] + [_count_cell(rs, "train", h) for h, _ in COUNT_HEADS] + [_count_gap(rs, "train")]
+                    + [_count_cell(rs, "val", h) for h, _ in COUNT_HEADS] + [_count_gap(rs, "val"), str(len(rs))])
+    header = (["α", "β"] + [f"train {n}" for _, n in COUNT_HEADS] + ["train RGB−PC"] + [f"val {n}" for _, n in COUNT_HEADS]
+              + ["val RGB−PC", "runs"])
+    note = ("Active triplets as the paper's Tab. III counts them: the number of mined triplets with non-zero loss per "
+            "batch, the mean over the last epoch's batches (the authors' logged epoch mean), mean ± std over seeds, "
+            "of the triplets mined per batch (one per anchor: the batch size), and the active fraction; RGB−PC: the "
+            "difference of the counts. The paper's batches end at 160 elements (train) and 160 (val), these at the "
+            "batch each run reached, so counts compare between rows of one table; fractions compare across tables. "
+            "Per epoch: each run's diagnostics.json (`epochs`) and the figure of `src/report.py --figures`.")
+    return "Active triplets per batch (the paper's counts), every head:\n\n" + _md(header, rows) + "\n\n" + note
 
 
 def verdicts(runs: list[Run]) -> str:
@@ -230,17 +288,120 @@ def table_recipes(runs: list[Run], baselines: list[Run] | None = None) -> str:
             continue
         head = head_of[modality]
         cells = [f"− {labels[k]}: {comparison_cell(rs, head, groups[k], head_of[k[0]])}" for k in against if groups.get(k)]
-        rows.append([label, mean_std(_primary(r)["ar1p"] for r in rs), str(ar1_summary(rs, head)), "; ".join(cells) or "—", str(len(rs))])
+        rows.append([label, _recipes_of(rs), mean_std(_primary(r)["ar1p"] for r in rs), str(ar1_summary(rs, head)),
+                     "; ".join(cells) or "—", str(len(rs))])
     best = best_baselines(baselines or [])
     for head in ("cloud", "fused"):
         if head in best:
             b = best[head]
-            rows.append([f"training-free {head} ({baseline_name(b)})", f"{b.results[head]['ar1p']:.1f}", f"{b.results[head]['ar1']:.1f}", "—", "—"])
+            rows.append([f"training-free {head} ({baseline_name(b)})", "—", f"{b.results[head]['ar1p']:.1f}",
+                         f"{b.results[head]['ar1']:.1f}", "—", "—"])
     note = ("AR@1: the model's own descriptor (fused for the multimodal models), mean ± std [95 % CI] over the runs; paired "
             "comparisons: this model minus the named one, " + PAIRED_NOTE + " The v2 backbone: the wider ECA-FPN; the v2 "
-            "training: truncated Smooth-AP on fixed batches (docs/minkloc3dv2.md; the runs' batch size and descriptor "
-            "normalisation are in their configs).")
-    return _md(["model", "AR@1%", "AR@1", "paired comparison", "runs"], rows) + "\n\n" + note
+            "training: truncated Smooth-AP on fixed batches (docs/minkloc3dv2.md). recipe: the batch (growing on active "
+            "triplets to its limit, or fixed; the staged backward's chunks), the elements of one place per group of the "
+            "sampler (pairs: 2), the learning rate and whether the descriptors are L2-normalised (unit) or raw. None of "
+            "these rows is the published MinkLoc3Dv2 recipe (batch 2048 at LR 1e-3): Oxford's numbers are shown beside "
+            "the rows that follow it (the table of `recipes_v2_converged`).")
+    return _md(["model", "recipe", "AR@1%", "AR@1", "paired comparison", "runs"], rows) + "\n\n" + note
+
+
+def _recipes_of(runs: list[Run]) -> str:
+    """The recipe of a row's runs (`recipe_label`), or each of them when they differ."""
+    return "; ".join(sorted({recipe_label(r) for r in runs}))
+
+
+# the MinkLoc3Dv2 paper's Oxford AR@1 (Komorowski, ICPR 2022, Tab. 2, baseline evaluation) for its published recipe
+OXFORD_PUBLISHED = {"MinkLoc3Dv2": "96.3", "MinkLoc3D": "93.0"}  # MinkLoc3D: its own paper's recipe
+
+
+def table_recipes_v2(runs: list[Run], baselines: list[Run] | None = None) -> str:
+    """The MinkLoc3Dv2 recipe as published, as far as this machine goes, against MinkLoc3D and MinkLoc++: one row per
+    model and recipe (`rows._recipe_v2_row`), each paired with the rows it changes, and the MinkLoc3Dv2 paper's Oxford
+    AR@1 only beside a row whose recipe follows the published one (`rows.matches_published_v2`)."""
+    by_row: dict[str, list[Run]] = defaultdict(list)
+    for r in runs:
+        by_row[row_of("recipes_v2", r)].append(r)
+    head_of = {"cloud": "cloud", "multimodal": "fused"}
+
+    def kind(rs: list[Run]) -> tuple[str, bool]:
+        return rs[0].config.modality.name, all(matches_published_v2(r) for r in rs)
+
+    order = sorted(by_row, key=lambda k: (kind(by_row[k])[0] != "cloud", kind(by_row[k])[1], k))
+    rows = []
+    for label in order:
+        rs = by_row[label]
+        modality, published = kind(rs)
+        head = head_of[modality]
+        against = []
+        for other in order:
+            o_mod, o_pub = kind(by_row[other])
+            # a published-recipe row against the same model on its own recipe, and the fused one against LiDAR only
+            same_model = published and not o_pub and o_mod == modality
+            fusion = published and o_pub and modality == "multimodal" and o_mod == "cloud"
+            if same_model or fusion:
+                against.append(f"− {other.split(' (')[0]}: {comparison_cell(rs, head, by_row[other], head_of[o_mod])}")
+        name = label.split(" (")[0]
+        oxford = (f"{OXFORD_PUBLISHED[name]}, MinkLoc3D {OXFORD_PUBLISHED['MinkLoc3D']} (published: batch 2048, raw "
+                  "descriptors, 400 epochs)" if published and name in OXFORD_PUBLISHED else "—")
+        plateau = mean_std(plateau_gain(r.history) for r in rs if r.history)
+        rows.append([label, mean_std(_primary(r)["ar1p"] for r in rs), str(ar1_summary(rs, head)), "; ".join(against) or "—",
+                     plateau, oxford, str(len(rs))])
+    best = best_baselines(baselines or [])
+    for head in ("cloud", "fused"):
+        if head in best:
+            b = best[head]
+            rows.append([f"training-free {head} ({baseline_name(b)})", f"{b.results[head]['ar1p']:.1f}", f"{b.results[head]['ar1']:.1f}",
+                         "—", "—", "—", "—"])
+    note = ("Each row: the model and its recipe (the batch, fixed or growing on active triplets, and the staged "
+            "backward's chunks; the elements of one place per sampler group; the learning rate; L2-normalised (unit) or "
+            "raw descriptors). AR@1: the model's own descriptor, mean ± std [95 % CI] over the runs; paired comparisons: "
+            "this row minus the named one, " + PAIRED_NOTE + " Oxford: the MinkLoc3Dv2 paper's AR@1, shown only beside a "
+            "row trained with the published recipe as far as this machine goes (the v2 loss and backbone, a fixed batch of "
+            "≥ 128 through the staged backward, LR 1e-3, several positives per anchor, unit descriptors), with MinkLoc3D's "
+            "Oxford AR@1 on its own recipe; the published batch is 2048 with raw descriptors, which do not learn on this "
+            "benchmark (docs/minkloc3dv2.md). val gain, last 20 %: the best validation AR@1 of the last 20 % of the epochs "
+            "minus the best before them (history.json), mean ± std over the runs: above 1 point a run had not reached its "
+            "plateau.")
+    return (_md(["model (recipe)", "AR@1%", "AR@1", "paired comparison", "val gain, last 20 %", "Oxford AR@1 (published)", "runs"], rows)
+            + "\n\n" + note)
+
+
+def table_dropout(runs: list[Run]) -> str:
+    """Modality dropout against the multi-head loss (and both, and neither): AR@1 of the fused descriptor and of each
+    branch per row (`rows._dropout_row`), each row paired with the multi-head loss without dropout (the paper's)."""
+    by_row: dict[str, list[Run]] = defaultdict(list)
+    for r in runs:
+        by_row[row_of("dropout", r)].append(r)
+    ref_label = f"no dropout, {loss_weights_label(PAPER_LOSS_WEIGHTS)}"
+    ref = by_row.get(ref_label)
+    rows = []
+    for label, rs in sorted(by_row.items(), key=lambda kv: (modality_dropout(kv[1][0]) is not None, loss_weights(kv[1][0]))):
+        vs = "reference" if label == ref_label else comparison_cell(rs, "fused", ref, "fused") if ref else "—"
+        rows.append([label, str(ar1_summary(rs, "fused")), vs,
+                     mean_std(r.results["cloud"]["ar1"] if r.results.get("cloud") else None for r in rs),
+                     mean_std(r.results["image"]["ar1"] if r.results.get("image") else None for r in rs), verdicts(rs), str(len(rs))])
+    note = ("Modality dropout (MinkLoc++v2's remedy for a dominating modality, `model.modality_dropout`): in training, "
+            "each sample loses one modality from the fused descriptor with the given probability. AR@1: the fused "
+            "descriptor, mean ± std [95 % CI]; paired against the multi-head loss without dropout (the paper's α = 0.5, "
+            "β = 0), " + PAIRED_NOTE + " AR@1 D_PC / D_RGB: each branch's own descriptor of the same models. dominating: "
+            "the diagnostics' verdict and in how many runs.")
+    return _md(["row", "AR@1", "vs " + ref_label, "AR@1 D_PC", "AR@1 D_RGB", "dominating", "runs"], rows) + "\n\n" + note
+
+
+def table_procedure_sweep(runs: list[Run]) -> str:
+    """Step 2 of the paper's procedure: per (α, β) of the tuning grids, the best validation AR@1 of the fused
+    descriptor per seed (the objective) and the test AR@1 (shown, never used by the choice)."""
+    rows = []
+    for (a, b), rs in sorted(by_loss_weights(runs).items(), key=lambda kv: (kv[0][1] > 0, kv[0])):
+        rs = sorted(rs, key=lambda r: int(r.seed))
+        rows.append([f"{a:g}", f"{b:g}", mean_std(r.results.get("val_ar1_best") for r in rs),
+                     ", ".join(f"{float(r.results['val_ar1_best']):.1f}" if r.results.get("val_ar1_best") is not None else "—"
+                               for r in rs),
+                     str(ar1_summary(rs, "fused")), str(len(rs))])
+    note = ("val AR@1: the best validation AR@1 of the fused descriptor over the epochs (`results.json` val_ar1_best), mean "
+            "± std over seeds and per seed; the procedure chooses by it (docs/statistics.md). test AR@1: shown, not used.")
+    return _md(["α", "β", "val AR@1 (objective)", "per seed", "test AR@1", "runs"], rows) + "\n\n" + note
 
 
 def run_label(run: Run) -> str:
@@ -310,6 +471,13 @@ TABLES: dict[str, tuple[str, Callable[[list[Run]], str]]] = {
     # the paper's Tab. III and IV at the converged budget (preset=converged; docs/results/*_converged/plan.yaml)
     "modality_converged": ("Modalities (paper Tab. IV), converged", table_modality),
     "loss_weights_converged": ("Loss weights and active triplets (paper Tab. III), converged", table_loss_weights),
+    # the MinkLoc3Dv2 recipe as published, as far as 2 CPU cores go (docs/results/recipes_v2_converged/plan.yaml)
+    "recipes_v2_converged": ("The MinkLoc3Dv2 recipe as published (batch ≥ 128, LR 1e-3), converged", table_recipes_v2),
+    # modality dropout against the multi-head loss (docs/results/dropout_converged/plan.yaml)
+    "dropout_converged": ("Modality dropout and the multi-head loss, converged", table_dropout),
+    # the paper's procedure (Sec. III-B): step 2's tuning grid, step 3's converged runs (reporting.procedure)
+    TUNE_TABLE: ("The paper's procedure, step 2: tuning the non-dominating modality's weight", table_procedure_sweep),
+    TRAIN_TABLE: ("The paper's procedure (Sec. III-B), converged", table_loss_weights),
 }
 
 
@@ -323,7 +491,7 @@ def epochs_label(runs: list[Run]) -> str:
 
 
 # the tables that put the training-free baselines among their rows
-TABLES_WITH_FLOOR = (table_modality, table_recipes)
+TABLES_WITH_FLOOR = (table_modality, table_recipes, table_recipes_v2)
 
 
 def is_baseline(run: Run) -> bool:
@@ -497,6 +665,51 @@ def shared_rows_by_budget(tables: Mapping[str, list[Run]]) -> dict[str, list[Run
     return out
 
 
+def with_sources(tables: Mapping[str, list[Run]], plans: Iterable[Plan]) -> dict[str, list[Run]]:
+    """The tables (of one dataset), each planned arm that takes its runs ``from`` another table's arm
+    (`plans.Arm.source`: trained once for both) given them: the source table's runs of that row with one of the
+    arm's planned seeds, each run once (a row `shared_rows` already took is not added twice)."""
+    out = {k: list(v) for k, v in tables.items()}
+    for plan in plans:
+        for arm in plan.arms:
+            if arm.source is None:
+                continue
+            table, row = arm.source
+            have = {r.path.resolve() for r in out.get(plan.table, [])}
+            donors = [r for r in out.get(table, []) if r.seed is not None and int(r.seed) in arm.seeds
+                      and r.path.resolve() not in have and row_of(table, r) == row]
+            if donors:
+                out.setdefault(plan.table, []).extend(donors)
+    return out
+
+
+def planned_tables(by_table: Mapping[tuple[str, str], list[Run]], plans: list[Plan]) -> dict[tuple[str, str], list[Run]]:
+    """(table, dataset) -> runs, with the rows shared between tables of one budget (`shared_rows_by_budget`) and the
+    planned arms' runs from other tables (`with_sources`), per dataset."""
+    out = dict(by_table)
+    for dataset in {d for _, d in by_table} | {p.dataset for p in plans}:
+        tables = shared_rows_by_budget({t: rs for (t, d), rs in by_table.items() if d == dataset})
+        tables = with_sources(tables, [p for p in plans if p.dataset == dataset])
+        out.update({(t, dataset): rs for t, rs in tables.items()})
+    return out
+
+
+def choice_of(tables: Mapping[tuple[str, str], list[Run]], plans: list[Plan]) -> Choice:
+    """The paper's procedure's steps 1 and 2 (`procedure.procedure_choice`) from the planned tables, with step 3's
+    plan checked against the choice (`procedure.check_procedure_plan`)."""
+    by_name = {p.table: p for p in plans}
+    choice = procedure_choice({t: rs for (t, d), rs in tables.items() if by_name.get(t) and by_name[t].dataset == d}, by_name)
+    if TRAIN_TABLE in by_name:
+        check_procedure_plan(by_name[TRAIN_TABLE], choice)
+    return choice
+
+
+def procedure_text(choice: Choice) -> str:
+    """The procedure's three steps as far as they are decided: one line each."""
+    return ("The paper's procedure (Sec. III-B; the rule: docs/statistics.md):\n\n- " + choice.diagnosis + "\n- "
+            + choice.tuning + "\n- " + choice.training)
+
+
 def _exploratory_table(table: str, runs: list[Run]) -> str:
     """Markdown: the runs beyond a table's plan, per row: seeds and AR@1 of the row's own descriptor."""
     rows: dict[str, list[Run]] = defaultdict(list)
@@ -523,11 +736,12 @@ def report(runs: list[Run], plans: list[Plan] | None = None) -> str:
     for r in learned:
         table = (r.config.get("ablation") or {}).get("table")
         by_table[(table or "runs", r.results.get("dataset", ""))].append(r)
-    for dataset in {d for _, d in by_table}:
-        tables = shared_rows_by_budget({t: rs for (t, d), rs in by_table.items() if d == dataset})
-        by_table.update({(t, dataset): rs for t, rs in tables.items()})
+    by_table = defaultdict(list, planned_tables(by_table, plans))
+    procedure = choice_of(by_table, plans) if any(p.table in (TUNE_TABLE, TRAIN_TABLE) for p in plans) else None
     parts = []
     for (table, dataset), rs in sorted(by_table.items(), key=lambda kv: (kv[0][0] == "runs", kv[0])):
+        if not rs:
+            continue
         title, fn = TABLES.get(table, ("Runs", table_runs))
         title = title.format(epochs=epochs_label(rs)) if "{epochs}" in title else title
         plan = plan_of.get((table, dataset))
@@ -538,16 +752,22 @@ def report(runs: list[Run], plans: list[Plan] | None = None) -> str:
         if exploratory:
             body += ("\n\nExploratory runs, beyond the plan (in no comparison above):\n\n"
                      + _exploratory_table(table, exploratory))
+        if procedure is not None and table in (TUNE_TABLE, TRAIN_TABLE):
+            body += "\n\n" + procedure_text(procedure)
         if floor:
             body += "\n\nTraining-free baselines on the same test set:\n\n" + table_baselines(floor)
         what = (f"{plan.budget}, {len(planned)} planned runs" + (f" (+{len(exploratory)} exploratory)" if exploratory else "")
                 + (f", {plan.progress}" if not plan.complete else "")) if plan else f"{len(rs)} runs"
         parts.append(f"### {title} — {dataset or 'unknown dataset'}, {what}\n\n{body}")
     for p in plans:
-        if (p.table, p.dataset) not in by_table:
+        if not by_table.get((p.table, p.dataset)):
             title = TABLES.get(p.table, (p.table, None))[0]
-            parts.append(f"### {title} — {p.dataset}, {p.budget}: planned, {p.progress}\n\n"
-                         f"The plan, its arms and their commands: `{Path(os.path.relpath(p.path))}`.")
+            title = title.format(epochs=f"{p.epochs} epochs" if p.epochs else "epochs per plan") if "{epochs}" in title else title
+            text = (f"### {title} — {p.dataset}, {p.budget}: planned, {p.progress}\n\n"
+                    f"The plan, its arms and their commands: `{Path(os.path.relpath(p.path))}`.")
+            if procedure is not None and p.table in (TUNE_TABLE, TRAIN_TABLE):
+                text += "\n\n" + procedure_text(procedure)
+            parts.append(text)
     if baselines and not learned:
         for dataset in sorted({b.results.get("dataset", "") for b in baselines}):
             bs = [b for b in baselines if b.results.get("dataset", "") == dataset]
