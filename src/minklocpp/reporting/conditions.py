@@ -1,0 +1,346 @@
+"""The paper's Tab. VII (RobotCar Seasons) from run directories: per condition, the % of queries localised within
+5 m and 10 degrees, and the three claims the paper draws from it as per-seed paired differences.
+
+A run belongs here when its ``results.json`` holds ``conditions`` (``src/eval.py ... eval/protocol=conditions``,
+or ``src/baseline.py ... eval/protocol=conditions``; :mod:`minklocpp.evaluation.conditions`). Its row is told from
+the run itself: a training-free baseline by its name, a learned model by its primary descriptor (``image``: RGB,
+``cloud``: 3D, ``fused``: RGB + 3D); its seed is the evaluated model's (recorded by the protocol from the training
+run's config). Cells: mean ± std over seeds of the localised %, with Recall@1 (25 m) in brackets; beside each row
+the paper's numbers of the row it stands for, and the oracle (the database entry nearest in position).
+
+`tables_with_conditions` is the hook of ``src/report.py``: the other tables of the runs without a ``conditions``
+result, then this table. `conditions_claims` gives the three claims' per-seed paired differences in the shape of
+`minklocpp.reporting.statistics` (`paired_t(test.a, test.b, test.places)`; `one_sample_t(test.per_seed.values())`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import defaultdict
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from minklocpp.reporting.runs import Run
+from minklocpp.reporting.statistics import Hits, PairKey
+
+# The paper's Tab. VII: its columns (7 day conditions, 2 night ones) and rows (method -> sensor, values).
+PAPER_DAY = ("dawn", "dusk", "overcast summer", "overcast winter", "rain", "snow", "sun")
+PAPER_NIGHT = ("night", "night-rain")
+PAPER_ROWS: dict[str, tuple[str, tuple[float | None, ...]]] = {
+    "DenseVLAD": ("RGB", (92.5, 94.2, 92.0, 93.3, 96.9, 90.2, 80.2, 19.9, 25.5)),
+    "NetVLAD": ("RGB", (82.6, 92.9, 95.2, 92.6, 96.0, 91.8, 86.7, 15.5, 16.4)),
+    "LPD-Net": ("3D", (79.7, 79.9, 79.7, 73.8, None, None, 82.3, 77.3, 32.8)),
+    "MinkLoc3D": ("3D", (89.2, 88.3, 90.3, 83.1, 66.3, 86.3, 87.4, 86.1, 58.0)),
+    "MinkLoc++": ("3D+RGB", (93.6, 94.4, 96.3, 94.4, 79.1, 94.3, 88.0, 80.6, 59.1)),
+}
+# the paper's column each of the suite's conditions stands for (the synthetic "day" is sunny)
+PAPER_COLUMN = {"dawn": "dawn", "dusk": "dusk", "overcast": "overcast summer", "rain": "rain", "snow": "snow", "day": "sun",
+                "night": "night", "night_headlights": "night", "night_rain": "night-rain"}
+MODALITY_OF_HEAD = {"image": "RGB", "cloud": "3D", "fused": "RGB + 3D"}
+SENSOR = {"RGB": "RGB", "3D": "3D", "RGB + 3D": "3D+RGB", "image": "RGB", "cloud": "3D", "fused": "3D+RGB"}
+# the paper's rows a suite row stands for: learned rows by modality, training-free ones by their descriptor
+STANDS_FOR = {"3D": ("MinkLoc3D",), "RGB + 3D": ("MinkLoc++",), "image": ("DenseVLAD", "NetVLAD"), "cloud": ("LPD-Net",)}
+LEARNED_ORDER = ("RGB", "3D", "RGB + 3D")
+
+# claim texts (a plan names them exactly so: docs/results/conditions/plan.yaml)
+DAY_CLAIM = "in the day conditions but rain, RGB + 3D localises more queries than 3D only and than RGB only"
+RAIN_CLAIM = "rain lowers the 3D descriptor's localised share against the other day conditions"
+NIGHT_CLAIM = "at night, 3D only and RGB + 3D localise more queries than RGB only"
+PAPER_CLAIMS = {
+    DAY_CLAIM: "MinkLoc++ 93.6-96.3 (88.0 sun) vs MinkLoc3D 83.1-90.3 and DenseVLAD / NetVLAD 80.2-95.2; rain: 79.1 vs 96.9",
+    RAIN_CLAIM: "MinkLoc3D rain 66.3 vs 83.1-90.3 in the other day conditions",
+    NIGHT_CLAIM: "night: MinkLoc3D 86.1, MinkLoc++ 80.6 vs DenseVLAD 19.9, NetVLAD 15.5",
+}
+BEST, POSITIVE = "best", "positive"  # the rules of minklocpp.reporting.claims a claim's tests combine by
+
+
+# --------------------------------------------------------------------------- reading the runs
+
+
+def is_conditions_run(run: Run) -> bool:
+    """Whether the run's results hold a conditions protocol result."""
+    return isinstance(run.results.get("conditions"), dict)
+
+
+def _baseline(run: Run) -> str | None:
+    b = run.results.get("baseline")
+    return str(b.get("name")) if isinstance(b, dict) else None
+
+
+def row_label(run: Run) -> str:
+    """'RGB' | '3D' | 'RGB + 3D' for a learned model (by its primary descriptor), the baseline's name otherwise."""
+    return _baseline(run) or MODALITY_OF_HEAD.get(run.results.get("primary", "fused"), str(run.results.get("primary")))
+
+
+def head_of(run: Run) -> str:
+    """The descriptor a row shows: the model's primary one (a baseline's only one)."""
+    return str(run.results.get("primary") or next(iter(run.results["conditions"]["heads"])))
+
+
+def seed_of(run: Run) -> int | None:
+    """The evaluated model's seed (None for a training-free baseline or where the training run was not found)."""
+    if _baseline(run):
+        return None
+    seed = (run.results["conditions"].get("model") or {}).get("seed")
+    return int(seed) if seed is not None else None
+
+
+def conditions_of(runs: Sequence[Run]) -> tuple[list[str], list[str]]:
+    """(day conditions, night conditions) in the order of the runs' results (all runs must agree)."""
+    day: list[str] = []
+    night: list[str] = []
+    for r in runs:
+        for c, info in r.results["conditions"]["conditions"].items():
+            target = night if info.get("group") == "night" else day
+            if c not in day and c not in night:
+                target.append(c)
+    order = {c: i for i, c in enumerate(PAPER_COLUMN)}
+    return sorted(day, key=lambda c: order.get(c, len(order))), sorted(night, key=lambda c: order.get(c, len(order)))
+
+
+def _cell(values: Iterable[float | None], digits: int = 1) -> str:
+    vals = [float(v) for v in values if v is not None and not math.isnan(float(v))]
+    if not vals:
+        return "—"
+    if len(vals) == 1:
+        return f"{vals[0]:.{digits}f}"
+    return f"{np.mean(vals):.{digits}f} ± {np.std(vals, ddof=1):.{digits}f}"
+
+
+def _md(header: list[str], rows: list[list[str]]) -> str:
+    out = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    return "\n".join(out + ["| " + " | ".join(r) + " |" for r in rows])
+
+
+def _paper_cells(name: str, conditions: list[str]) -> list[str]:
+    values = dict(zip(PAPER_DAY + PAPER_NIGHT, PAPER_ROWS[name][1]))
+    cells = []
+    for c in conditions:
+        v = values.get(PAPER_COLUMN.get(c, ""))
+        cells.append("—" if v is None else f"{v:.1f}")
+    return cells
+
+
+# --------------------------------------------------------------------------- the table
+
+
+def _groups(runs: Sequence[Run]) -> dict[tuple[str, str], list[Run]]:
+    """(dataset, row label) -> runs, learned rows first (RGB, 3D, RGB + 3D), then the baselines by sensor."""
+    groups: dict[tuple[str, str], list[Run]] = defaultdict(list)
+    for r in runs:
+        groups[(str(r.results.get("dataset", "")), row_label(r))].append(r)
+
+    def order(key: tuple[str, str]) -> tuple:
+        dataset, label = key
+        learned = label in LEARNED_ORDER
+        sensor = SENSOR.get(head_of(groups[key][0]), "")
+        return (dataset, not learned, LEARNED_ORDER.index(label) if learned else 0, sensor, label)
+
+    return {k: groups[k] for k in sorted(groups, key=order)}
+
+
+def _column_name(c: str) -> str:
+    paper = PAPER_COLUMN.get(c)
+    return c if paper is None or paper == c else f"{paper} ({c})"
+
+
+def conditions_table(runs: Sequence[Run]) -> str:
+    """Markdown: the Tab. VII of the runs with a conditions result (one table per dataset), '' when none."""
+    runs = [r for r in runs if is_conditions_run(r)]
+    if not runs:
+        return ""
+    parts = []
+    for dataset in sorted({str(r.results.get("dataset", "")) for r in runs}):
+        rs = [r for r in runs if str(r.results.get("dataset", "")) == dataset]
+        parts.append(_dataset_table(dataset, rs))
+    return "\n\n".join(parts)
+
+
+def _dataset_table(dataset: str, runs: list[Run]) -> str:
+    day, night = conditions_of(runs)
+    conds = day + night
+    first = runs[0].results["conditions"]
+    header = ["row", "sensor", "seeds"] + [("day: " if i == 0 else "") + _column_name(c) for i, c in enumerate(day)]
+    header += [("night: " if i == 0 else "") + _column_name(c) for i, c in enumerate(night)]
+    rows: list[list[str]] = []
+    for (_, label), rs in _groups(runs).items():
+        head = head_of(rs[0])
+        seeds = sorted(s for s in (seed_of(r) for r in rs) if s is not None)
+        cells = []
+        for c in conds:
+            res = [r.results["conditions"]["heads"].get(head_of(r), {}).get(c) or {} for r in rs]
+            loc, rec = _cell(x.get("success") for x in res), _cell(x.get("recall_at_1") for x in res)
+            cells.append("—" if loc == "—" else f"{loc} ({rec})")
+        kind = "training-free " if _baseline(rs[0]) else ""
+        rows.append([f"{kind}{label}", SENSOR.get(head, head), ", ".join(map(str, seeds)) or "—"] + cells)
+        for paper in STANDS_FOR.get(label if not _baseline(rs[0]) else head, ()):
+            rows.append([f"↳ paper: {paper}", PAPER_ROWS[paper][0], "—"] + _paper_cells(paper, conds))
+    rows.append(["oracle (nearest in position)", "—", "—"] + [_oracle(runs, c) for c in conds])
+    rows.append(["queries", "—", "—"] + [_count(runs, c) for c in conds])
+    note = (f"Localised: the top-1 database match within {first['distance_m']:g} m and {first['angle_deg']:g}° of the query "
+            f"({first['poses']}), % of the condition's queries, mean ± std over seeds; in brackets Recall@1 (top-1 within "
+            f"{first['recall_radius_m']:g} m). Database: the reference traversal {first['reference']} ({first['database']} "
+            "entries). Each learned row shows the model's own descriptor; ↳ rows: the paper's Tab. VII numbers of the "
+            "method the row stands for (RobotCar Seasons; its columns in the header, the suite's condition in brackets; "
+            "the synthetic town has no overcast-winter traversal). Oracle: the database entry nearest in position, scored "
+            "by the same criterion, what a perfect descriptor reaches with this database's sampling.")
+    return f"### Localisation per condition (paper Tab. VII) — {dataset}\n\n" + _md(header, rows) + "\n\n" + note
+
+
+def _oracle(runs: list[Run], c: str) -> str:
+    values = {round(float(v), 6) for r in runs if (v := (r.results["conditions"]["conditions"].get(c) or {}).get("oracle")) is not None}
+    if not values:
+        return "—"
+    return f"{min(values):.1f}" if len(values) == 1 else f"{min(values):.1f}–{max(values):.1f} (databases differ)"
+
+
+def _count(runs: list[Run], c: str) -> str:
+    values = sorted({int((r.results["conditions"]["conditions"].get(c) or {}).get("num_queries", 0)) for r in runs})
+    return "/".join(map(str, values))
+
+
+def tables_with_conditions(runs: list[Run], report: Callable[[list[Run]], str]) -> str:
+    """``src/report.py``'s tables: ``report`` (`minklocpp.reporting.report.report`) of the runs without a conditions
+    result, followed by the conditions table of those with one."""
+    others = [r for r in runs if not is_conditions_run(r)]
+    text = report(others) if others else ""
+    table = conditions_table(runs)
+    return text + ("\n" + table + "\n" if table else "")
+
+
+# --------------------------------------------------------------------------- the claims' paired differences
+
+
+@dataclass(frozen=True)
+class PairedTest:
+    """One test of a claim, per seed.
+
+    Attributes:
+        label: 'A − B' as the claims table prints it.
+        a, b: seed -> `Hits` (pairs ``(0, k)``: the k-th condition of the test), for
+            ``statistics.paired_t(a, b, places)``; ``b`` None for a test within one configuration.
+        per_seed: seed -> the difference in points (A − B averaged over the test's conditions; for a test within
+            a configuration, the difference of its two condition groups), for ``statistics.one_sample_t``.
+        places: pair -> (Q,) place of each query (the reference trajectory's ``place_m`` stretches), or None.
+        conditions: the conditions the test pools.
+    """
+
+    label: str
+    a: dict[int, Hits]
+    b: dict[int, Hits] | None
+    per_seed: dict[int, float]
+    places: dict[PairKey, np.ndarray] | None
+    conditions: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class ConditionClaim:
+    """A claim of Tab. VII: its text, the paper's numbers, how its tests combine (``best``: every test resolved
+    positive, an intersection-union test; ``positive``: its one test), the tests, and why one is missing."""
+
+    text: str
+    paper: str
+    rule: str
+    tests: tuple[PairedTest, ...]
+    missing: tuple[str, ...] = field(default_factory=tuple)
+
+
+def _hits(run: Run, head: str, conds: Sequence[str], what: str = "hits") -> Hits:
+    res = run.results["conditions"]["heads"].get(head)
+    if res is None:
+        raise ValueError(f"{run.path}/results.json: conditions result has no '{head}' descriptor")
+    pairs = {}
+    for k, c in enumerate(conds):
+        bits = (res.get(c) or {}).get(what)
+        if not bits:
+            raise ValueError(f"{run.path}/results.json: no per-query hits of condition '{c}' for '{head}'")
+        pairs[(0, k)] = np.frombuffer(bits.encode(), dtype=np.uint8) == ord("1")
+    return Hits(pairs)
+
+
+def _by_seed(runs: Iterable[Run], head: str, conds: Sequence[str]) -> dict[int, Hits]:
+    out: dict[int, Hits] = {}
+    for r in runs:
+        s = seed_of(r)
+        if s is None:
+            raise ValueError(f"{r.path}: the evaluated model's seed is not recorded (conditions.model.seed)")
+        if s in out:
+            raise ValueError(f"{r.path}: a second run of seed {s} in the same row")
+        out[s] = _hits(r, head, conds)
+    return out
+
+
+def _same_queries(a: Sequence[Run], b: Sequence[Run], conds: Sequence[str]) -> None:
+    ref = [(a[0].results["conditions"]["conditions"][c]["queries"]) for c in conds]
+    for r in list(a) + list(b):
+        got = [(r.results["conditions"]["conditions"][c]["queries"]) for c in conds]
+        if got != ref:
+            raise ValueError(f"{r.path}: evaluated other queries than {a[0].path} (another dataset or database)")
+
+
+def _places(run: Run, conds: Sequence[str]) -> dict[PairKey, np.ndarray]:
+    return {(0, k): np.asarray(run.results["conditions"]["conditions"][c]["places"], dtype=np.int64) for k, c in enumerate(conds)}
+
+
+def _paired(label: str, a: list[Run], b: list[Run], conds: Sequence[str]) -> PairedTest:
+    _same_queries(a, b, conds)
+    ha, hb = _by_seed(a, head_of(a[0]), conds), _by_seed(b, head_of(b[0]), conds)
+    per_seed = {s: 100.0 * float(np.mean([ha[s].pairs[k].mean() - hb[s].pairs[k].mean() for k in ha[s].pairs]))
+                for s in sorted(set(ha) & set(hb))}
+    return PairedTest(label, ha, hb, per_seed, _places(a[0], conds), tuple(conds))
+
+
+def _within(label: str, runs: list[Run], high: Sequence[str], low: Sequence[str]) -> PairedTest:
+    """Per seed: the mean localised % over the ``high`` conditions minus that of the ``low`` ones (one run each)."""
+    hits = _by_seed(runs, head_of(runs[0]), list(high) + list(low))
+    n = len(high)
+    per_seed = {}
+    for s, h in hits.items():
+        rates = [100.0 * h.pairs[(0, k)].mean() for k in range(len(high) + len(low))]
+        per_seed[s] = float(np.mean(rates[:n]) - np.mean(rates[n:]))
+    return PairedTest(label, hits, None, per_seed, None, tuple(high) + tuple(low))
+
+
+def conditions_claims(runs: Sequence[Run], seeds: Iterable[int] | None = None, dataset: str | None = None) -> list[ConditionClaim]:
+    """The three claims of Tab. VII from the learned conditions runs of one dataset (``dataset``: default the only
+    one), on the planned ``seeds`` only when given (a plan's). A claim whose rows are not all run lists what is
+    missing instead of its tests.
+
+    1. day but rain: RGB + 3D − RGB and RGB + 3D − 3D over the day conditions other than rain (paired per query);
+    2. rain: the 3D row's mean localised % over the other day conditions minus its rain % (per seed);
+    3. night: 3D − RGB and RGB + 3D − RGB over the night conditions (paired per query).
+    """
+    learned = [r for r in runs if is_conditions_run(r) and not _baseline(r)]
+    datasets = sorted({str(r.results.get("dataset", "")) for r in learned})
+    if dataset is None and len(datasets) > 1:
+        raise ValueError(f"conditions runs of several datasets {datasets}: name one")
+    if dataset is not None:
+        learned = [r for r in learned if str(r.results.get("dataset", "")) == dataset]
+    if seeds is not None:
+        keep = set(seeds)
+        learned = [r for r in learned if seed_of(r) in keep]
+    rows: dict[str, list[Run]] = defaultdict(list)
+    for r in learned:
+        rows[row_label(r)].append(r)
+    day, night = conditions_of(learned) if learned else ([], [])
+    day_dry = [c for c in day if c != "rain"]
+
+    def need(*labels: str, conds: Sequence[str] = ()) -> tuple[str, ...]:
+        missing = tuple(f"no {lab} runs" for lab in labels if not rows.get(lab))
+        return missing + (("no such conditions",) if not conds else ())
+
+    out = []
+    miss = need("RGB + 3D", "RGB", "3D", conds=day_dry)
+    tests = () if miss else (_paired("RGB + 3D − RGB", rows["RGB + 3D"], rows["RGB"], day_dry),
+                             _paired("RGB + 3D − 3D", rows["RGB + 3D"], rows["3D"], day_dry))
+    out.append(ConditionClaim(DAY_CLAIM, PAPER_CLAIMS[DAY_CLAIM], BEST, tests, miss))
+    miss = need("3D", conds=day_dry if "rain" in day else ())
+    tests = () if miss else (_within("3D: other day conditions − rain", rows["3D"], day_dry, ["rain"]),)
+    out.append(ConditionClaim(RAIN_CLAIM, PAPER_CLAIMS[RAIN_CLAIM], POSITIVE, tests, miss))
+    miss = need("3D", "RGB + 3D", "RGB", conds=night)
+    tests = () if miss else (_paired("3D − RGB", rows["3D"], rows["RGB"], night),
+                             _paired("RGB + 3D − RGB", rows["RGB + 3D"], rows["RGB"], night))
+    out.append(ConditionClaim(NIGHT_CLAIM, PAPER_CLAIMS[NIGHT_CLAIM], BEST, tests, miss))
+    return out
