@@ -16,7 +16,8 @@ from minklocpp.data.formats import DataFormatError
 from minklocpp.localization import IndexMismatchError, Localizer
 
 
-def main() -> int:
+def main(argv: list[str] | None = None) -> int:
+    """The command line (``argv``: the arguments after the script's name; default ``sys.argv[1:]``)."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--index", required=True, help="a directory written by src/index.py")
     ap.add_argument("--cloud", help="query submap (.bin / .npy / .ply)")
@@ -29,7 +30,7 @@ def main() -> int:
     ap.add_argument("--json", action="store_true", help="print JSON instead of a table")
     ap.add_argument("--no-input-check", action="store_true",
                     help="accept a cloud whose point count or spread differs from the submaps the model was trained on")
-    args = ap.parse_args()
+    args = ap.parse_args(argv)
     if not args.cloud and not args.image:
         ap.error("give --cloud, --image or both")
     try:

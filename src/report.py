@@ -43,7 +43,8 @@ PLOTS_KIND = "report figures"
 VIEWS_DIR = "report_figures"
 
 
-def main() -> int:
+def main(argv: list[str] | None = None) -> int:
+    """The command line (``argv``: the arguments after the script's name; default ``sys.argv[1:]``)."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("dirs", nargs="+", help="run or multirun directories (searched recursively for results.json)")
     ap.add_argument("--out", help="also write the Markdown here")
@@ -61,7 +62,7 @@ def main() -> int:
     ap.add_argument("--map", action="store_true",
                     help="failure map of each run: every query on the map coloured by top-1 success per head, false "
                          f"matches drawn as lines, into --plots (default {VIEWS_DIR})")
-    args = ap.parse_args()
+    args = ap.parse_args(argv)
     try:  # before anything is read: never into a run directory or another artefact of the suite
         if args.out and Path(args.out).is_dir():
             raise OutputFolderError(f"--out={args.out}: is a folder; give the report a file name, nothing was changed")
