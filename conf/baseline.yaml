@@ -10,6 +10,8 @@ defaults:
   - data: synthetic
   - modality: multimodal
   - baseline: scan_context
+  # per-condition localisation (the paper's Tab. VII): eval/protocol=conditions
+  - eval/protocol: null
   # the log file waits until the run directory is claimed (conf/hydra/job_logging/minklocpp.yaml)
   - override hydra/job_logging: minklocpp
 

@@ -9,6 +9,8 @@ defaults:
   - trainer: default
   - logger: tensorboard
   - debug: null
+  # per-condition localisation (the paper's Tab. VII): eval/protocol=conditions
+  - eval/protocol: null
   # the log file waits until the run directory is claimed (conf/hydra/job_logging/minklocpp.yaml)
   - override hydra/job_logging: minklocpp
 

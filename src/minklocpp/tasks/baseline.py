@@ -22,6 +22,7 @@ from minklocpp.io import atomic_write_bytes, atomic_write_json
 from minklocpp.data.layout import EvalLayout
 from minklocpp.evaluation.protocol import RecallResult, evaluate
 from minklocpp.tasks.common import build_datamodule, setup_runtime
+from minklocpp.tasks.conditions import check_conditions, run_conditions
 from minklocpp.tasks.launch import Launch
 
 log = logging.getLogger(__name__)
@@ -101,6 +102,7 @@ def run_baseline(cfg: DictConfig) -> dict[str, Any]:
     datamodule.setup("test")
     if cfg.eval_set not in datamodule.layouts:
         raise ValueError(f"eval_set={cfg.eval_set}: the dataset has the evaluation sets {sorted(datamodule.layouts)}")
+    check_conditions(cfg, datamodule, cfg.eval_set)  # eval.protocol: the split by condition, before any descriptor
     points = grid_points(cfg.baseline.get("grid")) if cfg.tune else [{}]
     tuning: list[dict[str, Any]] = []
     best: dict[str, Any] = {}
@@ -125,6 +127,9 @@ def run_baseline(cfg: DictConfig) -> dict[str, Any]:
                      "tuned_on": "val" if tuning else None, "tuning": tuning},
         head: result.to_dict(),
     }
+    conditions = run_conditions(cfg, raw.layout, {head: desc}, {head: lambda db, q, k: baseline.rank(desc[q], desc[db], k)})
+    if conditions is not None:  # eval.protocol (minklocpp.tasks.conditions)
+        doc["conditions"] = conditions
     layout = raw.layout
     buf = io.BytesIO()
     np.savez_compressed(buf, run=layout.run, is_query=layout.is_query, position=layout.position,

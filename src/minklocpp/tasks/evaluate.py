@@ -18,6 +18,7 @@ from minklocpp.heads import HEADS
 from minklocpp.io import atomic_write_json
 from minklocpp.tasks.launch import Launch
 from minklocpp.tasks.common import build_logger, load_for_evaluation, results_table
+from minklocpp.tasks.conditions import check_conditions
 from minklocpp.tasks.protocols import check_protocols, run_protocols
 from minklocpp.tasks.config_checks import check_eval_config
 from minklocpp.training.checkpoint_guard import SafeCheckpointIO
@@ -35,6 +36,7 @@ def evaluate(cfg: DictConfig) -> dict:
     launch.record()
     path, net, meta, datamodule = load_for_evaluation(cfg)
     check_protocols(cfg, list(datamodule.benchmark.files().eval_sets))  # eval.sets, eval.loop_closure
+    check_conditions(cfg, datamodule)  # eval.protocol: the split by condition, before anything is embedded
     # evaluation only: no loss, no optimizer
     module = PlaceRecognitionModule(net, primary=meta.primary, output_dir=cfg.paths.output_dir, dataset_name=cfg.data.name,
                                     model_config=meta.model_config, modality_config=meta.modality_config, input_config=meta.input_config)

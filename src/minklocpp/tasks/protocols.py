@@ -17,6 +17,7 @@ import numpy as np
 from omegaconf import DictConfig
 
 from minklocpp.evaluation.loop_closure import StemTimes, evaluate_loop_closure
+from minklocpp.tasks.conditions import run_conditions
 
 
 def _names(cfg: DictConfig) -> list[str]:
@@ -92,6 +93,9 @@ def run_protocols(cfg: DictConfig, module: Any, datamodule: Any, trainer: Any) -
     """Both protocols as configured; returns the keys to add to results.json and prints their tables."""
     extra: dict = {}
     lc = run_loop_closure(cfg, module)  # on eval_set's descriptors, before other sets replace them
+    conditions = run_conditions(cfg, module.last_layout, module.last_descriptors, checkpoint=module.checkpoint_path)
+    if conditions is not None:  # eval.protocol (minklocpp.tasks.conditions)
+        extra["conditions"] = conditions
     sets = run_sets(cfg, module, datamodule, trainer)
     if sets:
         extra["sets"] = sets
