@@ -289,3 +289,12 @@ def test_the_summary_puts_budgets_side_by_side_and_flags_a_verdict_that_depends_
     assert "| b | paper | not resolved | does not hold | resolved only at converged |" in text
     assert "| c | paper | holds | holds | no |" in text
     assert "| d | paper | holds | pending | — |" in text and "| e | paper | holds | — | — |" in text
+
+
+def test_the_summary_says_pending_with_its_plans_progress():
+    from minklocpp.reporting.claims import PENDING, Claim, summary_table
+
+    pending = Claim("a", "paper", "beats", [], (), budget="converged", verdict=PENDING,
+                    pending="pending: 3 of 15 planned runs done; step 2 waits for step 1")
+    text = summary_table([Claim("a", "paper", "beats", [], (), budget="12 epochs", verdict=HOLDS), pending])
+    assert "| a | paper | holds | pending (3 of 15 planned runs done) | — |" in text
