@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 from pathlib import Path
 
@@ -41,5 +42,29 @@ def trained_run(tiny_pnv, tmp_path_factory):
     proc = run_script("train.py", tiny_overrides(tiny_pnv, tmp, run) + ["trainer.max_epochs=2", "scheduler.milestones=[1]"])
     assert proc.returncode == 0, proc.stderr[-4000:]
     return tmp, run, proc
+
+
+@pytest.fixture(scope="session")
+def trained_index(trained_run, tiny_pnv):
+    """index.py of ``trained_run``'s selected checkpoint (read it; copy it to change it); returns the index
+    folder and the checkpoint (absolute path string)."""
+    tmp, run, _ = trained_run
+    out = tmp / "index"
+    ckpt = str(run / json.loads((run / "results.json").read_text())["checkpoint"])  # relative to the run dir
+    proc = run_script("index.py", tiny_overrides(tiny_pnv, tmp, tmp / "index_run", data_only=True) + [f"ckpt_path={ckpt}", f"out={out}"])
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return out, ckpt
+
+
+@pytest.fixture(scope="session")
+def robust_eval(trained_run, tiny_pnv):
+    """eval.py of ``trained_run``'s selected checkpoint with every corruption (the clean test too); returns
+    its run directory and the process."""
+    tmp, run, _ = trained_run
+    res = json.loads((run / "results.json").read_text())
+    out = tmp / "robust"
+    proc = run_script("eval.py", tiny_overrides(tiny_pnv, tmp, out) + [f"ckpt_path={run / res['checkpoint']}", "eval.corruptions=[all]"])
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return out, proc
 
 

@@ -9,7 +9,7 @@ import pytest
 
 from minklocpp.data.formats import DataFormatError
 from minklocpp.localization import ExactIndex, HNSWIndex, IndexMismatchError, IVFIndex, PlaceIndex
-from tinyrun import run_script, tiny_overrides
+from tinyrun import run_main, run_script
 
 
 def _db(n: int = 300, seed: int = 0):
@@ -55,13 +55,8 @@ def test_index_refuses_another_model_or_size_and_bad_input(tmp_path):
 
 
 @pytest.fixture(scope="module")
-def built_index(trained_run, tiny_pnv):
-    tmp, run, _ = trained_run
-    out = tmp / "index"
-    ckpt = str(run / json.loads((run / "results.json").read_text())["checkpoint"])  # relative to the run dir
-    proc = run_script("index.py", tiny_overrides(tiny_pnv, tmp, tmp / "index_run", data_only=True) + [f"ckpt_path={ckpt}", f"out={out}"])
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    return out, ckpt
+def built_index(trained_index):
+    return trained_index  # index.py of the trained run (tests/conftest.py), shared with tests/reliability
 
 
 def test_localize_finds_the_true_place_for_a_clean_query(built_index, tiny_pnv, trained_run):
@@ -139,7 +134,7 @@ def test_localize_rejects_bad_queries_and_foreign_indexes(built_index, tmp_path)
     np.save(far, np.full((10, 3), 5.0))
     for args, msg in ((["--cloud", str(bad)], "multiple of 3"), (["--cloud", str(wrong)], r"\(N, 3\)"), (["--cloud", str(far)], "outside"),
                       (["--cloud", str(tmp_path / "nope.bin")], "not found"), (["--image", str(bad)], "cannot read image")):
-        proc = run_script("localize.py", ["--index", str(out)] + args)
+        proc = run_main("localize.py", ["--index", str(out)] + args)  # in-process; the clean query above runs the CLI
         assert proc.returncode == 1 and "localize:" in proc.stderr, (args, proc.stderr)
         assert __import__("re").search(msg, proc.stderr), (msg, proc.stderr)
     # an index whose fingerprint is not the model's
@@ -150,16 +145,12 @@ def test_localize_rejects_bad_queries_and_foreign_indexes(built_index, tmp_path)
     shutil.copytree(out, foreign)
     meta["model_fingerprint"] = "0" * 64
     (foreign / "meta.json").write_text(json.dumps(meta))
-    proc = run_script("localize.py", ["--index", str(foreign), "--cloud", str(far)])
+    proc = run_main("localize.py", ["--index", str(foreign), "--cloud", str(far)])
     assert proc.returncode == 1 and "another model" in proc.stderr
 
 
-def test_eval_robustness_table_and_fallback(trained_run, tiny_pnv):
-    tmp, run, _ = trained_run
-    res = json.loads((run / "results.json").read_text())
-    out = tmp / "robust"
-    proc = run_script("eval.py", tiny_overrides(tiny_pnv, tmp, out) + [f"ckpt_path={run / res['checkpoint']}", "eval.corruptions=[all]"])
-    assert proc.returncode == 0, proc.stderr[-3000:]
+def test_eval_robustness_table_and_fallback(robust_eval):
+    out, proc = robust_eval  # eval.py eval.corruptions=[all] of the trained run (tests/conftest.py)
     doc = json.loads((out / "results.json").read_text())
     rows = {r["corruption"]: r for r in doc["robustness"]}
     assert set(rows) == {"image_missing", "image_black", "image_dark", "image_noise", "image_blur", "cloud_missing",

@@ -10,7 +10,7 @@ import pytest
 import yaml
 
 from tinydata import REPO
-from tinyrun import run_script, tiny_overrides
+from tinyrun import run_main, run_script, tiny_overrides
 
 # ----------------------------------------------------------------------------- report.py on fixture runs
 
@@ -79,7 +79,7 @@ def test_report_script_errors_clearly(tmp_path):
 
     proc = subprocess.run([sys.executable, str(REPO / "src" / "report.py"), str(tmp_path / "nope")], capture_output=True, text=True)
     assert proc.returncode == 2 and "no such directory" in proc.stderr
-    proc = subprocess.run([sys.executable, str(REPO / "src" / "report.py"), str(tmp_path)], capture_output=True, text=True)
+    proc = run_main("report.py", [str(tmp_path)])  # in-process; the line above and the sweep test run the CLI
     assert proc.returncode == 1 and "no finished runs" in proc.stderr
 
 
@@ -88,9 +88,6 @@ def _epochs(train: list[dict], val: list[dict]) -> list[dict]:
 
 
 def test_active_triplet_plot_shows_the_seed_mean_per_epoch_and_the_verdicts(tmp_path):
-    import subprocess
-    import sys
-
     from minklocpp.reporting.plots import active_triplet_curves
     from minklocpp.reporting.runs import find_runs
 
@@ -112,8 +109,7 @@ def test_active_triplet_plot_shows_the_seed_mean_per_epoch_and_the_verdicts(tmp_
     assert list(lines["RGB (image) train"].get_xdata()) == [0, 1] and len(second.get_lines()) == 4
 
     out = tmp_path / "figs"
-    proc = subprocess.run([sys.executable, str(REPO / "src" / "report.py"), str(tmp_path), "--plots", str(out)],
-                          capture_output=True, text=True)
+    proc = run_main("report.py", [str(tmp_path), "--plots", str(out)])
     assert proc.returncode == 0, proc.stderr
     assert (out / "active_triplets_synthetic.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 

@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
+import contextlib
+import importlib.util
+import io
 import os
 import subprocess
 import sys
 from pathlib import Path
+from types import ModuleType
 
 import lightning as L
 
@@ -53,6 +57,93 @@ def run_script(script: str, overrides: list[str], timeout: float = 600, extra_en
     env.setdefault("OMP_NUM_THREADS", "1")
     env.update(extra_env or {})
     return subprocess.run([sys.executable, str(REPO / "src" / script), *overrides], capture_output=True, text=True, timeout=timeout, env=env, cwd=REPO)
+
+
+_scripts: dict[str, ModuleType] = {}
+
+
+def run_main(script: str, argv: list[str]) -> subprocess.CompletedProcess:
+    """Run the argparse entry script ``src/<script>`` in this process through its ``main(argv)`` (no Python start,
+    no torch import: ~10 s less than ``run_script``), from the repository root as ``run_script`` does; its exit
+    code (``argparse`` errors included) and printed output come back as a ``CompletedProcess``. For tests that
+    check only the exit code and the messages; each script keeps one ``run_script`` test of its real command line."""
+    main = _entry(script).main
+    out, err, here, saved_argv = io.StringIO(), io.StringIO(), Path.cwd(), list(sys.argv)
+    os.chdir(REPO)
+    sys.argv = [str(REPO / "src" / script), *argv]  # argparse's prog: the script's name, as on the command line
+    try:
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            try:
+                code = main(list(argv))
+            except SystemExit as e:  # argparse's usage errors, sys.exit(...)
+                code = e.code if isinstance(e.code, int) else (0 if e.code is None else 1)
+                if not isinstance(e.code, (int, type(None))):
+                    print(e.code, file=sys.stderr)
+    finally:
+        os.chdir(here)
+        sys.argv = saved_argv
+    return subprocess.CompletedProcess([script, *argv], int(code or 0), out.getvalue(), err.getvalue())
+
+
+def _entry(script: str) -> ModuleType:
+    """``src/<script>`` imported once per session (not as ``__main__``)."""
+    if script not in _scripts:
+        spec = importlib.util.spec_from_file_location(f"_entry_{Path(script).stem}", REPO / "src" / script)
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+        task = module.main
+        while hasattr(task, "__wrapped__"):
+            task = task.__wrapped__
+        task.__module__ = "__main__"  # Hydra finds ../conf and names the job from the script's file, as when run
+        _scripts[script] = module
+    return _scripts[script]
+
+
+def run_hydra_main(script: str, overrides: list[str]) -> subprocess.CompletedProcess:
+    """Run the Hydra entry script ``src/<script>`` in this process (its ``@hydra.main`` with ``overrides`` as the
+    command line), for tests of refusals at start: the exit code and what it printed (Hydra's console log and
+    the last line of ``clear_errors``) as a ``CompletedProcess``, as ``run_script`` gives them, ~10 s sooner.
+    The process state a task sets (logging, torch's thread count, environment, working directory, Hydra's
+    global state) is put back afterwards. A test of a real run keeps ``run_script``."""
+    import logging
+
+    import torch
+    from hydra.core.global_hydra import GlobalHydra
+
+    main = _entry(script).main
+    root = logging.getLogger()
+    saved_loggers = {name: (lg.level, list(lg.handlers), lg.propagate, lg.disabled)
+                     for name, lg in logging.Logger.manager.loggerDict.items() if isinstance(lg, logging.Logger)}
+    saved_root = (root.level, list(root.handlers))
+    saved_env, saved_argv, threads, here = dict(os.environ), list(sys.argv), torch.get_num_threads(), Path.cwd()
+    out, err = io.StringIO(), io.StringIO()
+    os.chdir(REPO)
+    sys.argv = [str(REPO / "src" / script), *overrides]
+    try:
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            try:
+                main()
+                code = 0
+            except SystemExit as e:
+                code = e.code if isinstance(e.code, int) else (0 if e.code is None else 1)
+    finally:
+        sys.argv = saved_argv
+        os.chdir(here)
+        torch.set_num_threads(threads)
+        os.environ.clear()
+        os.environ.update(saved_env)
+        GlobalHydra.instance().clear()
+        for handler in root.handlers:
+            if handler not in saved_root[1]:
+                handler.close()
+        root.setLevel(saved_root[0])
+        root.handlers[:] = saved_root[1]
+        for name, (level, handlers, propagate, disabled) in saved_loggers.items():
+            lg = logging.getLogger(name)
+            lg.setLevel(level)
+            lg.handlers[:] = handlers
+            lg.propagate, lg.disabled = propagate, disabled
+    return subprocess.CompletedProcess([script, *overrides], int(code or 0), out.getvalue(), err.getvalue())
 
 
 class KillAfterEpoch(L.Callback):

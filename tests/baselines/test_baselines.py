@@ -154,7 +154,7 @@ def test_distance_fusion_weights_select_a_modality():
 def test_baseline_command_writes_a_run_tuned_on_val(tiny_pnv, tmp_path):
     import json
 
-    from tinyrun import run_script, tiny_overrides
+    from tinyrun import run_hydra_main, run_script, tiny_overrides
 
     run = tmp_path / "run"
     proc = run_script("baseline.py", tiny_overrides(tiny_pnv, tmp_path, run, data_only=True)
@@ -168,6 +168,6 @@ def test_baseline_command_writes_a_run_tuned_on_val(tiny_pnv, tmp_path):
     d = np.load(run / "descriptors.npz")
     assert d["cloud"].shape == (len(d["run"]), 2 * best["cells"] ** 2)
     assert "AR@1" in proc.stdout
-    bad = run_script("baseline.py", tiny_overrides(tiny_pnv, tmp_path, tmp_path / "bad", data_only=True)
-                     + ["baseline=bev_grid", "baseline.grid.nope=[1]"])
+    bad = run_hydra_main("baseline.py", tiny_overrides(tiny_pnv, tmp_path, tmp_path / "bad", data_only=True)
+                         + ["baseline=bev_grid", "baseline.grid.nope=[1]"])
     assert bad.returncode != 0 and "baseline.grid.nope" in bad.stderr

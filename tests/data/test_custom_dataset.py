@@ -19,7 +19,7 @@ from minklocpp.data.custom.benchmark import CustomBenchmark
 from minklocpp.data.custom.readers import CsvPoses, ScanReader, TumPoses, write_pcd
 from minklocpp.data.custom.submaps import AccumulatedSubmaps, CloudPipeline, SingleScan
 from minklocpp.data.formats import DataFormatError, read_ply_xyz, write_image
-from tinyrun import run_script
+from tinyrun import run_hydra_main, run_main, run_script
 
 VELO = "[[0,-1,0,0],[0,0,-1,0],[1,0,0,0],[0,0,0,1]]"
 
@@ -55,7 +55,7 @@ def test_custom_kitti00_prepare_train_evaluate_localize(kitti_custom):
     prep = tmp / "prepared"
     ov = overrides(raw, prep, tmp)
     before = tree_digest(raw)
-    v = _ok(run_script("validate.py", ov))
+    v = _ok(run_hydra_main("validate.py", ov))  # in-process; the second validate.py below is the command line
     assert "0 errors" in v.stdout and "909 scans" in v.stdout
     assert not prep.exists()  # validate writes nothing
     p = _ok(run_script("prepare.py", ov))
@@ -67,7 +67,7 @@ def test_custom_kitti00_prepare_train_evaluate_localize(kitti_custom):
     clouds = sorted((prep / "custom" / "kitti00" / "submaps").glob("*.bin"))
     assert len(clouds) == summary["submaps"] and all(c.stat().st_size == 256 * 24 for c in clouds[:50])
     assert (prep / "lidar2image_ndx.pickle").is_file() and len(list((prep / "images" / "kitti00").glob("*.png"))) == summary["images"]
-    again = _ok(run_script("prepare.py", ov))
+    again = _ok(run_hydra_main("prepare.py", ov))  # in-process; the first prepare.py above is the command line
     assert json.loads(again.stdout[again.stdout.index("{"):])["seconds"] == summary["seconds"]  # up to date: not rebuilt
     v = _ok(run_script("validate.py", ov))  # the prepared files, checked as training reads them
     assert "0 errors" in v.stdout and "evaluation sets" in v.stdout
@@ -92,7 +92,7 @@ def test_custom_kitti00_prepare_train_evaluate_localize(kitti_custom):
     index = tmp / "index"
     _ok(run_script("index.py", ov + ["threads=1", f"ckpt_path={run}", f"out={index}", f"hydra.run.dir={tmp / 'index_run'}"]))
     query = clouds[len(clouds) // 2]
-    loc = _ok(run_script("localize.py", ["--index", str(index), "--cloud", str(query), "-k", "3", "--json"]))
+    loc = _ok(run_main("localize.py", ["--index", str(index), "--cloud", str(query), "-k", "3", "--json"]))
     assert len(json.loads(loc.stdout)["matches"]) == 3
 
 
@@ -124,7 +124,7 @@ def test_validate_names_every_problem(tmp_path):
     ov = ["data=custom", f"data.root={raw}", f"data.prepared_dir={tmp_path / 'prep'}", "data/images=frames", "data.benchmark.test_regions=[]",
           "data.benchmark.train_runs=[]", "data.benchmark.images.max_dt_s=0.1", f"paths.data_dir={tmp_path}"]
     before = tree_digest(raw)
-    proc = run_script("validate.py", ov)
+    proc = run_hydra_main("validate.py", ov)  # in-process; the KITTI-00 test runs validate.py and prepare.py
     assert proc.returncode == 1, proc.stdout + proc.stderr
     out = proc.stdout
     assert "runA/poses.csv: poses out of time order: pose 4 (t = 103.0 s) is not after pose 3 (t = 104.0 s)" in out
@@ -133,7 +133,7 @@ def test_validate_names_every_problem(tmp_path):
     assert "runB/images: 1 of 12 submaps have no image within 0.1 s" in out and "closest image 0.520 s away" in out
     assert tree_digest(raw) == before and not (tmp_path / "prep").exists()
     # prepare refuses the same data before writing anything
-    proc = run_script("prepare.py", ov)
+    proc = run_hydra_main("prepare.py", ov)
     assert proc.returncode != 0 and "poses out of time order" in proc.stderr and not (tmp_path / "prep").exists()
 
 

@@ -11,7 +11,7 @@ import pytest
 from customdata import write_two_runs
 from minklocpp.data.datasets import Collate
 from minklocpp.data.quantize import CylindricalQuantizer, MetricVoxelQuantizer, quantizer_from_spec, spec_of
-from tinyrun import run_script
+from tinyrun import run_main, run_script
 
 
 def test_cylindrical_cells_by_hand():
@@ -73,6 +73,6 @@ def test_custom_run_with_cylindrical_cells_trains_evaluates_localises(tmp_path):
     meta = json.loads((tmp_path / "index" / "meta.json").read_text())
     assert meta["pipeline"]["quantizer"]["_target_"] == "minklocpp.data.quantize.CylindricalQuantizer"
     query = sorted((tmp_path / "prep" / "custom" / "run1" / "submaps").glob("*.bin"))[5]
-    proc = run_script("localize.py", ["--index", str(tmp_path / "index"), "--cloud", str(query), "-k", "2", "--json"])
+    proc = run_main("localize.py", ["--index", str(tmp_path / "index"), "--cloud", str(query), "-k", "2", "--json"])
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert len(json.loads(proc.stdout)["matches"]) == 2

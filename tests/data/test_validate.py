@@ -15,7 +15,7 @@ from minklocpp.data.benchmark import PNVBenchmark
 from minklocpp.data.formats import DataFormatError, read_lidar2image_index, write_cloud_bin
 from minklocpp.data.validate import validate_benchmark
 from tinydata import TEST_REGIONS, VAL_REGIONS
-from tinyrun import run_script, tiny_overrides
+from tinyrun import run_hydra_main, run_script, tiny_overrides
 
 
 def _bench(root: Path) -> PNVBenchmark:
@@ -114,7 +114,7 @@ def test_validate_reports_every_planted_fault(corrupted):
 def test_validate_script_exits_nonzero_and_names_files(corrupted, tmp_path):
     info, bench, faults = corrupted
     ov = [o for o in tiny_overrides(info, tmp_path, data_only=True) if not o.startswith(("data.prepared_dir", "data.benchmark.index_path"))]
-    proc = run_script("validate.py", ov)
+    proc = run_hydra_main("validate.py", ov)  # in-process (exit code and report)
     assert proc.returncode == 1, proc.stdout[-2000:] + proc.stderr[-2000:]
     assert str(faults["nan"]) in proc.stdout and "errors" in proc.stdout.splitlines()[-1]
 

@@ -13,7 +13,7 @@ import pytest
 from minklocpp.data.formats import Locations, write_cloud_bin, write_locations_csv
 from minklocpp.data.tuples import build_evaluation_sets, build_training_tuples
 from tinydata import write_tiny_pnv
-from tinyrun import run_script
+from tinyrun import run_hydra_main, run_script
 
 pytestmark = pytest.mark.slow
 
@@ -91,5 +91,5 @@ def test_refined_protocol_trains_and_scores_every_set(tmp_path):
     # eval_set=test is the Oxford set: the same numbers at the top level
     assert res["cloud"]["ar1"] == pytest.approx(res["sets"]["oxford"]["cloud"]["ar1"])
     assert "Evaluation sets (eval.sets)" in proc.stdout
-    bad = run_script("eval.py", common + [f"ckpt_path={run / 'checkpoints' / 'last.ckpt'}", "eval.sets=[campus]", f"hydra.run.dir={tmp_path / 'bad'}"])
+    bad = run_hydra_main("eval.py", common + [f"ckpt_path={run / 'checkpoints' / 'last.ckpt'}", "eval.sets=[campus]", f"hydra.run.dir={tmp_path / 'bad'}"])
     assert bad.returncode != 0 and "eval.sets: ['campus'] are not evaluation sets" in bad.stderr

@@ -1,4 +1,4 @@
-"""Fixtures shared by the output-guard and refused-launch cases (test_output_guard.py, test_refused_launch.py)."""
+"""Fixtures shared by the run-side reliability cases (output guard, refused launch, resume, checkpoints, safe load)."""
 
 from __future__ import annotations
 
@@ -9,12 +9,11 @@ import pytest
 from run_helpers import finished_run
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")
 def work(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """One folder per session for these cases, so that run_helpers builds the finished run once."""
-    path = tmp_path_factory.getbasetemp() / "guard_work"
-    path.mkdir(exist_ok=True)
-    return path
+    """One folder per session for every run-side case (its prepared tiny data, and the finished and the killed
+    run of run_helpers, each trained once per session; tests copy a run before changing it)."""
+    return tmp_path_factory.mktemp("run_work")
 
 
 @pytest.fixture(scope="module")

@@ -12,7 +12,7 @@ from pathlib import Path
 import lightning as L
 
 from tinydata import REPO
-from tinyrun import run_script, tiny_overrides
+from tinyrun import run_hydra_main, run_script, tiny_overrides
 
 HERE = Path(__file__).resolve().parent
 # the training subprocess imports the test-only callbacks below
@@ -23,6 +23,12 @@ _cache: dict[str, Path] = {}
 
 def run(script: str, overrides: list[str], timeout: float = 600) -> subprocess.CompletedProcess:
     return run_script(script, overrides, timeout=timeout, extra_env=ENV)
+
+
+def refused_here(script: str, overrides: list[str]) -> subprocess.CompletedProcess:
+    """A command refused at start, run in this process (``tinyrun.run_hydra_main``: exit code and messages as
+    ``run``'s, without starting Python); a test that trains keeps ``run``."""
+    return run_hydra_main(script, overrides)
 
 
 def ok(proc: subprocess.CompletedProcess) -> None:

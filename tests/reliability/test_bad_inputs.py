@@ -20,8 +20,8 @@ import numpy as np
 import pytest
 
 from customdata import tree_digest, write_two_runs
-from run_helpers import ENV, run
-from tinyrun import run_script, tiny_overrides
+from run_helpers import run
+from tinyrun import run_hydra_main, run_main, tiny_overrides
 
 
 def last_line(proc: subprocess.CompletedProcess) -> str:
@@ -64,7 +64,7 @@ def test_a_pose_at_1e300_m_names_the_pose_file_and_line(raw, tmp_path):
     lines[5] = f"{t},1e300,0"  # line 6 of the file (the header is line 1)
     poses.write_text("\n".join(lines) + "\n")
     before = tree_digest(raw)
-    line = refused(run_script("prepare.py", custom_overrides(raw, tmp_path)), f"{poses}:6: position 1e+300 m is beyond")
+    line = refused(run_hydra_main("prepare.py", custom_overrides(raw, tmp_path)), f"{poses}:6: position 1e+300 m is beyond")
     assert line.startswith("prepare.py: error: ")
     assert tree_digest(raw) == before and not (tmp_path / "prep").exists()
 
@@ -78,7 +78,7 @@ def test_an_ascii_pcd_header_claiming_10_12_points_names_the_scan(raw, tmp_path)
     with pytest.raises(ValueError, match=r"header says 1000000000000 points .* the ascii body has only 2 lines"):
         read_pcd(scan)  # refused before any allocation (was: MemoryError, 21.8 TiB)
     before = tree_digest(raw)
-    refused(run_script("prepare.py", custom_overrides(raw, tmp_path)), str(scan), "1000000000000 points")
+    refused(run_hydra_main("prepare.py", custom_overrides(raw, tmp_path)), str(scan), "1000000000000 points")
     assert tree_digest(raw) == before and not (tmp_path / "prep").exists()
 
 
@@ -106,7 +106,7 @@ def _tree(folder: Path) -> dict[str, str]:
 def _localize(index_dir: Path, *args: str) -> subprocess.CompletedProcess:
     query = index_dir.parent / "query.npy"
     np.save(query, np.random.default_rng(1).uniform(-1, 1, (256, 3)))
-    return run_script("localize.py", ["--index", str(index_dir), "--cloud", str(query), *args])
+    return run_main("localize.py", ["--index", str(index_dir), "--cloud", str(query), *args])  # in-process: exit code and message
 
 
 def test_a_damaged_faiss_file_names_the_file(index_dir):
@@ -163,7 +163,7 @@ def test_a_full_disk_during_a_checkpoint_save_names_the_checkpoint(tiny_pnv, tmp
 def test_an_unknown_lr_override_is_refused_naming_the_key_and_the_submodules(tiny_pnv, tmp_path):
     run_dir = tmp_path / "run"
     overrides = tiny_overrides(tiny_pnv, tmp_path, run_dir) + ["trainer.max_epochs=1", "+module.lr_overrides.imgae=1e-3"]
-    proc = run_script("train.py", overrides, extra_env=ENV)
+    proc = run_hydra_main("train.py", overrides)
     refused(proc, "module.lr_overrides.imgae: unknown submodule", "cloud, image, fusion")
     assert not (run_dir / "checkpoints").exists() and not (tmp_path / "prepared").exists()  # refused before any work
 

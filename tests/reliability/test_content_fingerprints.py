@@ -25,7 +25,7 @@ from minklocpp.data.formats import read_cloud_bin, write_image, write_kitti_bin
 from minklocpp.data.sources import changed_sources, file_record, record_sources
 from minklocpp.data.validate import validate_benchmark
 from tinydata import CONF
-from tinyrun import run_script
+from tinyrun import run_hydra_main, run_script
 
 
 def _overrides(raw: Path, prep: Path) -> list[str]:
@@ -102,7 +102,7 @@ def test_a_rotated_scan_at_the_same_size_is_detected_and_re_prepared(prepared) -
     sources = tree_digest(raw)
     assert not bench.is_prepared()  # the data module's quick check (a new modification time) already sees it
 
-    proc = run_script("validate.py", _overrides(raw, prep))
+    proc = run_hydra_main("validate.py", _overrides(raw, prep))
     assert proc.returncode == 1, proc.stdout + proc.stderr
     assert (f"{scan}: changed since the last prepare (same size, different content: SHA-256 differs); the prepared files in "
             f"{prep} were made from the old one: run prepare.py again") in proc.stdout

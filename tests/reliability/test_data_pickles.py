@@ -16,7 +16,7 @@ from minklocpp.data.datasets import Collate
 from minklocpp.data.formats import UnsafePickleError, read_lidar2image_index
 from minklocpp.data.tuples import TrainingTuple, load_evaluation_sets, load_training_tuples
 from minklocpp.io import ForbiddenPickleError, load_restricted_pickle
-from tinyrun import run_script
+from tinyrun import run_hydra_main
 
 
 class _CreateFile:
@@ -71,7 +71,7 @@ def test_the_data_module_and_validate_refuse_a_crafted_index(tmp_path):
     sentinel = tmp_path / "ran"
     index = info["image_root"] / "lidar2image_ndx.pickle"
     _plant(index, sentinel, "os.system", lambda p: {1: p})
-    proc = run_script("validate.py", oxford_pickles_overrides(info, tmp_path))
+    proc = run_hydra_main("validate.py", oxford_pickles_overrides(info, tmp_path))
     assert proc.returncode == 1
     assert f"ERROR   {index}: refusing to load posix.system" in proc.stdout
     assert not sentinel.exists()

@@ -15,7 +15,7 @@ from minklocpp.data.benchmark import PNVBenchmark, SourceFileError
 from minklocpp.data.benchmark.base import MANIFEST
 from minklocpp.data.tuples import load_evaluation_sets, load_training_tuples
 from tinydata import TEST_REGIONS, VAL_REGIONS
-from tinyrun import run_script
+from tinyrun import run_hydra_main, run_script
 
 
 def _bench(info: dict, prepared: Path, **kw) -> PNVBenchmark:
@@ -67,7 +67,7 @@ def test_failing_prepare_leaves_nothing_behind(tmp_path):
     info = plant_authors_layout(tmp_path)
     before = snapshot(info["root"], info["image_root"])
     prepared = tmp_path / "prepared"
-    proc = run_script("prepare.py", data_overrides(info, tmp_path, prepared) + ["data.benchmark.eval_radius=0.001"])
+    proc = run_hydra_main("prepare.py", data_overrides(info, tmp_path, prepared) + ["data.benchmark.eval_radius=0.001"])
     assert proc.returncode == 1
     assert "no query with a true neighbour" in proc.stderr
     assert not prepared.exists()
@@ -84,7 +84,7 @@ def test_prepare_refuses_to_overwrite_a_file_it_did_not_write(tmp_path):
         bench.prepare(progress=False)
     assert snapshot(info["root"], info["image_root"]) == before
     assert not (info["root"] / MANIFEST).exists()
-    proc = run_script("prepare.py", data_overrides(info, tmp_path, info["root"]))
+    proc = run_hydra_main("prepare.py", data_overrides(info, tmp_path, info["root"]))
     assert proc.returncode == 1 and "training_queries_baseline.pickle" in proc.stderr
     assert snapshot(info["root"], info["image_root"]) == before
 

@@ -31,7 +31,7 @@ from minklocpp.losses.triplet import HeadStats, LossOutput, NonFiniteLossError, 
 from minklocpp.tasks import export as export_task
 from minklocpp.tasks.export import NonFiniteExportError, export_network, max_abs_difference
 from run_helpers import ENV, digest, tree_digest
-from tinyrun import run_script, tiny_overrides
+from tinyrun import run_hydra_main, run_main, run_script, tiny_overrides
 
 
 class PoisonImageBranch(L.Callback):
@@ -82,8 +82,8 @@ def test_max_abs_difference_is_nan_aware() -> None:
 def test_export_of_a_nan_checkpoint_exits_1_naming_it(nan_checkpoint, trained_run) -> None:
     tmp, _, _ = trained_run
     out = nan_checkpoint.parent.parent / "export_out"
-    proc = run_script("export.py", [f"ckpt_path={nan_checkpoint}", f"out={out}", f"paths.log_dir={tmp / 'logs'}",
-                                    f"hydra.run.dir={nan_checkpoint.parent.parent / 'export_run'}"])
+    proc = run_hydra_main("export.py", [f"ckpt_path={nan_checkpoint}", f"out={out}", f"paths.log_dir={tmp / 'logs'}",
+                                        f"hydra.run.dir={nan_checkpoint.parent.parent / 'export_run'}"])  # in-process: a refusal
     assert proc.returncode == 1, proc.stdout + proc.stderr[-3000:]
     assert f"export: {nan_checkpoint.resolve()}: the network's 'fused' descriptor" in proc.stderr
     assert "not finite (NaN or inf); nothing was exported" in proc.stderr
@@ -117,8 +117,8 @@ def test_export_refuses_a_graph_that_emits_nan(trained_run, tmp_path, monkeypatc
 def test_index_of_a_nan_checkpoint_exits_1_naming_it(nan_checkpoint, trained_run, tiny_pnv) -> None:
     tmp, _, _ = trained_run
     out = nan_checkpoint.parent.parent / "nan_index"
-    proc = run_script("index.py", tiny_overrides(tiny_pnv, tmp, nan_checkpoint.parent.parent / "index_run", data_only=True)
-                      + [f"ckpt_path={nan_checkpoint}", f"out={out}"])
+    proc = run_hydra_main("index.py", tiny_overrides(tiny_pnv, tmp, nan_checkpoint.parent.parent / "index_run", data_only=True)
+                          + [f"ckpt_path={nan_checkpoint}", f"out={out}"])  # in-process: a refusal
     assert proc.returncode == 1, proc.stdout + proc.stderr[-3000:]
     assert f"ckpt_path: {nan_checkpoint}: the 'fused' descriptors of " in proc.stderr
     assert "database places are not finite (NaN or inf; the first: " in proc.stderr and "no index was written" in proc.stderr
@@ -126,7 +126,7 @@ def test_index_of_a_nan_checkpoint_exits_1_naming_it(nan_checkpoint, trained_run
 
 
 @pytest.fixture(scope="module")
-def index_and_exports(trained_run, tiny_pnv, tmp_path_factory) -> dict:
+def index_and_exports(trained_run, trained_index, tiny_pnv, tmp_path_factory) -> dict:
     """index.py of the trained run (records the probe), the run's ONNX export, and two bad exports:
     one whose graphs emit NaN (weights set to NaN, manifest hashes updated) and one of another model
     whose manifest declares the index's fingerprint."""
@@ -136,9 +136,7 @@ def index_and_exports(trained_run, tiny_pnv, tmp_path_factory) -> dict:
     tmp, run, _ = trained_run
     work = tmp_path_factory.mktemp("nonfinite_index")
     ckpt = _ckpt(run)
-    index = work / "index"
-    proc = run_script("index.py", tiny_overrides(tiny_pnv, tmp, work / "index_run", data_only=True) + [f"ckpt_path={ckpt}", f"out={index}"])
-    assert proc.returncode == 0, proc.stderr[-3000:]
+    index = trained_index[0]  # index.py of the trained run (tests/conftest.py): read here, copied to change
     net, meta = load_network(ckpt)
     good = work / "good"
     export_network(net, meta.input_config, good, checkpoint=str(ckpt))
@@ -190,7 +188,7 @@ def test_localize_refuses_a_nan_export_and_another_models_export(index_and_expor
     ie = index_and_exports
     export = ie[which]
     before = tree_digest(export)
-    proc = run_script("localize.py", ["--index", str(ie["index"]), "--cloud", str(ie["query"]), "--runtime", "onnx", "--export", str(export), "--json"])
+    proc = run_main("localize.py", ["--index", str(ie["index"]), "--cloud", str(ie["query"]), "--runtime", "onnx", "--export", str(export), "--json"])
     assert proc.returncode == 1, proc.stdout + proc.stderr
     assert proc.stdout == ""  # no "matches": [] answer
     last = proc.stderr.strip().splitlines()[-1]

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import json
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -17,9 +16,8 @@ import pytest
 import minklocpp.io as mio
 from minklocpp.io import ARTEFACT_MARKER, OutputFolderError, check_output_folder, read_marker, write_artefact_folder
 from minklocpp.localization import PlaceIndex
-from run_helpers import copy_run, failed, ok, run, tree_digest
-from tinydata import REPO
-from tinyrun import tiny_overrides
+from run_helpers import copy_run, failed, ok, refused_here, run, tree_digest
+from tinyrun import run_main, tiny_overrides
 
 
 def _user_folder(root: Path) -> Path:
@@ -37,8 +35,9 @@ def _index(n: int = 12) -> PlaceIndex:
 
 
 def _index_py(info: dict, work: Path, tmp_path: Path, ckpt: Path, out: Path):
-    return run("index.py", tiny_overrides(info, work, tmp_path / "ix_run", data_only=True)
-               + ["threads=1", f"ckpt_path={ckpt}", f"out={out}"])
+    """index.py refused at start, in this process (tests/test_localization.py runs index.py as a command)."""
+    return refused_here("index.py", tiny_overrides(info, work, tmp_path / "ix_run", data_only=True)
+                        + ["threads=1", f"ckpt_path={ckpt}", f"out={out}"])
 
 
 # ----------------------------------------------------------------------------- case 1: index.py out=<folder>
@@ -90,7 +89,7 @@ def test_eval_into_a_training_run_is_refused_and_its_results_kept(tiny_pnv, work
     legacy = copy_run(trained, tmp_path / "legacy")
     (legacy / ARTEFACT_MARKER).unlink()
     before = tree_digest(legacy)
-    proc = run("eval.py", tiny_overrides(tiny_pnv, work, legacy) + [f"ckpt_path={legacy}", "eval_set=val"])
+    proc = refused_here("eval.py", tiny_overrides(tiny_pnv, work, legacy) + [f"ckpt_path={legacy}", "eval_set=val"])
     out = failed(proc)
     assert proc.returncode == 1
     assert f"hydra.run.dir={legacy}: holds a training run (checkpoints/, results.json" in out
@@ -139,8 +138,7 @@ def test_prepared_data_is_never_written_into_a_run_or_another_artefact(trained, 
 
 
 def _report(*args: str | Path) -> subprocess.CompletedProcess:
-    cmd = [sys.executable, str(REPO / "src" / "report.py"), *map(str, args), "--baselines"]
-    return subprocess.run(cmd, capture_output=True, text=True)
+    return run_main("report.py", [*map(str, args), "--baselines"])  # in-process (exit code, messages, files)
 
 
 def test_report_never_writes_into_a_run_and_replaces_only_its_own_figures(trained, tmp_path):

@@ -17,7 +17,7 @@ import pytest
 import yaml
 
 from minklocpp.tasks.run_lock import LOCK_FILE
-from run_helpers import copy_run, failed, run, tree_digest
+from run_helpers import copy_run, failed, refused_here, run, tree_digest
 from tinyrun import tiny_overrides
 
 
@@ -36,8 +36,8 @@ def _seed(run_dir: Path) -> int:
 def test_a_new_run_into_a_finished_run_is_refused_and_the_run_not_relabelled(tiny_pnv, work, trained, tmp_path):
     run_dir = copy_run(trained, tmp_path / "run")
     before = tree_digest(run_dir)
-    proc = run("train.py", tiny_overrides(tiny_pnv, work, run_dir)
-               + ["trainer.max_epochs=1", "seed=99", "loss.alpha=0.1"])
+    proc = refused_here("train.py", tiny_overrides(tiny_pnv, work, run_dir)
+                        + ["trainer.max_epochs=1", "seed=99", "loss.alpha=0.1"])
     out = failed(proc)
     assert proc.returncode == 1 and f"hydra.run.dir={run_dir} already holds a run (results.json, finished.json" in out
     assert tree_digest(run_dir) == before and _seed(run_dir) == 42  # .hydra/config.yaml and train.log included
@@ -47,7 +47,7 @@ def test_a_new_run_into_a_live_run_is_refused_and_the_run_not_relabelled(tiny_pn
     run_dir = copy_run(trained, tmp_path / "run")
     (run_dir / LOCK_FILE).write_text(json.dumps({"pid": live_pid, "host": socket.gethostname()}))
     before = tree_digest(run_dir)
-    proc = run("train.py", tiny_overrides(tiny_pnv, work, run_dir) + ["trainer.max_epochs=1", "seed=99"])
+    proc = refused_here("train.py", tiny_overrides(tiny_pnv, work, run_dir) + ["trainer.max_epochs=1", "seed=99"])
     out = failed(proc)
     assert proc.returncode == 1 and f"run directory {run_dir} is in use by process {live_pid}" in out
     assert tree_digest(run_dir) == before  # the holder's lock too
@@ -60,7 +60,7 @@ def test_a_refused_resume_launched_into_its_own_run_directory_changes_nothing(ti
     for name in ("results.json", "finished.json"):  # an unfinished run, as a kill leaves it
         (run_dir / name).unlink()
     before = tree_digest(run_dir)
-    proc = run("train.py", tiny_overrides(tiny_pnv, work, run_dir) + [f"ckpt_path={run_dir}", "seed=99"])
+    proc = refused_here("train.py", tiny_overrides(tiny_pnv, work, run_dir) + [f"ckpt_path={run_dir}", "seed=99"])
     out = failed(proc)
     assert proc.returncode == 1 and "seed: 42 -> 99" in out and str(run_dir) in out
     assert tree_digest(run_dir) == before and _seed(run_dir) == 42

@@ -9,15 +9,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import pytest
 
 from run_helpers import copy_run, ok, run, unfinished_run
 from tinyrun import tiny_overrides
-
-
-@pytest.fixture(scope="module")
-def work(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return tmp_path_factory.mktemp("resume_log")
 
 
 def _epoch_lines(log: Path) -> list[str]:

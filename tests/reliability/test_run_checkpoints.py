@@ -15,13 +15,8 @@ import torch
 
 from minklocpp.checkpoints import SELECTION_FILE, safe_load, score_from_name, selected_in_run
 from minklocpp.io import write_marker
-from run_helpers import copy_run, failed, finished_run, ok, run
+from run_helpers import copy_run, failed, finished_run, ok, refused_here, run
 from tinyrun import tiny_overrides
-
-
-@pytest.fixture(scope="module")
-def work(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return tmp_path_factory.mktemp("checkpoints")
 
 
 def test_an_unwritable_checkpoint_dir_fails_before_any_training(tiny_pnv, tmp_path):
@@ -29,7 +24,7 @@ def test_an_unwritable_checkpoint_dir_fails_before_any_training(tiny_pnv, tmp_pa
     run_dir.mkdir()
     write_marker(run_dir, "training run", 1)  # a run directory of the suite's (any other folder is refused first)
     (run_dir / "checkpoints").write_text("a file where the checkpoints directory should be")
-    out = failed(run("train.py", tiny_overrides(tiny_pnv, tmp_path, run_dir) + ["trainer.max_epochs=1"]))
+    out = failed(refused_here("train.py", tiny_overrides(tiny_pnv, tmp_path, run_dir) + ["trainer.max_epochs=1"]))
     assert f"checkpoint directory {run_dir / 'checkpoints'} is not writable" in out and "nothing was trained" in out
     # it failed before the data was prepared or any epoch ran
     assert not (tmp_path / "prepared").exists() and not (run_dir / "tensorboard").exists()

@@ -6,20 +6,14 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import pytest
 
-from run_helpers import failed, finished_run, run
+from run_helpers import failed, finished_run, refused_here
 from tinyrun import tiny_overrides
-
-
-@pytest.fixture(scope="module")
-def work(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return tmp_path_factory.mktemp("config_checks")
 
 
 def _train_fails_at_start(tiny_pnv: dict, tmp_path: Path, overrides: list[str]) -> str:
     run_dir = tmp_path / "run"
-    out = failed(run("train.py", tiny_overrides(tiny_pnv, tmp_path, run_dir) + ["trainer.max_epochs=1", *overrides]))
+    out = failed(refused_here("train.py", tiny_overrides(tiny_pnv, tmp_path, run_dir) + ["trainer.max_epochs=1", *overrides]))
     # before any work: no data prepared, no checkpoint directory, no logs of an epoch
     assert not (tmp_path / "prepared").exists() and not (run_dir / "checkpoints").exists() and not (run_dir / "tensorboard").exists()
     return out
@@ -28,7 +22,7 @@ def _train_fails_at_start(tiny_pnv: dict, tmp_path: Path, overrides: list[str]) 
 def test_unknown_corruptions_are_refused_before_the_clean_test(tiny_pnv, work, tmp_path):
     run_dir = finished_run(tiny_pnv, work)
     out_dir = tmp_path / "eval"
-    out = failed(run("eval.py", tiny_overrides(tiny_pnv, work, out_dir) + [f"ckpt_path={run_dir}", "eval.corruptions=[image_dark,bogus]"]))
+    out = failed(refused_here("eval.py", tiny_overrides(tiny_pnv, work, out_dir) + [f"ckpt_path={run_dir}", "eval.corruptions=[image_dark,bogus]"]))
     assert "eval.corruptions: unknown ['bogus']" in out and "image_missing" in out
     assert not (out_dir / "results.json").exists() and not (out_dir / "descriptors.npz").exists()
     assert "Test metric" not in out

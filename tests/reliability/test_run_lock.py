@@ -14,7 +14,7 @@ import pytest
 
 from minklocpp.tasks.resume import ResumeError
 from minklocpp.tasks.run_lock import LOCK_FILE, RunLock
-from run_helpers import failed, finished_run, run
+from run_helpers import failed, finished_run, refused_here
 from tinyrun import tiny_overrides
 
 
@@ -65,11 +65,11 @@ def test_a_dead_or_foreign_holder_is_taken_over_and_release_removes_only_our_loc
 def test_a_second_run_into_a_held_directory_fails_at_start_and_writes_nothing(tiny_pnv, tmp_path, live_pid):
     run_dir = tmp_path / "shared"
     _write_lock(run_dir, live_pid)
-    out = failed(run("train.py", tiny_overrides(tiny_pnv, tmp_path, run_dir) + ["trainer.max_epochs=1"]))
+    out = failed(refused_here("train.py", tiny_overrides(tiny_pnv, tmp_path, run_dir) + ["trainer.max_epochs=1"]))
     assert f"is in use by process {live_pid}" in out
     assert not (run_dir / "checkpoints").exists() and not (run_dir / "results.json").exists()
 
 
-def test_a_finished_run_leaves_no_lock(tiny_pnv, tmp_path):
-    run_dir = finished_run(tiny_pnv, tmp_path)
+def test_a_finished_run_leaves_no_lock(tiny_pnv, work):
+    run_dir = finished_run(tiny_pnv, work)  # the session's finished run (trained once, run_helpers)
     assert (run_dir / "results.json").is_file() and not (run_dir / LOCK_FILE).exists()

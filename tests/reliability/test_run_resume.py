@@ -7,25 +7,18 @@ from __future__ import annotations
 import json
 import os
 import shutil
-from pathlib import Path
 
-import pytest
 import yaml
 
-from run_helpers import common, copy_run, digest, effective, failed, finished_run, ok, run, tree_digest, unfinished_run
+from run_helpers import common, copy_run, digest, effective, failed, finished_run, ok, refused_here, run, tree_digest, unfinished_run
 from tinyrun import tiny_overrides
-
-
-@pytest.fixture(scope="module")
-def work(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return tmp_path_factory.mktemp("resume")
 
 
 def test_resume_with_a_changed_value_is_refused_with_a_diff(tiny_pnv, work, tmp_path):
     run_dir = copy_run(unfinished_run(tiny_pnv, work), tmp_path / "run")
     before = tree_digest(run_dir)
-    proc = run("train.py", common(tiny_pnv, work) + [f"hydra.run.dir={tmp_path / 'launch'}", f"ckpt_path={run_dir}", "loss.margin=0.5", "seed=8",
-                                                     "data.loader.quantization_step=0.07"])
+    proc = refused_here("train.py", common(tiny_pnv, work) + [f"hydra.run.dir={tmp_path / 'launch'}", f"ckpt_path={run_dir}", "loss.margin=0.5",
+                                                              "seed=8", "data.loader.quantization_step=0.07"])
     out = failed(proc)
     assert "loss.margin: 0.3 -> 0.5" in out and "seed: 7 -> 8" in out and "resume_allow_overrides=true" in out
     assert "data.loader.quantization_step: 0.05 -> 0.07" in out  # the voxel size of the example
@@ -78,7 +71,7 @@ def test_last_resumes_the_newest_unfinished_run_and_never_a_finished_one(tiny_pn
     assert (unfinished / "results.json").is_file() and digest(finished / "results.json") == results_before
     # now every run is finished: `last` finds nothing to resume and changes nothing
     before = tree_digest(logs)
-    out = failed(run("train.py", ov + ["ckpt_path=last"]))
+    out = failed(refused_here("train.py", ov + ["ckpt_path=last"]))
     assert "no unfinished run" in out and "2 finished run(s) skipped" in out
     assert tree_digest(logs) == before
 
@@ -86,7 +79,7 @@ def test_last_resumes_the_newest_unfinished_run_and_never_a_finished_one(tiny_pn
 def test_a_finished_run_dir_is_not_resumed(tiny_pnv, work, tmp_path):
     run_dir = copy_run(finished_run(tiny_pnv, work), tmp_path / "run")
     before = tree_digest(run_dir)
-    out = failed(run("train.py", tiny_overrides(tiny_pnv, work, tmp_path / "launch") + [f"ckpt_path={run_dir}"]))
+    out = failed(refused_here("train.py", tiny_overrides(tiny_pnv, work, tmp_path / "launch") + [f"ckpt_path={run_dir}"]))
     assert f"the run {run_dir.resolve()} is finished (results.json)" in out
     assert tree_digest(run_dir) == before
 
@@ -94,7 +87,7 @@ def test_a_finished_run_dir_is_not_resumed(tiny_pnv, work, tmp_path):
 def test_a_new_run_never_writes_into_a_finished_run_dir(tiny_pnv, work, tmp_path):
     run_dir = copy_run(finished_run(tiny_pnv, work), tmp_path / "run")
     before = tree_digest(run_dir)
-    out = failed(run("train.py", tiny_overrides(tiny_pnv, work, run_dir) + ["trainer.max_epochs=1"]))
+    out = failed(refused_here("train.py", tiny_overrides(tiny_pnv, work, run_dir) + ["trainer.max_epochs=1"]))
     assert f"hydra.run.dir={run_dir} already holds a run" in out
     assert {k: v for k, v in tree_digest(run_dir).items() if not k.startswith(".hydra") and k != "train.log"} == \
            {k: v for k, v in before.items() if not k.startswith(".hydra") and k != "train.log"}

@@ -11,7 +11,7 @@ import torch
 
 from minklocpp.checkpoints import SAFE_GLOBALS, UnsafeCheckpointError, safe_load, to_plain
 from minklocpp.training.checkpoint_guard import SafeCheckpointIO
-from run_helpers import copy_run, failed, finished_run, run, tree_digest, unfinished_run
+from run_helpers import copy_run, failed, finished_run, refused_here, tree_digest, unfinished_run
 from tinyrun import tiny_overrides
 
 
@@ -32,11 +32,6 @@ def _crafted(path: Path, marker: Path, base: dict | None = None) -> Path:
     return path
 
 
-@pytest.fixture(scope="module")
-def work(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return tmp_path_factory.mktemp("safe_load")
-
-
 def test_the_loader_refuses_a_pickle_payload_and_it_does_not_run(tmp_path):
     marker = tmp_path / "payload_ran"
     path = _crafted(tmp_path / "evil.ckpt", marker)
@@ -53,7 +48,7 @@ def test_the_loader_refuses_a_pickle_payload_and_it_does_not_run(tmp_path):
 def test_eval_refuses_a_crafted_checkpoint(tiny_pnv, tmp_path):
     marker = tmp_path / "payload_ran"
     path = _crafted(tmp_path / "evil.ckpt", marker)
-    out = failed(run("eval.py", tiny_overrides(tiny_pnv, tmp_path, tmp_path / "eval") + [f"ckpt_path={path}"]))
+    out = failed(refused_here("eval.py", tiny_overrides(tiny_pnv, tmp_path, tmp_path / "eval") + [f"ckpt_path={path}"]))
     assert f"{path}: refused to load" in out and not marker.exists()
     assert not (tmp_path / "eval" / "results.json").exists()
 
@@ -64,7 +59,7 @@ def test_resume_refuses_a_crafted_last_ckpt_before_lightning_loads_it(tiny_pnv, 
     real = torch.load(run_dir / "checkpoints" / "last.ckpt", weights_only=True)
     _crafted(run_dir / "checkpoints" / "last.ckpt", marker, real)
     before = tree_digest(run_dir)
-    out = failed(run("train.py", tiny_overrides(tiny_pnv, work, tmp_path / "launch") + [f"ckpt_path={run_dir}"]))
+    out = failed(refused_here("train.py", tiny_overrides(tiny_pnv, work, tmp_path / "launch") + [f"ckpt_path={run_dir}"]))
     assert f"{run_dir.resolve() / 'checkpoints' / 'last.ckpt'}: refused to load" in out and not marker.exists()
     assert tree_digest(run_dir) == before
 
@@ -98,6 +93,6 @@ def test_a_weights_only_checkpoint_whose_model_config_names_foreign_code_is_refu
     assert safe_load(path)["minklocpp"]["model_config"] == config  # it is a weights-only file
     with pytest.raises(UnsafeCheckpointError, match=r"plain\.ckpt: refused: .*'builtins.open' at model.cloud._target_"):
         load_network(path)
-    out = failed(run("eval.py", tiny_overrides(tiny_pnv, tmp_path, tmp_path / "eval") + [f"ckpt_path={path}"]))
+    out = failed(refused_here("eval.py", tiny_overrides(tiny_pnv, tmp_path, tmp_path / "eval") + [f"ckpt_path={path}"]))
     assert "builtins.open" in out and not marker.exists()
     check_model_config({"_target_": "minklocpp.models.minklocpp.MinkLocPP", "cloud": {"_target_": "minklocpp.models.encoders.CloudEncoder"}}, path)

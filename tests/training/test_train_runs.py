@@ -13,7 +13,7 @@ from hydra import compose, initialize_config_dir
 from hydra.core.hydra_config import HydraConfig
 
 from tinydata import CONF
-from tinyrun import run_script, tiny_overrides
+from tinyrun import run_hydra_main, run_script, tiny_overrides
 
 
 def _ok(proc) -> None:
@@ -77,13 +77,12 @@ def test_tensorboard_has_the_promised_scalars(trained_run):
     assert [e.value for e in ea.Scalars("lr-Adam/image")][0] == pytest.approx(image_lr)
 
 
-def test_eval_reproduces_the_test_results_of_the_checkpoint(trained_run, tiny_pnv):
-    tmp, run, _ = trained_run
+def test_eval_reproduces_the_test_results_of_the_checkpoint(trained_run, robust_eval):
+    """eval.py of the selected checkpoint (the session's run with every corruption, tests/conftest.py; the clean
+    test is the same computation, test_eval_of_a_run_dir... runs eval.py without corruptions)."""
+    _, run, _ = trained_run
     res = _results(run)
-    out = tmp / "eval"
-    proc = run_script("eval.py", tiny_overrides(tiny_pnv, tmp, out) + [f"ckpt_path={run / res['checkpoint']}"])
-    _ok(proc)
-    ev = _results(out)
+    ev = _results(robust_eval[0])
     for name in ("fused", "cloud", "image"):
         assert ev[name]["ar1"] == pytest.approx(res[name]["ar1"]) and ev[name]["recall_at_n"] == pytest.approx(res[name]["recall_at_n"])
 
@@ -113,11 +112,11 @@ def test_eval_of_a_run_dir_uses_its_selected_checkpoint_and_input_pipeline(train
 
 
 def test_bad_config_values_fail_at_start_naming_the_key(tiny_pnv, tmp_path):
-    proc = run_script("train.py", tiny_overrides(tiny_pnv, tmp_path) + ["loss.alpha=0.7", "loss.beta=0.5"])
+    proc = run_hydra_main("train.py", tiny_overrides(tiny_pnv, tmp_path) + ["loss.alpha=0.7", "loss.beta=0.5"])  # in-process: refusals
     assert proc.returncode != 0 and "loss.alpha + loss.beta" in proc.stderr
-    proc = run_script("train.py", tiny_overrides(tiny_pnv, tmp_path) + ["data.benchmark.negative_radius=5"])
+    proc = run_hydra_main("train.py", tiny_overrides(tiny_pnv, tmp_path) + ["data.benchmark.negative_radius=5"])
     assert proc.returncode != 0 and "negative_radius" in proc.stderr
-    proc = run_script("train.py", tiny_overrides(tiny_pnv, tmp_path) + ["fusion=nonexistent"])
+    proc = run_hydra_main("train.py", tiny_overrides(tiny_pnv, tmp_path) + ["fusion=nonexistent"])
     assert proc.returncode != 0 and "fusion" in proc.stderr and "concat" in proc.stderr
 
 

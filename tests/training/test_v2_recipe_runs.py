@@ -8,7 +8,7 @@ import json
 import pytest
 import torch
 
-from tinyrun import run_script, tiny_overrides
+from tinyrun import run_hydra_main, run_script, tiny_overrides
 
 
 def _ok(proc) -> None:  # noqa: ANN001
@@ -53,5 +53,5 @@ def test_staged_backward_keeps_the_epoch_schedule(tiny_pnv, tmp_path):
 
 
 def test_a_cloud_backbone_without_a_cloud_branch_is_refused(tiny_pnv, tmp_path):
-    proc = run_script("train.py", tiny_overrides(tiny_pnv, tmp_path) + ["modality=image", "cloud_backbone=minkloc3dv2"])
+    proc = run_hydra_main("train.py", tiny_overrides(tiny_pnv, tmp_path) + ["modality=image", "cloud_backbone=minkloc3dv2"])
     assert proc.returncode != 0 and "cloud_backbone=minkloc3dv2 has no effect" in proc.stderr
