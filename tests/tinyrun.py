@@ -109,6 +109,7 @@ def run_hydra_main(script: str, overrides: list[str]) -> subprocess.CompletedPro
 
     import torch
     from hydra.core.global_hydra import GlobalHydra
+    from hydra.core.hydra_config import HydraConfig
 
     main = _entry(script).main
     root = logging.getLogger()
@@ -116,6 +117,7 @@ def run_hydra_main(script: str, overrides: list[str]) -> subprocess.CompletedPro
                      for name, lg in logging.Logger.manager.loggerDict.items() if isinstance(lg, logging.Logger)}
     saved_root = (root.level, list(root.handlers))
     saved_env, saved_argv, threads, here = dict(os.environ), list(sys.argv), torch.get_num_threads(), Path.cwd()
+    saved_hydra_config = HydraConfig.instance().cfg
     out, err = io.StringIO(), io.StringIO()
     os.chdir(REPO)
     sys.argv = [str(REPO / "src" / script), *overrides]
@@ -133,6 +135,7 @@ def run_hydra_main(script: str, overrides: list[str]) -> subprocess.CompletedPro
         os.environ.clear()
         os.environ.update(saved_env)
         GlobalHydra.instance().clear()
+        HydraConfig.instance().cfg = saved_hydra_config
         for handler in root.handlers:
             if handler not in saved_root[1]:
                 handler.close()
