@@ -21,7 +21,7 @@ arms:
   - row: 3D
     overrides: experiment=minkloc3d_gem preset=converged +ablation.table=modality_converged
     from: {table: modality_converged, row: 3D}
-    done: []
+    done: [1]
   - row: RGB + 3D
     overrides: experiment=minklocpp preset=converged +ablation.table=modality_converged
     from: {table: modality_converged, row: RGB + 3D}

@@ -18,7 +18,7 @@ arms:
     done: []
   - row: 3D
     overrides: experiment=minkloc3d_gem preset=converged +ablation.table=modality_converged
-    done: []
+    done: [1]
   - row: RGB + 3D
     overrides: experiment=minklocpp preset=converged +ablation.table=modality_converged
     done: []
