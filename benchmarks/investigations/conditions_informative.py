@@ -47,7 +47,7 @@ def light_bands(images: np.ndarray, horizon: float) -> tuple[float, float]:
     lum = images.astype(np.float64).mean(axis=-1) / 255.0
     h = lum.shape[1]
     hz = int(horizon * h)
-    return float(lum[:, 3 * h // 4:].mean()), float(lum[:, hz - 12:hz].mean())
+    return float(lum[:, 3 * h // 4 :].mean()), float(lum[:, hz - 12 : hz].mean())
 
 
 def recall_at_1(db: np.ndarray, queries: np.ndarray, positions: np.ndarray, radius: float = 5.0) -> float:
@@ -84,7 +84,9 @@ def committed_recall() -> list[str]:
             pair = (doc.get(head) or {}).get("pair_ar1")
             if not pair or len(pair) < 5:
                 continue
-            row = ", ".join(f"{n} {v:.0f}" for n, v in zip(("day", "overcast", "night", "rain", "snow"), pair[1]) if v is not None)
+            row = ", ".join(
+                f"{n} {v:.0f}" for n, v in zip(("day", "overcast", "night", "rain", "snow"), pair[1]) if v is not None
+            )
             name = (doc.get("baseline") or {}).get("name") or head
             lines.append(f"  {res.parent.name:<32} {name:<12} {row}")
     return lines
@@ -100,8 +102,10 @@ def main() -> None:
     plan = gen.plan()[run]
     xy, _ = plan.trajectory.pose(plan.image_s[frames])
     renders = {c: np.stack([gen.render_image(run, int(k), c) for k in frames]) for c in CONDITIONS}
-    descriptors = {name: {c: np.stack([d.describe(im) for im in renders[c]]) for c in CONDITIONS}
-                   for name, d in (("HOG", HOG(cell=4, bins=9)), ("tiny image", TinyImage(24, 32)))}
+    descriptors = {
+        name: {c: np.stack([d.describe(im) for im in renders[c]]) for c in CONDITIONS}
+        for name, d in (("HOG", HOG(cell=4, bins=9)), ("tiny image", TinyImage(24, 32)))
+    }
     print(f"{len(frames)} frames of the overcast traversal in the test squares, rendered under each condition")
     print(f"{'condition':<18}{'near lum':>9}{'far lum':>9}{'HOG R@1':>9}{'tiny R@1':>10}")
     for c in CONDITIONS:

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import tempfile
 from pathlib import Path
 
 import hydra
@@ -18,8 +17,16 @@ from minklocpp.data.benchmark import PNVBenchmark
 from minklocpp.data.conditions import POSES_CSV, read_poses_csv
 from minklocpp.data.formats import Locations, read_locations_csv, write_cloud_bin, write_image, write_locations_csv
 from minklocpp.data.preprocess import SubmapPreprocessor
-from minklocpp.data.synthetic import (EVAL_CSV, EVAL_FOLDER, MANIFEST, TRAIN_CSV, TRAIN_FOLDER, CameraConfig, LidarConfig,
-                                      SyntheticTownGenerator, TownConfig)
+from minklocpp.data.synthetic import (
+    EVAL_CSV,
+    EVAL_FOLDER,
+    MANIFEST,
+    TRAIN_CSV,
+    CameraConfig,
+    LidarConfig,
+    SyntheticTownGenerator,
+    TownConfig,
+)
 from minklocpp.evaluation.conditions import heading_error_deg
 from tinydata import CONF, REPO
 
@@ -74,21 +81,30 @@ def test_standard_town_test_set_is_unchanged(standard, tmp_path):
         write_locations_csv(run / TRAIN_CSV, Locations(p.train_ts, p.train_pos[:, 0], p.train_pos[:, 1]))
         write_locations_csv(run / EVAL_CSV, Locations(p.eval_ts, p.eval_pos[:, 0], p.eval_pos[:, 1]))
     regions = standard.regions()
-    outputs = PNVBenchmark(root=str(tmp_path), test_regions=regions["test_regions"], val_regions=regions["val_regions"]).build().outputs
+    outputs = (
+        PNVBenchmark(root=str(tmp_path), test_regions=regions["test_regions"], val_regions=regions["val_regions"])
+        .build()
+        .outputs
+    )
     got = {Path(k).name: sha(v) for k, v in outputs.items()}
     assert {k: got[k] for k in STANDARD_PREPARED} == STANDARD_PREPARED
 
 
 def test_standard_town_frames_and_submaps_are_unchanged(standard, tmp_path):
-    """Sample camera frames (day, night, rain, snow) and submaps, rendered and scanned again, are the committed bytes."""
+    """Sample frames (day, night, rain, snow) and submaps, rendered and scanned again, are the committed bytes."""
     plans = standard.plan()
     for (run, frame), expected in STANDARD_IMAGES.items():
         write_image(tmp_path / "x.png", standard.render_image(run, frame))
         assert sha((tmp_path / "x.png").read_bytes()) == expected, (run, frame)
-    pre = SubmapPreprocessor(num_points=standard.num_points, ground_removal=True, ground_height=standard.ground_height_m)
+    pre = SubmapPreprocessor(
+        num_points=standard.num_points, ground_removal=True, ground_height=standard.ground_height_m
+    )
     for (run, which, j), expected in STANDARD_CLOUDS.items():
         s = (plans[run].train_s if which == 0 else plans[run].eval_s)[j]
-        write_cloud_bin(tmp_path / "x.bin", pre(standard.raw_submap(run, s), np.random.default_rng([standard.seed, 7, run, which, j])))
+        write_cloud_bin(
+            tmp_path / "x.bin",
+            pre(standard.raw_submap(run, s), np.random.default_rng([standard.seed, 7, run, which, j])),
+        )
         assert sha((tmp_path / "x.bin").read_bytes()) == expected, (run, which, j)
 
 
@@ -100,7 +116,17 @@ def test_the_standard_town_on_disk_is_still_complete(standard):
 
 def test_seasons_config_is_the_standard_town_driven_nine_times(standard):
     seasons = composed_generator("synthetic_seasons")
-    assert seasons.conditions == ["overcast", "dawn", "dusk", "overcast", "rain", "snow", "day", "night_headlights", "night_rain"]
+    assert seasons.conditions == [
+        "overcast",
+        "dawn",
+        "dusk",
+        "overcast",
+        "rain",
+        "snow",
+        "day",
+        "night_headlights",
+        "night_rain",
+    ]
     assert seasons.reference_run == 0 and seasons.reference_spacing_m == 2.0 and seasons.write_poses
     assert (seasons.seed, seasons.town, seasons.regions()) == (standard.seed, standard.town, standard.regions())
     plans = seasons.plan()
@@ -115,16 +141,27 @@ def test_seasons_config_is_the_standard_town_driven_nine_times(standard):
 
 def tiny(**overrides) -> SyntheticTownGenerator:
     """The few-second town of test_synthetic.py: a 0.6 km loop, sparse LiDAR, 24 x 32 images at 1 Hz."""
-    cfg = dict(seed=7, conditions=["overcast", "night_rain", "day"], num_points=1024, workers=0,
-               test_regions=[[N0 + 150.0, E0 + 20.0, 40.0]], val_regions=[[N0 + 10.0, E0 + 170.0, 30.0]],
-               town=TownConfig(block_widths_m=[90.0, 80.0], block_heights_m=[80.0, 70.0], route_map=["#.", "##"]),
-               lidar=LidarConfig(scan_spacing_m=0.6, beams_per_side=24), camera=CameraConfig(image_size=(24, 32), frame_rate_hz=1.0))
+    cfg = dict(
+        seed=7,
+        conditions=["overcast", "night_rain", "day"],
+        num_points=1024,
+        workers=0,
+        test_regions=[[N0 + 150.0, E0 + 20.0, 40.0]],
+        val_regions=[[N0 + 10.0, E0 + 170.0, 30.0]],
+        town=TownConfig(block_widths_m=[90.0, 80.0], block_heights_m=[80.0, 70.0], route_map=["#.", "##"]),
+        lidar=LidarConfig(scan_spacing_m=0.6, beams_per_side=24),
+        camera=CameraConfig(image_size=(24, 32), frame_rate_hz=1.0),
+    )
     cfg.update(overrides)
     return SyntheticTownGenerator(**cfg)
 
 
 def digest(folder: Path) -> dict[str, str]:
-    return {str(p.relative_to(folder)): sha(p.read_bytes()) for p in sorted(folder.rglob("*")) if p.is_file() and p.name != MANIFEST}
+    return {
+        str(p.relative_to(folder)): sha(p.read_bytes())
+        for p in sorted(folder.rglob("*"))
+        if p.is_file() and p.name != MANIFEST
+    }
 
 
 @pytest.fixture(scope="module")
@@ -175,7 +212,9 @@ def test_the_reference_changes_no_other_traversal(towns):
     (_, plain), (gen, seasons) = towns["plain"], towns["seasons"]
     a, b = digest(plain), digest(seasons)
     ref = gen.plan()[0].name
-    assert {k: v for k, v in a.items() if ref not in k} == {k: v for k, v in b.items() if ref not in k and not k.endswith(POSES_CSV)}
+    assert {k: v for k, v in a.items() if ref not in k} == {
+        k: v for k, v in b.items() if ref not in k and not k.endswith(POSES_CSV)
+    }
     assert {k for k in b if k.endswith(POSES_CSV)} == {f"oxford/{p.name}/{POSES_CSV}" for p in gen.plan()}
     for k in a:  # the reference's training submaps and images are the same; its evaluation folder is denser
         if ref in k and EVAL_FOLDER + "/" not in k and not k.endswith(EVAL_CSV):
@@ -192,7 +231,7 @@ def test_night_headlights_light_the_near_field_and_leave_the_far_field_dark():
         lum = np.stack([gen.render_image(1, k, cond) for k in frames]).astype(float).mean(-1) / 255
         h = lum.shape[1]
         hz = int(gen.camera.horizon * h)
-        return lum[:, 3 * h // 4:].mean(), lum[:, hz - 12:hz].mean()
+        return lum[:, 3 * h // 4 :].mean(), lum[:, hz - 12 : hz].mean()
 
     near, far = bands("night")
     assert near < far
@@ -206,7 +245,11 @@ def test_night_rain_scans_like_rain(towns):
     gen, _ = towns["seasons"]
     h = gen.lidar.sensor_height_m
     for s in gen.plan()[1].eval_s[::6]:
-        dry, wet, rain = gen.raw_submap(1, s, "night_headlights"), gen.raw_submap(1, s, "night_rain"), gen.raw_submap(1, s, "rain")
+        dry, wet, rain = (
+            gen.raw_submap(1, s, "night_headlights"),
+            gen.raw_submap(1, s, "night_rain"),
+            gen.raw_submap(1, s, "rain"),
+        )
         near = lambda p: int((np.hypot(p[:, 1], p[:, 2] - h) < 1.5).sum())  # noqa: E731
         assert near(dry) == 0 and near(wet) >= 5 and len(wet) < len(dry)
         assert np.array_equal(wet, rain)  # the same weather returns: only the camera differs

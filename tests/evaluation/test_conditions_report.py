@@ -9,31 +9,74 @@ import numpy as np
 import pytest
 import yaml
 
-from minklocpp.reporting.conditions import (DAY_CLAIM, NIGHT_CLAIM, RAIN_CLAIM, conditions_claims, conditions_table,
-                                            tables_with_conditions)
+from minklocpp.reporting.conditions import (
+    DAY_CLAIM,
+    NIGHT_CLAIM,
+    RAIN_CLAIM,
+    conditions_claims,
+    conditions_table,
+    tables_with_conditions,
+)
 from minklocpp.reporting.runs import find_runs
 from minklocpp.reporting.statistics import one_sample_t, paired_t
 
-CONDS = {"dawn": "day", "overcast": "day", "rain": "day", "day": "day", "night_headlights": "night", "night_rain": "night"}
+CONDS = {
+    "dawn": "day",
+    "overcast": "day",
+    "rain": "day",
+    "day": "day",
+    "night_headlights": "night",
+    "night_rain": "night",
+}
 Q = 10  # queries per condition
 
 
-def _result(primary: str, rates: dict[str, float], seed: int | None, rng: np.random.Generator, baseline: str | None = None) -> dict:
+def _result(
+    primary: str, rates: dict[str, float], seed: int | None, rng: np.random.Generator, baseline: str | None = None
+) -> dict:
     """A results.json with a conditions result: each condition's hits drawn at the given rate."""
     heads = {}
-    for head in ({"fused": ("fused", "cloud", "image")}.get(primary, (primary,))):
+    for head in {"fused": ("fused", "cloud", "image")}.get(primary, (primary,)):
         heads[head] = {}
         for c in CONDS:
             hits = rng.random(Q) < rates[c]
             recall = hits | (rng.random(Q) < 0.3)
-            heads[head][c] = {"success": 100 * hits.mean(), "recall_at_1": 100 * recall.mean(),
-                              "hits": "".join("1" if h else "0" for h in hits), "recall_hits": "".join("1" if h else "0" for h in recall)}
-    conditions = {c: {"runs": [f"run_{c}"], "group": g, "num_queries": Q, "oracle": 100.0, "oracle_hits": "1" * Q,
-                      "places": list(range(Q)), "queries": [f"run_{c}/{i}" for i in range(Q)]} for c, g in CONDS.items()}
-    doc = {"dataset": "synthetic_seasons", "primary": primary, primary: {"ar1": 50.0, "ar1p": 60.0},
-           "conditions": {"reference": "ref", "database": 1500, "distance_m": 5.0, "angle_deg": 10.0, "recall_radius_m": 25.0,
-                          "place_m": 20.0, "poses": "true poses (pointcloud_poses_20m.csv)", "unlabelled": [],
-                          "conditions": conditions, "heads": heads, "model": {"seed": seed, "checkpoint": "x"}}}
+            heads[head][c] = {
+                "success": 100 * hits.mean(),
+                "recall_at_1": 100 * recall.mean(),
+                "hits": "".join("1" if h else "0" for h in hits),
+                "recall_hits": "".join("1" if h else "0" for h in recall),
+            }
+    conditions = {
+        c: {
+            "runs": [f"run_{c}"],
+            "group": g,
+            "num_queries": Q,
+            "oracle": 100.0,
+            "oracle_hits": "1" * Q,
+            "places": list(range(Q)),
+            "queries": [f"run_{c}/{i}" for i in range(Q)],
+        }
+        for c, g in CONDS.items()
+    }
+    doc = {
+        "dataset": "synthetic_seasons",
+        "primary": primary,
+        primary: {"ar1": 50.0, "ar1p": 60.0},
+        "conditions": {
+            "reference": "ref",
+            "database": 1500,
+            "distance_m": 5.0,
+            "angle_deg": 10.0,
+            "recall_radius_m": 25.0,
+            "place_m": 20.0,
+            "poses": "true poses (pointcloud_poses_20m.csv)",
+            "unlabelled": [],
+            "conditions": conditions,
+            "heads": heads,
+            "model": {"seed": seed, "checkpoint": "x"},
+        },
+    }
     if baseline:
         doc["baseline"] = {"name": baseline, "params": {}}
     return doc
@@ -42,7 +85,9 @@ def _result(primary: str, rates: dict[str, float], seed: int | None, rng: np.ran
 def _write(root, name: str, doc: dict) -> None:
     run = root / name
     (run / ".hydra").mkdir(parents=True)
-    (run / ".hydra" / "config.yaml").write_text(yaml.safe_dump({"paths": {"root_dir": ".", "output_dir": "x"}, "seed": 42}))
+    (run / ".hydra" / "config.yaml").write_text(
+        yaml.safe_dump({"paths": {"root_dir": ".", "output_dir": "x"}, "seed": 42})
+    )
     (run / "results.json").write_text(json.dumps(doc))
 
 
@@ -73,8 +118,11 @@ def _rate(run, head: str, cond: str) -> float:
 def test_the_three_claims_give_per_seed_paired_differences(runs):
     claims = {c.text: c for c in conditions_claims(runs)}
     assert list(claims) == [DAY_CLAIM, RAIN_CLAIM, NIGHT_CLAIM]
-    by = {(r.results["primary"], r.results["conditions"]["model"]["seed"]): r for r in runs
-          if "conditions" in r.results and "baseline" not in r.results}
+    by = {
+        (r.results["primary"], r.results["conditions"]["model"]["seed"]): r
+        for r in runs
+        if "conditions" in r.results and "baseline" not in r.results
+    }
     day = ["dawn", "overcast", "day"]  # the day conditions but rain, in the table's order
     t_rgb, t_3d = claims[DAY_CLAIM].tests
     assert t_rgb.label == "RGB + 3D − RGB" and t_rgb.conditions == ("dawn", "overcast", "day")
@@ -111,19 +159,38 @@ def test_table_rows_columns_and_the_papers_numbers(runs):
     table = conditions_table(runs)
     lines = table.splitlines()
     header = next(line for line in lines if line.startswith("| row"))
-    assert header == ("| row | sensor | seeds | day: dawn | overcast summer (overcast) | rain | sun (day) | "
-                      "night: night (night_headlights) | night-rain (night_rain) |")
-    rows = [line.split(" | ")[0].lstrip("| ") for line in lines if line.startswith("| ") and not line.startswith("| row")]
-    assert rows == ["RGB", "3D", "↳ paper: MinkLoc3D", "RGB + 3D", "↳ paper: MinkLoc++", "training-free hog", "↳ paper: DenseVLAD",
-                    "↳ paper: NetVLAD", "oracle (nearest in position)", "queries"]
+    assert header == (
+        "| row | sensor | seeds | stands for | day: dawn | overcast summer (overcast) | rain | sun (day) | "
+        "night: night (night_headlights) | night-rain (night_rain) |"
+    )
+    body = [line for line in lines if line.startswith("| ") and not line.startswith("| row")]
+    rows = [line.split(" | ")[0].lstrip("| ") for line in body]
+    # by sensor as in the paper: each sensor's learned row, its training-free rows, then the paper's rows
+    assert rows == [
+        "RGB",
+        "training-free hog",
+        "paper: DenseVLAD",
+        "paper: NetVLAD",
+        "3D",
+        "paper: LPD-Net",
+        "paper: MinkLoc3D",
+        "RGB + 3D",
+        "paper: MinkLoc++",
+        "oracle (nearest in position)",
+        "queries",
+    ]
     fused = [r for r in runs if r.results.get("primary") == "fused"]
     cells = [_rate(r, "fused", "rain") for r in fused]
     recall = [r.results["conditions"]["heads"]["fused"]["rain"]["recall_at_1"] for r in fused]
     line = next(line for line in lines if line.startswith("| RGB + 3D |"))
-    assert f"{np.mean(cells):.1f} ± {np.std(cells, ddof=1):.1f} ({np.mean(recall):.1f} ± {np.std(recall, ddof=1):.1f})" in line
-    assert "| RGB + 3D | 3D+RGB | 1, 2, 3 |" in line
-    assert "| ↳ paper: MinkLoc3D | 3D | — | 89.2 | 90.3 | 66.3 | 87.4 | 86.1 | 58.0 |" in table
-    assert "| queries | — | — | 10 | 10 | 10 | 10 | 10 | 10 |" in table
+    assert (
+        f"{np.mean(cells):.1f} ± {np.std(cells, ddof=1):.1f} ({np.mean(recall):.1f} ± {np.std(recall, ddof=1):.1f})"
+        in line
+    )
+    assert "| RGB + 3D | 3D+RGB | 1, 2, 3 | MinkLoc++ |" in line
+    assert "| training-free hog | RGB | — | DenseVLAD / NetVLAD |" in table
+    assert "| paper: MinkLoc3D | 3D | — | — | 89.2 | 90.3 | 66.3 | 87.4 | 86.1 | 58.0 |" in table
+    assert "| queries | — | — | — | 10 | 10 | 10 | 10 | 10 | 10 |" in table
 
 
 def test_report_hook_keeps_the_other_runs_apart(runs):
@@ -135,5 +202,7 @@ def test_report_hook_keeps_the_other_runs_apart(runs):
 
     text = tables_with_conditions(runs, report)
     assert [r.path.name for r in seen] == ["plain"]
-    assert text.startswith("OTHER TABLES\n") and "Localisation per condition (paper Tab. VII) — synthetic_seasons" in text
+    assert (
+        text.startswith("OTHER TABLES\n") and "Localisation per condition (paper Tab. VII) — synthetic_seasons" in text
+    )
     assert tables_with_conditions([r for r in runs if r.path.name == "plain"], report) == "OTHER TABLES\n"

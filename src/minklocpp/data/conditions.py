@@ -93,7 +93,8 @@ def read_poses_csv(path: str | os.PathLike) -> Poses:
 
 
 def run_of(rel_path: str) -> str:
-    """The run (traversal) of an element: the folder above its submap folder (``oxford/<run>/pointcloud_20m/<t>.bin``)."""
+    """The run (traversal) of an element: the folder above its submap folder (``oxford/<run>/pointcloud_20m/<t>.bin``,
+    as the authors' code tells it)."""
     return Path(rel_path).parent.parent.name
 
 
@@ -130,7 +131,9 @@ class RunConditions:
 
     def __post_init__(self) -> None:
         if not isinstance(self.runs, Mapping) or not self.runs:
-            raise ValueError("eval.protocol.labels.runs must map run names to conditions, e.g. {2014-12-16-18-44-24: night}")
+            raise ValueError(
+                "eval.protocol.labels.runs must map run names to conditions, e.g. {2014-12-16-18-44-24: night}"
+            )
         bad = [k for k, v in self.runs.items() if not isinstance(v, str) or not v]
         if bad:
             raise ValueError(f"eval.protocol.labels.runs: the condition of run {bad[0]} must be a non-empty name")
@@ -160,16 +163,20 @@ class GeneratedConditions:
         try:
             runs = json.loads(path.read_text())["summary"]["runs"]
         except (OSError, ValueError, KeyError, TypeError) as e:
-            raise DataFormatError(f"{path}: not a complete synthetic dataset's manifest ({e}); run `python src/prepare.py` "
-                                  "with the same data config first") from None
+            raise DataFormatError(
+                f"{path}: not a complete synthetic dataset's manifest ({e}); run `python src/prepare.py` "
+                "with the same data config first"
+            ) from None
         conditions = {str(r["name"]): str(r["condition"]) for r in runs}
         reference = self.reference
         if reference is None:
             dense = [str(r["name"]) for r in runs if r.get("reference")]
             if not dense:
-                raise ValueError(f"{path}: no traversal of this dataset was sampled densely (its generator's "
-                                 "reference_spacing_m is null); use data=synthetic_seasons, or name the database run in "
-                                 f"eval.protocol.labels.reference (one of {sorted(conditions)})")
+                raise ValueError(
+                    f"{path}: no traversal of this dataset was sampled densely (its generator's "
+                    "reference_spacing_m is null); use data=synthetic_seasons, or name the database run in "
+                    f"eval.protocol.labels.reference (one of {sorted(conditions)})"
+                )
             reference = dense[0]
         return ConditionLabels(conditions, reference)
 
@@ -208,8 +215,10 @@ class PoseFiles:
             path = Path(self.root) / Path(rel).parent.parent / self.csv
             if path not in tables:
                 if not path.is_file():
-                    raise DataFormatError(f"{path}: no poses file (the generator writes it with write_poses: true); "
-                                          "for data without one use eval/protocol/poses=trajectory")
+                    raise DataFormatError(
+                        f"{path}: no poses file (the generator writes it with write_poses: true); "
+                        "for data without one use eval/protocol/poses=trajectory"
+                    )
                 tables[path] = read_poses_csv(path)
                 by_run[path] = {int(t): j for j, t in enumerate(tables[path].timestamps)}
             j = by_run[path].get(timestamp_of(rel))
@@ -253,12 +262,17 @@ class TrajectoryHeadings:
             before = np.where(before < 0, here, before)
             after = np.where(after >= len(uniq), here, after)
             if np.any(before == after):
-                raise ValueError(f"eval.protocol.poses: run {run} moves less than {self.min_step_m:g} m around some of its "
-                                 "submaps (or has one submap): no heading from its trajectory")
+                raise ValueError(
+                    f"eval.protocol.poses: run {run} moves less than {self.min_step_m:g} m around some of its "
+                    "submaps (or has one submap): no heading from its trajectory"
+                )
             d = track[after] - track[before]
             heading[ids_arr] = np.arctan2(d[:, 0], d[:, 1])[inverse]
-        return ElementPoses(layout.position.copy(), heading, f"positions of the evaluation set, heading from the trajectory "
-                                                            f"(submaps >= {self.min_step_m:g} m apart)")
+        return ElementPoses(
+            layout.position.copy(),
+            heading,
+            f"positions of the evaluation set, heading from the trajectory (submaps >= {self.min_step_m:g} m apart)",
+        )
 
 
 # --------------------------------------------------------------------------- the split by condition
@@ -291,7 +305,9 @@ def run_names(layout: EvalLayout) -> list[str]:
     out = []
     for r, n in enumerate(names):
         if len(n) > 1:
-            raise ValueError(f"evaluation run {r} holds elements of several runs ({sorted(n)[:3]}); cannot tell its condition")
+            raise ValueError(
+                f"evaluation run {r} holds elements of several runs ({sorted(n)[:3]}); cannot tell its condition"
+            )
         out.append(next(iter(n)) if n else f"<empty run {r}>")
     return out
 
@@ -308,11 +324,15 @@ def split_by_condition(layout: EvalLayout, labels: ConditionLabels) -> Condition
     index = {n: r for r, n in enumerate(names)}
     unknown = sorted(set(labels.conditions) - set(index))
     if unknown:
-        raise ValueError(f"eval.protocol.labels: runs {unknown[:5]} are not in the evaluation set; its runs are {names[:8]}"
-                         f"{'...' if len(names) > 8 else ''}")
+        raise ValueError(
+            f"eval.protocol.labels: runs {unknown[:5]} are not in the evaluation set; its runs are {names[:8]}"
+            f"{'...' if len(names) > 8 else ''}"
+        )
     if labels.reference not in index:
-        raise ValueError(f"eval.protocol.labels.reference: run {labels.reference!r} is not in the evaluation set; its runs are "
-                         f"{names[:8]}{'...' if len(names) > 8 else ''}")
+        raise ValueError(
+            f"eval.protocol.labels.reference: run {labels.reference!r} is not in the evaluation set; its runs are "
+            f"{names[:8]}{'...' if len(names) > 8 else ''}"
+        )
     ref = index[labels.reference]
     database = layout.database_elements(ref)
     if len(database) == 0:
@@ -326,5 +346,10 @@ def split_by_condition(layout: EvalLayout, labels: ConditionLabels) -> Condition
         queries.setdefault(cond, []).append(layout.query_elements(r))
         runs.setdefault(cond, []).append(name)
     unlabelled = tuple(n for r, n in enumerate(names) if r != ref and n not in labels.conditions)
-    return ConditionSplit(labels.reference, database, {c: np.concatenate(q) for c, q in queries.items()},
-                          {c: tuple(v) for c, v in runs.items()}, unlabelled)
+    return ConditionSplit(
+        labels.reference,
+        database,
+        {c: np.concatenate(q) for c, q in queries.items()},
+        {c: tuple(v) for c, v in runs.items()},
+        unlabelled,
+    )

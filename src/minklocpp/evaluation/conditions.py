@@ -38,16 +38,28 @@ def heading_error_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.abs(np.degrees(d))
 
 
-def localized(query_pos: np.ndarray, query_heading: np.ndarray, match_pos: np.ndarray, match_heading: np.ndarray,
-              distance_m: float = 5.0, angle_deg: float = 10.0) -> np.ndarray:
+def localized(
+    query_pos: np.ndarray,
+    query_heading: np.ndarray,
+    match_pos: np.ndarray,
+    match_heading: np.ndarray,
+    distance_m: float = 5.0,
+    angle_deg: float = 10.0,
+) -> np.ndarray:
     """(Q,) bool: the match's pose lies within ``distance_m`` (inclusive, positions (Q, 2) metres) and
     ``angle_deg`` (inclusive, headings (Q,) radians) of the query's."""
     dist = np.linalg.norm(np.asarray(query_pos, dtype=np.float64) - np.asarray(match_pos, dtype=np.float64), axis=1)
     return (dist <= distance_m) & (heading_error_deg(query_heading, match_heading) <= angle_deg)
 
 
-def pose_truth(db_pos: np.ndarray, db_heading: np.ndarray, q_pos: np.ndarray, q_heading: np.ndarray,
-               distance_m: float, angle_deg: float) -> list[np.ndarray]:
+def pose_truth(
+    db_pos: np.ndarray,
+    db_heading: np.ndarray,
+    q_pos: np.ndarray,
+    q_heading: np.ndarray,
+    distance_m: float,
+    angle_deg: float,
+) -> list[np.ndarray]:
     """Per query, the sorted database indices whose pose satisfies :func:`localized`."""
     near = ground_truth_within(db_pos, q_pos, distance_m)
     return [n[heading_error_deg(db_heading[n], q_heading[i]) <= angle_deg] for i, n in enumerate(near)]
@@ -92,7 +104,11 @@ class ConditionsProtocol:
             v = getattr(self, key)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not v > 0:
                 raise ValueError(f"eval.protocol.{key} must be a number > 0, got {v!r}")
-        if isinstance(self.angle_deg, bool) or not isinstance(self.angle_deg, (int, float)) or not 0 < self.angle_deg <= 180:
+        if (
+            isinstance(self.angle_deg, bool)
+            or not isinstance(self.angle_deg, (int, float))
+            or not 0 < self.angle_deg <= 180
+        ):
             raise ValueError(f"eval.protocol.angle_deg must lie in (0, 180], got {self.angle_deg!r}")
         if isinstance(self.night, str) or not all(isinstance(c, str) for c in self.night):
             raise ValueError(f"eval.protocol.night must be a list of condition names, got {self.night!r}")
@@ -105,8 +121,9 @@ class ConditionsProtocol:
         """The evaluation set split by condition (ValueError naming the config key when it cannot be)."""
         return split_by_condition(layout, self.labels.labels())
 
-    def __call__(self, layout: EvalLayout, descriptors: Mapping[str, np.ndarray],
-                 rankers: Mapping[str, Ranker] | None = None) -> dict[str, Any]:
+    def __call__(
+        self, layout: EvalLayout, descriptors: Mapping[str, np.ndarray], rankers: Mapping[str, Ranker] | None = None
+    ) -> dict[str, Any]:
         """Score every descriptor of ``descriptors`` (head -> (N, D), row e for element e of ``layout``).
 
         ``rankers``: head -> ``ranker(db_elements, query_elements, k)`` (database positions, best first) for a
@@ -130,10 +147,16 @@ class ConditionsProtocol:
             if not np.isfinite(q_head).all() or not np.isfinite(db_head).all():
                 raise ValueError(f"eval.protocol.poses: some headings are not finite ({poses.source})")
             nearest = tree.query(q_pos)[1] if len(q) else np.zeros(0, dtype=np.int64)
-            oracle = localized(q_pos, q_head, db_pos[nearest], db_head[nearest], self.distance_m, self.angle_deg) if len(q) else np.zeros(0, bool)
+            oracle = (
+                localized(q_pos, q_head, db_pos[nearest], db_head[nearest], self.distance_m, self.angle_deg)
+                if len(q)
+                else np.zeros(0, bool)
+            )
             n_db = len(db)
             pose_keys = truth_keys(pose_truth(db_pos, db_head, q_pos, q_head, self.distance_m, self.angle_deg), n_db)
-            recall_keys = truth_keys(ground_truth_within(layout.position[db], layout.position[q], self.recall_radius_m), n_db)
+            recall_keys = truth_keys(
+                ground_truth_within(layout.position[db], layout.position[q], self.recall_radius_m), n_db
+            )
             truth[cond] = (pose_keys, recall_keys)
             conditions[cond] = {
                 "runs": list(split.runs[cond]),
@@ -164,8 +187,12 @@ class ConditionsProtocol:
                     ranks = np.asarray(ranker(db, q, 1), dtype=np.int64).reshape(len(q), 1)
                     rows = np.arange(len(q), dtype=np.int64)
                     hits, recall = (true_neighbours(ranks, rows, len(db), k) for k in (pose_keys, recall_keys))
-                heads[head][cond] = {"success": _percent(hits[:, 0]), "recall_at_1": _percent(recall[:, 0]),
-                                     "hits": _bits(hits[:, 0]), "recall_hits": _bits(recall[:, 0])}
+                heads[head][cond] = {
+                    "success": _percent(hits[:, 0]),
+                    "recall_at_1": _percent(recall[:, 0]),
+                    "hits": _bits(hits[:, 0]),
+                    "recall_hits": _bits(recall[:, 0]),
+                }
         return {
             "reference": split.reference,
             "database": int(len(db)),

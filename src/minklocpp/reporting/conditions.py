@@ -36,12 +36,22 @@ PAPER_ROWS: dict[str, tuple[str, tuple[float | None, ...]]] = {
     "MinkLoc++": ("3D+RGB", (93.6, 94.4, 96.3, 94.4, 79.1, 94.3, 88.0, 80.6, 59.1)),
 }
 # the paper's column each of the suite's conditions stands for (the synthetic "day" is sunny)
-PAPER_COLUMN = {"dawn": "dawn", "dusk": "dusk", "overcast": "overcast summer", "rain": "rain", "snow": "snow", "day": "sun",
-                "night": "night", "night_headlights": "night", "night_rain": "night-rain"}
+PAPER_COLUMN = {
+    "dawn": "dawn",
+    "dusk": "dusk",
+    "overcast": "overcast summer",
+    "rain": "rain",
+    "snow": "snow",
+    "day": "sun",
+    "night": "night",
+    "night_headlights": "night",
+    "night_rain": "night-rain",
+}
 MODALITY_OF_HEAD = {"image": "RGB", "cloud": "3D", "fused": "RGB + 3D"}
 SENSOR = {"RGB": "RGB", "3D": "3D", "RGB + 3D": "3D+RGB", "image": "RGB", "cloud": "3D", "fused": "3D+RGB"}
-# the paper's rows a suite row stands for: learned rows by modality, training-free ones by their descriptor
-STANDS_FOR = {"3D": ("MinkLoc3D",), "RGB + 3D": ("MinkLoc++",), "image": ("DenseVLAD", "NetVLAD"), "cloud": ("LPD-Net",)}
+# the paper's row a suite row stands for: learned rows by modality, training-free ones by their descriptor
+STANDS_FOR = {"3D": "MinkLoc3D", "RGB + 3D": "MinkLoc++", "image": "DenseVLAD / NetVLAD", "cloud": "LPD-Net"}
+SENSOR_ORDER = ("RGB", "3D", "3D+RGB")
 LEARNED_ORDER = ("RGB", "3D", "RGB + 3D")
 
 # claim texts (a plan names them exactly so: docs/results/conditions/plan.yaml)
@@ -49,7 +59,8 @@ DAY_CLAIM = "in the day conditions but rain, RGB + 3D localises more queries tha
 RAIN_CLAIM = "rain lowers the 3D descriptor's localised share against the other day conditions"
 NIGHT_CLAIM = "at night, 3D only and RGB + 3D localise more queries than RGB only"
 PAPER_CLAIMS = {
-    DAY_CLAIM: "MinkLoc++ 93.6-96.3 (88.0 sun) vs MinkLoc3D 83.1-90.3 and DenseVLAD / NetVLAD 80.2-95.2; rain: 79.1 vs 96.9",
+    DAY_CLAIM: "MinkLoc++ 93.6-96.3 (88.0 sun) vs MinkLoc3D 83.1-90.3 and DenseVLAD / NetVLAD 80.2-95.2; "
+    "rain: 79.1 vs 96.9",
     RAIN_CLAIM: "MinkLoc3D rain 66.3 vs 83.1-90.3 in the other day conditions",
     NIGHT_CLAIM: "night: MinkLoc3D 86.1, MinkLoc++ 80.6 vs DenseVLAD 19.9, NetVLAD 15.5",
 }
@@ -126,17 +137,17 @@ def _paper_cells(name: str, conditions: list[str]) -> list[str]:
 # --------------------------------------------------------------------------- the table
 
 
-def _groups(runs: Sequence[Run]) -> dict[tuple[str, str], list[Run]]:
-    """(dataset, row label) -> runs, learned rows first (RGB, 3D, RGB + 3D), then the baselines by sensor."""
-    groups: dict[tuple[str, str], list[Run]] = defaultdict(list)
+def _groups(runs: Sequence[Run]) -> dict[str, list[Run]]:
+    """Row label -> runs, by sensor as the paper orders its rows (RGB, 3D, 3D+RGB), each sensor's learned row first,
+    then its training-free baselines by name."""
+    groups: dict[str, list[Run]] = defaultdict(list)
     for r in runs:
-        groups[(str(r.results.get("dataset", "")), row_label(r))].append(r)
+        groups[row_label(r)].append(r)
 
-    def order(key: tuple[str, str]) -> tuple:
-        dataset, label = key
-        learned = label in LEARNED_ORDER
-        sensor = SENSOR.get(head_of(groups[key][0]), "")
-        return (dataset, not learned, LEARNED_ORDER.index(label) if learned else 0, sensor, label)
+    def order(label: str) -> tuple:
+        sensor = SENSOR.get(head_of(groups[label][0]), "")
+        rank = SENSOR_ORDER.index(sensor) if sensor in SENSOR_ORDER else len(SENSOR_ORDER)
+        return (rank, label not in LEARNED_ORDER, label)
 
     return {k: groups[k] for k in sorted(groups, key=order)}
 
@@ -162,35 +173,60 @@ def _dataset_table(dataset: str, runs: list[Run]) -> str:
     day, night = conditions_of(runs)
     conds = day + night
     first = runs[0].results["conditions"]
-    header = ["row", "sensor", "seeds"] + [("day: " if i == 0 else "") + _column_name(c) for i, c in enumerate(day)]
+    header = ["row", "sensor", "seeds", "stands for"] + [
+        ("day: " if i == 0 else "") + _column_name(c) for i, c in enumerate(day)
+    ]
     header += [("night: " if i == 0 else "") + _column_name(c) for i, c in enumerate(night)]
     rows: list[list[str]] = []
-    for (_, label), rs in _groups(runs).items():
-        head = head_of(rs[0])
-        seeds = sorted(s for s in (seed_of(r) for r in rs) if s is not None)
-        cells = []
-        for c in conds:
-            res = [r.results["conditions"]["heads"].get(head_of(r), {}).get(c) or {} for r in rs]
-            loc, rec = _cell(x.get("success") for x in res), _cell(x.get("recall_at_1") for x in res)
-            cells.append("—" if loc == "—" else f"{loc} ({rec})")
-        kind = "training-free " if _baseline(rs[0]) else ""
-        rows.append([f"{kind}{label}", SENSOR.get(head, head), ", ".join(map(str, seeds)) or "—"] + cells)
-        for paper in STANDS_FOR.get(label if not _baseline(rs[0]) else head, ()):
-            rows.append([f"↳ paper: {paper}", PAPER_ROWS[paper][0], "—"] + _paper_cells(paper, conds))
-    rows.append(["oracle (nearest in position)", "—", "—"] + [_oracle(runs, c) for c in conds])
-    rows.append(["queries", "—", "—"] + [_count(runs, c) for c in conds])
-    note = (f"Localised: the top-1 database match within {first['distance_m']:g} m and {first['angle_deg']:g}° of the query "
-            f"({first['poses']}), % of the condition's queries, mean ± std over seeds; in brackets Recall@1 (top-1 within "
-            f"{first['recall_radius_m']:g} m). Database: the reference traversal {first['reference']} ({first['database']} "
-            "entries). Each learned row shows the model's own descriptor; ↳ rows: the paper's Tab. VII numbers of the "
-            "method the row stands for (RobotCar Seasons; its columns in the header, the suite's condition in brackets; "
-            "the synthetic town has no overcast-winter traversal). Oracle: the database entry nearest in position, scored "
-            "by the same criterion, what a perfect descriptor reaches with this database's sampling.")
+    groups = _groups(runs)
+    sensor_of = {k: SENSOR.get(head_of(rs[0]), "") for k, rs in groups.items()}
+    for sensor in SENSOR_ORDER + ("",):
+        labels = [k for k in groups if sensor_of[k] == sensor or (not sensor and sensor_of[k] not in SENSOR_ORDER)]
+        for label in labels:
+            rs = groups[label]
+            head = head_of(rs[0])
+            seeds = sorted(s for s in (seed_of(r) for r in rs) if s is not None)
+            cells = []
+            for c in conds:
+                res = [r.results["conditions"]["heads"].get(head_of(r), {}).get(c) or {} for r in rs]
+                loc, rec = _cell(x.get("success") for x in res), _cell(x.get("recall_at_1") for x in res)
+                cells.append("—" if loc == "—" else f"{loc} ({rec})")
+            baseline = _baseline(rs[0]) is not None
+            stands = STANDS_FOR.get(head if baseline else label, "—")
+            rows.append(
+                [
+                    f"{'training-free ' if baseline else ''}{label}",
+                    SENSOR.get(head, head),
+                    ", ".join(map(str, seeds)) or "—",
+                    stands,
+                ]
+                + cells
+            )
+        if labels and sensor:
+            for paper, (paper_sensor, _) in PAPER_ROWS.items():
+                if paper_sensor == sensor:
+                    rows.append([f"paper: {paper}", sensor, "—", "—"] + _paper_cells(paper, conds))
+    rows.append(["oracle (nearest in position)", "—", "—", "—"] + [_oracle(runs, c) for c in conds])
+    rows.append(["queries", "—", "—", "—"] + [_count(runs, c) for c in conds])
+    note = (
+        f"Localised: the top-1 database match within {first['distance_m']:g} m and {first['angle_deg']:g}° of "
+        f"the query ({first['poses']}), % of the condition's queries, mean ± std over seeds; in brackets "
+        f"Recall@1 (top-1 within {first['recall_radius_m']:g} m). Database: the reference traversal "
+        f"{first['reference']} ({first['database']} entries). Rows by sensor as in the paper; each learned row "
+        "shows the model's own descriptor. paper: the paper's Tab. VII (RobotCar Seasons; its columns in the "
+        "header, the suite's condition in brackets; the synthetic town has no overcast-winter traversal); stands "
+        "for: the paper's row a suite row stands for. Oracle: the database entry nearest in position, scored by "
+        "the same criterion, what a perfect descriptor reaches with this database's sampling."
+    )
     return f"### Localisation per condition (paper Tab. VII) — {dataset}\n\n" + _md(header, rows) + "\n\n" + note
 
 
 def _oracle(runs: list[Run], c: str) -> str:
-    values = {round(float(v), 6) for r in runs if (v := (r.results["conditions"]["conditions"].get(c) or {}).get("oracle")) is not None}
+    values = {
+        round(float(v), 6)
+        for r in runs
+        if (v := (r.results["conditions"]["conditions"].get(c) or {}).get("oracle")) is not None
+    }
     if not values:
         return "—"
     return f"{min(values):.1f}" if len(values) == 1 else f"{min(values):.1f}–{max(values):.1f} (databases differ)"
@@ -281,14 +317,19 @@ def _same_queries(a: Sequence[Run], b: Sequence[Run], conds: Sequence[str]) -> N
 
 
 def _places(run: Run, conds: Sequence[str]) -> dict[PairKey, np.ndarray]:
-    return {(0, k): np.asarray(run.results["conditions"]["conditions"][c]["places"], dtype=np.int64) for k, c in enumerate(conds)}
+    return {
+        (0, k): np.asarray(run.results["conditions"]["conditions"][c]["places"], dtype=np.int64)
+        for k, c in enumerate(conds)
+    }
 
 
 def _paired(label: str, a: list[Run], b: list[Run], conds: Sequence[str]) -> PairedTest:
     _same_queries(a, b, conds)
     ha, hb = _by_seed(a, head_of(a[0]), conds), _by_seed(b, head_of(b[0]), conds)
-    per_seed = {s: 100.0 * float(np.mean([ha[s].pairs[k].mean() - hb[s].pairs[k].mean() for k in ha[s].pairs]))
-                for s in sorted(set(ha) & set(hb))}
+    per_seed = {
+        s: 100.0 * float(np.mean([ha[s].pairs[k].mean() - hb[s].pairs[k].mean() for k in ha[s].pairs]))
+        for s in sorted(set(ha) & set(hb))
+    }
     return PairedTest(label, ha, hb, per_seed, _places(a[0], conds), tuple(conds))
 
 
@@ -303,7 +344,9 @@ def _within(label: str, runs: list[Run], high: Sequence[str], low: Sequence[str]
     return PairedTest(label, hits, None, per_seed, None, tuple(high) + tuple(low))
 
 
-def conditions_claims(runs: Sequence[Run], seeds: Iterable[int] | None = None, dataset: str | None = None) -> list[ConditionClaim]:
+def conditions_claims(
+    runs: Sequence[Run], seeds: Iterable[int] | None = None, dataset: str | None = None
+) -> list[ConditionClaim]:
     """The three claims of Tab. VII from the learned conditions runs of one dataset (``dataset``: default the only
     one), on the planned ``seeds`` only when given (a plan's). A claim whose rows are not all run lists what is
     missing instead of its tests.
@@ -333,14 +376,26 @@ def conditions_claims(runs: Sequence[Run], seeds: Iterable[int] | None = None, d
 
     out = []
     miss = need("RGB + 3D", "RGB", "3D", conds=day_dry)
-    tests = () if miss else (_paired("RGB + 3D − RGB", rows["RGB + 3D"], rows["RGB"], day_dry),
-                             _paired("RGB + 3D − 3D", rows["RGB + 3D"], rows["3D"], day_dry))
+    tests = (
+        ()
+        if miss
+        else (
+            _paired("RGB + 3D − RGB", rows["RGB + 3D"], rows["RGB"], day_dry),
+            _paired("RGB + 3D − 3D", rows["RGB + 3D"], rows["3D"], day_dry),
+        )
+    )
     out.append(ConditionClaim(DAY_CLAIM, PAPER_CLAIMS[DAY_CLAIM], BEST, tests, miss))
     miss = need("3D", conds=day_dry if "rain" in day else ())
     tests = () if miss else (_within("3D: other day conditions − rain", rows["3D"], day_dry, ["rain"]),)
     out.append(ConditionClaim(RAIN_CLAIM, PAPER_CLAIMS[RAIN_CLAIM], POSITIVE, tests, miss))
     miss = need("3D", "RGB + 3D", "RGB", conds=night)
-    tests = () if miss else (_paired("3D − RGB", rows["3D"], rows["RGB"], night),
-                             _paired("RGB + 3D − RGB", rows["RGB + 3D"], rows["RGB"], night))
+    tests = (
+        ()
+        if miss
+        else (
+            _paired("3D − RGB", rows["3D"], rows["RGB"], night),
+            _paired("RGB + 3D − RGB", rows["RGB + 3D"], rows["RGB"], night),
+        )
+    )
     out.append(ConditionClaim(NIGHT_CLAIM, PAPER_CLAIMS[NIGHT_CLAIM], BEST, tests, miss))
     return out

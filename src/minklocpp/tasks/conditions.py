@@ -68,15 +68,24 @@ def model_of(checkpoint: str | None) -> dict[str, Any]:
         cfg_path = folder / ".hydra" / "config.yaml"
         if cfg_path.is_file():
             cfg = OmegaConf.load(cfg_path)
-            info.update(seed=OmegaConf.select(cfg, "seed", default=None), trained_on=OmegaConf.select(cfg, "data.name", default=None),
-                        modality=OmegaConf.select(cfg, "modality.name", default=None),
-                        table=OmegaConf.select(cfg, "ablation.table", default=None), run=str(folder))
+            info.update(
+                seed=OmegaConf.select(cfg, "seed", default=None),
+                trained_on=OmegaConf.select(cfg, "data.name", default=None),
+                modality=OmegaConf.select(cfg, "modality.name", default=None),
+                table=OmegaConf.select(cfg, "ablation.table", default=None),
+                run=str(folder),
+            )
             break
     return info
 
 
-def run_conditions(cfg: DictConfig, layout: Any, descriptors: dict, rankers: dict[str, Ranker] | None = None,
-                   checkpoint: str | None = None) -> dict | None:
+def run_conditions(
+    cfg: DictConfig,
+    layout: Any,
+    descriptors: dict,
+    rankers: dict[str, Ranker] | None = None,
+    checkpoint: str | None = None,
+) -> dict | None:
     """The protocol on the evaluated set's descriptors (None when ``eval.protocol`` is null); prints its table."""
     protocol = build_protocol(cfg)
     if protocol is None:
@@ -91,10 +100,12 @@ def conditions_text(result: dict) -> str:
     """Text table: per condition, queries, the oracle and each descriptor's success (R@1 at the recall radius)."""
     conds = list(result["conditions"])
     heads = list(result["heads"])
-    lines = [f"conditions protocol: database {result['reference']} ({result['database']} entries); localised = top-1 within "
-             f"{result['distance_m']:g} m and {result['angle_deg']:g} deg ({result['poses']}); "
-             f"R@1 = top-1 within {result['recall_radius_m']:g} m",
-             f"{'condition':<18}{'group':<7}{'queries':>8}{'oracle':>8}" + "".join(f"{h + ' loc (R@1)':>22}" for h in heads)]
+    lines = [
+        f"conditions protocol: database {result['reference']} ({result['database']} entries); localised = top-1 within "
+        f"{result['distance_m']:g} m and {result['angle_deg']:g} deg ({result['poses']}); "
+        f"R@1 = top-1 within {result['recall_radius_m']:g} m",
+        f"{'condition':<18}{'group':<7}{'queries':>8}{'oracle':>8}" + "".join(f"{h + ' loc (R@1)':>22}" for h in heads),
+    ]
     for c in conds:
         info = result["conditions"][c]
         cells = []

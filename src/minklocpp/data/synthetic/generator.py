@@ -160,7 +160,8 @@ class SyntheticTownGenerator:
         if self.reference_spacing_m is not None and not float(self.reference_spacing_m) > 0:
             raise ValueError(f"reference_spacing_m must be > 0 or null, got {self.reference_spacing_m}")
         if not 0 <= int(self.reference_run) < len(self.conditions):
-            raise ValueError(f"reference_run must index one of the {len(self.conditions)} conditions, got {self.reference_run}")
+            raise ValueError(f"reference_run must index one of the {len(self.conditions)} conditions, "
+                             f"got {self.reference_run}")
         for name in ("test_regions", "val_regions"):
             if any(len(b) != 3 for b in getattr(self, name)):
                 raise ValueError(f"{name} entries must be [northing, easting, half_size_m]")
@@ -329,6 +330,7 @@ class SyntheticTownGenerator:
 
     def _summary(self, plans: list[RunPlan], root: Path, image_root: Path) -> dict:
         runs = []
+        dense_run = self.reference_run if self.reference_spacing_m is not None else None
         for p in plans:
             tr_test = in_boxes(p.train_pos[:, 0], p.train_pos[:, 1], self.test_regions)
             tr_val = in_boxes(p.train_pos[:, 0], p.train_pos[:, 1], self.val_regions)
@@ -345,7 +347,7 @@ class SyntheticTownGenerator:
                 "training_submaps_in_val_boxes": int(tr_val.sum()),
                 "evaluation_submaps_in_test_boxes": int(ev_test.sum()),
                 "evaluation_submaps_in_val_boxes": int(ev_val.sum()),
-                **({"reference": True} if self.reference_spacing_m is not None and p.index == self.reference_run else {}),
+                **({"reference": True} if dense_run == p.index else {}),
             })
         return {
             "root": str(root),
@@ -456,7 +458,8 @@ def _plans(key: str) -> list[RunPlan]:
         L = traj.length
         train_s = np.arange(half, L - half + 1e-9, gen.train_spacing_m)
         dense = gen.reference_spacing_m is not None and i == gen.reference_run
-        eval_s = np.arange(half + gen.train_spacing_m / 2, L - half + 1e-9, gen.reference_spacing_m if dense else gen.eval_spacing_m)
+        spacing = gen.reference_spacing_m if dense else gen.eval_spacing_m
+        eval_s = np.arange(half + gen.train_spacing_m / 2, L - half + 1e-9, spacing)
         dt = 1e6 / gen.camera.frame_rate_hz
         image_t = traj.t_us[0] + rng.uniform(0.0, dt) + dt * np.arange(int((traj.t_us[-1] - traj.t_us[0]) // dt))
         image_s = traj.s_at_time(image_t)
