@@ -93,7 +93,8 @@ def test_place_batches_give_every_member_of_a_group_its_positives():
 def test_place_batches_fill_a_short_group_from_used_positives_never_twice_in_a_batch():
     # element 0 has positives 1..4; the others only 0: after the first group {0, a, b} the later anchors' only
     # positive is used, so their groups borrow it (once per batch) and stay short where the batch holds it
-    positives = [np.array([1, 2, 3, 4])] + [np.array([0]) for _ in range(4)] + [np.array([6, 7]), np.array([5, 7]), np.array([5, 6])]
+    positives = ([np.array([1, 2, 3, 4])] + [np.array([0]) for _ in range(4)]
+                 + [np.array([6, 7]), np.array([5, 7]), np.array([5, 6])])
     for seed in range(20):
         for b in generate_place_batches(positives, 6, random.Random(seed), 3):
             assert len(b) == len(set(b))
@@ -102,7 +103,8 @@ def test_place_batches_fill_a_short_group_from_used_positives_never_twice_in_a_b
 
 def test_place_sampler_option_and_the_pair_default_unchanged():
     positives = [t.positives for t in _route_tuples().values()]
-    assert list(PairBatchSampler(positives, 8, seed=5)) == generate_pair_batches(positives, 8, random.Random(5 * 1_000_003))
+    rng = random.Random(5 * 1_000_003)
+    assert list(PairBatchSampler(positives, 8, seed=5)) == generate_pair_batches(positives, 8, rng)
     s = PairBatchSampler(positives, 12, seed=5, per_place=4)
     assert list(s) == generate_place_batches(positives, 12, random.Random(5 * 1_000_003), 4)
     assert list(s) == list(PairBatchSampler(positives, 12, seed=5, per_place=4))  # deterministic per (seed, epoch)

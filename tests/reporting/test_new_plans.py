@@ -62,7 +62,9 @@ def test_the_published_v2_arms_follow_the_published_recipe_and_the_others_do_not
 def test_the_tuning_plan_holds_both_grids():
     plan = load_plan(RESULTS / "procedure_sweep" / "plan.yaml")
     rows = {a.row for a in plan.arms}
-    assert rows == {f"α = {a:g}, β = {b:g}" for a, b in grid("image") + grid("cloud")} and len(rows) == 2 * len(GRID) - 1
+    assert (
+        rows == {f"α = {a:g}, β = {b:g}" for a, b in grid("image") + grid("cloud")} and len(rows) == 2 * len(GRID) - 1
+    )
     assert plan.dataset == "synthetic_val3" and plan.epochs == 12 and all(a.descriptive for a in plan.arms)
 
 
@@ -91,10 +93,22 @@ def test_the_published_v2_arm_trains_on_the_tiny_dataset(tiny_pnv, tmp_path):
     plan = load_plan(RESULTS / "recipes_v2_converged" / "plan.yaml")
     arm = next(a for a in plan.arms if a.row.startswith("MinkLoc3Dv2 ("))
     run = tmp_path / "run"
-    overrides = [o for o in shlex.split(arm.overrides) if not o.startswith(("+ablation", "trainer.max_epochs", "scheduler"))]
-    proc = run_script("train.py", tiny_overrides(tiny_pnv, tmp_path, run) + overrides + [
-        "trainer.max_epochs=1", "scheduler.milestones=[5]", "data.loader.batch_size=24", "module.batch_split_size=8",
-        "+trainer.limit_train_batches=2", "test=false"])
+    overrides = [
+        o for o in shlex.split(arm.overrides) if not o.startswith(("+ablation", "trainer.max_epochs", "scheduler"))
+    ]
+    proc = run_script(
+        "train.py",
+        tiny_overrides(tiny_pnv, tmp_path, run)
+        + overrides
+        + [
+            "trainer.max_epochs=1",
+            "scheduler.milestones=[5]",
+            "data.loader.batch_size=24",
+            "module.batch_split_size=8",
+            "+trainer.limit_train_batches=2",
+            "test=false",
+        ],
+    )
     assert proc.returncode == 0, proc.stderr[-4000:]
     cfg = (run / ".hydra" / "config.yaml").read_text()
     assert "positives_per_place: 6" in cfg and "normalize_descriptors: true" in cfg

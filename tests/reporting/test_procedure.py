@@ -11,7 +11,14 @@ import yaml
 from omegaconf import OmegaConf
 
 from minklocpp.reporting.claims import (
-    DOMINATES, HOLDS, OVERFITS, PENDING, PROCEDURE_HELPS, PROCEDURE_VS_PAPER, UNRESOLVED, check_claims,
+    DOMINATES,
+    HOLDS,
+    OVERFITS,
+    PENDING,
+    PROCEDURE_HELPS,
+    PROCEDURE_VS_PAPER,
+    UNRESOLVED,
+    check_claims,
 )
 from minklocpp.reporting.plans import load_plan
 from minklocpp.reporting.procedure import check_procedure_plan, grid, overfitting_gap, procedure_choice
@@ -21,11 +28,27 @@ from test_claims import JITTER, _head
 FIVE, THREE = (1, 2, 3, 4, 5), (1, 2, 3)
 
 
-def _run(table: str, seed: int, alpha: float, beta: float, rate: float = 0.5, gap: float | None = None,
-         val: float | None = None, dataset: str = "synthetic") -> Run:
+def _run(
+    table: str,
+    seed: int,
+    alpha: float,
+    beta: float,
+    rate: float = 0.5,
+    gap: float | None = None,
+    val: float | None = None,
+    dataset: str = "synthetic",
+) -> Run:
     """``gap``: RGB's overfitting gap minus 3D's (fractions); ``val``: the best validation AR@1."""
-    cfg = OmegaConf.create({"seed": seed, "ablation": {"table": table}, "modality": {"name": "multimodal"},
-                            "loss": {"alpha": alpha, "beta": beta}, "trainer": {"max_epochs": 60}, "data": {"name": dataset}})
+    cfg = OmegaConf.create(
+        {
+            "seed": seed,
+            "ablation": {"table": table},
+            "modality": {"name": "multimodal"},
+            "loss": {"alpha": alpha, "beta": beta},
+            "trainer": {"max_epochs": 60},
+            "data": {"name": dataset},
+        }
+    )
     results = {"dataset": dataset, "primary": "fused", "fused": _head(rate, seed)}
     if val is not None:
         results["val_ar1_best"] = val
@@ -35,10 +58,20 @@ def _run(table: str, seed: int, alpha: float, beta: float, rate: float = 0.5, ga
     return Run(Path(f"runs/{table}_{alpha}_{beta}_s{seed}"), cfg, results, diag)
 
 
-def _write(path: Path, table: str, dataset: str, seeds: tuple[int, ...], arms: list[dict], claims: list[str] = ()) -> Path:
+def _write(
+    path: Path, table: str, dataset: str, seeds: tuple[int, ...], arms: list[dict], claims: list[str] = ()
+) -> Path:
     path.mkdir(parents=True, exist_ok=True)
-    doc = {"table": table, "dataset": dataset, "budget": "b", "preset": "p", "epochs": None, "seeds": list(seeds),
-           "arms": arms, "claims": [{"text": t} for t in claims]}
+    doc = {
+        "table": table,
+        "dataset": dataset,
+        "budget": "b",
+        "preset": "p",
+        "epochs": None,
+        "seeds": list(seeds),
+        "arms": arms,
+        "claims": [{"text": t} for t in claims],
+    }
     (path / "plan.yaml").write_text(yaml.safe_dump(doc, allow_unicode=True))
     return path / "plan.yaml"
 
@@ -48,14 +81,25 @@ def _arm(a: float, b: float, done, **kw) -> dict:
 
 
 def _plans(tmp_path: Path, lw_done=FIVE, sweep_done=THREE, chosen: tuple[float, float] | None = None) -> dict:
-    lw = _write(tmp_path / "lw", "loss_weights_converged", "synthetic", FIVE, [_arm(0, 0, lw_done)], [DOMINATES, OVERFITS])
-    sweep = _write(tmp_path / "sw", "procedure_sweep", "synthetic_val3", THREE,
-                   [_arm(a, b, sweep_done) for a, b in sorted(set(grid("image") + grid("cloud")))])
-    arms = [_arm(0, 0, lw_done, **{"from": {"table": "loss_weights_converged", "row": "α = 0, β = 0"}}),
-            _arm(0.5, 0, FIVE, **{"from": {"table": "modality_converged", "row": "RGB + 3D"}})]
+    lw = _write(
+        tmp_path / "lw", "loss_weights_converged", "synthetic", FIVE, [_arm(0, 0, lw_done)], [DOMINATES, OVERFITS]
+    )
+    sweep = _write(
+        tmp_path / "sw",
+        "procedure_sweep",
+        "synthetic_val3",
+        THREE,
+        [_arm(a, b, sweep_done) for a, b in sorted(set(grid("image") + grid("cloud")))],
+    )
+    arms = [
+        _arm(0, 0, lw_done, **{"from": {"table": "loss_weights_converged", "row": "α = 0, β = 0"}}),
+        _arm(0.5, 0, FIVE, **{"from": {"table": "modality_converged", "row": "RGB + 3D"}}),
+    ]
     if chosen is not None:
         arms.append(_arm(*chosen, FIVE))
-    conv = _write(tmp_path / "pc", "procedure_converged", "synthetic", FIVE, arms, [PROCEDURE_HELPS, PROCEDURE_VS_PAPER])
+    conv = _write(
+        tmp_path / "pc", "procedure_converged", "synthetic", FIVE, arms, [PROCEDURE_HELPS, PROCEDURE_VS_PAPER]
+    )
     return {p.table: p for p in map(load_plan, (lw, sweep, conv))}
 
 
@@ -75,11 +119,16 @@ def test_the_overfitting_gap_is_rgbs_minus_3ds_in_points():
     assert overfitting_gap(_run("t", 1, 0, 0)) is None
 
 
-@pytest.mark.parametrize("gaps, dominating, tuned", [
-    ((0.3, 0.2, 0.25, 0.1, -0.05), "image", [(w, 0.0) for w in (0.0, 0.2, 0.5, 0.8)]),  # RGB overfits more: tune α
-    ((-0.3, -0.2, 0.05, -0.1, -0.05), "cloud", [(0.0, w) for w in (0.0, 0.2, 0.5, 0.8)]),  # 3D: tune β
-])
-def test_step_1_names_the_modality_with_the_larger_mean_gap_and_step_2_tunes_the_other(tmp_path, gaps, dominating, tuned):
+@pytest.mark.parametrize(
+    "gaps, dominating, tuned",
+    [
+        ((0.3, 0.2, 0.25, 0.1, -0.05), "image", [(w, 0.0) for w in (0.0, 0.2, 0.5, 0.8)]),  # RGB overfits more: tune α
+        ((-0.3, -0.2, 0.05, -0.1, -0.05), "cloud", [(0.0, w) for w in (0.0, 0.2, 0.5, 0.8)]),  # 3D: tune β
+    ],
+)
+def test_step_1_names_the_modality_with_the_larger_mean_gap_and_step_2_tunes_the_other(
+    tmp_path, gaps, dominating, tuned
+):
     plans = _plans(tmp_path)
     zero = [_run("loss_weights_converged", s, 0, 0, gap=g) for s, g in zip(FIVE, gaps)]
     best = tuned[2]
@@ -106,8 +155,9 @@ def test_a_tie_goes_to_the_smaller_weight(tmp_path):
     sweep = [r for r in _sweep((0.5, 0.0))]
     for r in sweep:
         if (r.config.loss.alpha, r.config.loss.beta) == (0.8, 0.0):
-            r.results["val_ar1_best"] = next(x.results["val_ar1_best"] for x in sweep
-                                             if (x.config.loss.alpha, x.seed) == (0.5, r.seed))
+            r.results["val_ar1_best"] = next(
+                x.results["val_ar1_best"] for x in sweep if (x.config.loss.alpha, x.seed) == (0.5, r.seed)
+            )
     choice = procedure_choice({"loss_weights_converged": zero, "procedure_sweep": sweep}, plans)
     assert choice.weights == (0.5, 0.0)
 
@@ -133,7 +183,11 @@ def test_the_procedures_claims_wait_for_the_choice_then_compare_the_chosen_weigh
     sweep = _sweep((0.0, 0.5))
     base = {"loss_weights_converged": zero, "modality_converged": paper}
     # step 2 not run: both claims pending with the procedure's state
-    claims = {c.text: c for c in check_claims(base, [], list(_plans(tmp_path, sweep_done=()).values())) if c.table == "procedure"}
+    claims = {
+        c.text: c
+        for c in check_claims(base, [], list(_plans(tmp_path, sweep_done=()).values()))
+        if c.table == "procedure"
+    }
     assert {c.verdict for c in claims.values()} == {PENDING}
     assert "step 2 (tune β, procedure_sweep): 0 of 12 planned runs done" in claims[PROCEDURE_HELPS].pending
     # chosen, but step 3's arm not trained (not yet in the plan)
@@ -144,8 +198,11 @@ def test_the_procedures_claims_wait_for_the_choice_then_compare_the_chosen_weigh
     # step 3 done: the chosen weights at 80 % beat both
     plans = _plans(tmp_path, chosen=(0.0, 0.5))
     chosen = [_run("procedure_converged", s, 0.0, 0.5, rate=0.8) for s in FIVE]
-    claims = {c.text: c for c in check_claims({**base, "procedure_converged": chosen}, [], list(plans.values()), choice)
-              if c.table == "procedure"}
+    claims = {
+        c.text: c
+        for c in check_claims({**base, "procedure_converged": chosen}, [], list(plans.values()), choice)
+        if c.table == "procedure"
+    }
     assert claims[PROCEDURE_HELPS].verdict == HOLDS and claims[PROCEDURE_VS_PAPER].verdict == HOLDS
     assert claims[PROCEDURE_HELPS].family == "Sec. III-B procedure, b (2 claims)"
     assert "3D dominates, so β is tuned" in claims[PROCEDURE_HELPS].evidence
@@ -157,7 +214,12 @@ def test_a_choice_of_the_papers_weights_compares_nothing_against_them(tmp_path):
     plans = _plans(tmp_path)
     choice = procedure_choice({"loss_weights_converged": zero, "procedure_sweep": _sweep((0.5, 0.0))}, plans)
     assert choice.weights == (0.5, 0.0) and "nothing more to train" in choice.training
-    claims = {c.text: c for c in check_claims({"loss_weights_converged": zero, "modality_converged": paper}, [],
-                                                 list(plans.values()), choice) if c.table == "procedure"}
+    claims = {
+        c.text: c
+        for c in check_claims(
+            {"loss_weights_converged": zero, "modality_converged": paper}, [], list(plans.values()), choice
+        )
+        if c.table == "procedure"
+    }
     assert claims[PROCEDURE_HELPS].verdict == HOLDS
     assert claims[PROCEDURE_VS_PAPER].verdict == UNRESOLVED and "the same runs" in claims[PROCEDURE_VS_PAPER].evidence

@@ -195,7 +195,8 @@ class PlaceRecognitionDataModule(L.LightningDataModule):
         rank, world = self._world()
         ds = self._dataset(self._elements(self.train_tuples), True, self.train_image_transform, self.train_image_choices, cached=True)
         ds.set_epoch(epoch)
-        self.train_sampler = PairBatchSampler([t.positives for t in self.train_tuples.values()], self.batch_size, self.seed, None, rank, world,
+        positives = [t.positives for t in self.train_tuples.values()]
+        self.train_sampler = PairBatchSampler(positives, self.batch_size, self.seed, None, rank, world,
                                               self.positives_per_place)
         self.train_sampler.set_epoch(epoch)
         collate = Collate(self.quantization_step, self.train_tuples, self.batch_augment, self.seed, self.quantizer)

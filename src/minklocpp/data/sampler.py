@@ -135,7 +135,8 @@ def generate_place_batches(positives: Sequence[np.ndarray], batch_size: int, rng
             group.append(p)
             pool.remove(p)
         if len(group) < per_place:
-            used = [int(p) for p in positives[anchor] if int(p) not in pool and int(p) not in in_batch and int(p) not in group]
+            used = [int(p) for p in positives[anchor]
+                    if int(p) not in pool and int(p) not in in_batch and int(p) not in group]
             group += rng.sample(used, min(len(used), per_place - len(group)))
         current += group
         in_batch.update(group)

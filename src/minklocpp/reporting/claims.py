@@ -38,8 +38,8 @@ from minklocpp.reporting.plans import Plan, find_plans
 from minklocpp.reporting.procedure import DIAGNOSE_WEIGHTS, PAPER_WEIGHTS, TRAIN_TABLE, Choice
 from minklocpp.reporting.report import (
     CONVERGED, MODALITY_LABEL, _fusion, _md, _pooling, baseline_name, baselines_for, best_baselines, by_loss_weights, by_recipe,
-    choice_of, epochs_label, is_baseline, latest_per_baseline, planned_tables, recipe_label, row_of, shared_rows_by_budget,
-    with_sources,
+    choice_of, epochs_label, is_baseline, latest_per_baseline, planned_tables, recipe_label, row_of,
+    shared_rows_by_budget, with_sources,
 )
 from minklocpp.reporting.rows import (
     loss_weights, loss_weights_label, matches_published_v2, modality_dropout, uses_v2_backbone, uses_v2_recipe,
@@ -111,7 +111,8 @@ OXFORD_V2 = "96.3 vs 93.0 AR@1 on Oxford (the MinkLoc3Dv2 paper: batch 2048, LR 
 NOT_PUBLISHED_V2 = "— (the MinkLoc3Dv2 paper's Oxford 96.3 vs 93.0 is for its published recipe; this arm: {recipe})"
 # modality dropout against the multi-head loss (issue 26: MinkLoc++v2's remedy, CSIRO's M3GA-Wild recipe)
 DROPOUT_HELPS = "modality dropout helps the fused loss alone: with α = β = 0, dropout beats no dropout"
-DROPOUT_VS_MULTI_HEAD = "modality dropout with the fused loss alone (α = β = 0) beats the multi-head loss (α = 0.5, β = 0)"
+DROPOUT_VS_MULTI_HEAD = ("modality dropout with the fused loss alone (α = β = 0) beats the multi-head loss "
+                         "(α = 0.5, β = 0)")
 BOTH_VS_MULTI_HEAD = "modality dropout on top of the multi-head loss (α = 0.5, β = 0) beats the multi-head loss alone"
 DROPOUT_PAPER = "— (not in the paper; MinkLoc++v2 uses dropout at rate 0.667)"
 PAPER.update({DROPOUT_HELPS: DROPOUT_PAPER, DROPOUT_VS_MULTI_HEAD: DROPOUT_PAPER, BOTH_VS_MULTI_HEAD: DROPOUT_PAPER})
@@ -122,7 +123,8 @@ PP_V2_VS_V2 = "MinkLoc++ on the published v2 recipe beats MinkLoc3Dv2 on it"
 PP_V2_VS_PP = "MinkLoc++ on the published v2 recipe beats MinkLoc++"
 PAPER.update({V2_PUBLISHED: OXFORD_V2, PP_V2_VS_V2: "— (not in either paper)", PP_V2_VS_PP: "— (not in either paper)"})
 # the paper's procedure (Sec. III-B; minklocpp.reporting.procedure)
-PROCEDURE_HELPS = "the paper's procedure (Sec. III-B) helps: the weights it chooses beat the fused loss alone (α = β = 0)"
+PROCEDURE_HELPS = ("the paper's procedure (Sec. III-B) helps: the weights it chooses beat the fused loss alone "
+                   "(α = β = 0)")
 PROCEDURE_VS_PAPER = "the weights the procedure chooses beat the paper's (α = 0.5, β = 0)"
 PAPER.update({PROCEDURE_HELPS: "96.7 vs 94.4 AR@1 (Tab. III: the procedure chose α = 0.5, β = 0)",
               PROCEDURE_VS_PAPER: "— (the paper's weights are its procedure's choice on Oxford)"})
@@ -342,13 +344,15 @@ def _procedure_claims(runs: list[Run], margin: Callable[[Callable[[float], str],
             continue
         label = loss_weights_label(choice.weights)
         if choice.weights == other:
-            t = Test(f"{label} − {other_label}", None, f"the procedure chose {label}: the same runs, nothing to compare")
+            same = f"the procedure chose {label}: the same runs, nothing to compare"
+            t = Test(f"{label} − {other_label}", None, same)
             out.append(Claim(text, PAPER[text], BEATS, [t], _where(runs), context=choice.text()))
         elif not groups.get(choice.weights) or not groups.get(other):
             out.append(Claim(text, PAPER[text], BEATS, [], _where(runs),
                              pending=f"pending: step 3's arm {label} has no runs yet ({choice.text()})"))
         else:
-            claim = _beats(text, label, groups[choice.weights], "fused", other_label, groups[other], "fused", PAPER[text])
+            claim = _beats(text, label, groups[choice.weights], "fused", other_label, groups[other], "fused",
+                           PAPER[text])
             claim.extra = f"the procedure: {choice.diagnosis}; {choice.tuning}"
             out.append(claim)
     return out
@@ -521,7 +525,8 @@ def check_claims(tables: Mapping[str, list[Run]], baselines: list[Run], plans: I
                     raise ValueError(f"{plan.path}: the claim '{c.text}' of table '{name}' is not among the plan's claims")
                 c.planned_seeds = len(plan.seeds)
                 if not plan.complete:
-                    c.pending = f"pending: {plan.progress}" + (f"; {c.pending.removeprefix('pending: ')}" if c.pending else "")
+                    why = f"; {c.pending.removeprefix('pending: ')}" if c.pending else ""
+                    c.pending = f"pending: {plan.progress}{why}"
             if exploratory:
                 c.exploratory = _exploratory_text(name, exploratory)
         if plan is not None:
@@ -642,8 +647,8 @@ def claims_report(runs: list[Run], plans: list[Plan] | None = None) -> str:
     for dataset, tables in sorted(by_dataset.items()):
         queries = {res["num_queries"] for rs in tables.values() for r in rs for res in r.results.values()
                    if isinstance(res, dict) and "num_queries" in res}
-        claims = check_claims(tables, baselines_for(baselines, dataset, queries), [p for p in plans if p.dataset == dataset],
-                              procedure)
+        floor = baselines_for(baselines, dataset, queries)
+        claims = check_claims(tables, floor, [p for p in plans if p.dataset == dataset], procedure)
         if not claims:
             parts.append(f"### The paper's claims — {dataset or 'unknown dataset'}\n\nno claim can be checked: each compares "
                          "rows (modalities, loss weights, poolings, aggregations) not all run")

@@ -84,8 +84,10 @@ class Choice:
         if self.weights is None:
             return "step 3 waits for step 2"
         if self.weights in (DIAGNOSE_WEIGHTS, PAPER_WEIGHTS):
-            return (f"step 3: the chosen weights {loss_weights_label(self.weights)} are a comparison arm already "
-                    f"(trained by another converged table): nothing more to train")
+            return (
+                f"step 3: the chosen weights {loss_weights_label(self.weights)} are a comparison arm already "
+                f"(trained by another converged table): nothing more to train"
+            )
         return f"step 3: train {loss_weights_label(self.weights)} at preset=converged, seeds 1–5 ({TRAIN_TABLE})"
 
     def text(self) -> str:
@@ -106,22 +108,30 @@ def procedure_choice(runs: Mapping[str, list[Run]], plans: Mapping[str, Plan]) -
     plan, planned = _planned(plans, DIAGNOSE_TABLE, runs)
     arm = plan.arm(loss_weights_label(DIAGNOSE_WEIGHTS)) if plan else None
     if arm is None:
-        return Choice(f"step 1 has no plan: no '{loss_weights_label(DIAGNOSE_WEIGHTS)}' arm in a {DIAGNOSE_TABLE} "
-                      "plan", "step 2 waits for step 1")
+        return Choice(
+            f"step 1 has no plan: no '{loss_weights_label(DIAGNOSE_WEIGHTS)}' arm in a {DIAGNOSE_TABLE} plan",
+            "step 2 waits for step 1",
+        )
     zero = {int(r.seed): r for r in planned if loss_weights(r) == DIAGNOSE_WEIGHTS}
     if set(zero) != set(arm.seeds):
-        return Choice(f"step 1 (diagnose, {DIAGNOSE_TABLE}): {len(zero)} of {len(arm.seeds)} planned "
-                      f"{arm.row} runs done", "step 2 waits for step 1")
+        return Choice(
+            f"step 1 (diagnose, {DIAGNOSE_TABLE}): {len(zero)} of {len(arm.seeds)} planned {arm.row} runs done",
+            "step 2 waits for step 1",
+        )
     gaps = {s: overfitting_gap(r) for s, r in sorted(zero.items())}
     missing = [s for s, g in gaps.items() if g is None]
     if missing:
-        raise ValueError(f"{zero[missing[0]].path}: no active-triplet fractions in diagnostics.json, which step 1 "
-                         "of the procedure reads")
+        raise ValueError(
+            f"{zero[missing[0]].path}: no active-triplet fractions in diagnostics.json, which step 1 "
+            "of the procedure reads"
+        )
     mean = float(np.mean(list(gaps.values())))
     dominating = "image" if mean > 0 else "cloud"
-    diagnosis = (f"step 1 (diagnose, {DIAGNOSE_TABLE} {arm.row}, seeds {', '.join(map(str, gaps))}): RGB gap − 3D gap "
-                 f"{', '.join(f'{g:+.1f}' for g in gaps.values())}, mean {mean:+.1f} points: {MODALITY[dominating]} "
-                 f"dominates, so {TUNED[dominating]} is tuned")
+    diagnosis = (
+        f"step 1 (diagnose, {DIAGNOSE_TABLE} {arm.row}, seeds {', '.join(map(str, gaps))}): RGB gap − 3D gap "
+        f"{', '.join(f'{g:+.1f}' for g in gaps.values())}, mean {mean:+.1f} points: {MODALITY[dominating]} "
+        f"dominates, so {TUNED[dominating]} is tuned"
+    )
     choice = Choice(diagnosis, "", dominating, gaps=gaps)
     tune_plan, tuned = _planned(plans, TUNE_TABLE, runs)
     if tune_plan is None:
@@ -134,8 +144,11 @@ def procedure_choice(runs: Mapping[str, list[Run]], plans: Mapping[str, Plan]) -
         raise ValueError(f"{tune_plan.path}: no arm '{absent[0]}', which step 2 of the procedure needs")
     rows = []
     for w in wanted:
-        values = {int(r.seed): float(r.results["val_ar1_best"]) for r in tuned
-                  if loss_weights(r) == w and r.results.get("val_ar1_best") is not None}
+        values = {
+            int(r.seed): float(r.results["val_ar1_best"])
+            for r in tuned
+            if loss_weights(r) == w and r.results.get("val_ar1_best") is not None
+        }
         rows.append(TuningRow(w, values))
     choice.rows = rows
     done = sum(len(r.values) for r in rows)
@@ -145,9 +158,11 @@ def procedure_choice(runs: Mapping[str, list[Run]], plans: Mapping[str, Plan]) -
         return choice
     best = max(rows, key=lambda r: (round(r.mean, 9), -max(r.weights)))  # a tie goes to the smaller weight
     choice.weights = best.weights
-    choice.tuning = (f"step 2 (tune {TUNED[dominating]} on validation, {TUNE_TABLE}): best validation AR@1 "
-                     + ", ".join(f"{loss_weights_label(r.weights)} {r.mean:.1f}" for r in rows)
-                     + f": {loss_weights_label(best.weights)} is chosen")
+    choice.tuning = (
+        f"step 2 (tune {TUNED[dominating]} on validation, {TUNE_TABLE}): best validation AR@1 "
+        + ", ".join(f"{loss_weights_label(r.weights)} {r.mean:.1f}" for r in rows)
+        + f": {loss_weights_label(best.weights)} is chosen"
+    )
     return choice
 
 
@@ -162,7 +177,9 @@ def check_procedure_plan(plan: Plan, choice: Choice) -> None:
     if not extra:
         return
     if choice.weights is None:
-        raise ValueError(f"{plan.path}: arm '{extra[0]}' was added before step 2 of the procedure chose ({choice.tuning})")
+        raise ValueError(
+            f"{plan.path}: arm '{extra[0]}' was added before step 2 of the procedure chose ({choice.tuning})"
+        )
     wanted = loss_weights_label(choice.weights)
     if extra != [wanted]:
         raise ValueError(f"{plan.path}: step 3 trains only the weights step 2 chose ({wanted}), not {extra}")

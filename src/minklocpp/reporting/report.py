@@ -149,10 +149,14 @@ def table_active_counts(runs: list[Run]) -> str:
     groups = by_loss_weights(runs)
     rows = []
     for (a, b), rs in sorted(groups.items()):
-        rows.append([f"{a:g}", f"{b:g}"] + [_count_cell(rs, "train", h) for h, _ in COUNT_HEADS] + [_count_gap(rs, "train")]
-                    + [_count_cell(rs, "val", h) for h, _ in COUNT_HEADS] + [_count_gap(rs, "val"), str(len(rs))])
-    header = (["α", "β"] + [f"train {n}" for _, n in COUNT_HEADS] + ["train RGB−PC"] + [f"val {n}" for _, n in COUNT_HEADS]
-              + ["val RGB−PC", "runs"])
+        cells = [f"{a:g}", f"{b:g}"]
+        for split in ("train", "val"):
+            cells += [_count_cell(rs, split, h) for h, _ in COUNT_HEADS] + [_count_gap(rs, split)]
+        rows.append(cells + [str(len(rs))])
+    header = ["α", "β"]
+    for split in ("train", "val"):
+        header += [f"{split} {n}" for _, n in COUNT_HEADS] + [f"{split} RGB−PC"]
+    header.append("runs")
     note = ("Active triplets as the paper's Tab. III counts them: the number of mined triplets with non-zero loss per "
             "batch, the mean over the last epoch's batches (the authors' logged epoch mean), mean ± std over seeds, "
             "of the triplets mined per batch (one per anchor: the batch size), and the active fraction; RGB−PC: the "
@@ -298,11 +302,11 @@ def table_recipes(runs: list[Run], baselines: list[Run] | None = None) -> str:
                          f"{b.results[head]['ar1']:.1f}", "—", "—"])
     note = ("AR@1: the model's own descriptor (fused for the multimodal models), mean ± std [95 % CI] over the runs; paired "
             "comparisons: this model minus the named one, " + PAIRED_NOTE + " The v2 backbone: the wider ECA-FPN; the v2 "
-            "training: truncated Smooth-AP on fixed batches (docs/minkloc3dv2.md). recipe: the batch (growing on active "
-            "triplets to its limit, or fixed; the staged backward's chunks), the elements of one place per group of the "
-            "sampler (pairs: 2), the learning rate and whether the descriptors are L2-normalised (unit) or raw. None of "
-            "these rows is the published MinkLoc3Dv2 recipe (batch 2048 at LR 1e-3): Oxford's numbers are shown beside "
-            "the rows that follow it (the table of `recipes_v2_converged`).")
+            "training: truncated Smooth-AP on fixed batches (docs/minkloc3dv2.md). recipe: the batch (growing on "
+            "active triplets to its limit, or fixed; the staged backward's chunks), the elements of one place per "
+            "group of the sampler (pairs: 2), the learning rate and whether the descriptors are L2-normalised (unit) "
+            "or raw. None of these rows is the published MinkLoc3Dv2 recipe (batch 2048 at LR 1e-3): Oxford's "
+            "numbers are shown beside the rows that follow it (the table of `recipes_v2_converged`).")
     return _md(["model", "recipe", "AR@1%", "AR@1", "paired comparison", "runs"], rows) + "\n\n" + note
 
 
@@ -345,26 +349,27 @@ def table_recipes_v2(runs: list[Run], baselines: list[Run] | None = None) -> str
         oxford = (f"{OXFORD_PUBLISHED[name]}, MinkLoc3D {OXFORD_PUBLISHED['MinkLoc3D']} (published: batch 2048, raw "
                   "descriptors, 400 epochs)" if published and name in OXFORD_PUBLISHED else "—")
         plateau = mean_std(plateau_gain(r.history) for r in rs if r.history)
-        rows.append([label, mean_std(_primary(r)["ar1p"] for r in rs), str(ar1_summary(rs, head)), "; ".join(against) or "—",
-                     plateau, oxford, str(len(rs))])
+        rows.append([label, mean_std(_primary(r)["ar1p"] for r in rs), str(ar1_summary(rs, head)),
+                     "; ".join(against) or "—", plateau, oxford, str(len(rs))])
     best = best_baselines(baselines or [])
     for head in ("cloud", "fused"):
         if head in best:
             b = best[head]
-            rows.append([f"training-free {head} ({baseline_name(b)})", f"{b.results[head]['ar1p']:.1f}", f"{b.results[head]['ar1']:.1f}",
-                         "—", "—", "—", "—"])
+            rows.append([f"training-free {head} ({baseline_name(b)})", f"{b.results[head]['ar1p']:.1f}",
+                         f"{b.results[head]['ar1']:.1f}", "—", "—", "—", "—"])
     note = ("Each row: the model and its recipe (the batch, fixed or growing on active triplets, and the staged "
-            "backward's chunks; the elements of one place per sampler group; the learning rate; L2-normalised (unit) or "
-            "raw descriptors). AR@1: the model's own descriptor, mean ± std [95 % CI] over the runs; paired comparisons: "
-            "this row minus the named one, " + PAIRED_NOTE + " Oxford: the MinkLoc3Dv2 paper's AR@1, shown only beside a "
-            "row trained with the published recipe as far as this machine goes (the v2 loss and backbone, a fixed batch of "
-            "≥ 128 through the staged backward, LR 1e-3, several positives per anchor, unit descriptors), with MinkLoc3D's "
-            "Oxford AR@1 on its own recipe; the published batch is 2048 with raw descriptors, which do not learn on this "
-            "benchmark (docs/minkloc3dv2.md). val gain, last 20 %: the best validation AR@1 of the last 20 % of the epochs "
-            "minus the best before them (history.json), mean ± std over the runs: above 1 point a run had not reached its "
-            "plateau.")
-    return (_md(["model (recipe)", "AR@1%", "AR@1", "paired comparison", "val gain, last 20 %", "Oxford AR@1 (published)", "runs"], rows)
-            + "\n\n" + note)
+            "backward's chunks; the elements of one place per sampler group; the learning rate; L2-normalised (unit) "
+            "or raw descriptors). AR@1: the model's own descriptor, mean ± std [95 % CI] over the runs; paired "
+            "comparisons: this row minus the named one, " + PAIRED_NOTE + " Oxford: the MinkLoc3Dv2 paper's AR@1, "
+            "shown only beside a row trained with the published recipe as far as this machine goes (the v2 loss and "
+            "backbone, a fixed batch of ≥ 128 through the staged backward, LR 1e-3, several positives per anchor, "
+            "unit descriptors), with MinkLoc3D's Oxford AR@1 on its own recipe; the published batch is 2048 with raw "
+            "descriptors, which do not learn on this benchmark (docs/minkloc3dv2.md). val gain, last 20 %: the best "
+            "validation AR@1 of the last 20 % of the epochs minus the best before them (history.json), mean ± std "
+            "over the runs: above 1 point a run had not reached its plateau.")
+    header = ["model (recipe)", "AR@1%", "AR@1", "paired comparison", "val gain, last 20 %", "Oxford AR@1 (published)",
+              "runs"]
+    return _md(header, rows) + "\n\n" + note
 
 
 def table_dropout(runs: list[Run]) -> str:
@@ -376,17 +381,20 @@ def table_dropout(runs: list[Run]) -> str:
     ref_label = f"no dropout, {loss_weights_label(PAPER_LOSS_WEIGHTS)}"
     ref = by_row.get(ref_label)
     rows = []
-    for label, rs in sorted(by_row.items(), key=lambda kv: (modality_dropout(kv[1][0]) is not None, loss_weights(kv[1][0]))):
+    for label, rs in sorted(by_row.items(), key=lambda kv: (modality_dropout(kv[1][0]) is not None,
+                                                            loss_weights(kv[1][0]))):
         vs = "reference" if label == ref_label else comparison_cell(rs, "fused", ref, "fused") if ref else "—"
         rows.append([label, str(ar1_summary(rs, "fused")), vs,
                      mean_std(r.results["cloud"]["ar1"] if r.results.get("cloud") else None for r in rs),
-                     mean_std(r.results["image"]["ar1"] if r.results.get("image") else None for r in rs), verdicts(rs), str(len(rs))])
+                     mean_std(r.results["image"]["ar1"] if r.results.get("image") else None for r in rs),
+                     verdicts(rs), str(len(rs))])
     note = ("Modality dropout (MinkLoc++v2's remedy for a dominating modality, `model.modality_dropout`): in training, "
             "each sample loses one modality from the fused descriptor with the given probability. AR@1: the fused "
-            "descriptor, mean ± std [95 % CI]; paired against the multi-head loss without dropout (the paper's α = 0.5, "
-            "β = 0), " + PAIRED_NOTE + " AR@1 D_PC / D_RGB: each branch's own descriptor of the same models. dominating: "
-            "the diagnostics' verdict and in how many runs.")
-    return _md(["row", "AR@1", "vs " + ref_label, "AR@1 D_PC", "AR@1 D_RGB", "dominating", "runs"], rows) + "\n\n" + note
+            "descriptor, mean ± std [95 % CI]; paired against the multi-head loss without dropout (the paper's "
+            "α = 0.5, β = 0), " + PAIRED_NOTE + " AR@1 D_PC / D_RGB: each branch's own descriptor of the same models. "
+            "dominating: the diagnostics' verdict and in how many runs.")
+    header = ["row", "AR@1", "vs " + ref_label, "AR@1 D_PC", "AR@1 D_RGB", "dominating", "runs"]
+    return _md(header, rows) + "\n\n" + note
 
 
 def table_procedure_sweep(runs: list[Run]) -> str:
@@ -396,11 +404,12 @@ def table_procedure_sweep(runs: list[Run]) -> str:
     for (a, b), rs in sorted(by_loss_weights(runs).items(), key=lambda kv: (kv[0][1] > 0, kv[0])):
         rs = sorted(rs, key=lambda r: int(r.seed))
         rows.append([f"{a:g}", f"{b:g}", mean_std(r.results.get("val_ar1_best") for r in rs),
-                     ", ".join(f"{float(r.results['val_ar1_best']):.1f}" if r.results.get("val_ar1_best") is not None else "—"
-                               for r in rs),
+                     ", ".join(f"{float(r.results['val_ar1_best']):.1f}"
+                               if r.results.get("val_ar1_best") is not None else "—" for r in rs),
                      str(ar1_summary(rs, "fused")), str(len(rs))])
-    note = ("val AR@1: the best validation AR@1 of the fused descriptor over the epochs (`results.json` val_ar1_best), mean "
-            "± std over seeds and per seed; the procedure chooses by it (docs/statistics.md). test AR@1: shown, not used.")
+    note = ("val AR@1: the best validation AR@1 of the fused descriptor over the epochs (`results.json` "
+            "val_ar1_best), mean ± std over seeds and per seed; the procedure chooses by it (docs/statistics.md). "
+            "test AR@1: shown, not used.")
     return _md(["α", "β", "val AR@1 (objective)", "per seed", "test AR@1", "runs"], rows) + "\n\n" + note
 
 
@@ -683,7 +692,8 @@ def with_sources(tables: Mapping[str, list[Run]], plans: Iterable[Plan]) -> dict
     return out
 
 
-def planned_tables(by_table: Mapping[tuple[str, str], list[Run]], plans: list[Plan]) -> dict[tuple[str, str], list[Run]]:
+def planned_tables(by_table: Mapping[tuple[str, str], list[Run]],
+                   plans: list[Plan]) -> dict[tuple[str, str], list[Run]]:
     """(table, dataset) -> runs, with the rows shared between tables of one budget (`shared_rows_by_budget`) and the
     planned arms' runs from other tables (`with_sources`), per dataset."""
     out = dict(by_table)
@@ -698,7 +708,8 @@ def choice_of(tables: Mapping[tuple[str, str], list[Run]], plans: list[Plan]) ->
     """The paper's procedure's steps 1 and 2 (`procedure.procedure_choice`) from the planned tables, with step 3's
     plan checked against the choice (`procedure.check_procedure_plan`)."""
     by_name = {p.table: p for p in plans}
-    choice = procedure_choice({t: rs for (t, d), rs in tables.items() if by_name.get(t) and by_name[t].dataset == d}, by_name)
+    planned = {t: rs for (t, d), rs in tables.items() if by_name.get(t) and by_name[t].dataset == d}
+    choice = procedure_choice(planned, by_name)
     if TRAIN_TABLE in by_name:
         check_procedure_plan(by_name[TRAIN_TABLE], choice)
     return choice
@@ -762,7 +773,8 @@ def report(runs: list[Run], plans: list[Plan] | None = None) -> str:
     for p in plans:
         if not by_table.get((p.table, p.dataset)):
             title = TABLES.get(p.table, (p.table, None))[0]
-            title = title.format(epochs=f"{p.epochs} epochs" if p.epochs else "epochs per plan") if "{epochs}" in title else title
+            if "{epochs}" in title:
+                title = title.format(epochs=f"{p.epochs} epochs" if p.epochs else "epochs per plan")
             text = (f"### {title} — {p.dataset}, {p.budget}: planned, {p.progress}\n\n"
                     f"The plan, its arms and their commands: `{Path(os.path.relpath(p.path))}`.")
             if procedure is not None and p.table in (TUNE_TABLE, TRAIN_TABLE):
