@@ -122,7 +122,7 @@ def test_plans_are_found_beside_the_runs_folders_and_shown_in_the_tables(tmp_pat
     assert "Exploratory runs, beyond the plan" in text and "| RGB + 3D | 4 |" in text
     assert "converged (preset=converged): planned, 0 of 6 planned runs done" in text
     claims = claims_report(runs, plans)
-    assert "| RGB + 3D beats 3D only | 96.7 vs 94.5 AR@1 (Tab. IV) | holds | pending | — |" in claims
+    assert "| RGB + 3D beats 3D only | 96.7 vs 94.5 AR@1 (Tab. IV) | holds | pending (0 of 6 planned runs done) | — |" in claims
 
 
 def test_the_committed_plans_load_and_name_the_converged_tables():
