@@ -51,8 +51,9 @@ def test_allowed_overrides_are_applied_and_recorded(tiny_pnv, work, tmp_path):
 def test_a_changed_architecture_gives_a_readable_error_not_a_state_dict_error(tiny_pnv, work, tmp_path):
     run_dir = copy_run(unfinished_run(tiny_pnv, work), tmp_path / "run")
     config_before = digest(run_dir / ".hydra" / "config.yaml")
-    proc = run("train.py", common(tiny_pnv, work) + [f"hydra.run.dir={tmp_path / 'launch'}", f"ckpt_path={run_dir}",
-                                                      "resume_allow_overrides=true", "model.cloud_dim=64"])
+    # refused before the trainer is built (tasks/train.py: check_weights_fit): in this process
+    proc = refused_here("train.py", common(tiny_pnv, work) + [f"hydra.run.dir={tmp_path / 'launch'}", f"ckpt_path={run_dir}",
+                                                               "resume_allow_overrides=true", "model.cloud_dim=64"])
     out = failed(proc)
     assert "does not fit the model of this config" in out and "model.cloud_dim" in out
     assert "size mismatch" not in out and "Error(s) in loading state_dict" not in out
