@@ -734,6 +734,28 @@ def _exploratory_table(table: str, runs: list[Run]) -> str:
     return _md(["row", "seeds", "AR@1"], body)
 
 
+PLATEAU_POINTS = 1.0  # preset=converged's criterion (docs/learning.md): the last 20 % of epochs gain < 1 point
+
+
+def plateau_line(table: str, runs: list[Run]) -> str:
+    """One line per table: per row, how many seeds meet the plateau criterion (the best validation AR@1 of the
+    last 20 % of epochs at most ``PLATEAU_POINTS`` above the best before), with each seed's gain."""
+    rows: dict[str, list[tuple[int, float]]] = defaultdict(list)
+    for r in runs:
+        gain = plateau_gain(r.history) if r.history else None
+        if gain is not None:
+            rows[row_of(table, r)].append((int(r.seed) if r.seed is not None else 0, gain))
+    if not rows:
+        return ""
+    parts = []
+    for label, gains in sorted(rows.items()):
+        met = sum(g <= PLATEAU_POINTS for _, g in gains)
+        each = ", ".join(f"seed {s}: {g:+.1f}" for s, g in sorted(gains))
+        parts.append(f"{label} {met} of {len(gains)} ({each})")
+    return (f"Plateau (validation AR@1 of the last 20 % of the epochs at most {PLATEAU_POINTS:g} point above the best "
+            "before; a seed that misses it was still learning at the end of its budget): " + "; ".join(parts) + ".")
+
+
 def report(runs: list[Run], plans: list[Plan] | None = None) -> str:
     """Markdown: one section per table found among the runs (datasets kept apart), each followed by the
     training-free baselines of its dataset and test set. A table with a plan (``plans``, default `find_plans`)
@@ -760,6 +782,8 @@ def report(runs: list[Run], plans: list[Plan] | None = None) -> str:
         queries = {res["num_queries"] for r in rs for k, res in r.results.items() if isinstance(res, dict) and "num_queries" in res}
         floor = baselines_for(baselines, dataset, queries)
         body = fn(planned, floor) if fn in TABLES_WITH_FLOOR else fn(planned)
+        if plan is not None and plan.preset == "converged" and (line := plateau_line(table, planned)):
+            body += "\n\n" + line
         if exploratory:
             body += ("\n\nExploratory runs, beyond the plan (in no comparison above):\n\n"
                      + _exploratory_table(table, exploratory))
