@@ -206,3 +206,28 @@ def test_report_hook_keeps_the_other_runs_apart(runs):
         text.startswith("OTHER TABLES\n") and "Localisation per condition (paper Tab. VII) — synthetic_seasons" in text
     )
     assert tables_with_conditions([r for r in runs if r.path.name == "plain"], report) == "OTHER TABLES\n"
+
+
+def test_the_plan_beside_the_table_lists_progress_and_per_seed_differences(tmp_path):
+    """A plan in the runs' folder: its progress, what is trained but not evaluated, the planned seeds' differences."""
+    rng = np.random.default_rng(1)
+    folder = tmp_path / "conditions"
+    for row, rates in RATES.items():
+        for seed in (1, 2, 3):
+            _write(folder, f"{PRIMARY[row]}_s{seed}", _result(PRIMARY[row], rates, seed, rng))
+    arms = [
+        {"row": "RGB", "overrides": "x", "from": {"table": "m", "row": "RGB"}, "done": [1, 2, 3, 4]},
+        {"row": "3D", "overrides": "x", "from": {"table": "m", "row": "3D"}, "done": [1, 2]},
+        {"row": "RGB + 3D", "overrides": "x", "from": {"table": "m", "row": "RGB + 3D"}, "done": [1, 2, 3]},
+    ]
+    plan = {"table": "conditions", "dataset": "synthetic_seasons", "budget": "b", "preset": "p", "seeds": [1, 2, 3, 4],
+            "arms": arms, "claims": [{"text": t} for t in (DAY_CLAIM, RAIN_CLAIM, NIGHT_CLAIM)]}
+    (folder / "plan.yaml").write_text(yaml.safe_dump(plan, allow_unicode=True))
+    runs = find_runs([folder])
+    table = conditions_table(runs)
+    assert "Plan: `plan.yaml` of this folder, b, planned seeds 1, 2, 3, 4: 9 of 12 planned runs done" in table
+    assert "RGB: trained 1, 2, 3, 4, evaluated here 1, 2, 3; 3D: trained 1, 2, evaluated here 1, 2, 3" in table
+    assert "Trained, not yet evaluated here: RGB seed 4." in table
+    (day, _, _) = conditions_claims(runs, seeds=[1, 2, 3, 4])
+    diffs = ", ".join(f"seed {s} {d:+.1f}" for s, d in sorted(day.tests[0].per_seed.items()))
+    assert f"- {DAY_CLAIM} (paper: {day.paper}) — RGB + 3D − RGB: {diffs}; RGB + 3D − 3D:" in table

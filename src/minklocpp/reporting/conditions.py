@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from minklocpp.reporting.plans import Plan, find_plans
 from minklocpp.reporting.runs import Run
 from minklocpp.reporting.statistics import Hits, PairKey
 
@@ -65,6 +66,7 @@ PAPER_CLAIMS = {
     NIGHT_CLAIM: "night: MinkLoc3D 86.1, MinkLoc++ 80.6 vs DenseVLAD 19.9, NetVLAD 15.5",
 }
 BEST, POSITIVE = "best", "positive"  # the rules of minklocpp.reporting.claims a claim's tests combine by
+PLAN_TABLE = "conditions"  # the ``table`` of this table's plan (docs/results/conditions/plan.yaml)
 
 
 # --------------------------------------------------------------------------- reading the runs
@@ -165,8 +167,37 @@ def conditions_table(runs: Sequence[Run]) -> str:
     parts = []
     for dataset in sorted({str(r.results.get("dataset", "")) for r in runs}):
         rs = [r for r in runs if str(r.results.get("dataset", "")) == dataset]
-        parts.append(_dataset_table(dataset, rs))
+        plan = next((p for p in find_plans(rs) if p.table == PLAN_TABLE and p.dataset == dataset), None)
+        parts.append(_dataset_table(dataset, rs) + ("\n\n" + plan_text(plan, rs) if plan else ""))
     return "\n\n".join(parts)
+
+
+def plan_text(plan: Plan, runs: Sequence[Run]) -> str:
+    """Markdown: the plan's progress and each claim's per-seed differences over its planned seeds (no verdict: the
+    claims table decides them once every arm has every seed)."""
+    held: dict[str, set[int]] = defaultdict(set)
+    for r in runs:
+        seed = seed_of(r)
+        arm = plan.arm(row_label(r)) if not _baseline(r) else None
+        if arm is not None and seed in arm.seeds:
+            held[arm.row].add(seed)
+    seeds = lambda xs: ", ".join(map(str, sorted(xs))) or "none"  # noqa: E731
+    rows = "; ".join(f"{a.row}: trained {seeds(a.done)}, evaluated here {seeds(held[a.row])}" for a in plan.arms)
+    todo = [f"{a.row} seed {s}" for a in plan.arms for s in sorted(set(a.done) - held[a.row])]
+    lines = [f"Plan: `{plan.path.name}` of this folder, {plan.budget}, planned seeds {seeds(plan.seeds)}: "
+             f"{plan.progress} (its done lists, recorded by src/plan.py when the source table archives a training "
+             f"run). {rows}."
+             + (f" Trained, not yet evaluated here: {', '.join(todo)}." if todo else "")
+             + " Per-seed differences in localised % over the planned seeds evaluated here (verdicts once the plan "
+             "is done):"]
+    for claim in conditions_claims(runs, seeds=plan.seeds, dataset=plan.dataset):
+        if claim.missing:
+            tests = "; ".join(claim.missing)
+        else:
+            tests = "; ".join(f"{t.label}: " + ", ".join(f"seed {s} {d:+.1f}" for s, d in sorted(t.per_seed.items()))
+                              for t in claim.tests)
+        lines.append(f"- {claim.text} (paper: {claim.paper}) — {tests}")
+    return "\n".join(lines)
 
 
 def _dataset_table(dataset: str, runs: list[Run]) -> str:
@@ -372,7 +403,7 @@ def conditions_claims(
 
     def need(*labels: str, conds: Sequence[str] = ()) -> tuple[str, ...]:
         missing = tuple(f"no {lab} runs" for lab in labels if not rows.get(lab))
-        return missing + (("no such conditions",) if not conds else ())
+        return missing or (("no such conditions",) if not conds else ())
 
     out = []
     miss = need("RGB + 3D", "RGB", "3D", conds=day_dry)
