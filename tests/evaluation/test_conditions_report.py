@@ -145,7 +145,9 @@ def test_the_three_claims_give_per_seed_paired_differences(runs):
     # planned seeds only; a row missing is named
     assert set(conditions_claims(runs, seeds=[1, 2])[0].tests[0].per_seed) == {1, 2}
     rgb_less = [r for r in runs if r.results.get("primary") != "image" or "baseline" in r.results]
-    assert conditions_claims(rgb_less)[0].missing == ("no RGB runs",) and conditions_claims(rgb_less)[1].tests
+    partial = conditions_claims(rgb_less)
+    assert partial[0].missing == ("no RGB runs",) and [t.label for t in partial[0].tests] == ["RGB + 3D − 3D"]
+    assert partial[1].tests and not partial[1].missing and not partial[2].tests
 
 
 def test_other_queries_cannot_be_paired(runs):

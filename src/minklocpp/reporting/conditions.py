@@ -191,11 +191,9 @@ def plan_text(plan: Plan, runs: Sequence[Run]) -> str:
              + " Per-seed differences in localised % over the planned seeds evaluated here (verdicts once the plan "
              "is done):"]
     for claim in conditions_claims(runs, seeds=plan.seeds, dataset=plan.dataset):
-        if claim.missing:
-            tests = "; ".join(claim.missing)
-        else:
-            tests = "; ".join(f"{t.label}: " + ", ".join(f"seed {s} {d:+.1f}" for s, d in sorted(t.per_seed.items()))
-                              for t in claim.tests)
+        parts = [f"{t.label}: " + ", ".join(f"seed {s} {d:+.1f}" for s, d in sorted(t.per_seed.items()))
+                 for t in claim.tests]
+        tests = "; ".join(parts + [f"({m})" for m in claim.missing])
         lines.append(f"- {claim.text} (paper: {claim.paper}) — {tests}")
     return "\n".join(lines)
 
@@ -380,7 +378,7 @@ def conditions_claims(
 ) -> list[ConditionClaim]:
     """The three claims of Tab. VII from the learned conditions runs of one dataset (``dataset``: default the only
     one), on the planned ``seeds`` only when given (a plan's). A claim whose rows are not all run lists what is
-    missing instead of its tests.
+    missing (``missing``: it cannot be decided) beside the tests its present rows allow.
 
     1. day but rain: RGB + 3D − RGB and RGB + 3D − 3D over the day conditions other than rain (paired per query);
     2. rain: the 3D row's mean localised % over the other day conditions minus its rain % (per seed);
@@ -401,32 +399,21 @@ def conditions_claims(
     day, night = conditions_of(learned) if learned else ([], [])
     day_dry = [c for c in day if c != "rain"]
 
-    def need(*labels: str, conds: Sequence[str] = ()) -> tuple[str, ...]:
-        missing = tuple(f"no {lab} runs" for lab in labels if not rows.get(lab))
-        return missing or (("no such conditions",) if not conds else ())
+    def paired(a: str, b: str, conds: Sequence[str]) -> list[PairedTest]:
+        return [_paired(f"{a} − {b}", rows[a], rows[b], conds)] if rows.get(a) and rows.get(b) and conds else []
 
-    out = []
-    miss = need("RGB + 3D", "RGB", "3D", conds=day_dry)
-    tests = (
-        ()
-        if miss
-        else (
-            _paired("RGB + 3D − RGB", rows["RGB + 3D"], rows["RGB"], day_dry),
-            _paired("RGB + 3D − 3D", rows["RGB + 3D"], rows["3D"], day_dry),
-        )
-    )
-    out.append(ConditionClaim(DAY_CLAIM, PAPER_CLAIMS[DAY_CLAIM], BEST, tests, miss))
-    miss = need("3D", conds=day_dry if "rain" in day else ())
-    tests = () if miss else (_within("3D: other day conditions − rain", rows["3D"], day_dry, ["rain"]),)
-    out.append(ConditionClaim(RAIN_CLAIM, PAPER_CLAIMS[RAIN_CLAIM], POSITIVE, tests, miss))
-    miss = need("3D", "RGB + 3D", "RGB", conds=night)
-    tests = (
-        ()
-        if miss
-        else (
-            _paired("3D − RGB", rows["3D"], rows["RGB"], night),
-            _paired("RGB + 3D − RGB", rows["RGB + 3D"], rows["RGB"], night),
-        )
-    )
-    out.append(ConditionClaim(NIGHT_CLAIM, PAPER_CLAIMS[NIGHT_CLAIM], BEST, tests, miss))
-    return out
+    def missing(labels: Sequence[str], conds: Sequence[str]) -> tuple[str, ...]:
+        absent = tuple(f"no {lab} runs" for lab in labels if not rows.get(lab))
+        return absent or (("no such conditions",) if not conds else ())
+
+    rain_ok = "rain" in day and bool(day_dry) and bool(rows.get("3D"))
+    rain = [_within("3D: other day conditions − rain", rows["3D"], day_dry, ["rain"])] if rain_ok else []
+    claims = [
+        (DAY_CLAIM, BEST, paired("RGB + 3D", "RGB", day_dry) + paired("RGB + 3D", "3D", day_dry),
+         missing(("RGB + 3D", "RGB", "3D"), day_dry)),
+        (RAIN_CLAIM, POSITIVE, rain,
+         missing(("3D",), day_dry if "rain" in day else ())),
+        (NIGHT_CLAIM, BEST, paired("3D", "RGB", night) + paired("RGB + 3D", "RGB", night),
+         missing(("3D", "RGB + 3D", "RGB"), night)),
+    ]
+    return [ConditionClaim(text, PAPER_CLAIMS[text], rule, tuple(tests), miss) for text, rule, tests, miss in claims]
