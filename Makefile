@@ -31,7 +31,7 @@ figures: $(STAMP)
 
 # The README's ablation tables and the claims table, regenerated from the run summaries committed under
 # docs/results/ (docs/results/README.md says which sweep made each and how to add runs).
-RESULTS ?= docs/results/modality docs/results/loss_weights docs/results/shortcut docs/results/optuna docs/results/pooling docs/results/aggregation docs/results/recipes docs/results/recipes_converged docs/results/modality_converged docs/results/loss_weights_converged docs/results/dropout_converged docs/results/recipes_v2_converged docs/results/procedure_sweep docs/results/procedure_converged
+RESULTS ?= docs/results/modality docs/results/loss_weights docs/results/shortcut docs/results/optuna docs/results/pooling docs/results/aggregation docs/results/recipes docs/results/recipes_converged docs/results/modality_converged docs/results/loss_weights_converged docs/results/dropout_converged docs/results/recipes_v2_converged docs/results/procedure_sweep docs/results/procedure_converged docs/results/conditions
 tables: $(STAMP)
 	$(PY) src/report.py $(RESULTS) --baselines docs/results/baselines --out docs/results/tables.md
 	$(PY) src/report.py $(RESULTS) --baselines docs/results/baselines --claims --out docs/results/claims.md

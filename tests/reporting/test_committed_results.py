@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 
 from minklocpp.reporting.claims import claims_report
+from minklocpp.reporting.conditions import tables_with_conditions
 from minklocpp.reporting.report import report
 from minklocpp.reporting.runs import find_runs
 
@@ -35,7 +36,8 @@ def runs():
 
 
 def test_committed_tables_and_claims_are_what_the_committed_runs_give(runs):
-    assert (RESULTS / "tables.md").read_text() == report(runs), "docs/results/tables.md is stale: run `make tables`"
+    tables = tables_with_conditions(runs, report)  # src/report.py's tables: Tab. VII after the others
+    assert (RESULTS / "tables.md").read_text() == tables, "docs/results/tables.md is stale: run `make tables`"
     assert (RESULTS / "claims.md").read_text() == claims_report(runs), "docs/results/claims.md is stale: run `make tables`"
 
 

@@ -1,0 +1,5 @@
+- baseline=scan_context
+- data=synthetic_seasons
+- eval/protocol=conditions
+- tune=False
+- threads=1

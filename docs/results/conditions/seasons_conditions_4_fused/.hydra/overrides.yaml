@@ -1,0 +1,5 @@
+- baseline=fused
+- data=synthetic_seasons
+- eval/protocol=conditions
+- tune=False
+- threads=1
