@@ -27,6 +27,7 @@ from __future__ import annotations
 import hashlib
 import os
 import platform
+import sys
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -54,9 +55,10 @@ _unavailable: str | None = None  # why the kernels cannot be built here, once th
 
 
 def source_hash() -> str:
-    """The first 12 hex digits of the SHA-256 of the kernels' sources and flags (names their build and the auto
-    cache)."""
-    digest = hashlib.sha256(" ".join(CFLAGS + LDFLAGS).encode())
+    """The first 12 hex digits of the SHA-256 of the kernels' sources, flags and the Python environment (names
+    their build and the auto cache). The environment (``sys.prefix``) is in it because the build command holds
+    that environment's torch include path: two virtualenvs sharing one build folder rebuilt it on every switch."""
+    digest = hashlib.sha256(" ".join((*CFLAGS, *LDFLAGS, sys.prefix)).encode())
     for path in SOURCES:
         digest.update(path.read_bytes())
     return digest.hexdigest()[:12]
