@@ -36,3 +36,35 @@ diagnostics:
 history:
   _target_: minklocpp.training.history.EpochHistory
   output_dir: ${paths.output_dir}
+# what TensorBoard shows beyond scalars (minklocpp/training/views.py, docs/tensorboard.md): the run as a row of
+# the HPARAMS tab, retrieval galleries (validation every N epochs, test), the test set's failure map and the
+# embedding projector
+views:
+  _target_: minklocpp.training.views.TensorBoardViews
+  _convert_: all
+  # the config groups chosen, read from the run's own record of its composition
+  choices_file: ${paths.output_dir}/.hydra/hydra.yaml
+  choices: [preset, experiment, data, modality, cloud_backbone, cloud_pooling, image_pooling, fusion,
+            modality_dropout, loss]
+  # the values compared (plain values; an image size [H, W] is shown as text)
+  hparams:
+    alpha: ${oc.select:loss.alpha,null}
+    beta: ${oc.select:loss.beta,null}
+    points: ${data.loader.num_points}
+    max_points: ${data.loader.max_points}
+    voxel: ${data.loader.quantization_step}
+    image_size: ${data.loader.train_image_transform.size}
+    lr: ${optimizer.lr}
+    lr_image: ${oc.select:module.lr_overrides.image,null}
+    batch_size: ${data.loader.batch_size}
+    epochs: ${trainer.max_epochs}
+    seed: ${seed}
+  # validation gallery after every N-th epoch (0: never); queries per gallery (fixed by their identity)
+  gallery_every_n_epochs: 5
+  gallery_queries: 8
+  test_gallery_queries: 8
+  failure_map: true
+  projector: true
+  # a larger test set shows this many elements in the projector, chosen by identity
+  projector_max_elements: 2000
+  sprite_px: 32

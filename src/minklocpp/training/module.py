@@ -99,6 +99,10 @@ class PlaceRecognitionModule(L.LightningModule):
         self._metric: PlaceRecognitionMetric | None = None
         self.best_val_ar1 = float("-inf")
         self.last_results: dict[str, RecallResult] = {}
+        # a callback that draws retrievals (training/views.py) sets this on every process for the epochs it
+        # draws; the validation descriptors and their layout then stay in last_val_descriptors after the epoch
+        self.keep_val_descriptors = False
+        self.last_val_descriptors: tuple[dict[str, np.ndarray], EvalLayout] | None = None
 
     def forward(self, batch: Batch):  # noqa: ANN201
         return self.net(batch)
@@ -213,6 +217,7 @@ class PlaceRecognitionModule(L.LightningModule):
 
     def on_validation_epoch_start(self) -> None:
         self.stats["val"].reset()
+        self.last_val_descriptors = None
         layouts = self.trainer.datamodule.layouts
         self._metric = self._new_metric("val", self.trainer.limit_val_batches) if "val" in layouts else None
 
@@ -230,6 +235,8 @@ class PlaceRecognitionModule(L.LightningModule):
         if self._metric is None or self.trainer.sanity_checking:
             return
         results = self._metric.compute()
+        if self.keep_val_descriptors:  # synchronises: every process takes part
+            self.last_val_descriptors = (self._metric.ordered_descriptors(), self._metric.evaluated_layout)
         self._metric.reset()
         for name, r in results.items():
             self.log(f"val/ar1_{name}", r.ar1, sync_dist=False)
