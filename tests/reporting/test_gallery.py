@@ -4,7 +4,9 @@ framed red and a true one green, judged by the ground distance and by ``results.
 
 from __future__ import annotations
 
+import importlib.util
 import json
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -18,6 +20,7 @@ from minklocpp.reporting.maps import PANEL_PX, WRONG_GID, failure_map, query_suc
 from minklocpp.reporting.retrievals import (compute_retrievals, gallery_queries, gallery_row, load_run_descriptors,
                                             macro_ar1)
 from minklocpp.reporting.thumbnails import ElementThumbnails, bird_eye_view
+from tinydata import REPO
 from tinyrun import run_script
 
 RADIUS = 25.0
@@ -181,11 +184,21 @@ def test_a_false_match_is_framed_red_and_a_true_one_green(tiny_views, tiny_pnv):
     assert seen_false > 0 and seen_true > 0
 
 
-def test_only_wrong_draws_only_false_top1s(tiny_views, tmp_path):
+def _report(argv: list[str], monkeypatch, capsys) -> tuple[int, str]:
+    """``src/report.py`` in this process (its command line is run once by ``tiny_views``): exit code, stderr."""
+    spec = importlib.util.spec_from_file_location("_report_entry", REPO / "src" / "report.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    monkeypatch.setattr(sys, "argv", ["report.py", *argv])
+    code = module.main()
+    return code, capsys.readouterr().err
+
+
+def test_only_wrong_draws_only_false_top1s(tiny_views, tmp_path, monkeypatch, capsys):
     _, run, _, _ = tiny_views
     out = tmp_path / "wrong"
-    proc = run_script("report.py", [str(run), "--gallery", "--only-wrong", "--n", "20", "--plots", str(out)])
-    assert proc.returncode == 0, proc.stderr[-3000:]
+    code, err = _report([str(run), "--gallery", "--only-wrong", "--n", "20", "--plots", str(out)], monkeypatch, capsys)
+    assert code == 0, err[-3000:]
     rd = load_run_descriptors(run, RADIUS)
     fused = compute_retrievals(rd.layout, rd.descriptors["fused"])
     wrong = {f"q_run{int(rd.layout.run[q])}_{int(rd.layout.local_index[q])}" for q in np.unique(fused.query)
@@ -194,7 +207,9 @@ def test_only_wrong_draws_only_false_top1s(tiny_views, tmp_path):
     assert drawn == wrong
 
 
-def test_report_refuses_views_options_without_gallery(trained_run):
+def test_report_refuses_views_options_without_gallery(trained_run, monkeypatch, capsys):
     _, run, _ = trained_run
-    proc = run_script("report.py", [str(run), "--only-wrong"])
-    assert proc.returncode == 1 and "--only-wrong and --n go with --gallery" in proc.stderr
+    code, err = _report([str(run), "--only-wrong"], monkeypatch, capsys)
+    assert code == 1 and "--only-wrong and --n go with --gallery" in err
+    code, err = _report([str(run), "--gallery", "--n", "0"], monkeypatch, capsys)
+    assert code == 1 and "--n=0" in err
