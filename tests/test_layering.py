@@ -1,6 +1,7 @@
 """The layering of docs/architecture.md is true: every import in src/ (lazy ones and those under
 TYPE_CHECKING included) is an edge the document allows, the config system stays in its rooms, and no two
-modules import each other, directly or around a cycle."""
+modules import each other, directly or around a cycle; and the concepts with one owner keep it (nothing but
+``InputPipeline`` reads or writes the keys of the input pipeline's schema)."""
 
 from __future__ import annotations
 
@@ -205,3 +206,74 @@ def test_a_planted_violation_is_found(tmp_path, planted, message):
     _tree(src, planted)
     problems = violations(src, DOC)
     assert any(re.search(message, p) for p in problems), problems
+
+
+# ---------------------------------------------------------------------------------------------- owners
+
+PIPELINE_MODULE = Path("minklocpp") / "data" / "input_pipeline.py"
+# fields of the pipeline's schema that other records also name (the probe record, an index's cloud statistics,
+# the export check, the modality config): the check cannot tell them apart, so it looks for the others
+SHARED_WORDS = {"seed", "num_points", "max_points", "use_cloud", "use_image"}
+
+
+def pipeline_keys(src: Path) -> set[str]:
+    """The schema keys only the input pipeline has: the fields of the ``InputPipeline`` dataclass (read from its
+    module with ``ast``) but :data:`SHARED_WORDS`."""
+    tree = ast.parse((src / PIPELINE_MODULE).read_text())
+    (cls,) = [n for n in tree.body if isinstance(n, ast.ClassDef) and n.name == "InputPipeline"]
+    return {n.target.id for n in cls.body if isinstance(n, ast.AnnAssign) and isinstance(n.target, ast.Name)} - SHARED_WORDS
+
+
+def _key_uses(tree: ast.AST, keys: set[str]) -> list[tuple[int, str]]:
+    """(line, key) of every string constant in ``keys`` used as a dict key: in a dict display, a subscript, an
+    ``in`` test or the key argument of ``get`` / ``pop`` / ``setdefault``."""
+    def key(node: ast.AST | None) -> str | None:
+        return node.value if isinstance(node, ast.Constant) and node.value in keys else None
+
+    out = []
+    for node in ast.walk(tree):
+        found: list[str | None] = []
+        if isinstance(node, ast.Dict):
+            found = [key(k) for k in node.keys]
+        elif isinstance(node, ast.Subscript):
+            found = [key(node.slice)]
+        elif isinstance(node, ast.Compare) and any(isinstance(op, (ast.In, ast.NotIn)) for op in node.ops):
+            found = [key(node.left)]
+        elif isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute) and node.args \
+                and node.func.attr in ("get", "pop", "setdefault"):
+            found = [key(node.args[0])]
+        out += [(node.lineno, k) for k in found if k is not None]
+    return out
+
+
+def pipeline_violations(src: Path) -> list[str]:
+    """Every use of a key of the input pipeline's schema outside its module."""
+    keys = pipeline_keys(src)
+    problems = []
+    for path in sorted(src.rglob("*.py")):
+        if path.relative_to(src) == PIPELINE_MODULE or "__pycache__" in path.parts:
+            continue
+        for line, k in _key_uses(ast.parse(path.read_text(), str(path)), keys):
+            problems.append(f"{path.relative_to(src.parent)}:{line}: uses the input pipeline's key '{k}'; only "
+                            f"InputPipeline ({PIPELINE_MODULE.as_posix()}) reads or writes its schema")
+    return problems
+
+
+def test_nothing_but_input_pipeline_reads_or_writes_the_pipeline_schema():
+    assert pipeline_keys(SRC) >= {"quantization_step", "quantizer", "image_size", "image_mean", "image_std"}
+    problems = pipeline_violations(SRC)
+    assert not problems, "\n".join(problems)
+
+
+@pytest.mark.parametrize("planted, line", [
+    ('meta = {"pipeline": {"quantization_step": 0.01, "max_points": None}}\n', 1),
+    ("def f(p):\n    return p['image_size']\n", 2),
+    ("def f(p):\n    return p.get('quantizer')\n", 2),
+    ("def f(p):\n    return 'image_mean' in p\n", 2),
+])
+def test_a_planted_pipeline_dict_is_found(tmp_path, planted, line):
+    src = _tree(tmp_path / "src", {**CLEAN, PIPELINE_MODULE.as_posix(): (SRC / PIPELINE_MODULE).read_text()})
+    assert pipeline_violations(src) == []
+    _tree(src, {"minklocpp/localization/reader.py": planted})
+    (problem,) = pipeline_violations(src)
+    assert problem.startswith(f"src/minklocpp/localization/reader.py:{line}: uses the input pipeline's key"), problem

@@ -153,7 +153,8 @@ class CheckpointMeta:
         model_config: the model config (a tree of ``_target_`` nodes under :data:`MODEL_TARGET_PREFIXES`),
             built by :func:`build_network`; None in a file not written by the suite's training.
         modality_config: ``name``, ``use_cloud``, ``use_image``, ``primary`` (the descriptor that selects).
-        input_config: how the model sees its input: ``max_points``, ``quantization_step``, ``image_size``.
+        input_config: how the model sees its input, ``minklocpp.data.input_pipeline.InputPipeline.to_dict()``
+            (read with ``InputPipeline.from_dict``, which also reads the unversioned dicts written before it).
         descriptor_dims: descriptor name -> size.
         best_val_ar1: the best validation AR@1 of the primary descriptor so far (-inf: none yet).
     """

@@ -14,6 +14,7 @@ import torch
 from hydra import compose, initialize_config_dir
 
 from minklocpp.data.formats import DataFormatError, read_ply_xyz
+from minklocpp.data.input_pipeline import InputPipeline
 from minklocpp.data.kitti import kitti_preprocessor, preprocess_kitti_scan
 from minklocpp.localization.exported import ExportedModel
 from minklocpp.localization.localizer import model_fingerprint
@@ -26,7 +27,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # tests/, for the 
 import realdata  # noqa: E402
 
 TOL = 1e-4
-INPUTS = {"quantization_step": 0.01, "max_points": 4096, "image_size": [32, 48]}
+INPUTS = {"quantization_step": 0.01, "max_points": 4096, "image_size": [32, 48]}  # a checkpoint's input_config
+PIPELINE = InputPipeline.from_dict(INPUTS, "INPUTS")
 SIZES = (4096, 900, 150)
 
 
@@ -68,7 +70,7 @@ def test_onnx_descriptors_equal_eager_on_several_sizes(net, onnx_dir) -> None:
     model = ExportedModel.load(onnx_dir, threads=1)
     for i, n in enumerate(SIZES + (6000,)):  # 6000: more points than any check of the export used
         points, image = surface_cloud(n, seed=10 + i), _image(i)
-        ref = eager_descriptors(net, points, image, INPUTS["quantization_step"])
+        ref = eager_descriptors(net, points, image, PIPELINE)
         assert _worst(model.describe(points, image[0].numpy()), ref) <= TOL
         cloud_only = model.describe(points=points)
         assert set(cloud_only) == {"cloud"}
@@ -82,7 +84,7 @@ def test_onnx_voxel_graph_takes_duplicates(net, onnx_dir) -> None:
     points = surface_cloud(2000, seed=3)
     voxels = np.floor(points / np.float32(INPUTS["quantization_step"])).astype(np.int64)
     assert np.unique(voxels, axis=0).shape[0] < voxels.shape[0]  # the cloud has duplicate voxels
-    ref = eager_descriptors(net, points, None, INPUTS["quantization_step"])["cloud"][0].numpy()
+    ref = eager_descriptors(net, points, None, PIPELINE)["cloud"][0].numpy()
     got = session.run(None, {"voxels": voxels[::-1].copy()})[0][0]  # any order
     assert np.abs(got - ref).max() <= TOL
 
@@ -96,7 +98,7 @@ def test_voxel_graphs_serve_another_quantiser(net, tmp_path) -> None:
     model = ExportedModel.load(tmp_path, threads=1)
     assert set(model.sessions) == {"cloud_voxels", "image", "fused_voxels"}
     points, image = surface_cloud(1200, seed=5), _image(5)
-    ref = eager_descriptors(net, points, image, INPUTS["quantization_step"], quantizer)
+    ref = eager_descriptors(net, points, image, InputPipeline(0.01, quantizer=quantizer))
     assert _worst(model.describe(voxels=quantizer(points), image=image[0].numpy()), ref) <= TOL
     with pytest.raises(ValueError, match="give voxels"):
         model.describe(points=points)
@@ -106,9 +108,10 @@ def test_manifest_records_pipeline_fingerprint_and_files(net, onnx_dir) -> None:
     manifest = json.loads((onnx_dir / "manifest.json").read_text())
     assert manifest["model_fingerprint"] == model_fingerprint(net)
     assert manifest["descriptor_dims"] == {"fused": 256, "cloud": 128, "image": 128}
-    assert manifest["input_pipeline"]["points"]["quantization_step"] == 0.01
-    assert manifest["input_pipeline"]["points"]["max_points"] == 4096
-    assert manifest["input_pipeline"]["image"]["size"] == [32, 48]
+    assert InputPipeline.from_dict(manifest["input_pipeline"], "manifest") == PIPELINE
+    assert manifest["input_pipeline"] == PIPELINE.to_dict()  # the versioned schema, as the index and checkpoints store it
+    assert ExportedModel.load(onnx_dir, threads=1).input_pipeline == PIPELINE
+    assert set(manifest["input_format"]) == {"points", "voxels", "image", "batch"}
     assert set(manifest["graphs"]) == {"cloud", "cloud_voxels", "image", "fused", "fused_voxels"}
     assert max(manifest["check"]["max_abs_diff"].values()) <= TOL
     listed = [e["file"] for e in manifest["graphs"].values()] + ["manifest.json"]
@@ -135,7 +138,7 @@ def test_torchscript_descriptors_equal_eager(net, tmp_path) -> None:
     fused = torch.jit.load(str(tmp_path / "fused.pt"))  # written by this test: trusted
     for i, n in enumerate(SIZES):
         points, image = surface_cloud(n, seed=20 + i), _image(20 + i)
-        ref = eager_descriptors(net, points, image, INPUTS["quantization_step"])
+        ref = eager_descriptors(net, points, image, PIPELINE)
         with torch.no_grad():
             got = fused(torch.from_numpy(points), image)
         got = {"fused": got[0][0].numpy(), "cloud": got[1][0].numpy(), "image": got[2][0].numpy()}
@@ -153,7 +156,7 @@ def test_cloud_graph_of_other_poolings(pooling: str, extra: list[str]) -> None:
     session = ort.InferenceSession(to_onnx(graph, "cloud", (torch.from_numpy(surface_cloud(1000, seed=0)),)))
     for n in (1500, 300):
         points = surface_cloud(n, seed=n)
-        ref = eager_descriptors(net, points, None, 0.01)["cloud"][0].numpy()
+        ref = eager_descriptors(net, points, None, PIPELINE)["cloud"][0].numpy()
         assert np.abs(session.run(None, {"points": points})[0][0] - ref).max() <= TOL
 
 
@@ -166,5 +169,5 @@ def test_real_velodyne_scan_round_trips(net, onnx_dir) -> None:
         points = submap.astype(np.float32)
         assert points.shape == (4096, 3)
         image = _image(30 + i)
-        ref = eager_descriptors(net, points, image, INPUTS["quantization_step"])
+        ref = eager_descriptors(net, points, image, PIPELINE)
         assert _worst(model.describe(points, image[0].numpy()), ref) <= TOL

@@ -26,9 +26,15 @@ from pathlib import Path
 import numpy as np
 
 from minklocpp.data.formats import DataFormatError
+from minklocpp.data.input_pipeline import InputPipeline
 
 MANIFEST = "manifest.json"
-MANIFEST_VERSION = 1
+# 2: input_pipeline is InputPipeline.to_dict() (versioned), the deployment notes under input_format;
+# 1: input_pipeline held both, nested (points / voxels / image); still read
+MANIFEST_VERSION = 2
+READS_VERSIONS = (1, 2)
+# the key of the manifest that holds the input pipeline (minklocpp.data.input_pipeline)
+PIPELINE_KEY = "input_pipeline"
 
 
 def default_export_dir(ckpt: str | os.PathLike, fmt: str) -> Path:
@@ -43,7 +49,7 @@ def sha256_bytes(data: bytes) -> str:
 
 
 # what every reader of an export needs from its manifest (src/export.py writes them all)
-MANIFEST_KEYS = ("format", "graphs", "descriptor_dims", "model_fingerprint", "input_pipeline")
+MANIFEST_KEYS = ("format", "graphs", "descriptor_dims", "model_fingerprint", PIPELINE_KEY)
 
 
 def read_manifest(directory: str | os.PathLike) -> dict:
@@ -55,9 +61,9 @@ def read_manifest(directory: str | os.PathLike) -> dict:
         manifest = json.loads(path.read_text())
     except (json.JSONDecodeError, UnicodeDecodeError) as e:
         raise DataFormatError(f"{path}: unreadable ({e})") from e
-    if not isinstance(manifest, dict) or manifest.get("manifest_version") != MANIFEST_VERSION:
+    if not isinstance(manifest, dict) or manifest.get("manifest_version") not in READS_VERSIONS:
         raise DataFormatError(f"{path}: manifest version {manifest.get('manifest_version') if isinstance(manifest, dict) else '?'}, "
-                              f"this version reads {MANIFEST_VERSION}")
+                              f"this version reads {' and '.join(map(str, READS_VERSIONS))}")
     missing = [k for k in MANIFEST_KEYS if k not in manifest]
     if missing:
         raise DataFormatError(f"{path}: no {', '.join(repr(k) for k in missing)} (a manifest of src/export.py has "
@@ -68,6 +74,7 @@ def read_manifest(directory: str | os.PathLike) -> dict:
     if bad is None or bad:
         raise DataFormatError(f"{path}: 'graphs' must map each graph name to its 'file' and 'sha256'"
                               + (f" ({', '.join(bad)} lacks them)" if bad else f", got {type(graphs).__name__}"))
+    InputPipeline.from_dict(manifest[PIPELINE_KEY], f"{path}: {PIPELINE_KEY}")  # a ValueError naming the key
     return manifest
 
 
@@ -123,6 +130,12 @@ class ExportedModel:
         return self.manifest["model_fingerprint"]
 
     @property
+    def input_pipeline(self) -> InputPipeline:
+        """The input pipeline the graphs expect (the manifest's, checked when it was read)."""
+        where = self.directory / MANIFEST if self.directory is not None else MANIFEST
+        return InputPipeline.from_dict(self.manifest[PIPELINE_KEY], f"{where}: {PIPELINE_KEY}")
+
+    @property
     def descriptor_dims(self) -> dict[str, int]:
         return {k: int(v) for k, v in self.manifest["descriptor_dims"].items()}
 
@@ -140,7 +153,7 @@ class ExportedModel:
             if points.ndim != 2 or points.shape[1] != 3 or points.shape[0] == 0:
                 raise ValueError(f"points must be a non-empty (N, 3) array, got shape {points.shape}")
             if "cloud" not in self.sessions and "cloud_voxels" in self.sessions:
-                raise ValueError(f"this export quantises outside the graph ({self.manifest['input_pipeline']['points']['quantizer']}): give voxels")
+                raise ValueError(f"this export quantises outside the graph ({self.input_pipeline.quantizer}): give voxels")
             feeds["points"] = points
         if voxels is not None:
             voxels = np.ascontiguousarray(voxels, dtype=np.int64)

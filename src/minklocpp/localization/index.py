@@ -23,9 +23,12 @@ import faiss
 import numpy as np
 
 from minklocpp.data.formats import DataFormatError
+from minklocpp.data.input_pipeline import InputPipeline
 from minklocpp.io import write_artefact_folder
 
 FORMAT_VERSION = 1
+# the key of meta.json that holds the input pipeline (InputPipeline.to_dict) queries are fed through
+PIPELINE_KEY = "pipeline"
 # the artefact kind of an index folder (its minklocpp_artefact.json)
 INDEX_KIND = "place index"
 
@@ -97,7 +100,8 @@ class PlaceIndex:
         vectors: name -> (N, D) float32 descriptors (kept for exact re-checks and rebuilding).
         positions: (N, 2) float64 [northing, easting].
         runs: (N,) run names; rel_paths: (N,) submap files relative to the dataset root.
-        meta: model fingerprint, descriptor sizes, loader settings, index types, dataset.
+        meta: model fingerprint, descriptor sizes, the input pipeline (:data:`PIPELINE_KEY`), index types, dataset.
+        origin: where it was read from (``<dir>/meta.json``), for messages.
     """
 
     vectors: dict[str, np.ndarray]
@@ -106,6 +110,7 @@ class PlaceIndex:
     rel_paths: np.ndarray
     meta: dict = field(default_factory=dict)
     indexes: dict[str, faiss.Index] = field(default_factory=dict, repr=False)
+    origin: str = field(default="the place index", repr=False, compare=False)
 
     @classmethod
     def build(cls, vectors: dict[str, np.ndarray], positions: np.ndarray, runs, rel_paths, index_type: IndexType | None = None,
@@ -132,6 +137,15 @@ class PlaceIndex:
 
     def __len__(self) -> int:
         return int(self.positions.shape[0])
+
+    @property
+    def pipeline(self) -> InputPipeline:
+        """The input pipeline of the model that built the index: queries go through it (ValueError naming
+        ``meta.json`` and the key if it is absent or invalid)."""
+        if PIPELINE_KEY not in self.meta:
+            raise DataFormatError(f"{self.origin}: no '{PIPELINE_KEY}' (the input pipeline of the index's model); "
+                                  "rebuild the index with src/index.py")
+        return InputPipeline.from_dict(self.meta[PIPELINE_KEY], f"{self.origin}: {PIPELINE_KEY}")
 
     def search(self, name: str, queries: np.ndarray, k: int = 5) -> tuple[np.ndarray, np.ndarray]:
         """(Q, D) queries -> (distances (Q, k) Euclidean, indices (Q, k)) among the database."""
@@ -173,6 +187,8 @@ class PlaceIndex:
             raise DataFormatError(f"{meta_path}: unreadable ({e})") from e
         if meta.get("format_version") != FORMAT_VERSION:
             raise DataFormatError(f"{meta_path}: index format {meta.get('format_version')}, this version reads {FORMAT_VERSION}")
+        if PIPELINE_KEY in meta:  # checked on load: a ValueError naming meta.json and the key
+            InputPipeline.from_dict(meta[PIPELINE_KEY], f"{meta_path}: {PIPELINE_KEY}")
         if expect_fingerprint is not None and meta.get("model_fingerprint") != expect_fingerprint:
             raise IndexMismatchError(
                 f"{d} was built by another model (fingerprint {str(meta.get('model_fingerprint'))[:12]}…, "
@@ -184,7 +200,7 @@ class PlaceIndex:
                     raise IndexMismatchError(f"{d}: '{name}' descriptors have size {meta['dims'][name]} in the index, the model gives {dim}")
         with np.load(d / "elements.npz", allow_pickle=False) as z:  # data only: an object array is refused
             vecs = {k[len("vectors_"):]: z[k] for k in z.files if k.startswith("vectors_")}
-            idx = cls(vecs, z["positions"], z["runs"], z["rel_paths"], meta)
+            idx = cls(vecs, z["positions"], z["runs"], z["rel_paths"], meta, origin=str(meta_path))
         for name in vecs:
             path = d / f"{name}.faiss"
             if not path.is_file():

@@ -14,15 +14,11 @@ import hashlib
 import os
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import torch
 
 from minklocpp.checkpoints import load_network
-from minklocpp.data.batch import Batch
-from minklocpp.data.datasets import keep_points, quantize
-from minklocpp.data.quantize import quantizer_from_spec
 from minklocpp.data.formats import (
     DataFormatError,
     check_submap,
@@ -30,7 +26,7 @@ from minklocpp.data.formats import (
     read_image,
     read_ply_xyz,
 )
-from minklocpp.data.transforms import ImageTransform
+from minklocpp.data.input_pipeline import InputPipeline
 from minklocpp.evaluation.robustness import fallback_descriptor
 from minklocpp.localization.exported import ExportedModel, default_export_dir
 from minklocpp.localization.index import IndexMismatchError, PlaceIndex
@@ -47,27 +43,8 @@ def model_fingerprint(net: torch.nn.Module) -> str:
     return h.hexdigest()
 
 
-@dataclass(frozen=True)
-class QueryPipeline:
-    """Raw sensor data -> a model batch, exactly as the evaluation loader does it."""
-
-    quantization_step: float
-    max_points: int | None
-    image_size: tuple[int, int] | None
-    seed: int = 0
-    quantizer: Any = None  # a minklocpp.data.quantize quantiser instead of the cube of quantization_step
-
-    def batch(self, cloud: np.ndarray | None, image: np.ndarray | None, device: torch.device | str = "cpu") -> Batch:
-        coords = feats = images = None
-        if cloud is not None:
-            pts = keep_points(cloud, self.max_points, np.random.default_rng([self.seed, 0, 0, 0x5EED]))
-            pts = pts.astype(np.float32)
-            vox = self.quantizer(pts) if self.quantizer is not None else quantize(pts, self.quantization_step)
-            coords = torch.from_numpy(np.c_[np.zeros((vox.shape[0], 1), np.int32), vox])
-            feats = torch.ones((coords.shape[0], 1))
-        if image is not None:
-            images = ImageTransform(size=self.image_size)(image)[None]
-        return Batch(coords, feats, images, torch.zeros(1, 2, dtype=torch.float64), torch.zeros(1, dtype=torch.long)).to(device)
+# the localiser's name for the input pipeline it feeds queries through (one type: minklocpp.data.input_pipeline)
+QueryPipeline = InputPipeline
 
 
 def read_query_cloud(path: str | os.PathLike) -> np.ndarray:
@@ -173,7 +150,7 @@ class Localization:
 
 
 @torch.no_grad()
-def model_outputs(net: torch.nn.Module | ExportedModel, pipeline: QueryPipeline, cloud: np.ndarray | None, image: np.ndarray | None,
+def model_outputs(net: torch.nn.Module | ExportedModel, pipeline: InputPipeline, cloud: np.ndarray | None, image: np.ndarray | None,
                   device: torch.device | str = "cpu") -> dict[str, np.ndarray]:
     """name -> (D,) float32 descriptors of one query (a cloud, an image or both) through ``pipeline``: the
     eager network, or an export's voxel and image graphs fed with the same voxels and image."""
@@ -185,7 +162,7 @@ def model_outputs(net: torch.nn.Module | ExportedModel, pipeline: QueryPipeline,
     return {k: v[0].float().cpu().numpy() for k, v in out.items() if v is not None}
 
 
-def export_probe_error(net: ExportedModel, pipeline: QueryPipeline, probe: dict | None) -> str | None:
+def export_probe_error(net: ExportedModel, pipeline: InputPipeline, probe: dict | None) -> str | None:
     """Why the export ``net`` is not the model whose probe descriptors an index recorded (None: it is)."""
     if not probe:
         return "the index records no probe descriptors (it was built by an earlier version), so an export cannot be checked against it"
@@ -204,9 +181,9 @@ class NonFiniteDescriptorError(ValueError):
 
 
 class Localizer:
-    """A trained network, its query pipeline and a place index built by that same network."""
+    """A trained network, the input pipeline of its place index and that index, built by that same network."""
 
-    def __init__(self, net: torch.nn.Module | ExportedModel, index: PlaceIndex, pipeline: QueryPipeline, device: str | torch.device = "cpu",
+    def __init__(self, net: torch.nn.Module | ExportedModel, index: PlaceIndex, pipeline: InputPipeline, device: str | torch.device = "cpu",
                  model_name: str | None = None) -> None:
         """``net``: the network, or its ONNX export (:class:`ExportedModel`, run with ONNX Runtime on the CPU).
         ``model_name``: how messages name the model (default: the export folder, else "the network").
@@ -253,10 +230,7 @@ class Localizer:
             raise FileNotFoundError(f"{index_dir}: the checkpoint {ckpt} that built this index is not there; pass ckpt_path")
         else:
             (net, _), name = load_network(ckpt), f"the checkpoint {ckpt}"
-        p = index.meta["pipeline"]
-        size = tuple(p["image_size"]) if p.get("image_size") else None
-        quantizer = quantizer_from_spec(p.get("quantizer"))  # only the suite's quantisers are built
-        return cls(net, index, QueryPipeline(p["quantization_step"], p["max_points"], size, p.get("seed", 0), quantizer), device, name)
+        return cls(net, index, index.pipeline, device, name)
 
     @torch.no_grad()
     def describe(self, cloud: np.ndarray | None = None, image: np.ndarray | None = None) -> tuple[str, np.ndarray]:

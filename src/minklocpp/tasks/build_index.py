@@ -11,11 +11,11 @@ import torch
 from omegaconf import DictConfig
 from tqdm import tqdm
 
-from minklocpp.data.quantize import spec_of
+from minklocpp.data.input_pipeline import InputPipeline
 from minklocpp.io import OutputFolderError, check_output_folder
-from minklocpp.localization.index import INDEX_KIND, PlaceIndex
+from minklocpp.localization.index import INDEX_KIND, PIPELINE_KEY, PlaceIndex
 from minklocpp.tasks.launch import Launch
-from minklocpp.localization.localizer import QueryPipeline, index_cloud_stats, model_fingerprint, model_outputs
+from minklocpp.localization.localizer import index_cloud_stats, model_fingerprint, model_outputs
 from minklocpp.localization.probe import record_probe
 from minklocpp.tasks.common import load_for_evaluation
 
@@ -48,10 +48,9 @@ def build_index(cfg: DictConfig) -> Path:
                 vectors.setdefault(name, []).append(v.float().numpy())
     runs = [Path(layout.rel_path[i]).parent.parent.name for i in db]
     index_type = hydra.utils.instantiate(cfg.index)
-    size = dm.eval_image_transform.size
+    pipeline = InputPipeline.of_datamodule(dm)  # what the database went through: queries will too
     meta = {"model_fingerprint": model_fingerprint(net), "checkpoint": str(ckpt.resolve()), "dataset": cfg.data.name, "set": cfg.index_set,
-            "pipeline": {"quantization_step": dm.quantization_step, "quantizer": spec_of(dm.quantizer),
-                          "max_points": dm.max_points, "image_size": list(size) if size else None, "seed": dm.seed}}
+            PIPELINE_KEY: pipeline.to_dict()}
     if dm.use_cloud:  # what a query submap must look like (localize.py refuses others, e.g. a float32 file)
         meta["cloud"] = index_cloud_stats([Path(dm.files.cloud_root) / layout.rel_path[i] for i in db], dm.num_points)
     vecs = {k: np.concatenate(v) for k, v in vectors.items()}
@@ -62,10 +61,8 @@ def build_index(cfg: DictConfig) -> Path:
             raise ValueError(f"ckpt_path: {ckpt}: the '{name}' descriptors of {int(bad.sum())} of {len(v)} database places are not finite "
                              f"(NaN or inf; the first: {first}); no index was written")
     # the model's answer to the probe query: an ONNX export must reproduce it to be used with this index
-    p = meta["pipeline"]
-    pipeline = QueryPipeline(p["quantization_step"], p["max_points"], tuple(size) if size else None, p["seed"], dm.quantizer)
     try:
-        meta["probe"] = record_probe(lambda c, i: model_outputs(net, pipeline, c, i), set(net.descriptor_dims), p["max_points"])
+        meta["probe"] = record_probe(lambda c, i: model_outputs(net, pipeline, c, i), set(net.descriptor_dims), pipeline.max_points)
     except ValueError as e:
         raise ValueError(f"ckpt_path: {ckpt}: {e}; no index was written") from e
     index = PlaceIndex.build(vecs, layout.position[db], runs, [layout.rel_path[i] for i in db], index_type, meta)

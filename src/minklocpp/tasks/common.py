@@ -14,6 +14,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf, open_dict
 
 from minklocpp.checkpoints import CheckpointMeta, build_network, load_network, selected_in_run
+from minklocpp.data.input_pipeline import InputPipeline
 from minklocpp.reporting.runs import Run
 from minklocpp.tasks.overrides import command_line_keys
 from minklocpp.training.checkpoint_guard import name_checkpoints
@@ -74,7 +75,7 @@ def load_for_evaluation(cfg: DictConfig) -> tuple[Path, torch.nn.Module, Checkpo
     if meta.modality_config:
         with open_dict(cfg):
             cfg.modality = OmegaConf.create(meta.modality_config)
-    apply_checkpoint_inputs(cfg, meta)
+    apply_checkpoint_inputs(cfg, meta, str(path))
     return path, net, meta, build_datamodule(cfg)
 
 
@@ -94,40 +95,34 @@ def warn_fine_tuning_rate_from_scratch(cfg: DictConfig) -> None:
                     float(image_lr), float(base_lr), float(base_lr))
 
 
-# how a model sees its input: stored in every checkpoint, reapplied by eval.py / index.py
-INPUT_KEYS = {
-    "max_points": "data.loader.max_points",
-    "quantization_step": "data.loader.quantization_step",
-    "quantizer": "data.loader.quantizer",
-    "image_size": "data.loader.eval_image_transform.size",
-}
+def _plain(value: Any) -> Any:
+    return OmegaConf.to_container(value, resolve=True) if OmegaConf.is_config(value) else value
 
 
 def input_config(cfg: DictConfig) -> dict[str, Any]:
-    """The evaluation-time input pipeline of ``cfg.data.loader``: points kept, voxel size, image size."""
-    return {k: OmegaConf.to_container(v) if OmegaConf.is_config(v := OmegaConf.select(cfg, key)) else v
-            for k, key in INPUT_KEYS.items()}
+    """The evaluation-time input pipeline of ``cfg.data.loader`` (:class:`InputPipeline`, as every checkpoint
+    stores it): points kept, voxel size or quantiser, image size, the stored points and the inputs used."""
+    return InputPipeline.from_loader(lambda path: _plain(OmegaConf.select(cfg, f"data.loader.{path}"))).to_dict()
 
 
-def apply_checkpoint_inputs(cfg: DictConfig, meta: CheckpointMeta) -> None:
-    """Evaluate a model with the input pipeline it was trained with (points, voxel size, image size),
-    except for keys given on the command line. Checkpoints from before this was stored keep ``cfg``."""
-    stored = meta.input_config
-    if not stored:
+def apply_checkpoint_inputs(cfg: DictConfig, meta: CheckpointMeta, source: str = "the checkpoint") -> None:
+    """Evaluate a model with the input pipeline it was trained with (points, voxel size or quantiser, image
+    size: :data:`minklocpp.data.input_pipeline.MODEL_FACTS`), except for keys given on the command line.
+    Checkpoints from before this was stored keep ``cfg``; ``source`` names the checkpoint in messages."""
+    if not meta.input_config:
         log.warning("the checkpoint stores no input pipeline; using data.loader of this config as it is")
         return
+    stored = InputPipeline.from_dict(meta.input_config, f"{source}: input_config")  # only the suite's quantisers
     given = command_line_keys()
     applied = []
     with open_dict(cfg):
-        for k, key in INPUT_KEYS.items():
-            if k not in stored or key in given or (k == "image_size" and "data.loader.train_image_transform.size" in given):
+        for path, value in stored.loader_values().items():
+            key = f"data.loader.{path}"
+            # the evaluation image size follows the training one unless either is given
+            if key in given or (path.startswith("eval_image_transform.") and "data.loader.train_image_transform.size" in given):
                 continue
-            if k == "quantizer":  # a class path from a file: only the suite's quantisers are built
-                from minklocpp.data.quantize import quantizer_from_spec
-
-                quantizer_from_spec(stored[k])
-            OmegaConf.update(cfg, key, stored[k], merge=False)
-            applied.append(f"{key}={stored[k]}")
+            OmegaConf.update(cfg, key, value, merge=False)
+            applied.append(f"{key}={value}")
     if applied:
         log.info("input pipeline of the checkpoint: %s (override on the command line to change)", ", ".join(applied))
 

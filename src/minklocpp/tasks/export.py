@@ -22,11 +22,9 @@ import torch
 from omegaconf import DictConfig
 
 from minklocpp.data.batch import Batch
-from minklocpp.data.datasets import quantize
-from minklocpp.data.quantize import quantizer_from_spec, spec_of
-from minklocpp.data.transforms import IMAGENET_MEAN, IMAGENET_STD
+from minklocpp.data.input_pipeline import InputPipeline
 from minklocpp.io import atomic_write_bytes, atomic_write_json, check_output_folder, write_artefact_folder
-from minklocpp.localization.exported import MANIFEST, MANIFEST_VERSION, default_export_dir, sha256_bytes
+from minklocpp.localization.exported import MANIFEST, MANIFEST_VERSION, PIPELINE_KEY, default_export_dir, sha256_bytes
 from minklocpp.localization.localizer import model_fingerprint
 from minklocpp.models.export import ONNX_OPSET, SIGNATURES, export_graphs, to_onnx, to_torchscript
 from minklocpp.models.export import surface_cloud  # noqa: F401  (the check clouds; imported from here too)
@@ -43,18 +41,13 @@ TRUST = {
 }
 
 
-def voxelize(points: np.ndarray, step: float, quantizer: Any = None) -> np.ndarray:
-    """(V, 3) int32 unique voxels of (N, 3) points, as the evaluation loader makes them."""
-    points = np.asarray(points, dtype=np.float32)
-    return quantizer(points) if quantizer is not None else quantize(points, step)
-
-
-def eager_descriptors(net: torch.nn.Module, points: np.ndarray | None, image: torch.Tensor | None, step: float,
-                      quantizer: Any = None) -> dict[str, torch.Tensor]:
-    """The eager network's descriptors of one element, fed as the evaluation loader does (no subsampling)."""
+def eager_descriptors(net: torch.nn.Module, points: np.ndarray | None, image: torch.Tensor | None,
+                      pipeline: InputPipeline) -> dict[str, torch.Tensor]:
+    """The eager network's descriptors of one element, its points quantised by ``pipeline`` as the evaluation
+    loader does (no subsampling): name -> (1, D)."""
     coords = feats = None
     if points is not None:
-        vox = voxelize(points, step, quantizer)
+        vox = pipeline.voxels(points)
         coords = torch.from_numpy(np.c_[np.zeros((vox.shape[0], 1), np.int32), vox])
         feats = torch.ones(coords.shape[0], 1)
     with torch.no_grad():
@@ -62,9 +55,10 @@ def eager_descriptors(net: torch.nn.Module, points: np.ndarray | None, image: to
     return {k: v for k, v in out.as_dict().items() if v is not None}
 
 
-def _inputs(name: str, points: np.ndarray, image: torch.Tensor, step: float, quantizer: Any) -> tuple[torch.Tensor, ...]:
+def _inputs(name: str, points: np.ndarray, image: torch.Tensor, pipeline: InputPipeline) -> tuple[torch.Tensor, ...]:
     if name.endswith("_voxels"):  # duplicates kept when the cube quantiser makes them: the graph merges them
-        v = quantizer(points) if quantizer is not None else np.floor(points / np.float32(step))
+        fn = pipeline.quantizer_fn
+        v = fn(points) if fn is not None else np.floor(points / np.float32(pipeline.quantization_step))
         cloud = torch.from_numpy(np.asarray(v).astype(np.int64))
     else:
         cloud = torch.from_numpy(points)
@@ -97,6 +91,26 @@ def _reference(name: str, eager: dict[str, torch.Tensor]) -> list[torch.Tensor]:
     return [eager.get("image")] if name == "image" else [eager.get("cloud")]
 
 
+def input_format(pipeline: InputPipeline) -> dict[str, Any]:
+    """The manifest's ``input_format``: how a deployment feeds the graphs, in words, beside the pipeline's facts."""
+    cube = pipeline.quantizer is None
+    return {
+        "points": {"dtype": "float32", "shape": ["N", 3],
+                   "frame": "the training submaps' frame (PointNetVLAD: centred, scaled into [-1, 1])",
+                   "subsample": "if N > max_points, keep a random subset of max_points points in their original order "
+                                "(minklocpp.data.datasets.keep_points; the evaluation loader seeds it per submap); then feed them",
+                   "quantize": ("inside the graphs cloud / fused: floor(p / quantization_step) in float32, duplicate voxels merged, "
+                                "feature 1 per voxel") if cube else
+                               "by the pipeline's quantizer (minklocpp.data.quantize), outside the graph: use cloud_voxels / fused_voxels"},
+        "voxels": {"dtype": "int64", "shape": ["M", 3],
+                   "what": "the quantised points (floor(p / quantization_step), or the quantizer's cells); duplicates allowed"},
+        "image": {"dtype": "float32", "shape": [1, 3, "H", "W"],
+                  "steps": "RGB uint8 (H, W, 3) -> resize to image_size with antialias (torchvision) -> /255 -> "
+                           "(x - image_mean) / image_std per channel -> (1, 3, H, W)"},
+        "batch": "one element per call (outputs are (1, D))",
+    }
+
+
 class NonFiniteExportError(RuntimeError):
     """The network, or a graph exported from it, gives NaN or inf on the check clouds."""
 
@@ -115,10 +129,11 @@ def max_abs_difference(got: list[torch.Tensor], ref: list[torch.Tensor | None]) 
     return worst
 
 
-def export_network(net: torch.nn.Module, input_config: dict, out_dir: str | Path, fmt: str = "onnx", *, checkpoint: str | None = None,
-                   primary: str | None = None, check_points: tuple[int, ...] | None = None, tolerance: float = 1e-4) -> Path:
-    """Export ``net`` (a MinkLocPP in any mode; it is not changed) with its input pipeline ``input_config``
-    (``quantization_step``, ``max_points``, ``image_size``) into ``out_dir``; returns the manifest path.
+def export_network(net: torch.nn.Module, pipeline: InputPipeline | dict, out_dir: str | Path, fmt: str = "onnx", *,
+                   checkpoint: str | None = None, primary: str | None = None, check_points: tuple[int, ...] | None = None,
+                   tolerance: float = 1e-4) -> Path:
+    """Export ``net`` (a MinkLocPP in any mode; it is not changed) with its input pipeline (an
+    :class:`InputPipeline`, or a checkpoint's stored ``input_config``) into ``out_dir``; returns the manifest path.
 
     ``out_dir`` must be new, empty or an export the suite wrote (checked before the export runs); the
     graphs and the manifest are written beside it and swapped in whole (:func:`minklocpp.io.write_artefact_folder`).
@@ -128,21 +143,20 @@ def export_network(net: torch.nn.Module, input_config: dict, out_dir: str | Path
     if fmt not in FORMATS:
         raise ValueError(f"format={fmt}: choose one of {sorted(FORMATS)}")
     check_output_folder(out_dir, EXPORT_KIND, "out")
-    step = float(input_config["quantization_step"])
-    quantizer = quantizer_from_spec(input_config.get("quantizer"))  # only the suite's quantisers are built
-    max_points = input_config.get("max_points")
-    image_size = input_config.get("image_size")
+    if not isinstance(pipeline, InputPipeline):
+        pipeline = InputPipeline.from_dict(pipeline, f"{checkpoint}: input_config" if checkpoint else "input_config")
+    step = pipeline.quantization_step
     was_training = net.training
     net.eval()
     try:
-        graphs = export_graphs(net, step if quantizer is None else None)  # raw-point graphs know the cube only
-        n_ref = int(max_points or 4096)
+        graphs = export_graphs(net, step if pipeline.quantizer is None else None)  # raw-point graphs: the cube only
+        n_ref = int(pipeline.max_points or 4096)
         sizes = check_points or (n_ref, max(n_ref // 4, 2), 100)
-        h, w = image_size or (240, 320)
+        h, w = pipeline.image_size or (240, 320)
         gen = torch.Generator().manual_seed(0)
         images = [torch.randn(1, 3, h, w, generator=gen) for _ in sizes]
         clouds = [surface_cloud(n, seed=i) for i, n in enumerate(sizes)]
-        eager = [eager_descriptors(net, c if net.cloud is not None else None, im if net.image is not None else None, step, quantizer)
+        eager = [eager_descriptors(net, c if net.cloud is not None else None, im if net.image is not None else None, pipeline)
                  for c, im in zip(clouds, images)]
         source = checkpoint or "this network"
         for n, ref in zip(sizes, eager):  # a diverged (NaN / inf) network has nothing to export
@@ -153,13 +167,13 @@ def export_network(net: torch.nn.Module, input_config: dict, out_dir: str | Path
         files: dict[str, bytes] = {}
         checks: dict[str, float] = {}
         for name, graph in graphs.items():
-            example = _inputs(name, clouds[0], images[0], step, quantizer)
+            example = _inputs(name, clouds[0], images[0], pipeline)
             t0 = time.perf_counter()
             data = to_onnx(graph, name, example) if fmt == "onnx" else to_torchscript(graph, example)
             run = _runner(fmt, name, data)
             worst = 0.0
             for n, cloud, image, ref in zip(sizes, clouds, images, eager):
-                got = run(*_inputs(name, cloud, image, step, quantizer))
+                got = run(*_inputs(name, cloud, image, pipeline))
                 for out, g in zip(SIGNATURES[name][1], got):
                     if not bool(torch.isfinite(g).all()):
                         raise NonFiniteExportError(f"export: {source}: the {fmt} graph '{name}' emits non-finite values (NaN or inf) "
@@ -189,23 +203,8 @@ def export_network(net: torch.nn.Module, input_config: dict, out_dir: str | Path
         "descriptor_dims": dict(net.descriptor_dims),
         "primary": primary,
         "graphs": entries,
-        "input_pipeline": {
-            "points": {"dtype": "float32", "shape": ["N", 3], "frame": "the training submaps' frame (PointNetVLAD: centred, scaled into [-1, 1])",
-                       "max_points": max_points,
-                       "subsample": "if N > max_points, keep a random subset of max_points points in their original order "
-                                    "(minklocpp.data.datasets.keep_points; the evaluation loader seeds it per submap); then feed them",
-                       "quantization_step": step, "quantizer": spec_of(quantizer),
-                       "quantize": ("inside the graphs cloud / fused: floor(p / quantization_step) in float32, duplicate voxels merged, "
-                                    "feature 1 per voxel") if quantizer is None else
-                                   "by the quantizer above (minklocpp.data.quantize), outside the graph: use cloud_voxels / fused_voxels"},
-            "voxels": {"dtype": "int64", "shape": ["M", 3], "what": "the quantised points (floor(p / quantization_step), or the quantizer's "
-                                                                     "cells); duplicates allowed"},
-            "image": {"dtype": "float32", "shape": [1, 3, "H", "W"], "size": list(image_size) if image_size else None,
-                      "steps": "RGB uint8 (H, W, 3) -> resize to size with antialias (torchvision) -> /255 -> "
-                               "(x - mean) / std per channel -> (1, 3, H, W)",
-                      "mean": list(IMAGENET_MEAN), "std": list(IMAGENET_STD)},
-            "batch": "one element per call (outputs are (1, D))",
-        },
+        PIPELINE_KEY: pipeline.to_dict(),
+        "input_format": input_format(pipeline),
         "check": {"tolerance": tolerance, "num_points": list(sizes), "max_abs_diff": checks},
         "versions": {"torch": torch.__version__, "onnxruntime": onnxruntime.__version__, "onnx_opset": ONNX_OPSET},
     }
@@ -228,12 +227,13 @@ def export(cfg: DictConfig) -> Path:
     ckpt = selected_checkpoint(str(cfg.ckpt_path), cfg.paths.log_dir, "train")
     setup_runtime(cfg)
     net, meta = load_network(ckpt)
-    if not meta.input_config.get("quantization_step"):
-        raise ValueError(f"ckpt_path: {ckpt} stores no input pipeline (quantization_step); re-train or evaluate it with this version first")
+    if not meta.input_config:
+        raise ValueError(f"ckpt_path: {ckpt} stores no input pipeline; re-train or evaluate it with this version first")
+    pipeline = InputPipeline.from_dict(meta.input_config, f"ckpt_path: {ckpt}: input_config")
     out = Path(cfg.out) if cfg.get("out") else default_export_dir(ckpt, str(cfg.format))
     check_output_folder(out, EXPORT_KIND, "out")
     launch.record()
-    manifest = export_network(net, meta.input_config, out, str(cfg.format), checkpoint=str(ckpt.resolve()), primary=meta.primary,
+    manifest = export_network(net, pipeline, out, str(cfg.format), checkpoint=str(ckpt.resolve()), primary=meta.primary,
                               tolerance=float(cfg.tolerance))
     print(f"{cfg.format} export of {ckpt} ({', '.join(f'{k}: {d}-d' for k, d in net.descriptor_dims.items())}) written to {out.resolve()}"
           f"{'' if cfg.format == 'onnx' else ' (TorchScript: a trusted artefact, it runs code when loaded)'}")
