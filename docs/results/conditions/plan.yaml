@@ -17,7 +17,7 @@ arms:
   - row: RGB
     overrides: experiment=minklocrgb_gem preset=converged +ablation.table=modality_converged
     from: {table: modality_converged, row: RGB}
-    done: [1]
+    done: [1, 2]
   - row: 3D
     overrides: experiment=minkloc3d_gem preset=converged +ablation.table=modality_converged
     from: {table: modality_converged, row: 3D}

@@ -15,7 +15,7 @@ seeds: [1, 2, 3, 4, 5]
 arms:
   - row: RGB
     overrides: experiment=minklocrgb_gem preset=converged +ablation.table=modality_converged
-    done: [1]
+    done: [1, 2]
   - row: 3D
     overrides: experiment=minkloc3d_gem preset=converged +ablation.table=modality_converged
     done: [1]

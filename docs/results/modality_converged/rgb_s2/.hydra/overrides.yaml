@@ -1,0 +1,5 @@
+- experiment=minklocrgb_gem
+- preset=converged
+- +ablation.table=modality_converged
+- seed=2
+- threads=1
