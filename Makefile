@@ -35,6 +35,7 @@ RESULTS ?= docs/results/modality docs/results/loss_weights docs/results/shortcut
 tables: $(STAMP)
 	$(PY) src/report.py $(RESULTS) --baselines docs/results/baselines --out docs/results/tables.md
 	$(PY) src/report.py $(RESULTS) --baselines docs/results/baselines --claims --out docs/results/claims.md
+	$(PY) -m minklocpp.reporting.sync_page docs/results.md docs/results/tables.md docs/results/claims.md
 
 # The test suite CI runs: everything except GPU-only tests.
 test: $(STAMP)
