@@ -225,3 +225,23 @@ def test_freeze_runs_from_a_checkout_of_head_and_refuses_uncommitted_code(tree):
     (repo / "src" / "plan.py").write_text((repo / "src" / "plan.py").read_text() + "\n# edited\n")
     out = subprocess.run(cmd, cwd=repo, capture_output=True, text=True)
     assert out.returncode == 1 and "uncommitted changes" in out.stderr and "src/plan.py" in out.stderr
+
+
+def test_commit_files_each_run_with_its_plan_and_the_regenerated_tables(tree):
+    """--commit: one commit per archived run, holding the run's summaries, the plan's done line and what
+    `make tables` regenerated; nothing else that is staged or changed goes in."""
+    root, results, fake = tree
+    (root / "Makefile").write_text("tables:\n\techo regenerated > docs/results/tables.md\n"
+                                   "\techo claims > docs/results/claims.md\n\techo page > docs/results.md\n")
+    (root / "unrelated.txt").write_text("not the runner's")
+    _git(root, "init", "-q")
+    _git(root, "-c", "user.name=t", "-c", "user.email=t@t", "commit", "-q", "--allow-empty", "-m", "init")
+    _git(root, "config", "user.name", "t")
+    _git(root, "config", "user.email", "t@t")
+    mod = load_plan(results / "mod" / "plan.yaml")
+    assert Runner(commit=True, repo=root, python=fake).run(jobs(mod, root / "runs")[:1]) == []
+    assert _git(root, "log", "-1", "--format=%s") == "results: mod RGB + 3D, seed 1"
+    files = set(_git(root, "show", "--name-only", "--format=", "HEAD").splitlines())
+    assert {"docs/results/tables.md", "docs/results/claims.md", "docs/results.md", "docs/results/mod/plan.yaml",
+            "docs/results/mod/rgb_3d_s1/results.json", "docs/results/lw/plan.yaml"} <= files  # lw: its 'from' arm
+    assert "unrelated.txt" not in files

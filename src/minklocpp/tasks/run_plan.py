@@ -1,5 +1,6 @@
 """Carry out a plan (``docs/results/<table>/plan.yaml``): train its runs not done yet, archive each the moment
-it finishes, record its seed in the plan's ``done`` list, and optionally commit both.
+it finishes, record its seed in the plan's ``done`` list, and optionally commit both (with the tables ``make tables``
+regenerates from them).
 
 Each planned run trains in its own folder, ``<runs root>/<table>/<row>_s<seed>`` (``src/train.py`` with the
 arm's overrides, ``seed=`` and ``threads=``; the run's config is the arm's, nothing else is added). A folder
@@ -133,8 +134,21 @@ class Runner:
             record_done(path, row, job.planned.seed)
         paths = [*written, *(p for p, _ in plans)]
         if self.commit:
+            paths += self._regenerate_tables(job)
             self._commit(job, paths)
         return paths
+
+    def _regenerate_tables(self, job: Job) -> list[Path]:
+        """``make tables`` in the repository, so the committed tables and their copies follow each archived run
+        (tests/reporting/test_committed_results.py holds them to it); the files it may change, or none."""
+        repo = self.repo or Path.cwd()
+        if not (repo / "Makefile").is_file() or not re.search(r"^tables:", (repo / "Makefile").read_text(), re.M):
+            return []
+        out = subprocess.run(["make", "-s", "tables"], cwd=repo, capture_output=True, text=True)
+        if out.returncode != 0:
+            log.error("%s: make tables failed (the run is archived; regenerate by hand): %s", job.name, out.stderr[-500:])
+            return []
+        return [repo / "docs" / "results" / "tables.md", repo / "docs" / "results" / "claims.md", repo / "docs" / "results.md"]
 
     def _commit(self, job: Job, paths: list[Path]) -> None:
         rel = [str(p) for p in paths]
