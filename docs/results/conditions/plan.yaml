@@ -25,7 +25,7 @@ arms:
   - row: RGB + 3D
     overrides: experiment=minklocpp preset=converged +ablation.table=modality_converged
     from: {table: modality_converged, row: RGB + 3D}
-    done: []
+    done: [1]
 claims:
   - text: "in the day conditions but rain, RGB + 3D localises more queries than 3D only and than RGB only"
   - text: "rain lowers the 3D descriptor's localised share against the other day conditions"

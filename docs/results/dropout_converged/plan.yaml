@@ -23,7 +23,7 @@ arms:
   - row: "no dropout, α = 0.5, β = 0"
     overrides: experiment=minklocpp preset=converged +ablation.table=modality_converged
     from: {table: modality_converged, row: RGB + 3D}
-    done: []
+    done: [1]
   - row: "modality dropout 0.667 (cloud or image), α = 0, β = 0"
     overrides: experiment=minklocpp preset=converged loss.alpha=0.0 loss.beta=0.0 modality_dropout=either +ablation.table=dropout_converged
     done: []

@@ -18,7 +18,7 @@ arms:
   - row: α = 0.5, β = 0
     overrides: experiment=minklocpp preset=converged +ablation.table=modality_converged
     from: {table: modality_converged, row: RGB + 3D}
-    done: []
+    done: [1]
   - row: α = 0.2, β = 0
     overrides: experiment=minklocpp preset=converged loss.alpha=0.2 loss.beta=0.0 +ablation.table=loss_weights_converged
     seeds: [1, 2, 3]

@@ -21,7 +21,7 @@ arms:
     done: [1]
   - row: RGB + 3D
     overrides: experiment=minklocpp preset=converged +ablation.table=modality_converged
-    done: []
+    done: [1]
 claims:
   - text: RGB + 3D beats 3D only
   - text: RGB + 3D beats RGB only

@@ -32,7 +32,7 @@ arms:
   - row: "α = 0.5, β = 0"
     overrides: experiment=minklocpp preset=converged +ablation.table=modality_converged
     from: {table: modality_converged, row: RGB + 3D}
-    done: []
+    done: [1]
 claims:
   - text: "the paper's procedure (Sec. III-B) helps: the weights it chooses beat the fused loss alone (α = β = 0)"
   - text: "the weights the procedure chooses beat the paper's (α = 0.5, β = 0)"

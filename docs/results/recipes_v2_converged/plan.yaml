@@ -32,7 +32,7 @@ arms:
     overrides: experiment=minklocpp preset=converged +ablation.table=modality_converged
     from: {table: modality_converged, row: RGB + 3D}
     seeds: [1, 2, 3, 4, 5]
-    done: []
+    done: [1]
   - row: "MinkLoc3Dv2 (batch 128 in chunks of 32, 6 per place, LR 0.001, unit descriptors)"
     overrides: "experiment=minkloc3dv2 preset=converged trainer.max_epochs=120 'scheduler.milestones=[80]' data.loader.batch_size=128 module.batch_split_size=32 data.loader.positives_per_place=6 optimizer.lr=1e-3 model.normalize_descriptors=true +ablation.table=recipes_v2_converged"
     done: []

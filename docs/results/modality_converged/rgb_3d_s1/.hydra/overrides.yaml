@@ -1,0 +1,5 @@
+- experiment=minklocpp
+- preset=converged
+- +ablation.table=modality_converged
+- seed=1
+- threads=1
