@@ -28,6 +28,8 @@ from minklocpp.data.synthetic import (
     TownConfig,
 )
 from minklocpp.evaluation.conditions import heading_error_deg
+
+from test_synthetic import digest
 from tinydata import CONF, REPO
 
 N0, E0 = 5734850.0, 619700.0
@@ -154,14 +156,6 @@ def tiny(**overrides) -> SyntheticTownGenerator:
     )
     cfg.update(overrides)
     return SyntheticTownGenerator(**cfg)
-
-
-def digest(folder: Path) -> dict[str, str]:
-    return {
-        str(p.relative_to(folder)): sha(p.read_bytes())
-        for p in sorted(folder.rglob("*"))
-        if p.is_file() and p.name != MANIFEST
-    }
 
 
 @pytest.fixture(scope="module")
