@@ -1,0 +1,180 @@
+"""Geometric verification of retrieved candidates, re-ranking, and the query's metric pose.
+
+For each of the top-k candidates of a query, :class:`Verifier` aligns the query's metric cloud onto the candidate's:
+a coarse yaw and translation on a bird's-eye-view grid (:class:`~minklocpp.verification.coarse.BevYawSearch`), then
+a fine registration (:class:`~minklocpp.verification.fine.SmallGicp`). A registration is *verified* when enough of
+the query is explained by the candidate (inlier ratio), closely enough (RMSE), and the fine step stayed near the
+coarse guess (a registration that wanders off is taken as diverged). Anything else (no metric data, too few points,
+divergence) is *unverified*, with its reason, and gets confidence 0: it can never give a confident pose.
+
+:func:`rerank` orders candidates by ``confidence - distance_weight * (d / d_1 - 1)`` (``d_1`` the top-1's descriptor
+distance), ties kept in retrieval order; :func:`answer` composes the query's pose in the map frame, ``T_world_query
+= T_world_candidate @ T_candidate_query``, from the first verified candidate of that order, or says why there is
+none.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from minklocpp.verification.coarse import BevYawSearch
+from minklocpp.verification.fine import SmallGicp
+from minklocpp.verification.se3 import compose, invert, is_rigid, rotation_angle_deg
+
+NO_METRIC = "no metric data"
+TOO_FEW = "too few points"
+DIVERGED = "registration diverged"
+POOR_FIT = "poor fit"
+
+
+@dataclass(frozen=True)
+class Verification:
+    """One query-candidate registration.
+
+    Attributes:
+        T_candidate_query: (4, 4) the query's metric frame in the candidate's (None when not registered).
+        verified: the registration passed every check; reason: why not ('' when verified).
+        confidence: the inlier ratio when verified, else 0.0.
+        inlier_ratio, rmse_m: fitness of the fine registration (0 / inf when there is none).
+        coarse_score: the BEV correlation of the coarse step; seconds: time of this registration.
+    """
+
+    T_candidate_query: np.ndarray | None
+    verified: bool
+    reason: str
+    confidence: float
+    inlier_ratio: float = 0.0
+    rmse_m: float = float("inf")
+    coarse_score: float = 0.0
+    seconds: float = 0.0
+
+    @classmethod
+    def unverified(cls, reason: str) -> "Verification":
+        return cls(None, False, reason, 0.0)
+
+    def to_dict(self) -> dict:
+        return {
+            "verified": self.verified,
+            "reason": self.reason,
+            "confidence": self.confidence,
+            "inlier_ratio": self.inlier_ratio,
+            "rmse_m": None if not math.isfinite(self.rmse_m) else self.rmse_m,
+            "coarse_score": self.coarse_score,
+            "T_candidate_query": None if self.T_candidate_query is None else self.T_candidate_query.tolist(),
+        }
+
+
+@dataclass
+class Verifier:
+    """Coarse + fine registration with the acceptance checks of the module docstring.
+
+    Attributes:
+        coarse, fine: the two steps. min_points: fewest points (each cloud) worth registering.
+        min_inlier_ratio, max_rmse_m: acceptance of the fine registration's fitness.
+        max_correction_m, max_correction_deg: how far the fine step may move from the coarse guess before the
+            registration counts as diverged.
+    """
+
+    coarse: BevYawSearch = field(default_factory=BevYawSearch)
+    fine: SmallGicp = field(default_factory=SmallGicp)
+    min_points: int = 50
+    min_inlier_ratio: float = 0.3
+    max_rmse_m: float = 0.35
+    max_correction_m: float = 4.0
+    max_correction_deg: float = 12.0
+
+    def verify(self, query: np.ndarray | None, candidate: np.ndarray | None) -> Verification:
+        """Register the (N, 3) metric ``query`` cloud onto the (M, 3) metric ``candidate`` (None: no metric data)."""
+        t0 = time.perf_counter()
+        if query is None or candidate is None:
+            return Verification.unverified(NO_METRIC)
+        q, c = np.asarray(query, dtype=np.float64), np.asarray(candidate, dtype=np.float64)
+        if q.ndim != 2 or c.ndim != 2 or q.shape[1] < 3 or c.shape[1] < 3:
+            raise ValueError(f"verify: expected (N, 3) clouds, got {q.shape} and {c.shape}")
+        q, c = q[np.isfinite(q[:, :3]).all(axis=1), :3], c[np.isfinite(c[:, :3]).all(axis=1), :3]
+        if len(q) < self.min_points or len(c) < self.min_points:
+            return Verification.unverified(TOO_FEW)
+        guess = self.coarse.align(q, c)
+        fine = self.fine.align(q, c, guess.T_target_source)
+        seconds = time.perf_counter() - t0
+        T = fine.T_target_source
+        step = invert(guess.T_target_source) @ T if is_rigid(T, 1e-4) else None
+        if (
+            step is None
+            or not fine.converged
+            or float(np.linalg.norm(step[:3, 3])) > self.max_correction_m
+            or rotation_angle_deg(step[:3, :3]) > self.max_correction_deg
+        ):
+            return Verification(None, False, DIVERGED, 0.0, fine.inlier_ratio, fine.rmse_m, guess.score, seconds)
+        ok = fine.inlier_ratio >= self.min_inlier_ratio and fine.rmse_m <= self.max_rmse_m
+        return Verification(
+            T,
+            ok,
+            "" if ok else POOR_FIT,
+            fine.inlier_ratio if ok else 0.0,
+            fine.inlier_ratio,
+            fine.rmse_m,
+            guess.score,
+            seconds,
+        )
+
+
+def rerank_scores(distances: np.ndarray, confidence: np.ndarray, distance_weight: float) -> np.ndarray:
+    """(k,) scores ``confidence - distance_weight * (d / d_1 - 1)`` of candidates in retrieval order."""
+    d = np.asarray(distances, dtype=np.float64)
+    ref = max(float(d[0]), 1e-12) if len(d) else 1.0
+    return np.asarray(confidence, dtype=np.float64) - float(distance_weight) * (d / ref - 1.0)
+
+
+def rerank(distances: np.ndarray, confidence: np.ndarray, distance_weight: float = 0.5) -> np.ndarray:
+    """(k,) the candidates' positions in retrieval order, best first by :func:`rerank_scores` (ties: retrieval
+    order)."""
+    scores = rerank_scores(distances, confidence, distance_weight)
+    return np.lexsort((np.arange(len(scores)), -scores))
+
+
+@dataclass(frozen=True)
+class PoseAnswer:
+    """The verified answer for one query.
+
+    Attributes:
+        pose: (4, 4) ``T_world_query`` from the first verified candidate of the re-ranked order (None when no
+            candidate was verified: then the answer is the retrieval's, unverified).
+        verified, confidence: of that candidate; reason: why there is no pose ('' when there is one).
+        candidate: the chosen candidate's position in retrieval order (the re-ranked first when none is verified).
+        order: (k,) retrieval positions after re-ranking.
+    """
+
+    pose: np.ndarray | None
+    verified: bool
+    confidence: float
+    reason: str
+    candidate: int
+    order: np.ndarray
+
+
+def answer(
+    candidate_poses: list[np.ndarray | None],
+    verifications: list[Verification],
+    distances: np.ndarray,
+    distance_weight: float = 0.5,
+) -> PoseAnswer:
+    """Re-rank the candidates and compose the query's pose from the best one if it is verified.
+
+    Args:
+        candidate_poses: per candidate, ``T_world_candidate`` (4, 4), or None (no metric pose).
+        verifications: per candidate, its :class:`Verification`; distances: (k,) descriptor distances.
+    """
+    conf = np.array([v.confidence for v in verifications], dtype=np.float64)
+    order = rerank(distances, conf, distance_weight)
+    usable = [int(i) for i in order if verifications[i].verified and candidate_poses[i] is not None]
+    if not usable:
+        reasons = sorted({x.reason for x in verifications if x.reason}) or ["no candidates"]
+        return PoseAnswer(None, False, 0.0, "; ".join(reasons), int(order[0]) if len(order) else 0, order)
+    best = usable[0]
+    v = verifications[best]
+    return PoseAnswer(compose(candidate_poses[best], v.T_candidate_query), True, v.confidence, "", best, order)
