@@ -245,3 +245,107 @@ def test_commit_files_each_run_with_its_plan_and_the_regenerated_tables(tree):
     assert {"docs/results/tables.md", "docs/results/claims.md", "docs/results.md", "docs/results/mod/plan.yaml",
             "docs/results/mod/rgb_3d_s1/results.json", "docs/results/lw/plan.yaml"} <= files  # lw: its 'from' arm
     assert "unrelated.txt" not in files
+
+
+# a stand-in that trains "epochs": validation AR@1 rises 10 points an epoch up to 60, then stays; a resume with
+# trainer.max_epochs= continues the history it finds
+FAKE_HISTORY = """\
+#!{python}
+import json, os, sys
+from pathlib import Path
+args = dict(a.split("=", 1) for a in sys.argv[2:] if "=" in a)
+with open(os.environ["CALLS"], "a") as f:
+    f.write(json.dumps(sys.argv[2:]) + "\\n")
+run = Path(args.get("hydra.run.dir") or args["ckpt_path"])
+(run / ".hydra").mkdir(parents=True, exist_ok=True)
+(run / "checkpoints").mkdir(exist_ok=True)
+(run / "checkpoints" / "last.ckpt").write_bytes(b"x")
+config = run / ".hydra" / "config.yaml"
+text = config.read_text() if config.exists() else Path(os.environ["REAL_CONFIG"]).read_text()
+epochs = int(args.get("trainer.max_epochs", 5))
+text = "\\n".join(f"  max_epochs: {{epochs}}" if l.startswith("  max_epochs:") else l for l in text.splitlines())
+config.write_text(text + "\\n")
+if "trainer.max_epochs" in args:
+    (run / "resume_overrides.yaml").write_text("- changes: {{}}\\n")
+hist = [{{"epoch": e, "val": {{"ar1": float(min(e, 6) * 10)}}}} for e in range(epochs)]
+(run / "history.json").write_text(json.dumps({{"epochs": hist}}))
+(run / "results.json").write_text(json.dumps({{"dataset": "synthetic", "primary": "fused", "epochs": epochs}}))
+(run / "finished.json").write_text("{{}}")
+"""
+
+
+PLATEAU_PLAN = """\
+table: modality_converged
+dataset: synthetic
+budget: converged (preset=converged)
+preset: converged
+epochs: null
+seeds: [1, 2]
+plateau: {points: 1.0, step: 3, max_epochs: 12}
+arms:
+  - row: RGB + 3D
+    overrides: experiment=minklocpp preset=converged +ablation.table=modality_converged
+    done: []
+claims:
+  - text: x
+"""
+
+
+def test_the_plateau_rule_continues_a_run_until_it_meets_it_and_replaces_its_archive(tree):
+    """plateau: {points: 1, step: 3, max_epochs: 12}: a run still gaining after 5 epochs is reopened (its
+    summaries kept in budget_5/) and resumed to 8, then 11 epochs, where the last 20 % gain nothing; it is filed
+    once, with 11 epochs. A done run archived at 5 epochs is a job of its own (first) and its archive replaced."""
+    from minklocpp.reporting.plans import Plateau
+    from minklocpp.tasks.run_plan import continue_command
+
+    root, results, _ = tree
+    fake = root / "fake_history"
+    fake.write_text(FAKE_HISTORY.format(python=sys.executable))
+    fake.chmod(fake.stat().st_mode | stat.S_IEXEC)
+    (results / "modality_converged").mkdir()
+    path = results / "modality_converged" / "plan.yaml"
+    path.write_text(PLATEAU_PLAN)
+    plan = load_plan(path)
+    assert plan.plateau == Plateau(1.0, 3, 12) and plan.to_extend == ()
+    todo = jobs(plan, root / "runs")[:1]
+    assert Runner(python=str(fake)).run(todo) == []
+    calls = _calls(root)
+    run = root / "runs" / "modality_converged" / "rgb_3d_s1"
+    assert [c[1:2] for c in calls[1:]] == [["trainer.max_epochs=8"], ["trainer.max_epochs=11"]]
+    assert calls[1] == continue_command(todo[0], 8, 1, "py")[2:]
+    assert json.loads((run / "budget_5" / "results.json").read_text())["epochs"] == 5  # kept, not deleted
+    assert json.loads((run / "budget_8" / "results.json").read_text())["epochs"] == 8
+    archived = results / "modality_converged" / "rgb_3d_s1"
+    assert json.loads((archived / "results.json").read_text())["epochs"] == 11
+    assert load_plan(path).arm("RGB + 3D").done == (1,) and load_plan(path).to_extend == ()
+
+    # a done run archived under the first budget (before the rule reached it) is continued first, as its own job
+    def back_to_5(folder: Path) -> None:
+        hist = json.loads((folder / "history.json").read_text())["epochs"][:5]
+        (folder / "history.json").write_text(json.dumps({"epochs": hist}))
+        config = folder / ".hydra" / "config.yaml"
+        config.write_text(config.read_text().replace("max_epochs: 11", "max_epochs: 5"))
+        (folder / "results.json").write_text(json.dumps({"dataset": "synthetic", "primary": "fused", "epochs": 5}))
+
+    back_to_5(archived)
+    back_to_5(run)
+    again = load_plan(path)
+    assert again.to_extend == (("RGB + 3D", 1, 8),) and not again.complete
+    assert again.progress == "1 of 2 planned runs done, 1 to train longer (plateau missed)"
+    first = jobs(again, root / "runs")[0]
+    assert (first.planned.arm.row, first.planned.seed) == ("RGB + 3D", 1)
+    assert Runner(python=str(fake)).run([first]) == []
+    assert json.loads((archived / "results.json").read_text())["epochs"] == 11
+    assert not archived.with_name("rgb_3d_s1.replaced").exists()
+    assert (run / "budget_5.1").is_dir()  # the first budget_5 stays
+
+
+def test_a_plateau_rule_needs_a_free_budget(tree):
+    _, results, _ = tree
+    path = results / "mod" / "plan.yaml"
+    path.write_text(PLAN.replace("epochs: null\n", "epochs: 60\nplateau: {points: 1.0, step: 12, max_epochs: 120}\n"))
+    with pytest.raises(ValueError, match="'epochs' must be null"):
+        load_plan(path)
+    path.write_text(PLAN.replace("epochs: null\n", "epochs: null\nplateau: {points: 1.0, step: 0.5, max_epochs: 120}\n"))
+    with pytest.raises(ValueError, match="'plateau' must be a mapping"):
+        load_plan(path)

@@ -9,11 +9,16 @@
 # records their seeds here when it archives them. The verdicts stay "pending" until every arm has every seed.
 #   python src/plan.py docs/results/dropout_converged/plan.yaml [--jobs 2] [--commit] [--list]
 # Budget: 10 runs of this plan, each about as long as a converged MinkLoc++ run (23-27 min of one core).
+# Train longer (fixed 2026-12-20, after the first four runs of modality_converged and before any other run of
+# these plans; the same rule for every arm and seed): a seed whose validation AR@1 gained more than 1 point over
+# the last 20 % of its epochs is continued from its last checkpoint by 12 epochs at a time (LR x0.1 stays), until
+# it meets the criterion or has trained 120 epochs (minklocpp.reporting.plans.Plateau; src/plan.py does it).
 table: dropout_converged
 dataset: synthetic
 budget: converged (preset=converged)
 preset: converged
 epochs: null
+plateau: {points: 1.0, step: 12, max_epochs: 120}
 seeds: [1, 2, 3, 4, 5]
 arms:
   - row: "no dropout, α = 0, β = 0"

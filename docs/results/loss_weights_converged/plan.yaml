@@ -5,11 +5,16 @@
 # match), so it is not trained twice. Verdicts stay "pending" until every arm has every planned seed.
 # src/plan.py trains, archives and records them (python src/plan.py docs/results/loss_weights_converged/plan.yaml;
 # --list prints each run's command); the alpha = 0.5 arm is recorded when modality_converged archives a run.
+# Train longer (fixed 2026-12-20, after the first four runs of modality_converged and before any other run of
+# these plans; the same rule for every arm and seed): a seed whose validation AR@1 gained more than 1 point over
+# the last 20 % of its epochs is continued from its last checkpoint by 12 epochs at a time (LR x0.1 stays), until
+# it meets the criterion or has trained 120 epochs (minklocpp.reporting.plans.Plateau; src/plan.py does it).
 table: loss_weights_converged
 dataset: synthetic
 budget: converged (preset=converged)
 preset: converged
 epochs: null
+plateau: {points: 1.0, step: 12, max_epochs: 120}
 seeds: [1, 2, 3, 4, 5]
 arms:
   - row: α = 0, β = 0

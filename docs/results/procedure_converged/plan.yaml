@@ -18,11 +18,16 @@
 # is not tested. Verdicts stay "pending" until the chosen arm has every seed.
 #   python src/plan.py docs/results/procedure_converged/plan.yaml [--jobs 2] [--commit] [--list]
 # Budget: 5 converged MinkLoc++ runs (23-27 min of one core each) after the 21 of step 2.
+# Train longer (fixed 2026-12-20, after the first four runs of modality_converged and before any other run of
+# these plans; the same rule for every arm and seed): a seed whose validation AR@1 gained more than 1 point over
+# the last 20 % of its epochs is continued from its last checkpoint by 12 epochs at a time (LR x0.1 stays), until
+# it meets the criterion or has trained 120 epochs (minklocpp.reporting.plans.Plateau; src/plan.py does it).
 table: procedure_converged
 dataset: synthetic
 budget: converged (preset=converged)
 preset: converged
 epochs: null
+plateau: {points: 1.0, step: 12, max_epochs: 120}
 seeds: [1, 2, 3, 4, 5]
 arms:
   - row: "α = 0, β = 0"

@@ -7,6 +7,11 @@ labels it, ``row``; the command-line ``overrides`` that train it; optional ``see
 ``descriptive: true`` for a row in no claim; ``from: {table, row}`` for a row whose runs are another planned
 table's arm, trained once for both; ``done``: the planned seeds already run) and the claims
 (``text``, exactly as the claims table words it, and ``margin`` in AR@1 points for an equivalence claim).
+An optional ``plateau: {points, step, max_epochs}`` is the plan's stopping rule for "train longer": a done run
+whose validation AR@1 gained more than ``points`` over the last 20 % of its epochs (:func:`plateau_gain`) is
+continued from its last checkpoint by ``step`` epochs at a time (the schedule's last learning rate), until it
+meets the criterion or has trained ``max_epochs``; until then it counts as *to train longer* and the plan is not
+complete. The rule is the same for every arm and seed, so the budget a seed gets never depends on its arm.
 
 The verdict of a planned table is computed over exactly the planned runs: the runs of the table whose row is
 an arm and whose seed is one of the arm's planned seeds. Every other run of the table is *exploratory*: shown,
@@ -19,15 +24,45 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 
 import yaml
 
 from minklocpp.io import atomic_write_text
 from minklocpp.reporting.rows import row_of
-from minklocpp.reporting.runs import Run
+from minklocpp.reporting.runs import Run, find_runs
 
 PLAN_FILE = "plan.yaml"
+PLATEAU_POINTS = 1.0  # preset=converged's criterion (docs/learning.md): the last 20 % of epochs gain <= 1 point
+
+
+def plateau_gain(history: list[dict], key: str = "ar1") -> float | None:
+    """Gain of validation ``key`` (primary) over the last 20 % of the epochs: best of the whole run minus
+    best before that stretch (points); None with fewer than 5 epochs."""
+    vals = [h["val"].get(key) for h in history if h.get("val", {}).get(key) is not None]
+    if len(vals) < 5:
+        return None
+    cut = len(vals) - max(1, round(0.2 * len(vals)))
+    return float(max(vals) - max(vals[:cut]))
+
+
+@dataclass(frozen=True)
+class Plateau:
+    """A plan's "train longer" rule (module docstring)."""
+
+    points: float
+    step: int
+    max_epochs: int
+
+    def next_budget(self, run: Run) -> int | None:
+        """The ``trainer.max_epochs`` the finished ``run`` must be continued to, or None when it meets the
+        criterion, has no history to judge, or has trained ``max_epochs`` already."""
+        gain = plateau_gain(run.history)
+        epochs = int((run.config.get("trainer") or {}).get("max_epochs") or 0)
+        if gain is None or gain <= self.points or epochs >= self.max_epochs:
+            return None
+        return min(epochs + self.step, self.max_epochs)
 
 
 @dataclass(frozen=True)
@@ -64,16 +99,35 @@ class Plan:
     arms: tuple[Arm, ...]
     margins: dict[str, float | None] = field(default_factory=dict)
     note: str = ""
+    plateau: Plateau | None = None
 
     @property
     def complete(self) -> bool:
-        """Every arm has run every planned seed."""
-        return all(set(a.seeds) <= set(a.done) for a in self.arms)
+        """Every arm has run every planned seed, and no done run is still to train longer (``plateau``)."""
+        return all(set(a.seeds) <= set(a.done) for a in self.arms) and not self.to_extend
 
     @property
     def progress(self) -> str:
-        """'12 of 15 planned runs done'."""
-        return f"{sum(len(a.done) for a in self.arms)} of {sum(len(a.seeds) for a in self.arms)} planned runs done"
+        """'12 of 15 planned runs done' (', 2 to train longer (plateau missed)' under a ``plateau`` rule)."""
+        text = f"{sum(len(a.done) for a in self.arms)} of {sum(len(a.seeds) for a in self.arms)} planned runs done"
+        return text + (f", {len(self.to_extend)} to train longer (plateau missed)" if self.to_extend else "")
+
+    @cached_property
+    def to_extend(self) -> tuple[tuple[str, int, int], ...]:
+        """(row, seed, epochs to continue to) of each done run the ``plateau`` rule continues, read from the
+        runs archived beside the plan file (for a ``from`` arm: beside its source table's plan)."""
+        if self.plateau is None:
+            return ()
+        out = []
+        for arm in self.arms:
+            table = arm.source[0] if arm.source else self.table
+            row = arm.source[1] if arm.source else arm.row
+            folder = self.path.parent.parent / table if arm.source else self.path.parent
+            for r in find_runs([folder]) if folder.is_dir() else []:
+                seed = int(r.seed) if r.seed is not None else 0
+                if row_of(table, r) == row and seed in arm.done and (budget := self.plateau.next_budget(r)):
+                    out.append((arm.row, seed, budget))
+        return tuple(sorted(out, key=lambda t: (t[1], t[0])))
 
     def pending(self) -> list[PlannedRun]:
         """The planned runs not done yet that this plan trains itself (not ``from`` another table), seed-major
@@ -166,6 +220,18 @@ def load_plan(path: str | Path) -> Plan:
     rows = [a.row for a in arms]
     if len(set(rows)) != len(rows):
         raise ValueError(f"{path}: an arm's row is listed twice")
+    plateau = data.get("plateau")
+    if plateau is not None:
+        keys = ("points", "step", "max_epochs")
+        ok = isinstance(plateau, dict) and set(plateau) == set(keys) and all(
+            isinstance(plateau[k], (int, float)) and not isinstance(plateau[k], bool) and plateau[k] > 0 for k in keys)
+        if not ok or not all(isinstance(plateau[k], int) for k in keys[1:]):
+            raise ValueError(f"{path}: 'plateau' must be a mapping of points (AR@1 points > 0), step and max_epochs "
+                             f"(positive integers), got {plateau!r}")
+        plateau = Plateau(float(plateau["points"]), plateau["step"], plateau["max_epochs"])
+        if epochs is not None:
+            raise ValueError(f"{path}: 'plateau' continues runs past their first budget, so 'epochs' must be null "
+                             f"(got {epochs})")
     margins: dict[str, float | None] = {}
     if not isinstance(data["claims"], list):
         raise ValueError(f"{path}: 'claims' must be a list")
@@ -177,7 +243,7 @@ def load_plan(path: str | Path) -> Plan:
             raise ValueError(f"{path}: claims[{i}].margin must be a positive number of AR@1 points, got {m!r}")
         margins[c["text"]] = None if m is None else float(m)
     return Plan(path, data["table"], data["dataset"], data["budget"], data["preset"], epochs, seeds, tuple(arms),
-                margins, str(data.get("note", "")))
+                margins, str(data.get("note", "")), plateau)
 
 
 def find_plans(runs: Iterable[Run]) -> list[Plan]:

@@ -29,7 +29,7 @@ from scipy import stats
 
 from minklocpp.heads import BRANCHES, FUSED, HEADS
 from minklocpp.reporting.comparisons import ar1_summary, comparison_cell
-from minklocpp.reporting.plans import Plan, find_plans
+from minklocpp.reporting.plans import PLATEAU_POINTS, Plan, find_plans, plateau_gain
 from minklocpp.reporting.procedure import TRAIN_TABLE, TUNE_TABLE, Choice, check_procedure_plan, procedure_choice
 from minklocpp.reporting.rows import (  # noqa: F401  (re-exported: the claims and notebooks read them here)
     CONVERGED, MODALITY_LABEL, POOLING_LABEL, RECIPE_ROWS, V2_BACKBONE_PLANES, _fusion, _pooling, by_loss_weights, by_recipe,
@@ -421,16 +421,6 @@ def run_label(run: Run) -> str:
     return f"{run.path.name} (seed {run.config.get('seed')})"
 
 
-def plateau_gain(history: list[dict], key: str = "ar1") -> float | None:
-    """Gain of validation ``key`` (primary) over the last 20 % of the epochs: best of the whole run minus
-    best before that stretch (points); None with fewer than 5 epochs."""
-    vals = [h["val"].get(key) for h in history if h.get("val", {}).get(key) is not None]
-    if len(vals) < 5:
-        return None
-    cut = len(vals) - max(1, round(0.2 * len(vals)))
-    return float(max(vals) - max(vals[:cut]))
-
-
 def table_learning(runs: list[Run]) -> str:
     """The learning study: per lever (mean over seeds), test AR@1 per head, best validation AR@1,
     its epoch, the validation gain over the last 20 % of the epochs, the last batch size, minutes."""
@@ -734,7 +724,6 @@ def _exploratory_table(table: str, runs: list[Run]) -> str:
     return _md(["row", "seeds", "AR@1"], body)
 
 
-PLATEAU_POINTS = 1.0  # preset=converged's criterion (docs/learning.md): the last 20 % of epochs gain < 1 point
 
 
 def plateau_line(table: str, runs: list[Run]) -> str:

@@ -9,6 +9,12 @@ checkpoint is resumed (``ckpt_path=<folder>``); one without a checkpoint is move
 ``<folder>.interrupted-<n>`` (never deleted) and the run starts again. A failed run stops nothing else but is
 neither archived nor recorded; the command exits non-zero at the end. Arms whose runs come ``from`` another
 table are not trained here: archiving a run of that table's arm records the seed in both plans.
+
+Under a plan's ``plateau`` rule a finished run that misses the plateau is continued before it is filed: its
+summaries move to ``<folder>/budget_<epochs>/`` (kept) and it resumes from its last checkpoint with
+``trainer.max_epochs`` raised by the rule's step (``resume_allow_overrides=true``, recorded in the run's
+``resume_overrides.yaml``), until it meets the criterion or reaches the rule's ``max_epochs``. Done runs the rule
+continues (archived before the rule applied to them) come first, as jobs of their own; their archive is replaced.
 """
 
 from __future__ import annotations
@@ -16,6 +22,7 @@ from __future__ import annotations
 import logging
 import re
 import shlex
+import shutil
 import subprocess
 import sys
 import threading
@@ -26,7 +33,7 @@ from pathlib import Path
 
 from minklocpp.reporting.archive import archive_name, archive_runs
 from minklocpp.reporting.plans import Plan, PlannedRun, load_plan, record_done
-from minklocpp.reporting.runs import find_runs
+from minklocpp.reporting.runs import find_runs, load_run
 
 log = logging.getLogger(__name__)
 
@@ -53,8 +60,10 @@ class Job:
 
 
 def jobs(plan: Plan, runs_root: Path) -> list[Job]:
-    """The plan's pending runs (seed-major), each with its run folder under ``runs_root``."""
-    return [Job(plan, p, runs_root / plan.table / f"{slug(p.arm.row)}_s{p.seed}") for p in plan.pending()]
+    """The plan's done runs to train longer (its ``plateau`` rule), then its pending runs (seed-major), each with
+    its run folder under ``runs_root``."""
+    longer = [PlannedRun(plan.arm(row), seed) for row, seed, _ in plan.to_extend if plan.arm(row).source is None]
+    return [Job(plan, p, runs_root / plan.table / f"{slug(p.arm.row)}_s{p.seed}") for p in [*longer, *plan.pending()]]
 
 
 def _finished(run_dir: Path) -> bool:
@@ -67,6 +76,28 @@ def train_command(job: Job, threads: int | str, python: str = sys.executable) ->
         return [python, str(TRAIN_SCRIPT), f"ckpt_path={job.run_dir}", f"threads={threads}"]
     return [python, str(TRAIN_SCRIPT), *shlex.split(job.planned.arm.overrides), f"seed={job.planned.seed}",
             f"threads={threads}", f"hydra.run.dir={job.run_dir}"]
+
+
+def continue_command(job: Job, epochs: int, threads: int | str, python: str = sys.executable) -> list[str]:
+    """The command that continues ``job``'s finished (reopened) run to ``epochs`` epochs."""
+    return [python, str(TRAIN_SCRIPT), f"ckpt_path={job.run_dir}", f"trainer.max_epochs={epochs}",
+            "resume_allow_overrides=true", f"threads={threads}"]
+
+
+REOPENED = ("results.json", "finished.json", "diagnostics.json", "descriptors.npz")
+
+
+def reopen(run_dir: Path, epochs: int) -> Path:
+    """Move a finished run's summaries (``REOPENED``) to ``<run_dir>/budget_<epochs>/`` (``budget_<epochs>.<n>``
+    when that exists: a continuation that was interrupted) so that it can be resumed; returns that folder."""
+    kept, n = run_dir / f"budget_{epochs}", 1
+    while kept.exists():
+        kept, n = run_dir / f"budget_{epochs}.{n}", n + 1
+    kept.mkdir()
+    for name in REOPENED:
+        if (run_dir / name).is_file():
+            (run_dir / name).rename(kept / name)
+    return kept
 
 
 def _set_aside(run_dir: Path) -> Path:
@@ -105,19 +136,34 @@ class Runner:
         if not _finished(job.run_dir):
             if job.run_dir.exists() and not (job.run_dir / "checkpoints" / "last.ckpt").is_file():
                 log.warning("%s: %s holds no checkpoint; moved to %s", job.name, job.run_dir, _set_aside(job.run_dir))
-            cmd = train_command(job, self.threads, self.python)
-            job.run_dir.parent.mkdir(parents=True, exist_ok=True)
-            log.info("%s: %s", job.name, shlex.join(cmd))
-            start = time.monotonic()
-            with open(job.run_dir.parent / f"{job.run_dir.name}.out", "a") as out:
-                rc = subprocess.call(cmd, stdout=out, stderr=subprocess.STDOUT, cwd=TRAIN_SCRIPT.parents[1])
-            minutes = (time.monotonic() - start) / 60
-            if rc != 0 or not _finished(job.run_dir):
-                log.error("%s failed (exit %d after %.1f min); see %s.out", job.name, rc, minutes, job.run_dir)
+            if not self._train(job, train_command(job, self.threads, self.python)):
                 return False
-            log.info("%s finished in %.1f min", job.name, minutes)
+        while job.plan.plateau is not None and (epochs := job.plan.plateau.next_budget(load_run(job.run_dir))):
+            if not (job.run_dir / "checkpoints" / "last.ckpt").is_file():
+                log.error("%s: the plateau rule continues it to %d epochs, but %s has no checkpoints/last.ckpt",
+                          job.name, epochs, job.run_dir)
+                return False
+            done = int(load_run(job.run_dir).config.trainer.max_epochs)
+            log.info("%s: plateau missed at %d epochs; continuing to %d (summaries kept in %s)", job.name, done, epochs,
+                     reopen(job.run_dir, done))
+            if not self._train(job, continue_command(job, epochs, self.threads, self.python)):
+                return False
         with self._lock:
             self.file(job)
+        return True
+
+    def _train(self, job: Job, cmd: list[str]) -> bool:
+        """Run ``cmd`` (its output appended to ``<folder>.out``); True when the run is finished."""
+        job.run_dir.parent.mkdir(parents=True, exist_ok=True)
+        log.info("%s: %s", job.name, shlex.join(cmd))
+        start = time.monotonic()
+        with open(job.run_dir.parent / f"{job.run_dir.name}.out", "a") as out:
+            rc = subprocess.call(cmd, stdout=out, stderr=subprocess.STDOUT, cwd=TRAIN_SCRIPT.parents[1])
+        minutes = (time.monotonic() - start) / 60
+        if rc != 0 or not _finished(job.run_dir):
+            log.error("%s failed (exit %d after %.1f min); see %s.out", job.name, rc, minutes, job.run_dir)
+            return False
+        log.info("%s finished in %.1f min", job.name, minutes)
         return True
 
     def file(self, job: Job) -> list[Path]:
@@ -128,7 +174,19 @@ class Runner:
         if len(runs) != 1:
             raise ValueError(f"{job.run_dir}: expected one finished run, found {len(runs)}")
         target = folder / archive_name(runs[0])
-        written = [target] if target.exists() else archive_runs(runs, folder)
+        if target.exists() and (target / "results.json").read_bytes() != (job.run_dir / "results.json").read_bytes():
+            # the run trained longer since it was archived (plateau rule): its new summaries replace the old
+            # (which stay in the git history and in the run's budget_<epochs>/ folder)
+            old = target.with_name(target.name + ".replaced")
+            target.rename(old)
+            try:
+                written = archive_runs(runs, folder)
+            except BaseException:
+                old.rename(target)
+                raise
+            shutil.rmtree(old)
+        else:
+            written = [target] if target.exists() else archive_runs(runs, folder)
         plans = [(job.plan.path, job.planned.arm.row), *plans_sharing(job.plan, job.planned.arm.row, folder.parent)]
         for path, row in plans:
             record_done(path, row, job.planned.seed)
@@ -153,7 +211,9 @@ class Runner:
     def _commit(self, job: Job, paths: list[Path]) -> None:
         rel = [str(p) for p in paths]
         code = subprocess.run(["git", "rev-parse", "HEAD"], cwd=TRAIN_SCRIPT.parents[1], capture_output=True, text=True)
-        message = (f"results: {job.plan.table} {job.planned.arm.row}, seed {job.planned.seed}\n\n"
+        epochs = load_run(job.run_dir).config.trainer.max_epochs
+        longer = f" ({epochs} epochs)" if (job.run_dir / "resume_overrides.yaml").is_file() else ""
+        message = (f"results: {job.plan.table} {job.planned.arm.row}, seed {job.planned.seed}{longer}\n\n"
                    f"Planned run of {job.plan.path} ({job.plan.budget}), trained by src/plan.py in {job.run_dir}\n"
                    f"with the code of commit {code.stdout.strip() or 'unknown (not a git checkout)'}.")
         for attempt in range(5):  # another git command may hold the index lock for a moment
