@@ -187,6 +187,12 @@ class SubmapPreprocessor:
 
     def __call__(self, points: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """points: (N, >=3) metres in the sensor frame (z up). Returns (num_points, 3) float64."""
+        return self.with_transform(points, rng)[0]
+
+    def with_transform(self, points: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, float]:
+        """:meth:`__call__`'s cloud (the same bytes from the same generator state) and the transform back to metres:
+        (cloud (num_points, 3), centroid (3,) metres, metres_per_unit), with ``metric = centroid + sign *
+        metres_per_unit * cloud`` (``sign`` -1 when ``negate``)."""
         pts = np.asarray(points, dtype=np.float64)
         if pts.ndim != 2 or pts.shape[1] < 3:
             raise ValueError(f"expected (N, >=3) points, got shape {pts.shape}")
@@ -198,8 +204,10 @@ class SubmapPreprocessor:
         if pts.shape[0] < 3:
             raise ValueError(f"only {pts.shape[0]} points left after cropping and ground removal")
         pts = grid_downsample_to(pts[:, :3], self.num_points, rng)
+        centroid = pts.mean(axis=0)
+        metres_per_unit = float(np.linalg.norm(pts - centroid, axis=1).mean()) / self.mean_radius
         pts = normalize_pnv(pts, self.mean_radius, self.negate)
         inside = np.all(np.abs(pts) <= 1.0, axis=1)
         if not inside.all():
             pts = resample_to(pts[inside], self.num_points, rng)
-        return pts
+        return pts, centroid, metres_per_unit
