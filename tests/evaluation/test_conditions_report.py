@@ -198,7 +198,7 @@ def test_table_rows_columns_and_the_papers_numbers(runs):
 def test_report_hook_keeps_the_other_runs_apart(runs):
     seen = []
 
-    def report(rs):
+    def report(rs, plans):
         seen.extend(rs)
         return "OTHER TABLES\n"
 
@@ -227,7 +227,8 @@ def test_the_plan_beside_the_table_lists_progress_and_per_seed_differences(tmp_p
     (folder / "plan.yaml").write_text(yaml.safe_dump(plan, allow_unicode=True))
     runs = find_runs([folder])
     table = conditions_table(runs)
-    assert "Plan: `plan.yaml` of this folder, b, planned seeds 1, 2, 3, 4: 9 of 12 planned runs done" in table
+    # evaluated runs count (9 of 12), not the done lists (the trained runs)
+    assert "Plan: `plan.yaml` of this folder, b, planned seeds 1, 2, 3, 4: 9 of 12 planned runs evaluated" in table
     assert "RGB: trained 1, 2, 3, 4, evaluated here 1, 2, 3; 3D: trained 1, 2, evaluated here 1, 2, 3" in table
     assert "Trained, not yet evaluated here: RGB seed 4." in table
     (day, _, _) = conditions_claims(runs, seeds=[1, 2, 3, 4])

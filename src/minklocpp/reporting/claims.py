@@ -22,7 +22,9 @@ each claim's verdict at every budget side by side and flags a claim whose verdic
 
 The runs are those of the ablation sweeps (``ablation.table`` in their config: modality, loss_weights,
 pooling, aggregation, recipes, and their ``*_converged`` repeats), of one dataset; training-free baselines
-(``src/baseline.py``) of the same test set give the floor rows.
+(``src/baseline.py``) of the same test set give the floor rows. The paper's Tab. VII claims (localisation per
+condition, `minklocpp.reporting.conditions`) come from the conditions runs of a conditions plan
+(`conditions_verdicts`): their family is "Tab. VII", their planned runs the *evaluated* ones.
 """
 
 from __future__ import annotations
@@ -33,6 +35,7 @@ from collections import defaultdict
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 
+from minklocpp.reporting import conditions
 from minklocpp.reporting.comparisons import PLACE_BOOTSTRAP, ar1_summary, compare
 from minklocpp.reporting.plans import Plan, find_plans
 from minklocpp.reporting.procedure import DIAGNOSE_WEIGHTS, PAPER_WEIGHTS, TRAIN_TABLE, Choice
@@ -45,7 +48,7 @@ from minklocpp.reporting.rows import (
     loss_weights, loss_weights_label, matches_published_v2, modality_dropout, uses_v2_backbone, uses_v2_recipe,
 )
 from minklocpp.reporting.runs import Run
-from minklocpp.reporting.statistics import ALPHA, Comparison, format_p, holm, one_sample_t
+from minklocpp.reporting.statistics import ALPHA, Comparison, format_p, holm, one_sample_t, summarize
 
 HOLDS, FAILS, UNRESOLVED, EQUIVALENT, PENDING = "holds", "does not hold", "not resolved", "equivalent", "pending"
 PRIMARY_HEAD = {"image": "image", "cloud": "cloud", "multimodal": "fused"}
@@ -378,6 +381,90 @@ def _builder(table: str) -> Callable[..., list[Claim]] | None:
     return CLAIMS.get(table.removesuffix(CONVERGED))
 
 
+TAB_VII = "Tab. VII"  # the family of the conditions claims (the paper's RobotCar Seasons table)
+TAB_VII_NOTE = (
+    f"{TAB_VII} (docs/results/conditions/plan.yaml): the differences are in localised % (the top-1 within 5 m and "
+    "10°), the mean over the claim's conditions of each condition's share, per seed and paired per query (the same "
+    "queries for every row); the rain claim compares conditions of the 3D row, different visits, so it pairs them "
+    "by place: at each place rain and another day condition visit, the mean of the other day conditions' shares "
+    "minus rain's, averaged over those places. The seeds x places rule of docs/statistics.md decides each test (the "
+    "place-bootstrap SE is shown for the per-query tests only). A planned run counts once evaluated on the plan's "
+    "dataset and archived in docs/results/conditions; the plan's done lists count trained runs.")
+
+
+def _localised(runs: Iterable[Run], conds: tuple[str, ...]) -> str:
+    """'61.0 ± 4.0 [..]': the mean localised % over ``conds`` of each run's own descriptor, over the runs (seeds)."""
+    def rate(r: Run) -> float:
+        res = r.results["conditions"]["heads"][conditions.head_of(r)]
+        return float(sum(float(res[c]["success"]) for c in conds) / len(conds))
+
+    return str(summarize(rate(r) for r in runs))
+
+
+def _conditions_context(claim: conditions.ConditionClaim, rows: Mapping[str, list[Run]]) -> str:
+    """What the claim's tests compare: each row's mean localised % over the tests' conditions, over seeds."""
+    parts, seen = [], set()
+    for t in claim.tests:
+        if t.b is None:
+            row = t.label.split(":")[0]
+            rain = tuple(c for c in t.conditions if c == "rain")
+            others = tuple(c for c in t.conditions if c != "rain")
+            parts.append(f"{row}: {', '.join(others)} {_localised(rows[row], others)} vs rain "
+                         f"{_localised(rows[row], rain)}; matched on the {t.table.shape[1]} places both visit")
+        else:
+            for row in t.label.split(" − "):
+                if row not in seen:
+                    seen.add(row)
+                    parts.append(f"{row} {_localised(rows[row], t.conditions)}")
+    conds = next((t.conditions for t in claim.tests if t.b is not None), ())
+    where = f"localised % (5 m, 10°) over {', '.join(conds)}, mean ± std [95 % CI] over seeds: " if conds else ""
+    return where + "; ".join(parts)
+
+
+def conditions_verdicts(runs: list[Run], plans: Iterable[Plan]) -> dict[str, list[Claim]]:
+    """dataset -> the Tab. VII claims of each conditions plan (``table: conditions``), judged over the plan's planned
+    runs as `conditions.plan_state` counts them (evaluated and archived, not merely trained): the paired tests of
+    `conditions.conditions_claims` under the round's rule (`conditions.comparison_of`), Holm over the three
+    (family "Tab. VII, <budget>"), pending with the plan's progress until every planned run is evaluated; the other
+    conditions runs of the dataset are exploratory.
+
+    Raises:
+        ValueError naming the plan file: a claim the plan lists that the suite does not make, or a complete plan
+            whose runs cannot form a claim.
+    """
+    out: dict[str, list[Claim]] = {}
+    for plan in plans:
+        if plan.table != conditions.PLAN_TABLE:
+            continue
+        state = conditions.plan_state(plan, runs)
+        made = {c.text: c for c in conditions.conditions_claims(state.planned, dataset=plan.dataset)}
+        unknown = [t for t in plan.margins if t not in made]
+        if unknown:
+            raise ValueError(f"{plan.path}: the claim '{unknown[0]}' is not one of Tab. VII's "
+                             f"({'; '.join(made)})")
+        rows: dict[str, list[Run]] = defaultdict(list)
+        for r in state.planned:
+            rows[conditions.row_label(r)].append(r)
+        where = _where(state.planned) or (os.path.relpath(plan.path.parent),)
+        exploratory = ", ".join(sorted(f"{conditions.row_label(r)} seed {conditions.seed_of(r)}"
+                                       for r in state.exploratory))
+        claims = []
+        for text in plan.margins:
+            c = made[text]
+            if c.missing and state.complete:
+                raise ValueError(f"{plan.path}: every planned run is evaluated but the claim '{text}' cannot be "
+                                 f"formed: {'; '.join(c.missing)}")
+            tests = [Test(t.label, conditions.comparison_of(t, PLACE_BOOTSTRAP if t.b is not None else 0))
+                     for t in c.tests]
+            pending = state.pending + "".join(f"; {m} evaluated yet" for m in c.missing) if state.pending else ""
+            claims.append(Claim(text, c.paper, c.rule, tests, where, plan.budget, len(plan.seeds),
+                                context=_conditions_context(c, rows), exploratory=exploratory, pending=pending,
+                                table=conditions.PLAN_TABLE))
+        judge(claims, f"{TAB_VII}, {plan.budget}")
+        out.setdefault(plan.dataset, []).extend(claims)
+    return out
+
+
 # --------------------------------------------------------------------------- verdicts
 
 
@@ -630,7 +717,8 @@ def _summary_cell(c: Claim) -> str:
 
 def claims_report(runs: list[Run], plans: list[Plan] | None = None) -> str:
     """Markdown: per dataset, the verdicts side by side per budget, then one claims table per budget (its Holm
-    family), from the ablation runs and the baselines among ``runs``; ``plans``: default `find_plans(runs)`."""
+    family), from the ablation runs and the baselines among ``runs``, and Tab. VII's from its conditions runs
+    (`conditions_verdicts`); ``plans``: default `find_plans(runs)`."""
     plans = find_plans(runs) if plans is None else plans
     baselines = latest_per_baseline([r for r in runs if is_baseline(r)])
     by_dataset: dict[str, dict[str, list[Run]]] = defaultdict(lambda: defaultdict(list))
@@ -643,12 +731,15 @@ def claims_report(runs: list[Run], plans: list[Plan] | None = None) -> str:
             by_dataset[p.dataset].setdefault(p.table, [])
     flat = planned_tables({(t, d): rs for d, ts in by_dataset.items() for t, rs in ts.items()}, plans)
     procedure = choice_of(flat, plans) if any(p.table == TRAIN_TABLE for p in plans) else None
+    tab7 = conditions_verdicts(runs, plans)
     parts = []
-    for dataset, tables in sorted(by_dataset.items()):
+    for dataset in sorted(by_dataset) + sorted(set(tab7) - set(by_dataset)):
+        tables = by_dataset.get(dataset, {})
         queries = {res["num_queries"] for rs in tables.values() for r in rs for res in r.results.values()
                    if isinstance(res, dict) and "num_queries" in res}
         floor = baselines_for(baselines, dataset, queries)
-        claims = check_claims(tables, floor, [p for p in plans if p.dataset == dataset], procedure)
+        claims = (check_claims(tables, floor, [p for p in plans if p.dataset == dataset], procedure) if tables
+                  else []) + tab7.get(dataset, [])
         if not claims:
             parts.append(f"### The paper's claims — {dataset or 'unknown dataset'}\n\nno claim can be checked: each compares "
                          "rows (modalities, loss weights, poolings, aggregations) not all run")
@@ -657,5 +748,7 @@ def claims_report(runs: list[Run], plans: list[Plan] | None = None) -> str:
         body = [f"### The paper's claims — {dataset or 'unknown dataset'}", summary_table(claims)]
         for b in budgets:
             body += [f"#### {dataset}, {b}", claims_table([c for c in claims if c.budget == b])]
+            if any(c.budget == b and c.table == conditions.PLAN_TABLE for c in claims):
+                body.append(TAB_VII_NOTE)
         parts.append("\n\n".join(body))
     return "\n\n".join(parts) + "\n" if parts else "no ablation runs (ablation.table: modality, loss_weights, pooling, aggregation)\n"

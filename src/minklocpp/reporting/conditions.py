@@ -9,8 +9,17 @@ run's config). Cells: mean ± std over seeds of the localised %, with Recall@1 (
 the paper's numbers of the row it stands for, and the oracle (the database entry nearest in position).
 
 `tables_with_conditions` is the hook of ``src/report.py``: the other tables of the runs without a ``conditions``
-result, then this table. `conditions_claims` gives the three claims' per-seed paired differences in the shape of
-`minklocpp.reporting.statistics` (`paired_t(test.a, test.b, test.places)`; `one_sample_t(test.per_seed.values())`).
+result, then this table. `conditions_claims` gives the three claims' per-seed paired differences and
+`comparison_of` their comparison under the round's rule (`minklocpp.reporting.statistics`: seeds x places);
+`minklocpp.reporting.claims` turns them into verdicts (Holm over the three, family "Tab. VII").
+
+**What a planned run is here** (`plan_state`; the plan's header comment says the same): the plan is
+evaluation-only, its learned rows are another table's trained runs (``from:``), and its ``done`` lists are
+recorded by ``src/plan.py`` when *that* table archives a training run, so they count trained runs. The verdicts
+count **evaluated** runs instead: a planned run is a conditions run archived in this table's folder, of the
+plan's dataset, whose row is an arm, whose model's seed is one of the arm's planned seeds and whose model came
+from the arm's source table. A trained run not evaluated yet keeps its claims *pending* ("k of n planned runs
+evaluated"); every other conditions run of the dataset is exploratory.
 """
 
 from __future__ import annotations
@@ -24,7 +33,9 @@ import numpy as np
 
 from minklocpp.reporting.plans import Plan, find_plans
 from minklocpp.reporting.runs import Run
-from minklocpp.reporting.statistics import Hits, PairKey
+from minklocpp.reporting.statistics import (
+    BETTER, NOT_RESOLVED, WORSE, Comparison, Hits, PairKey, combined_t, crossed_variance, paired_t,
+)
 
 # The paper's Tab. VII: its columns (7 day conditions, 2 night ones) and rows (method -> sensor, values).
 PAPER_DAY = ("dawn", "dusk", "overcast summer", "overcast winter", "rain", "snow", "sun")
@@ -65,7 +76,7 @@ PAPER_CLAIMS = {
     RAIN_CLAIM: "MinkLoc3D rain 66.3 vs 83.1-90.3 in the other day conditions",
     NIGHT_CLAIM: "night: MinkLoc3D 86.1, MinkLoc++ 80.6 vs DenseVLAD 19.9, NetVLAD 15.5",
 }
-BEST, POSITIVE = "best", "positive"  # the rules of minklocpp.reporting.claims a claim's tests combine by
+BEST, BEATS = "best", "beats"  # the rules of minklocpp.reporting.claims a claim's tests combine by
 PLAN_TABLE = "conditions"  # the ``table`` of this table's plan (docs/results/conditions/plan.yaml)
 
 
@@ -168,29 +179,98 @@ def conditions_table(runs: Sequence[Run]) -> str:
     for dataset in sorted({str(r.results.get("dataset", "")) for r in runs}):
         rs = [r for r in runs if str(r.results.get("dataset", "")) == dataset]
         plan = next((p for p in find_plans(rs) if p.table == PLAN_TABLE and p.dataset == dataset), None)
-        parts.append(_dataset_table(dataset, rs) + ("\n\n" + plan_text(plan, rs) if plan else ""))
+        parts.append(_dataset_table(dataset, rs) + ("\n\n" + plan_text(plan_state(plan, rs)) if plan else ""))
     return "\n\n".join(parts)
 
 
-def plan_text(plan: Plan, runs: Sequence[Run]) -> str:
-    """Markdown: the plan's progress and each claim's per-seed differences over its planned seeds (no verdict: the
-    claims table decides them once every arm has every seed)."""
-    held: dict[str, set[int]] = defaultdict(set)
+# --------------------------------------------------------------------------- the plan: evaluated runs count
+
+
+@dataclass(frozen=True)
+class PlanState:
+    """A conditions plan against the conditions runs of its folder (the module docstring's rule).
+
+    Attributes:
+        plan: the plan (``docs/results/conditions/plan.yaml``).
+        planned: the planned runs evaluated and archived (one per arm and planned seed), the verdicts' runs.
+        exploratory: the other learned conditions runs of the plan's dataset (in no verdict).
+        evaluated: arm row -> its planned seeds evaluated here, in the plan's order.
+    """
+
+    plan: Plan
+    planned: tuple[Run, ...]
+    exploratory: tuple[Run, ...]
+    evaluated: dict[str, tuple[int, ...]]
+
+    @property
+    def complete(self) -> bool:
+        """Every arm has every planned seed evaluated here (the verdicts wait for it)."""
+        return all(set(a.seeds) <= set(self.evaluated[a.row]) for a in self.plan.arms)
+
+    @property
+    def progress(self) -> str:
+        """'5 of 15 planned runs evaluated'."""
+        n = sum(len(a.seeds) for a in self.plan.arms)
+        return f"{sum(len(v) for v in self.evaluated.values())} of {n} planned runs evaluated"
+
+    @property
+    def waiting(self) -> list[str]:
+        """The planned runs trained (the arm's ``done``) but not evaluated here: 'RGB seed 2'."""
+        return [f"{a.row} seed {s}" for a in self.plan.arms for s in a.done if s not in self.evaluated[a.row]]
+
+    @property
+    def pending(self) -> str:
+        """'' when complete, else 'pending: 5 of 15 planned runs evaluated; trained, not yet evaluated here: ...'."""
+        if self.complete:
+            return ""
+        todo = self.waiting
+        return f"pending: {self.progress}" + (f"; trained, not yet evaluated here: {', '.join(todo)}" if todo else "")
+
+
+def plan_state(plan: Plan, runs: Iterable[Run]) -> PlanState:
+    """Which of ``runs`` (conditions runs) are the plan's planned runs (the module docstring's rule).
+
+    Raises:
+        ValueError naming the plan file: two evaluations of one arm and seed among the runs.
+    """
+    held: dict[tuple[str, int], Run] = {}
+    planned, exploratory = [], []
     for r in runs:
-        seed = seed_of(r)
-        arm = plan.arm(row_label(r)) if not _baseline(r) else None
-        if arm is not None and seed in arm.seeds:
-            held[arm.row].add(seed)
+        if not is_conditions_run(r) or _baseline(r) or str(r.results.get("dataset", "")) != plan.dataset:
+            continue
+        arm, seed = plan.arm(row_label(r)), seed_of(r)
+        source = (r.results["conditions"].get("model") or {}).get("table")
+        if arm is None or seed not in arm.seeds or (arm.source and source is not None and source != arm.source[0]):
+            exploratory.append(r)
+            continue
+        if (arm.row, seed) in held:
+            first = held[(arm.row, seed)].path
+            raise ValueError(f"{plan.path}: arm '{arm.row}' seed {seed} is evaluated twice ({first}, {r.path}); "
+                             "keep one evaluation per planned run")
+        held[(arm.row, seed)] = r
+        planned.append(r)
+    evaluated = {a.row: tuple(s for s in a.seeds if (a.row, s) in held) for a in plan.arms}
+    return PlanState(plan, tuple(planned), tuple(exploratory), evaluated)
+
+
+def plan_text(state: PlanState) -> str:
+    """Markdown: the plan's progress (evaluated runs, the verdicts' count; trained runs, the plan's done lists) and
+    each claim's per-seed differences over the planned runs evaluated here (the verdicts: the claims table)."""
+    plan = state.plan
     seeds = lambda xs: ", ".join(map(str, sorted(xs))) or "none"  # noqa: E731
-    rows = "; ".join(f"{a.row}: trained {seeds(a.done)}, evaluated here {seeds(held[a.row])}" for a in plan.arms)
-    todo = [f"{a.row} seed {s}" for a in plan.arms for s in sorted(set(a.done) - held[a.row])]
+    rows = "; ".join(f"{a.row}: trained {seeds(a.done)}, evaluated here {seeds(state.evaluated[a.row])}"
+                     for a in plan.arms)
+    todo = state.waiting
     lines = [f"Plan: `{plan.path.name}` of this folder, {plan.budget}, planned seeds {seeds(plan.seeds)}: "
-             f"{plan.progress} (its done lists, recorded by src/plan.py when the source table archives a training "
-             f"run). {rows}."
+             f"{state.progress} (the verdicts count a planned run once it is evaluated on {plan.dataset} and "
+             "archived here; its done lists count the trained runs, recorded by src/plan.py when the source table "
+             f"archives one). {rows}."
              + (f" Trained, not yet evaluated here: {', '.join(todo)}." if todo else "")
-             + " Per-seed differences in localised % over the planned seeds evaluated here (verdicts once the plan "
-             "is done):"]
-    for claim in conditions_claims(runs, seeds=plan.seeds, dataset=plan.dataset):
+             + (f" Exploratory (in no verdict): {len(state.exploratory)} runs." if state.exploratory else "")
+             + " Per-seed differences in localised % over the planned runs evaluated here (the verdicts: the claims "
+             "table, docs/results/claims.md" + (", pending until every planned run is evaluated" if not state.complete
+                                                else "") + "):"]
+    for claim in conditions_claims(state.planned, dataset=plan.dataset):
         parts = [f"{t.label}: " + ", ".join(f"seed {s} {d:+.1f}" for s, d in sorted(t.per_seed.items()))
                  for t in claim.tests]
         tests = "; ".join(parts + [f"({m})" for m in claim.missing])
@@ -266,11 +346,12 @@ def _count(runs: list[Run], c: str) -> str:
     return "/".join(map(str, values))
 
 
-def tables_with_conditions(runs: list[Run], report: Callable[[list[Run]], str]) -> str:
+def tables_with_conditions(runs: list[Run], report: Callable[[list[Run], list[Plan]], str]) -> str:
     """``src/report.py``'s tables: ``report`` (`minklocpp.reporting.report.report`) of the runs without a conditions
-    result, followed by the conditions table of those with one."""
+    result, with their plans but this table's (whose progress `plan_text` gives beside the table, counting evaluated
+    runs), followed by the conditions table of those with one."""
     others = [r for r in runs if not is_conditions_run(r)]
-    text = report(others) if others else ""
+    text = report(others, [p for p in find_plans(others) if p.table != PLAN_TABLE]) if others else ""
     table = conditions_table(runs)
     return text + ("\n" + table + "\n" if table else "")
 
@@ -287,9 +368,12 @@ class PairedTest:
         a, b: seed -> `Hits` (pairs ``(0, k)``: the k-th condition of the test), for
             ``statistics.paired_t(a, b, places)``; ``b`` None for a test within one configuration.
         per_seed: seed -> the difference in points (A − B averaged over the test's conditions; for a test within
-            a configuration, the difference of its two condition groups), for ``statistics.one_sample_t``.
+            a configuration, the place-matched difference of its two condition groups: ``table``'s row means).
         places: pair -> (Q,) place of each query (the reference trajectory's ``place_m`` stretches), or None.
         conditions: the conditions the test pools.
+        table: for a test within a configuration, (S, P) the seeds x places table of the rule
+            (`statistics.crossed_variance`), seeds in ascending order, the places both condition groups visit;
+            None for a paired test (`paired_t` makes its own).
     """
 
     label: str
@@ -298,12 +382,13 @@ class PairedTest:
     per_seed: dict[int, float]
     places: dict[PairKey, np.ndarray] | None
     conditions: tuple[str, ...]
+    table: np.ndarray | None = field(default=None, repr=False)
 
 
 @dataclass(frozen=True)
 class ConditionClaim:
     """A claim of Tab. VII: its text, the paper's numbers, how its tests combine (``best``: every test resolved
-    positive, an intersection-union test; ``positive``: its one test), the tests, and why one is missing."""
+    positive, an intersection-union test; ``beats``: its one test), the tests, and why one is missing."""
 
     text: str
     paper: str
@@ -363,14 +448,55 @@ def _paired(label: str, a: list[Run], b: list[Run], conds: Sequence[str]) -> Pai
 
 
 def _within(label: str, runs: list[Run], high: Sequence[str], low: Sequence[str]) -> PairedTest:
-    """Per seed: the mean localised % over the ``high`` conditions minus that of the ``low`` ones (one run each)."""
-    hits = _by_seed(runs, head_of(runs[0]), list(high) + list(low))
+    """Per seed, place-matched: at each place both groups visit, the mean over the ``high`` conditions visiting it
+    of their localised % there, minus the same of the ``low`` ones; the seed's difference is the mean over those
+    places (one run per seed). The conditions are different visits, so no query pairs with another: the place is
+    the unit that pairs them, and the seeds x places table goes to the rule as a paired test's does."""
+    conds = list(high) + list(low)
+    _same_queries(runs, runs, conds)
+    hits = _by_seed(runs, head_of(runs[0]), conds)
+    labels = _places(runs[0], conds)
     n = len(high)
-    per_seed = {}
-    for s, h in hits.items():
-        rates = [100.0 * h.pairs[(0, k)].mean() for k in range(len(high) + len(low))]
-        per_seed[s] = float(np.mean(rates[:n]) - np.mean(rates[n:]))
-    return PairedTest(label, hits, None, per_seed, None, tuple(high) + tuple(low))
+
+    def visited(ks: range) -> set[int]:
+        return set().union(*(set(labels[(0, k)].tolist()) for k in ks))
+
+    common = sorted(visited(range(n)) & visited(range(n, len(conds))))
+    if not common:
+        raise ValueError(f"{runs[0].path}: conditions {list(high)} and {list(low)} visit no common place")
+    seeds = sorted(hits)
+
+    def group_rate(s: int, ks: range, place: int) -> float:
+        """The mean over the conditions ``ks`` that visit ``place`` of their hit rate there (seed ``s``)."""
+        return float(np.mean([hits[s].pairs[(0, k)][labels[(0, k)] == place].mean() for k in ks
+                              if np.any(labels[(0, k)] == place)]))
+
+    table = np.array([[100.0 * (group_rate(s, range(n), p) - group_rate(s, range(n, len(conds)), p)) for p in common]
+                      for s in seeds])
+    per_seed = {s: float(table[i].mean()) for i, s in enumerate(seeds)}
+    return PairedTest(label, hits, None, per_seed, labels, tuple(conds), table)
+
+
+def comparison_of(test: PairedTest, n_boot: int = 0) -> Comparison:
+    """The round's rule on one test (docs/statistics.md): `statistics.paired_t` of a paired test (seeds x places,
+    ``n_boot`` replicates of the per-seed place bootstrap), the same interval from the seeds x places table of a
+    test within a configuration (no place bootstrap there)."""
+    if test.b is not None:
+        return paired_t(test.a, test.b, places=test.places, n_boot=n_boot)
+    x = np.asarray(test.table, dtype=np.float64)
+    var = crossed_variance(x)
+    s, n_places = x.shape
+    per_seed = tuple(float(v) for v in x.mean(axis=1))
+    mean = float(var.mean)
+    if s < 2:
+        return Comparison(mean, math.nan, math.nan, math.nan, s, NOT_RESOLVED, per_seed, n_places=n_places,
+                          places_known=True)
+    df_place = n_places - 1 if n_places >= 2 else s - 1
+    seed_var, place_var = float(var.seed_var), float(var.place_var)
+    low, high, p = (float(v) for v in combined_t(mean, seed_var, place_var, s - 1, df_place))
+    verdict = NOT_RESOLVED if not (low > 0 or high < 0) else BETTER if low > 0 else WORSE
+    return Comparison(mean, low, high, p, s, verdict, per_seed, float(var.seed_sd), math.sqrt(seed_var),
+                      math.sqrt(place_var), s - 1, n_places, True, df_place=df_place)
 
 
 def conditions_claims(
@@ -381,7 +507,7 @@ def conditions_claims(
     missing (``missing``: it cannot be decided) beside the tests its present rows allow.
 
     1. day but rain: RGB + 3D − RGB and RGB + 3D − 3D over the day conditions other than rain (paired per query);
-    2. rain: the 3D row's mean localised % over the other day conditions minus its rain % (per seed);
+    2. rain: the 3D row's localised % over the other day conditions minus its rain %, matched by place (`_within`);
     3. night: 3D − RGB and RGB + 3D − RGB over the night conditions (paired per query).
     """
     learned = [r for r in runs if is_conditions_run(r) and not _baseline(r)]
@@ -411,7 +537,7 @@ def conditions_claims(
     claims = [
         (DAY_CLAIM, BEST, paired("RGB + 3D", "RGB", day_dry) + paired("RGB + 3D", "3D", day_dry),
          missing(("RGB + 3D", "RGB", "3D"), day_dry)),
-        (RAIN_CLAIM, POSITIVE, rain,
+        (RAIN_CLAIM, BEATS, rain,
          missing(("3D",), day_dry if "rain" in day else ())),
         (NIGHT_CLAIM, BEST, paired("3D", "RGB", night) + paired("RGB + 3D", "RGB", night),
          missing(("3D", "RGB + 3D", "RGB"), night)),
