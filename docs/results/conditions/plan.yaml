@@ -2,11 +2,18 @@
 # its runs. The three learned rows are the converged modality table's models (docs/results/modality_converged/plan.yaml:
 # RGB, 3D, RGB + 3D, seeds 1-5, preset=converged, trained on data=synthetic), trained once for both tables (`from:`):
 # src/plan.py trains nothing here. Each of their runs, once archived there, is evaluated on data=synthetic_seasons
-# with the conditions protocol (`evaluate.model` below) and archived into this folder; its seed is then added to the
-# arm's done list. The training-free baselines are descriptive rows, one deterministic run each (`evaluate.baselines`,
+# with the conditions protocol (`evaluate.model` below) and archived into this folder (`evaluate.archive`).
+# What `done` means here: src/plan.py records a seed in an arm's done list when the SOURCE table archives the
+# training run (`from:`), so the done lists count TRAINED runs, not evaluated ones. The verdicts count EVALUATED
+# runs (minklocpp.reporting.conditions.plan_state): a planned run is a conditions run archived in this folder, of
+# data=synthetic_seasons, whose row is an arm, whose model's seed is one of the planned seeds and whose model came
+# from the arm's source table (results.json conditions.model.table). A trained seed not yet evaluated keeps every
+# claim "pending: k of 15 planned runs evaluated" (the claims table names it); any other conditions run is
+# exploratory. The training-free baselines are descriptive rows, one deterministic run each (`evaluate.baselines`,
 # their committed parameters: tune=false), in no claim. The claims are tested over the planned seeds only, seed by
-# seed (minklocpp.reporting.conditions.conditions_claims: paired per query for claims 1 and 3, within the 3D row for
-# claim 2), Holm over the three; verdicts stay "pending" until every arm has every seed.
+# seed with the seeds x places rule of docs/statistics.md (paired per query for claims 1 and 3; claim 2 within
+# the 3D row, rain against the other day conditions matched by place), Holm over the three (family "Tab. VII",
+# minklocpp.reporting.claims.conditions_verdicts); verdicts stay "pending" until every arm has every seed evaluated.
 table: conditions
 dataset: synthetic_seasons
 budget: converged (preset=converged)
