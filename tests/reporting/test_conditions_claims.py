@@ -157,3 +157,25 @@ def test_runs_beyond_the_plan_are_exploratory_and_change_no_verdict(folder):
     claims = _verdicts(folder)
     assert {k: (c.p_value, c.verdict) for k, c in claims.items()} == before
     assert all(c.exploratory == "RGB seed 1" for c in claims.values())
+
+
+def _source(folder, row: str, seed: int, checkpoint: str) -> None:
+    """A training run of the arm's source table as archived there (its results name the checkpoint it tested)."""
+    run = folder / f"{PRIMARY[row]}_s{seed}"
+    (run / ".hydra").mkdir(parents=True)
+    config = {"paths": {"root_dir": ".", "output_dir": "x"}, "seed": seed, "ablation": {"table": "modality_converged"},
+              "modality": {"name": {"RGB": "image", "3D": "cloud", "RGB + 3D": "multimodal"}[row]}}
+    (run / ".hydra" / "config.yaml").write_text(yaml.safe_dump(config))
+    (run / "results.json").write_text(json.dumps({"dataset": "synthetic", "checkpoint": f"checkpoints/{checkpoint}"}))
+
+
+def test_an_evaluation_of_a_checkpoint_its_source_run_has_replaced_does_not_count(folder, tmp_path):
+    sources = tmp_path / "modality_converged"
+    _source(sources, "RGB", 2, "x")  # the hand-made evaluations loaded checkpoint "x": current
+    _source(sources, "3D", 3, "epoch071-val_ar1_70.00.ckpt")  # trained longer since its evaluation
+    runs = find_runs([folder, sources])
+    (claims,) = conditions_verdicts(runs, find_plans(find_runs([folder]))).values()
+    assert all(c.verdict == "pending" for c in claims)
+    assert claims[0].pending == ("pending: 11 of 12 planned runs evaluated; trained, not yet evaluated here: 3D seed 3 "
+                                 "(trained longer since its evaluation)")
+    assert claims[1].tests[0].comparison.n_seeds == 3  # the stale seed is in no interim number either

@@ -424,7 +424,8 @@ def _conditions_context(claim: conditions.ConditionClaim, rows: Mapping[str, lis
 def conditions_verdicts(runs: list[Run], plans: Iterable[Plan]) -> dict[str, list[Claim]]:
     """dataset -> the Tab. VII claims of each conditions plan (``table: conditions``), judged over the plan's planned
     runs as `conditions.plan_state` counts them (evaluated and archived, not merely trained): the paired tests of
-    `conditions.conditions_claims` under the round's rule (`conditions.comparison_of`), Holm over the three
+    `conditions.conditions_claims` under the round's rule (`conditions.comparison_of`; an evaluation of an older
+    checkpoint than its source run in ``runs`` reports does not count), Holm over the three
     (family "Tab. VII, <budget>"), pending with the plan's progress until every planned run is evaluated; the other
     conditions runs of the dataset are exploratory.
 
@@ -436,7 +437,7 @@ def conditions_verdicts(runs: list[Run], plans: Iterable[Plan]) -> dict[str, lis
     for plan in plans:
         if plan.table != conditions.PLAN_TABLE:
             continue
-        state = conditions.plan_state(plan, runs)
+        state = conditions.plan_state(plan, runs, [r for r in runs if not conditions.is_conditions_run(r)])
         made = {c.text: c for c in conditions.conditions_claims(state.planned, dataset=plan.dataset)}
         unknown = [t for t in plan.margins if t not in made]
         if unknown:

@@ -19,7 +19,9 @@ recorded by ``src/plan.py`` when *that* table archives a training run, so they c
 count **evaluated** runs instead: a planned run is a conditions run archived in this table's folder, of the
 plan's dataset, whose row is an arm, whose model's seed is one of the arm's planned seeds and whose model came
 from the arm's source table. A trained run not evaluated yet keeps its claims *pending* ("k of n planned runs
-evaluated"); every other conditions run of the dataset is exploratory.
+evaluated"); every other conditions run of the dataset is exploratory. An evaluation is *stale* when its source run
+(among the runs given, e.g. ``docs/results/modality_converged``) now reports another checkpoint (it was trained
+longer since): it does not count, and the run is listed to evaluate again.
 """
 
 from __future__ import annotations
@@ -28,10 +30,12 @@ import math
 from collections import defaultdict
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
 from minklocpp.reporting.plans import Plan, find_plans
+from minklocpp.reporting.rows import row_of
 from minklocpp.reporting.runs import Run
 from minklocpp.reporting.statistics import (
     BETTER, NOT_RESOLVED, WORSE, Comparison, Hits, PairKey, combined_t, crossed_variance, paired_t,
@@ -171,7 +175,9 @@ def _column_name(c: str) -> str:
 
 
 def conditions_table(runs: Sequence[Run]) -> str:
-    """Markdown: the Tab. VII of the runs with a conditions result (one table per dataset), '' when none."""
+    """Markdown: the Tab. VII of the runs with a conditions result (one table per dataset), '' when none; the
+    other runs are the plan's source runs (`plan_state`)."""
+    sources = [r for r in runs if not is_conditions_run(r)]
     runs = [r for r in runs if is_conditions_run(r)]
     if not runs:
         return ""
@@ -179,7 +185,8 @@ def conditions_table(runs: Sequence[Run]) -> str:
     for dataset in sorted({str(r.results.get("dataset", "")) for r in runs}):
         rs = [r for r in runs if str(r.results.get("dataset", "")) == dataset]
         plan = next((p for p in find_plans(rs) if p.table == PLAN_TABLE and p.dataset == dataset), None)
-        parts.append(_dataset_table(dataset, rs) + ("\n\n" + plan_text(plan_state(plan, rs)) if plan else ""))
+        text = "\n\n" + plan_text(plan_state(plan, rs, sources)) if plan else ""
+        parts.append(_dataset_table(dataset, rs) + text)
     return "\n\n".join(parts)
 
 
@@ -195,12 +202,14 @@ class PlanState:
         planned: the planned runs evaluated and archived (one per arm and planned seed), the verdicts' runs.
         exploratory: the other learned conditions runs of the plan's dataset (in no verdict).
         evaluated: arm row -> its planned seeds evaluated here, in the plan's order.
+        stale: evaluations of a planned run whose source run now reports another checkpoint (in no verdict).
     """
 
     plan: Plan
     planned: tuple[Run, ...]
     exploratory: tuple[Run, ...]
     evaluated: dict[str, tuple[int, ...]]
+    stale: tuple[Run, ...] = ()
 
     @property
     def complete(self) -> bool:
@@ -215,8 +224,11 @@ class PlanState:
 
     @property
     def waiting(self) -> list[str]:
-        """The planned runs trained (the arm's ``done``) but not evaluated here: 'RGB seed 2'."""
-        return [f"{a.row} seed {s}" for a in self.plan.arms for s in a.done if s not in self.evaluated[a.row]]
+        """The planned runs trained (the arm's ``done``) but not evaluated here (or only on an older checkpoint:
+        'RGB seed 2 (trained longer since its evaluation)')."""
+        old = {(row_label(r), seed_of(r)) for r in self.stale}
+        return [f"{a.row} seed {s}" + (" (trained longer since its evaluation)" if (a.row, s) in old else "")
+                for a in self.plan.arms for s in a.done if s not in self.evaluated[a.row]]
 
     @property
     def pending(self) -> str:
@@ -227,14 +239,37 @@ class PlanState:
         return f"pending: {self.progress}" + (f"; trained, not yet evaluated here: {', '.join(todo)}" if todo else "")
 
 
-def plan_state(plan: Plan, runs: Iterable[Run]) -> PlanState:
-    """Which of ``runs`` (conditions runs) are the plan's planned runs (the module docstring's rule).
+def _checkpoint(run: Run) -> str | None:
+    """The checkpoint file the evaluated model was loaded from (its name: ``epoch058-val_ar1_91.94.ckpt``)."""
+    ckpt = (run.results["conditions"].get("model") or {}).get("checkpoint")
+    return Path(str(ckpt)).name if ckpt else None
+
+
+def _source_checkpoints(plan: Plan, sources: Iterable[Run]) -> dict[tuple[str, int], str]:
+    """(arm row, seed) -> the checkpoint file each arm's source run reports now (results.json ``checkpoint``)."""
+    arms = {a.source: a for a in plan.arms if a.source}
+    tables = {table for table, _ in arms}
+    out: dict[tuple[str, int], str] = {}
+    for r in sources:
+        table = (r.config.get("ablation") or {}).get("table")
+        if table not in tables or r.seed is None or not r.results.get("checkpoint"):
+            continue
+        arm = arms.get((table, row_of(table, r)))
+        if arm is not None:
+            out[(arm.row, int(r.seed))] = Path(str(r.results["checkpoint"])).name
+    return out
+
+
+def plan_state(plan: Plan, runs: Iterable[Run], sources: Iterable[Run] = ()) -> PlanState:
+    """Which of ``runs`` (conditions runs) are the plan's planned runs (the module docstring's rule); ``sources``:
+    the source tables' training runs, to tell a stale evaluation (none given: not checked).
 
     Raises:
-        ValueError naming the plan file: two evaluations of one arm and seed among the runs.
+        ValueError naming the plan file: two current evaluations of one arm and seed among the runs.
     """
+    current = _source_checkpoints(plan, sources)
     held: dict[tuple[str, int], Run] = {}
-    planned, exploratory = [], []
+    planned, exploratory, stale = [], [], []
     for r in runs:
         if not is_conditions_run(r) or _baseline(r) or str(r.results.get("dataset", "")) != plan.dataset:
             continue
@@ -243,6 +278,9 @@ def plan_state(plan: Plan, runs: Iterable[Run]) -> PlanState:
         if arm is None or seed not in arm.seeds or (arm.source and source is not None and source != arm.source[0]):
             exploratory.append(r)
             continue
+        if (arm.row, seed) in current and _checkpoint(r) != current[(arm.row, seed)]:
+            stale.append(r)
+            continue
         if (arm.row, seed) in held:
             first = held[(arm.row, seed)].path
             raise ValueError(f"{plan.path}: arm '{arm.row}' seed {seed} is evaluated twice ({first}, {r.path}); "
@@ -250,7 +288,7 @@ def plan_state(plan: Plan, runs: Iterable[Run]) -> PlanState:
         held[(arm.row, seed)] = r
         planned.append(r)
     evaluated = {a.row: tuple(s for s in a.seeds if (a.row, s) in held) for a in plan.arms}
-    return PlanState(plan, tuple(planned), tuple(exploratory), evaluated)
+    return PlanState(plan, tuple(planned), tuple(exploratory), evaluated, tuple(stale))
 
 
 def plan_text(state: PlanState) -> str:
