@@ -1,0 +1,5 @@
+- ckpt_path=logs/plans/modality_converged/rgb_s2
+- data=synthetic_seasons
+- eval/protocol=conditions
+- threads=1
+- trainer.enable_progress_bar=false
