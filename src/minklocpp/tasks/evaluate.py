@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import json
 import logging
-from pathlib import Path
 
 import hydra
 import numpy as np
@@ -15,7 +13,7 @@ from omegaconf import DictConfig
 from minklocpp.evaluation.protocol import NonFiniteDescriptorsError
 from minklocpp.evaluation.robustness import evaluate_corrupted
 from minklocpp.heads import HEADS
-from minklocpp.io import atomic_write_json
+from minklocpp.run_dir import RunDir
 from minklocpp.tasks.launch import Launch
 from minklocpp.tasks.common import build_logger, load_for_evaluation, results_table
 from minklocpp.tasks.conditions import check_conditions
@@ -48,20 +46,18 @@ def evaluate(cfg: DictConfig) -> dict:
         raise NonFiniteDescriptorsError(f"ckpt_path: {path}: {e}; no results were written") from e
     print(f"\n{cfg.data.name} / {cfg.data.loader.test_set} set, checkpoint {path}")
     print(results_table(module.last_results))
+    # what the test wrote into results.json is completed once: robustness, then the protocols' entries
+    patch: dict = {}
     corruptions = select_corruptions(cfg, corruption_names)
     if corruptions:
-        table = run_robustness(module, datamodule, cfg.data.loader.test_set, corruptions)
-        path = Path(cfg.paths.output_dir) / "results.json"
-        doc = json.loads(path.read_text())
-        doc["robustness"] = table
-        atomic_write_json(path, doc)
+        patch["robustness"] = run_robustness(module, datamodule, cfg.data.loader.test_set, corruptions)
         print("\nDegraded queries (clean database):")
-        print(robustness_table(table))
-    extra = run_protocols(cfg, module, datamodule, trainer)
-    if extra:
-        path = Path(cfg.paths.output_dir) / "results.json"
-        atomic_write_json(path, {**json.loads(path.read_text()), **extra})
-    print(f"\nresults: {Path(cfg.paths.output_dir).resolve() / 'results.json'}")
+        print(robustness_table(patch["robustness"]))
+    patch.update(run_protocols(cfg, module, datamodule, trainer) or {})
+    run = RunDir(cfg.paths.output_dir)
+    if patch:
+        run.patch_results(patch)
+    print(f"\nresults: {(run / RunDir.RESULTS).resolve()}")
     return {k: v.to_dict() for k, v in module.last_results.items()}
 
 
