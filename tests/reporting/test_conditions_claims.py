@@ -179,3 +179,21 @@ def test_an_evaluation_of_a_checkpoint_its_source_run_has_replaced_does_not_coun
     assert claims[0].pending == ("pending: 11 of 12 planned runs evaluated; trained, not yet evaluated here: 3D seed 3 "
                                  "(trained longer since its evaluation)")
     assert claims[1].tests[0].comparison.n_seeds == 3  # the stale seed is in no interim number either
+
+
+def test_the_rain_claim_pairs_conditions_by_the_places_both_visit(folder):
+    """Rain and the other day conditions are different visits: where they visit different places, the per-seed
+    difference is the mean over the places rain and at least one other day condition visit (brute force)."""
+    shift = {"dawn": 5, "overcast": 0, "day": 2, "rain": 3}  # each condition visits places shift .. shift + 9
+    for run in folder.glob("cloud_s*"):
+        doc = json.loads((run / "results.json").read_text())
+        for c, k in shift.items():
+            doc["conditions"]["conditions"][c]["places"] = list(range(k, k + P))
+        (run / "results.json").write_text(json.dumps(doc))
+    (t,) = _verdicts(folder)[RAIN_CLAIM].tests
+    for seed in SEEDS:
+        rows = []
+        for place in range(shift["rain"], shift["rain"] + P):  # every rain place has a dry visit here
+            dry = [_hits("3D", seed, c)[place - shift[c]] == "1" for c in GROUPS["dry"] if 0 <= place - shift[c] < P]
+            rows.append(100.0 * (np.mean(dry) - (_hits("3D", seed, "rain")[place - shift["rain"]] == "1")))
+        assert t.comparison.per_seed[SEEDS.index(seed)] == pytest.approx(np.mean(rows))
