@@ -113,7 +113,7 @@ def test_degraded_inputs_are_unverified_never_confident(scene):
     noise = rng.uniform(-30, 30, (1500, 3))  # another place altogether: no structure in common
     r = v.verify(noise, scene)
     assert not r.verified and r.confidence == 0.0 and r.reason in (POOR_FIT, DIVERGED)
-    with pytest.raises(ValueError, match="expected \\(N, 3\\)"):
+    with pytest.raises(ValueError, match="expected an \\(N, 3\\) cloud"):
         v.verify(scene[:, :2], scene)
 
 

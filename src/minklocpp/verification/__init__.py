@@ -3,13 +3,22 @@ query's metric 6-DoF pose (docs/verification.md)."""
 
 from minklocpp.verification.coarse import BevYawSearch, CoarseAlignment
 from minklocpp.verification.fine import FineResult, SmallGicp
-from minklocpp.verification.verifier import PoseAnswer, Verification, Verifier, answer, rerank, rerank_scores
+from minklocpp.verification.verifier import (
+    PoseAnswer,
+    PreparedCloud,
+    Verification,
+    Verifier,
+    answer,
+    rerank,
+    rerank_scores,
+)
 
 __all__ = [
     "BevYawSearch",
     "CoarseAlignment",
     "FineResult",
     "PoseAnswer",
+    "PreparedCloud",
     "SmallGicp",
     "Verification",
     "Verifier",

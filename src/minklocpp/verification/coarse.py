@@ -24,12 +24,15 @@ from minklocpp.verification.se3 import planar_pose
 @dataclass(frozen=True)
 class CoarseAlignment:
     """The best planar alignment: ``T_target_source`` (4, 4), its yaw (radians), translation (x, y metres) and
-    ``score`` (normalised correlation in [0, 1]: the fraction of occupied cells that coincide)."""
+    ``score`` (normalised correlation in [0, 1]: the fraction of occupied cells that coincide) and ``rival``: the best
+    score of the first level at yaws more than 30 degrees from the chosen one, relative to its best (near 1: the
+    scene fits another way as well, e.g. a featureless street both ways)."""
 
     T_target_source: np.ndarray
     yaw: float
     translation: tuple[float, float]
     score: float
+    rival: float = 0.0
 
 
 @dataclass
@@ -125,12 +128,15 @@ class BevYawSearch:
         scores, _, _ = self._search(
             sub, sfft.rfft2(g_small, workers=1), float(g_small.sum()), yaws, 2.0 * self.cell_m, n // 2
         )
+        first = scores
         best = np.argsort(-scores, kind="stable")[: int(self.hypotheses)]
         fine_yaws = (yaws[best][:, None] + step / 3.0 * np.array([-1.0, 0.0, 1.0])[None]).reshape(-1)
         g_tgt = self.grids(tgt[None], self.cell_m, n)[0]
         scores, tx, ty = self._search(src, sfft.rfft2(g_tgt, workers=1), float(g_tgt.sum()), fine_yaws, self.cell_m, n)
         i = int(np.argmax(scores))
         yaw = float(np.remainder(fine_yaws[i], 2.0 * math.pi))
-        return CoarseAlignment(
-            planar_pose(float(tx[i]), float(ty[i]), yaw), yaw, (float(tx[i]), float(ty[i])), float(min(1.0, scores[i]))
-        )
+        # the first level's best score at yaws more than 30 degrees away (the other way along a street included)
+        apart = np.abs(np.remainder(yaws - yaw + math.pi, 2.0 * math.pi) - math.pi) > math.radians(30.0)
+        rival = float(first[apart].max() / max(first.max(), 1e-12)) if apart.any() else 0.0
+        pose = planar_pose(float(tx[i]), float(ty[i]), yaw)
+        return CoarseAlignment(pose, yaw, (float(tx[i]), float(ty[i])), float(min(1.0, scores[i])), rival)

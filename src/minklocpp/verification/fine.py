@@ -50,7 +50,7 @@ class SmallGicp:
     num_neighbors: int = 10
     coarse_correspondence_m: float = 3.0
     max_correspondence_m: float = 1.0
-    max_iterations: int = 30
+    max_iterations: int = 15
     rotation_epsilon_deg: float = 0.01
     translation_epsilon_m: float = 1e-4
     inlier_m: float = 0.5

@@ -29,6 +29,7 @@ NO_METRIC = "no metric data"
 TOO_FEW = "too few points"
 DIVERGED = "registration diverged"
 POOR_FIT = "poor fit"
+AMBIGUOUS = "ambiguous yaw"
 
 
 @dataclass(frozen=True)
@@ -77,29 +78,42 @@ class Verifier:
         min_inlier_ratio, max_rmse_m: acceptance of the fine registration's fitness.
         max_correction_m, max_correction_deg: how far the fine step may move from the coarse guess before the
             registration counts as diverged.
+        max_rival: the coarse step's ``rival`` (another yaw fitting nearly as well) above which the result is
+            ambiguous (1.0: never).
     """
 
     coarse: BevYawSearch = field(default_factory=BevYawSearch)
     fine: SmallGicp = field(default_factory=SmallGicp)
     min_points: int = 50
-    min_inlier_ratio: float = 0.3
+    min_inlier_ratio: float = 0.5
     max_rmse_m: float = 0.35
     max_correction_m: float = 4.0
     max_correction_deg: float = 12.0
+    max_rival: float = 1.0
 
-    def verify(self, query: np.ndarray | None, candidate: np.ndarray | None) -> Verification:
-        """Register the (N, 3) metric ``query`` cloud onto the (M, 3) metric ``candidate`` (None: no metric data)."""
+    def prepare(self, points: np.ndarray) -> "PreparedCloud":
+        """A metric (N, 3) cloud made ready once for many registrations (finite points, the fine step's
+        downsampled cloud and tree); ValueError for a cloud that is not (N, 3)."""
+        p = np.asarray(points, dtype=np.float64)
+        if p.ndim != 2 or p.shape[1] < 3:
+            raise ValueError(f"verify: expected an (N, 3) cloud, got shape {p.shape}")
+        p = np.ascontiguousarray(p[np.isfinite(p[:, :3]).all(axis=1), :3])
+        return PreparedCloud(p, self.fine.prepare(p) if len(p) >= self.min_points else None)
+
+    def verify(
+        self, query: "np.ndarray | PreparedCloud | None", candidate: "np.ndarray | PreparedCloud | None"
+    ) -> Verification:
+        """Register the metric ``query`` cloud ((N, 3) metres or :meth:`prepare`'s) onto the metric ``candidate``
+        (None: no metric data)."""
         t0 = time.perf_counter()
         if query is None or candidate is None:
             return Verification.unverified(NO_METRIC)
-        q, c = np.asarray(query, dtype=np.float64), np.asarray(candidate, dtype=np.float64)
-        if q.ndim != 2 or c.ndim != 2 or q.shape[1] < 3 or c.shape[1] < 3:
-            raise ValueError(f"verify: expected (N, 3) clouds, got {q.shape} and {c.shape}")
-        q, c = q[np.isfinite(q[:, :3]).all(axis=1), :3], c[np.isfinite(c[:, :3]).all(axis=1), :3]
-        if len(q) < self.min_points or len(c) < self.min_points:
+        q = query if isinstance(query, PreparedCloud) else self.prepare(query)
+        c = candidate if isinstance(candidate, PreparedCloud) else self.prepare(candidate)
+        if q.fine is None or c.fine is None:
             return Verification.unverified(TOO_FEW)
-        guess = self.coarse.align(q, c)
-        fine = self.fine.align(q, c, guess.T_target_source)
+        guess = self.coarse.align(q.points, c.points)
+        fine = self.fine.align(q.fine, c.fine, guess.T_target_source)
         seconds = time.perf_counter() - t0
         T = fine.T_target_source
         step = invert(guess.T_target_source) @ T if is_rigid(T, 1e-4) else None
@@ -110,6 +124,8 @@ class Verifier:
             or rotation_angle_deg(step[:3, :3]) > self.max_correction_deg
         ):
             return Verification(None, False, DIVERGED, 0.0, fine.inlier_ratio, fine.rmse_m, guess.score, seconds)
+        if guess.rival > self.max_rival:
+            return Verification(None, False, AMBIGUOUS, 0.0, fine.inlier_ratio, fine.rmse_m, guess.score, seconds)
         ok = fine.inlier_ratio >= self.min_inlier_ratio and fine.rmse_m <= self.max_rmse_m
         return Verification(
             T,
@@ -121,6 +137,15 @@ class Verifier:
             guess.score,
             seconds,
         )
+
+
+@dataclass(frozen=True)
+class PreparedCloud:
+    """A metric cloud ready for registration: ``points`` (N, 3) finite metres and ``fine``, the fine step's
+    preprocessed cloud (None when it has fewer than the verifier's ``min_points``)."""
+
+    points: np.ndarray
+    fine: tuple | None
 
 
 def rerank_scores(distances: np.ndarray, confidence: np.ndarray, distance_weight: float) -> np.ndarray:
