@@ -11,6 +11,8 @@ defaults:
   - debug: null
   # per-condition localisation (the paper's Tab. VII): eval/protocol=conditions
   - eval/protocol: null
+  # geometric verification and re-ranking of the top-k, a metric pose per query: eval/verify=default
+  - eval/verify: null
   # the log file waits until the run directory is claimed (conf/hydra/job_logging/minklocpp.yaml)
   - override hydra/job_logging: minklocpp
 

@@ -18,6 +18,7 @@ from minklocpp.tasks.launch import Launch
 from minklocpp.tasks.common import build_logger, load_for_evaluation, results_table
 from minklocpp.tasks.conditions import check_conditions
 from minklocpp.tasks.protocols import check_protocols, run_protocols
+from minklocpp.tasks.verify import build_verification, run_verification
 from minklocpp.tasks.config_checks import check_eval_config
 from minklocpp.training.checkpoint_guard import SafeCheckpointIO
 from minklocpp.training.module import PlaceRecognitionModule
@@ -35,6 +36,7 @@ def evaluate(cfg: DictConfig) -> dict:
     path, net, meta, datamodule = load_for_evaluation(cfg)
     check_protocols(cfg, list(datamodule.benchmark.files().eval_sets))  # eval.sets, eval.loop_closure
     check_conditions(cfg, datamodule)  # eval.protocol: the split by condition, before anything is embedded
+    build_verification(cfg)  # eval.verify: its settings, before anything is embedded
     # evaluation only: no loss, no optimizer
     module = PlaceRecognitionModule(net, primary=meta.primary, output_dir=cfg.paths.output_dir, dataset_name=cfg.data.name,
                                     model_config=meta.model_config, modality_config=meta.modality_config, input_config=meta.input_config)
@@ -54,6 +56,9 @@ def evaluate(cfg: DictConfig) -> dict:
         print("\nDegraded queries (clean database):")
         print(robustness_table(patch["robustness"]))
     patch.update(run_protocols(cfg, module, datamodule, trainer) or {})
+    verify = run_verification(cfg, module.last_layout, module.last_descriptors, datamodule.files.cloud_root)
+    if verify is not None:
+        patch["verify"] = verify
     run = RunDir(cfg.paths.output_dir)
     if patch:
         run.patch_results(patch)

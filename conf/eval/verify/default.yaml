@@ -1,0 +1,45 @@
+# Geometric verification of the top-k (docs/verification.md): each candidate registered onto the query (coarse BEV
+# yaw search, small_gicp GICP), re-ranked, and the query's metric pose; results.json gets the key `verify`.
+#   python src/eval.py ckpt_path=<run> eval/verify=default
+#   python src/eval.py ckpt_path=<run> data=oxford_pickles data.root=... eval/verify=default eval/verify/metric=nominal
+defaults:
+  # each submap's pose and way back to metres: generated (the synthetic town's, written on first use) |
+  # files (pointcloud_metric_20m.csv beside each run) | nominal (no metric frame: a stated scale)
+  - metric: generated
+  - _self_
+
+_target_: minklocpp.evaluation.verification.VerificationProtocol
+ks: [1, 5, 25]
+# re-ranking score: confidence - distance_weight * (d / d_1 - 1)
+distance_weight: 0.5
+success_m: 2.0
+success_deg: 5.0
+# evenly spaced (query, database run) pairs verified (null: all; each costs up to max(ks) registrations)
+max_pairs: 300
+# descriptors verified (null: every one the model gives)
+heads: null
+verifier:
+  _target_: minklocpp.verification.Verifier
+  coarse:
+    _target_: minklocpp.verification.BevYawSearch
+    cell_m: 1.0
+    size: 128
+    yaw_steps: 36
+    max_range_m: 40.0
+    hypotheses: 3
+    coarse_points: 2000
+  fine:
+    _target_: minklocpp.verification.SmallGicp
+    registration_type: GICP
+    downsampling_m: 0.25
+    coarse_correspondence_m: 3.0
+    max_correspondence_m: 1.0
+    max_iterations: 15
+    inlier_m: 0.5
+    num_threads: 1
+  min_points: 50
+  min_inlier_ratio: 0.5
+  max_rmse_m: 0.35
+  max_correction_m: 4.0
+  max_correction_deg: 12.0
+  max_rival: 1.0
