@@ -13,6 +13,8 @@ defaults:
   - eval/protocol: null
   # geometric verification and re-ranking of the top-k, a metric pose per query: eval/verify=default
   - eval/verify: null
+  # same-direction and reverse revisits scored apart: eval/directions=split
+  - eval/directions: null
   # the log file waits until the run directory is claimed (conf/hydra/job_logging/minklocpp.yaml)
   - override hydra/job_logging: minklocpp
 
@@ -61,6 +63,12 @@ eval:
     point_dropout_75: {_target_: minklocpp.evaluation.corruptions.PointDropout, rate: 0.75}
     point_noise: {_target_: minklocpp.evaluation.corruptions.PointNoise, sigma: 0.01}
     occluding_block: {_target_: minklocpp.evaluation.corruptions.OccludingBlock, area: 0.2}
+    # the query cloud turned about its vertical axis (fixed yaw, or a seeded random yaw per query); the
+    # rotation table: eval.corruptions=[yaw_30,yaw_90,yaw_180,yaw_random]
+    yaw_30: {_target_: minklocpp.evaluation.corruptions.YawRotation, angle_deg: 30.0}
+    yaw_90: {_target_: minklocpp.evaluation.corruptions.YawRotation, angle_deg: 90.0}
+    yaw_180: {_target_: minklocpp.evaluation.corruptions.YawRotation, angle_deg: 180.0}
+    yaw_random: {_target_: minklocpp.evaluation.corruptions.YawRotation, angle_deg: null}
 
 hydra:
   run:

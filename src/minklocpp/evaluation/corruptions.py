@@ -152,3 +152,23 @@ class OccludingBlock(Corruption):
         x0, y0 = lo + rng.random(2) * (span - side)
         inside = (pts[:, 0] >= x0) & (pts[:, 0] <= x0 + side[0]) & (pts[:, 1] >= y0) & (pts[:, 1] <= y0 + side[1])
         return pts[~inside] if (~inside).any() else pts[:1]
+
+
+@dataclass
+class YawRotation(Corruption):
+    """The query cloud turned about the vertical axis through its centroid (the origin of the normalised frame)
+    by ``angle_deg``, counter-clockwise seen from above; ``angle_deg`` None draws the yaw uniformly in [0, 360)
+    per query from its seeded generator (LoGG3D-Net's ``--eval_random_rotation``). The image is left as it is.
+    A rigid turn: points are not clipped (a corner of the [-1, 1] box goes out to ~1.41)."""
+
+    angle_deg: float | None = 180.0
+    name = "yaw_rotation"
+
+    def cloud(self, pts: np.ndarray, rng: np.random.Generator) -> Cloud:
+        """(N, 3) -> (N, 3), x and y turned, z as it was."""
+        angle = np.deg2rad(rng.uniform(0.0, 360.0) if self.angle_deg is None else float(self.angle_deg))
+        c, s = np.cos(angle), np.sin(angle)
+        out = np.array(pts, dtype=np.float64, copy=True)
+        out[:, 0] = c * pts[:, 0] - s * pts[:, 1]
+        out[:, 1] = s * pts[:, 0] + c * pts[:, 1]
+        return out

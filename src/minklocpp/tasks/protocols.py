@@ -3,9 +3,11 @@
 * ``eval.sets``: more evaluation sets of the dataset, each scored like ``eval_set`` (the refined
   protocol: ``data=refined_pickles eval.sets=[oxford,business,residential,university]``);
 * ``eval.loop_closure``: revisit detection along each trajectory of the evaluated set
-  (:mod:`minklocpp.evaluation.loop_closure`; ``data=kitti``, or ``data=custom eval_set=trajectory``).
+  (:mod:`minklocpp.evaluation.loop_closure`; ``data=kitti``, or ``data=custom eval_set=trajectory``);
+* ``eval.directions`` (``eval/directions=split``): the evaluated set's same-direction and reverse revisits scored
+  apart (:mod:`minklocpp.evaluation.directions`).
 
-Both add a key to ``results.json`` (``sets``, ``loop_closure``; schemas in docs/run_directory.md).
+Each adds a key to ``results.json`` (``sets``, ``loop_closure``, ``directions``; schemas in docs/run_directory.md).
 """
 
 from __future__ import annotations
@@ -14,8 +16,10 @@ from typing import Any
 
 import hydra
 import numpy as np
-from omegaconf import DictConfig
+from hydra.errors import InstantiationException
+from omegaconf import DictConfig, OmegaConf
 
+from minklocpp.evaluation.directions import DirectionSplit, directions_text
 from minklocpp.evaluation.loop_closure import StemTimes, evaluate_loop_closure
 from minklocpp.tasks.conditions import run_conditions
 
@@ -36,6 +40,33 @@ def check_protocols(cfg: DictConfig, available: list[str]) -> None:
     if lc and lc.get("enabled"):
         if not float(lc.revisit_radius) > 0 or float(lc.exclusion_s) < 0:
             raise ValueError(f"eval.loop_closure: revisit_radius must be > 0 and exclusion_s >= 0, got {lc.revisit_radius}, {lc.exclusion_s}")
+    build_directions(cfg)
+
+
+def build_directions(cfg: DictConfig) -> DirectionSplit | None:
+    """The split ``eval.directions`` configures (``eval/directions=split``), or None (ValueError naming the key)."""
+    node = OmegaConf.select(cfg, "eval.directions", default=None)
+    if node is None:
+        return None
+    try:
+        split = hydra.utils.instantiate(OmegaConf.to_container(node, resolve=True), _convert_="all")
+    except InstantiationException as e:  # the constructor's own message names the key
+        if isinstance(e.__cause__, (ValueError, TypeError)):
+            raise ValueError(f"eval.directions: {e.__cause__}") from None
+        raise
+    if not isinstance(split, DirectionSplit):
+        raise ValueError(f"eval.directions: expected a {DirectionSplit.__name__}, got {type(split).__name__}")
+    return split
+
+
+def run_directions(cfg: DictConfig, layout: Any, descriptors: dict) -> dict | None:
+    """``eval.directions`` on the evaluated set's descriptors (None when it is not configured); prints its table."""
+    split = build_directions(cfg)
+    if split is None:
+        return None
+    result = split(layout, descriptors)
+    print("\n" + directions_text(result))
+    return result
 
 
 def run_sets(cfg: DictConfig, module: Any, datamodule: Any, trainer: Any) -> dict[str, dict]:
@@ -90,12 +121,15 @@ def loop_closure_table(doc: dict) -> str:
 
 
 def run_protocols(cfg: DictConfig, module: Any, datamodule: Any, trainer: Any) -> dict:
-    """Both protocols as configured; returns the keys to add to results.json and prints their tables."""
+    """The protocols as configured; returns the keys to add to results.json and prints their tables."""
     extra: dict = {}
     lc = run_loop_closure(cfg, module)  # on eval_set's descriptors, before other sets replace them
     conditions = run_conditions(cfg, module.last_layout, module.last_descriptors, checkpoint=module.checkpoint_path)
     if conditions is not None:  # eval.protocol (minklocpp.tasks.conditions)
         extra["conditions"] = conditions
+    directions = run_directions(cfg, module.last_layout, module.last_descriptors)
+    if directions is not None:
+        extra["directions"] = directions
     sets = run_sets(cfg, module, datamodule, trainer)
     if sets:
         extra["sets"] = sets
