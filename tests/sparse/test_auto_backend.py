@@ -12,6 +12,7 @@ from sparse_helpers import random_voxels
 
 from minklocpp.checkpoints import META_KEY, CheckpointMeta, load_network
 from minklocpp.models.cloud import MinkFPN
+from minklocpp.run_dir import RunDir
 from minklocpp.sparse import AutoBackend, SparseTensor, TorchBackend, auto_backend, fused_backend, segment_mean
 from minklocpp.sparse.fused_backend import FusedCpuBackend
 
@@ -125,7 +126,7 @@ def test_the_choice_leaves_the_global_random_stream_alone(fused_ok, monkeypatch)
 def test_the_record_names_what_ran(fused_ok, monkeypatch, tmp_path) -> None:
     _measured(monkeypatch, {"torch": 10.0, "fused_cpu": 4.0})
     net = MinkFPN(out_channels=32, backend=AutoBackend(cache_file=""))
-    path = auto_backend.write_backend_record(net, tmp_path)
+    path = RunDir(tmp_path).write_sparse_backend(auto_backend.backend_record(net))
     record = json.loads(path.read_text())
     assert path.name == "sparse_backend.json" and record["configured"] == ["AutoBackend()"]
     assert record["auto"]["1"]["backend"] == "fused_cpu" and record["auto"]["1"]["isa"] in fused_backend.ISAS

@@ -7,7 +7,7 @@ may change during training) a short measurement of a few convolutions, forward a
 The measurement is cached per machine in ``~/.cache/minklocpp/sparse_backend.json`` (``$XDG_CACHE_HOME``
 honoured), keyed by CPU model, kernel variant, torch version, thread count and the kernels' source hash; a
 cached choice costs nothing. Each choice is logged once and kept in :attr:`AutoBackend.choices`
-(:func:`backend_record` writes it into the run directory).
+(:func:`backend_record` is what a run directory records of it, ``minklocpp.run_dir.RunDir.write_sparse_backend``).
 
 CUDA tensors take the torch backend's code, as they do in ``FusedCpuBackend``; on a machine with CUDA nothing is
 compiled or measured before the first convolution on CPU tensors. A checkpoint stores ``AutoBackend`` (the
@@ -38,7 +38,8 @@ from minklocpp.sparse.tensor import SparseTensor
 
 log = logging.getLogger(__name__)
 
-RECORD_FILE = "sparse_backend.json"
+# the per-machine cache of the measurements (the run directory's record happens to share its name)
+CACHE_FILE = "sparse_backend.json"
 # relative tolerance of the self-check, against the largest magnitude of each compared tensor
 SELF_CHECK_RTOL = 1e-4
 
@@ -46,7 +47,7 @@ SELF_CHECK_RTOL = 1e-4
 def default_cache_file() -> Path:
     """``$XDG_CACHE_HOME/minklocpp/sparse_backend.json`` (``~/.cache`` where it is unset)."""
     root = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    return Path(root, "minklocpp", "sparse_backend.json")
+    return Path(root, "minklocpp", CACHE_FILE)
 
 
 def cpu_model() -> str:
@@ -288,9 +289,3 @@ def backend_record(net: torch.nn.Module) -> dict[str, Any]:
         elif isinstance(backend, FusedCpuBackend):
             record["fused_cpu_isa"] = backend.isa
     return record
-
-
-def write_backend_record(net: torch.nn.Module, run_dir: str | os.PathLike) -> Path:
-    """``<run_dir>/sparse_backend.json``: :func:`backend_record` of ``net`` (written atomically)."""
-    Path(run_dir).mkdir(parents=True, exist_ok=True)
-    return atomic_write_json(Path(run_dir) / RECORD_FILE, backend_record(net))

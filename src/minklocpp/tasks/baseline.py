@@ -3,7 +3,6 @@ evaluation set, written like any run (results.json, descriptors.npz)."""
 
 from __future__ import annotations
 
-import io
 import itertools
 import json
 import logging
@@ -18,9 +17,9 @@ from tqdm import tqdm
 from minklocpp.baselines.base import Baseline
 from minklocpp.data.datasets import Element
 from minklocpp.data.formats import read_cloud_bin, read_image
-from minklocpp.io import atomic_write_bytes, atomic_write_json
 from minklocpp.data.layout import EvalLayout
 from minklocpp.evaluation.protocol import RecallResult, evaluate
+from minklocpp.run_dir import RunDir
 from minklocpp.tasks.common import build_datamodule, setup_runtime
 from minklocpp.tasks.conditions import check_conditions, run_conditions
 from minklocpp.tasks.launch import Launch
@@ -131,13 +130,12 @@ def run_baseline(cfg: DictConfig) -> dict[str, Any]:
     if conditions is not None:  # eval.protocol (minklocpp.tasks.conditions)
         doc["conditions"] = conditions
     layout = raw.layout
-    buf = io.BytesIO()
-    np.savez_compressed(buf, run=layout.run, is_query=layout.is_query, position=layout.position,
-                        rel_path=np.asarray(layout.rel_path, dtype=str), **{head: desc.astype(np.float32)})
-    atomic_write_bytes(out / "descriptors.npz", buf.getvalue())
-    atomic_write_json(out / "results.json", doc)
+    run = RunDir(out)
+    run.write_descriptors({"run": layout.run, "is_query": layout.is_query, "position": layout.position,
+                           "rel_path": np.asarray(layout.rel_path, dtype=str), head: desc.astype(np.float32)})
+    run.write_results(doc)
     print(f"\n{cfg.data.name} / {cfg.eval_set} set, training-free baseline {cfg.baseline.name} ({head}): "
           f"AR@1 {result.ar1:.2f}  AR@1% {result.ar1p:.2f}  ({result.num_pairs} pairs, {result.num_queries} queries)")
     print(f"parameters: {json.dumps(baseline.params())}" + (f" (best of {len(tuning)} on val)" if tuning else ""))
-    print(f"results: {(out / 'results.json').resolve()}")
+    print(f"results: {(run / RunDir.RESULTS).resolve()}")
     return doc

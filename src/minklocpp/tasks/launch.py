@@ -23,9 +23,9 @@ from hydra.core.hydra_config import HydraConfig
 from hydra.types import RunMode
 from omegaconf import DictConfig, OmegaConf
 
-from minklocpp.io import atomic_write_text, check_output_folder, write_marker, MARKER_FORMAT
+from minklocpp.io import check_output_folder
+from minklocpp.run_dir import RunDir
 
-HYDRA_DIR = ".hydra"
 # the run directories this process has claimed (checked, then recorded): only these get log lines
 _CLAIMED: set[str] = set()
 
@@ -74,8 +74,9 @@ class Launch:
         run_dir: Hydra's output directory of this job (None outside a Hydra app).
         kind: the artefact kind the directory is marked with (:func:`run_kind`).
         option: the setting that chose the directory, for messages.
-        files: ``.hydra/<name>`` -> text, the files Hydra would have written (empty where Hydra wrote them:
-            ``hydra.output_subdir`` set on the command line).
+        files: path in the run directory (``RunDir.CONFIG``, ``RunDir.HYDRA_CONFIG``, ``RunDir.OVERRIDES``) -> text,
+            the files Hydra would have written (empty where Hydra wrote them: ``hydra.output_subdir`` set on the
+            command line).
     """
 
     run_dir: Path | None
@@ -96,8 +97,9 @@ class Launch:
         option = "hydra.sweep.dir/hydra.sweep.subdir" if hc.mode == RunMode.MULTIRUN else "hydra.run.dir"
         files = {}
         if hc.output_subdir is None:
-            files = {"config.yaml": OmegaConf.to_yaml(cfg), "hydra.yaml": OmegaConf.to_yaml(HydraConfig.instance().cfg),
-                     "overrides.yaml": OmegaConf.to_yaml(hc.overrides.task)}
+            files = {RunDir.CONFIG: OmegaConf.to_yaml(cfg),
+                     RunDir.HYDRA_CONFIG: OmegaConf.to_yaml(HydraConfig.instance().cfg),
+                     RunDir.OVERRIDES: OmegaConf.to_yaml(hc.overrides.task)}
         run_dir = Path(hc.runtime.output_dir)
         output_dir = OmegaConf.select(cfg, "paths.output_dir", default=None)
         output_dir = Path(output_dir) if output_dir and Path(output_dir).absolute() != run_dir.absolute() else None
@@ -125,14 +127,14 @@ class Launch:
             _CLAIMED.add(_key(folder))
 
     def record(self) -> None:
-        """Mark the run directory (:data:`minklocpp.io.ARTEFACT_MARKER`), write Hydra's files into its
-        ``.hydra/``, each atomically, and claim it (after :meth:`check` and every other check of the task)."""
+        """Mark the run directory (:meth:`RunDir.mark`), write Hydra's files into its ``.hydra/``
+        (:meth:`RunDir.write_files`), each atomically, and claim it (after :meth:`check` and every other check of the
+        task)."""
         for folder in self.folders():
             if folder not in self.holds_run:
                 raise RuntimeError(f"{folder}: Launch.record() before Launch.check()")
             if not self.holds_run[folder]:
-                write_marker(folder, self.kind, MARKER_FORMAT)
+                RunDir(folder).mark(self.kind)
         if self.run_dir is not None:
-            for name, text in self.files.items():
-                atomic_write_text(self.run_dir / HYDRA_DIR / name, text)
+            RunDir(self.run_dir).write_files(self.files)
         self.claim()

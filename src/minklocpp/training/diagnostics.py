@@ -17,7 +17,7 @@ from pathlib import Path
 import lightning as L
 
 from minklocpp.heads import BRANCHES
-from minklocpp.io import atomic_write_json
+from minklocpp.run_dir import RunDir
 from minklocpp.training.stats import HeadEpochSummary
 
 log = logging.getLogger(__name__)
@@ -140,5 +140,5 @@ class DominatingModalityDiagnostics(L.Callback):
         doc = self.final()
         if doc is None or not trainer.is_global_zero:
             return
-        atomic_write_json(self.output_dir / "diagnostics.json", doc)
+        RunDir(self.output_dir).write_diagnostics(doc)
         print(f"\nDominating-modality diagnosis (epoch {doc['final']['epoch']}): {doc['final']['message']}")

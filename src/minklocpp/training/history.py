@@ -7,7 +7,7 @@ from pathlib import Path
 
 import lightning as L
 
-from minklocpp.io import atomic_write_json
+from minklocpp.run_dir import RunDir
 from minklocpp.training.stats import HeadEpochSummary
 
 class EpochHistory(L.Callback):
@@ -55,4 +55,4 @@ class EpochHistory(L.Callback):
         }
         self.rows = [r for r in self.rows if r["epoch"] != row["epoch"]] + [row]
         if trainer.is_global_zero:
-            atomic_write_json(self.output_dir / "history.json", {"epochs": self.rows}, indent=1)
+            RunDir(self.output_dir).write_history(self.rows)

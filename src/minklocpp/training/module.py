@@ -17,10 +17,10 @@ from minklocpp.evaluation.metric import PlaceRecognitionMetric
 from minklocpp.data.layout import EvalLayout
 from minklocpp.evaluation.protocol import RecallResult
 from minklocpp.heads import HEADS
-from minklocpp.io import atomic_write, atomic_write_json
 from minklocpp.losses.triplet import MultiHeadTripletLoss, check_finite_loss
 from minklocpp.models.minklocpp import MinkLocPP
 from minklocpp.models.pooling import GeM
+from minklocpp.run_dir import RunDir
 from minklocpp.training.staged_backward import manual_staged_step, step_label, step_schedulers
 from minklocpp.training.stats import EpochStats, HeadEpochSummary
 
@@ -310,8 +310,9 @@ class PlaceRecognitionModule(L.LightningModule):
             "val_ar1_best": self.best_val_ar1 if np.isfinite(self.best_val_ar1) else None,
             **{name: r.to_dict() for name, r in results.items()},
         }
-        atomic_write_json(out_dir / "results.json", doc)
+        run = RunDir(out_dir)
+        run.write_results(doc)
         arrays = {"run": layout.run.astype(np.int64), "is_query": layout.is_query.astype(bool), "position": layout.position.astype(np.float64),
                   "rel_path": np.asarray(layout.rel_path, dtype=str)}
         arrays.update({name: d.astype(np.float32) for name, d in descs.items()})
-        atomic_write(out_dir / "descriptors.npz", lambda f: np.savez_compressed(f, **arrays))
+        run.write_descriptors(arrays)
