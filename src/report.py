@@ -35,6 +35,7 @@ from minklocpp.reporting.report import report
 from minklocpp.reporting.run_views import RunDataset, write_run_views
 from minklocpp.reporting.runs import Run, find_runs
 from minklocpp.reporting.thumbnails import ElementThumbnails
+from minklocpp.run_dir import RunDir
 
 
 # the artefact kind of a --plots folder (figures from different runs accumulate there; its marker lists them)
@@ -120,7 +121,7 @@ def write_views(runs: list[Run], args: argparse.Namespace) -> int:
     """``--gallery`` / ``--map`` of every given run with descriptors.npz (a run without one is named and skipped)."""
     todo, datasets = [], {}
     for run in runs:
-        if not (run.path / "descriptors.npz").is_file():
+        if not (run.path / RunDir.DESCRIPTORS).is_file():
             print(f"report: {run.path}: no descriptors.npz (never tested), no gallery or map", file=sys.stderr)
             continue
         todo.append(run)

@@ -209,7 +209,8 @@ def bytes_fingerprint(data: bytes) -> dict[str, Any]:
 
 ARTEFACT_MARKER = "minklocpp_artefact.json"
 MARKER_FORMAT = 1
-# what a folder holds, recognised by its files, for the messages of a refusal
+# what a folder holds, recognised by its files, for the messages of a refusal (names of minklocpp.run_dir.RunDir,
+# which writes through this module; tests/test_layering.py lists them as its exception)
 _RUN_FILES = ("checkpoints", "results.json", "finished.json", "descriptors.npz", ".run.lock", ".hydra")
 
 

@@ -27,6 +27,7 @@ import numpy as np
 
 from minklocpp.data.formats import DataFormatError
 from minklocpp.data.input_pipeline import InputPipeline
+from minklocpp.run_dir import RunDir
 
 MANIFEST = "manifest.json"
 # 2: input_pipeline is InputPipeline.to_dict() (versioned), the deployment notes under input_format;
@@ -40,7 +41,7 @@ PIPELINE_KEY = "input_pipeline"
 def default_export_dir(ckpt: str | os.PathLike, fmt: str) -> Path:
     """``<run>/export/<format>`` for a checkpoint in ``<run>/checkpoints/``, else ``<ckpt folder>/export/<format>``."""
     ckpt = Path(ckpt)
-    run = ckpt.parent.parent if ckpt.parent.name == "checkpoints" else ckpt.parent
+    run = ckpt.parent.parent if ckpt.parent.name == RunDir.CHECKPOINTS else ckpt.parent
     return run / "export" / fmt
 
 

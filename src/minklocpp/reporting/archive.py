@@ -13,9 +13,10 @@ from pathlib import Path
 
 from minklocpp.io import atomic_write_bytes
 from minklocpp.reporting.runs import Run
+from minklocpp.run_dir import RunDir
 
-RUN_FILES = ("results.json", "diagnostics.json", "history.json", "finished.json",
-             ".hydra/config.yaml", ".hydra/overrides.yaml", ".hydra/hydra.yaml")
+RUN_FILES = (RunDir.RESULTS, RunDir.DIAGNOSTICS, RunDir.HISTORY, RunDir.FINISHED,
+             RunDir.CONFIG, RunDir.OVERRIDES, RunDir.HYDRA_CONFIG)
 
 
 def archive_name(run: Run) -> str:

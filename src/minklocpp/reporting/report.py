@@ -38,6 +38,7 @@ from minklocpp.reporting.rows import (  # noqa: F401  (re-exported: the claims a
 )
 from minklocpp.reporting.runs import Run, find_runs
 from minklocpp.reporting.statistics import format_p
+from minklocpp.run_dir import RunDir
 
 # The paper's chosen configuration of each table: the reference of its paired comparisons.
 PAPER_LOSS_WEIGHTS = (0.5, 0.0)
@@ -533,7 +534,7 @@ def table_baselines(baselines: list[Run]) -> str:
 def latest_per_baseline(baselines: list[Run]) -> list[Run]:
     """One run per (dataset, eval set, baseline name): the most recently written."""
     latest: dict[tuple, Run] = {}
-    for b in sorted(baselines, key=lambda b: (b.path / "results.json").stat().st_mtime):
+    for b in sorted(baselines, key=lambda b: (b.path / RunDir.RESULTS).stat().st_mtime):
         latest[(b.results.get("dataset"), b.results.get("eval_set", "test"), baseline_name(b))] = b
     return list(latest.values())
 

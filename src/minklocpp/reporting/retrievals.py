@@ -19,6 +19,7 @@ from minklocpp.data.datasets import element_key
 from minklocpp.data.layout import DEFAULT_RADIUS, EvalLayout
 from minklocpp.evaluation.retrieval import retrieve
 from minklocpp.heads import HEADS
+from minklocpp.run_dir import RunDir
 
 GALLERY_DEPTH = 5
 """Retrieved elements shown per query (top-5)."""
@@ -149,7 +150,7 @@ def load_run_descriptors(path: str | Path, radius: float = DEFAULT_RADIUS,
         FileNotFoundError: no descriptors.npz; ValueError: a file without the arrays of docs/run_directory.md.
     """
     p = Path(path)
-    f = p / "descriptors.npz" if p.is_dir() else p
+    f = p / RunDir.DESCRIPTORS if p.is_dir() else p
     if not f.is_file():
         raise FileNotFoundError(f"{f}: no descriptors.npz (the run was not tested, or it predates the file)")
     with np.load(f, allow_pickle=False) as d:

@@ -12,6 +12,8 @@ from pathlib import Path
 import numpy as np
 from omegaconf import DictConfig, OmegaConf, open_dict
 
+from minklocpp.run_dir import RunDir
+
 
 @dataclass
 class Run:
@@ -28,7 +30,7 @@ class Run:
     def descriptors(self) -> dict[str, np.ndarray]:
         """descriptors.npz as a dict of arrays."""
         if self._descriptors is None:
-            with np.load(self.path / "descriptors.npz") as d:
+            with np.load(self.path / RunDir.DESCRIPTORS) as d:
                 self._descriptors = {k: d[k] for k in d.files}
         return self._descriptors
 
@@ -40,11 +42,11 @@ class Run:
 def load_run(path: str | Path) -> Run:
     """Load a run directory written by train.py or eval.py (needs results.json)."""
     path = Path(path)
-    res_path = path / "results.json"
+    res_path = path / RunDir.RESULTS
     if not res_path.is_file():
-        raise FileNotFoundError(f"{path}: no results.json (not a finished train/eval run)")
-    cfg = OmegaConf.load(path / ".hydra" / "config.yaml")
-    hydra_yaml = path / ".hydra" / "hydra.yaml"
+        raise FileNotFoundError(f"{path}: no {RunDir.RESULTS} (not a finished train/eval run)")
+    cfg = OmegaConf.load(path / RunDir.CONFIG)
+    hydra_yaml = path / RunDir.HYDRA_CONFIG
     launch_dir = OmegaConf.load(hydra_yaml).hydra.runtime.cwd if hydra_yaml.is_file() else None
     with open_dict(cfg):
         # the saved config refers to Hydra's runtime; outside Hydra the run directory stands in, and
@@ -53,8 +55,8 @@ def load_run(path: str | Path) -> Run:
         root = Path(str(cfg.paths.root_dir))
         if launch_dir and not root.is_absolute():
             cfg.paths.root_dir = str(Path(launch_dir) / root)
-    diag = path / "diagnostics.json"
-    hist = path / "history.json"
+    diag = path / RunDir.DIAGNOSTICS
+    hist = path / RunDir.HISTORY
     return Run(path, cfg, json.loads(res_path.read_text()), json.loads(diag.read_text()) if diag.is_file() else None,
                json.loads(hist.read_text()).get("epochs", []) if hist.is_file() else [])
 
@@ -66,16 +68,17 @@ def find_runs(paths: list[str | Path]) -> list[Run]:
         p = Path(p)
         if not p.exists():
             raise FileNotFoundError(f"{p}: no such directory")
-        for res in sorted([p / "results.json"] if (p / "results.json").is_file() else p.glob("**/results.json")):
+        results = p / RunDir.RESULTS
+        for res in sorted([results] if results.is_file() else p.glob("**/" + RunDir.RESULTS)):
             run_dir = res.parent
-            if (run_dir / ".hydra" / "config.yaml").is_file():
+            if (run_dir / RunDir.CONFIG).is_file():
                 found[run_dir.resolve()] = load_run(run_dir)
     return list(found.values())
 
 
 def newest_run(log_dir: str | Path = "logs", task: str = "train") -> Path:
     """The most recently finished run directory under ``<log_dir>/<task>``."""
-    cands = sorted(Path(log_dir, task).glob("**/results.json"), key=lambda p: p.stat().st_mtime)
+    cands = sorted(Path(log_dir, task).glob("**/" + RunDir.RESULTS), key=lambda p: p.stat().st_mtime)
     if not cands:
         raise FileNotFoundError(f"no finished run under {Path(log_dir, task)}; run `python src/train.py` first")
     return cands[-1].parent

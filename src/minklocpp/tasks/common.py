@@ -16,6 +16,7 @@ from omegaconf import DictConfig, OmegaConf, open_dict
 from minklocpp.checkpoints import CheckpointMeta, build_network, load_network, selected_in_run
 from minklocpp.data.input_pipeline import InputPipeline
 from minklocpp.reporting.runs import Run
+from minklocpp.run_dir import RunDir
 from minklocpp.tasks.overrides import command_line_keys
 from minklocpp.training.checkpoint_guard import name_checkpoints
 from minklocpp.training.threads import AdaptiveThreads, apply_threads
@@ -144,15 +145,16 @@ def find_checkpoint(spec: str, log_dir: str | os.PathLike, task_name: str = "tra
     directory -> its ``checkpoints/last.ckpt`` (see :func:`selected_checkpoint` to evaluate, and
     :mod:`minklocpp.tasks.resume` for resuming, which skips finished runs); a file -> itself."""
     if spec == "last":
-        cands = sorted(Path(log_dir, task_name).glob("**/checkpoints/last.ckpt"), key=lambda p: p.stat().st_mtime)
+        cands = sorted(Path(log_dir, task_name).glob("**/" + RunDir.LAST), key=lambda p: p.stat().st_mtime)
         if not cands:
-            raise FileNotFoundError(f"ckpt_path=last: no checkpoints/last.ckpt under {Path(log_dir, task_name)}")
+            raise FileNotFoundError(f"ckpt_path=last: no {RunDir.LAST} under {Path(log_dir, task_name)}")
         return cands[-1]
     p = Path(spec)
     if p.is_dir():
-        p = p / "checkpoints" / "last.ckpt"
+        p = p / RunDir.LAST
     if not p.is_file():
-        raise FileNotFoundError(f"ckpt_path: {spec} is neither a checkpoint file nor a run directory with checkpoints/last.ckpt")
+        raise FileNotFoundError(f"ckpt_path: {spec} is neither a checkpoint file nor a run directory with "
+                                f"{RunDir.LAST}")
     return p
 
 

@@ -20,6 +20,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from minklocpp.evaluation.conditions import ConditionsProtocol
 from minklocpp.evaluation.protocol import Ranker
+from minklocpp.run_dir import RunDir
 
 
 def build_protocol(cfg: DictConfig) -> ConditionsProtocol | None:
@@ -65,7 +66,7 @@ def model_of(checkpoint: str | None) -> dict[str, Any]:
         return info
     path = Path(checkpoint)
     for folder in (path.parent, path.parent.parent, path):
-        cfg_path = folder / ".hydra" / "config.yaml"
+        cfg_path = folder / RunDir.CONFIG
         if cfg_path.is_file():
             cfg = OmegaConf.load(cfg_path)
             info.update(
