@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from minklocpp.io import atomic_write_json
+from minklocpp.run_dir import LAST_NAME, SELECTION_NAME, RunDir
 
 log = logging.getLogger(__name__)
 
@@ -38,10 +38,8 @@ log = logging.getLogger(__name__)
 # a plain-data class of this suite whose unpickling cannot run code.
 SAFE_GLOBALS: tuple[type, ...] = ()
 
-# checkpoints/selection.json: the checkpoint the run selected, written next to the checkpoints after
-# every save, so a damaged last.ckpt does not hide the selection
-SELECTION_FILE = "selection.json"
-LAST = "last.ckpt"
+# the last checkpoint's name in a checkpoint folder (the run directory names its files: minklocpp.run_dir)
+LAST = LAST_NAME
 # the score in a checkpoint name: "epoch003-val_ar1_11.29.ckpt" (the separator keeps the metric name apart)
 _SCORE_IN_NAME = re.compile(r"val_ar1_(-?\d+(?:\.\d+)?)")
 _EPOCH_IN_NAME = re.compile(r"epoch(\d+)")
@@ -310,11 +308,6 @@ def selection_from_checkpoint(checkpoint: dict) -> dict | None:
     return None
 
 
-def write_selection(ckpt_dir: str | os.PathLike, selection: dict) -> Path:
-    """Write ``checkpoints/selection.json`` atomically."""
-    return atomic_write_json(Path(ckpt_dir) / SELECTION_FILE, {**selection, "last": LAST})
-
-
 def score_from_name(name: str) -> float | None:
     """The validation score in a checkpoint file name (``epoch003-val_ar1_11.29.ckpt`` -> 11.29), or None."""
     m = _SCORE_IN_NAME.search(name)
@@ -342,10 +335,10 @@ def selected_in_run(run_dir: str | os.PathLike) -> Path:
     """The checkpoint a run's training selected: from ``checkpoints/selection.json``, else from the callback
     state in ``last.ckpt`` (loaded safely), else from the checkpoint file names; ``last.ckpt`` if nothing
     else. A damaged ``last.ckpt`` is only needed when neither the sidecar nor the names decide."""
-    ckpt_dir = Path(run_dir) / "checkpoints"
+    ckpt_dir = Path(run_dir) / RunDir.CHECKPOINTS
     if not ckpt_dir.is_dir():
         raise FileNotFoundError(f"{run_dir}: no checkpoints/ directory (not a training run directory)")
-    sidecar = ckpt_dir / SELECTION_FILE
+    sidecar = ckpt_dir / SELECTION_NAME
     if sidecar.is_file():
         try:
             name = json.loads(sidecar.read_text()).get("selected")

@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from minklocpp.tasks.run_lock import LOCK_FILE
+from minklocpp.run_dir import RunDir
 from run_helpers import copy_run, failed, refused_here, run, tree_digest
 from tinyrun import tiny_overrides
 
@@ -45,7 +45,7 @@ def test_a_new_run_into_a_finished_run_is_refused_and_the_run_not_relabelled(tin
 
 def test_a_new_run_into_a_live_run_is_refused_and_the_run_not_relabelled(tiny_pnv, work, trained, tmp_path, live_pid):
     run_dir = copy_run(trained, tmp_path / "run")
-    (run_dir / LOCK_FILE).write_text(json.dumps({"pid": live_pid, "host": socket.gethostname()}))
+    (run_dir / RunDir.LOCK).write_text(json.dumps({"pid": live_pid, "host": socket.gethostname()}))
     before = tree_digest(run_dir)
     proc = refused_here("train.py", tiny_overrides(tiny_pnv, work, run_dir) + ["trainer.max_epochs=1", "seed=99"])
     out = failed(proc)
@@ -74,7 +74,7 @@ def test_a_second_sweep_in_the_same_sweep_directory_leaves_the_first_sweeps_runs
     copy_run(trained, sweep / "1")
     for name in ("results.json", "finished.json"):
         (sweep / "1" / name).unlink()
-    (sweep / "1" / LOCK_FILE).write_text(json.dumps({"pid": live_pid, "host": socket.gethostname()}))
+    (sweep / "1" / RunDir.LOCK).write_text(json.dumps({"pid": live_pid, "host": socket.gethostname()}))
     before = {job: tree_digest(sweep / job) for job in ("0", "1")}
     proc = run("train.py", ["-m"] + tiny_overrides(tiny_pnv, work)
                + ["trainer.max_epochs=1", f"hydra.sweep.dir={sweep}", "seed=2,3"])

@@ -13,7 +13,8 @@ from pathlib import Path
 import pytest
 import torch
 
-from minklocpp.checkpoints import SELECTION_FILE, safe_load, score_from_name, selected_in_run
+from minklocpp.checkpoints import safe_load, score_from_name, selected_in_run
+from minklocpp.run_dir import RunDir
 from minklocpp.io import write_marker
 from run_helpers import copy_run, failed, finished_run, ok, refused_here, run
 from tinyrun import tiny_overrides
@@ -44,7 +45,7 @@ def test_checkpoint_names_keep_the_score_apart_and_paths_inside_are_relative(tin
     run_dir = finished_run(tiny_pnv, work)
     (best,) = [p for p in (run_dir / "checkpoints").glob("*.ckpt") if p.name != "last.ckpt"]
     assert re.fullmatch(r"epoch000-val_ar1_\d+\.\d\d\.ckpt", best.name)
-    selection = json.loads((run_dir / "checkpoints" / SELECTION_FILE).read_text())
+    selection = json.loads((run_dir / RunDir.SELECTION).read_text())
     assert selection["selected"] == best.name and score_from_name(best.name) == pytest.approx(selection["score"], abs=0.005)
     assert score_from_name("epoch003-val_ar1_11.29.ckpt") == 11.29 and score_from_name("epoch003-val_ar111.29.ckpt") is None
     raw = torch.load(run_dir / "checkpoints" / "last.ckpt", weights_only=True, mmap=True)
@@ -70,7 +71,7 @@ def test_eval_of_a_run_dir_uses_the_selected_checkpoint_when_last_ckpt_is_trunca
     last = run_dir / "checkpoints" / "last.ckpt"
     last.write_bytes(last.read_bytes()[:1000])
     if not sidecar:
-        (run_dir / "checkpoints" / SELECTION_FILE).unlink()
+        (run_dir / RunDir.SELECTION).unlink()
     assert selected_in_run(run_dir).name == best
     out_dir = tmp_path / "eval"
     ok(run("eval.py", tiny_overrides(tiny_pnv, work, out_dir) + [f"ckpt_path={run_dir}"]))

@@ -21,14 +21,12 @@ from typing import Any
 import yaml
 from omegaconf import DictConfig, OmegaConf, open_dict
 
-from minklocpp.checkpoints import LAST, safe_load
-from minklocpp.io import atomic_write_json, atomic_write_text
+from minklocpp.checkpoints import safe_load
+from minklocpp.run_dir import RunDir
 from minklocpp.tasks.overrides import command_line_overrides, override_key
 
 log = logging.getLogger(__name__)
 
-FINISHED_FILE = "finished.json"
-RESUME_RECORD = "resume_overrides.yaml"
 # keys of the command line that steer the resume itself, not the run
 RESUME_KEYS = {"ckpt_path", "resume_allow_overrides"}
 # keys that differ between launches by construction (Hydra's output directory)
@@ -67,25 +65,15 @@ class Resume:
             _record(self.run_dir, self.overrides, self.changes, self.cfg)
 
 
-def is_finished(run_dir: Path) -> bool:
-    """A run is finished once it wrote results.json (test) or finished.json (the end of train.py)."""
-    return (run_dir / "results.json").is_file() or (run_dir / FINISHED_FILE).is_file()
-
-
-def mark_finished(run_dir: Path, stage: str, checkpoint: str | None) -> None:
-    """Write ``finished.json``: the run is complete and is not resumed by ``ckpt_path=last``."""
-    atomic_write_json(run_dir / FINISHED_FILE, {"stage": stage, "checkpoint": checkpoint, "time": _dt.datetime.now().isoformat(timespec="seconds")})
-
-
 def newest_unfinished_run(log_dir: str | os.PathLike, task_name: str = "train") -> Path:
     """The most recently written run under ``<log_dir>/<task>/`` that has ``checkpoints/last.ckpt`` and is
     not finished."""
     root = Path(log_dir, task_name)
-    cands = sorted(root.glob("**/checkpoints/" + LAST), key=lambda p: p.stat().st_mtime)
-    unfinished = [c.parent.parent for c in cands if not is_finished(c.parent.parent)]
+    cands = sorted(root.glob("**/" + RunDir.LAST), key=lambda p: p.stat().st_mtime)
+    unfinished = [c.parent.parent for c in cands if not RunDir(c.parent.parent).is_finished()]
     if not unfinished:
         skipped = len(cands) - len(unfinished)
-        raise ResumeError(f"ckpt_path=last: no unfinished run with checkpoints/{LAST} under {root}"
+        raise ResumeError(f"ckpt_path=last: no unfinished run with {RunDir.LAST} under {root}"
                           + (f" ({skipped} finished run(s) skipped: they are not resumed)" if skipped else ""))
     return unfinished[-1]
 
@@ -94,16 +82,16 @@ def locate(spec: str, log_dir: str | os.PathLike, task_name: str = "train") -> t
     """``(run_dir, checkpoint)`` of a resume request (``last``, a run directory, or a .ckpt in one)."""
     if spec == "last":
         run = newest_unfinished_run(log_dir, task_name)
-        return run, run / "checkpoints" / LAST
+        return run, run / RunDir.LAST
     p = Path(spec)
     if p.is_dir():
-        ckpt = p / "checkpoints" / LAST
+        ckpt = p / RunDir.LAST
         if not ckpt.is_file():
-            raise ResumeError(f"ckpt_path={spec}: no checkpoints/{LAST} in this run directory")
+            raise ResumeError(f"ckpt_path={spec}: no {RunDir.LAST} in this run directory")
         return p, ckpt
     if p.is_file():
         run = p.parent.parent
-        if p.parent.name != "checkpoints" or not (run / ".hydra" / "config.yaml").is_file():
+        if p.parent.name != RunDir.CHECKPOINTS or not (run / RunDir.CONFIG).is_file():
             raise ResumeError(f"ckpt_path={spec}: not inside a run directory (<run>/checkpoints/*.ckpt next to <run>/.hydra/config.yaml), "
                               "so there is no config to resume with; to evaluate it use eval.py")
         return run, p
@@ -204,23 +192,16 @@ def _record(run_dir: Path, overrides: list[str], diff: dict[str, tuple[Any, Any]
         new_cfg.paths.output_dir = "${hydra:runtime.output_dir}"
         new_cfg.ckpt_path = None
         new_cfg.resume_allow_overrides = False
-    hydra_dir = run_dir / ".hydra"
-    initial = hydra_dir / "config.initial.yaml"
-    if not initial.is_file():
-        atomic_write_text(initial, (hydra_dir / "config.yaml").read_text())
-    record_path = run_dir / RESUME_RECORD
-    history = yaml.safe_load(record_path.read_text()) if record_path.is_file() else None
-    history = history if isinstance(history, list) else []
-    history.append({
+    run = RunDir(run_dir)
+    entry = {
         "time": _dt.datetime.now().isoformat(timespec="seconds"),
         "overrides": list(overrides),
         "changes": {k: {"old": None if a is _MISSING else a, "new": None if b is _MISSING else b} for k, (a, b) in diff.items()},
-    })
-    atomic_write_text(record_path, yaml.safe_dump(history, sort_keys=False))
-    atomic_write_text(hydra_dir / "config.yaml", OmegaConf.to_yaml(new_cfg))
-    ov_path = hydra_dir / "overrides.yaml"
+    }
+    ov_path = run / RunDir.OVERRIDES
     original = list(OmegaConf.load(ov_path)) if ov_path.is_file() else []
-    atomic_write_text(ov_path, yaml.safe_dump(_merge_overrides([str(o) for o in original], overrides)))
+    merged = _merge_overrides([str(o) for o in original], overrides)
+    run.record_resume(entry, OmegaConf.to_yaml(new_cfg), yaml.safe_dump(merged))
 
 
 def prepare_resume(cfg: DictConfig, config_name: str = "train") -> Resume:
@@ -231,16 +212,16 @@ def prepare_resume(cfg: DictConfig, config_name: str = "train") -> Resume:
     run_dir, ckpt = locate(str(cfg.ckpt_path), cfg.paths.log_dir, cfg.get("task_name", "train"))
     run_dir = run_dir.resolve()
     ckpt = ckpt.resolve()
-    if is_finished(run_dir):
-        which = "results.json" if (run_dir / "results.json").is_file() else FINISHED_FILE
+    which = RunDir(run_dir).finished_by()
+    if which is not None:
         raise ResumeError(f"ckpt_path={cfg.ckpt_path}: the run {run_dir} is finished ({which}); it is not resumed, so its "
                           "results stay as they are. Evaluate it with eval.py, or start a new run.")
-    saved_path = run_dir / ".hydra" / "config.yaml"
+    saved_path = run_dir / RunDir.CONFIG
     if not saved_path.is_file():
         raise ResumeError(f"ckpt_path={cfg.ckpt_path}: {saved_path} is missing, so the run's config is unknown")
     checkpoint = safe_load(ckpt, mmap=True)
     saved = OmegaConf.load(saved_path)
-    ov_path = run_dir / ".hydra" / "overrides.yaml"
+    ov_path = run_dir / RunDir.OVERRIDES
     original = [str(o) for o in OmegaConf.load(ov_path)] if ov_path.is_file() else []
     new = command_line_overrides()
     try:
@@ -254,7 +235,7 @@ def prepare_resume(cfg: DictConfig, config_name: str = "train") -> Resume:
             f"ckpt_path={cfg.ckpt_path}: resuming {run_dir} with overrides that change its config ({saved_path}):\n"
             f"{format_diff(refused)}\n"
             "A resumed run keeps its own config. Drop these overrides (they are not needed to resume), start a new run, "
-            f"or pass resume_allow_overrides=true to apply them (recorded in {run_dir / RESUME_RECORD})."
+            f"or pass resume_allow_overrides=true to apply them (recorded in {run_dir / RunDir.RESUME_RECORD})."
         )
     run_cfg = apply_changes(saved, diff) if diff else OmegaConf.create(OmegaConf.to_container(saved, resolve=False))
     if diff:

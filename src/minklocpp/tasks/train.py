@@ -10,12 +10,12 @@ import hydra
 from omegaconf import DictConfig, OmegaConf
 
 from minklocpp.tasks.config_checks import check_train_config
-from minklocpp.tasks.resume import FINISHED_FILE, Resume, ResumeError, check_weights_fit, mark_finished, prepare_resume
+from minklocpp.tasks.resume import Resume, check_weights_fit, prepare_resume
 from minklocpp.tasks.launch import Launch
-from minklocpp.tasks.run_lock import RunLock
 from minklocpp.tasks.run_log import follow_run_log
 from minklocpp.reporting.report import floor_table
-from minklocpp.sparse.auto_backend import write_backend_record
+from minklocpp.run_dir import RunDir
+from minklocpp.sparse.auto_backend import backend_record
 from minklocpp.tasks.common import build_callbacks, build_datamodule, build_logger, build_module, results_table, setup_runtime
 from minklocpp.training.checkpoint_guard import CheckpointGuard, SafeCheckpointIO, checkpoint_dirs, probe_writable
 
@@ -34,6 +34,7 @@ def train(cfg: DictConfig) -> float | None:
         resume = prepare_resume(cfg)
         cfg = resume.cfg
     out = Path(cfg.paths.output_dir)
+    run = RunDir(out)
     # DDP's child processes share the directory of rank zero, which checks it and holds the claim
     rank_zero = trainer_is_rank_zero()
     # a resume launched with hydra.run.dir=<the run> writes nothing of the launch into the run
@@ -42,19 +43,19 @@ def train(cfg: DictConfig) -> float | None:
     same = launch.run_dir is None or out.absolute() == launch.run_dir.absolute()
     option = launch.option if same else "paths.output_dir"
     if rank_zero:
-        RunLock(out).check()
+        run.check_claim()
         if resume is None:
-            refuse_existing_run(out, option)
+            run.refuse_existing(option)
         if not into_run:
             if launch.run_dir is not None and resume is not None:
-                refuse_existing_run(launch.run_dir, launch.option)
+                RunDir(launch.run_dir).refuse_existing(launch.option)
             launch.check()
     # a resumed run's group choices were checked when it started
     check_train_config(cfg, overrides=[] if resume else None)
-    lock = RunLock(out).acquire() if rank_zero else None
+    lock = run.claim() if rank_zero else None
     try:
         if rank_zero and resume is None:
-            refuse_existing_run(out, option)  # again, under the claim
+            run.refuse_existing(option)  # again, under the claim
         if rank_zero and not into_run:
             launch.record()
         else:  # nothing of this launch is written into the run, but its log lines are
@@ -90,7 +91,7 @@ def _fit_and_test(cfg: DictConfig, resume: Resume | None, out: Path) -> float | 
         trainer.logger.log_hyperparams(_flat_hparams(cfg))
     trainer.fit(module, datamodule=datamodule, ckpt_path=str(resume.ckpt) if resume else None)
     if trainer.is_global_zero:  # which sparse-convolution backend ran (sparse_backend=auto chooses per machine)
-        write_backend_record(module.net, out)
+        RunDir(out).write_sparse_backend(backend_record(module.net))
 
     value = trainer.callback_metrics.get(cfg.optimized_metric)
     value = float(value) if value is not None else None
@@ -108,22 +109,14 @@ def _fit_and_test(cfg: DictConfig, resume: Resume | None, out: Path) -> float | 
         print(floor_table(module.last_results, datamodule.name, datamodule.test_set, cfg.paths.log_dir))
         print(f"\nrun directory: {out.resolve()}\nTensorBoard:   tensorboard --logdir {out.resolve()}")
     if trainer.is_global_zero:
-        mark_finished(out, "test" if cfg.get("test") else "fit", os.path.relpath(best, out.resolve()) if best and _inside(best, out) else best)
+        RunDir(out).mark_finished("test" if cfg.get("test") else "fit",
+                                  os.path.relpath(best, out.resolve()) if best and _inside(best, out) else best)
     return value
 
 
 def trainer_is_rank_zero() -> bool:
     """True outside DDP child processes (Lightning sets LOCAL_RANK / NODE_RANK in the processes it launches)."""
     return os.environ.get("LOCAL_RANK", "0") == "0" and os.environ.get("NODE_RANK", "0") == "0"
-
-
-def refuse_existing_run(out: Path, option: str = "hydra.run.dir") -> None:
-    """A new run never writes into a directory that already holds a run (its results or checkpoints);
-    ``option``: the setting that chose the directory, for the message."""
-    held = [p for p in ("results.json", FINISHED_FILE) if (out / p).is_file()] + [p.name for p in sorted((out / "checkpoints").glob("*.ckpt"))][:3]
-    if held:
-        raise ResumeError(f"{option}={out} already holds a run ({', '.join(held)}); a new run does not write over it. "
-                          f"Choose another directory, or resume an unfinished run with ckpt_path={out}.")
 
 
 def _inside(path: str, directory: Path) -> bool:

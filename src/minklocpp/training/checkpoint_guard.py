@@ -28,9 +28,9 @@ from minklocpp.checkpoints import (
     safe_load,
     selection_from_checkpoint,
     to_plain,
-    write_selection,
 )
 from minklocpp.io import atomic_write
+from minklocpp.run_dir import write_selection
 
 log = logging.getLogger(__name__)
 
