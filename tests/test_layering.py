@@ -1,7 +1,8 @@
 """The layering of docs/architecture.md is true: every import in src/ (lazy ones and those under
 TYPE_CHECKING included) is an edge the document allows, the config system stays in its rooms, and no two
 modules import each other, directly or around a cycle; and the concepts with one owner keep it (nothing but
-``InputPipeline`` reads or writes the keys of the input pipeline's schema)."""
+``InputPipeline`` reads or writes the keys of the input pipeline's schema, nothing but ``RunDir`` spells the
+run directory's file names)."""
 
 from __future__ import annotations
 
@@ -277,3 +278,105 @@ def test_a_planted_pipeline_dict_is_found(tmp_path, planted, line):
     _tree(src, {"minklocpp/localization/reader.py": planted})
     (problem,) = pipeline_violations(src)
     assert problem.startswith(f"src/minklocpp/localization/reader.py:{line}: uses the input pipeline's key"), problem
+
+
+RUN_DIR_MODULE = Path("minklocpp") / "run_dir.py"
+# the modules that may spell a file name of the run directory, the names, and why each may
+RUN_FILE_EXCEPTIONS: dict[str, tuple[set[str], str]] = {
+    "minklocpp/io.py": (
+        {"minklocpp_artefact.json", "checkpoints", "results.json", "finished.json", "descriptors.npz", ".run.lock",
+         ".hydra", "config.yaml"},
+        "defines ARTEFACT_MARKER (the marker of every folder the suite writes; RunDir.MARKER is it) and recognises an "
+        "unmarked run directory by its files in a refusal; io lies below run_dir, which writes through it"),
+    "minklocpp/sparse/auto_backend.py": (
+        {"sparse_backend.json"}, "its per-machine cache ~/.cache/minklocpp/sparse_backend.json shares the name"),
+    "minklocpp/tasks/run_plan.py": (
+        {"results.json", "finished.json", "diagnostics.json", "descriptors.npz", "checkpoints", "last.ckpt",
+         "resume_overrides.yaml"},
+        "the plan runner's, edited only with the plans it runs (a frozen copy of it is running them)"),
+}
+
+
+def run_file_words(src: Path) -> set[str]:
+    """Every part of a path of ``RunDir.FILES`` (``checkpoints/last.ckpt`` -> checkpoints, last.ckpt), read from
+    its module with ``ast``: the string constants of the class's upper-case attributes, ``io.ARTEFACT_MARKER``."""
+    def constants(tree: ast.AST) -> dict[str, str]:
+        return {n.targets[0].id: n.value.value for n in ast.walk(tree) if isinstance(n, ast.Assign)
+                and isinstance(n.targets[0], ast.Name) and isinstance(n.value, ast.Constant)
+                and isinstance(n.value.value, str)}
+
+    tree = ast.parse((src / RUN_DIR_MODULE).read_text())
+    (cls,) = [n for n in tree.body if isinstance(n, ast.ClassDef) and n.name == "RunDir"]
+    paths = {v for k, v in constants(cls).items() if k.isupper()}
+    marker = constants(ast.parse((src / "minklocpp" / "io.py").read_text())).get("ARTEFACT_MARKER")
+    return {part for p in paths | {marker} if p for part in p.split("/")}
+
+
+def _docstrings(tree: ast.AST) -> set[int]:
+    kinds = (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)
+    return {id(n.body[0].value) for n in ast.walk(tree) if isinstance(n, kinds) and n.body
+            and isinstance(n.body[0], ast.Expr) and isinstance(n.body[0].value, ast.Constant)}
+
+
+def run_file_uses(path: Path, words: set[str]) -> list[tuple[int, str, set[str]]]:
+    """(line, constant, the run files it names) of every string constant that is a path naming a run file
+    (``"results.json"``, ``"**/checkpoints/last.ckpt"``, the ``/history.json`` of an f-string); docstrings and prose
+    (text with spaces) are not paths."""
+    tree = ast.parse(path.read_text(), str(path))
+    docs = _docstrings(tree)
+    out = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Constant) and isinstance(node.value, str) and id(node) not in docs \
+                and not any(c.isspace() for c in node.value):
+            named = set(node.value.split("/")) & words
+            if named:
+                out.append((node.lineno, node.value, named))
+    return out
+
+
+def run_file_violations(src: Path, exceptions: dict[str, tuple[set[str], str]]) -> list[str]:
+    """Every run file's name spelled outside ``RunDir`` and the exceptions, and every exception no longer needed."""
+    words = run_file_words(src)
+    problems, used = [], defaultdict(set)
+    for path in sorted(src.rglob("*.py")):
+        rel = path.relative_to(src)
+        if rel == RUN_DIR_MODULE or "__pycache__" in path.parts:
+            continue
+        allowed = exceptions.get(rel.as_posix(), (set(), ""))[0]
+        for line, value, named in run_file_uses(path, words):
+            used[rel.as_posix()] |= named & allowed
+            if named - allowed:
+                problems.append(f"{path.relative_to(src.parent)}:{line}: '{value}' spells a run file's name; only "
+                                f"RunDir ({RUN_DIR_MODULE.as_posix()}) names the run directory's files: use its "
+                                "attributes")
+    for module, (names, _) in exceptions.items():
+        if (src / module).is_file() and names - used[module]:
+            problems.append(f"src/{module}: the exception for {sorted(names - used[module])} is no longer needed")
+    return problems
+
+
+def test_nothing_but_run_dir_spells_the_run_directorys_file_names():
+    assert run_file_words(SRC) >= {"results.json", "finished.json", "selection.json", "history.json", ".run.lock",
+                                   "resume_overrides.yaml", "diagnostics.json", "descriptors.npz",
+                                   "minklocpp_artefact.json", "sparse_backend.json"}
+    problems = run_file_violations(SRC, RUN_FILE_EXCEPTIONS)
+    assert not problems, "\n".join(problems)
+
+
+@pytest.mark.parametrize("planted, found", [
+    ('def f(run):\n    return run / "results.json"\n', "2: 'results.json' spells"),
+    ('def f(run):\n    return f"{run}/history.json"\n', "2: '/history.json' spells"),
+    ('GLOB = "**/checkpoints/last.ckpt"\n', "1: '**/checkpoints/last.ckpt' spells"),
+    ('def f(run):\n    """Reads results.json."""\n    raise OSError(f"{run}: no results.json")\n', None),
+])
+def test_a_planted_run_file_name_is_found(tmp_path, planted, found):
+    src = _tree(tmp_path / "src", {**CLEAN, RUN_DIR_MODULE.as_posix(): (SRC / RUN_DIR_MODULE).read_text(),
+                                   "minklocpp/io.py": (SRC / "minklocpp" / "io.py").read_text()})
+    exceptions = {"minklocpp/io.py": RUN_FILE_EXCEPTIONS["minklocpp/io.py"]}
+    assert run_file_violations(src, exceptions) == []
+    _tree(src, {"minklocpp/reporting/reader.py": planted})
+    problems = run_file_violations(src, exceptions)
+    if found is None:
+        assert problems == []
+    else:
+        assert len(problems) == 1 and problems[0].startswith(f"src/minklocpp/reporting/reader.py:{found}"), problems
