@@ -2,6 +2,7 @@
 
     python src/localize.py --index logs/index/synthetic_test --cloud query.bin --image query.png -k 5
     python src/localize.py --index ... --cloud query.bin --runtime onnx     # the export of src/export.py (ONNX Runtime)
+    python src/localize.py --index ... --cloud query.bin --verify           # and the query's metric pose, confidence
 
 The cloud is a submap in the PointNetVLAD representation (.bin float64 N x 3, .npy or .ply, in [-1, 1]);
 with one sensor only, the model answers with that sensor's descriptor. A cloud whose point count or
@@ -13,7 +14,8 @@ import json
 import sys
 
 from minklocpp.data.formats import DataFormatError
-from minklocpp.localization import IndexMismatchError, Localizer
+from minklocpp.localization import IndexMismatchError, Localizer, read_query_cloud
+from minklocpp.localization.verify import query_metric, verify_matches
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -30,22 +32,47 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", action="store_true", help="print JSON instead of a table")
     ap.add_argument("--no-input-check", action="store_true",
                     help="accept a cloud whose point count or spread differs from the submaps the model was trained on")
+    ap.add_argument("--verify", action="store_true",
+                    help="register the matches onto the query cloud: its pose in the map and a confidence (docs/verification.md)")
+    ap.add_argument("--map", help="with --verify: where the index's submaps and their metric files are (default: the "
+                                  "folder src/index.py recorded)")
+    ap.add_argument("--query-scale", type=float,
+                    help="with --verify: metres per unit of a query without a metric file beside it (a nominal scale)")
     args = ap.parse_args(argv)
     if not args.cloud and not args.image:
         ap.error("give --cloud, --image or both")
+    if args.verify and not args.cloud:
+        ap.error("--verify registers clouds: give --cloud")
     try:
         loc = Localizer.load(args.index, args.ckpt, runtime=args.runtime, export_dir=args.export)
         res = loc.localize(cloud=args.cloud, image=args.image, k=args.k, check_input=not args.no_input_check)
+        verified = None
+        if args.verify:
+            root = args.map or loc.index.meta.get("cloud_root")
+            if not root:
+                raise ValueError(f"{args.index}: the index records no folder of its submaps (built before --verify); "
+                                 "pass --map or rebuild it with src/index.py")
+            verified = verify_matches(res.matches, read_query_cloud(args.cloud), query_metric(args.cloud, args.query_scale), root)
     except (DataFormatError, IndexMismatchError, FileNotFoundError, ValueError) as e:
         print(f"localize: {e}", file=sys.stderr)
         return 1
     if args.json:
-        print(json.dumps({"used": res.used, "matches": [m.__dict__ for m in res.matches]}, indent=2))
+        doc = {"used": res.used, "matches": [m.__dict__ for m in res.matches]}
+        if verified is not None:
+            doc["verify"] = verified.to_dict()
+        print(json.dumps(doc, indent=2))
         return 0
     print(f"descriptor used: {res.used}")
     print(f"{'rank':>4} {'northing':>14} {'easting':>13} {'distance':>9}  run / file")
     for m in res.matches:
         print(f"{m.rank:>4} {m.position[0]:14.2f} {m.position[1]:13.2f} {m.distance:9.4f}  {m.run} / {m.rel_path}")
+    if verified is not None:
+        a = verified.answer
+        if a.verified:
+            print(f"pose: northing {verified.northing:.2f}  easting {verified.easting:.2f}  heading {verified.heading_deg:.1f} deg  "
+                  f"(verified on match {a.candidate + 1}, confidence {a.confidence:.2f})")
+        else:
+            print(f"pose: unverified ({a.reason}); the answer is the best match's position, without a pose")
     return 0
 
 

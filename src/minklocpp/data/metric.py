@@ -126,9 +126,13 @@ class MetricFiles:
     csv: str = METRIC_CSV
 
     def metric(self, layout: EvalLayout) -> list[SubmapMetric | None]:
+        return self.rows(layout.rel_path)
+
+    def rows(self, rel_paths: list[str]) -> list[SubmapMetric | None]:
+        """The row of each submap (``<run>/<folder>/<timestamp>.bin`` relative to ``root``; None: no row)."""
         tables: dict[Path, tuple[MetricTable, dict[int, int]]] = {}
         out: list[SubmapMetric | None] = []
-        for rel in layout.rel_path:
+        for rel in rel_paths:
             path = Path(self.root) / Path(rel).parent.parent / self.csv
             if path not in tables:
                 if not path.is_file():

@@ -50,7 +50,7 @@ def build_index(cfg: DictConfig) -> Path:
     index_type = hydra.utils.instantiate(cfg.index)
     pipeline = InputPipeline.of_datamodule(dm)  # what the database went through: queries will too
     meta = {"model_fingerprint": model_fingerprint(net), "checkpoint": str(ckpt.resolve()), "dataset": cfg.data.name, "set": cfg.index_set,
-            PIPELINE_KEY: pipeline.to_dict()}
+            PIPELINE_KEY: pipeline.to_dict(), "cloud_root": str(Path(dm.files.cloud_root).resolve())}
     if dm.use_cloud:  # what a query submap must look like (localize.py refuses others, e.g. a float32 file)
         meta["cloud"] = index_cloud_stats([Path(dm.files.cloud_root) / layout.rel_path[i] for i in db], dm.num_points)
     vecs = {k: np.concatenate(v) for k, v in vectors.items()}
