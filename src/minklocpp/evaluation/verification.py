@@ -10,8 +10,8 @@ evenly spaced ones (the same pairs for every descriptor and k). Per descriptor a
   candidate is a true neighbour, the share whose pose lies within ``success_m`` and ``success_deg`` of the query's
   true pose, with the median translation and rotation errors; ``wrong_confident``: the share of all verified answers
   with a pose outside those bounds (what must stay near 0);
-* ``ms_per_query``: the query's preparation plus the registrations of its k candidates (the database side is
-  prepared once per element, as an index would store it, and not counted).
+* ``ms_per_query``: CPU time of the query's preparation plus the registrations of its k candidates (one thread;
+  the database side is prepared once per element, as an index would store it, and not counted).
 
 The pose of an element comes from the metric source (:mod:`minklocpp.data.metric`); the registrations of the
 largest k are computed once and reused for the smaller ones (the top-k is a prefix of the top-K).
@@ -89,10 +89,10 @@ class VerificationProtocol:
 
         def prep(e: int) -> PreparedCloud | None:
             if e not in prepared:
-                t = time.perf_counter()
+                t = time.process_time()
                 m = metric[e]
                 prepared[e] = None if m is None else self.verifier.prepare(m.to_metric(cloud_of(e)))
-                prep_s[e] = time.perf_counter() - t
+                prep_s[e] = time.process_time() - t
             return prepared[e]
 
         kmax = self.ks[-1]

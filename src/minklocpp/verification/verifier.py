@@ -41,7 +41,8 @@ class Verification:
         verified: the registration passed every check; reason: why not ('' when verified).
         confidence: the inlier ratio when verified, else 0.0.
         inlier_ratio, rmse_m: fitness of the fine registration (0 / inf when there is none).
-        coarse_score: the BEV correlation of the coarse step; seconds: time of this registration.
+        coarse_score: the BEV correlation of the coarse step; seconds: CPU time of this registration (the process's,
+            single-threaded: comparable on a loaded machine, where wall time is not).
     """
 
     T_candidate_query: np.ndarray | None
@@ -105,7 +106,7 @@ class Verifier:
     ) -> Verification:
         """Register the metric ``query`` cloud ((N, 3) metres or :meth:`prepare`'s) onto the metric ``candidate``
         (None: no metric data)."""
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         if query is None or candidate is None:
             return Verification.unverified(NO_METRIC)
         q = query if isinstance(query, PreparedCloud) else self.prepare(query)
@@ -114,7 +115,7 @@ class Verifier:
             return Verification.unverified(TOO_FEW)
         guess = self.coarse.align(q.points, c.points)
         fine = self.fine.align(q.fine, c.fine, guess.T_target_source)
-        seconds = time.perf_counter() - t0
+        seconds = time.process_time() - t0
         T = fine.T_target_source
         step = invert(guess.T_target_source) @ T if is_rigid(T, 1e-4) else None
         if (
