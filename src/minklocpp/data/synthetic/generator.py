@@ -108,6 +108,9 @@ class SyntheticTownGenerator:
             ``eval_spacing_m``, so that a criterion of a few metres (5 m and 10 degrees) measures descriptors,
             not sampling; None (the standard town): every traversal is sampled alike.
         reference_run: the index (into ``conditions``) of that traversal.
+        reverse_runs: indices (into ``conditions``) of traversals driven the other way round the loop (clockwise, in
+            the lane on the other side of the street), so that their places are revisited at ~180 degrees
+            (``data=synthetic_reverse``); empty (the standard town): every traversal drives counter-clockwise.
         write_poses: also write ``pointcloud_poses_20m.csv`` per traversal: the true pose of every evaluation
             submap (northing, easting and heading, without the GPS error of the locations CSV), the ground
             truth of the pose criterion (:class:`minklocpp.data.conditions.PoseFiles`).
@@ -132,6 +135,7 @@ class SyntheticTownGenerator:
     first_date: str = "2014-05-19"
     reference_spacing_m: float | None = None
     reference_run: int = 0
+    reverse_runs: list[int] = field(default_factory=list)
     write_poses: bool = False
     workers: int = 2
     town: TownConfig = field(default_factory=TownConfig)
@@ -162,6 +166,11 @@ class SyntheticTownGenerator:
         if not 0 <= int(self.reference_run) < len(self.conditions):
             raise ValueError(f"reference_run must index one of the {len(self.conditions)} conditions, "
                              f"got {self.reference_run}")
+        self.reverse_runs = [int(i) for i in self.reverse_runs]
+        bad = [i for i in self.reverse_runs if not 0 <= i < len(self.conditions)]
+        if bad or len(set(self.reverse_runs)) != len(self.reverse_runs):
+            raise ValueError(f"reverse_runs must be distinct indices of the {len(self.conditions)} conditions, "
+                             f"got {self.reverse_runs}")
         for name in ("test_regions", "val_regions"):
             if any(len(b) != 3 for b in getattr(self, name)):
                 raise ValueError(f"{name} entries must be [northing, easting, half_size_m]")
@@ -348,6 +357,7 @@ class SyntheticTownGenerator:
                 "evaluation_submaps_in_test_boxes": int(ev_test.sum()),
                 "evaluation_submaps_in_val_boxes": int(ev_val.sum()),
                 **({"reference": True} if dense_run == p.index else {}),
+                **({"reverse": True} if p.index in self.reverse_runs else {}),
             })
         return {
             "root": str(root),
@@ -401,6 +411,10 @@ class RunPlan:
 MURALS_VERSION = 2
 
 
+# TownConfig knobs added after the standard town was generated, at the values it was generated with (as JSON data)
+_TOWN_DEFAULTS = {"gap_tree_prob": 0.5, "gap_fill_weights": None, "tower_floors": [2, 5]}
+
+
 def _identity(config: dict) -> dict:
     """A generator config (as JSON data, e.g. from a manifest) without the keys that do not change the
     output: ``workers``, the shortcut's settings when the shortcut is off, and the seasons variant's keys at
@@ -414,6 +428,10 @@ def _identity(config: dict) -> dict:
         d.pop("reference_run", None)
     if not d.get("write_poses"):
         d.pop("write_poses", None)
+    if not d.get("reverse_runs"):  # the reverse traversals' key, absent from the standard town's identity
+        d.pop("reverse_runs", None)
+    if isinstance(d.get("town"), dict):  # the town character's knobs at the standard town's values
+        d["town"] = {k: v for k, v in d["town"].items() if k not in _TOWN_DEFAULTS or v != _TOWN_DEFAULTS[k]}
     if not d.get("image_shortcut"):
         d.pop("shortcut_margin_m", None)
         d.pop("murals_version", None)
@@ -454,7 +472,10 @@ def _plans(key: str) -> list[RunPlan]:
                                 minutes=int(date_rng.integers(60)), seconds=int(date_rng.integers(60)))
         t0_us = start.timestamp() * 1e6
         rng = np.random.default_rng([gen.seed, 1, i])
-        traj = make_trajectory(pts, tan, route, gen.trajectory, rng, t0_us)
+        if i in gen.reverse_runs:  # the loop the other way round: the lane left of travel is the street's other side
+            traj = make_trajectory(pts[::-1].copy(), -tan[::-1], route, gen.trajectory, rng, t0_us)
+        else:
+            traj = make_trajectory(pts, tan, route, gen.trajectory, rng, t0_us)
         L = traj.length
         train_s = np.arange(half, L - half + 1e-9, gen.train_spacing_m)
         dense = gen.reference_spacing_m is not None and i == gen.reference_run

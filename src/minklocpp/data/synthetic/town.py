@@ -54,6 +54,12 @@ class TownConfig:
     character per block column west to east); it must be one simple loop. One ring of extra blocks
     of ``margin_block_m`` surrounds the grid so the route has buildings on both sides everywhere.
     Ranges are ``(low, high)`` of a uniform draw.
+
+    The town's character (issue 31: ``data=synthetic_campus`` / ``_residential`` / ``_business``) is set by the
+    statistics below; three of them were constants of the standard town and default to its values, so that its bytes
+    stay as they were: ``gap_tree_prob`` (an unfilled gap between buildings holds a tree), ``gap_fill_weights``
+    (relative odds of a wall, fence or hedge filling a gap; None: equal odds, drawn as the standard town draws them)
+    and ``tower_floors`` (the extra floors of a tower, inclusive range).
     """
 
     origin_northing: float = 5734850.0
@@ -83,6 +89,20 @@ class TownConfig:
     parking_side_prob: float = 0.6
     parking_pitch_m: float = 6.0
     intersection_clearance_m: float = 14.0
+    gap_tree_prob: float = 0.5
+    gap_fill_weights: tuple[float, float, float] | None = None
+    tower_floors: tuple[int, int] = (2, 5)
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= float(self.gap_tree_prob) <= 1.0:
+            raise ValueError(f"town.gap_tree_prob must lie in [0, 1], got {self.gap_tree_prob}")
+        w = self.gap_fill_weights
+        if w is not None and (len(w) != 3 or min(float(x) for x in w) < 0 or not sum(float(x) for x in w) > 0):
+            raise ValueError(f"town.gap_fill_weights must be 3 weights >= 0 (wall, fence, hedge) with a positive sum, "
+                             f"or null, got {list(w)}")
+        lo, hi = self.tower_floors
+        if not 0 <= int(lo) <= int(hi):
+            raise ValueError(f"town.tower_floors must be [low, high] with 0 <= low <= high, got {list(self.tower_floors)}")
 
 
 @dataclass(frozen=True)
@@ -344,7 +364,11 @@ def _frontage(bld: _Builder, cfg: TownConfig, rng: np.random.Generator, a: np.nd
         if p > lo and rng.random() < cfg.gap_prob:
             g = min(rng.uniform(*cfg.gap_m), hi - p)
             if rng.random() < cfg.gap_fill_prob:
-                kind = int(rng.choice([WALL, FENCE, HEDGE]))
+                if cfg.gap_fill_weights is None:  # the standard town's draw
+                    kind = int(rng.choice([WALL, FENCE, HEDGE]))
+                else:
+                    w = np.asarray(cfg.gap_fill_weights, dtype=np.float64)
+                    kind = int(rng.choice([WALL, FENCE, HEDGE], p=w / w.sum()))
                 h = {WALL: rng.uniform(1.2, 2.4), FENCE: rng.uniform(1.0, 1.9), HEDGE: rng.uniform(1.1, 2.0)}[kind]
                 colour = {
                     WALL: _jitter(rng, _FACADE_PALETTE[rng.choice([0, 1, 2, 6])], 0.05),
@@ -353,7 +377,7 @@ def _frontage(bld: _Builder, cfg: TownConfig, rng: np.random.Generator, a: np.nd
                 }[kind]
                 s0, s1 = a + t * p + nin * 0.2, a + t * (p + g) + nin * 0.2
                 bld.segment(s0, s1, 0.0, h, True, 0.0, kind=kind, colour=colour, group=bld.new_group(), accent=colour * 0.6)
-            elif rng.random() < 0.5:
+            elif rng.random() < cfg.gap_tree_prob:
                 _tree(bld, rng, a + t * (p + g / 2) + nin * rng.uniform(2.5, 5.0), scale=1.1)
             p += g
             continue
@@ -373,7 +397,7 @@ def _frontage(bld: _Builder, cfg: TownConfig, rng: np.random.Generator, a: np.nd
             ts = rng.uniform(0.0, w - tw)
             back = rng.uniform(2.0, 4.0)
             g0 = f0 + t * ts + nin * back
-            extra = int(rng.integers(2, 6)) * fh
+            extra = int(rng.integers(cfg.tower_floors[0], cfg.tower_floors[1] + 1)) * fh
             bld.rectangle(np.array([g0, g0 + t * tw, g0 + t * tw + nin * (d - back), g0 + nin * (d - back)]),
                           0.0, height + extra, **mat)
         p += w
