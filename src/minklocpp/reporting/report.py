@@ -38,6 +38,7 @@ from minklocpp.reporting.rows import (  # noqa: F401  (re-exported: the claims a
 )
 from minklocpp.reporting.runs import Run, find_runs
 from minklocpp.reporting.statistics import format_p
+from minklocpp.reporting.towns import split_towns, towns_section
 from minklocpp.run_dir import RunDir
 
 # The paper's chosen configuration of each table: the reference of its paired comparisons.
@@ -751,6 +752,7 @@ def report(runs: list[Run], plans: list[Plan] | None = None) -> str:
     training-free baselines of its dataset and test set. A table with a plan (``plans``, default `find_plans`)
     shows its planned runs, the runs beyond the plan in a table of their own (exploratory), and its budget; a
     plan without runs yet gets a line with its progress."""
+    towns, runs = split_towns(runs)  # the refined protocol on the generated towns: a table of its own, last
     plans = find_plans(runs) if plans is None else plans
     plan_of = {(p.table, p.dataset): p for p in plans}
     baselines = latest_per_baseline([r for r in runs if is_baseline(r)])
@@ -798,6 +800,8 @@ def report(runs: list[Run], plans: list[Plan] | None = None) -> str:
         for dataset in sorted({b.results.get("dataset", "") for b in baselines}):
             bs = [b for b in baselines if b.results.get("dataset", "") == dataset]
             parts.append(f"### Training-free baselines — {dataset or 'unknown dataset'}\n\n{table_baselines(bs)}")
+    if towns:
+        parts.append(towns_section(towns))
     return "\n\n".join(parts) + "\n"
 
 
