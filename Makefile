@@ -37,9 +37,11 @@ tables: $(STAMP)
 	$(PY) src/report.py $(RESULTS) --baselines docs/results/baselines --claims --out docs/results/claims.md
 	$(PY) -m minklocpp.reporting.sync_page docs/results.md docs/results/tables.md docs/results/claims.md
 
-# The test suite CI runs: everything except GPU-only tests.
+# The test suite CI runs: everything except GPU-only tests, one pytest-xdist worker per logical CPU, each file
+# on one worker so that its fixtures are made once (TEST_JOBS=0: one process); the 25 slowest are listed.
+TEST_JOBS ?= logical
 test: $(STAMP)
-	$(PY) -m pytest -m "not gpu" -q
+	$(PY) -m pytest -m "not gpu" -q -n $(TEST_JOBS) --dist loadfile --durations=25
 
 # The prepared GPU check (benchmarks/gpu.py): gpu-marked tests, paper-scale timings, one JSON with peak GPU
 # memory; <= 8 minutes; prints "skipped: no CUDA" and exits 0 without CUDA. Runs with the machine's own

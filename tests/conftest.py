@@ -11,7 +11,8 @@ import pytest
 from tinydata import REPO, TEST_REGIONS, VAL_REGIONS, write_tiny_pnv
 from tinyrun import run_script, tiny_overrides
 
-os.environ.setdefault("MINKLOCPP_LOGS", str(REPO / ".pytest_logs"))
+# one log folder per pytest-xdist worker: `ckpt_path=last` looks for the newest run under it
+os.environ.setdefault("MINKLOCPP_LOGS", str(REPO / ".pytest_logs" / os.environ.get("PYTEST_XDIST_WORKER", "main")))
 
 
 @pytest.fixture(scope="session")
