@@ -1,0 +1,4 @@
+- baseline=bev_grid
+- data=synthetic_business
+- tune=false
+- threads=1

@@ -1,0 +1,4 @@
+- baseline=bev_grid
+- data=synthetic_campus
+- tune=false
+- threads=1

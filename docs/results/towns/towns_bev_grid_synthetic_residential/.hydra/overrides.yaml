@@ -1,0 +1,4 @@
+- baseline=bev_grid
+- data=synthetic_residential
+- tune=false
+- threads=1

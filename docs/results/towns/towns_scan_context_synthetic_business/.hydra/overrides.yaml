@@ -1,0 +1,4 @@
+- baseline=scan_context
+- data=synthetic_business
+- tune=false
+- threads=1
