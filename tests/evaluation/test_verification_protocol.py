@@ -58,7 +58,7 @@ def world() -> tuple:
     desc = np.zeros((6, 4))
     desc[:3, :3] = np.eye(3)  # the database: one axis per place
     desc[3:, :3] = np.eye(3) * 0.9
-    desc[3] = [0.3, 0.7, 0.0, 0.0]  # query of place 0 looks more like place 1
+    desc[3] = [0.55, 0.65, 0.0, 0.0]  # query of place 0 looks a little more like place 1
     return layout, {"cloud": desc}, clouds, rows
 
 

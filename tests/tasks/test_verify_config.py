@@ -32,7 +32,8 @@ def test_each_metric_source_composes(metric, cls):
     proto = build_verification(eval_cfg("eval/verify=default", f"eval/verify/metric={metric}"))
     assert isinstance(proto, VerificationProtocol) and isinstance(proto.metric, cls)
     assert proto.ks == [1, 5, 25] and isinstance(proto.verifier.fine, SmallGicp)
-    assert proto.verifier.fine.max_iterations == 15 and proto.verifier.min_inlier_ratio == 0.5
+    assert proto.verifier.fine.max_iterations == 15 and proto.verifier.min_inlier_ratio == 0.6
+    assert proto.max_distance_ratio == 1.3 and proto.verifier.max_rival == 0.95
 
 
 def test_bad_settings_name_the_key():

@@ -101,6 +101,9 @@ def test_answer_composes_the_first_verified_candidate_and_flags_the_rest():
     # no metric pose for the verified candidate, or nothing verified: the retrieval's answer, flagged
     none = answer([T_w1, None], [Verification.unverified(NO_METRIC), ok], np.array([1.0, 1.1]))
     assert not none.verified and none.pose is None and none.confidence == 0.0 and NO_METRIC in none.reason
+    # a fit far down the descriptor ranking (beyond max_distance_ratio * d_1) gives no pose
+    far = answer([T_w1, T_w2], [Verification.unverified(POOR_FIT), ok], np.array([1.0, 1.5]), max_distance_ratio=1.3)
+    assert not far.verified and far.pose is None and far.order.tolist() == [0, 1]
     bad = answer([T_w1], [Verification.unverified(DIVERGED)], np.array([1.0]))
     assert bad.pose is None and bad.reason == DIVERGED and bad.candidate == 0
 

@@ -10,8 +10,10 @@ defaults:
 
 _target_: minklocpp.evaluation.verification.VerificationProtocol
 ks: [1, 5, 25]
-# re-ranking score: confidence - distance_weight * (d / d_1 - 1)
-distance_weight: 0.5
+# re-ranking score: confidence - distance_weight * (d / d_1 - 1); a candidate farther than max_distance_ratio * d_1
+# in descriptor space gives no pose (look-alike streets far away fit as well as the right one)
+distance_weight: 1.0
+max_distance_ratio: 1.3
 success_m: 2.0
 success_deg: 5.0
 # evenly spaced (query, database run) pairs verified (null: all; each costs up to max(ks) registrations)
@@ -36,10 +38,11 @@ verifier:
     max_correspondence_m: 1.0
     max_iterations: 15
     inlier_m: 0.5
+    early_exit_ratio: 0.5
     num_threads: 1
   min_points: 50
-  min_inlier_ratio: 0.5
+  min_inlier_ratio: 0.6
   max_rmse_m: 0.35
   max_correction_m: 4.0
   max_correction_deg: 12.0
-  max_rival: 1.0
+  max_rival: 0.95

@@ -39,7 +39,8 @@ class VerificationProtocol:
     Attributes:
         metric: gives each element its :class:`~minklocpp.data.metric.SubmapMetric` (``metric(layout)``).
         verifier: the registration and its acceptance checks.
-        ks: the retrieval depths verified; distance_weight: of :func:`~minklocpp.verification.rerank`.
+        ks: the retrieval depths verified; distance_weight, max_distance_ratio: of
+            :func:`~minklocpp.verification.answer`.
         success_m, success_deg: a pose is right within these bounds of the query's true pose.
         max_pairs: evenly spaced (query, database run) pairs kept (None: all).
         heads: descriptors scored (None: every one given).
@@ -48,7 +49,8 @@ class VerificationProtocol:
     metric: object
     verifier: Verifier = field(default_factory=Verifier)
     ks: Sequence[int] = (1, 5, 25)
-    distance_weight: float = 0.5
+    distance_weight: float = 1.0
+    max_distance_ratio: float = 1.3
     success_m: float = 2.0
     success_deg: float = 5.0
     max_pairs: int | None = 300
@@ -156,7 +158,7 @@ class _Rows:
                 None if metric[c] is None else world_pose(metric[c].northing, metric[c].easting, metric[c].heading)
                 for c in cands[:kk]
             ]
-            ans = answer(poses, ver[:kk], dist[:kk], proto.distance_weight)
+            ans = answer(poses, ver[:kk], dist[:kk], proto.distance_weight, proto.max_distance_ratio)
             r = self.per_k.setdefault(
                 k, {"before": [], "after": [], "verified": [], "true": [], "err_t": [], "err_r": [], "seconds": []}
             )

@@ -77,7 +77,8 @@ def verify_matches(
     query: SubmapMetric | None,
     cloud_root: str | os.PathLike,
     verifier: Verifier | None = None,
-    distance_weight: float = 0.5,
+    distance_weight: float = 1.0,
+    max_distance_ratio: float = 1.3,
 ) -> VerifiedPose:
     """Register the normalised query ``cloud`` (N, 3) onto each match (``rel_path``, ``distance``) under
     ``cloud_root`` and answer with the re-ranked best verified one."""
@@ -96,7 +97,9 @@ def verify_matches(
         )
         vers.append(verifier.verify(q, cand))
         poses.append(None if row is None else world_pose(row.northing, row.easting, row.heading))
-    ans = answer(poses, vers, np.array([m.distance for m in matches], dtype=np.float64), distance_weight)
+    ans = answer(
+        poses, vers, np.array([m.distance for m in matches], dtype=np.float64), distance_weight, max_distance_ratio
+    )
     reasons = [v.reason or "verified" for v in vers]
     if ans.pose is None:
         return VerifiedPose(ans, None, None, None, None, reasons)

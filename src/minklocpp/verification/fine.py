@@ -41,6 +41,8 @@ class SmallGicp:
         coarse_correspondence_m, max_correspondence_m: correspondence distances of the two stages.
         max_iterations: per stage; rotation_epsilon_deg, translation_epsilon_m: a stage stops when an update is
             smaller than both (small_gicp's defaults, 0.1 deg and 1 mm, stop 0.3 deg short on the real HDL-32E pair).
+        early_exit_ratio: below this share of source points within ``coarse_correspondence_m`` after the first
+            stage, the second is skipped (a pair that cannot reach the verifier's inlier ratio; 0: never).
         inlier_m: the distance a source point counts as explained by the target.
         num_threads: small_gicp's threads (1: the one-core budget of the issue).
     """
@@ -54,6 +56,7 @@ class SmallGicp:
     rotation_epsilon_deg: float = 0.01
     translation_epsilon_m: float = 1e-4
     inlier_m: float = 0.5
+    early_exit_ratio: float = 0.5
     num_threads: int = 1
 
     def __post_init__(self) -> None:
@@ -115,6 +118,8 @@ class SmallGicp:
             )
             if not is_rigid(T, 1e-4):
                 return FineResult(T, False, iterations, 0.0, float("inf"), n_src)
+            if dist == self.coarse_correspondence_m and int(res.num_inliers) < self.early_exit_ratio * n_src:
+                break  # too little of the source within the wide distance: the tight stage cannot make it a fit
         moved = src.points()[:, :3] @ T[:3, :3].T + T[:3, 3]
         _, sq = tree.batch_nearest_neighbor_search(np.ascontiguousarray(moved), num_threads=self.num_threads)
         d = np.sqrt(np.maximum(np.asarray(sq, dtype=np.float64).reshape(-1), 0.0))

@@ -80,17 +80,18 @@ class Verifier:
         max_correction_m, max_correction_deg: how far the fine step may move from the coarse guess before the
             registration counts as diverged.
         max_rival: the coarse step's ``rival`` (another yaw fitting nearly as well) above which the result is
-            ambiguous (1.0: never).
+            ambiguous (1.0: never; 0.95 keeps every right pose of the seasons town's top-5 and no wrong one,
+            docs/verification.md).
     """
 
     coarse: BevYawSearch = field(default_factory=BevYawSearch)
     fine: SmallGicp = field(default_factory=SmallGicp)
     min_points: int = 50
-    min_inlier_ratio: float = 0.5
+    min_inlier_ratio: float = 0.6
     max_rmse_m: float = 0.35
     max_correction_m: float = 4.0
     max_correction_deg: float = 12.0
-    max_rival: float = 1.0
+    max_rival: float = 0.95
 
     def prepare(self, points: np.ndarray) -> "PreparedCloud":
         """A metric (N, 3) cloud made ready once for many registrations (finite points, the fine step's
@@ -156,7 +157,7 @@ def rerank_scores(distances: np.ndarray, confidence: np.ndarray, distance_weight
     return np.asarray(confidence, dtype=np.float64) - float(distance_weight) * (d / ref - 1.0)
 
 
-def rerank(distances: np.ndarray, confidence: np.ndarray, distance_weight: float = 0.5) -> np.ndarray:
+def rerank(distances: np.ndarray, confidence: np.ndarray, distance_weight: float = 1.0) -> np.ndarray:
     """(k,) the candidates' positions in retrieval order, best first by :func:`rerank_scores` (ties: retrieval
     order)."""
     scores = rerank_scores(distances, confidence, distance_weight)
@@ -187,17 +188,22 @@ def answer(
     candidate_poses: list[np.ndarray | None],
     verifications: list[Verification],
     distances: np.ndarray,
-    distance_weight: float = 0.5,
+    distance_weight: float = 1.0,
+    max_distance_ratio: float = 1.3,
 ) -> PoseAnswer:
     """Re-rank the candidates and compose the query's pose from the best one if it is verified.
 
     Args:
         candidate_poses: per candidate, ``T_world_candidate`` (4, 4), or None (no metric pose).
         verifications: per candidate, its :class:`Verification`; distances: (k,) descriptor distances.
+        max_distance_ratio: a candidate whose descriptor distance exceeds this multiple of the top-1's counts as
+            unverified whatever its fit (geometry alone confirms look-alike streets far away).
     """
-    conf = np.array([v.confidence for v in verifications], dtype=np.float64)
-    order = rerank(distances, conf, distance_weight)
-    usable = [int(i) for i in order if verifications[i].verified and candidate_poses[i] is not None]
+    d = np.asarray(distances, dtype=np.float64)
+    near = d <= float(max_distance_ratio) * max(float(d[0]), 1e-12) if len(d) else np.zeros(0, bool)
+    conf = np.array([v.confidence for v in verifications], dtype=np.float64) * near
+    order = rerank(d, conf, distance_weight)
+    usable = [int(i) for i in order if verifications[i].verified and near[i] and candidate_poses[i] is not None]
     if not usable:
         reasons = sorted({x.reason for x in verifications if x.reason}) or ["no candidates"]
         return PoseAnswer(None, False, 0.0, "; ".join(reasons), int(order[0]) if len(order) else 0, order)
