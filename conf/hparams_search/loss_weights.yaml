@@ -10,7 +10,7 @@
 # worker's RUNNING trials are marked failed and redone); each trial's sampler seed is seed + trial number.
 defaults:
   - override /hydra/sweeper: resumable_optuna
-  - override /preset: sweep
+  - override /preset: sweep_round2
   - override /data: synthetic_val3
 
 optimized_metric: val/ar1_best

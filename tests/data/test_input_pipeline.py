@@ -158,7 +158,7 @@ def test_the_loader_config_gives_the_pipeline_a_checkpoint_stores():
     from minklocpp.tasks.common import input_config
 
     with initialize_config_dir(version_base="1.3", config_dir=str(CONF)):
-        cfg = compose("train", overrides=["preset=converged", "modality=cloud"])
+        cfg = compose("train", overrides=["preset=converged_round2", "modality=cloud"])
     stored = input_config(cfg)
     p = InputPipeline.from_dict(stored, "input_config")
     assert stored == p.to_dict() and p == InputPipeline(0.02, 1024, (48, 64), 42, None, 4096, True, False)

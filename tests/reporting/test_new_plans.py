@@ -44,7 +44,7 @@ def test_every_arm_composes_to_its_row_and_the_claims_are_the_tables(table):
         run = _composed(arm.overrides)
         assert row_of(table, run) == arm.row, arm.overrides
         assert f"+ablation.table={arm.source[0] if arm.source else table}" in arm.overrides
-        if plan.preset == "converged" and arm.source is None and "max_epochs" not in arm.overrides:
+        if plan.preset.startswith("converged") and arm.source is None and "max_epochs" not in arm.overrides:
             assert run.config.trainer.max_epochs == 60
         if arm.source is not None:
             source = load_plan(RESULTS / arm.source[0] / "plan.yaml")

@@ -131,7 +131,7 @@ def test_the_committed_plans_load_and_name_the_converged_tables():
             "modality_converged", "loss_weights_converged"} <= set(plans)
     for name in ("modality_converged", "loss_weights_converged"):
         p = plans[name]
-        assert p.preset == "converged" and len(p.seeds) >= 5 and all("preset=converged" in a.overrides for a in p.arms)
+        assert p.preset == "converged_round2" and len(p.seeds) >= 5 and all("preset=converged_round2" in a.overrides for a in p.arms)
     descriptive = [a.row for a in plans["loss_weights_converged"].arms if a.descriptive]
     assert descriptive == ["α = 0.2, β = 0", "α = 0.8, β = 0"]
     assert all(len(a.seeds) == 3 for a in plans["loss_weights_converged"].arms if a.descriptive)

@@ -135,9 +135,9 @@ def test_a_prefix_explains_every_key_under_it(tmp_path):
 
 @pytest.mark.parametrize("name, overrides, key", [
     ("train", [], "loss.alpha"),
-    ("train", ["experiment=minklocpp", "preset=converged"], "loss.alpha"),
-    ("train", ["experiment=minklocpp", "preset=converged", "loss.alpha=0.7"], "loss.alpha"),
-    ("train", ["preset=converged"], "data.loader.max_points"),
+    ("train", ["experiment=minklocpp", "preset=converged_round2"], "loss.alpha"),
+    ("train", ["experiment=minklocpp", "preset=converged_round2", "loss.alpha=0.7"], "loss.alpha"),
+    ("train", ["preset=converged_round2"], "data.loader.max_points"),
     ("eval", [], "data.loader.test_set"),
 ])
 def test_the_real_tree_against_the_oracle(tmp_path, name, overrides, key):
@@ -147,14 +147,14 @@ def test_the_real_tree_against_the_oracle(tmp_path, name, overrides, key):
 
 
 def test_loss_alpha_under_the_converged_preset_reads_in_composition_order():
-    found = explain(["loss.alpha"], "train", ["experiment=minklocpp", "preset=converged", "loss.alpha=0.7"])
+    found = explain(["loss.alpha"], "train", ["experiment=minklocpp", "preset=converged_round2", "loss.alpha=0.7"])
     assert format_explanations(found).splitlines() == [
         "loss.alpha = 0.7",
-        "  conf/loss/multi_head.yaml       alpha: 0.5",
-        "  conf/preset/cpu.yaml            loss.alpha: 0.5",
-        "  conf/preset/converged.yaml      loss.alpha: 0.333",
-        "  conf/experiment/minklocpp.yaml  loss.alpha: 0.5",
-        "  command line                    loss.alpha=0.7    <- final",
+        "  conf/loss/multi_head.yaml          alpha: 0.5",
+        "  conf/preset/cpu.yaml               loss.alpha: 0.5",
+        "  conf/preset/converged_round2.yaml  loss.alpha: 0.333",
+        "  conf/experiment/minklocpp.yaml     loss.alpha: 0.5",
+        "  command line                       loss.alpha=0.7    <- final",
     ]
 
 
@@ -171,7 +171,7 @@ def test_every_key_of_the_train_config_ends_with_its_composed_value():
 
 
 def test_the_command_lines():
-    run = [sys.executable, "src/train.py", "--explain", "loss.alpha", "preset=sweep"]
+    run = [sys.executable, "src/train.py", "--explain", "loss.alpha", "preset=sweep_round2"]
     proc = subprocess.run(run, cwd=REPO, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.splitlines()[0] == "loss.alpha = 0.333"

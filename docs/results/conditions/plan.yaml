@@ -16,21 +16,21 @@
 # minklocpp.reporting.claims.conditions_verdicts); verdicts stay "pending" until every arm has every seed evaluated.
 table: conditions
 dataset: synthetic_seasons
-budget: converged (preset=converged)
-preset: converged
+budget: converged (preset=converged_round2)
+preset: converged_round2
 epochs: null
 seeds: [1, 2, 3, 4, 5]
 arms:
   - row: RGB
-    overrides: experiment=minklocrgb_gem preset=converged +ablation.table=modality_converged
+    overrides: experiment=minklocrgb_gem preset=converged_round2 +ablation.table=modality_converged
     from: {table: modality_converged, row: RGB}
     done: [1, 2]
   - row: 3D
-    overrides: experiment=minkloc3d_gem preset=converged +ablation.table=modality_converged
+    overrides: experiment=minkloc3d_gem preset=converged_round2 +ablation.table=modality_converged
     from: {table: modality_converged, row: 3D}
     done: [1]
   - row: RGB + 3D
-    overrides: experiment=minklocpp preset=converged +ablation.table=modality_converged
+    overrides: experiment=minklocpp preset=converged_round2 +ablation.table=modality_converged
     from: {table: modality_converged, row: RGB + 3D}
     done: [1]
 claims:

@@ -3,7 +3,7 @@
 # a loss term of its own) and MinkLoc++v2's modality dropout (CSIRO's M3GA-Wild recipe: in training each sample
 # loses one modality, cloud or image uniformly, from the fused descriptor with probability 0.667;
 # conf/modality_dropout/either.yaml, model.modality_dropout), alone (the fused loss only, alpha = beta = 0) and
-# both together, seeds 1-5 each, preset=converged (60 epochs, LR x0.1 at 40, 1024 points, the authors'
+# both together, seeds 1-5 each, preset=converged_round2 (60 epochs, LR x0.1 at 40, 1024 points, the authors'
 # augmentations). The two rows without dropout are other plans' arms, trained once for both (from:):
 # alpha = beta = 0 is loss_weights_converged's, alpha = 0.5, beta = 0 is modality_converged's RGB + 3D; src/plan.py
 # records their seeds here when it archives them. The verdicts stay "pending" until every arm has every seed.
@@ -15,25 +15,25 @@
 # it meets the criterion or has trained 120 epochs (minklocpp.reporting.plans.Plateau; src/plan.py does it).
 table: dropout_converged
 dataset: synthetic
-budget: converged (preset=converged)
-preset: converged
+budget: converged (preset=converged_round2)
+preset: converged_round2
 epochs: null
 plateau: {points: 1.0, step: 12, max_epochs: 120}
 seeds: [1, 2, 3, 4, 5]
 arms:
   - row: "no dropout, α = 0, β = 0"
-    overrides: experiment=minklocpp preset=converged loss.alpha=0.0 loss.beta=0.0 +ablation.table=loss_weights_converged
+    overrides: experiment=minklocpp preset=converged_round2 loss.alpha=0.0 loss.beta=0.0 +ablation.table=loss_weights_converged
     from: {table: loss_weights_converged, row: "α = 0, β = 0"}
     done: []
   - row: "no dropout, α = 0.5, β = 0"
-    overrides: experiment=minklocpp preset=converged +ablation.table=modality_converged
+    overrides: experiment=minklocpp preset=converged_round2 +ablation.table=modality_converged
     from: {table: modality_converged, row: RGB + 3D}
     done: [1]
   - row: "modality dropout 0.667 (cloud or image), α = 0, β = 0"
-    overrides: experiment=minklocpp preset=converged loss.alpha=0.0 loss.beta=0.0 modality_dropout=either +ablation.table=dropout_converged
+    overrides: experiment=minklocpp preset=converged_round2 loss.alpha=0.0 loss.beta=0.0 modality_dropout=either +ablation.table=dropout_converged
     done: []
   - row: "modality dropout 0.667 (cloud or image), α = 0.5, β = 0"
-    overrides: experiment=minklocpp preset=converged modality_dropout=either +ablation.table=dropout_converged
+    overrides: experiment=minklocpp preset=converged_round2 modality_dropout=either +ablation.table=dropout_converged
     done: []
 claims:
   - text: "modality dropout helps the fused loss alone: with α = β = 0, dropout beats no dropout"

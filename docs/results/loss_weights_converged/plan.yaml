@@ -11,26 +11,26 @@
 # it meets the criterion or has trained 120 epochs (minklocpp.reporting.plans.Plateau; src/plan.py does it).
 table: loss_weights_converged
 dataset: synthetic
-budget: converged (preset=converged)
-preset: converged
+budget: converged (preset=converged_round2)
+preset: converged_round2
 epochs: null
 plateau: {points: 1.0, step: 12, max_epochs: 120}
 seeds: [1, 2, 3, 4, 5]
 arms:
   - row: α = 0, β = 0
-    overrides: experiment=minklocpp preset=converged loss.alpha=0.0 loss.beta=0.0 +ablation.table=loss_weights_converged
+    overrides: experiment=minklocpp preset=converged_round2 loss.alpha=0.0 loss.beta=0.0 +ablation.table=loss_weights_converged
     done: []
   - row: α = 0.5, β = 0
-    overrides: experiment=minklocpp preset=converged +ablation.table=modality_converged
+    overrides: experiment=minklocpp preset=converged_round2 +ablation.table=modality_converged
     from: {table: modality_converged, row: RGB + 3D}
     done: [1]
   - row: α = 0.2, β = 0
-    overrides: experiment=minklocpp preset=converged loss.alpha=0.2 loss.beta=0.0 +ablation.table=loss_weights_converged
+    overrides: experiment=minklocpp preset=converged_round2 loss.alpha=0.2 loss.beta=0.0 +ablation.table=loss_weights_converged
     seeds: [1, 2, 3]
     descriptive: true
     done: []
   - row: α = 0.8, β = 0
-    overrides: experiment=minklocpp preset=converged loss.alpha=0.8 loss.beta=0.0 +ablation.table=loss_weights_converged
+    overrides: experiment=minklocpp preset=converged_round2 loss.alpha=0.8 loss.beta=0.0 +ablation.table=loss_weights_converged
     seeds: [1, 2, 3]
     descriptive: true
     done: []

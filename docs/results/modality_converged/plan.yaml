@@ -1,5 +1,5 @@
 # Paper Tab. IV at the converged budget (issue 26), planned before its runs: RGB, 3D and RGB + 3D, seeds 1-5
-# each, preset=converged (60 epochs, LR x0.1 at epoch 40, the authors' augmentations, 1024 points). Every seed
+# each, preset=converged_round2 (60 epochs, LR x0.1 at epoch 40, the authors' augmentations, 1024 points). Every seed
 # must meet the preset's plateau criterion (train longer where it does not, by the rule below; epochs: null lets
 # the budget differ per run). The verdicts stay "pending" until every arm has every seed. src/plan.py trains the runs not done
 # yet (seed-major), archives each the moment it finishes and adds its seed to the arm's done list:
@@ -12,20 +12,20 @@
 # it meets the criterion or has trained 120 epochs (minklocpp.reporting.plans.Plateau; src/plan.py does it).
 table: modality_converged
 dataset: synthetic
-budget: converged (preset=converged)
-preset: converged
+budget: converged (preset=converged_round2)
+preset: converged_round2
 epochs: null
 plateau: {points: 1.0, step: 12, max_epochs: 120}
 seeds: [1, 2, 3, 4, 5]
 arms:
   - row: RGB
-    overrides: experiment=minklocrgb_gem preset=converged +ablation.table=modality_converged
+    overrides: experiment=minklocrgb_gem preset=converged_round2 +ablation.table=modality_converged
     done: [1, 2]
   - row: 3D
-    overrides: experiment=minkloc3d_gem preset=converged +ablation.table=modality_converged
+    overrides: experiment=minkloc3d_gem preset=converged_round2 +ablation.table=modality_converged
     done: [1]
   - row: RGB + 3D
-    overrides: experiment=minklocpp preset=converged +ablation.table=modality_converged
+    overrides: experiment=minklocpp preset=converged_round2 +ablation.table=modality_converged
     done: [1]
 claims:
   - text: RGB + 3D beats 3D only

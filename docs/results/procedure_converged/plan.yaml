@@ -11,7 +11,7 @@
 # Step 3's arm is appended below once step 2 has chosen, exactly as `make tables` prints it (docs/results/
 # tables.md, "The paper's procedure"):
 #   - row: "α = <a>, β = <b>"
-#     overrides: experiment=minklocpp preset=converged loss.alpha=<a> loss.beta=<b> +ablation.table=procedure_converged
+#     overrides: experiment=minklocpp preset=converged_round2 loss.alpha=<a> loss.beta=<b> +ablation.table=procedure_converged
 #     done: []
 # `make tables` refuses any other arm, and one added before step 2 has chosen. If the choice is alpha = beta = 0
 # or alpha = 0.5, beta = 0, nothing more is trained: the claim against that arm compares a row with itself and
@@ -24,18 +24,18 @@
 # it meets the criterion or has trained 120 epochs (minklocpp.reporting.plans.Plateau; src/plan.py does it).
 table: procedure_converged
 dataset: synthetic
-budget: converged (preset=converged)
-preset: converged
+budget: converged (preset=converged_round2)
+preset: converged_round2
 epochs: null
 plateau: {points: 1.0, step: 12, max_epochs: 120}
 seeds: [1, 2, 3, 4, 5]
 arms:
   - row: "α = 0, β = 0"
-    overrides: experiment=minklocpp preset=converged loss.alpha=0.0 loss.beta=0.0 +ablation.table=loss_weights_converged
+    overrides: experiment=minklocpp preset=converged_round2 loss.alpha=0.0 loss.beta=0.0 +ablation.table=loss_weights_converged
     from: {table: loss_weights_converged, row: "α = 0, β = 0"}
     done: []
   - row: "α = 0.5, β = 0"
-    overrides: experiment=minklocpp preset=converged +ablation.table=modality_converged
+    overrides: experiment=minklocpp preset=converged_round2 +ablation.table=modality_converged
     from: {table: modality_converged, row: RGB + 3D}
     done: [1]
 claims:

@@ -18,26 +18,26 @@
 #   python src/plan.py docs/results/recipes_v2_converged/plan.yaml [--jobs 2] [--commit] [--list]
 table: recipes_v2_converged
 dataset: synthetic
-budget: converged (preset=converged)
-preset: converged
+budget: converged (preset=converged_round2)
+preset: converged_round2
 epochs: null
 seeds: [1, 2, 3]
 arms:
   - row: "MinkLoc3D (batch 16 growing to 256, pairs, LR 0.003, raw descriptors)"
-    overrides: experiment=minkloc3d_gem preset=converged +ablation.table=modality_converged
+    overrides: experiment=minkloc3d_gem preset=converged_round2 +ablation.table=modality_converged
     from: {table: modality_converged, row: 3D}
     seeds: [1, 2, 3, 4, 5]
     done: [1]
   - row: "MinkLoc++ (batch 16 growing to 160, pairs, LR 0.003 (image 0.001), raw descriptors)"
-    overrides: experiment=minklocpp preset=converged +ablation.table=modality_converged
+    overrides: experiment=minklocpp preset=converged_round2 +ablation.table=modality_converged
     from: {table: modality_converged, row: RGB + 3D}
     seeds: [1, 2, 3, 4, 5]
     done: [1]
   - row: "MinkLoc3Dv2 (batch 128 in chunks of 32, 6 per place, LR 0.001, unit descriptors)"
-    overrides: "experiment=minkloc3dv2 preset=converged trainer.max_epochs=120 'scheduler.milestones=[80]' data.loader.batch_size=128 module.batch_split_size=32 data.loader.positives_per_place=6 optimizer.lr=1e-3 model.normalize_descriptors=true +ablation.table=recipes_v2_converged"
+    overrides: "experiment=minkloc3dv2 preset=converged_round2 trainer.max_epochs=120 'scheduler.milestones=[80]' data.loader.batch_size=128 module.batch_split_size=32 data.loader.positives_per_place=6 optimizer.lr=1e-3 model.normalize_descriptors=true +ablation.table=recipes_v2_converged"
     done: []
   - row: "MinkLoc++, v2 recipe (batch 128 in chunks of 32, 6 per place, LR 0.001, unit descriptors)"
-    overrides: "experiment=minklocpp_v2 preset=converged trainer.max_epochs=120 'scheduler.milestones=[80]' data.loader.batch_size=128 module.batch_split_size=32 data.loader.positives_per_place=6 optimizer.lr=1e-3 module.lr_overrides.image=1e-3 model.normalize_descriptors=true +ablation.table=recipes_v2_converged"
+    overrides: "experiment=minklocpp_v2 preset=converged_round2 trainer.max_epochs=120 'scheduler.milestones=[80]' data.loader.batch_size=128 module.batch_split_size=32 data.loader.positives_per_place=6 optimizer.lr=1e-3 module.lr_overrides.image=1e-3 model.normalize_descriptors=true +ablation.table=recipes_v2_converged"
     done: []
 claims:
   - text: "MinkLoc3Dv2 on its published recipe (batch ≥ 128 through the staged backward, several positives per anchor, LR 1e-3) beats MinkLoc3D"

@@ -774,7 +774,7 @@ def report(runs: list[Run], plans: list[Plan] | None = None) -> str:
         queries = {res["num_queries"] for r in rs for k, res in r.results.items() if isinstance(res, dict) and "num_queries" in res}
         floor = baselines_for(baselines, dataset, queries)
         body = fn(planned, floor) if fn in TABLES_WITH_FLOOR else fn(planned)
-        if plan is not None and plan.preset == "converged" and (line := plateau_line(table, planned)):
+        if plan is not None and plan.preset.startswith("converged") and (line := plateau_line(table, planned)):
             body += "\n\n" + line
         if exploratory:
             body += ("\n\nExploratory runs, beyond the plan (in no comparison above):\n\n"
