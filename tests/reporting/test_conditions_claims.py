@@ -197,3 +197,14 @@ def test_the_rain_claim_pairs_conditions_by_the_places_both_visit(folder):
             dry = [_hits("3D", seed, c)[place - shift[c]] == "1" for c in GROUPS["dry"] if 0 <= place - shift[c] < P]
             rows.append(100.0 * (np.mean(dry) - (_hits("3D", seed, "rain")[place - shift["rain"]] == "1")))
         assert t.comparison.per_seed[SEEDS.index(seed)] == pytest.approx(np.mean(rows))
+
+
+def test_rows_without_a_common_seed_yet_give_no_interval_not_an_error():
+    """A plan in progress whose rows hold different seeds so far (one seed re-evaluated after training longer):
+    the paired test has nothing to pair, so it is not resolved, with no interval, and the claim stays pending."""
+    from minklocpp.reporting.conditions import PairedTest, comparison_of
+    from minklocpp.reporting.statistics import NOT_RESOLVED, Hits
+
+    hits = Hits({(0, 0): np.array([True, False])})
+    c = comparison_of(PairedTest("RGB + 3D − RGB", {1: hits}, {2: hits}, {}, None, ("day",)))
+    assert c.verdict == NOT_RESOLVED and c.n_seeds == 0 and math.isnan(c.diff) and math.isnan(c.p_value)

@@ -520,6 +520,10 @@ def comparison_of(test: PairedTest, n_boot: int = 0) -> Comparison:
     ``n_boot`` replicates of the per-seed place bootstrap), the same interval from the seeds x places table of a
     test within a configuration (no place bootstrap there)."""
     if test.b is not None:
+        if isinstance(test.b, dict) and not set(test.a) & set(test.b):
+            # a plan in progress whose rows hold different seeds so far (e.g. one re-evaluated after training
+            # longer): nothing to pair yet, so no interval; the claim stays pending
+            return Comparison(math.nan, math.nan, math.nan, math.nan, 0, NOT_RESOLVED, (), places_known=True)
         return paired_t(test.a, test.b, places=test.places, n_boot=n_boot)
     x = np.asarray(test.table, dtype=np.float64)
     var = crossed_variance(x)
