@@ -3,3 +3,6 @@
 - +ablation.table=modality_converged
 - seed=2
 - threads=1
+- ckpt_path=/work/main/logs/plans/modality_converged/rgb_s2
+- trainer.max_epochs=96
+- resume_allow_overrides=true
