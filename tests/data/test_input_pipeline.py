@@ -182,3 +182,27 @@ def test_evaluation_feeds_the_model_the_checkpoints_pipeline_old_or_new(stored):
     assert list(loader.eval_image_transform.size) == [48, 64]
     with pytest.raises(ValueError, match=r"^run/last\.ckpt: input_config\.quantization_step: must be a number > 0"):
         apply_checkpoint_inputs(cfg, CheckpointMeta(input_config={**stored, "quantization_step": -1.0}), "run/last.ckpt")
+
+
+def test_evaluation_draws_the_runs_point_subsets(tmp_path):
+    """eval.py of a run reproduces the run's own test: with max_points, which points a submap keeps depends on
+    the loader's seed (the run's seed), so the stored pipeline's seed is used, or for a checkpoint from before it
+    was stored, the data.loader.seed of the run directory the checkpoint is in; without either, the config's."""
+    from minklocpp.checkpoints import CheckpointMeta
+    from minklocpp.tasks.common import apply_checkpoint_inputs
+
+    def evaluated_seed(stored: dict, source: str) -> int:
+        with initialize_config_dir(version_base="1.3", config_dir=str(CONF)):
+            cfg = compose("eval", overrides=["ckpt_path=x"])
+        apply_checkpoint_inputs(cfg, CheckpointMeta(input_config=stored), source)
+        return cfg.data.loader.seed
+
+    new = InputPipeline(0.02, 2048, (48, 64), 7, None, 4096, True, True).to_dict()
+    assert evaluated_seed(new, "run/last.ckpt") == 7
+    run = tmp_path / "run"
+    (run / ".hydra").mkdir(parents=True)
+    (run / ".hydra" / "config.yaml").write_text("seed: 3\ndata:\n  loader:\n    seed: ${seed}\n")
+    assert evaluated_seed(OLD_CHECKPOINT, str(run / "checkpoints" / "epoch001.ckpt")) == 3
+    with initialize_config_dir(version_base="1.3", config_dir=str(CONF)):
+        default = compose("eval", overrides=["ckpt_path=x"]).data.loader.seed
+    assert evaluated_seed(OLD_CHECKPOINT, str(tmp_path / "loose.ckpt")) == default

@@ -99,6 +99,7 @@ def test_eval_of_a_run_dir_uses_its_selected_checkpoint_and_input_pipeline(train
     ev = _results(out)
     assert Path(ev["checkpoint"]).name == Path(res["checkpoint"]).name != "last.ckpt"
     assert "data.loader.quantization_step=0.05" in proc.stderr + proc.stdout
+    assert ev["input_pipeline"]["quantization_step"] == 0.05  # what was fed, beside Hydra's saved command line
     for name in ("fused", "cloud", "image"):
         assert ev[name]["recall_at_n"] == pytest.approx(res[name]["recall_at_n"])
     # an explicit override wins over the checkpoint's pipeline

@@ -124,8 +124,29 @@ def apply_checkpoint_inputs(cfg: DictConfig, meta: CheckpointMeta, source: str =
                 continue
             OmegaConf.update(cfg, key, value, merge=False)
             applied.append(f"{key}={value}")
+    seed = subsample_seed(meta.input_config, Path(source))
+    if cfg.data.loader.get("max_points") is not None and seed is not None and "data.loader.seed" not in given:
+        # which max_points of the stored points a submap keeps: the run's own test drew them with its seed
+        OmegaConf.update(cfg, "data.loader.seed", seed, merge=False)
+        applied.append(f"data.loader.seed={seed}")
     if applied:
         log.info("input pipeline of the checkpoint: %s (override on the command line to change)", ", ".join(applied))
+
+
+def subsample_seed(stored: dict, ckpt: Path) -> int | None:
+    """The seed the checkpoint's run drew its evaluation subsets of ``max_points`` with: the stored pipeline's,
+    else (a checkpoint from before the pipeline recorded it) the ``data.loader.seed`` of the run directory the
+    checkpoint is in (``<run>/checkpoints/<file>``); None when neither says."""
+    if "seed" in stored:
+        return int(stored["seed"])
+    config = ckpt.parent.parent / RunDir.CONFIG
+    if ckpt.parent.name != RunDir.CHECKPOINTS or not config.is_file():
+        return None
+    try:
+        value = OmegaConf.select(OmegaConf.load(config), "data.loader.seed")
+    except Exception:  # noqa: BLE001 - an interpolation the run's config cannot resolve outside its app
+        return None
+    return int(value) if isinstance(value, int) and not isinstance(value, bool) else None
 
 
 def build_callbacks(cfg: DictConfig) -> list[L.Callback]:

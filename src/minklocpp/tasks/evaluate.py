@@ -15,7 +15,7 @@ from minklocpp.evaluation.robustness import evaluate_corrupted
 from minklocpp.heads import HEADS
 from minklocpp.run_dir import RunDir
 from minklocpp.tasks.launch import Launch
-from minklocpp.tasks.common import build_logger, load_for_evaluation, results_table
+from minklocpp.tasks.common import build_logger, input_config, load_for_evaluation, results_table
 from minklocpp.tasks.conditions import check_conditions
 from minklocpp.tasks.protocols import check_protocols, run_protocols
 from minklocpp.tasks.verify import build_verification, run_verification
@@ -48,8 +48,9 @@ def evaluate(cfg: DictConfig) -> dict:
         raise NonFiniteDescriptorsError(f"ckpt_path: {path}: {e}; no results were written") from e
     print(f"\n{cfg.data.name} / {cfg.data.loader.test_set} set, checkpoint {path}")
     print(results_table(module.last_results))
-    # what the test wrote into results.json is completed once: robustness, then the protocols' entries
-    patch: dict = {}
+    # what the test wrote into results.json is completed once: the input pipeline fed (the checkpoint's, with
+    # the run's subsampling seed; Hydra's saved config shows the command line's), robustness, the protocols
+    patch: dict = {"input_pipeline": input_config(cfg)}
     corruptions = select_corruptions(cfg, corruption_names)
     if corruptions:
         patch["robustness"] = run_robustness(module, datamodule, cfg.data.loader.test_set, corruptions)
