@@ -154,7 +154,10 @@ def test_eval_robustness_table_and_fallback(robust_eval):
     doc = json.loads((out / "results.json").read_text())
     rows = {r["corruption"]: r for r in doc["robustness"]}
     assert set(rows) == {"image_missing", "image_black", "image_dark", "image_noise", "image_blur", "cloud_missing",
-                         "point_dropout_25", "point_dropout_50", "point_dropout_75", "point_noise", "occluding_block"}
+                         "point_dropout_25", "point_dropout_50", "point_dropout_75", "point_noise", "occluding_block",
+                         "yaw_30", "yaw_90", "yaw_180", "yaw_random"}
+    # a yaw turn leaves the image descriptor's result unchanged
+    assert rows["yaw_90"]["image"]["ar1"] == pytest.approx(doc["image"]["ar1"], abs=1e-9)
     # a missing sensor: the fused model answers with the other one, exactly its clean result
     assert rows["image_missing"]["fused"]["used"] == "cloud" and rows["image_missing"]["image"]["ar1"] is None
     assert rows["image_missing"]["fused"]["ar1"] == pytest.approx(doc["cloud"]["ar1"], abs=1e-9)
