@@ -201,7 +201,7 @@ trainer:
   default_root_dir: ${paths.output_dir}
   accelerator: auto
   devices: 1
-  max_epochs: 60
+  max_epochs: 96
   precision: 32-true
   reload_dataloaders_every_n_epochs: 1
   use_distributed_sampler: false

@@ -3,3 +3,6 @@
 - +ablation.table=modality_converged
 - seed=1
 - threads=1
+- ckpt_path=/work/main/logs/plans/modality_converged/rgb_3d_s1
+- trainer.max_epochs=96
+- resume_allow_overrides=true
