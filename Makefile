@@ -36,6 +36,7 @@ tables: $(STAMP)
 	$(PY) src/report.py $(RESULTS) --baselines docs/results/baselines --out docs/results/tables.md
 	$(PY) src/report.py $(RESULTS) --baselines docs/results/baselines --claims --out docs/results/claims.md
 	$(PY) -m minklocpp.reporting.sync_page docs/results.md docs/results/tables.md docs/results/claims.md
+	$(PY) src/report.py docs/results/towns --baselines docs/results/towns --out docs/results/towns.md
 
 # The test suite CI runs: everything except GPU-only tests, one pytest-xdist worker per logical CPU, each file
 # on one worker so that its fixtures are made once (TEST_JOBS=0: one process); the 25 slowest are listed.
