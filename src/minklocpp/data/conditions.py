@@ -22,7 +22,6 @@ Headings are radians, counter-clockwise from east (east 0, north pi / 2), as the
 
 from __future__ import annotations
 
-import csv
 import io
 import json
 import math
@@ -33,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-from minklocpp.data.formats import DataFormatError
+from minklocpp.data.formats import DataFormatError, read_csv_columns
 from minklocpp.data.layout import EvalLayout
 from minklocpp.io import atomic_write_bytes
 
@@ -67,20 +66,9 @@ def write_poses_csv(path: str | os.PathLike, poses: Poses) -> None:
 
 def read_poses_csv(path: str | os.PathLike) -> Poses:
     """Read ``timestamp,northing,easting,heading_deg`` rows (DataFormatError naming the file and line)."""
-    path = Path(path)
-    try:
-        rows = list(csv.reader(io.StringIO(path.read_text())))
-    except OSError as e:
-        raise DataFormatError(f"{path}: cannot read ({e.strerror or e})") from e
-    header = [h.strip() for h in rows[0]] if rows else []
-    keys = ("timestamp", "northing", "easting", "heading_deg")
-    if any(k not in header for k in keys):
-        raise DataFormatError(f"{path}: header {header} lacks one of {', '.join(keys)}")
-    cols = [header.index(k) for k in keys]
+    cols, rows = read_csv_columns(path, ("timestamp", "northing", "easting", "heading_deg"))
     ts, n, e, h = [], [], [], []
-    for line_no, row in enumerate(rows[1:], start=2):
-        if not row:
-            continue
+    for line_no, row in rows:
         try:
             ts.append(int(row[cols[0]]))
             n.append(float(row[cols[1]]))

@@ -176,6 +176,20 @@ class Locations:
         return int(self.timestamps.shape[0])
 
 
+def read_csv_columns(path: str | os.PathLike, keys: tuple[str, ...]) -> tuple[list[int], list[tuple[int, list[str]]]]:
+    """(the column of each of ``keys``, the non-empty rows after the header with their line numbers) of a CSV file;
+    DataFormatError naming the file when it cannot be read or its header lacks one of ``keys``."""
+    path = Path(path)
+    try:
+        rows = list(csv.reader(io.StringIO(path.read_text())))
+    except OSError as e:
+        raise DataFormatError(f"{path}: cannot read ({e.strerror or e})") from e
+    header = [h.strip() for h in rows[0]] if rows else []
+    if any(k not in header for k in keys):
+        raise DataFormatError(f"{path}: header {header} lacks one of {', '.join(keys)}")
+    return [header.index(k) for k in keys], [(n, row) for n, row in enumerate(rows[1:], start=2) if row]
+
+
 def read_locations_csv(path: str | os.PathLike) -> Locations:
     """Read ``timestamp,northing,easting`` rows; extra columns are ignored."""
     path = Path(path)

@@ -17,7 +17,6 @@ Sources (``metric(layout)`` -> one :class:`SubmapMetric`, or None where a submap
 
 from __future__ import annotations
 
-import csv
 import io
 import math
 import os
@@ -27,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from minklocpp.data.conditions import TrajectoryHeadings, timestamp_of
-from minklocpp.data.formats import DataFormatError
+from minklocpp.data.formats import DataFormatError, read_csv_columns
 from minklocpp.data.layout import EvalLayout
 from minklocpp.io import atomic_write_bytes
 
@@ -91,19 +90,9 @@ def write_metric_csv(path: str | os.PathLike, table: MetricTable) -> None:
 
 def read_metric_csv(path: str | os.PathLike) -> MetricTable:
     """Read a metric CSV (DataFormatError naming the file and line)."""
-    path = Path(path)
-    try:
-        rows = list(csv.reader(io.StringIO(path.read_text())))
-    except OSError as e:
-        raise DataFormatError(f"{path}: cannot read ({e.strerror or e})") from e
-    header = [h.strip() for h in rows[0]] if rows else []
-    if any(k not in header for k in COLUMNS):
-        raise DataFormatError(f"{path}: header {header} lacks one of {', '.join(COLUMNS)}")
-    cols = [header.index(k) for k in COLUMNS]
+    cols, rows = read_csv_columns(path, COLUMNS)
     vals: list[list[float]] = []
-    for line_no, row in enumerate(rows[1:], start=2):
-        if not row:
-            continue
+    for line_no, row in rows:
         try:
             vals.append([float(row[c]) for c in cols])
         except (ValueError, IndexError):
@@ -111,7 +100,7 @@ def read_metric_csv(path: str | os.PathLike) -> MetricTable:
     a = np.asarray(vals, dtype=np.float64).reshape(-1, len(COLUMNS))
     if not np.isfinite(a).all() or (a[:, 7] <= 0).any():
         raise DataFormatError(f"{path}: non-finite values or a metres_per_unit <= 0")
-    ts = np.asarray([int(r[cols[0]]) for r in rows[1:] if r], dtype=np.int64)
+    ts = np.asarray([int(r[cols[0]]) for _, r in rows], dtype=np.int64)
     return MetricTable(ts, a[:, 1], a[:, 2], np.radians(a[:, 3]), a[:, 4:7], a[:, 7], a[:, 8] != 0)
 
 
