@@ -39,10 +39,12 @@ tables: $(STAMP)
 	$(PY) src/report.py docs/results/towns --baselines docs/results/towns --out docs/results/towns.md
 
 # The test suite CI runs: everything except GPU-only tests, one pytest-xdist worker per logical CPU, each file
-# on one worker so that its fixtures are made once (TEST_JOBS=0: one process); the 25 slowest are listed.
+# on one worker so that its fixtures are made once (TEST_JOBS=0: one process); the 25 slowest are listed. One
+# thread per worker unless OMP_NUM_THREADS says otherwise: on 2 idle cores the suite took 15:21 this way, 18:07
+# with torch's 2 threads per worker (commit 366ddb9); the tests that depend on the thread count set their own.
 TEST_JOBS ?= logical
 test: $(STAMP)
-	$(PY) -m pytest -m "not gpu" -q -n $(TEST_JOBS) --dist loadfile --durations=25
+	OMP_NUM_THREADS=$${OMP_NUM_THREADS:-1} $(PY) -m pytest -m "not gpu" -q -n $(TEST_JOBS) --dist loadfile --durations=25
 
 # The prepared GPU check (benchmarks/gpu.py): gpu-marked tests, paper-scale timings, one JSON with peak GPU
 # memory; <= 8 minutes; prints "skipped: no CUDA" and exits 0 without CUDA. Runs with the machine's own
