@@ -1,6 +1,6 @@
 task_name: eval
 seed: 42
-threads: 1
+threads: 2
 ckpt_path: logs/plans/modality_converged/3d_s1
 eval_set: test
 data:
@@ -125,6 +125,18 @@ eval:
     occluding_block:
       _target_: minklocpp.evaluation.corruptions.OccludingBlock
       area: 0.2
+    yaw_30:
+      _target_: minklocpp.evaluation.corruptions.YawRotation
+      angle_deg: 30.0
+    yaw_90:
+      _target_: minklocpp.evaluation.corruptions.YawRotation
+      angle_deg: 90.0
+    yaw_180:
+      _target_: minklocpp.evaluation.corruptions.YawRotation
+      angle_deg: 180.0
+    yaw_random:
+      _target_: minklocpp.evaluation.corruptions.YawRotation
+      angle_deg: null
   protocol:
     labels:
       _target_: minklocpp.data.conditions.GeneratedConditions

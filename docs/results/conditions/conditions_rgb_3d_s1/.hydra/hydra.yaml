@@ -1,6 +1,6 @@
 hydra:
   run:
-    dir: logs/eval/runs/conditions_rgb_3d_s1
+    dir: logs/eval/runs/r3/conditions_rgb_3d_s1
   sweep:
     dir: multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}
     subdir: ${hydra.job.num}
@@ -110,18 +110,18 @@ hydra:
   output_subdir: null
   overrides:
     hydra:
-    - hydra.run.dir=logs/eval/runs/conditions_rgb_3d_s1
+    - hydra.run.dir=logs/eval/runs/r3/conditions_rgb_3d_s1
     - hydra.mode=RUN
     task:
     - ckpt_path=logs/plans/modality_converged/rgb_3d_s1
     - data=synthetic_seasons
     - eval/protocol=conditions
-    - threads=1
+    - threads=2
     - trainer.enable_progress_bar=false
   job:
     name: eval
     chdir: false
-    override_dirname: ckpt_path=logs/plans/modality_converged/rgb_3d_s1,data=synthetic_seasons,eval/protocol=conditions,threads=1,trainer.enable_progress_bar=false
+    override_dirname: ckpt_path=logs/plans/modality_converged/rgb_3d_s1,data=synthetic_seasons,eval/protocol=conditions,threads=2,trainer.enable_progress_bar=false
     id: ???
     num: ???
     config_name: eval
@@ -146,8 +146,10 @@ hydra:
     - path: ''
       schema: structured
       provider: schema
-    output_dir: /work/main/logs/eval/runs/conditions_rgb_3d_s1
+    output_dir: /work/main/logs/eval/runs/r3/conditions_rgb_3d_s1
     choices:
+      eval/directions: null
+      eval/verify: null
       eval/protocol: conditions
       eval/protocol/poses: generated
       eval/protocol/labels: generated

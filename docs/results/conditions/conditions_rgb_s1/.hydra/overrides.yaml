@@ -1,5 +1,5 @@
 - ckpt_path=logs/plans/modality_converged/rgb_s1
 - data=synthetic_seasons
 - eval/protocol=conditions
-- threads=1
+- threads=2
 - trainer.enable_progress_bar=false

@@ -1,6 +1,6 @@
 hydra:
   run:
-    dir: logs/eval/runs/towns_3d_s1_synthetic
+    dir: logs/eval/runs/r3/towns_3d_s1_synthetic
   sweep:
     dir: multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}
     subdir: ${hydra.job.num}
@@ -110,18 +110,19 @@ hydra:
   output_subdir: null
   overrides:
     hydra:
-    - hydra.run.dir=logs/eval/runs/towns_3d_s1_synthetic
+    - hydra.run.dir=logs/eval/runs/r3/towns_3d_s1_synthetic
     - hydra.mode=RUN
     task:
     - ckpt_path=logs/plans/modality_converged/3d_s1
     - data=synthetic
-    - threads=1
+    - threads=2
+    - trainer.enable_progress_bar=false
     - eval.corruptions=[yaw_30,yaw_90,yaw_180,yaw_random,occluding_block]
     - eval/directions=split
   job:
     name: eval
     chdir: false
-    override_dirname: ckpt_path=logs/plans/modality_converged/3d_s1,data=synthetic,eval.corruptions=[yaw_30,yaw_90,yaw_180,yaw_random,occluding_block],eval/directions=split,threads=1
+    override_dirname: ckpt_path=logs/plans/modality_converged/3d_s1,data=synthetic,eval.corruptions=[yaw_30,yaw_90,yaw_180,yaw_random,occluding_block],eval/directions=split,threads=2,trainer.enable_progress_bar=false
     id: ???
     num: ???
     config_name: eval
@@ -146,7 +147,7 @@ hydra:
     - path: ''
       schema: structured
       provider: schema
-    output_dir: /work/main/logs/eval/runs/towns_3d_s1_synthetic
+    output_dir: /work/main/logs/eval/runs/r3/towns_3d_s1_synthetic
     choices:
       eval/directions: split
       eval/directions/poses: trajectory

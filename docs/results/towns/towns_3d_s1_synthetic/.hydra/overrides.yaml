@@ -1,5 +1,6 @@
 - ckpt_path=logs/plans/modality_converged/3d_s1
 - data=synthetic
-- threads=1
+- threads=2
+- trainer.enable_progress_bar=false
 - eval.corruptions=[yaw_30,yaw_90,yaw_180,yaw_random,occluding_block]
 - eval/directions=split

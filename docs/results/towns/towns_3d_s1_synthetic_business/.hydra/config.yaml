@@ -1,6 +1,6 @@
 task_name: eval
 seed: 42
-threads: 1
+threads: 2
 ckpt_path: logs/plans/modality_converged/3d_s1
 eval_set: test
 data:
@@ -222,7 +222,7 @@ trainer:
   check_val_every_n_epoch: 1
   log_every_n_steps: 10
   deterministic: false
-  enable_progress_bar: true
+  enable_progress_bar: false
   enable_model_summary: true
 logger:
   _target_: lightning.pytorch.loggers.TensorBoardLogger

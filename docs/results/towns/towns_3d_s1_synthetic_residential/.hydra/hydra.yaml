@@ -1,6 +1,6 @@
 hydra:
   run:
-    dir: logs/eval/runs/towns_3d_s1_synthetic_residential
+    dir: logs/eval/runs/r3/towns_3d_s1_synthetic_residential
   sweep:
     dir: multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}
     subdir: ${hydra.job.num}
@@ -110,16 +110,17 @@ hydra:
   output_subdir: null
   overrides:
     hydra:
-    - hydra.run.dir=logs/eval/runs/towns_3d_s1_synthetic_residential
+    - hydra.run.dir=logs/eval/runs/r3/towns_3d_s1_synthetic_residential
     - hydra.mode=RUN
     task:
     - ckpt_path=logs/plans/modality_converged/3d_s1
     - data=synthetic_residential
-    - threads=1
+    - threads=2
+    - trainer.enable_progress_bar=false
   job:
     name: eval
     chdir: false
-    override_dirname: ckpt_path=logs/plans/modality_converged/3d_s1,data=synthetic_residential,threads=1
+    override_dirname: ckpt_path=logs/plans/modality_converged/3d_s1,data=synthetic_residential,threads=2,trainer.enable_progress_bar=false
     id: ???
     num: ???
     config_name: eval
@@ -144,7 +145,7 @@ hydra:
     - path: ''
       schema: structured
       provider: schema
-    output_dir: /work/main/logs/eval/runs/towns_3d_s1_synthetic_residential
+    output_dir: /work/main/logs/eval/runs/r3/towns_3d_s1_synthetic_residential
     choices:
       eval/directions: null
       eval/verify: null

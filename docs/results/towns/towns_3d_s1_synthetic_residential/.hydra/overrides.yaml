@@ -1,3 +1,4 @@
 - ckpt_path=logs/plans/modality_converged/3d_s1
 - data=synthetic_residential
-- threads=1
+- threads=2
+- trainer.enable_progress_bar=false
