@@ -14,31 +14,17 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-import hydra
-from hydra.errors import InstantiationException
 from omegaconf import DictConfig, OmegaConf
 
 from minklocpp.evaluation.conditions import ConditionsProtocol
 from minklocpp.evaluation.protocol import Ranker
 from minklocpp.run_dir import RunDir
+from minklocpp.tasks.instantiate import build_option
 
 
 def build_protocol(cfg: DictConfig) -> ConditionsProtocol | None:
     """The protocol ``eval.protocol`` configures, or None when it is null (ValueError naming the key)."""
-    node = OmegaConf.select(cfg, "eval.protocol", default=None)
-    if node is None:
-        return None
-    plain = OmegaConf.to_container(node, resolve=True)
-    try:
-        protocol = hydra.utils.instantiate(plain, _convert_="all")
-    except InstantiationException as e:  # the constructor's own message names the key
-        cause = e.__cause__
-        if isinstance(cause, (ValueError, TypeError, OSError)):
-            raise ValueError(f"eval.protocol: {cause}") from None
-        raise
-    if not isinstance(protocol, ConditionsProtocol):
-        raise ValueError(f"eval.protocol: expected a {ConditionsProtocol.__name__}, got {type(protocol).__name__}")
-    return protocol
+    return build_option(cfg, "eval.protocol", ConditionsProtocol, (ValueError, TypeError, OSError))
 
 
 def check_conditions(cfg: DictConfig, datamodule: Any, set_name: str | None = None) -> ConditionsProtocol | None:

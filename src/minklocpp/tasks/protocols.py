@@ -16,12 +16,12 @@ from typing import Any
 
 import hydra
 import numpy as np
-from hydra.errors import InstantiationException
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 
 from minklocpp.evaluation.directions import DirectionSplit, directions_text
 from minklocpp.evaluation.loop_closure import StemTimes, evaluate_loop_closure
 from minklocpp.tasks.conditions import run_conditions
+from minklocpp.tasks.instantiate import build_option
 
 
 def _names(cfg: DictConfig) -> list[str]:
@@ -45,18 +45,7 @@ def check_protocols(cfg: DictConfig, available: list[str]) -> None:
 
 def build_directions(cfg: DictConfig) -> DirectionSplit | None:
     """The split ``eval.directions`` configures (``eval/directions=split``), or None (ValueError naming the key)."""
-    node = OmegaConf.select(cfg, "eval.directions", default=None)
-    if node is None:
-        return None
-    try:
-        split = hydra.utils.instantiate(OmegaConf.to_container(node, resolve=True), _convert_="all")
-    except InstantiationException as e:  # the constructor's own message names the key
-        if isinstance(e.__cause__, (ValueError, TypeError)):
-            raise ValueError(f"eval.directions: {e.__cause__}") from None
-        raise
-    if not isinstance(split, DirectionSplit):
-        raise ValueError(f"eval.directions: expected a {DirectionSplit.__name__}, got {type(split).__name__}")
-    return split
+    return build_option(cfg, "eval.directions", DirectionSplit)
 
 
 def run_directions(cfg: DictConfig, layout: Any, descriptors: dict) -> dict | None:

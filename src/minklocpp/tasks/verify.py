@@ -9,29 +9,16 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-import hydra
-from hydra.errors import InstantiationException
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 
 from minklocpp.data.formats import read_cloud_bin
 from minklocpp.evaluation.verification import VerificationProtocol, verification_table
+from minklocpp.tasks.instantiate import build_option
 
 
 def build_verification(cfg: DictConfig) -> VerificationProtocol | None:
     """The protocol ``eval.verify`` configures, or None when it is null (ValueError naming the key)."""
-    node = OmegaConf.select(cfg, "eval.verify", default=None)
-    if node is None:
-        return None
-    try:
-        protocol = hydra.utils.instantiate(OmegaConf.to_container(node, resolve=True), _convert_="all")
-    except InstantiationException as e:  # the constructors' messages name the key
-        cause = e.__cause__
-        if isinstance(cause, (ValueError, TypeError, OSError)):
-            raise ValueError(f"eval.verify: {cause}") from None
-        raise
-    if not isinstance(protocol, VerificationProtocol):
-        raise ValueError(f"eval.verify: expected a {VerificationProtocol.__name__}, got {type(protocol).__name__}")
-    return protocol
+    return build_option(cfg, "eval.verify", VerificationProtocol, (ValueError, TypeError, OSError))
 
 
 def run_verification(cfg: DictConfig, layout: Any, descriptors: dict, cloud_root: str | Path) -> dict | None:
