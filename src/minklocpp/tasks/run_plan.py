@@ -138,12 +138,12 @@ class Runner:
                 log.warning("%s: %s holds no checkpoint; moved to %s", job.name, job.run_dir, _set_aside(job.run_dir))
             if not self._train(job, train_command(job, self.threads, self.python)):
                 return False
-        while job.plan.plateau is not None and (epochs := job.plan.plateau.next_budget(load_run(job.run_dir))):
+        while job.plan.plateau is not None and (epochs := job.plan.plateau.next_budget(run := load_run(job.run_dir))):
             if not (job.run_dir / "checkpoints" / "last.ckpt").is_file():
                 log.error("%s: the plateau rule continues it to %d epochs, but %s has no checkpoints/last.ckpt",
                           job.name, epochs, job.run_dir)
                 return False
-            done = int(load_run(job.run_dir).config.trainer.max_epochs)
+            done = int(run.config.trainer.max_epochs)
             log.info("%s: plateau missed at %d epochs; continuing to %d (summaries kept in %s)", job.name, done, epochs,
                      reopen(job.run_dir, done))
             if not self._train(job, continue_command(job, epochs, self.threads, self.python)):
