@@ -69,14 +69,18 @@ def safe_load(path: str | os.PathLike, map_location: Any = "cpu", mmap: bool = F
             obj = torch.load(path, map_location=map_location, weights_only=True, mmap=mmap)
     except pickle.UnpicklingError as e:
         reason = str(e).strip().splitlines()
-        detail = next((line.strip() for line in reason if "GLOBAL" in line or "Unsupported" in line), reason[0] if reason else "")
+        detail = next(
+            (line.strip() for line in reason if "GLOBAL" in line or "Unsupported" in line), reason[0] if reason else ""
+        )
         raise UnsafeCheckpointError(
             f"{path}: refused to load: it holds objects other than tensors and plain data ({detail}); "
             "loading it could run code, so it was not loaded (only checkpoints written by this suite, or "
             "other weights-only files, are accepted)"
         ) from None
     except (RuntimeError, EOFError, OSError, ValueError) as e:
-        raise CheckpointError(f"{path}: unreadable checkpoint (truncated or damaged?): {str(e).strip().splitlines()[0]}") from None
+        raise CheckpointError(
+            f"{path}: unreadable checkpoint (truncated or damaged?): {str(e).strip().splitlines()[0]}"
+        ) from None
     if not isinstance(obj, dict):
         raise CheckpointError(f"{path}: not a Lightning checkpoint (it holds a {type(obj).__name__}, not a dict)")
     return obj
@@ -95,6 +99,7 @@ def check_model_config(config: Any, source: str | os.PathLike) -> None:
     Raises:
         UnsafeCheckpointError: naming ``source`` and the offending key and target.
     """
+
     def walk(node: Any, key: str) -> None:
         if isinstance(node, dict):
             for k, v in node.items():
@@ -102,7 +107,9 @@ def check_model_config(config: Any, source: str | os.PathLike) -> None:
                 if k == "_target_" and not (isinstance(v, str) and v.startswith(MODEL_TARGET_PREFIXES)):
                     raise UnsafeCheckpointError(
                         f"{source}: refused: its stored model config names {v!r} at {where}, which is not one of the "
-                        f"suite's network classes ({', '.join(p + '*' for p in MODEL_TARGET_PREFIXES)}); building it could run code")
+                        f"suite's network classes ({', '.join(p + '*' for p in MODEL_TARGET_PREFIXES)}); "
+                        "building it could run code"
+                    )
                 walk(v, where)
         elif isinstance(node, (list, tuple)):
             for i, v in enumerate(node):
@@ -168,16 +175,28 @@ class CheckpointMeta:
         return self.modality_config.get("primary")
 
     def to_dict(self) -> dict[str, Any]:
-        return to_plain({"model_config": self.model_config, "modality_config": self.modality_config, "input_config": self.input_config,
-                         "descriptor_dims": self.descriptor_dims, "best_val_ar1": float(self.best_val_ar1)})
+        return to_plain(
+            {
+                "model_config": self.model_config,
+                "modality_config": self.modality_config,
+                "input_config": self.input_config,
+                "descriptor_dims": self.descriptor_dims,
+                "best_val_ar1": float(self.best_val_ar1),
+            }
+        )
 
     @classmethod
     def from_checkpoint(cls, checkpoint: dict) -> "CheckpointMeta":
         """The entry :data:`META_KEY` of a loaded checkpoint (empty fields where it is absent)."""
         m = checkpoint.get(META_KEY) or {}
         best = m.get("best_val_ar1")
-        return cls(m.get("model_config"), dict(m.get("modality_config") or {}), dict(m.get("input_config") or {}),
-                   dict(m.get("descriptor_dims") or {}), float(best) if best is not None else float("-inf"))
+        return cls(
+            m.get("model_config"),
+            dict(m.get("modality_config") or {}),
+            dict(m.get("input_config") or {}),
+            dict(m.get("descriptor_dims") or {}),
+            float(best) if best is not None else float("-inf"),
+        )
 
 
 def _build(node: Any) -> Any:
@@ -220,10 +239,13 @@ def load_network(path: str | os.PathLike, map_location: Any = "cpu") -> tuple[to
         raise ValueError(f"ckpt_path: {path} was not written by minklocpp's train.py (no stored model config)")
     net = build_network(meta.model_config, path)
     # the LightningModule's state dict: the network under "net.", the loss (no weights) beside it
-    weights = {k[len("net."):]: v for k, v in (ckpt.get("state_dict") or {}).items() if k.startswith("net.")}
+    weights = {k[len("net.") :]: v for k, v in (ckpt.get("state_dict") or {}).items() if k.startswith("net.")}
     missing, unexpected = net.load_state_dict(weights, strict=False)
     if missing or unexpected:
-        raise ValueError(f"ckpt_path: {path}: weights do not match the stored model config ({len(missing)} missing, {len(unexpected)} unexpected keys)")
+        raise ValueError(
+            f"ckpt_path: {path}: weights do not match the stored model config ({len(missing)} missing, "
+            f"{len(unexpected)} unexpected keys)"
+        )
     return net.eval(), meta
 
 
@@ -231,7 +253,11 @@ def load_network(path: str | os.PathLike, map_location: Any = "cpu") -> tuple[to
 
 
 def _model_checkpoint_states(checkpoint: dict) -> list[tuple[str, dict]]:
-    return [(k, v) for k, v in (checkpoint.get("callbacks") or {}).items() if str(k).startswith("ModelCheckpoint") and isinstance(v, dict)]
+    return [
+        (k, v)
+        for k, v in (checkpoint.get("callbacks") or {}).items()
+        if str(k).startswith("ModelCheckpoint") and isinstance(v, dict)
+    ]
 
 
 def relativize_paths(checkpoint: dict, ckpt_dir: str | os.PathLike) -> dict:
@@ -267,7 +293,12 @@ def absolutize_paths(checkpoint: dict, ckpt_dir: str | os.PathLike) -> dict:
     for _, state in _model_checkpoint_states(checkpoint):
         stored = state.get("dirpath")
         old = None
-        if isinstance(stored, str) and os.path.isabs(stored) and os.path.realpath(stored) != base and not os.path.isdir(stored):
+        if (
+            isinstance(stored, str)
+            and os.path.isabs(stored)
+            and os.path.realpath(stored) != base
+            and not os.path.isdir(stored)
+        ):
             old = stored.rstrip(os.sep)
 
         def fix(p: Any) -> Any:
@@ -303,8 +334,14 @@ def selection_from_checkpoint(checkpoint: dict) -> dict | None:
         score = state.get("best_model_score")
         score = float(score) if score is not None else None
         mode = "max" if "'mode': 'max'" in key else "min"
-        return {"selected": Path(best).name, "monitor": state.get("monitor"), "mode": mode, "score": score,
-                "epoch": checkpoint.get("epoch"), "global_step": checkpoint.get("global_step")}
+        return {
+            "selected": Path(best).name,
+            "monitor": state.get("monitor"),
+            "mode": mode,
+            "score": score,
+            "epoch": checkpoint.get("epoch"),
+            "global_step": checkpoint.get("global_step"),
+        }
     return None
 
 
@@ -325,9 +362,11 @@ def _from_names(ckpt_dir: Path) -> Path | None:
     scored = [(score_from_name(p.name), p) for p in cands]
     if all(s is not None for s, _ in scored):
         return max(scored, key=lambda t: t[0])[1]
+
     def epoch(p: Path) -> int:
         m = _EPOCH_IN_NAME.search(p.name)
         return int(m.group(1)) if m else -1
+
     return max(cands, key=epoch)
 
 

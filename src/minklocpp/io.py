@@ -36,8 +36,12 @@ from typing import IO, Any
 # --------------------------------------------------------------------------- atomic writes
 
 
-def atomic_write(path: str | os.PathLike, write: Callable[[IO[bytes]], object], fsync: bool = True,
-                 verify: Callable[[Path], object] | None = None) -> Path:
+def atomic_write(
+    path: str | os.PathLike,
+    write: Callable[[IO[bytes]], object],
+    fsync: bool = True,
+    verify: Callable[[Path], object] | None = None,
+) -> Path:
     """Write ``path`` atomically: ``write(f)`` fills a temporary file in the same folder (an open binary
     file), which is flushed to disk, checked by ``verify(temporary path)`` if given, then renamed over ``path``.
 
@@ -128,7 +132,21 @@ def _plain_data_globals() -> dict[tuple[str, str], Any]:
         ("copyreg", "_reconstructor"): copyreg._reconstructor,
         ("_codecs", "encode"): __import__("_codecs").encode,  # bytes in protocols 0-2
     }
-    for name in ("object", "set", "frozenset", "list", "dict", "tuple", "int", "float", "complex", "str", "bytes", "bytearray", "bool"):
+    for name in (
+        "object",
+        "set",
+        "frozenset",
+        "list",
+        "dict",
+        "tuple",
+        "int",
+        "float",
+        "complex",
+        "str",
+        "bytes",
+        "bytearray",
+        "bool",
+    ):
         table[("builtins", name)] = _builtin(name)
     for prefix in ("numpy._core", "numpy.core"):
         table[(f"{prefix}.multiarray", "_reconstruct")] = _numpy_core("multiarray", "_reconstruct")
@@ -233,8 +251,12 @@ def write_marker(folder: str | os.PathLike, kind: str, fmt: int | str, files: li
     that is replaced as a whole; None for a run directory, which grows while its command runs)."""
     import time
 
-    doc: dict[str, Any] = {"kind": kind, "format": fmt, "written_by": "minklocpp",
-                           "created": time.strftime("%Y-%m-%dT%H:%M:%S")}
+    doc: dict[str, Any] = {
+        "kind": kind,
+        "format": fmt,
+        "written_by": "minklocpp",
+        "created": time.strftime("%Y-%m-%dT%H:%M:%S"),
+    }
     if files is not None:
         doc["files"] = sorted(files)
     return atomic_write_json(Path(folder) / ARTEFACT_MARKER, doc)
@@ -278,8 +300,10 @@ def check_output_folder(folder: str | os.PathLike, kind: str, option: str = "out
         True if ``folder`` holds a ``kind`` artefact (which a write replaces), False if it is new or empty.
     """
     folder = Path(folder)
-    refusal = (f"; {option} is written only into a new or empty folder, or over the suite's own {kind} "
-               f"({ARTEFACT_MARKER}), so nothing was changed. Choose another {option}")
+    refusal = (
+        f"; {option} is written only into a new or empty folder, or over the suite's own {kind} "
+        f"({ARTEFACT_MARKER}), so nothing was changed. Choose another {option}"
+    )
     if not folder.exists() and not folder.is_symlink():
         return False
     if not folder.is_dir():
@@ -293,8 +317,10 @@ def check_output_folder(folder: str | os.PathLike, kind: str, option: str = "out
     if listed is not None:
         extra = sorted(set(_files_under(folder)) - set(listed))
         if extra:
-            raise OutputFolderError(f"{option}={folder}: holds files that are not part of its {kind} "
-                                    f"({', '.join(extra[:4])}{' ...' if len(extra) > 4 else ''})" + refusal)
+            raise OutputFolderError(
+                f"{option}={folder}: holds files that are not part of its {kind} "
+                f"({', '.join(extra[:4])}{' ...' if len(extra) > 4 else ''})" + refusal
+            )
     return True
 
 
@@ -307,12 +333,15 @@ def refuse_other_artefact(folder: str | os.PathLike, kind: str, option: str) -> 
     marker = read_marker(folder)
     run_dir = marker is None and (folder / ".hydra" / "config.yaml").is_file()
     if run_dir or (marker is not None and marker["kind"] != kind):
-        raise OutputFolderError(f"{option}={folder}: holds {describe_folder(folder)}; the {kind} is never written "
-                                f"into it, so nothing was changed. Choose another {option}")
+        raise OutputFolderError(
+            f"{option}={folder}: holds {describe_folder(folder)}; the {kind} is never written "
+            f"into it, so nothing was changed. Choose another {option}"
+        )
 
 
-def write_into_shared_folder(folder: str | os.PathLike, kind: str, fmt: int | str, fill: Callable[[Path], object],
-                             option: str) -> list[Path]:
+def write_into_shared_folder(
+    folder: str | os.PathLike, kind: str, fmt: int | str, fill: Callable[[Path], object], option: str
+) -> list[Path]:
     """Add files to a folder that is filled piece by piece (report figures drawn from different runs): the
     folder is refused if it is a run directory or another artefact (:func:`refuse_other_artefact`);
     ``fill(staging)`` writes the new files into a folder beside it; if one of them exists in ``folder`` and
@@ -333,10 +362,12 @@ def write_into_shared_folder(folder: str | os.PathLike, kind: str, fmt: int | st
         own = set((marker or {}).get("files") or []) if marker is not None and marker["kind"] == kind else set()
         clash = [rel for rel in new if (folder / rel).exists() and rel not in own]
         if clash:
-            raise OutputFolderError(f"{option}={folder}: {', '.join(clash[:4])} exist{'s' if len(clash) == 1 else ''} and "
-                                    f"{'was' if len(clash) == 1 else 'were'} not written there by the suite ({ARTEFACT_MARKER} "
-                                    f"does not list {'it' if len(clash) == 1 else 'them'}), so nothing was changed. "
-                                    f"Choose another {option}")
+            raise OutputFolderError(
+                f"{option}={folder}: {', '.join(clash[:4])} exist{'s' if len(clash) == 1 else ''} and "
+                f"{'was' if len(clash) == 1 else 'were'} not written there by the suite ({ARTEFACT_MARKER} "
+                f"does not list {'it' if len(clash) == 1 else 'them'}), so nothing was changed. "
+                f"Choose another {option}"
+            )
         for rel in new:
             (folder / rel).parent.mkdir(parents=True, exist_ok=True)
             os.replace(staging / rel, folder / rel)
@@ -380,12 +411,14 @@ def _remove_artefact(folder: Path) -> None:
         except OSError:
             pass
     if folder.exists():
-        logging.getLogger(__name__).warning("%s: kept, it holds files that were not part of the replaced artefact",
-                                            folder)
+        logging.getLogger(__name__).warning(
+            "%s: kept, it holds files that were not part of the replaced artefact", folder
+        )
 
 
-def write_artefact_folder(folder: str | os.PathLike, kind: str, fmt: int | str, fill: Callable[[Path], object],
-                          option: str = "out") -> Path:
+def write_artefact_folder(
+    folder: str | os.PathLike, kind: str, fmt: int | str, fill: Callable[[Path], object], option: str = "out"
+) -> Path:
     """Write the folder artefact ``kind`` at ``folder`` as a whole: :func:`check_output_folder` first (before
     any work), ``fill(staging)`` writes the files into a new folder beside it, which is marked and then
     swapped in (one ``renameat2`` exchange where the system has it). A ``kind`` artefact that was there is

@@ -30,7 +30,14 @@ from typing import Any, ClassVar
 import numpy as np
 import yaml
 
-from minklocpp.io import ARTEFACT_MARKER, MARKER_FORMAT, atomic_write, atomic_write_json, atomic_write_text, write_marker
+from minklocpp.io import (
+    ARTEFACT_MARKER,
+    MARKER_FORMAT,
+    atomic_write,
+    atomic_write_json,
+    atomic_write_text,
+    write_marker,
+)
 
 log = logging.getLogger(__name__)
 
@@ -98,8 +105,10 @@ class RunDir:
         held = [n for n in (self.RESULTS, self.FINISHED) if (self / n).is_file()]
         held += [p.name for p in sorted((self / self.CHECKPOINTS).glob("*.ckpt"))][:3]
         if held:
-            raise RunDirError(f"{option}={self.path} already holds a run ({', '.join(held)}); a new run does not write "
-                              f"over it. Choose another directory, or resume an unfinished run with ckpt_path={self.path}.")
+            raise RunDirError(
+                f"{option}={self.path} already holds a run ({', '.join(held)}); a new run does not write "
+                f"over it. Choose another directory, or resume an unfinished run with ckpt_path={self.path}."
+            )
 
     # ------------------------------------------------------------------------- claim
 
@@ -116,7 +125,7 @@ class RunDir:
     # ------------------------------------------------------------------------- writers
 
     def mark(self, kind: str) -> Path:
-        """Mark the directory as the suite's ``kind`` run (``minklocpp_artefact.json``, :func:`minklocpp.io.write_marker`)."""
+        """Mark the directory as the suite's ``kind`` run (``minklocpp_artefact.json``, :func:`io.write_marker`)."""
         return write_marker(self.path, kind, MARKER_FORMAT)
 
     def write_files(self, files: Mapping[str, str]) -> None:
@@ -145,8 +154,10 @@ class RunDir:
 
     def mark_finished(self, stage: str, checkpoint: str | None) -> Path:
         """``finished.json``: the run is complete and is not resumed by ``ckpt_path=last``."""
-        return atomic_write_json(self / self.FINISHED, {"stage": stage, "checkpoint": checkpoint,
-                                                        "time": _dt.datetime.now().isoformat(timespec="seconds")})
+        return atomic_write_json(
+            self / self.FINISHED,
+            {"stage": stage, "checkpoint": checkpoint, "time": _dt.datetime.now().isoformat(timespec="seconds")},
+        )
 
     def write_history(self, rows: list[dict[str, Any]]) -> Path:
         """``history.json``: one row per training epoch (``{"epochs": rows}``)."""
@@ -227,7 +238,8 @@ class RunLock:
         return RunDirError(
             f"run directory {self.path.parent} is in use by process {holder['pid']} ({self.path}); two runs must not "
             "share a directory. Two sweeps started in the same second get the same hydra.sweep.dir: give each its "
-            "own (hydra.sweep.dir=logs/train/multiruns/<name>).")
+            "own (hydra.sweep.dir=logs/train/multiruns/<name>)."
+        )
 
     def acquire(self) -> RunLock:
         """Create the lock file, or take over a stale one; raises :class:`RunDirError` if a live process holds it."""
@@ -242,8 +254,9 @@ class RunLock:
                     raise self._in_use(holder) from None
                 if holder is not None and holder.get("host") != me["host"]:
                     # a requeued cluster job resumes on another node: its process cannot be checked from here
-                    log.warning("taking over %s, left by process %s on %s", self.path, holder.get("pid"),
-                                holder.get("host"))
+                    log.warning(
+                        "taking over %s, left by process %s on %s", self.path, holder.get("pid"), holder.get("host")
+                    )
                 # stale: its process is gone (killed run, now resumed); take it over
                 self.path.unlink(missing_ok=True)
                 continue

@@ -81,7 +81,9 @@ class ImageNoise(Corruption):
     name = "image_noise"
 
     def image(self, img: np.ndarray, rng: np.random.Generator) -> Picture:
-        return np.clip(np.rint(img.astype(np.float64) + rng.normal(0.0, self.sigma, img.shape)), 0, 255).astype(np.uint8)
+        return np.clip(np.rint(img.astype(np.float64) + rng.normal(0.0, self.sigma, img.shape)), 0, 255).astype(
+            np.uint8
+        )
 
 
 @dataclass
@@ -123,7 +125,7 @@ class PointDropout(Corruption):
 
 @dataclass
 class PointNoise(Corruption):
-    """Gaussian noise of std ``sigma`` on every coordinate (in the [-1, 1] frame: 0.01 is ~20 cm), clipped to [-1, 1]."""
+    """Gaussian noise of std ``sigma`` on every coordinate, clipped to [-1, 1] (in that frame 0.01 is ~20 cm)."""
 
     sigma: float = 0.01
     name = "point_noise"

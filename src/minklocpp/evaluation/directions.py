@@ -101,15 +101,22 @@ class DirectionSplit:
         if not 0.0 < float(self.reverse_deg) < 180.0:
             raise ValueError(f"eval.directions.reverse_deg must lie in (0, 180) degrees, got {self.reverse_deg}")
         if not callable(getattr(self.poses, "poses", None)):
-            raise ValueError(f"eval.directions.poses: expected a pose source with poses(layout), got {type(self.poses).__name__}")
+            raise ValueError(
+                f"eval.directions.poses: expected a pose source with poses(layout), got {type(self.poses).__name__}"
+            )
 
-    def __call__(self, layout: EvalLayout, descriptors: dict[str, np.ndarray],
-                 rankers: dict[str, Ranker] | None = None) -> dict:
+    def __call__(
+        self, layout: EvalLayout, descriptors: dict[str, np.ndarray], rankers: dict[str, Ranker] | None = None
+    ) -> dict:
         """Score every head of ``descriptors`` (name -> (N, D), layout order; ``rankers`` for heads ranked by
         their own distance, as the training-free baselines)."""
         poses = self.poses.poses(layout)
         errors = {m: nearest_positive_heading_error(layout, poses, m) for m in range(layout.num_runs)}
-        pooled = np.concatenate([e for e in errors.values() if e.size]) if any(e.size for e in errors.values()) else np.zeros(0)
+        pooled = (
+            np.concatenate([e for e in errors.values() if e.size])
+            if any(e.size for e in errors.values())
+            else np.zeros(0)
+        )
         heads = {}
         for name, desc in descriptors.items():
             result = evaluate(layout, desc, ranker=(rankers or {}).get(name), name=name)
@@ -117,9 +124,14 @@ class DirectionSplit:
         return {
             "reverse_deg": float(self.reverse_deg),
             "poses": poses.source,
-            "counts": {"same": int((pooled <= self.reverse_deg).sum()), "reverse": int((pooled > self.reverse_deg).sum())},
-            "heading_error_deg": {"median": float(np.median(pooled)) if pooled.size else None,
-                                  "max": float(pooled.max()) if pooled.size else None},
+            "counts": {
+                "same": int((pooled <= self.reverse_deg).sum()),
+                "reverse": int((pooled > self.reverse_deg).sum()),
+            },
+            "heading_error_deg": {
+                "median": float(np.median(pooled)) if pooled.size else None,
+                "max": float(pooled.max()) if pooled.size else None,
+            },
             "heads": heads,
         }
 
@@ -127,9 +139,11 @@ class DirectionSplit:
 def directions_text(result: dict) -> str:
     """Text table: per head, R@1 and AR@1 of the same-direction and reverse revisits, with their counts."""
     c = result["counts"]
-    lines = [f"revisits by direction (reverse: heading > {result['reverse_deg']:g} deg from the nearest true neighbour; "
-             f"{result['poses']}): {c['same']} same-direction, {c['reverse']} reverse (query, database run) evaluations",
-             f"{'head':<10}" + "".join(f"{s + ' R@1 / AR@1':>26}" for s in SPLITS)]
+    lines = [
+        f"revisits by direction (reverse: heading > {result['reverse_deg']:g} deg from the nearest true neighbour; "
+        f"{result['poses']}): {c['same']} same-direction, {c['reverse']} reverse (query, database run) evaluations",
+        f"{'head':<10}" + "".join(f"{s + ' R@1 / AR@1':>26}" for s in SPLITS),
+    ]
     for head, per in result["heads"].items():
         cells = []
         for s in SPLITS:
@@ -137,5 +151,7 @@ def directions_text(result: dict) -> str:
             cells.append(f"{'—':>26}" if r["recall_at_1"] is None else f"{r['recall_at_1']:>16.2f} / {r['ar1']:6.2f}")
         lines.append(f"{head:<10}" + "".join(cells))
     if not c["reverse"]:
-        lines.append("no reverse revisit in this evaluation set (data=synthetic_reverse drives the standard town both ways)")
+        lines.append(
+            "no reverse revisit in this evaluation set (data=synthetic_reverse drives the standard town both ways)"
+        )
     return "\n".join(lines)

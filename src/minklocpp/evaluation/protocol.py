@@ -124,12 +124,19 @@ def check_finite_descriptors(layout: EvalLayout, descriptors: np.ndarray, name: 
         i = int(np.flatnonzero(bad)[0])
         where = f"element {i}: {layout.rel_path[i]}" if i < len(layout) else f"element {i}"
         what = f"the '{name}' descriptors" if name else "the descriptors"
-        raise NonFiniteDescriptorsError(f"{what} of {int(bad.sum())} of {len(bad)} evaluation elements are not "
-                                        f"finite (NaN or inf; the first is {where}); the run is refused, not scored")
+        raise NonFiniteDescriptorsError(
+            f"{what} of {int(bad.sum())} of {len(bad)} evaluation elements are not "
+            f"finite (NaN or inf; the first is {where}); the run is refused, not scored"
+        )
 
 
-def evaluate(layout: EvalLayout, descriptors: np.ndarray, num_neighbors: int = NUM_NEIGHBORS, ranker: Ranker | None = None,
-             name: str | None = None) -> RecallResult:
+def evaluate(
+    layout: EvalLayout,
+    descriptors: np.ndarray,
+    num_neighbors: int = NUM_NEIGHBORS,
+    ranker: Ranker | None = None,
+    name: str | None = None,
+) -> RecallResult:
     """Run the PointNetVLAD protocol on descriptors of every element of ``layout``.
 
     Args:

@@ -27,7 +27,12 @@ class RobustResult:
     def to_dict(self) -> dict:
         if self.result is None:
             return {"ar1": None, "ar1p": None, "used": None}
-        return {"ar1": self.result.ar1, "ar1p": self.result.ar1p, "recall_at_n": list(map(float, self.result.recall_at_n)), "used": self.used}
+        return {
+            "ar1": self.result.ar1,
+            "ar1p": self.result.ar1p,
+            "recall_at_n": list(map(float, self.result.recall_at_n)),
+            "used": self.used,
+        }
 
 
 def fallback_descriptor(name: str, has_cloud: bool, has_image: bool, available: set[str]) -> str | None:

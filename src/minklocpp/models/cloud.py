@@ -144,9 +144,7 @@ class MinkFPN(nn.Module):
             for i in range(count):
                 downsample = None
                 if i == 0 and inplanes != plane:
-                    downsample = nn.Sequential(
-                        SubmanifoldConv3d(inplanes, plane, 1, backend), SparseBatchNorm(plane)
-                    )
+                    downsample = nn.Sequential(SubmanifoldConv3d(inplanes, plane, 1, backend), SparseBatchNorm(plane))
                 stage.append(block(inplanes, plane, downsample=downsample, backend=backend))
                 inplanes = plane
             self.blocks.append(nn.Sequential(*stage))

@@ -82,7 +82,8 @@ def load_resnet_weights(net: nn.Module, path: str | os.PathLike) -> None:
     if missing or unexpected:
         raise ValueError(
             f"model.image.weights: {path} does not match torchvision resnet18: "
-            f"{len(missing)} missing keys (e.g. {missing[:3]}), {len(unexpected)} unexpected keys (e.g. {unexpected[:3]})"
+            f"{len(missing)} missing keys (e.g. {missing[:3]}), "
+            f"{len(unexpected)} unexpected keys (e.g. {unexpected[:3]})"
         )
     bad = [k for k in own if tuple(own[k].shape) != tuple(state[k].shape)]
     if bad:

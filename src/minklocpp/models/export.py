@@ -1,7 +1,7 @@
 """Exportable copies of a trained network: the cloud branch, the image branch and the fused model as
 modules of graph ops only, for ``torch.onnx.export`` and ``torch.jit.trace``.
 
-    graphs = export_graphs(net, quantization_step=0.01)     # {"cloud", "cloud_voxels", "image", "fused", "fused_voxels"}
+    graphs = export_graphs(net, quantization_step=0.01)  # cloud, cloud_voxels, image, fused, fused_voxels
     onnx_bytes = to_onnx(graphs["cloud"], (points,), ["points"], ["cloud"])
 
 Each graph describes one element (batch size 1) and accepts any number of points:
@@ -153,14 +153,24 @@ def to_onnx(graph: nn.Module, name: str, example: tuple[torch.Tensor, ...]) -> b
     return buf.getvalue()
 
 
-def _export(graph: nn.Module, example: tuple[torch.Tensor, ...], buf: io.BytesIO, inputs: list[str], outputs: list[str]) -> None:
+def _export(
+    graph: nn.Module, example: tuple[torch.Tensor, ...], buf: io.BytesIO, inputs: list[str], outputs: list[str]
+) -> None:
     with warnings.catch_warnings():
         # the tracer warns about Python values it freezes (kernel sizes, the batch size of 1): all
         # constant by construction; the number of points stays dynamic (checked by the tests)
         warnings.filterwarnings("ignore", category=torch.jit.TracerWarning)
         warnings.filterwarnings("ignore", message=".*legacy TorchScript-based ONNX export.*")
-        torch.onnx.export(graph, example, buf, dynamo=False, opset_version=ONNX_OPSET, input_names=inputs,
-                          output_names=outputs, dynamic_axes={k: v for k, v in _DYNAMIC.items() if k in inputs})
+        torch.onnx.export(
+            graph,
+            example,
+            buf,
+            dynamo=False,
+            opset_version=ONNX_OPSET,
+            input_names=inputs,
+            output_names=outputs,
+            dynamic_axes={k: v for k, v in _DYNAMIC.items() if k in inputs},
+        )
 
 
 def to_torchscript(graph: nn.Module, example: tuple[torch.Tensor, ...]) -> bytes:

@@ -27,7 +27,12 @@ class MLPHead(nn.Sequential):
     """Linear(in, out, bias=False) -> BatchNorm1d(out) -> ReLU -> Linear(out, out)."""
 
     def __init__(self, in_dim: int, out_dim: int) -> None:
-        super().__init__(nn.Linear(in_dim, out_dim, bias=False), nn.BatchNorm1d(out_dim), nn.ReLU(inplace=True), nn.Linear(out_dim, out_dim))
+        super().__init__(
+            nn.Linear(in_dim, out_dim, bias=False),
+            nn.BatchNorm1d(out_dim),
+            nn.ReLU(inplace=True),
+            nn.Linear(out_dim, out_dim),
+        )
 
 
 class _Fusion(nn.Module, abc.ABC):
@@ -35,7 +40,9 @@ class _Fusion(nn.Module, abc.ABC):
         super().__init__()
         self.out_dim = int(out_dim) if out_dim is not None else int(merged_dim)
         if head is None and self.out_dim != merged_dim:
-            raise ValueError(f"fusion: out_dim {self.out_dim} differs from the merged size {merged_dim} but there is no head")
+            raise ValueError(
+                f"fusion: out_dim {self.out_dim} differs from the merged size {merged_dim} but there is no head"
+            )
         self.head = head(merged_dim, self.out_dim) if head is not None else None
 
     @abc.abstractmethod
@@ -51,7 +58,9 @@ class _Fusion(nn.Module, abc.ABC):
 class ConcatFusion(_Fusion):
     """[cloud, image] (B, Dc + Di), optionally followed by ``head``."""
 
-    def __init__(self, cloud_dim: int, image_dim: int, head: HeadFactory | None = None, out_dim: int | None = None) -> None:
+    def __init__(
+        self, cloud_dim: int, image_dim: int, head: HeadFactory | None = None, out_dim: int | None = None
+    ) -> None:
         super().__init__(cloud_dim + image_dim, head, out_dim)
 
     def merge(self, cloud: torch.Tensor, image: torch.Tensor) -> torch.Tensor:
@@ -61,9 +70,14 @@ class ConcatFusion(_Fusion):
 class AddFusion(_Fusion):
     """cloud + image (B, D), optionally followed by ``head``; needs Dc == Di."""
 
-    def __init__(self, cloud_dim: int, image_dim: int, head: HeadFactory | None = None, out_dim: int | None = None) -> None:
+    def __init__(
+        self, cloud_dim: int, image_dim: int, head: HeadFactory | None = None, out_dim: int | None = None
+    ) -> None:
         if cloud_dim != image_dim:
-            raise ValueError(f"fusion=add needs equal descriptor sizes, got model.cloud_dim={cloud_dim} and model.image_dim={image_dim}")
+            raise ValueError(
+                "fusion=add needs equal descriptor sizes, "
+                f"got model.cloud_dim={cloud_dim} and model.image_dim={image_dim}"
+            )
         super().__init__(cloud_dim, head, out_dim)
 
     def merge(self, cloud: torch.Tensor, image: torch.Tensor) -> torch.Tensor:

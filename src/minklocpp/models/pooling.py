@@ -84,7 +84,14 @@ class NetVLAD(nn.Module):
             its batch (as in the authors' evaluation, which embeds one element at a time).
     """
 
-    def __init__(self, feature_size: int, output_dim: int, cluster_size: int = 64, gating: bool = False, mask_padding: bool = False) -> None:
+    def __init__(
+        self,
+        feature_size: int,
+        output_dim: int,
+        cluster_size: int = 64,
+        gating: bool = False,
+        mask_padding: bool = False,
+    ) -> None:
         super().__init__()
         c, k = feature_size, cluster_size
         self.feature_size, self.cluster_size, self.output_dim = c, k, output_dim

@@ -15,8 +15,15 @@ from minklocpp.io import atomic_write_bytes
 from minklocpp.reporting.runs import Run
 from minklocpp.run_dir import RunDir
 
-RUN_FILES = (RunDir.RESULTS, RunDir.DIAGNOSTICS, RunDir.HISTORY, RunDir.FINISHED,
-             RunDir.CONFIG, RunDir.OVERRIDES, RunDir.HYDRA_CONFIG)
+RUN_FILES = (
+    RunDir.RESULTS,
+    RunDir.DIAGNOSTICS,
+    RunDir.HISTORY,
+    RunDir.FINISHED,
+    RunDir.CONFIG,
+    RunDir.OVERRIDES,
+    RunDir.HYDRA_CONFIG,
+)
 
 
 def archive_name(run: Run) -> str:

@@ -40,12 +40,33 @@ from minklocpp.reporting.comparisons import PLACE_BOOTSTRAP, ar1_summary, compar
 from minklocpp.reporting.plans import Plan, find_plans
 from minklocpp.reporting.procedure import DIAGNOSE_WEIGHTS, PAPER_WEIGHTS, TRAIN_TABLE, Choice
 from minklocpp.reporting.report import (
-    CONVERGED, MODALITY_LABEL, _fusion, _md, _pooling, baseline_name, baselines_for, best_baselines, by_loss_weights, by_recipe,
-    choice_of, epochs_label, is_baseline, latest_per_baseline, planned_tables, recipe_label, row_of,
-    shared_rows_by_budget, with_sources,
+    CONVERGED,
+    MODALITY_LABEL,
+    _fusion,
+    _md,
+    _pooling,
+    baseline_name,
+    baselines_for,
+    best_baselines,
+    by_loss_weights,
+    by_recipe,
+    choice_of,
+    epochs_label,
+    is_baseline,
+    latest_per_baseline,
+    planned_tables,
+    recipe_label,
+    row_of,
+    shared_rows_by_budget,
+    with_sources,
 )
 from minklocpp.reporting.rows import (
-    loss_weights, loss_weights_label, matches_published_v2, modality_dropout, uses_v2_backbone, uses_v2_recipe,
+    loss_weights,
+    loss_weights_label,
+    matches_published_v2,
+    modality_dropout,
+    uses_v2_backbone,
+    uses_v2_recipe,
 )
 from minklocpp.reporting.runs import Run
 from minklocpp.reporting.statistics import ALPHA, Comparison, format_p, holm, one_sample_t, summarize
@@ -87,25 +108,35 @@ class Claim:
     table: str = ""  # the table the claim is about (its Holm family at its budget)
     p_value: float = math.nan  # the claim's p-value (its tests combined by its rule), before the family's correction
     adjusted: float = math.nan  # after Holm over the family
-    direction: str = ""  # what a rejection says: "+" / "-" (a difference), "alike" / "beyond" (a tie), "opposite" / "same"
+    direction: str = (
+        ""  # what a rejection says: "+" / "-" (a difference), "alike" / "beyond" (a tie), "opposite" / "same"
+    )
 
 
 PAPER = {
     "RGB + 3D beats 3D only": "96.7 vs 94.5 AR@1 (Tab. IV)",
     "RGB + 3D beats RGB only": "96.7 vs 86.8 AR@1 (Tab. IV)",
     "3D only beats RGB only": "94.5 vs 86.8 AR@1 (Tab. IV)",
-    "the multi-head loss helps: α = 0.5, β = 0 beats the fused loss alone (α = β = 0)": "96.7 vs 94.4 AR@1 (Tab. III)",
+    "the multi-head loss helps: α = 0.5, β = 0 beats the fused loss alone (α = β = 0)": (
+        "96.7 vs 94.4 AR@1 (Tab. III)"
+    ),
     "GeM is the best 3D pooling": "GeM 94.5; MAC 91.6, NetVLAD-CG 89.8, NetVLAD 89.2, SPoC 86.7 AR@1 (Tab. V)",
     "GeM beats SPoC for RGB": "86.8 vs 76.9 AR@1 (Tab. V)",
-    "an FC layer or an MLP after the concatenation does not help (it lowers AR@1)": "96.7 → 87.8 (FC), 86.6 (MLP) (Tab. VI)",
+    "an FC layer or an MLP after the concatenation does not help (it lowers AR@1)": (
+        "96.7 → 87.8 (FC), 86.6 (MLP) (Tab. VI)"
+    ),
     "MinkLoc3Dv2 beats MinkLoc3D": "96.3 vs 93.0 AR@1 on Oxford (the MinkLoc3Dv2 paper)",
     "MinkLoc++, v2 recipe beats MinkLoc3Dv2": "— (not in either paper)",
     "MinkLoc++, v2 recipe beats MinkLoc++": "— (not in either paper)",
 }
-DOMINATES = ("with the fused loss alone (α = β = 0) one modality dominates: fewer active triplets than the other "
-             "on training data, more on validation data")
-OVERFITS = ("with the fused loss alone (α = β = 0) the active-triplet gap names RGB as the dominating modality: "
-            "its overfitting gap (val − train active triplets) exceeds 3D's")
+DOMINATES = (
+    "with the fused loss alone (α = β = 0) one modality dominates: fewer active triplets than the other "
+    "on training data, more on validation data"
+)
+OVERFITS = (
+    "with the fused loss alone (α = β = 0) the active-triplet gap names RGB as the dominating modality: "
+    "its overfitting gap (val − train active triplets) exceeds 3D's"
+)
 PAPER[DOMINATES] = "RGB dominates: RGB − PC = −52 (train), +24 (val) (Tab. III)"
 PAPER[OVERFITS] = "RGB gap − PC gap = +24 − (−52) = +76 points (Tab. III)"
 # the MinkLoc3Dv2 paper's numbers are for its published recipe: shown only beside a claim whose arm follows it
@@ -114,23 +145,32 @@ OXFORD_V2 = "96.3 vs 93.0 AR@1 on Oxford (the MinkLoc3Dv2 paper: batch 2048, LR 
 NOT_PUBLISHED_V2 = "— (the MinkLoc3Dv2 paper's Oxford 96.3 vs 93.0 is for its published recipe; this arm: {recipe})"
 # modality dropout against the multi-head loss (issue 26: MinkLoc++v2's remedy, CSIRO's M3GA-Wild recipe)
 DROPOUT_HELPS = "modality dropout helps the fused loss alone: with α = β = 0, dropout beats no dropout"
-DROPOUT_VS_MULTI_HEAD = ("modality dropout with the fused loss alone (α = β = 0) beats the multi-head loss "
-                         "(α = 0.5, β = 0)")
+DROPOUT_VS_MULTI_HEAD = (
+    "modality dropout with the fused loss alone (α = β = 0) beats the multi-head loss (α = 0.5, β = 0)"
+)
 BOTH_VS_MULTI_HEAD = "modality dropout on top of the multi-head loss (α = 0.5, β = 0) beats the multi-head loss alone"
 DROPOUT_PAPER = "— (not in the paper; MinkLoc++v2 uses dropout at rate 0.667)"
 PAPER.update({DROPOUT_HELPS: DROPOUT_PAPER, DROPOUT_VS_MULTI_HEAD: DROPOUT_PAPER, BOTH_VS_MULTI_HEAD: DROPOUT_PAPER})
 # the MinkLoc3Dv2 recipe as published, as far as this machine goes (docs/results/recipes_v2_converged)
-V2_PUBLISHED = ("MinkLoc3Dv2 on its published recipe (batch ≥ 128 through the staged backward, several positives per "
-                "anchor, LR 1e-3) beats MinkLoc3D")
+V2_PUBLISHED = (
+    "MinkLoc3Dv2 on its published recipe (batch ≥ 128 through the staged backward, several positives per "
+    "anchor, LR 1e-3) beats MinkLoc3D"
+)
 PP_V2_VS_V2 = "MinkLoc++ on the published v2 recipe beats MinkLoc3Dv2 on it"
 PP_V2_VS_PP = "MinkLoc++ on the published v2 recipe beats MinkLoc++"
-PAPER.update({V2_PUBLISHED: OXFORD_V2, PP_V2_VS_V2: "— (not in either paper)", PP_V2_VS_PP: "— (not in either paper)"})
+PAPER.update({V2_PUBLISHED: OXFORD_V2, PP_V2_VS_V2: "— (not in either paper)"})
+PAPER.update({PP_V2_VS_PP: "— (not in either paper)"})
 # the paper's procedure (Sec. III-B; minklocpp.reporting.procedure)
-PROCEDURE_HELPS = ("the paper's procedure (Sec. III-B) helps: the weights it chooses beat the fused loss alone "
-                   "(α = β = 0)")
+PROCEDURE_HELPS = (
+    "the paper's procedure (Sec. III-B) helps: the weights it chooses beat the fused loss alone (α = β = 0)"
+)
 PROCEDURE_VS_PAPER = "the weights the procedure chooses beat the paper's (α = 0.5, β = 0)"
-PAPER.update({PROCEDURE_HELPS: "96.7 vs 94.4 AR@1 (Tab. III: the procedure chose α = 0.5, β = 0)",
-              PROCEDURE_VS_PAPER: "— (the paper's weights are its procedure's choice on Oxford)"})
+PAPER.update(
+    {
+        PROCEDURE_HELPS: "96.7 vs 94.4 AR@1 (Tab. III: the procedure chose α = 0.5, β = 0)",
+        PROCEDURE_VS_PAPER: "— (the paper's weights are its procedure's choice on Oxford)",
+    }
+)
 
 
 def rgb_pooling_alike(margin: float) -> str:
@@ -150,8 +190,9 @@ def _where(runs: Iterable[Run]) -> tuple[str, ...]:
     return tuple(sorted(out))
 
 
-def _test(a_label: str, a: list[Run], a_head: str, b_label: str, b: list[Run] | Run, b_head: str,
-          margin: float | None = None) -> tuple[Test, str]:
+def _test(
+    a_label: str, a: list[Run], a_head: str, b_label: str, b: list[Run] | Run, b_head: str, margin: float | None = None
+) -> tuple[Test, str]:
     """(the test of A against B, 'A 61.1 ± 4.2 [..] vs B ...': the arms' AR@1)."""
     b_sum = ar1_summary([b] if isinstance(b, Run) else b, b_head)
     context = f"{a_label} {ar1_summary(a, a_head)} vs {b_label} {b_sum}"
@@ -162,14 +203,24 @@ def _test(a_label: str, a: list[Run], a_head: str, b_label: str, b: list[Run] | 
         return Test(label, None, str(e)), context
 
 
-def _beats(text: str, a_label: str, a: list[Run], a_head: str, b_label: str, b: list[Run] | Run, b_head: str,
-           paper: str | None = None) -> Claim:
+def _beats(
+    text: str,
+    a_label: str,
+    a: list[Run],
+    a_head: str,
+    b_label: str,
+    b: list[Run] | Run,
+    b_head: str,
+    paper: str | None = None,
+) -> Claim:
     t, context = _test(a_label, a, a_head, b_label, b, b_head)
     runs = a + ([b] if isinstance(b, Run) else b)
     return Claim(text, paper or PAPER[text], BEATS, [t], _where(runs), context=context)
 
 
-def _group(text: str, rule: str, label: str, group: Mapping[str, list[Run]], head: str, margin: float | None = None) -> Claim:
+def _group(
+    text: str, rule: str, label: str, group: Mapping[str, list[Run]], head: str, margin: float | None = None
+) -> Claim:
     """``label`` against every other member of ``group`` (rule BEST or ALIKE)."""
     ref = group[label]
     tests, lines = [], [f"{label} {ar1_summary(ref, head)}"]
@@ -182,21 +233,40 @@ def _group(text: str, rule: str, label: str, group: Mapping[str, list[Run]], hea
     return Claim(text, PAPER.get(text, ""), rule, tests, _where(sum(group.values(), [])), context="; ".join(lines))
 
 
-def _modality_claims(runs: list[Run], baselines: list[Run], margin: Callable[[Callable[[float], str], float], float]) -> list[Claim]:
+def _modality_claims(
+    runs: list[Run], baselines: list[Run], margin: Callable[[Callable[[float], str], float], float]
+) -> list[Claim]:
     groups: dict[str, list[Run]] = defaultdict(list)
     for r in runs:
         groups[r.config.modality.name].append(r)
     out = []
-    for a, b, text in (("multimodal", "cloud", "RGB + 3D beats 3D only"), ("multimodal", "image", "RGB + 3D beats RGB only"),
-                       ("cloud", "image", "3D only beats RGB only")):
+    for a, b, text in (
+        ("multimodal", "cloud", "RGB + 3D beats 3D only"),
+        ("multimodal", "image", "RGB + 3D beats RGB only"),
+        ("cloud", "image", "3D only beats RGB only"),
+    ):
         if a in groups and b in groups:
-            out.append(_beats(text, MODALITY_LABEL[a], groups[a], PRIMARY_HEAD[a], MODALITY_LABEL[b], groups[b], PRIMARY_HEAD[b]))
+            out.append(
+                _beats(
+                    text, MODALITY_LABEL[a], groups[a], PRIMARY_HEAD[a], MODALITY_LABEL[b], groups[b], PRIMARY_HEAD[b]
+                )
+            )
     best = best_baselines(baselines)
     for modality, head in PRIMARY_HEAD.items():
         if modality in groups and head in best:
             b = best[head]
-            out.append(_beats(f"the learned {head} descriptor beats the best training-free one ({baseline_name(b)})",
-                              MODALITY_LABEL[modality], groups[modality], head, baseline_name(b), b, head, "— (the suite's floor)"))
+            out.append(
+                _beats(
+                    f"the learned {head} descriptor beats the best training-free one ({baseline_name(b)})",
+                    MODALITY_LABEL[modality],
+                    groups[modality],
+                    head,
+                    baseline_name(b),
+                    b,
+                    head,
+                    "— (the suite's floor)",
+                )
+            )
     return out
 
 
@@ -204,8 +274,17 @@ def _loss_weight_claims(runs: list[Run], margin: Callable[[Callable[[float], str
     groups = by_loss_weights(runs)
     out = []
     if (0.5, 0.0) in groups and (0.0, 0.0) in groups:
-        out.append(_beats("the multi-head loss helps: α = 0.5, β = 0 beats the fused loss alone (α = β = 0)",
-                          "α = 0.5, β = 0", groups[(0.5, 0.0)], "fused", "α = β = 0", groups[(0.0, 0.0)], "fused"))
+        out.append(
+            _beats(
+                "the multi-head loss helps: α = 0.5, β = 0 beats the fused loss alone (α = β = 0)",
+                "α = 0.5, β = 0",
+                groups[(0.5, 0.0)],
+                "fused",
+                "α = β = 0",
+                groups[(0.0, 0.0)],
+                "fused",
+            )
+        )
     if (0.0, 0.0) in groups:
         out += [_dominating_claim(groups[(0.0, 0.0)]), _overfitting_gap_claim(groups[(0.0, 0.0)])]
     return out
@@ -220,8 +299,13 @@ def _gap(run: Run, split: str) -> float | None:
 
 
 def _dominating_claim(runs: list[Run]) -> Claim:
-    tests = [Test(f"RGB − PC active triplets, {split}", one_sample_t(_gap(r, split) for r in runs)) for split in ("train", "val")]
-    return Claim(DOMINATES, PAPER[DOMINATES], OPPOSITE, tests, _where(runs), context="points, mean [95 % CI] over seeds")
+    tests = [
+        Test(f"RGB − PC active triplets, {split}", one_sample_t(_gap(r, split) for r in runs))
+        for split in ("train", "val")
+    ]
+    return Claim(
+        DOMINATES, PAPER[DOMINATES], OPPOSITE, tests, _where(runs), context="points, mean [95 % CI] over seeds"
+    )
 
 
 def _overfitting_gap(run: Run) -> float | None:
@@ -265,14 +349,27 @@ def _aggregation_claims(runs: list[Run], margin: Callable[[Callable[[float], str
     out = []
     if "Concatenation" in group and "Addition" in group:
         m = margin(concat_addition_alike, DEFAULT_MARGIN)
-        claim = _group(concat_addition_alike(m), ALIKE, "Concatenation",
-                       {k: group[k] for k in ("Concatenation", "Addition")}, "fused", margin=m)
+        claim = _group(
+            concat_addition_alike(m),
+            ALIKE,
+            "Concatenation",
+            {k: group[k] for k in ("Concatenation", "Addition")},
+            "fused",
+            margin=m,
+        )
         claim.paper = "96.7 vs 96.7 AR@1 (Tab. VI)"
         out.append(claim)
     heads = {k: v for k, v in group.items() if k in ("Concatenation", "Concatenation + FC", "Concatenation + MLP")}
     if "Concatenation" in heads and len(heads) > 1:
-        out.append(_group("an FC layer or an MLP after the concatenation does not help (it lowers AR@1)", BEST,
-                          "Concatenation", heads, "fused"))
+        out.append(
+            _group(
+                "an FC layer or an MLP after the concatenation does not help (it lowers AR@1)",
+                BEST,
+                "Concatenation",
+                heads,
+                "fused",
+            )
+        )
     return out
 
 
@@ -284,14 +381,24 @@ def _recipe_claims(runs: list[Run], margin: Callable[[Callable[[float], str], fl
     for a, b, a_label, b_label, a_head, b_head in (
         (("cloud", True, True), ("cloud", False, False), "MinkLoc3Dv2", "MinkLoc3D", "cloud", "cloud"),
         (("multimodal", True, True), ("cloud", True, True), "MinkLoc++, v2 recipe", "MinkLoc3Dv2", "fused", "cloud"),
-        (("multimodal", True, True), ("multimodal", False, False), "MinkLoc++, v2 recipe", "MinkLoc++", "fused", "fused"),
+        (
+            ("multimodal", True, True),
+            ("multimodal", False, False),
+            "MinkLoc++, v2 recipe",
+            "MinkLoc++",
+            "fused",
+            "fused",
+        ),
     ):
         if groups.get(a) and groups.get(b):
             claim = _beats(f"{a_label} beats {b_label}", a_label, groups[a], a_head, b_label, groups[b], b_head)
             if claim.text == "MinkLoc3Dv2 beats MinkLoc3D":
                 v2 = groups[a]
-                claim.paper = OXFORD_V2 if all(matches_published_v2(r) for r in v2) else NOT_PUBLISHED_V2.format(
-                    recipe="; ".join(sorted({recipe_label(r) for r in v2})))
+                claim.paper = (
+                    OXFORD_V2
+                    if all(matches_published_v2(r) for r in v2)
+                    else NOT_PUBLISHED_V2.format(recipe="; ".join(sorted({recipe_label(r) for r in v2})))
+                )
             out.append(claim)
     return out
 
@@ -333,14 +440,17 @@ def _dropout_claims(runs: list[Run], margin: Callable[[Callable[[float], str], f
     return out
 
 
-def _procedure_claims(runs: list[Run], margin: Callable[[Callable[[float], str], float], float],
-                      choice: Choice | None = None) -> list[Claim]:
+def _procedure_claims(
+    runs: list[Run], margin: Callable[[Callable[[float], str], float], float], choice: Choice | None = None
+) -> list[Claim]:
     """The weights the paper's procedure chooses (`procedure.procedure_choice`) against the fused loss alone and
     against the paper's weights; pending until the procedure has chosen and its arm is in the plan and trained."""
     groups = by_loss_weights(runs)
     out = []
-    for text, other, other_label in ((PROCEDURE_HELPS, DIAGNOSE_WEIGHTS, "α = β = 0"),
-                                     (PROCEDURE_VS_PAPER, PAPER_WEIGHTS, "α = 0.5, β = 0")):
+    for text, other, other_label in (
+        (PROCEDURE_HELPS, DIAGNOSE_WEIGHTS, "α = β = 0"),
+        (PROCEDURE_VS_PAPER, PAPER_WEIGHTS, "α = 0.5, β = 0"),
+    ):
         if choice is None or choice.weights is None:
             why = choice.text() if choice is not None else "the procedure's steps 1 and 2 have no plans"
             out.append(Claim(text, PAPER[text], BEATS, [], _where(runs), pending=f"pending: {why}"))
@@ -351,20 +461,36 @@ def _procedure_claims(runs: list[Run], margin: Callable[[Callable[[float], str],
             t = Test(f"{label} − {other_label}", None, same)
             out.append(Claim(text, PAPER[text], BEATS, [t], _where(runs), context=choice.text()))
         elif not groups.get(choice.weights) or not groups.get(other):
-            out.append(Claim(text, PAPER[text], BEATS, [], _where(runs),
-                             pending=f"pending: step 3's arm {label} has no runs yet ({choice.text()})"))
+            out.append(
+                Claim(
+                    text,
+                    PAPER[text],
+                    BEATS,
+                    [],
+                    _where(runs),
+                    pending=f"pending: step 3's arm {label} has no runs yet ({choice.text()})",
+                )
+            )
         else:
-            claim = _beats(text, label, groups[choice.weights], "fused", other_label, groups[other], "fused",
-                           PAPER[text])
+            claim = _beats(
+                text, label, groups[choice.weights], "fused", other_label, groups[other], "fused", PAPER[text]
+            )
             claim.extra = f"the procedure: {choice.diagnosis}; {choice.tuning}"
             out.append(claim)
     return out
 
 
 # the Holm families: the claims of one table at one budget
-FAMILY = {"modality": "Tab. IV", "loss_weights": "Tab. III", "pooling": "Tab. V", "aggregation": "Tab. VI",
-          "recipes": "MinkLoc3Dv2 recipe", "recipes_v2": "MinkLoc3Dv2 recipe as published",
-          "dropout": "modality dropout", "procedure": "Sec. III-B procedure"}
+FAMILY = {
+    "modality": "Tab. IV",
+    "loss_weights": "Tab. III",
+    "pooling": "Tab. V",
+    "aggregation": "Tab. VI",
+    "recipes": "MinkLoc3Dv2 recipe",
+    "recipes_v2": "MinkLoc3Dv2 recipe as published",
+    "dropout": "modality dropout",
+    "procedure": "Sec. III-B procedure",
+}
 CLAIMS: dict[str, Callable[..., list[Claim]]] = {
     "modality": _modality_claims,
     "loss_weights": _loss_weight_claims,
@@ -389,11 +515,13 @@ TAB_VII_NOTE = (
     "by place: at each place rain and another day condition visit, the mean of the other day conditions' shares "
     "minus rain's, averaged over those places. The seeds x places rule of docs/statistics.md decides each test (the "
     "place-bootstrap SE is shown for the per-query tests only). A planned run counts once evaluated on the plan's "
-    "dataset and archived in docs/results/conditions; the plan's done lists count trained runs.")
+    "dataset and archived in docs/results/conditions; the plan's done lists count trained runs."
+)
 
 
 def _localised(runs: Iterable[Run], conds: tuple[str, ...]) -> str:
     """'61.0 ± 4.0 [..]': the mean localised % over ``conds`` of each run's own descriptor, over the runs (seeds)."""
+
     def rate(r: Run) -> float:
         res = r.results["conditions"]["heads"][conditions.head_of(r)]
         return float(sum(float(res[c]["success"]) for c in conds) / len(conds))
@@ -409,8 +537,10 @@ def _conditions_context(claim: conditions.ConditionClaim, rows: Mapping[str, lis
             row = t.label.split(":")[0]
             rain = tuple(c for c in t.conditions if c == "rain")
             others = tuple(c for c in t.conditions if c != "rain")
-            parts.append(f"{row}: {', '.join(others)} {_localised(rows[row], others)} vs rain "
-                         f"{_localised(rows[row], rain)}; matched on the {t.table.shape[1]} places both visit")
+            parts.append(
+                f"{row}: {', '.join(others)} {_localised(rows[row], others)} vs rain "
+                f"{_localised(rows[row], rain)}; matched on the {t.table.shape[1]} places both visit"
+            )
         else:
             for row in t.label.split(" − "):
                 if row not in seen:
@@ -441,26 +571,41 @@ def conditions_verdicts(runs: list[Run], plans: Iterable[Plan]) -> dict[str, lis
         made = {c.text: c for c in conditions.conditions_claims(state.planned, dataset=plan.dataset)}
         unknown = [t for t in plan.margins if t not in made]
         if unknown:
-            raise ValueError(f"{plan.path}: the claim '{unknown[0]}' is not one of Tab. VII's "
-                             f"({'; '.join(made)})")
+            raise ValueError(f"{plan.path}: the claim '{unknown[0]}' is not one of Tab. VII's ({'; '.join(made)})")
         rows: dict[str, list[Run]] = defaultdict(list)
         for r in state.planned:
             rows[conditions.row_label(r)].append(r)
         where = _where(state.planned) or (os.path.relpath(plan.path.parent),)
-        exploratory = ", ".join(sorted(f"{conditions.row_label(r)} seed {conditions.seed_of(r)}"
-                                       for r in state.exploratory))
+        exploratory = ", ".join(
+            sorted(f"{conditions.row_label(r)} seed {conditions.seed_of(r)}" for r in state.exploratory)
+        )
         claims = []
         for text in plan.margins:
             c = made[text]
             if c.missing and state.complete:
-                raise ValueError(f"{plan.path}: every planned run is evaluated but the claim '{text}' cannot be "
-                                 f"formed: {'; '.join(c.missing)}")
-            tests = [Test(t.label, conditions.comparison_of(t, PLACE_BOOTSTRAP if t.b is not None else 0))
-                     for t in c.tests]
+                raise ValueError(
+                    f"{plan.path}: every planned run is evaluated but the claim '{text}' cannot be "
+                    f"formed: {'; '.join(c.missing)}"
+                )
+            tests = [
+                Test(t.label, conditions.comparison_of(t, PLACE_BOOTSTRAP if t.b is not None else 0)) for t in c.tests
+            ]
             pending = state.pending + "".join(f"; {m} evaluated yet" for m in c.missing) if state.pending else ""
-            claims.append(Claim(text, c.paper, c.rule, tests, where, plan.budget, len(plan.seeds),
-                                context=_conditions_context(c, rows), exploratory=exploratory, pending=pending,
-                                table=conditions.PLAN_TABLE))
+            claims.append(
+                Claim(
+                    text,
+                    c.paper,
+                    c.rule,
+                    tests,
+                    where,
+                    plan.budget,
+                    len(plan.seeds),
+                    context=_conditions_context(c, rows),
+                    exploratory=exploratory,
+                    pending=pending,
+                    table=conditions.PLAN_TABLE,
+                )
+            )
         judge(claims, f"{TAB_VII}, {plan.budget}")
         out.setdefault(plan.dataset, []).extend(claims)
     return out
@@ -513,7 +658,9 @@ def _decide(claim: Claim, alpha: float = ALPHA) -> str:
     if d == "same":
         claim.extra = "the same sign on both splits: one modality is harder throughout, none overfits more"
         return FAILS
-    claim.extra = "dominating: " + ("RGB (as in the paper)" if claim.tests[0].comparison.diff < 0 else "3D (PC), not RGB as in the paper")
+    claim.extra = "dominating: " + (
+        "RGB (as in the paper)" if claim.tests[0].comparison.diff < 0 else "3D (PC), not RGB as in the paper"
+    )
     return HOLDS
 
 
@@ -570,11 +717,14 @@ def _exploratory_text(table: str, runs: list[Run]) -> str:
     by_row: dict[str, list[int]] = defaultdict(list)
     for r in runs:
         by_row[row_of(table, r)].append(int(r.seed) if r.seed is not None else 0)
-    return ", ".join(f"{row} seed{'s' if len(s) > 1 else ''} {', '.join(map(str, sorted(s)))}" for row, s in sorted(by_row.items()))
+    return ", ".join(
+        f"{row} seed{'s' if len(s) > 1 else ''} {', '.join(map(str, sorted(s)))}" for row, s in sorted(by_row.items())
+    )
 
 
-def check_claims(tables: Mapping[str, list[Run]], baselines: list[Run], plans: Iterable[Plan] = (),
-                 procedure: Choice | None = None) -> list[Claim]:
+def check_claims(
+    tables: Mapping[str, list[Run]], baselines: list[Run], plans: Iterable[Plan] = (), procedure: Choice | None = None
+) -> list[Claim]:
     """Every claim whose table is among ``tables`` (table name -> learned runs of one dataset), judged: Holm over
     the claims of one table at one budget (`judge`), ordered by budget and table.
 
@@ -602,15 +752,22 @@ def check_claims(tables: Mapping[str, list[Run]], baselines: list[Run], plans: I
                 return default
             return next((m for t, m in plan.margins.items() if m is not None and text_of(m) == t), default)
 
-        made = (fn(planned, baselines, margin) if fn is _modality_claims else fn(planned, margin, procedure)
-                if fn is _procedure_claims else fn(planned, margin))
+        made = (
+            fn(planned, baselines, margin)
+            if fn is _modality_claims
+            else fn(planned, margin, procedure)
+            if fn is _procedure_claims
+            else fn(planned, margin)
+        )
         budget = plan.budget if plan else epochs_label(runs)
         for c in made:
             c.budget = budget
             c.table = name.removesuffix(CONVERGED)
             if plan is not None:
                 if c.text not in plan.margins:
-                    raise ValueError(f"{plan.path}: the claim '{c.text}' of table '{name}' is not among the plan's claims")
+                    raise ValueError(
+                        f"{plan.path}: the claim '{c.text}' of table '{name}' is not among the plan's claims"
+                    )
                 c.planned_seeds = len(plan.seeds)
                 if not plan.complete:
                     why = f"; {c.pending.removeprefix('pending: ')}" if c.pending else ""
@@ -620,10 +777,23 @@ def check_claims(tables: Mapping[str, list[Run]], baselines: list[Run], plans: I
         if plan is not None:
             missing = [t for t in plan.margins if t not in {c.text for c in made}]
             if missing and plan.complete:
-                raise ValueError(f"{plan.path}: the plan is done but its claim '{missing[0]}' cannot be formed from its runs")
+                raise ValueError(
+                    f"{plan.path}: the plan is done but its claim '{missing[0]}' cannot be formed from its runs"
+                )
             for text in missing:
-                out.append(Claim(text, PAPER.get(text, ""), BEATS, [], (os.path.relpath(plan.path.parent),), budget,
-                                 len(plan.seeds), pending=f"pending: {plan.progress}", table=name.removesuffix(CONVERGED)))
+                out.append(
+                    Claim(
+                        text,
+                        PAPER.get(text, ""),
+                        BEATS,
+                        [],
+                        (os.path.relpath(plan.path.parent),),
+                        budget,
+                        len(plan.seeds),
+                        pending=f"pending: {plan.progress}",
+                        table=name.removesuffix(CONVERGED),
+                    )
+                )
         out += made
     order = {t: i for i, t in enumerate(FAMILY)}
     out.sort(key=lambda c: (_budget_order(c.budget), order.get(c.table, len(order))))
@@ -639,17 +809,32 @@ def _budget_order(budget: str) -> tuple[int, str]:
 
 def claims_table(claims: list[Claim]) -> str:
     """Markdown: claim, the paper's numbers, verdict, the suite's evidence, the run folders (one budget)."""
-    rows = [[c.text, c.paper, _verdict_cell(c), _same_sign(c), c.family or "—", c.evidence, ", ".join(f"`{p}`" for p in c.runs)]
-            for c in claims]
-    note = ("Family: the claims whose p-values Holm's correction adjusts together (one table at one budget). " +
-        "Evidence: AR@1 mean ± std [95 % CI] over seeds of each arm; each test: the difference A − B in AR@1 points, "
-        "its 95 % t-interval over seeds (seeds × places, docs/statistics.md), p-value and Holm-adjusted p over the "
-        "family, in how many seeds the difference has the mean's sign (also the column same sign), the place-clustered "
-        "bootstrap SE of each seed's difference (a diagnostic) and, for a claim not resolved, the minimal detectable "
-        "effect (MDE: 80 % power, α = 0.05) at the planned seeds; for a tie claim also the smallest equivalence margin "
-        "TOST would show there with 80 % power if there were no difference (margin ≥).")
-    return (_md(["claim (paper, Sec. IV)", "paper", "verdict", "same sign", "family (Holm)", "suite", "runs"], rows)
-            + "\n\n" + note)
+    rows = [
+        [
+            c.text,
+            c.paper,
+            _verdict_cell(c),
+            _same_sign(c),
+            c.family or "—",
+            c.evidence,
+            ", ".join(f"`{p}`" for p in c.runs),
+        ]
+        for c in claims
+    ]
+    note = (
+        "Family: the claims whose p-values Holm's correction adjusts together (one table at one budget). "
+        + "Evidence: AR@1 mean ± std [95 % CI] over seeds of each arm; each test: the difference A − B in AR@1 "
+        "points, its 95 % t-interval over seeds (seeds × places, docs/statistics.md), p-value and Holm-adjusted p "
+        "over the family, in how many seeds the difference has the mean's sign (also the column same sign), the "
+        "place-clustered bootstrap SE of each seed's difference (a diagnostic) and, for a claim not resolved, the "
+        "minimal detectable effect (MDE: 80 % power, α = 0.05) at the planned seeds; for a tie claim also the "
+        "smallest equivalence margin TOST would show there with 80 % power if there were no difference (margin ≥)."
+    )
+    return (
+        _md(["claim (paper, Sec. IV)", "paper", "verdict", "same sign", "family (Holm)", "suite", "runs"], rows)
+        + "\n\n"
+        + note
+    )
 
 
 def _verdict_cell(c: Claim) -> str:
@@ -666,8 +851,15 @@ def _verdict_cell(c: Claim) -> str:
     mdes = [m for m in (t.comparison.mde(s) for t in c.tests if t.comparison is not None) if m == m]
     if not mdes:
         return f"**{c.verdict}**"
-    margins = [m for m in (t.comparison.equivalence_margin(s) for t in c.tests
-                           if t.comparison is not None and t.comparison.margin is not None) if m == m]
+    margins = [
+        m
+        for m in (
+            t.comparison.equivalence_margin(s)
+            for t in c.tests
+            if t.comparison is not None and t.comparison.margin is not None
+        )
+        if m == m
+    ]
     if c.rule == ALIKE and margins:
         return f"**{c.verdict}** (MDE {max(mdes):.1f}, margin ≥ {max(margins):.1f} at {s} seeds)"
     return f"**{c.verdict}** (MDE {max(mdes):.1f} at {s} seeds)"
@@ -703,9 +895,11 @@ def summary_table(claims: list[Claim]) -> str:
             flag = "no (resolved at none)"
         paper = next(iter(per.values())).paper
         rows.append([text, paper] + verdicts + [flag])
-    note = ("Depends on the budget: yes when two budgets give different final verdicts (holds / does not hold / "
-            "equivalent); no when every budget gives the same; resolved only at the budgets named; — while a budget's "
-            "plan is pending or the claim has one budget.")
+    note = (
+        "Depends on the budget: yes when two budgets give different final verdicts (holds / does not hold / "
+        "equivalent); no when every budget gives the same; resolved only at the budgets named; — while a budget's "
+        "plan is pending or the claim has one budget."
+    )
     return _md(["claim", "paper"] + budgets + ["depends on the budget"], rows) + "\n\n" + note
 
 
@@ -736,14 +930,22 @@ def claims_report(runs: list[Run], plans: list[Plan] | None = None) -> str:
     parts = []
     for dataset in sorted(by_dataset) + sorted(set(tab7) - set(by_dataset)):
         tables = by_dataset.get(dataset, {})
-        queries = {res["num_queries"] for rs in tables.values() for r in rs for res in r.results.values()
-                   if isinstance(res, dict) and "num_queries" in res}
+        queries = {
+            res["num_queries"]
+            for rs in tables.values()
+            for r in rs
+            for res in r.results.values()
+            if isinstance(res, dict) and "num_queries" in res
+        }
         floor = baselines_for(baselines, dataset, queries)
-        claims = (check_claims(tables, floor, [p for p in plans if p.dataset == dataset], procedure) if tables
-                  else []) + tab7.get(dataset, [])
+        claims = (
+            check_claims(tables, floor, [p for p in plans if p.dataset == dataset], procedure) if tables else []
+        ) + tab7.get(dataset, [])
         if not claims:
-            parts.append(f"### The paper's claims — {dataset or 'unknown dataset'}\n\nno claim can be checked: each compares "
-                         "rows (modalities, loss weights, poolings, aggregations) not all run")
+            parts.append(
+                f"### The paper's claims — {dataset or 'unknown dataset'}\n\nno claim can be checked: each compares "
+                "rows (modalities, loss weights, poolings, aggregations) not all run"
+            )
             continue
         budgets = sorted({c.budget for c in claims}, key=_budget_order)
         body = [f"### The paper's claims — {dataset or 'unknown dataset'}", summary_table(claims)]
@@ -752,4 +954,8 @@ def claims_report(runs: list[Run], plans: list[Plan] | None = None) -> str:
             if any(c.budget == b and c.table == conditions.PLAN_TABLE for c in claims):
                 body.append(TAB_VII_NOTE)
         parts.append("\n\n".join(body))
-    return "\n\n".join(parts) + "\n" if parts else "no ablation runs (ablation.table: modality, loss_weights, pooling, aggregation)\n"
+    return (
+        "\n\n".join(parts) + "\n"
+        if parts
+        else "no ablation runs (ablation.table: modality, loss_weights, pooling, aggregation)\n"
+    )

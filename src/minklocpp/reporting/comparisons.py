@@ -34,8 +34,9 @@ def ar1_summary(runs: Iterable[Run], head: str) -> Summary:
     return summarize(r.results[head]["ar1"] for r in runs if r.results.get(head))
 
 
-def compare(a: list[Run], a_head: str, b: list[Run] | Run, b_head: str, margin: float | None = None,
-            n_boot: int = 0) -> Comparison:
+def compare(
+    a: list[Run], a_head: str, b: list[Run] | Run, b_head: str, margin: float | None = None, n_boot: int = 0
+) -> Comparison:
     """Paired comparison (`statistics.paired_t`) of descriptor ``a_head`` of runs ``a`` (seeds) with ``b_head``
     of runs ``b``, or of one training-free baseline run (deterministic: paired with every seed of ``a``), with
     the places of ``a``'s test set; ``margin``: the equivalence margin (AR@1 points)."""

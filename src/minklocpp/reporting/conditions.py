@@ -38,7 +38,15 @@ from minklocpp.reporting.plans import Plan, find_plans
 from minklocpp.reporting.rows import row_of
 from minklocpp.reporting.runs import Run
 from minklocpp.reporting.statistics import (
-    BETTER, NOT_RESOLVED, WORSE, Comparison, Hits, PairKey, combined_t, crossed_variance, paired_t,
+    BETTER,
+    NOT_RESOLVED,
+    WORSE,
+    Comparison,
+    Hits,
+    PairKey,
+    combined_t,
+    crossed_variance,
+    paired_t,
 )
 
 # The paper's Tab. VII: its columns (7 day conditions, 2 night ones) and rows (method -> sensor, values).
@@ -227,8 +235,12 @@ class PlanState:
         """The planned runs trained (the arm's ``done``) but not evaluated here (or only on an older checkpoint:
         'RGB seed 2 (trained longer since its evaluation)')."""
         old = {(row_label(r), seed_of(r)) for r in self.stale}
-        return [f"{a.row} seed {s}" + (" (trained longer since its evaluation)" if (a.row, s) in old else "")
-                for a in self.plan.arms for s in a.done if s not in self.evaluated[a.row]]
+        return [
+            f"{a.row} seed {s}" + (" (trained longer since its evaluation)" if (a.row, s) in old else "")
+            for a in self.plan.arms
+            for s in a.done
+            if s not in self.evaluated[a.row]
+        ]
 
     @property
     def pending(self) -> str:
@@ -283,8 +295,10 @@ def plan_state(plan: Plan, runs: Iterable[Run], sources: Iterable[Run] = ()) -> 
             continue
         if (arm.row, seed) in held:
             first = held[(arm.row, seed)].path
-            raise ValueError(f"{plan.path}: arm '{arm.row}' seed {seed} is evaluated twice ({first}, {r.path}); "
-                             "keep one evaluation per planned run")
+            raise ValueError(
+                f"{plan.path}: arm '{arm.row}' seed {seed} is evaluated twice ({first}, {r.path}); "
+                "keep one evaluation per planned run"
+            )
         held[(arm.row, seed)] = r
         planned.append(r)
     evaluated = {a.row: tuple(s for s in a.seeds if (a.row, s) in held) for a in plan.arms}
@@ -296,21 +310,26 @@ def plan_text(state: PlanState) -> str:
     each claim's per-seed differences over the planned runs evaluated here (the verdicts: the claims table)."""
     plan = state.plan
     seeds = lambda xs: ", ".join(map(str, sorted(xs))) or "none"  # noqa: E731
-    rows = "; ".join(f"{a.row}: trained {seeds(a.done)}, evaluated here {seeds(state.evaluated[a.row])}"
-                     for a in plan.arms)
+    rows = "; ".join(
+        f"{a.row}: trained {seeds(a.done)}, evaluated here {seeds(state.evaluated[a.row])}" for a in plan.arms
+    )
     todo = state.waiting
-    lines = [f"Plan: `{plan.path.name}` of this folder, {plan.budget}, planned seeds {seeds(plan.seeds)}: "
-             f"{state.progress} (the verdicts count a planned run once it is evaluated on {plan.dataset} and "
-             "archived here; its done lists count the trained runs, recorded by src/plan.py when the source table "
-             f"archives one). {rows}."
-             + (f" Trained, not yet evaluated here: {', '.join(todo)}." if todo else "")
-             + (f" Exploratory (in no verdict): {len(state.exploratory)} runs." if state.exploratory else "")
-             + " Per-seed differences in localised % over the planned runs evaluated here (the verdicts: the claims "
-             "table, docs/results/claims.md" + (", pending until every planned run is evaluated" if not state.complete
-                                                else "") + "):"]
+    lines = [
+        f"Plan: `{plan.path.name}` of this folder, {plan.budget}, planned seeds {seeds(plan.seeds)}: "
+        f"{state.progress} (the verdicts count a planned run once it is evaluated on {plan.dataset} and "
+        "archived here; its done lists count the trained runs, recorded by src/plan.py when the source table "
+        f"archives one). {rows}."
+        + (f" Trained, not yet evaluated here: {', '.join(todo)}." if todo else "")
+        + (f" Exploratory (in no verdict): {len(state.exploratory)} runs." if state.exploratory else "")
+        + " Per-seed differences in localised % over the planned runs evaluated here (the verdicts: the claims "
+        "table, docs/results/claims.md"
+        + (", pending until every planned run is evaluated" if not state.complete else "")
+        + "):"
+    ]
     for claim in conditions_claims(state.planned, dataset=plan.dataset):
-        parts = [f"{t.label}: " + ", ".join(f"seed {s} {d:+.1f}" for s, d in sorted(t.per_seed.items()))
-                 for t in claim.tests]
+        parts = [
+            f"{t.label}: " + ", ".join(f"seed {s} {d:+.1f}" for s, d in sorted(t.per_seed.items())) for t in claim.tests
+        ]
         tests = "; ".join(parts + [f"({m})" for m in claim.missing])
         lines.append(f"- {claim.text} (paper: {claim.paper}) — {tests}")
     return "\n".join(lines)
@@ -506,11 +525,15 @@ def _within(label: str, runs: list[Run], high: Sequence[str], low: Sequence[str]
 
     def group_rate(s: int, ks: range, place: int) -> float:
         """The mean over the conditions ``ks`` that visit ``place`` of their hit rate there (seed ``s``)."""
-        return float(np.mean([hits[s].pairs[(0, k)][labels[(0, k)] == place].mean() for k in ks
-                              if np.any(labels[(0, k)] == place)]))
+        return float(
+            np.mean(
+                [hits[s].pairs[(0, k)][labels[(0, k)] == place].mean() for k in ks if np.any(labels[(0, k)] == place)]
+            )
+        )
 
-    table = np.array([[100.0 * (group_rate(s, range(n), p) - group_rate(s, range(n, len(conds)), p)) for p in common]
-                      for s in seeds])
+    table = np.array(
+        [[100.0 * (group_rate(s, range(n), p) - group_rate(s, range(n, len(conds)), p)) for p in common] for s in seeds]
+    )
     per_seed = {s: float(table[i].mean()) for i, s in enumerate(seeds)}
     return PairedTest(label, hits, None, per_seed, labels, tuple(conds), table)
 
@@ -531,14 +554,29 @@ def comparison_of(test: PairedTest, n_boot: int = 0) -> Comparison:
     per_seed = tuple(float(v) for v in x.mean(axis=1))
     mean = float(var.mean)
     if s < 2:
-        return Comparison(mean, math.nan, math.nan, math.nan, s, NOT_RESOLVED, per_seed, n_places=n_places,
-                          places_known=True)
+        return Comparison(
+            mean, math.nan, math.nan, math.nan, s, NOT_RESOLVED, per_seed, n_places=n_places, places_known=True
+        )
     df_place = n_places - 1 if n_places >= 2 else s - 1
     seed_var, place_var = float(var.seed_var), float(var.place_var)
     low, high, p = (float(v) for v in combined_t(mean, seed_var, place_var, s - 1, df_place))
     verdict = NOT_RESOLVED if not (low > 0 or high < 0) else BETTER if low > 0 else WORSE
-    return Comparison(mean, low, high, p, s, verdict, per_seed, float(var.seed_sd), math.sqrt(seed_var),
-                      math.sqrt(place_var), s - 1, n_places, True, df_place=df_place)
+    return Comparison(
+        mean,
+        low,
+        high,
+        p,
+        s,
+        verdict,
+        per_seed,
+        float(var.seed_sd),
+        math.sqrt(seed_var),
+        math.sqrt(place_var),
+        s - 1,
+        n_places,
+        True,
+        df_place=df_place,
+    )
 
 
 def conditions_claims(
@@ -577,11 +615,18 @@ def conditions_claims(
     rain_ok = "rain" in day and bool(day_dry) and bool(rows.get("3D"))
     rain = [_within("3D: other day conditions − rain", rows["3D"], day_dry, ["rain"])] if rain_ok else []
     claims = [
-        (DAY_CLAIM, BEST, paired("RGB + 3D", "RGB", day_dry) + paired("RGB + 3D", "3D", day_dry),
-         missing(("RGB + 3D", "RGB", "3D"), day_dry)),
-        (RAIN_CLAIM, BEATS, rain,
-         missing(("3D",), day_dry if "rain" in day else ())),
-        (NIGHT_CLAIM, BEST, paired("3D", "RGB", night) + paired("RGB + 3D", "RGB", night),
-         missing(("3D", "RGB + 3D", "RGB"), night)),
+        (
+            DAY_CLAIM,
+            BEST,
+            paired("RGB + 3D", "RGB", day_dry) + paired("RGB + 3D", "3D", day_dry),
+            missing(("RGB + 3D", "RGB", "3D"), day_dry),
+        ),
+        (RAIN_CLAIM, BEATS, rain, missing(("3D",), day_dry if "rain" in day else ())),
+        (
+            NIGHT_CLAIM,
+            BEST,
+            paired("3D", "RGB", night) + paired("RGB + 3D", "RGB", night),
+            missing(("3D", "RGB + 3D", "RGB"), night),
+        ),
     ]
     return [ConditionClaim(text, PAPER_CLAIMS[text], rule, tuple(tests), miss) for text, rule, tests, miss in claims]

@@ -82,9 +82,18 @@ def _font(size: int) -> ImageFont.ImageFont:
         return ImageFont.load_default()
 
 
-def _tile(canvas: Image.Image, draw: ImageDraw.ImageDraw, geo: GalleryGeometry, x: int, y: int, colour: tuple,
-          thumbs: ElementThumbnails, rel_path: str | None, lines: Sequence[str],
-          font: ImageFont.ImageFont) -> tuple[int, int, int, int]:
+def _tile(
+    canvas: Image.Image,
+    draw: ImageDraw.ImageDraw,
+    geo: GalleryGeometry,
+    x: int,
+    y: int,
+    colour: tuple,
+    thumbs: ElementThumbnails,
+    rel_path: str | None,
+    lines: Sequence[str],
+    font: ImageFont.ImageFont,
+) -> tuple[int, int, int, int]:
     camera = thumbs.has_camera
     w, h = geo.tile_width, geo.tile_height(camera)
     draw.rectangle((x, y, x + w - 1, y + h - 1), fill=colour)
@@ -111,8 +120,14 @@ def _tile(canvas: Image.Image, draw: ImageDraw.ImageDraw, geo: GalleryGeometry, 
     return x, y, x + w - 1, y + h - 1
 
 
-def render_query(layout: EvalLayout, retrievals: Mapping[str, Retrievals], query: int, thumbs: ElementThumbnails,
-                 title: str = "", geometry: GalleryGeometry | None = None) -> GalleryPanel:
+def render_query(
+    layout: EvalLayout,
+    retrievals: Mapping[str, Retrievals],
+    query: int,
+    thumbs: ElementThumbnails,
+    title: str = "",
+    geometry: GalleryGeometry | None = None,
+) -> GalleryPanel:
     """The picture of one query: its tile on the left, then one row per head of its top-k from the database
     run :func:`~minklocpp.reporting.retrievals.gallery_row` picks (the same run for every head)."""
     geo = geometry or GalleryGeometry()
@@ -128,12 +143,26 @@ def render_query(layout: EvalLayout, retrievals: Mapping[str, Retrievals], query
     font, bold = _font(11), _font(13)
     own = int(layout.run[query])
     head_text = f"{title}  " if title else ""
-    draw.text((geo.gap, 4), f"{head_text}query {layout.rel_path[query]} (run {own}) -> database of run {database_run}",
-              fill=INK, font=bold)
+    draw.text(
+        (geo.gap, 4),
+        f"{head_text}query {layout.rel_path[query]} (run {own}) -> database of run {database_run}",
+        fill=INK,
+        font=bold,
+    )
     panel = GalleryPanel(np.zeros(0), int(query), database_run)
     top = geo.header + geo.gap
-    panel.boxes[("query", 0)] = _tile(canvas, draw, geo, geo.gap, top, QUERY, thumbs, layout.rel_path[query],
-                                      [f"query, run {own}", f"#{int(layout.local_index[query])}"], font)
+    panel.boxes[("query", 0)] = _tile(
+        canvas,
+        draw,
+        geo,
+        geo.gap,
+        top,
+        QUERY,
+        thumbs,
+        layout.rel_path[query],
+        [f"query, run {own}", f"#{int(layout.local_index[query])}"],
+        font,
+    )
     x0 = geo.gap + geo.tile_width + geo.gap
     for i, head in enumerate(heads):
         r = retrievals[head]
@@ -151,15 +180,17 @@ def render_query(layout: EvalLayout, retrievals: Mapping[str, Retrievals], query
             hit = bool(r.correct[row, j])
             metres = float(np.linalg.norm(layout.position[e] - layout.position[query]))
             lines = [f"#{j + 1}  d {r.distances[row, j]:.3f}", f"{metres:.0f} m, run {int(layout.run[e])}"]
-            panel.boxes[(head, j)] = _tile(canvas, draw, geo, x, y, TRUE if hit else FALSE, thumbs, layout.rel_path[e],
-                                           lines, font)
+            panel.boxes[(head, j)] = _tile(
+                canvas, draw, geo, x, y, TRUE if hit else FALSE, thumbs, layout.rel_path[e], lines, font
+            )
             panel.correct[(head, j)] = hit
     panel.image = np.asarray(canvas, dtype=np.uint8)
     return panel
 
 
-def choose_queries(layout: EvalLayout, retrievals: Mapping[str, Retrievals], n: int,
-                   only_wrong: str | None = None) -> np.ndarray:
+def choose_queries(
+    layout: EvalLayout, retrievals: Mapping[str, Retrievals], n: int, only_wrong: str | None = None
+) -> np.ndarray:
     """``n`` queries by identity (:func:`~minklocpp.reporting.retrievals.gallery_queries`); with
     ``only_wrong=<head>``, among those whose gallery top-1 of that head is a false match."""
     if only_wrong is None:
@@ -171,8 +202,14 @@ def choose_queries(layout: EvalLayout, retrievals: Mapping[str, Retrievals], n: 
     return everyone[top1_wrong(layout, r, everyone)][: max(int(n), 0)]
 
 
-def write_gallery(folder: Path, layout: EvalLayout, retrievals: Mapping[str, Retrievals], queries: Sequence[int],
-                  thumbs: ElementThumbnails, title: str = "") -> list[Path]:
+def write_gallery(
+    folder: Path,
+    layout: EvalLayout,
+    retrievals: Mapping[str, Retrievals],
+    queries: Sequence[int],
+    thumbs: ElementThumbnails,
+    title: str = "",
+) -> list[Path]:
     """``folder/q<NN>_run<r>_<local>.png`` per query (NN: its place in ``queries``); returns the paths."""
     folder.mkdir(parents=True, exist_ok=True)
     written = []

@@ -48,8 +48,9 @@ def failure_map(layout: EvalLayout, retrievals: Mapping[str, Retrievals], title:
     if not heads:
         raise ValueError("no head to draw (retrievals is empty)")
     w, h = PANEL_PX
-    fig, axes = plt.subplots(1, len(heads), figsize=(w * len(heads) / 100, h / 100), dpi=100, squeeze=False,
-                             layout="constrained")
+    fig, axes = plt.subplots(
+        1, len(heads), figsize=(w * len(heads) / 100, h / 100), dpi=100, squeeze=False, layout="constrained"
+    )
     cmap = plt.get_cmap("RdYlGn")
     db = ~layout.is_query
     origin = layout.position.min(axis=0) if len(layout) else np.zeros(2)
@@ -60,11 +61,30 @@ def failure_map(layout: EvalLayout, retrievals: Mapping[str, Retrievals], title:
         ax.scatter(xy[db, 0], xy[db, 1], s=4, color="0.75", zorder=1, gid=DATABASE_GID, label="database")
         wrong = ~r.top1
         segs = np.stack([xy[r.query[wrong]], xy[r.neighbours[wrong, 0]]], axis=1)  # (W, 2, 2) query -> match
-        ax.add_collection(LineCollection(segs, colors=WRONG_LINE, linewidths=0.8, alpha=0.6, zorder=2, gid=WRONG_GID,
-                                         label="false top-1 -> where it was taken"))
+        ax.add_collection(
+            LineCollection(
+                segs,
+                colors=WRONG_LINE,
+                linewidths=0.8,
+                alpha=0.6,
+                zorder=2,
+                gid=WRONG_GID,
+                label="false top-1 -> where it was taken",
+            )
+        )
         queries, share = query_success(r)
-        points = ax.scatter(xy[queries, 0], xy[queries, 1], c=share, cmap=cmap, vmin=0.0, vmax=1.0, s=10,
-                            edgecolors="none", zorder=3, gid=QUERIES_GID)
+        points = ax.scatter(
+            xy[queries, 0],
+            xy[queries, 1],
+            c=share,
+            cmap=cmap,
+            vmin=0.0,
+            vmax=1.0,
+            s=10,
+            edgecolors="none",
+            zorder=3,
+            gid=QUERIES_GID,
+        )
         ax.set_title(f"{head}: AR@1 {macro_ar1(layout, r):.1f}; {int(wrong.sum())} of {len(r)} top-1 false", fontsize=9)
         ax.set_aspect("equal", adjustable="datalim")
         ax.set_xlabel("easting [m]")

@@ -33,8 +33,9 @@ from minklocpp.reporting.statistics import PairKey
 GENERATOR = "SyntheticTownGenerator"
 
 
-def synthetic_places(generator: Mapping, test_regions: Sequence[Sequence[float]] | None = None,
-                     eval_radius: float = 25.0) -> dict[PairKey, np.ndarray]:
+def synthetic_places(
+    generator: Mapping, test_regions: Sequence[Sequence[float]] | None = None, eval_radius: float = 25.0
+) -> dict[PairKey, np.ndarray]:
     """(database run m, query run n) -> (Q_mn,) int place of each evaluated query of run n against run m.
 
     Args:
@@ -42,8 +43,14 @@ def synthetic_places(generator: Mapping, test_regions: Sequence[Sequence[float]]
         test_regions: the test squares the benchmark was prepared with; None: the generator's.
         eval_radius: true-neighbour radius of the evaluation sets (metres).
     """
-    key = json.dumps({"generator": {k: v for k, v in generator.items() if k not in ("_target_", "workers")},
-                      "test": test_regions, "radius": float(eval_radius)}, sort_keys=True)
+    key = json.dumps(
+        {
+            "generator": {k: v for k, v in generator.items() if k not in ("_target_", "workers")},
+            "test": test_regions,
+            "radius": float(eval_radius),
+        },
+        sort_keys=True,
+    )
     return {k: v.copy() for k, v in _places(key).items()}
 
 

@@ -12,7 +12,15 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from minklocpp.io import atomic_write
-from minklocpp.reporting.report import best_baselines, by_loss_weights, is_baseline, latest_per_baseline, run_label, trial_points, verdicts
+from minklocpp.reporting.report import (
+    best_baselines,
+    by_loss_weights,
+    is_baseline,
+    latest_per_baseline,
+    run_label,
+    trial_points,
+    verdicts,
+)
 from minklocpp.reporting.runs import Run
 
 if TYPE_CHECKING:
@@ -33,7 +41,13 @@ def recall_curve_figure(results: Mapping[str, RecallResult], title: str = "Avera
     fig, ax = plt.subplots(figsize=(5, 3.5), dpi=100)
     for name, r in results.items():
         rec = list(r.recall_at_n)
-        ax.plot(range(1, len(rec) + 1), rec, marker=".", label=f"{name} (AR@1 {r.ar1:.1f}, AR@1% {r.ar1p:.1f})", color=COLOURS.get(name))
+        ax.plot(
+            range(1, len(rec) + 1),
+            rec,
+            marker=".",
+            label=f"{name} (AR@1 {r.ar1:.1f}, AR@1% {r.ar1p:.1f})",
+            color=COLOURS.get(name),
+        )
     ax.set_xlabel("N (top-N retrieved)")
     ax.set_ylabel("recall [%]")
     ax.set_title(title)
@@ -47,11 +61,19 @@ HEAD_STYLE = {"cloud": ("PC (cloud)", "tab:blue"), "image": ("RGB (image)", "tab
 
 
 def _per_epoch(runs: list[Run], split: str, head: str) -> tuple[np.ndarray, np.ndarray]:
-    """Epochs (E,) and the mean over ``runs`` of the active-triplet fraction in % (E,); epochs some run lacks are left out."""
+    """Epochs (E,) and the mean over ``runs`` of the active-triplet fraction in % (E,).
+
+    Epochs that some run lacks are left out."""
     series = []
     for r in runs:
         epochs = (r.diagnostics or {}).get("epochs", [])
-        series.append({e["epoch"]: e[f"{split}_active_fraction"][head] for e in epochs if head in e.get(f"{split}_active_fraction", {})})
+        series.append(
+            {
+                e["epoch"]: e[f"{split}_active_fraction"][head]
+                for e in epochs
+                if head in e.get(f"{split}_active_fraction", {})
+            }
+        )
     common = sorted(set.intersection(*(set(s) for s in series))) if series else []
     return np.array(common, dtype=int), np.array([100.0 * np.mean([s[e] for s in series]) for e in common])
 
@@ -120,20 +142,37 @@ def learning_curves(runs: list[Run], baselines: dict[str, Run], label) -> Figure
     colours = [cmap(i) for i in (0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 1, 3, 5, 7, 9, 11, 13, 15, 17, 19)]
     for ax, (head, title) in zip(axes[0], heads):
         for k, (name, rs) in enumerate(groups.items()):
-            series = [{h["epoch"]: h["val"].get(f"ar1_{head}") for h in r.history if h["val"].get(f"ar1_{head}") is not None} for r in rs]
+            series = [
+                {h["epoch"]: h["val"].get(f"ar1_{head}") for h in r.history if h["val"].get(f"ar1_{head}") is not None}
+                for r in rs
+            ]
             epochs = sorted(set.intersection(*(set(s) for s in series)))
             if not epochs:
                 continue
             mean = [float(np.mean([s[e] for s in series])) for e in epochs]
             test = [r.results[head]["ar1"] for r in rs if r.results.get(head)]
-            ax.plot(np.array(epochs) + 1, mean, marker=".", ms=3, lw=1.2, color=colours[k % len(colours)],
-                    ls="-" if k < len(colours) else "--", label=f"{name} (test {np.mean(test):.1f})" if test else name)
+            ax.plot(
+                np.array(epochs) + 1,
+                mean,
+                marker=".",
+                ms=3,
+                lw=1.2,
+                color=colours[k % len(colours)],
+                ls="-" if k < len(colours) else "--",
+                label=f"{name} (test {np.mean(test):.1f})" if test else name,
+            )
         tuning = baselines[head].results["baseline"].get("tuning") if head in baselines else None
         if tuning:
             b = baselines[head]
             val = max(t["val_ar1"] for t in tuning)
-            ax.axhline(val, color="black", ls="--", lw=1,
-                       label=f"training-free {b.results['baseline']['name']} (val {val:.1f}, test {b.results[head]['ar1']:.1f})")
+            ax.axhline(
+                val,
+                color="black",
+                ls="--",
+                lw=1,
+                label=f"training-free {b.results['baseline']['name']} "
+                f"(val {val:.1f}, test {b.results[head]['ar1']:.1f})",
+            )
         ax.set_title(f"{title}: validation AR@1 per epoch")
         ax.set_xlabel("epoch")
         ax.set_ylabel("AR@1 (%)")
@@ -157,8 +196,7 @@ def optuna_scatter(runs: list[Run], floor: Run | None = None) -> Figure:
     import matplotlib.pyplot as plt
     from scipy import stats
 
-    pts = [(v, t, float(r.config.loss.alpha), float(r.config.loss.beta))
-           for r in runs for v, t in trial_points([r])]
+    pts = [(v, t, float(r.config.loss.alpha), float(r.config.loss.beta)) for r in runs for v, t in trial_points([r])]
     if len(pts) < 2:
         raise ValueError(f"an Optuna scatter needs at least 2 trials with a validation and a test AR@1, got {len(pts)}")
     val, test = np.array([p[0] for p in pts]), np.array([p[1] for p in pts])
@@ -168,8 +206,13 @@ def optuna_scatter(runs: list[Run], floor: Run | None = None) -> Figure:
     for v, t, a, b in pts:
         ax.annotate(f"α {a:.2f}, β {b:.2f}", (v, t), fontsize=6, xytext=(3, 3), textcoords="offset points")
     if floor is not None:
-        ax.axhline(floor.results["fused"]["ar1"], color="black", ls="--", lw=1,
-                   label=f"training-free {floor.results['baseline']['name']} (test {floor.results['fused']['ar1']:.1f})")
+        ax.axhline(
+            floor.results["fused"]["ar1"],
+            color="black",
+            ls="--",
+            lw=1,
+            label=f"training-free {floor.results['baseline']['name']} (test {floor.results['fused']['ar1']:.1f})",
+        )
         ax.legend(fontsize=7, loc="lower right")
     ax.set_xlabel("objective: best validation AR@1 (fused)")
     ax.set_ylabel("test AR@1 (fused)")
@@ -198,7 +241,9 @@ def write_plots(runs: list[Run], folder: Path) -> list[Path]:
     folder.mkdir(parents=True, exist_ok=True)
     written = []
     for dataset, rs in sorted(curves.items()):
-        fig = learning_curves(rs, best_baselines([b for b in baselines if b.results.get("dataset") == dataset]), run_label)
+        fig = learning_curves(
+            rs, best_baselines([b for b in baselines if b.results.get("dataset") == dataset]), run_label
+        )
         path = folder / f"learning_curves_{dataset}.png"
         atomic_write(path, lambda f, fig=fig: fig.savefig(f, format="png", dpi=110))
         plt.close(fig)

@@ -88,7 +88,8 @@ class Choice:
                 f"step 3: the chosen weights {loss_weights_label(self.weights)} are a comparison arm already "
                 f"(trained by another converged table): nothing more to train"
             )
-        return f"step 3: train {loss_weights_label(self.weights)} at preset=converged_round2, seeds 1–5 ({TRAIN_TABLE})"
+        weights = loss_weights_label(self.weights)
+        return f"step 3: train {weights} at preset=converged_round2, seeds 1–5 ({TRAIN_TABLE})"
 
     def text(self) -> str:
         return "; ".join((self.diagnosis, self.tuning, self.training))

@@ -39,9 +39,17 @@ def projector_metadata(layout: EvalLayout, retrievals: Retrievals | None, elemen
         north, east = layout.position[e]
         query = bool(layout.is_query[e])
         top1 = (f"{share[e]:.2f}" if e in share else "-") if query else "database"
-        rows.append([str(int(layout.run[e])), "query" if query else "database",
-                     f"{int(np.floor(north / PLACE_M))}:{int(np.floor(east / PLACE_M))}",
-                     f"{north:.1f}", f"{east:.1f}", top1, layout.rel_path[e] or "-"])
+        rows.append(
+            [
+                str(int(layout.run[e])),
+                "query" if query else "database",
+                f"{int(np.floor(north / PLACE_M))}:{int(np.floor(east / PLACE_M))}",
+                f"{north:.1f}",
+                f"{east:.1f}",
+                top1,
+                layout.rel_path[e] or "-",
+            ]
+        )
     return rows
 
 

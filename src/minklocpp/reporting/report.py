@@ -32,9 +32,24 @@ from minklocpp.reporting.comparisons import ar1_summary, comparison_cell
 from minklocpp.reporting.plans import PLATEAU_POINTS, Plan, find_plans, plateau_gain
 from minklocpp.reporting.procedure import TRAIN_TABLE, TUNE_TABLE, Choice, check_procedure_plan, procedure_choice
 from minklocpp.reporting.rows import (  # noqa: F401  (re-exported: the claims and notebooks read them here)
-    CONVERGED, MODALITY_LABEL, POOLING_LABEL, RECIPE_ROWS, V2_BACKBONE_PLANES, _fusion, _pooling, by_loss_weights, by_recipe,
-    dropout_label, loss_weights, loss_weights_label, matches_published_v2, modality_dropout, recipe_label, row_of,
-    uses_v2_backbone, uses_v2_recipe,
+    CONVERGED,
+    MODALITY_LABEL,
+    POOLING_LABEL,
+    RECIPE_ROWS,
+    V2_BACKBONE_PLANES,
+    _fusion,
+    _pooling,
+    by_loss_weights,
+    by_recipe,
+    dropout_label,
+    loss_weights,
+    loss_weights_label,
+    matches_published_v2,
+    modality_dropout,
+    recipe_label,
+    row_of,
+    uses_v2_backbone,
+    uses_v2_recipe,
 )
 from minklocpp.reporting.runs import Run, find_runs
 from minklocpp.reporting.statistics import format_p
@@ -45,9 +60,11 @@ from minklocpp.run_dir import RunDir
 PAPER_LOSS_WEIGHTS = (0.5, 0.0)
 PAPER_POOLING = "GeM"
 PAPER_AGGREGATION = ("Concatenation", "-")
-PAIRED_NOTE = ("differences in AR@1 points with the 95 % t-interval over seeds (seeds × places, docs/statistics.md), "
-               "its p-value and in how many seeds the difference has the mean's sign; better / worse when the interval "
-               "excludes 0, each comparison on its own (the claims table corrects a table's claims for multiplicity).")
+PAIRED_NOTE = (
+    "differences in AR@1 points with the 95 % t-interval over seeds (seeds × places, docs/statistics.md), "
+    "its p-value and in how many seeds the difference has the mean's sign; better / worse when the interval "
+    "excludes 0, each comparison on its own (the claims table corrects a table's claims for multiplicity)."
+)
 
 DOMINATING_LABEL = {"image": "RGB", "cloud": "PC"}
 
@@ -78,8 +95,10 @@ def table_loss_weights(runs: list[Run]) -> str:
     groups = by_loss_weights(runs)
 
     def act(rs: list[Run], split: str, head: str) -> list[float | None]:
-        return [100 * d["final"][split].get(head) if d and d["final"][split].get(head) is not None else None
-                for d in (r.diagnostics for r in rs)]
+        return [
+            100 * d["final"][split].get(head) if d and d["final"][split].get(head) is not None else None
+            for d in (r.diagnostics for r in rs)
+        ]
 
     def diff(rs: list[Run], split: str) -> list[float | None]:
         out = []
@@ -94,17 +113,50 @@ def table_loss_weights(runs: list[Run]) -> str:
     ref = groups.get(PAPER_LOSS_WEIGHTS)
     rows = []
     for (a, b), rs in sorted(groups.items()):
-        vs = "reference" if (a, b) == PAPER_LOSS_WEIGHTS else comparison_cell(rs, "fused", ref, "fused") if ref else "—"
-        rows.append([f"{a:g}", f"{b:g}", mean_std(act(rs, "train", "cloud")), mean_std(act(rs, "train", "image")), mean_std(diff(rs, "train")),
-                     mean_std(act(rs, "val", "cloud")), mean_std(act(rs, "val", "image")), mean_std(diff(rs, "val")),
-                     str(ar1_summary(rs, "fused")), vs, mean_std(head_ar1(rs, "cloud")), mean_std(head_ar1(rs, "image")),
-                     verdicts(rs), str(len(rs))])
-    header = ["α", "β", "train D_PC", "train D_RGB", "train RGB−PC", "val D_PC", "val D_RGB", "val RGB−PC",
-              "AR@1", "vs α = 0.5, β = 0", "AR@1 D_PC", "AR@1 D_RGB", "dominating", "runs"]
-    note = ("Active triplets: % of the mined triplets with non-zero loss at the end of training (last epoch). "
-            "AR@1: the fused descriptor, mean ± std [95 % CI]; " + PAIRED_NOTE + " AR@1 D_PC / D_RGB: the unimodal "
-            "descriptors of the same models. dominating: the diagnostics' verdict (RGB = image, PC = cloud) and in "
-            "how many of the runs.")
+        if (a, b) == PAPER_LOSS_WEIGHTS:
+            vs = "reference"
+        else:
+            vs = comparison_cell(rs, "fused", ref, "fused") if ref else "—"
+        rows.append(
+            [
+                f"{a:g}",
+                f"{b:g}",
+                mean_std(act(rs, "train", "cloud")),
+                mean_std(act(rs, "train", "image")),
+                mean_std(diff(rs, "train")),
+                mean_std(act(rs, "val", "cloud")),
+                mean_std(act(rs, "val", "image")),
+                mean_std(diff(rs, "val")),
+                str(ar1_summary(rs, "fused")),
+                vs,
+                mean_std(head_ar1(rs, "cloud")),
+                mean_std(head_ar1(rs, "image")),
+                verdicts(rs),
+                str(len(rs)),
+            ]
+        )
+    header = [
+        "α",
+        "β",
+        "train D_PC",
+        "train D_RGB",
+        "train RGB−PC",
+        "val D_PC",
+        "val D_RGB",
+        "val RGB−PC",
+        "AR@1",
+        "vs α = 0.5, β = 0",
+        "AR@1 D_PC",
+        "AR@1 D_RGB",
+        "dominating",
+        "runs",
+    ]
+    note = (
+        "Active triplets: % of the mined triplets with non-zero loss at the end of training (last epoch). "
+        "AR@1: the fused descriptor, mean ± std [95 % CI]; " + PAIRED_NOTE + " AR@1 D_PC / D_RGB: the unimodal "
+        "descriptors of the same models. dominating: the diagnostics' verdict (RGB = image, PC = cloud) and in "
+        "how many of the runs."
+    )
     return _md(header, rows) + "\n\n" + note + "\n\n" + table_active_counts(runs)
 
 
@@ -159,12 +211,14 @@ def table_active_counts(runs: list[Run]) -> str:
     for split in ("train", "val"):
         header += [f"{split} {n}" for _, n in COUNT_HEADS] + [f"{split} RGB−PC"]
     header.append("runs")
-    note = ("Active triplets as the paper's Tab. III counts them: the number of mined triplets with non-zero loss per "
-            "batch, the mean over the last epoch's batches (the authors' logged epoch mean), mean ± std over seeds, "
-            "of the triplets mined per batch (one per anchor: the batch size), and the active fraction; RGB−PC: the "
-            "difference of the counts. The paper's batches end at 160 elements (train) and 160 (val), these at the "
-            "batch each run reached, so counts compare between rows of one table; fractions compare across tables. "
-            "Per epoch: each run's diagnostics.json (`epochs`) and the figure of `src/report.py --figures`.")
+    note = (
+        "Active triplets as the paper's Tab. III counts them: the number of mined triplets with non-zero loss per "
+        "batch, the mean over the last epoch's batches (the authors' logged epoch mean), mean ± std over seeds, "
+        "of the triplets mined per batch (one per anchor: the batch size), and the active fraction; RGB−PC: the "
+        "difference of the counts. The paper's batches end at 160 elements (train) and 160 (val), these at the "
+        "batch each run reached, so counts compare between rows of one table; fractions compare across tables. "
+        "Per epoch: each run's diagnostics.json (`epochs`) and the figure of `src/report.py --figures`."
+    )
     return "Active triplets per batch (the paper's counts), every head:\n\n" + _md(header, rows) + "\n\n" + note
 
 
@@ -189,12 +243,33 @@ def table_modality(runs: list[Run], baselines: list[Run] | None = None) -> str:
     for m, head in (("image", "image"), ("cloud", "cloud"), ("multimodal", "fused")):
         if m not in groups:
             continue
-        vs = "reference" if m == "multimodal" else f"RGB + 3D − this: {comparison_cell(ref, 'fused', groups[m], head)}" if ref else "—"
-        rows.append([MODALITY_LABEL.get(m, m), mean_std(_primary(r)["ar1p"] for r in groups[m]), str(ar1_summary(groups[m], head)), vs, str(len(groups[m]))])
+        vs = (
+            "reference"
+            if m == "multimodal"
+            else f"RGB + 3D − this: {comparison_cell(ref, 'fused', groups[m], head)}"
+            if ref
+            else "—"
+        )
+        rows.append(
+            [
+                MODALITY_LABEL.get(m, m),
+                mean_std(_primary(r)["ar1p"] for r in groups[m]),
+                str(ar1_summary(groups[m], head)),
+                vs,
+                str(len(groups[m])),
+            ]
+        )
         if head in best:
             b = best[head]
-            rows.append([f"{MODALITY_LABEL.get(m, m)}, training-free ({baseline_name(b)})", f"{b.results[head]['ar1p']:.1f}", f"{b.results[head]['ar1']:.1f}",
-                         f"learned − this: {comparison_cell(groups[m], head, b, head)}", "—"])
+            rows.append(
+                [
+                    f"{MODALITY_LABEL.get(m, m)}, training-free ({baseline_name(b)})",
+                    f"{b.results[head]['ar1p']:.1f}",
+                    f"{b.results[head]['ar1']:.1f}",
+                    f"learned − this: {comparison_cell(groups[m], head, b, head)}",
+                    "—",
+                ]
+            )
     note = "AR@1: mean ± std [95 % CI] over the runs; paired comparisons: " + PAIRED_NOTE
     return _md(["Modality", "AR@1%", "AR@1", "paired comparison", "runs"], rows) + "\n\n" + note
 
@@ -208,8 +283,13 @@ def table_pooling(runs: list[Run]) -> str:
     modalities = [m for m in ("image", "cloud") if any(k[0] == m for k in cells)]
     rows = [[MODALITY_LABEL[m]] + [str(ar1_summary(cells.get((m, c), []), m)) for c in cols] for m in modalities]
     versus = [[MODALITY_LABEL[m]] + [_versus(cells, (m, c), (m, PAPER_POOLING), m) for c in cols] for m in modalities]
-    return (_md([""] + cols, rows) + f"\n\nPaired against {PAPER_POOLING} (the paper's choice), AR@1 points: " + PAIRED_NOTE
-            + "\n\n" + _md([""] + cols, versus))
+    return (
+        _md([""] + cols, rows)
+        + f"\n\nPaired against {PAPER_POOLING} (the paper's choice), AR@1 points: "
+        + PAIRED_NOTE
+        + "\n\n"
+        + _md([""] + cols, versus)
+    )
 
 
 def table_aggregation(runs: list[Run]) -> str:
@@ -221,8 +301,13 @@ def table_aggregation(runs: list[Run]) -> str:
     kinds = [k for k in ("Concatenation", "Addition") if any(x[0] == k for x in cells)]
     rows = [[k] + [str(ar1_summary(cells.get((k, c), []), "fused")) for c in cols] for k in kinds]
     versus = [[k] + [_versus(cells, (k, c), PAPER_AGGREGATION, "fused") for c in cols] for k in kinds]
-    return (_md([""] + cols, rows) + "\n\nPaired against plain concatenation (the paper's choice), AR@1 points: " + PAIRED_NOTE
-            + "\n\n" + _md([""] + cols, versus))
+    return (
+        _md([""] + cols, rows)
+        + "\n\nPaired against plain concatenation (the paper's choice), AR@1 points: "
+        + PAIRED_NOTE
+        + "\n\n"
+        + _md([""] + cols, versus)
+    )
 
 
 def _versus(cells: dict, key: tuple[str, str], ref_key: tuple[str, str], head: str) -> str:
@@ -238,44 +323,67 @@ def _versus(cells: dict, key: tuple[str, str], ref_key: tuple[str, str], head: s
 
 def trial_points(runs: list[Run]) -> list[tuple[float, float]]:
     """(objective: best validation AR@1, test AR@1) of the fused descriptor, for the trials that have both."""
-    return [(float(r.results["val_ar1_best"]), float(r.results["fused"]["ar1"])) for r in runs
-            if r.results.get("val_ar1_best") is not None and (r.results.get("fused") or {}).get("ar1") is not None]
+    return [
+        (float(r.results["val_ar1_best"]), float(r.results["fused"]["ar1"]))
+        for r in runs
+        if r.results.get("val_ar1_best") is not None and (r.results.get("fused") or {}).get("ar1") is not None
+    ]
 
 
 def spearman_permutation(x: list[float], y: list[float], n_resamples: int = 20000) -> tuple[float, float]:
     """(Spearman rho, two-sided permutation p) of paired values: exact over all n! pairings when n! <= n_resamples,
     else a Monte-Carlo permutation test with a fixed seed (p >= 1 / (n_resamples + 1)). scipy's default p for
     Spearman is a t approximation that gives p ~ 1e-24 for a perfect order of 5 trials; the exact p is 2 / 120."""
+
     def rho(a: np.ndarray, b: np.ndarray, axis: int = -1) -> np.ndarray:
         ra, rb = stats.rankdata(a, axis=axis), stats.rankdata(b, axis=axis)
         ra, rb = ra - ra.mean(axis=axis, keepdims=True), rb - rb.mean(axis=axis, keepdims=True)
         with np.errstate(invalid="ignore", divide="ignore"):
-            return (ra * rb).sum(axis=axis) / np.sqrt((ra ** 2).sum(axis=axis) * (rb ** 2).sum(axis=axis))
+            return (ra * rb).sum(axis=axis) / np.sqrt((ra**2).sum(axis=axis) * (rb**2).sum(axis=axis))
 
     xa, ya = np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64)
     observed = float(rho(xa, ya))
     if math.isnan(observed):
         return math.nan, math.nan
     # one sample permuted against the other fixed: n! pairings (two samples would give (n!)^2, all alike)
-    res = stats.permutation_test((xa,), lambda a, axis=-1: rho(a, np.broadcast_to(ya, a.shape), axis),
-                                 permutation_type="pairings", vectorized=True, n_resamples=n_resamples,
-                                 alternative="two-sided", random_state=0)
+    res = stats.permutation_test(
+        (xa,),
+        lambda a, axis=-1: rho(a, np.broadcast_to(ya, a.shape), axis),
+        permutation_type="pairings",
+        vectorized=True,
+        n_resamples=n_resamples,
+        alternative="two-sided",
+        random_state=0,
+    )
     return observed, float(res.pvalue)
 
 
 def table_optuna(runs: list[Run]) -> str:
     """Trials of an Optuna study over (alpha, beta): best validation AR@1 (the objective) and test AR@1."""
-    rows = sorted(([f"{float(r.config.loss.alpha):.3f}", f"{float(r.config.loss.beta):.3f}",
-                    f"{r.results.get('val_ar1_best') or float('nan'):.1f}", f"{r.results['fused']['ar1']:.1f}", f"{r.results['fused']['ar1p']:.1f}"]
-                   for r in runs), key=lambda row: -float(row[2]) if row[2] != "nan" else 0.0)
+    rows = sorted(
+        (
+            [
+                f"{float(r.config.loss.alpha):.3f}",
+                f"{float(r.config.loss.beta):.3f}",
+                f"{r.results.get('val_ar1_best') or float('nan'):.1f}",
+                f"{r.results['fused']['ar1']:.1f}",
+                f"{r.results['fused']['ar1p']:.1f}",
+            ]
+            for r in runs
+        ),
+        key=lambda row: -float(row[2]) if row[2] != "nan" else 0.0,
+    )
     best = rows[0] if rows else None
     head = f"{len(runs)} trials; best: α = {best[0]}, β = {best[1]} (validation AR@1 {best[2]})" if best else ""
     pairs = trial_points(runs)
     if len(pairs) >= 3:
         rho, p = spearman_permutation([v for v, _ in pairs], [t for _, t in pairs])
-        head += (f"; rank correlation of the objective with test AR@1: Spearman ρ = {rho:.2f} (permutation {format_p(p)}, "
-                 f"{len(pairs)} trials)"
-                 if not math.isnan(rho) else "; rank correlation undefined (constant objective or test AR@1)")
+        head += (
+            f"; rank correlation of the objective with test AR@1: Spearman ρ = {rho:.2f} (permutation {format_p(p)}, "
+            f"{len(pairs)} trials)"
+            if not math.isnan(rho)
+            else "; rank correlation undefined (constant objective or test AR@1)"
+        )
     head += "\n\n" if head else ""
     return head + _md(["α", "β", "val AR@1 (objective)", "test AR@1", "test AR@1%"], rows)
 
@@ -293,22 +401,44 @@ def table_recipes(runs: list[Run], baselines: list[Run] | None = None) -> str:
         if not rs:
             continue
         head = head_of[modality]
-        cells = [f"− {labels[k]}: {comparison_cell(rs, head, groups[k], head_of[k[0]])}" for k in against if groups.get(k)]
-        rows.append([label, _recipes_of(rs), mean_std(_primary(r)["ar1p"] for r in rs), str(ar1_summary(rs, head)),
-                     "; ".join(cells) or "—", str(len(rs))])
+        cells = [
+            f"− {labels[k]}: {comparison_cell(rs, head, groups[k], head_of[k[0]])}" for k in against if groups.get(k)
+        ]
+        rows.append(
+            [
+                label,
+                _recipes_of(rs),
+                mean_std(_primary(r)["ar1p"] for r in rs),
+                str(ar1_summary(rs, head)),
+                "; ".join(cells) or "—",
+                str(len(rs)),
+            ]
+        )
     best = best_baselines(baselines or [])
     for head in ("cloud", "fused"):
         if head in best:
             b = best[head]
-            rows.append([f"training-free {head} ({baseline_name(b)})", "—", f"{b.results[head]['ar1p']:.1f}",
-                         f"{b.results[head]['ar1']:.1f}", "—", "—"])
-    note = ("AR@1: the model's own descriptor (fused for the multimodal models), mean ± std [95 % CI] over the runs; paired "
-            "comparisons: this model minus the named one, " + PAIRED_NOTE + " The v2 backbone: the wider ECA-FPN; the v2 "
-            "training: truncated Smooth-AP on fixed batches (docs/minkloc3dv2.md). recipe: the batch (growing on "
-            "active triplets to its limit, or fixed; the staged backward's chunks), the elements of one place per "
-            "group of the sampler (pairs: 2), the learning rate and whether the descriptors are L2-normalised (unit) "
-            "or raw. None of these rows is the published MinkLoc3Dv2 recipe (batch 2048 at LR 1e-3): Oxford's "
-            "numbers are shown beside the rows that follow it (the table of `recipes_v2_converged`).")
+            rows.append(
+                [
+                    f"training-free {head} ({baseline_name(b)})",
+                    "—",
+                    f"{b.results[head]['ar1p']:.1f}",
+                    f"{b.results[head]['ar1']:.1f}",
+                    "—",
+                    "—",
+                ]
+            )
+    note = (
+        "AR@1: the model's own descriptor (fused for the multimodal models), mean ± std [95 % CI] over the runs; "
+        "paired comparisons: this model minus the named one, "
+        + PAIRED_NOTE
+        + " The v2 backbone: the wider ECA-FPN; the v2 "
+        "training: truncated Smooth-AP on fixed batches (docs/minkloc3dv2.md). recipe: the batch (growing on "
+        "active triplets to its limit, or fixed; the staged backward's chunks), the elements of one place per "
+        "group of the sampler (pairs: 2), the learning rate and whether the descriptors are L2-normalised (unit) "
+        "or raw. None of these rows is the published MinkLoc3Dv2 recipe (batch 2048 at LR 1e-3): Oxford's "
+        "numbers are shown beside the rows that follow it (the table of `recipes_v2_converged`)."
+    )
     return _md(["model", "recipe", "AR@1%", "AR@1", "paired comparison", "runs"], rows) + "\n\n" + note
 
 
@@ -346,31 +476,63 @@ def table_recipes_v2(runs: list[Run], baselines: list[Run] | None = None) -> str
             same_model = published and not o_pub and o_mod == modality
             fusion = published and o_pub and modality == "multimodal" and o_mod == "cloud"
             if same_model or fusion:
-                against.append(f"− {other.split(' (')[0]}: {comparison_cell(rs, head, by_row[other], head_of[o_mod])}")
+                cell = comparison_cell(rs, head, by_row[other], head_of[o_mod])
+                against.append(f"− {other.split(' (')[0]}: {cell}")
         name = label.split(" (")[0]
-        oxford = (f"{OXFORD_PUBLISHED[name]}, MinkLoc3D {OXFORD_PUBLISHED['MinkLoc3D']} (published: batch 2048, raw "
-                  "descriptors, 400 epochs)" if published and name in OXFORD_PUBLISHED else "—")
+        oxford = (
+            f"{OXFORD_PUBLISHED[name]}, MinkLoc3D {OXFORD_PUBLISHED['MinkLoc3D']} (published: batch 2048, raw "
+            "descriptors, 400 epochs)"
+            if published and name in OXFORD_PUBLISHED
+            else "—"
+        )
         plateau = mean_std(plateau_gain(r.history) for r in rs if r.history)
-        rows.append([label, mean_std(_primary(r)["ar1p"] for r in rs), str(ar1_summary(rs, head)),
-                     "; ".join(against) or "—", plateau, oxford, str(len(rs))])
+        rows.append(
+            [
+                label,
+                mean_std(_primary(r)["ar1p"] for r in rs),
+                str(ar1_summary(rs, head)),
+                "; ".join(against) or "—",
+                plateau,
+                oxford,
+                str(len(rs)),
+            ]
+        )
     best = best_baselines(baselines or [])
     for head in ("cloud", "fused"):
         if head in best:
             b = best[head]
-            rows.append([f"training-free {head} ({baseline_name(b)})", f"{b.results[head]['ar1p']:.1f}",
-                         f"{b.results[head]['ar1']:.1f}", "—", "—", "—", "—"])
-    note = ("Each row: the model and its recipe (the batch, fixed or growing on active triplets, and the staged "
-            "backward's chunks; the elements of one place per sampler group; the learning rate; L2-normalised (unit) "
-            "or raw descriptors). AR@1: the model's own descriptor, mean ± std [95 % CI] over the runs; paired "
-            "comparisons: this row minus the named one, " + PAIRED_NOTE + " Oxford: the MinkLoc3Dv2 paper's AR@1, "
-            "shown only beside a row trained with the published recipe as far as this machine goes (the v2 loss and "
-            "backbone, a fixed batch of ≥ 128 through the staged backward, LR 1e-3, several positives per anchor, "
-            "unit descriptors), with MinkLoc3D's Oxford AR@1 on its own recipe; the published batch is 2048 with raw "
-            "descriptors, which do not learn on this benchmark (docs/minkloc3dv2.md). val gain, last 20 %: the best "
-            "validation AR@1 of the last 20 % of the epochs minus the best before them (history.json), mean ± std "
-            "over the runs: above 1 point a run had not reached its plateau.")
-    header = ["model (recipe)", "AR@1%", "AR@1", "paired comparison", "val gain, last 20 %", "Oxford AR@1 (published)",
-              "runs"]
+            rows.append(
+                [
+                    f"training-free {head} ({baseline_name(b)})",
+                    f"{b.results[head]['ar1p']:.1f}",
+                    f"{b.results[head]['ar1']:.1f}",
+                    "—",
+                    "—",
+                    "—",
+                    "—",
+                ]
+            )
+    note = (
+        "Each row: the model and its recipe (the batch, fixed or growing on active triplets, and the staged "
+        "backward's chunks; the elements of one place per sampler group; the learning rate; L2-normalised (unit) "
+        "or raw descriptors). AR@1: the model's own descriptor, mean ± std [95 % CI] over the runs; paired "
+        "comparisons: this row minus the named one, " + PAIRED_NOTE + " Oxford: the MinkLoc3Dv2 paper's AR@1, "
+        "shown only beside a row trained with the published recipe as far as this machine goes (the v2 loss and "
+        "backbone, a fixed batch of ≥ 128 through the staged backward, LR 1e-3, several positives per anchor, "
+        "unit descriptors), with MinkLoc3D's Oxford AR@1 on its own recipe; the published batch is 2048 with raw "
+        "descriptors, which do not learn on this benchmark (docs/minkloc3dv2.md). val gain, last 20 %: the best "
+        "validation AR@1 of the last 20 % of the epochs minus the best before them (history.json), mean ± std "
+        "over the runs: above 1 point a run had not reached its plateau."
+    )
+    header = [
+        "model (recipe)",
+        "AR@1%",
+        "AR@1",
+        "paired comparison",
+        "val gain, last 20 %",
+        "Oxford AR@1 (published)",
+        "runs",
+    ]
     return _md(header, rows) + "\n\n" + note
 
 
@@ -383,18 +545,28 @@ def table_dropout(runs: list[Run]) -> str:
     ref_label = f"no dropout, {loss_weights_label(PAPER_LOSS_WEIGHTS)}"
     ref = by_row.get(ref_label)
     rows = []
-    for label, rs in sorted(by_row.items(), key=lambda kv: (modality_dropout(kv[1][0]) is not None,
-                                                            loss_weights(kv[1][0]))):
+    for label, rs in sorted(
+        by_row.items(), key=lambda kv: (modality_dropout(kv[1][0]) is not None, loss_weights(kv[1][0]))
+    ):
         vs = "reference" if label == ref_label else comparison_cell(rs, "fused", ref, "fused") if ref else "—"
-        rows.append([label, str(ar1_summary(rs, "fused")), vs,
-                     mean_std(r.results["cloud"]["ar1"] if r.results.get("cloud") else None for r in rs),
-                     mean_std(r.results["image"]["ar1"] if r.results.get("image") else None for r in rs),
-                     verdicts(rs), str(len(rs))])
-    note = ("Modality dropout (MinkLoc++v2's remedy for a dominating modality, `model.modality_dropout`): in training, "
-            "each sample loses one modality from the fused descriptor with the given probability. AR@1: the fused "
-            "descriptor, mean ± std [95 % CI]; paired against the multi-head loss without dropout (the paper's "
-            "α = 0.5, β = 0), " + PAIRED_NOTE + " AR@1 D_PC / D_RGB: each branch's own descriptor of the same models. "
-            "dominating: the diagnostics' verdict and in how many runs.")
+        rows.append(
+            [
+                label,
+                str(ar1_summary(rs, "fused")),
+                vs,
+                mean_std(r.results["cloud"]["ar1"] if r.results.get("cloud") else None for r in rs),
+                mean_std(r.results["image"]["ar1"] if r.results.get("image") else None for r in rs),
+                verdicts(rs),
+                str(len(rs)),
+            ]
+        )
+    note = (
+        "Modality dropout (MinkLoc++v2's remedy for a dominating modality, `model.modality_dropout`): in training, "
+        "each sample loses one modality from the fused descriptor with the given probability. AR@1: the fused "
+        "descriptor, mean ± std [95 % CI]; paired against the multi-head loss without dropout (the paper's "
+        "α = 0.5, β = 0), " + PAIRED_NOTE + " AR@1 D_PC / D_RGB: each branch's own descriptor of the same models. "
+        "dominating: the diagnostics' verdict and in how many runs."
+    )
     header = ["row", "AR@1", "vs " + ref_label, "AR@1 D_PC", "AR@1 D_RGB", "dominating", "runs"]
     return _md(header, rows) + "\n\n" + note
 
@@ -405,13 +577,24 @@ def table_procedure_sweep(runs: list[Run]) -> str:
     rows = []
     for (a, b), rs in sorted(by_loss_weights(runs).items(), key=lambda kv: (kv[0][1] > 0, kv[0])):
         rs = sorted(rs, key=lambda r: int(r.seed))
-        rows.append([f"{a:g}", f"{b:g}", mean_std(r.results.get("val_ar1_best") for r in rs),
-                     ", ".join(f"{float(r.results['val_ar1_best']):.1f}"
-                               if r.results.get("val_ar1_best") is not None else "—" for r in rs),
-                     str(ar1_summary(rs, "fused")), str(len(rs))])
-    note = ("val AR@1: the best validation AR@1 of the fused descriptor over the epochs (`results.json` "
-            "val_ar1_best), mean ± std over seeds and per seed; the procedure chooses by it (docs/statistics.md). "
-            "test AR@1: shown, not used.")
+        rows.append(
+            [
+                f"{a:g}",
+                f"{b:g}",
+                mean_std(r.results.get("val_ar1_best") for r in rs),
+                ", ".join(
+                    f"{float(r.results['val_ar1_best']):.1f}" if r.results.get("val_ar1_best") is not None else "—"
+                    for r in rs
+                ),
+                str(ar1_summary(rs, "fused")),
+                str(len(rs)),
+            ]
+        )
+    note = (
+        "val AR@1: the best validation AR@1 of the fused descriptor over the epochs (`results.json` "
+        "val_ar1_best), mean ± std over seeds and per seed; the procedure chooses by it (docs/statistics.md). "
+        "test AR@1: shown, not used."
+    )
     return _md(["α", "β", "val AR@1 (objective)", "per seed", "test AR@1", "runs"], rows) + "\n\n" + note
 
 
@@ -431,6 +614,7 @@ def table_learning(runs: list[Run]) -> str:
         groups[run_label(r)].append(r)
     rows = []
     for label, rs in groups.items():
+
         def head(name: str) -> str:
             return mean_std(r.results[name]["ar1"] if r.results.get(name) else None for r in rs)
 
@@ -438,12 +622,37 @@ def table_learning(runs: list[Run]) -> str:
         best_epoch = [int(np.argmax([h["val"].get("ar1", -1) for h in H])) for H in hist]
         minutes = [sum(h.get("seconds") or 0 for h in H) / 60 for H in hist]
         changes = str((rs[0].config.get("lever") or {}).get("changes", ""))
-        rows.append([label, changes, head("fused"), head("cloud"), head("image"),
-                     mean_std(r.results.get("val_ar1_best") for r in rs), mean_std(best_epoch),
-                     mean_std(plateau_gain(H) for H in hist), mean_std(H[-1].get("batch_size") for H in hist),
-                     mean_std(minutes), str(len(rs))])
-    return _md(["lever", "change", "test AR@1 fused", "cloud", "image", "best val AR@1", "at epoch", "val gain, last 20 %",
-                "last batch", "train min", "runs"], rows)
+        rows.append(
+            [
+                label,
+                changes,
+                head("fused"),
+                head("cloud"),
+                head("image"),
+                mean_std(r.results.get("val_ar1_best") for r in rs),
+                mean_std(best_epoch),
+                mean_std(plateau_gain(H) for H in hist),
+                mean_std(H[-1].get("batch_size") for H in hist),
+                mean_std(minutes),
+                str(len(rs)),
+            ]
+        )
+    return _md(
+        [
+            "lever",
+            "change",
+            "test AR@1 fused",
+            "cloud",
+            "image",
+            "best val AR@1",
+            "at epoch",
+            "val gain, last 20 %",
+            "last batch",
+            "train min",
+            "runs",
+        ],
+        rows,
+    )
 
 
 def table_runs(runs: list[Run]) -> str:
@@ -473,7 +682,10 @@ TABLES: dict[str, tuple[str, Callable[[list[Run]], str]]] = {
     "modality_converged": ("Modalities (paper Tab. IV), converged", table_modality),
     "loss_weights_converged": ("Loss weights and active triplets (paper Tab. III), converged", table_loss_weights),
     # the MinkLoc3Dv2 recipe as published, as far as 2 CPU cores go (docs/results/recipes_v2_converged/plan.yaml)
-    "recipes_v2_converged": ("The MinkLoc3Dv2 recipe as published (batch ≥ 128, LR 1e-3), converged", table_recipes_v2),
+    "recipes_v2_converged": (
+        "The MinkLoc3Dv2 recipe as published (batch ≥ 128, LR 1e-3), converged",
+        table_recipes_v2,
+    ),
     # modality dropout against the multi-head loss (docs/results/dropout_converged/plan.yaml)
     "dropout_converged": ("Modality dropout and the multi-head loss, converged", table_dropout),
     # the paper's procedure (Sec. III-B): step 2's tuning grid, step 3's converged runs (reporting.procedure)
@@ -519,16 +731,28 @@ def table_baselines(baselines: list[Run]) -> str:
     best = {id(b) for b in best_baselines(baselines).values()}
     rows = []
     heads = [*BRANCHES, FUSED]  # the floors of the branches first
-    for b in sorted(baselines, key=lambda b: (heads.index(b.results["primary"]) if b.results["primary"] in heads else 3,
-                                              -b.results[b.results["primary"]]["ar1"])):
+    for b in sorted(
+        baselines,
+        key=lambda b: (
+            heads.index(b.results["primary"]) if b.results["primary"] in heads else 3,
+            -b.results[b.results["primary"]]["ar1"],
+        ),
+    ):
         head = b.results["primary"]
         info = b.results["baseline"]
         params = ", ".join(f"{k} {v}" for k, v in info["params"].items() if not isinstance(v, dict))
         parts = "; ".join(f"{k}: {v['name']}" for k, v in info["params"].items() if isinstance(v, dict))
         tuned = f" (best of {len(info['tuning'])} on val)" if info.get("tuning") else ""
         mark = " (best)" if id(b) in best else ""
-        rows.append([f"{info['name']}{mark}", head, f"{b.results[head]['ar1']:.1f}", f"{b.results[head]['ar1p']:.1f}",
-                     "; ".join(x for x in (parts, params) if x) + tuned])
+        rows.append(
+            [
+                f"{info['name']}{mark}",
+                head,
+                f"{b.results[head]['ar1']:.1f}",
+                f"{b.results[head]['ar1p']:.1f}",
+                "; ".join(x for x in (parts, params) if x) + tuned,
+            ]
+        )
     return _md(["training-free baseline", "descriptor", "AR@1", "AR@1%", "parameters"], rows)
 
 
@@ -561,8 +785,14 @@ VARIED_BY = {  # what each table varies: left out when comparing the setups of t
     # only one loss has are left out by same_setup anyway), its cloud backbone, its batches and their staged
     # backward, and unit descriptors
     "recipes": (
-        "loss._target_", "model.cloud.backbone", "data.loader.batch_size", "data.loader.val_batch_size",
-        "module.batch_split_size", "model.normalize_descriptors", "model.cloud.normalize", "model.image.normalize",
+        "loss._target_",
+        "model.cloud.backbone",
+        "data.loader.batch_size",
+        "data.loader.val_batch_size",
+        "module.batch_split_size",
+        "model.normalize_descriptors",
+        "model.cloud.normalize",
+        "model.image.normalize",
     ),
 }
 # the test set's construction, whose layout in the config moved between versions of the suite: two runs are
@@ -635,12 +865,24 @@ def shared_rows(tables: Mapping[str, list[Run]]) -> dict[str, list[Run]]:
         return out
     lw = out.get("loss_weights")
     if lw and PAPER_LOSS_WEIGHTS not in by_loss_weights(lw):
-        out["loss_weights"] = lw + _borrow(lw, [r for r in mod if r.config.modality.name == "multimodal"
-                                                and (float(r.config.loss.alpha), float(r.config.loss.beta)) == PAPER_LOSS_WEIGHTS], "loss_weights")
+        out["loss_weights"] = lw + _borrow(
+            lw,
+            [
+                r
+                for r in mod
+                if r.config.modality.name == "multimodal"
+                and (float(r.config.loss.alpha), float(r.config.loss.beta)) == PAPER_LOSS_WEIGHTS
+            ],
+            "loss_weights",
+        )
     rec = out.get("recipes")
     v1 = [r for r in rec or [] if not uses_v2_recipe(r) and not uses_v2_backbone(r)]
     if rec and not v1:
-        donors = [r for r in mod if r.config.modality.name in ("cloud", "multimodal") and not uses_v2_recipe(r) and not uses_v2_backbone(r)]
+        donors = [
+            r
+            for r in mod
+            if r.config.modality.name in ("cloud", "multimodal") and not uses_v2_recipe(r) and not uses_v2_backbone(r)
+        ]
         out["recipes"] = rec + _borrow(rec, donors, "recipes")
     pool = out.get("pooling")
     for modality in ("cloud", "image"):
@@ -648,10 +890,16 @@ def shared_rows(tables: Mapping[str, list[Run]]) -> dict[str, list[Run]]:
             break
         rows = [r for r in pool if r.config.modality.name == modality]
         if rows and not any(_pooling(r) == PAPER_POOLING for r in rows):
-            out["pooling"] = out["pooling"] + _borrow(rows, [r for r in mod if r.config.modality.name == modality and _pooling(r) == PAPER_POOLING], "pooling")
+            out["pooling"] = out["pooling"] + _borrow(
+                rows, [r for r in mod if r.config.modality.name == modality and _pooling(r) == PAPER_POOLING], "pooling"
+            )
     agg = out.get("aggregation")
     if agg and PAPER_AGGREGATION not in {_fusion(r) for r in agg}:
-        out["aggregation"] = agg + _borrow(agg, [r for r in mod if r.config.modality.name == "multimodal" and _fusion(r) == PAPER_AGGREGATION], "aggregation")
+        out["aggregation"] = agg + _borrow(
+            agg,
+            [r for r in mod if r.config.modality.name == "multimodal" and _fusion(r) == PAPER_AGGREGATION],
+            "aggregation",
+        )
     return out
 
 
@@ -677,15 +925,22 @@ def with_sources(tables: Mapping[str, list[Run]], plans: Iterable[Plan]) -> dict
                 continue
             table, row = arm.source
             have = {r.path.resolve() for r in out.get(plan.table, [])}
-            donors = [r for r in out.get(table, []) if r.seed is not None and int(r.seed) in arm.seeds
-                      and r.path.resolve() not in have and row_of(table, r) == row]
+            donors = [
+                r
+                for r in out.get(table, [])
+                if r.seed is not None
+                and int(r.seed) in arm.seeds
+                and r.path.resolve() not in have
+                and row_of(table, r) == row
+            ]
             if donors:
                 out.setdefault(plan.table, []).extend(donors)
     return out
 
 
-def planned_tables(by_table: Mapping[tuple[str, str], list[Run]],
-                   plans: list[Plan]) -> dict[tuple[str, str], list[Run]]:
+def planned_tables(
+    by_table: Mapping[tuple[str, str], list[Run]], plans: list[Plan]
+) -> dict[tuple[str, str], list[Run]]:
     """(table, dataset) -> runs, with the rows shared between tables of one budget (`shared_rows_by_budget`) and the
     planned arms' runs from other tables (`with_sources`), per dataset."""
     out = dict(by_table)
@@ -709,8 +964,14 @@ def choice_of(tables: Mapping[tuple[str, str], list[Run]], plans: list[Plan]) ->
 
 def procedure_text(choice: Choice) -> str:
     """The procedure's three steps as far as they are decided: one line each."""
-    return ("The paper's procedure (Sec. III-B; the rule: docs/statistics.md):\n\n- " + choice.diagnosis + "\n- "
-            + choice.tuning + "\n- " + choice.training)
+    return (
+        "The paper's procedure (Sec. III-B; the rule: docs/statistics.md):\n\n- "
+        + choice.diagnosis
+        + "\n- "
+        + choice.tuning
+        + "\n- "
+        + choice.training
+    )
 
 
 def _exploratory_table(table: str, runs: list[Run]) -> str:
@@ -724,8 +985,6 @@ def _exploratory_table(table: str, runs: list[Run]) -> str:
         seeds = ", ".join(str(s) for s in sorted(int(r.seed) if r.seed is not None else 0 for r in rs))
         body.append([label, seeds, mean_std(r.results[head]["ar1"] if r.results.get(head) else None for r in rs)])
     return _md(["row", "seeds", "AR@1"], body)
-
-
 
 
 def plateau_line(table: str, runs: list[Run]) -> str:
@@ -743,8 +1002,10 @@ def plateau_line(table: str, runs: list[Run]) -> str:
         met = sum(g <= PLATEAU_POINTS for _, g in gains)
         each = ", ".join(f"seed {s}: {g:+.1f}" for s, g in sorted(gains))
         parts.append(f"{label} {met} of {len(gains)} ({each})")
-    return (f"Plateau (validation AR@1 of the last 20 % of the epochs at most {PLATEAU_POINTS:g} point above the best "
-            "before; a seed that misses it was still learning at the end of its budget): " + "; ".join(parts) + ".")
+    return (
+        f"Plateau (validation AR@1 of the last 20 % of the epochs at most {PLATEAU_POINTS:g} point above the best "
+        "before; a seed that misses it was still learning at the end of its budget): " + "; ".join(parts) + "."
+    )
 
 
 def report(runs: list[Run], plans: list[Plan] | None = None) -> str:
@@ -771,28 +1032,43 @@ def report(runs: list[Run], plans: list[Plan] | None = None) -> str:
         title = title.format(epochs=epochs_label(rs)) if "{epochs}" in title else title
         plan = plan_of.get((table, dataset))
         planned, exploratory = plan.split(rs) if plan else (rs, [])
-        queries = {res["num_queries"] for r in rs for k, res in r.results.items() if isinstance(res, dict) and "num_queries" in res}
+        queries = {
+            res["num_queries"]
+            for r in rs
+            for k, res in r.results.items()
+            if isinstance(res, dict) and "num_queries" in res
+        }
         floor = baselines_for(baselines, dataset, queries)
         body = fn(planned, floor) if fn in TABLES_WITH_FLOOR else fn(planned)
         if plan is not None and plan.preset.startswith("converged") and (line := plateau_line(table, planned)):
             body += "\n\n" + line
         if exploratory:
-            body += ("\n\nExploratory runs, beyond the plan (in no comparison above):\n\n"
-                     + _exploratory_table(table, exploratory))
+            body += "\n\nExploratory runs, beyond the plan (in no comparison above):\n\n" + _exploratory_table(
+                table, exploratory
+            )
         if procedure is not None and table in (TUNE_TABLE, TRAIN_TABLE):
             body += "\n\n" + procedure_text(procedure)
         if floor:
             body += "\n\nTraining-free baselines on the same test set:\n\n" + table_baselines(floor)
-        what = (f"{plan.budget}, {len(planned)} planned runs" + (f" (+{len(exploratory)} exploratory)" if exploratory else "")
-                + (f", {plan.progress}" if not plan.complete else "")) if plan else f"{len(rs)} runs"
+        what = (
+            (
+                f"{plan.budget}, {len(planned)} planned runs"
+                + (f" (+{len(exploratory)} exploratory)" if exploratory else "")
+                + (f", {plan.progress}" if not plan.complete else "")
+            )
+            if plan
+            else f"{len(rs)} runs"
+        )
         parts.append(f"### {title} — {dataset or 'unknown dataset'}, {what}\n\n{body}")
     for p in plans:
         if not by_table.get((p.table, p.dataset)):
             title = TABLES.get(p.table, (p.table, None))[0]
             if "{epochs}" in title:
                 title = title.format(epochs=f"{p.epochs} epochs" if p.epochs else "epochs per plan")
-            text = (f"### {title} — {p.dataset}, {p.budget}: planned, {p.progress}\n\n"
-                    f"The plan, its arms and their commands: `{Path(os.path.relpath(p.path))}`.")
+            text = (
+                f"### {title} — {p.dataset}, {p.budget}: planned, {p.progress}\n\n"
+                f"The plan, its arms and their commands: `{Path(os.path.relpath(p.path))}`."
+            )
             if procedure is not None and p.table in (TUNE_TABLE, TRAIN_TABLE):
                 text += "\n\n" + procedure_text(procedure)
             parts.append(text)
@@ -813,10 +1089,14 @@ def floor_table(results: dict, dataset: str, eval_set: str, log_dir: str | Path)
     found = [r for r in find_runs([root]) if is_baseline(r)] if root.is_dir() else []
     queries = {int(r.num_queries) for r in results.values()}
     same_set = {id(b) for b in baselines_for(found, dataset, queries)}
-    floor = best_baselines([b for b in latest_per_baseline(found) if id(b) in same_set and b.results.get("eval_set", "test") == eval_set])
+    floor = best_baselines(
+        [b for b in latest_per_baseline(found) if id(b) in same_set and b.results.get("eval_set", "test") == eval_set]
+    )
     if not floor:
-        return ("training-free floor: no baseline run for this test set yet; "
-                "python src/baseline.py -m baseline=bev_grid,scan_context,tiny_image,hog,fused")
+        return (
+            "training-free floor: no baseline run for this test set yet; "
+            "python src/baseline.py -m baseline=bev_grid,scan_context,tiny_image,hog,fused"
+        )
     lines = [f"{'descriptor':<10} {'AR@1':>7} {'floor':>7}  {'ratio':>6}  training-free baseline (src/baseline.py)"]
     for name, r in results.items():
         b = floor.get(name)

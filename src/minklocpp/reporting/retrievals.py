@@ -93,9 +93,12 @@ def compute_retrievals(layout: EvalLayout, descriptors: np.ndarray, k: int = GAL
 def macro_ar1(layout: EvalLayout, retrievals: Retrievals) -> float:
     """AR@1 in % as the protocol averages it: the mean over (database, query run) pairs of the top-1 rate."""
     runs = layout.run[retrievals.query]
-    rates = [retrievals.top1[(retrievals.database_run == m) & (runs == n)].mean()
-             for m in range(layout.num_runs) for n in range(layout.num_runs)
-             if m != n and ((retrievals.database_run == m) & (runs == n)).any()]
+    rates = [
+        retrievals.top1[(retrievals.database_run == m) & (runs == n)].mean()
+        for m in range(layout.num_runs)
+        for n in range(layout.num_runs)
+        if m != n and ((retrievals.database_run == m) & (runs == n)).any()
+    ]
     return float(100.0 * np.mean(rates)) if rates else float("nan")
 
 
@@ -140,8 +143,9 @@ class RunDescriptors:
         return [h for h in HEADS if h in self.descriptors]
 
 
-def load_run_descriptors(path: str | Path, radius: float = DEFAULT_RADIUS,
-                         dataset_layouts: Mapping[str, EvalLayout] | None = None) -> RunDescriptors:
+def load_run_descriptors(
+    path: str | Path, radius: float = DEFAULT_RADIUS, dataset_layouts: Mapping[str, EvalLayout] | None = None
+) -> RunDescriptors:
     """Read ``<run>/descriptors.npz`` (or the file itself). Its layout is the dataset's evaluation set whose
     elements it lists in the same order, when ``dataset_layouts`` holds one (its ground truth exactly), else
     rebuilt from the stored positions with true neighbours within ``radius`` metres.
@@ -164,11 +168,20 @@ def load_run_descriptors(path: str | Path, radius: float = DEFAULT_RADIUS,
     rel = [str(s) for s in arrays["rel_path"]] if "rel_path" in arrays else None
     layout = None
     for candidate in (dataset_layouts or {}).values():
-        if rel is not None and candidate.rel_path == rel and np.array_equal(candidate.is_query, arrays["is_query"]) \
-                and np.array_equal(candidate.run, arrays["run"]):
+        if (
+            rel is not None
+            and candidate.rel_path == rel
+            and np.array_equal(candidate.is_query, arrays["is_query"])
+            and np.array_equal(candidate.run, arrays["run"])
+        ):
             layout = candidate
             break
     if layout is None:
-        layout = EvalLayout.from_positions(arrays["run"].astype(np.int64), arrays["position"],
-                                           arrays["is_query"].astype(bool), radius=radius, rel_paths=rel)
+        layout = EvalLayout.from_positions(
+            arrays["run"].astype(np.int64),
+            arrays["position"],
+            arrays["is_query"].astype(bool),
+            radius=radius,
+            rel_paths=rel,
+        )
     return RunDescriptors(layout, heads)

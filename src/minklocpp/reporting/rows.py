@@ -29,7 +29,9 @@ def _fusion(run: Run) -> tuple[str, str]:
     f = run.config.model.fusion
     kind = "Concatenation" if f._target_.endswith("ConcatFusion") else "Addition"
     head = f.get("head")
-    return kind, ("-" if head is None else {"FCHead": "FC", "MLPHead": "MLP"}.get(head._target_.rsplit(".", 1)[-1], head._target_))
+    return kind, (
+        "-" if head is None else {"FCHead": "FC", "MLPHead": "MLP"}.get(head._target_.rsplit(".", 1)[-1], head._target_)
+    )
 
 
 def loss_weights(run: Run) -> tuple[float, float]:
@@ -99,7 +101,7 @@ def recipe_label(run: Run) -> str:
 def unit_descriptors(run: Run) -> bool:
     """Every descriptor the run trains is L2-normalised (``model.normalize_descriptors``, or each used branch's
     ``normalize``)."""
-    model = (run.config.get("model") or {})
+    model = run.config.get("model") or {}
     if model.get("normalize_descriptors"):
         return True
     branches = {"cloud": ("cloud",), "image": ("image",)}.get(run.config.modality.name, ("cloud", "image"))
@@ -162,10 +164,17 @@ def matches_published_v2(run: Run) -> bool:
     module = cfg.get("module") or {}
     lr = float((cfg.get("optimizer") or {}).get("lr", 0.0))
     image_lr = (module.get("lr_overrides") or {}).get("image")
-    return (uses_v2_recipe(run) and uses_v2_backbone(run) and not (cfg.get("callbacks") or {}).get("batch_size")
-            and int(loader.get("batch_size", 0)) >= PUBLISHED_V2_MIN_BATCH and bool(module.get("batch_split_size"))
-            and lr == PUBLISHED_V2_LR and (cfg.modality.name == "cloud" or image_lr is None or float(image_lr) == lr)
-            and int(loader.get("positives_per_place", 2) or 2) > 2 and unit_descriptors(run))
+    return (
+        uses_v2_recipe(run)
+        and uses_v2_backbone(run)
+        and not (cfg.get("callbacks") or {}).get("batch_size")
+        and int(loader.get("batch_size", 0)) >= PUBLISHED_V2_MIN_BATCH
+        and bool(module.get("batch_split_size"))
+        and lr == PUBLISHED_V2_LR
+        and (cfg.modality.name == "cloud" or image_lr is None or float(image_lr) == lr)
+        and int(loader.get("positives_per_place", 2) or 2) > 2
+        and unit_descriptors(run)
+    )
 
 
 def _recipe_v2_row(run: Run) -> str:

@@ -33,6 +33,7 @@ def run_slug(run: Run) -> str:
 
 def eval_radius(run: Run) -> float:
     """The true-neighbour radius of the run's benchmark (``eval_radius`` anywhere under ``data``), else 25 m."""
+
     def find(node: object) -> float | None:
         try:
             items = list(node.items()) if hasattr(node, "items") else []
@@ -50,8 +51,16 @@ def eval_radius(run: Run) -> float:
     return DEFAULT_RADIUS if found is None else found
 
 
-def write_run_views(run: Run, folder: Path, *, gallery: bool = False, failure_map: bool = False, n: int = 8,
-                    only_wrong: bool = False, dataset: RunDataset | None = None) -> list[Path]:
+def write_run_views(
+    run: Run,
+    folder: Path,
+    *,
+    gallery: bool = False,
+    failure_map: bool = False,
+    n: int = 8,
+    only_wrong: bool = False,
+    dataset: RunDataset | None = None,
+) -> list[Path]:
     """``<folder>/<slug>/gallery/qNN_run<r>_<i>.png`` (``n`` queries chosen by identity; ``only_wrong``: among
     those whose top-1 of the run's primary descriptor is false) and ``<folder>/<slug>/map.png``.
 

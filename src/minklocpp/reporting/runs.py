@@ -57,8 +57,13 @@ def load_run(path: str | Path) -> Run:
             cfg.paths.root_dir = str(Path(launch_dir) / root)
     diag = path / RunDir.DIAGNOSTICS
     hist = path / RunDir.HISTORY
-    return Run(path, cfg, json.loads(res_path.read_text()), json.loads(diag.read_text()) if diag.is_file() else None,
-               json.loads(hist.read_text()).get("epochs", []) if hist.is_file() else [])
+    return Run(
+        path,
+        cfg,
+        json.loads(res_path.read_text()),
+        json.loads(diag.read_text()) if diag.is_file() else None,
+        json.loads(hist.read_text()).get("epochs", []) if hist.is_file() else [],
+    )
 
 
 def find_runs(paths: list[str | Path]) -> list[Run]:

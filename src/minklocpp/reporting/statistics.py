@@ -166,8 +166,9 @@ class SeedPlaceTable:
     places_known: bool = True
 
 
-def seed_place_table(a: Mapping[int, Hits], b: Mapping[int, Hits] | Hits,
-                     places: Places | None = None) -> SeedPlaceTable:
+def seed_place_table(
+    a: Mapping[int, Hits], b: Mapping[int, Hits] | Hits, places: Places | None = None
+) -> SeedPlaceTable:
     """The S x P table of `paired_t` for A against B on their common seeds.
 
     Args:
@@ -192,12 +193,14 @@ def seed_place_table(a: Mapping[int, Hits], b: Mapping[int, Hits] | Hits,
         for key in keys:
             x, y = ha.pairs[key], hb.pairs[key]
             if len(x) != len(y) or len(x) != sizes[key]:
-                raise ValueError(f"seed {s}, pair {key}: A has {len(x)} queries, B has {len(y)} "
-                                 f"(seed {seeds[0]}: {sizes[key]})")
+                raise ValueError(
+                    f"seed {s}, pair {key}: A has {len(x)} queries, B has {len(y)} (seed {seeds[0]}: {sizes[key]})"
+                )
     diffs: dict[PairKey, np.ndarray] = {}
     for key in keys:
-        diffs[key] = np.stack([a[s].pairs[key].astype(np.float64) - b_by_seed[s].pairs[key].astype(np.float64)
-                               for s in seeds])
+        diffs[key] = np.stack(
+            [a[s].pairs[key].astype(np.float64) - b_by_seed[s].pairs[key].astype(np.float64) for s in seeds]
+        )
     if places is None:
         labels, offset = {}, 0
         for key in keys:
@@ -256,17 +259,18 @@ def crossed_variance(x: np.ndarray) -> Variance:
         return Variance(grand, nan, np.zeros(grand.shape), nan, s, p)
     seed_sd = d.std(axis=-1, ddof=1)
     if p < 2:
-        return Variance(grand, seed_sd ** 2 / s, np.zeros(grand.shape), seed_sd, s, p)
+        return Variance(grand, seed_sd**2 / s, np.zeros(grand.shape), seed_sd, s, p)
     col = x.mean(axis=-2)  # (..., P) per-place differences averaged over seeds
     ms_p = s * ((col - grand[..., None]) ** 2).sum(axis=-1) / (p - 1)
     resid = x - d[..., :, None] - col[..., None, :] + grand[..., None, None]
-    ms_e = (resid ** 2).sum(axis=(-2, -1)) / ((s - 1) * (p - 1))
+    ms_e = (resid**2).sum(axis=(-2, -1)) / ((s - 1) * (p - 1))
     shared = ms_p > ms_e
-    return Variance(grand, seed_sd ** 2 / s, np.where(shared, ms_p - ms_e, 0.0) / (s * p), seed_sd, s, p)
+    return Variance(grand, seed_sd**2 / s, np.where(shared, ms_p - ms_e, 0.0) / (s * p), seed_sd, s, p)
 
 
-def t_test(mean: np.ndarray, se: np.ndarray, df: float | np.ndarray,
-           level: float = 0.95) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def t_test(
+    mean: np.ndarray, se: np.ndarray, df: float | np.ndarray, level: float = 0.95
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(low, high, two-sided p) of a Student-t interval of ``mean`` with standard error ``se`` and ``df`` degrees
     of freedom; vectorised. A zero standard error gives a zero-width interval and p = 0 (1 when the mean is 0)."""
     mean, se = np.asarray(mean, dtype=np.float64), np.asarray(se, dtype=np.float64)
@@ -279,8 +283,9 @@ def t_test(mean: np.ndarray, se: np.ndarray, df: float | np.ndarray,
     return mean - half, mean + half, 2.0 * stats.t.sf(t, df)
 
 
-def _upper_tail(stat: np.ndarray, seed_var: np.ndarray, place_var: np.ndarray, df_seed: float,
-                df_place: float) -> np.ndarray:
+def _upper_tail(
+    stat: np.ndarray, seed_var: np.ndarray, place_var: np.ndarray, df_seed: float, df_place: float
+) -> np.ndarray:
     """One-sided p-value of ``stat`` (> 0 for the upper tail) under Banerjee's combined t: the alpha at which
     ``sqrt(t(1 - alpha, df_seed)^2 seed_var + t(1 - alpha, df_place)^2 place_var)`` equals ``stat``; ``1 - p(-stat)``
     for ``stat <= 0``. Bisection on log alpha (the bound is decreasing in alpha); vectorised."""
@@ -300,8 +305,9 @@ def _upper_tail(stat: np.ndarray, seed_var: np.ndarray, place_var: np.ndarray, d
     return np.where(stat > 0, p, 1.0 - p)
 
 
-def combined_t(mean: np.ndarray, seed_var: np.ndarray, place_var: np.ndarray, df_seed: float, df_place: float,
-               level: float = 0.95) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def combined_t(
+    mean: np.ndarray, seed_var: np.ndarray, place_var: np.ndarray, df_seed: float, df_place: float, level: float = 0.95
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(low, high, two-sided p) of the rule's interval for ``mean`` (the module docstring): half-width
     ``sqrt(t(q, df_seed)^2 seed_var + t(q, df_place)^2 place_var)``, ``q = (1 + level) / 2`` (Banerjee 1961);
     the p-value is the smallest ``1 - level`` whose interval excludes 0. With ``place_var = 0`` it is `t_test`'s
@@ -317,8 +323,9 @@ def combined_t(mean: np.ndarray, seed_var: np.ndarray, place_var: np.ndarray, df
     return mean - half, mean + half, p
 
 
-def minimal_detectable_effect(seed_sd: float, place_var: float, n_seeds: int, n_places: int = 0,
-                              alpha: float = ALPHA, power: float = POWER) -> float:
+def minimal_detectable_effect(
+    seed_sd: float, place_var: float, n_seeds: int, n_places: int = 0, alpha: float = ALPHA, power: float = POWER
+) -> float:
     """The smallest true difference the rule (two-sided, ``alpha``) finds with probability ``power`` at
     ``n_seeds`` seeds, by the normal approximation with each part's t quantiles:
     ``sqrt((t(1 - alpha/2, S - 1) + t(power, S - 1))^2 seed_sd^2 / S + (t(1 - alpha/2, P - 1) + t(power, P - 1))^2
@@ -330,11 +337,12 @@ def minimal_detectable_effect(seed_sd: float, place_var: float, n_seeds: int, n_
     df_p = n_places - 1 if n_places >= 2 else df
     f_seed = float(stats.t.ppf(1 - alpha / 2, df) + stats.t.ppf(power, df))
     f_place = float(stats.t.ppf(1 - alpha / 2, df_p) + stats.t.ppf(power, df_p))
-    return math.sqrt(f_seed ** 2 * seed_sd ** 2 / n_seeds + f_place ** 2 * place_var)
+    return math.sqrt(f_seed**2 * seed_sd**2 / n_seeds + f_place**2 * place_var)
 
 
-def smallest_equivalence_margin(seed_sd: float, place_var: float, n_seeds: int, n_places: int = 0,
-                                alpha: float = ALPHA, power: float = POWER) -> float:
+def smallest_equivalence_margin(
+    seed_sd: float, place_var: float, n_seeds: int, n_places: int = 0, alpha: float = ALPHA, power: float = POWER
+) -> float:
     """The equivalence analogue of `minimal_detectable_effect`: the smallest margin ``m`` within which TOST (each
     one-sided test at ``alpha``) shows two configurations with no true difference equivalent with probability
     ``power`` at ``n_seeds`` seeds, by the normal approximation with each part's t quantiles:
@@ -346,7 +354,7 @@ def smallest_equivalence_margin(seed_sd: float, place_var: float, n_seeds: int, 
     q = (1 + power) / 2
     f_seed = float(stats.t.ppf(1 - alpha, df) + stats.t.ppf(q, df))
     f_place = float(stats.t.ppf(1 - alpha, df_p) + stats.t.ppf(q, df_p))
-    return math.sqrt(f_seed ** 2 * seed_sd ** 2 / n_seeds + f_place ** 2 * place_var)
+    return math.sqrt(f_seed**2 * seed_sd**2 / n_seeds + f_place**2 * place_var)
 
 
 def place_bootstrap_se(table: SeedPlaceTable, n_boot: int = 2000, rng_seed: int = 0) -> np.ndarray:
@@ -413,15 +421,17 @@ class Comparison:
 
     def mde(self, n_seeds: int | None = None) -> float:
         """Minimal detectable effect at ``n_seeds`` (default: the paired seeds), from this comparison's spreads."""
-        return minimal_detectable_effect(self.seed_sd, self.place_se ** 2, n_seeds or self.n_seeds, self.n_places)
+        return minimal_detectable_effect(self.seed_sd, self.place_se**2, n_seeds or self.n_seeds, self.n_places)
 
     def equivalence_margin(self, n_seeds: int | None = None) -> float:
         """`smallest_equivalence_margin` at ``n_seeds`` (default: the paired seeds), from this comparison's spreads."""
-        return smallest_equivalence_margin(self.seed_sd, self.place_se ** 2, n_seeds or self.n_seeds, self.n_places)
+        return smallest_equivalence_margin(self.seed_sd, self.place_se**2, n_seeds or self.n_seeds, self.n_places)
 
     def __str__(self) -> str:
-        return (f"{self.diff:+.1f} [{self.low:+.1f}, {self.high:+.1f}], {format_p(self.p_value)}, "
-                f"{self.same_sign}/{self.n_seeds} seeds, {self.verdict}")
+        return (
+            f"{self.diff:+.1f} [{self.low:+.1f}, {self.high:+.1f}], {format_p(self.p_value)}, "
+            f"{self.same_sign}/{self.n_seeds} seeds, {self.verdict}"
+        )
 
 
 def paired_t(
@@ -453,8 +463,18 @@ def paired_t(
     per_seed = tuple(float(v) for v in table.x.mean(axis=1))
     mean = float(var.mean)
     if s < 2:
-        return Comparison(mean, math.nan, math.nan, math.nan, s, NOT_RESOLVED, per_seed, n_places=var.n_places,
-                          places_known=table.places_known, margin=margin)
+        return Comparison(
+            mean,
+            math.nan,
+            math.nan,
+            math.nan,
+            s,
+            NOT_RESOLVED,
+            per_seed,
+            n_places=var.n_places,
+            places_known=table.places_known,
+            margin=margin,
+        )
     df_place = var.n_places - 1 if var.n_places >= 2 else s - 1
     seed_var, place_var = float(var.seed_var), float(var.place_var)
     low, high, p = (float(v) for v in combined_t(mean, seed_var, place_var, s - 1, df_place, level))
@@ -465,12 +485,31 @@ def paired_t(
             raise ValueError(f"the equivalence margin must be > 0 AR@1 points, got {margin}")
         eq, neq = equivalence_p(mean, seed_var, place_var, s - 1, df_place, margin)
     boot = tuple(float(v) for v in place_bootstrap_se(table, n_boot, rng_seed)) if n_boot else ()
-    return Comparison(mean, low, high, p, s, verdict, per_seed, float(var.seed_sd), math.sqrt(seed_var),
-                      math.sqrt(place_var), s - 1, var.n_places, table.places_known, boot, margin, eq, neq, df_place)
+    return Comparison(
+        mean,
+        low,
+        high,
+        p,
+        s,
+        verdict,
+        per_seed,
+        float(var.seed_sd),
+        math.sqrt(seed_var),
+        math.sqrt(place_var),
+        s - 1,
+        var.n_places,
+        table.places_known,
+        boot,
+        margin,
+        eq,
+        neq,
+        df_place,
+    )
 
 
-def equivalence_p(mean: float, seed_var: float, place_var: float, df_seed: float, df_place: float,
-                  margin: float) -> tuple[float, float]:
+def equivalence_p(
+    mean: float, seed_var: float, place_var: float, df_seed: float, df_place: float, margin: float
+) -> tuple[float, float]:
     """(TOST p, beyond-the-margin p) for a margin ``m``, with the rule's combined t (`combined_t`).
 
     TOST rejects ``|delta| >= m``: the larger of the one-sided p-values of ``delta <= -m`` and ``delta >= m``

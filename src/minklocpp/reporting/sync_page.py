@@ -43,7 +43,9 @@ def sync(page: str, generated: str) -> tuple[str, int]:
     and only that table's rows replace its rows."""
     gen = _tables(generated)
     lines, changed = page.splitlines(keepends=True), 0
-    starts = [i for i, line in enumerate(lines) if line.startswith("|") and (i == 0 or not lines[i - 1].startswith("|"))]
+    starts = [
+        i for i, line in enumerate(lines) if line.startswith("|") and (i == 0 or not lines[i - 1].startswith("|"))
+    ]
     for start in starts:
         end = start
         while end < len(lines) and lines[end].startswith("|"):

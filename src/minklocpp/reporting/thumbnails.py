@@ -57,7 +57,7 @@ def fit_image(image: np.ndarray, height: int, width: int) -> np.ndarray:
     out = np.empty((height, width, 3), dtype=np.uint8)
     out[:] = BACKGROUND
     y, x = (height - nh) // 2, (width - nw) // 2
-    out[y:y + nh, x:x + nw] = small
+    out[y : y + nh, x : x + nw] = small
     return out
 
 
@@ -70,8 +70,9 @@ class ElementThumbnails:
         num_points: points per submap file (None: any count).
     """
 
-    def __init__(self, cloud_root: str | Path, images: ImageLookup | None, num_points: int | None = None,
-                 max_cached: int = 4096) -> None:
+    def __init__(
+        self, cloud_root: str | Path, images: ImageLookup | None, num_points: int | None = None, max_cached: int = 4096
+    ) -> None:
         self.cloud_root = Path(cloud_root)
         self.images = images
         self.num_points = num_points

@@ -81,10 +81,15 @@ class _Probe(torch.nn.Module):
     def __init__(self, backend: SparseBackend) -> None:
         super().__init__()
         gen = torch.Generator().manual_seed(0)
-        self.layers = torch.nn.ModuleList([
-            SubmanifoldConv3d(1, 32, 3, backend), SubmanifoldConv3d(32, 32, 3, backend), StridedConv3d(32, 64, backend),
-            SubmanifoldConv3d(64, 64, 3, backend), TransposedConv3d(64, 32, backend),
-        ])
+        self.layers = torch.nn.ModuleList(
+            [
+                SubmanifoldConv3d(1, 32, 3, backend),
+                SubmanifoldConv3d(32, 32, 3, backend),
+                StridedConv3d(32, 64, backend),
+                SubmanifoldConv3d(64, 64, 3, backend),
+                TransposedConv3d(64, 32, backend),
+            ]
+        )
         for layer in self.layers:  # the same weights for every backend
             layer.weight.data = torch.randn(layer.weight.shape, generator=gen) / layer.weight.shape[1] ** 0.5
 
@@ -104,8 +109,12 @@ def _probing() -> Iterator[None]:
     """Where the probe runs: with autograd (also inside validation's inference mode or no_grad), without
     autocast, and on a copy of the global random stream (the layers' default initialisation draws from it:
     the run's own draws stay as they were)."""
-    with torch.random.fork_rng(devices=[]), torch.inference_mode(False), torch.enable_grad(), \
-            torch.autocast("cpu", enabled=False):
+    with (
+        torch.random.fork_rng(devices=[]),
+        torch.inference_mode(False),
+        torch.enable_grad(),
+        torch.autocast("cpu", enabled=False),
+    ):
         yield
 
 
@@ -250,10 +259,20 @@ class AutoBackend(SparseBackend):
         backend = candidates[name]
         label = f"{name} ({self.fused.isa})" if name == "fused_cpu" and self.fused is not None else name
         timing = ", ".join(f"{k} {v:.1f} ms" for k, v in ms.items())
-        log.info("sparse_backend=auto: %s at %d thread%s (%s%s)", label, threads, "s" if threads > 1 else "", source,
-                 f"; probe {timing}" if timing else "")
-        self.choices[threads] = {"backend": name, "isa": self.fused.isa if name == "fused_cpu" else None, "ms": ms,
-                                 "source": source}
+        log.info(
+            "sparse_backend=auto: %s at %d thread%s (%s%s)",
+            label,
+            threads,
+            "s" if threads > 1 else "",
+            source,
+            f"; probe {timing}" if timing else "",
+        )
+        self.choices[threads] = {
+            "backend": name,
+            "isa": self.fused.isa if name == "fused_cpu" else None,
+            "ms": ms,
+            "source": source,
+        }
         self._chosen[threads] = backend
         return backend
 

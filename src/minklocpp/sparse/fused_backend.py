@@ -69,21 +69,30 @@ def kernels() -> ModuleType:
     global _kernels
     if _kernels is None:
         if platform.machine().lower() not in ("x86_64", "amd64"):
-            raise RuntimeError(f"FusedCpuBackend needs an x86-64 CPU; this one is {platform.machine()}. "
-                               "Use minklocpp.sparse.TorchBackend (sparse_backend=torch).")
+            raise RuntimeError(
+                f"FusedCpuBackend needs an x86-64 CPU; this one is {platform.machine()}. "
+                "Use minklocpp.sparse.TorchBackend (sparse_backend=torch)."
+            )
         from torch.utils.cpp_extension import load
 
         try:
-            module = load(name=f"minklocpp_cpu_kernels_{source_hash()}", sources=[str(SOURCE)],
-                          extra_cflags=list(CFLAGS), extra_ldflags=list(LDFLAGS), verbose=False)
+            module = load(
+                name=f"minklocpp_cpu_kernels_{source_hash()}",
+                sources=[str(SOURCE)],
+                extra_cflags=list(CFLAGS),
+                extra_ldflags=list(LDFLAGS),
+                verbose=False,
+            )
         except (OSError, RuntimeError, ImportError) as error:
             raise RuntimeError(
                 f"FusedCpuBackend could not compile {SOURCE} ({type(error).__name__}: {error}). It needs a C++ "
                 "compiler (g++) and Python's headers. Use minklocpp.sparse.TorchBackend (sparse_backend=torch)."
             ) from error
         if not _supported(module):
-            raise RuntimeError("FusedCpuBackend needs a CPU with AVX-512 or AVX2 + FMA; this one has neither. "
-                               "Use minklocpp.sparse.TorchBackend (sparse_backend=torch).")
+            raise RuntimeError(
+                "FusedCpuBackend needs a CPU with AVX-512 or AVX2 + FMA; this one has neither. "
+                "Use minklocpp.sparse.TorchBackend (sparse_backend=torch)."
+            )
         _kernels = module
     return _kernels
 
@@ -110,8 +119,12 @@ def available() -> bool:
             return True
         except RuntimeError as error:
             _unavailable = str(error)
-            warnings.warn(f"{error} Meanwhile the torch backend's code runs every convolution (the same results "
-                          "up to float32 rounding, at its speed).", RuntimeWarning, stacklevel=2)
+            warnings.warn(
+                f"{error} Meanwhile the torch backend's code runs every convolution (the same results "
+                "up to float32 rounding, at its speed).",
+                RuntimeWarning,
+                stacklevel=2,
+            )
     return False
 
 
@@ -198,8 +211,9 @@ def _segments(rows: list[list[int]]) -> torch.Tensor:
     return torch.tensor(rows, dtype=torch.int64).reshape(-1, 4)
 
 
-def submanifold_segments(coordinates: CoordinateSet, kernel_size: int) -> tuple[torch.Tensor, torch.Tensor,
-                                                                                torch.Tensor]:
+def submanifold_segments(
+    coordinates: CoordinateSet, kernel_size: int
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """``(ia, ib, segs)`` of the submanifold map of ``coordinates`` (cached on it): every group gives its offset
     (in -> out) and the opposite one (the same pairs swapped)."""
     key = ("fused.submanifold", kernel_size)
@@ -241,8 +255,12 @@ class FusedCpuBackend(TorchBackend):
             have = cpu_isas()
             self._isa = self.requested if self.requested in have else have[0]
             if self.requested is not None and self.requested not in have:
-                warnings.warn(f"FusedCpuBackend: this CPU lacks {self.requested} (it has {', '.join(have)}); the "
-                              f"{have[0]} kernels run", RuntimeWarning, stacklevel=2)
+                warnings.warn(
+                    f"FusedCpuBackend: this CPU lacks {self.requested} (it has {', '.join(have)}); the "
+                    f"{have[0]} kernels run",
+                    RuntimeWarning,
+                    stacklevel=2,
+                )
         return self._isa
 
     def __repr__(self) -> str:
@@ -260,9 +278,15 @@ class FusedCpuBackend(TorchBackend):
         feats = x.F
         functional._check(feats, weight, volume)
         input_grad = feats.requires_grad and torch.is_grad_enabled()
-        return (feats.device.type == "cpu" and x.coordinates.device.type == "cpu" and feats.dtype == torch.float32
-                and not torch.is_autocast_enabled("cpu") and _width_ok(weight.shape[2])
-                and (_width_ok(weight.shape[1]) or not input_grad) and self.isa is not None)
+        return (
+            feats.device.type == "cpu"
+            and x.coordinates.device.type == "cpu"
+            and feats.dtype == torch.float32
+            and not torch.is_autocast_enabled("cpu")
+            and _width_ok(weight.shape[2])
+            and (_width_ok(weight.shape[1]) or not input_grad)
+            and self.isa is not None
+        )
 
     def _apply(self, x: torch.Tensor, weight: torch.Tensor, plan: PairPlan) -> torch.Tensor:
         return FusedPairConvFunction.apply(x, weight, plan, kernels().ISAS.index(self.isa))
@@ -274,11 +298,18 @@ class FusedCpuBackend(TorchBackend):
         plan = PairPlan(len(x.coordinates), kernel_size**3 // 2, ia, ib, segs, False)
         return x.replace_feats(self._apply(x.F, weight, plan))
 
-    def _kernel2(self, x: SparseTensor, weight: torch.Tensor, target: CoordinateSet, smap: StridedMap,
-                 pool: bool) -> SparseTensor:
+    def _kernel2(
+        self, x: SparseTensor, weight: torch.Tensor, target: CoordinateSet, smap: StridedMap, pool: bool
+    ) -> SparseTensor:
         """The kernel-2 stride-2 convolution over ``smap`` onto ``target``: fine -> coarse when ``pool``, else back."""
-        plan = PairPlan(smap.num_coarse if pool else smap.num_fine, None, smap.fine_index, smap.coarse_index,
-                        strided_segments(smap), not pool)
+        plan = PairPlan(
+            smap.num_coarse if pool else smap.num_fine,
+            None,
+            smap.fine_index,
+            smap.coarse_index,
+            strided_segments(smap),
+            not pool,
+        )
         return SparseTensor(self._apply(x.F, weight, plan), target)
 
     def strided_conv(self, x: SparseTensor, weight: torch.Tensor) -> SparseTensor:

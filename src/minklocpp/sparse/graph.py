@@ -51,7 +51,9 @@ class GraphCoordinates:
         parent: the finer set this one was pooled from (None at stride 1); child: the coarser one.
     """
 
-    def __init__(self, coords: torch.Tensor, stride: int, batch_size: int, parent: GraphCoordinates | None = None) -> None:
+    def __init__(
+        self, coords: torch.Tensor, stride: int, batch_size: int, parent: GraphCoordinates | None = None
+    ) -> None:
         self.coords = coords
         self.stride = int(stride)
         self.batch_size = int(batch_size)
@@ -146,7 +148,9 @@ def graph_neighbour_table(coordinates: GraphCoordinates, kernel_size: int) -> to
     diff = take(padded, idx) - base.unsqueeze(0)  # >= -r s (keys[first] >= base - r s)
     hit = torch.nonzero((diff <= r * s).reshape(-1)).squeeze(1)  # (P,): the found neighbours, flat (T, C, N)
     row, j = hit % n, take(idx.reshape(-1), hit)  # coord[j] = coord[row] + (dx, dy, dz) * s
-    start = torch.tensor([((dx + r) * kernel_size + dy + r) * kernel_size for dx, dy in columns], dtype=torch.int64, device=keys.device)
+    start = torch.tensor(
+        [((dx + r) * kernel_size + dy + r) * kernel_size for dx, dy in columns], dtype=torch.int64, device=keys.device
+    )
     offset = take(start, torch.div(hit, n, rounding_mode="trunc") % len(columns)) + torch.div(
         take(diff.reshape(-1), hit) + r * s, s, rounding_mode="trunc"
     )  # (P,) offset index of (dx, dy, dz)
@@ -260,7 +264,9 @@ class GraphBackend(SparseBackend):
     ``minklocpp.models.export``, which swaps it into a copy of a trained network for tracing.
     """
 
-    def submanifold_conv(self, x: GraphTensor, weight: torch.Tensor, kernel_size: int) -> GraphTensor:  # type: ignore[override]
+    def submanifold_conv(  # type: ignore[override]
+        self, x: GraphTensor, weight: torch.Tensor, kernel_size: int
+    ) -> GraphTensor:
         if kernel_size == 1:
             return x.replace_feats(torch.mm(x.F, weight[0]))
         return x.replace_feats(_gather_mm(x.F, graph_neighbour_table(x.coordinates, kernel_size), weight))

@@ -35,9 +35,7 @@ def me_kaiming_normal_(weight: torch.Tensor) -> torch.Tensor:
 class _SparseConv(nn.Module):
     """Shared parts of the sparse convolutions: the weight and the backend."""
 
-    def __init__(
-        self, in_channels: int, out_channels: int, volume: int, backend: SparseBackend | None
-    ) -> None:
+    def __init__(self, in_channels: int, out_channels: int, volume: int, backend: SparseBackend | None) -> None:
         super().__init__()
         self.in_channels = in_channels
         self.out_channels = out_channels

@@ -174,8 +174,9 @@ class SpconvBackend(SparseBackend):
         if "spconv.subm_indices" not in cs.cache:
             cs.cache["spconv.subm_indices"] = _indices(cs, align=1, even=False)
         indices, shape, _ = cs.cache["spconv.subm_indices"]
-        layer = self._layer(weight.shape[1], weight.shape[2], kernel_size, x.device, subm=True,
-                            indice_key=f"subm{kernel_size}")
+        layer = self._layer(
+            weight.shape[1], weight.shape[2], kernel_size, x.device, subm=True, indice_key=f"subm{kernel_size}"
+        )
         indice_dict = self._dict(cs)
 
         def call(f: torch.Tensor, w: torch.Tensor) -> torch.Tensor:
@@ -196,8 +197,9 @@ class SpconvBackend(SparseBackend):
         indice_dict = self._dict(cs)
         # spconv only reuses submanifold pairs; a second pooling of the same set recomputes its own.
         first = "down" not in indice_dict
-        layer = self._layer(weight.shape[1], weight.shape[2], 2, x.device, stride=2,
-                            indice_key="down" if first else None)
+        layer = self._layer(
+            weight.shape[1], weight.shape[2], 2, x.device, stride=2, indice_key="down" if first else None
+        )
         pooled: dict[str, torch.Tensor] = {}
 
         def call(f: torch.Tensor, w: torch.Tensor) -> torch.Tensor:
@@ -223,10 +225,10 @@ class SpconvBackend(SparseBackend):
         indice_dict = self._dict(fine)
 
         def call(f: torch.Tensor, w: torch.Tensor) -> torch.Tensor:
-            inp = self._tensor_cls(f, data.out_indices, data.out_spatial_shape, max(fine.batch_size, 1),
-                                   indice_dict=indice_dict)
+            inp = self._tensor_cls(
+                f, data.out_indices, data.out_spatial_shape, max(fine.batch_size, 1), indice_dict=indice_dict
+            )
             return layer._conv_forward(True, inp, _to_spconv_weight(w, 2), None).features
 
         feats = self._run(x.F.index_select(0, position), weight, call)
         return SparseTensor(feats, fine)
-

@@ -18,16 +18,12 @@ class SparseTensor:
 
     def __init__(self, feats: torch.Tensor, coordinates: CoordinateSet) -> None:
         if feats.dim() != 2 or feats.shape[0] != len(coordinates):
-            raise ValueError(
-                f"features must be (N, C) with N = {len(coordinates)} voxels, got {tuple(feats.shape)}"
-            )
+            raise ValueError(f"features must be (N, C) with N = {len(coordinates)} voxels, got {tuple(feats.shape)}")
         self.F = feats
         self.coordinates = coordinates
 
     @classmethod
-    def from_batch(
-        cls, coords: torch.Tensor, feats: torch.Tensor, batch_size: int | None = None
-    ) -> SparseTensor:
+    def from_batch(cls, coords: torch.Tensor, feats: torch.Tensor, batch_size: int | None = None) -> SparseTensor:
         """A stride-1 sparse tensor from collated voxels.
 
         Args:
@@ -43,9 +39,7 @@ class SparseTensor:
         if coords.dim() != 2 or coords.shape[1] != 4:
             raise ValueError(f"coords must be (M, 4) [batch, x, y, z], got {tuple(coords.shape)}")
         if feats.dim() != 2 or feats.shape[0] != coords.shape[0]:
-            raise ValueError(
-                f"feats must be (M, C) with M = {coords.shape[0]}, got {tuple(feats.shape)}"
-            )
+            raise ValueError(f"feats must be (M, C) with M = {coords.shape[0]}, got {tuple(feats.shape)}")
         if coords.dtype.is_floating_point or coords.dtype == torch.bool:
             raise TypeError(f"coords must be an integer tensor, got {coords.dtype}")
         coords = coords.to(torch.int64)

@@ -50,10 +50,19 @@ class DynamicBatchSize(L.Callback):
         rnz = max(fractions.values())
         new = next_batch_size(dm.batch_size, rnz, self.threshold, self.rate, self.limit)
         if new != dm.batch_size:
-            log.info("epoch %d: max active-triplet fraction %.3f < %.2f, batch size %d -> %d", trainer.current_epoch, rnz, self.threshold, dm.batch_size, new)
+            log.info(
+                "epoch %d: max active-triplet fraction %.3f < %.2f, batch size %d -> %d",
+                trainer.current_epoch,
+                rnz,
+                self.threshold,
+                dm.batch_size,
+                new,
+            )
             dm.set_batch_size(new)
 
-    def on_train_batch_end(self, trainer: L.Trainer, pl_module: L.LightningModule, outputs, batch, batch_idx: int) -> None:  # noqa: ANN001
+    def on_train_batch_end(
+        self, trainer: L.Trainer, pl_module: L.LightningModule, outputs, batch, batch_idx: int
+    ) -> None:  # noqa: ANN001
         # Decide right after the last training batch, before validation: the checkpoint written at
         # the end of validation then already holds the new size, so a resumed run continues with it.
         if batch_idx + 1 >= trainer.num_training_batches:

@@ -42,7 +42,9 @@ class CheckpointWriteError(RuntimeError):
 class SafeCheckpointIO(TorchCheckpointIO):
     """Verified, relocatable writes and weights-only reads of Lightning checkpoints."""
 
-    def save_checkpoint(self, checkpoint: dict[str, Any], path: str | os.PathLike, storage_options: Any | None = None) -> None:
+    def save_checkpoint(
+        self, checkpoint: dict[str, Any], path: str | os.PathLike, storage_options: Any | None = None
+    ) -> None:
         path = Path(path)
         ckpt_dir = path.parent
         data = relativize_paths(to_plain(checkpoint), ckpt_dir)
@@ -57,12 +59,16 @@ class SafeCheckpointIO(TorchCheckpointIO):
         except OSError as e:
             raise CheckpointWriteError(f"cannot write checkpoint {path}: {e}") from e
         except CheckpointError as e:
-            raise CheckpointWriteError(f"checkpoint {path} does not load back after writing, so training stops: {e}") from e
+            raise CheckpointWriteError(
+                f"checkpoint {path} does not load back after writing, so training stops: {e}"
+            ) from e
         selection = selection_from_checkpoint(data)
         if selection is not None:
             write_selection(ckpt_dir, selection)
 
-    def load_checkpoint(self, path: str | os.PathLike, map_location: Callable | Any = "cpu", weights_only: bool | None = None) -> dict[str, Any]:
+    def load_checkpoint(
+        self, path: str | os.PathLike, map_location: Callable | Any = "cpu", weights_only: bool | None = None
+    ) -> dict[str, Any]:
         # weights_only is always True here, whatever the caller asks for
         if callable(map_location):
             map_location = "cpu"
@@ -96,14 +102,18 @@ def probe_writable(directory: Path) -> None:
         probe.write_bytes(b"minklocpp")
         ok = probe.read_bytes() == b"minklocpp"
     except OSError as e:
-        raise CheckpointWriteError(f"checkpoint directory {directory} is not writable ({e}); nothing was trained") from e
+        raise CheckpointWriteError(
+            f"checkpoint directory {directory} is not writable ({e}); nothing was trained"
+        ) from e
     finally:
         try:
             probe.unlink(missing_ok=True)
         except OSError:
             pass
     if not ok:
-        raise CheckpointWriteError(f"checkpoint directory {directory}: a test file did not read back; nothing was trained")
+        raise CheckpointWriteError(
+            f"checkpoint directory {directory}: a test file did not read back; nothing was trained"
+        )
 
 
 class CheckpointGuard(L.Callback):

@@ -57,16 +57,28 @@ def diagnose(train: dict[str, float], val: dict[str, float], tolerance: float = 
     heads = [m for m in MODALITIES if m in train and m in val]
     gap = {m: float(val[m] - train[m]) for m in heads}
     if len(heads) < 2:
-        return Verdict({m: train[m] for m in heads}, {m: val[m] for m in heads}, gap, None, None,
-                       "single-modality model: no dominating-modality diagnosis")
+        return Verdict(
+            {m: train[m] for m in heads},
+            {m: val[m] for m in heads},
+            gap,
+            None,
+            None,
+            "single-modality model: no dominating-modality diagnosis",
+        )
     ranked = sorted(heads, key=lambda m: gap[m], reverse=True)
     top, other = ranked[0], ranked[1]
     if gap[top] - gap[other] < tolerance:
-        msg = ("no dominating modality: overfitting gaps (val - train active triplets) "
-               + ", ".join(f"{m} {gap[m]:+.3f}" for m in heads) + f" differ by less than {tolerance}")
+        msg = (
+            "no dominating modality: overfitting gaps (val - train active triplets) "
+            + ", ".join(f"{m} {gap[m]:+.3f}" for m in heads)
+            + f" differ by less than {tolerance}"
+        )
         return Verdict({m: train[m] for m in heads}, {m: val[m] for m in heads}, gap, None, None, msg)
-    msg = (f"{top} dominates: it overfits more (active triplets train {train[top]:.3f} -> val {val[top]:.3f}, gap {gap[top]:+.3f}; "
-           f"{other}: {train[other]:.3f} -> {val[other]:.3f}, gap {gap[other]:+.3f}); raise {LOSS_WEIGHT[other]} (the {other} loss term)")
+    msg = (
+        f"{top} dominates: it overfits more (active triplets train {train[top]:.3f} -> val {val[top]:.3f}, "
+        f"gap {gap[top]:+.3f}; {other}: {train[other]:.3f} -> {val[other]:.3f}, gap {gap[other]:+.3f}); "
+        f"raise {LOSS_WEIGHT[other]} (the {other} loss term)"
+    )
     return Verdict({m: train[m] for m in heads}, {m: val[m] for m in heads}, gap, top, LOSS_WEIGHT[other], msg)
 
 
@@ -113,9 +125,15 @@ class DominatingModalityDiagnostics(L.Callback):
         if not tf or not vf:
             return
         verdict = diagnose(tf, vf, self.tolerance)
-        row = {"epoch": trainer.current_epoch, "train_active_fraction": tf, "val_active_fraction": vf,
-               "train_active_triplets": _counts(train), "val_active_triplets": _counts(val),
-               "gap": verdict.gap, "dominating": verdict.dominating}
+        row = {
+            "epoch": trainer.current_epoch,
+            "train_active_fraction": tf,
+            "val_active_fraction": vf,
+            "train_active_triplets": _counts(train),
+            "val_active_triplets": _counts(val),
+            "gap": verdict.gap,
+            "dominating": verdict.dominating,
+        }
         self.history.epochs = [r for r in self.history.epochs if r["epoch"] != trainer.current_epoch] + [row]
         if trainer.is_global_zero and trainer.logger is not None:
             metrics = {f"diagnostics/gap_{m}": g for m, g in verdict.gap.items()}
@@ -132,9 +150,16 @@ class DominatingModalityDiagnostics(L.Callback):
             return None
         last = self.history.epochs[-1]
         verdict = diagnose(last["train_active_fraction"], last["val_active_fraction"], self.tolerance)
-        return {"final": {"epoch": last["epoch"], **asdict(verdict),
-                          "train_active_triplets": last["train_active_triplets"], "val_active_triplets": last["val_active_triplets"]},
-                "tolerance": self.tolerance, "epochs": self.history.epochs}
+        return {
+            "final": {
+                "epoch": last["epoch"],
+                **asdict(verdict),
+                "train_active_triplets": last["train_active_triplets"],
+                "val_active_triplets": last["val_active_triplets"],
+            },
+            "tolerance": self.tolerance,
+            "epochs": self.history.epochs,
+        }
 
     def on_fit_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
         doc = self.final()

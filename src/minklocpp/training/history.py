@@ -10,6 +10,7 @@ import lightning as L
 from minklocpp.run_dir import RunDir
 from minklocpp.training.stats import HeadEpochSummary
 
+
 class EpochHistory(L.Callback):
     """After each training epoch (validation included), appends to ``<output_dir>/history.json``:
     ``{"epoch", "batch_size", "lr", "seconds", "val": {"ar1_fused": ..., "ar1p_cloud": ..., "loss": ...},
@@ -50,7 +51,9 @@ class EpochHistory(L.Callback):
             "lr": float(opt.param_groups[0]["lr"]) if opt is not None else None,
             "seconds": time.perf_counter() - self._start if self._start is not None else None,
             "val": {k.removeprefix("val/"): v for k, v in sorted(metrics.items())},
-            "train_active_fraction": {k: float(s.active_fraction) for k, s in summary.items() if isinstance(s, HeadEpochSummary)},
+            "train_active_fraction": {
+                k: float(s.active_fraction) for k, s in summary.items() if isinstance(s, HeadEpochSummary)
+            },
             "train_loss": float(summary["loss"]) if isinstance(summary.get("loss"), float) else None,
         }
         self.rows = [r for r in self.rows if r["epoch"] != row["epoch"]] + [row]

@@ -79,8 +79,10 @@ class PlaceRecognitionModule(L.LightningModule):
         branches = dict(net.named_children())
         unknown = [k for k in self.lr_overrides if k not in branches and getattr(net, str(k), 0) is not None]
         if unknown:
-            raise ValueError(f"module.lr_overrides.{unknown[0]}: not a submodule of the network; it has "
-                             f"{', '.join(branches)} (a typo would train every parameter at optimizer.lr)")
+            raise ValueError(
+                f"module.lr_overrides.{unknown[0]}: not a submodule of the network; it has "
+                f"{', '.join(branches)} (a typo would train every parameter at optimizer.lr)"
+            )
         dims = net.descriptor_dims
         self.descriptor_names = list(dims)
         self.primary = primary or ("fused" if "fused" in dims else self.descriptor_names[0])
@@ -114,8 +116,9 @@ class PlaceRecognitionModule(L.LightningModule):
         monitor = getattr(cb, "monitor", None) or ""
         if monitor.startswith("val/ar1") and "val" not in self.trainer.datamodule.layouts:
             raise ValueError(
-                f"callbacks.checkpoint.monitor={monitor}, but this dataset has no validation retrieval set, so it is never "
-                "logged; set callbacks.checkpoint.monitor=null (the last checkpoint is tested) or give a validation set"
+                f"callbacks.checkpoint.monitor={monitor}, but this dataset has no validation retrieval set, "
+                "so it is never logged; set callbacks.checkpoint.monitor=null (the last checkpoint is tested) "
+                "or give a validation set"
             )
 
     # ------------------------------------------------------------------ optimisation
@@ -140,7 +143,9 @@ class PlaceRecognitionModule(L.LightningModule):
     # ------------------------------------------------------------------ training
     def _loss(self, batch: Batch):  # noqa: ANN202
         if self.loss is None:
-            raise ValueError("this module was built for evaluation (no loss): it cannot train or compute a validation loss")
+            raise ValueError(
+                "this module was built for evaluation (no loss): it cannot train or compute a validation loss"
+            )
         return self.loss(self.net(batch).as_dict(), batch.positives_mask, batch.negatives_mask)
 
     def training_step(self, batch: Batch, batch_idx: int) -> torch.Tensor | None:
@@ -162,7 +167,14 @@ class PlaceRecognitionModule(L.LightningModule):
             log_dict[f"train/active_fraction_{name}"] = s.active_fraction
         self.log_dict(log_dict, on_step=True, on_epoch=False, batch_size=bs)
         if batch.num_skipped:
-            self.log("train/skipped_elements", float(batch.num_skipped), on_step=False, on_epoch=True, reduce_fx="sum", batch_size=1)
+            self.log(
+                "train/skipped_elements",
+                float(batch.num_skipped),
+                on_step=False,
+                on_epoch=True,
+                reduce_fx="sum",
+                batch_size=1,
+            )
         return out.total
 
     def on_train_epoch_start(self) -> None:
@@ -212,7 +224,10 @@ class PlaceRecognitionModule(L.LightningModule):
         # smoke runs (fast_dev_run, limit_*_batches) see part of the set: evaluate what was seen
         partial = bool(self.trainer.fast_dev_run) or limit != 1.0
         if partial:
-            log.warning("evaluating %s on part of the set only (fast_dev_run / limit_*_batches): numbers are not comparable", layout_name)
+            log.warning(
+                "evaluating %s on part of the set only (fast_dev_run / limit_*_batches): numbers are not comparable",
+                layout_name,
+            )
         return PlaceRecognitionMetric(layout, tuple(self.descriptor_names), allow_partial=partial).to(self.device)
 
     def on_validation_epoch_start(self) -> None:
@@ -226,7 +241,15 @@ class PlaceRecognitionModule(L.LightningModule):
             out = self._loss(batch)
             self.stats["val"].update(out)
             if out.total is not None:
-                self.log("val/loss", out.total, on_step=False, on_epoch=True, batch_size=batch.batch_size, add_dataloader_idx=False, sync_dist=True)
+                self.log(
+                    "val/loss",
+                    out.total,
+                    on_step=False,
+                    on_epoch=True,
+                    batch_size=batch.batch_size,
+                    add_dataloader_idx=False,
+                    sync_dist=True,
+                )
         else:
             self._metric.update(self.net(batch).as_dict(), batch.ids)
 
@@ -252,6 +275,7 @@ class PlaceRecognitionModule(L.LightningModule):
         """One console line per epoch: losses, active triplets per head (train / val), batch size, val AR@1."""
         tr, va = self.epoch_summaries.get("train", {}), self.epoch_summaries.get("val", {})
         heads = [h for h in HEADS if isinstance(tr.get(h), HeadEpochSummary)]
+
         def frac(s: dict, h: str) -> str:
             v = s.get(h)
             return f"{v.active_fraction:.2f}" if isinstance(v, HeadEpochSummary) and v.triplets > 0 else "n/a"
@@ -259,13 +283,21 @@ class PlaceRecognitionModule(L.LightningModule):
         act = " ".join(f"{h} {frac(tr, h)}/{frac(va, h)}" for h in heads)
         ar1 = " ".join(f"{k} {r.ar1:.1f}" for k, r in results.items())
         bs = getattr(self.trainer.datamodule, "batch_size", "?")
-        return (f"epoch {self.current_epoch}: loss train {tr.get('loss', float('nan')):.4f} val {va.get('loss', float('nan')):.4f} | "
-                f"active triplets train/val {act} | batch {bs} | val AR@1 {ar1}")
+        return (
+            f"epoch {self.current_epoch}: loss train {tr.get('loss', float('nan')):.4f} "
+            f"val {va.get('loss', float('nan')):.4f} | "
+            f"active triplets train/val {act} | batch {bs} | val AR@1 {ar1}"
+        )
 
     def on_save_checkpoint(self, checkpoint: dict) -> None:
         # what eval.py, index.py and the localiser need to rebuild the network from the checkpoint alone
-        checkpoint[META_KEY] = CheckpointMeta(self.model_config, self.modality_config, self.input_config,
-                                              dict(self.net.descriptor_dims), self.best_val_ar1).to_dict()
+        checkpoint[META_KEY] = CheckpointMeta(
+            self.model_config,
+            self.modality_config,
+            self.input_config,
+            dict(self.net.descriptor_dims),
+            self.best_val_ar1,
+        ).to_dict()
 
     def on_load_checkpoint(self, checkpoint: dict) -> None:
         self.best_val_ar1 = CheckpointMeta.from_checkpoint(checkpoint).best_val_ar1
@@ -296,9 +328,13 @@ class PlaceRecognitionModule(L.LightningModule):
             return
         from minklocpp.reporting.plots import recall_curve_figure
 
-        self.logger.experiment.add_figure("test/recall_at_n", recall_curve_figure(results), global_step=self.global_step)
+        self.logger.experiment.add_figure(
+            "test/recall_at_n", recall_curve_figure(results), global_step=self.global_step
+        )
 
-    def write_results(self, out_dir: Path, results: dict[str, RecallResult], layout: EvalLayout, descs: dict[str, np.ndarray]) -> None:
+    def write_results(
+        self, out_dir: Path, results: dict[str, RecallResult], layout: EvalLayout, descs: dict[str, np.ndarray]
+    ) -> None:
         """results.json and descriptors.npz (schemas in docs/run_directory.md)."""
         out_dir.mkdir(parents=True, exist_ok=True)
         ckpt = self.checkpoint_path or getattr(self.trainer, "ckpt_path", None)
@@ -312,7 +348,11 @@ class PlaceRecognitionModule(L.LightningModule):
         }
         run = RunDir(out_dir)
         run.write_results(doc)
-        arrays = {"run": layout.run.astype(np.int64), "is_query": layout.is_query.astype(bool), "position": layout.position.astype(np.float64),
-                  "rel_path": np.asarray(layout.rel_path, dtype=str)}
+        arrays = {
+            "run": layout.run.astype(np.int64),
+            "is_query": layout.is_query.astype(bool),
+            "position": layout.position.astype(np.float64),
+            "rel_path": np.asarray(layout.rel_path, dtype=str),
+        }
         arrays.update({name: d.astype(np.float32) for name, d in descs.items()})
         run.write_descriptors(arrays)

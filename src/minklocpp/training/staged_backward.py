@@ -58,9 +58,21 @@ def split_batch(batch: Batch, chunk_size: int) -> list[Batch]:
         def block(m: torch.Tensor | None) -> torch.Tensor | None:
             return None if m is None else m[sl, sl]
 
-        chunks.append(replace(batch, coords=coords, feats=feats, images=rows(batch.images), positions=batch.positions[sl],
-                              ids=batch.ids[sl], positives_mask=block(batch.positives_mask), negatives_mask=block(batch.negatives_mask),
-                              has_cloud=rows(batch.has_cloud), has_image=rows(batch.has_image), num_skipped=0))
+        chunks.append(
+            replace(
+                batch,
+                coords=coords,
+                feats=feats,
+                images=rows(batch.images),
+                positions=batch.positions[sl],
+                ids=batch.ids[sl],
+                positives_mask=block(batch.positives_mask),
+                negatives_mask=block(batch.negatives_mask),
+                has_cloud=rows(batch.has_cloud),
+                has_image=rows(batch.has_image),
+                num_skipped=0,
+            )
+        )
     return chunks
 
 
@@ -132,8 +144,10 @@ def manual_staged_step(module: "L.LightningModule", batch: Batch, batch_idx: int
     """
     trainer = module.trainer
     if trainer.world_size > 1:
-        raise RuntimeError("module.batch_split_size (staged backward) is not supported with more than one process; "
-                           "set module.batch_split_size=null or train on one device")
+        raise RuntimeError(
+            "module.batch_split_size (staged backward) is not supported with more than one process; "
+            "set module.batch_split_size=null or train on one device"
+        )
     opt = module.optimizers()
     opt.zero_grad()
     out = staged_backward(module.net, batch, module.loss, chunk_size, backward=module.manual_backward)

@@ -52,13 +52,26 @@ class EpochStats:
             s = out.heads.get(name)
             if s is None:
                 continue
-            row = torch.tensor([1.0, s.num_triplets, s.num_active, float(s.loss.detach()), s.pos_dist[1], s.neg_dist[1], s.embedding_norm], dtype=torch.float64)
+            row = torch.tensor(
+                [
+                    1.0,
+                    s.num_triplets,
+                    s.num_active,
+                    float(s.loss.detach()),
+                    s.pos_dist[1],
+                    s.neg_dist[1],
+                    s.embedding_norm,
+                ],
+                dtype=torch.float64,
+            )
             self.sums[h] += row
         if out.total is not None:
             self.loss_sum += float(out.total.detach())
             self.loss_batches += 1
 
-    def summary(self, reduce_sum: Callable[[torch.Tensor], torch.Tensor] | None = None) -> dict[str, HeadEpochSummary | float]:
+    def summary(
+        self, reduce_sum: Callable[[torch.Tensor], torch.Tensor] | None = None
+    ) -> dict[str, HeadEpochSummary | float]:
         """Head name -> summary (heads that saw no batch are omitted), plus ``"loss"`` (mean total).
 
         Args:

@@ -34,7 +34,9 @@ MARGIN = 0.25
 
 @dataclass(frozen=True)
 class CpuSample:
-    """CPU time counters at ``time`` (monotonic s): ``busy`` s of all processes on ``cores`` cores, ``own`` s of this process."""
+    """CPU time counters at ``time`` (monotonic s).
+
+    ``busy``: seconds of all processes on ``cores`` cores; ``own``: seconds of this process."""
 
     time: float
     busy: float
@@ -80,7 +82,7 @@ def _ticks(stat: str, children: bool = False) -> int:
     """utime + stime (fields 14, 15 of ``/proc/<pid>/stat``; the fields after the command name start at
     field 3), with cutime + cstime (16, 17) if ``children``."""
     rest = stat.rsplit(")", 1)[1].split()
-    return sum(int(x) for x in rest[11:15 if children else 13])
+    return sum(int(x) for x in rest[11 : 15 if children else 13])
 
 
 def _children(proc: str | os.PathLike) -> list[int]:
@@ -115,7 +117,10 @@ def threads_for(cores: int, others: float, margin: float = MARGIN) -> int:
     return max(1, min(cores, cores - math.ceil(others - margin)))
 
 
-def choose_threads(window_s: float = 0.25, sample=cpu_sample) -> tuple[int, float | None]:  # noqa: ANN001 - () -> CpuSample | None
+def choose_threads(
+    window_s: float = 0.25,
+    sample=cpu_sample,  # noqa: ANN001 - () -> CpuSample | None
+) -> tuple[int, float | None]:
     """(threads, cores busy with others) measured over ``window_s`` seconds now; (cores, None) where
     ``/proc`` cannot be read."""
     a = sample()
@@ -136,8 +141,13 @@ def apply_threads(spec: int | str | None) -> int:
         return torch.get_num_threads()
     if str(spec).lower() == "auto":
         n, others = choose_threads()
-        log.info("threads=auto: %s of %d cores busy with other processes: %d intra-op thread%s",
-                 "?" if others is None else f"{others:.2f}", len(allowed_cpus()), n, "s" if n > 1 else "")
+        log.info(
+            "threads=auto: %s of %d cores busy with other processes: %d intra-op thread%s",
+            "?" if others is None else f"{others:.2f}",
+            len(allowed_cpus()),
+            n,
+            "s" if n > 1 else "",
+        )
         torch.set_num_threads(n)
         return n
     n = int(spec)
@@ -174,7 +184,13 @@ class AdaptiveThreads(L.Callback):
             others = others_busy_cores(self._last, now)
             n, current = threads_for(now.cores, others), torch.get_num_threads()
             if n != current:
-                log.info("threads=auto: %.2f of %d cores busy with other processes: %d -> %d intra-op threads", others, now.cores, current, n)
+                log.info(
+                    "threads=auto: %.2f of %d cores busy with other processes: %d -> %d intra-op threads",
+                    others,
+                    now.cores,
+                    current,
+                    n,
+                )
                 torch.set_num_threads(n)
                 self.changes.append((step, others, n))
         self._last = now
@@ -185,7 +201,9 @@ class AdaptiveThreads(L.Callback):
         self._last = self.sample()
         self._batches = 0
 
-    def on_train_batch_end(self, trainer: L.Trainer, pl_module: L.LightningModule, outputs, batch, batch_idx: int) -> None:  # noqa: ANN001
+    def on_train_batch_end(
+        self, trainer: L.Trainer, pl_module: L.LightningModule, outputs, batch, batch_idx: int
+    ) -> None:  # noqa: ANN001
         self._batches += 1
         if self._batches >= self.every_n_batches:
             self._look(trainer.global_step)

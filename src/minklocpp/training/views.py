@@ -70,13 +70,15 @@ def log_image(writer: Any, tag: str, rgb: np.ndarray, step: int, quality: int = 
 
     buf = io.BytesIO()
     Image.fromarray(np.ascontiguousarray(rgb, dtype=np.uint8)).save(buf, format="JPEG", quality=quality)
-    image = Summary.Image(height=int(rgb.shape[0]), width=int(rgb.shape[1]), colorspace=3,
-                          encoded_image_string=buf.getvalue())
+    image = Summary.Image(
+        height=int(rgb.shape[0]), width=int(rgb.shape[1]), colorspace=3, encoded_image_string=buf.getvalue()
+    )
     writer._get_file_writer().add_summary(Summary(value=[Summary.Value(tag=tag, image=image)]), step)  # noqa: SLF001
 
 
-def write_projector(log_dir: Path, step: int, descriptors: Mapping[str, np.ndarray], metadata: Mapping[str, list],
-                    sprite: np.ndarray) -> Path:
+def write_projector(
+    log_dir: Path, step: int, descriptors: Mapping[str, np.ndarray], metadata: Mapping[str, list], sprite: np.ndarray
+) -> Path:
     """The embedding projector's files in ``log_dir/projector/<step>/``: one sprite shared by the heads, per head
     its (N, D) descriptors (``<head>.tsv``, 6 significant digits) and metadata (``<head>_metadata.tsv``, header
     :data:`METADATA_HEADER`); ``log_dir/projector_config.pbtxt`` lists them (embeddings ``<head>:<step>``,
@@ -93,7 +95,7 @@ def write_projector(log_dir: Path, step: int, descriptors: Mapping[str, np.ndarr
     grid = np.zeros((side * s, side * s, 3), dtype=np.uint8)
     for i in range(n):
         r, c = divmod(i, side)
-        grid[r * s:(r + 1) * s, c * s:(c + 1) * s] = sprite[i]
+        grid[r * s : (r + 1) * s, c * s : (c + 1) * s] = sprite[i]
     atomic_write(folder / "sprite.png", lambda f: Image.fromarray(grid).save(f, format="PNG"))
     config_path = log_dir / "projector_config.pbtxt"
     config = ProjectorConfig()
@@ -143,13 +145,25 @@ class TensorBoardViews(L.Callback):
         sprite_px: side of a projector sprite cell in pixels.
     """
 
-    def __init__(self, hparams: Mapping[str, Any] | None = None, choices: Sequence[str] = (),
-                 choices_file: str | None = None, gallery_every_n_epochs: int = 5, gallery_queries: int = 8,
-                 test_gallery_queries: int = 8, failure_map: bool = True, projector: bool = True,
-                 projector_max_elements: int = 2000, sprite_px: int = 32) -> None:
-        for key, v in (("gallery_every_n_epochs", gallery_every_n_epochs), ("gallery_queries", gallery_queries),
-                       ("test_gallery_queries", test_gallery_queries),
-                       ("projector_max_elements", projector_max_elements)):
+    def __init__(
+        self,
+        hparams: Mapping[str, Any] | None = None,
+        choices: Sequence[str] = (),
+        choices_file: str | None = None,
+        gallery_every_n_epochs: int = 5,
+        gallery_queries: int = 8,
+        test_gallery_queries: int = 8,
+        failure_map: bool = True,
+        projector: bool = True,
+        projector_max_elements: int = 2000,
+        sprite_px: int = 32,
+    ) -> None:
+        for key, v in (
+            ("gallery_every_n_epochs", gallery_every_n_epochs),
+            ("gallery_queries", gallery_queries),
+            ("test_gallery_queries", test_gallery_queries),
+            ("projector_max_elements", projector_max_elements),
+        ):
             if int(v) < 0:
                 raise ValueError(f"callbacks.views.{key} must be >= 0, got {v}")
         if not 8 <= int(sprite_px) <= 128:
@@ -187,8 +201,11 @@ class TensorBoardViews(L.Callback):
 
     def run_hparams(self) -> dict[str, bool | int | float | str]:
         """The values written to HPARAMS: the choices (from ``choices_file``) then ``hparams``."""
-        chosen = read_choices(self.choices_file, self.choices) if self.choices and self.choices_file else \
-            {c: "null" for c in self.choices}
+        chosen = (
+            read_choices(self.choices_file, self.choices)
+            if self.choices and self.choices_file
+            else {c: "null" for c in self.choices}
+        )
         return {**chosen, **self.hparams}
 
     def thumbnails(self, trainer: L.Trainer) -> ElementThumbnails:
@@ -198,8 +215,12 @@ class TensorBoardViews(L.Callback):
         return self._thumbs
 
     def _due(self, trainer: L.Trainer) -> bool:
-        return (self.every > 0 and self.gallery_queries > 0 and not trainer.sanity_checking
-                and (trainer.current_epoch + 1) % self.every == 0)
+        return (
+            self.every > 0
+            and self.gallery_queries > 0
+            and not trainer.sanity_checking
+            and (trainer.current_epoch + 1) % self.every == 0
+        )
 
     # ------------------------------------------------------------------ HPARAMS
     def on_fit_start(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
@@ -246,11 +267,19 @@ class TensorBoardViews(L.Callback):
         t0 = time.perf_counter()
         n = self.log_gallery(trainer, "val", layout, descriptors, self.gallery_queries)
         seconds = time.perf_counter() - t0
-        log.info("views: validation gallery of epoch %d (%d queries) drawn in %.2f s",
-                 trainer.current_epoch, n, seconds)
+        log.info(
+            "views: validation gallery of epoch %d (%d queries) drawn in %.2f s", trainer.current_epoch, n, seconds
+        )
 
-    def log_gallery(self, trainer: L.Trainer, split: str, layout: EvalLayout, descriptors: Mapping[str, np.ndarray],
-                    n: int, retrievals: Mapping[str, Retrievals] | None = None) -> int:
+    def log_gallery(
+        self,
+        trainer: L.Trainer,
+        split: str,
+        layout: EvalLayout,
+        descriptors: Mapping[str, np.ndarray],
+        n: int,
+        retrievals: Mapping[str, Retrievals] | None = None,
+    ) -> int:
         """Log ``gallery/<split>/qNN`` for ``n`` queries; returns how many were drawn."""
         writer = self.writer(trainer)
         if writer is None or n <= 0:
@@ -288,13 +317,22 @@ class TensorBoardViews(L.Callback):
         writer.flush()
         log.info("views: test gallery, failure map and projector written in %.2f s", time.perf_counter() - t0)
 
-    def log_projector(self, trainer: L.Trainer, layout: EvalLayout, descriptors: Mapping[str, np.ndarray],
-                      retrievals: Mapping[str, Retrievals]) -> None:
+    def log_projector(
+        self,
+        trainer: L.Trainer,
+        layout: EvalLayout,
+        descriptors: Mapping[str, np.ndarray],
+        retrievals: Mapping[str, Retrievals],
+    ) -> None:
         """Each head's descriptors of the shown elements (:func:`write_projector`, embedding ``<head>:<step>``)."""
         writer = self.writer(trainer)
         elements = projector_elements(layout, self.projector_max_elements)
         cells = sprite_cells(layout, elements, self.thumbnails(trainer), self.sprite_px)
         heads = [h for h in HEADS if h in descriptors]
-        write_projector(Path(writer.get_logdir()), trainer.global_step,
-                        {h: np.asarray(descriptors[h])[elements] for h in heads},
-                        {h: projector_metadata(layout, retrievals.get(h), elements) for h in heads}, cells)
+        write_projector(
+            Path(writer.get_logdir()),
+            trainer.global_step,
+            {h: np.asarray(descriptors[h])[elements] for h in heads},
+            {h: projector_metadata(layout, retrievals.get(h), elements) for h in heads},
+            cells,
+        )
