@@ -19,7 +19,7 @@ root: ???
 prepared_dir: ${paths.data_dir}/prepared/${.name}
 
 benchmark:
-  _target_: minklocpp.data.custom.benchmark.CustomBenchmark
+  _target_: minklocpp.data.benchmark.CustomBenchmark
   root: ${..root}
   prepared_dir: ${..prepared_dir}
   scan_dir: scans

@@ -15,7 +15,7 @@ from scipy.spatial import cKDTree
 
 import realdata
 from customdata import matrix_to_quaternion, tree_digest, write_custom_kitti_run, write_two_runs
-from minklocpp.data.custom.benchmark import CustomBenchmark
+from minklocpp.data.benchmark.custom import CustomBenchmark
 from minklocpp.data.custom.readers import CsvPoses, ScanReader, TumPoses, write_pcd
 from minklocpp.data.custom.submaps import AccumulatedSubmaps, CloudPipeline, SingleScan
 from minklocpp.data.formats import DataFormatError, read_ply_xyz, write_image

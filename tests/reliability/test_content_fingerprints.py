@@ -20,7 +20,7 @@ from hydra import compose, initialize_config_dir
 
 from customdata import tree_digest, write_two_runs
 from minklocpp.data.benchmark.kitti import KittiBenchmark
-from minklocpp.data.custom.benchmark import MANIFEST, MANIFEST_FORMAT
+from minklocpp.data.benchmark.base import CUSTOM_MANIFEST_FORMAT, MANIFEST
 from minklocpp.data.formats import read_cloud_bin, write_image, write_kitti_bin
 from minklocpp.data.sources import changed_sources, file_record, record_sources
 from minklocpp.data.validate import validate_benchmark
@@ -200,8 +200,8 @@ def test_an_old_manifest_is_prepared_again_with_a_message(prepared) -> None:
                                "prepare.py prepares the data again")]
     summary = bench.prepare(progress=False)
     assert summary["reprepared_because"] == [f"{prep / MANIFEST}: written by an earlier version (format custom-2, no content hashes "
-                                             f"of the sources; this version writes {MANIFEST_FORMAT})"]
-    assert json.loads((prep / MANIFEST).read_text())["format"] == MANIFEST_FORMAT and bench.is_prepared(full=True)
+                                             f"of the sources; this version writes {CUSTOM_MANIFEST_FORMAT})"]
+    assert json.loads((prep / MANIFEST).read_text())["format"] == CUSTOM_MANIFEST_FORMAT and bench.is_prepared(full=True)
 
 
 def test_kitti_records_its_sources_and_re_prepares_a_changed_scan(tmp_path: Path) -> None:

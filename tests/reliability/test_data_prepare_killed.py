@@ -18,7 +18,9 @@ from pathlib import Path
 import pytest
 
 from customdata import write_two_runs
-from minklocpp.data.custom.benchmark import MANIFEST, STAGING_MARKER, CustomBenchmark, clean_staging
+from minklocpp.data.benchmark.base import MANIFEST
+from minklocpp.data.benchmark.custom import CustomBenchmark
+from minklocpp.data.custom.staging import STAGING_MARKER, clean_staging
 from minklocpp.data.custom.readers import CsvPoses
 from minklocpp.data.custom.submaps import CloudPipeline
 from minklocpp.io import process_identity
@@ -27,7 +29,7 @@ from tinydata import REPO
 # prepare, SIGKILLed by itself while the 5th submap is built (the staging folder holds 4)
 KILLED = """
 import os, signal, sys
-from minklocpp.data.custom.benchmark import CustomBenchmark
+from minklocpp.data.benchmark.custom import CustomBenchmark
 from minklocpp.data.custom.readers import CsvPoses
 from minklocpp.data.custom.submaps import CloudPipeline
 

@@ -1,6 +1,6 @@
 # @package data.benchmark.images
 # camera frames <run>/images/<stem>.png|.jpg
-_target_: minklocpp.data.custom.benchmark.ImageSource
+_target_: minklocpp.data.benchmark.ImageSource
 folder: images
 # how a frame's file name gives its time; null: as the scans' (data/scan_times)
 times: null

@@ -11,9 +11,13 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Protocol
 
+#: the manifest every kind writes last into its prepared folder (what it was prepared from, and how)
 MANIFEST = "minklocpp_prepared.json"
-# 2: paths relative to the dataset, source fingerprints, the list of files written
+#: its ``format`` tag, by the layout that writes it. PointNetVLAD layouts (``pnv``, ``synthetic``), 2: paths
+#: relative to the dataset, source fingerprints, the list of files written. Custom layouts (``custom``),
+#: "custom-3": sources fingerprinted by content (a SHA-256 per scan, pose file and image). KITTI writes none.
 MANIFEST_FORMAT = 2
+CUSTOM_MANIFEST_FORMAT = "custom-3"
 LIDAR2IMAGE = "lidar2image_ndx.pickle"
 
 

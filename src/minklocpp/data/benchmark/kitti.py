@@ -10,7 +10,10 @@ from pathlib import Path
 import numpy as np
 
 from minklocpp.data.benchmark.base import MANIFEST, EvalSetFiles, PreparedFiles
-from minklocpp.data.formats import DataFormatError
+from minklocpp.data.formats import DataFormatError, read_kitti_bin
+from minklocpp.data.kitti import (KITTI_IMAGE_PATTERN, kitti_poses_path, kitti_scan_path, kitti_times_path,
+                                  prepare_kitti, read_kitti_sequence)
+from minklocpp.data.preprocess import SubmapPreprocessor
 from minklocpp.data.sources import changed_sources, record_sources, relative_name
 from minklocpp.io import atomic_write_json
 
@@ -57,8 +60,6 @@ class KittiBenchmark:
         return f"{int(self.sequence):02d}" if str(self.sequence).isdigit() else str(self.sequence)
 
     def files(self) -> PreparedFiles:
-        from minklocpp.data.kitti import KITTI_IMAGE_PATTERN
-
         out, seq = Path(self.prepared_dir).resolve(), self._seq()
         return PreparedFiles(
             cloud_root=str(out),
@@ -80,8 +81,6 @@ class KittiBenchmark:
     def _source_files(self) -> dict[str, Path]:
         """The raw files the prepared clouds and sets are made from (relative to ``root`` -> path): the poses,
         the times and every Velodyne scan of the sequence (the images are read from ``root`` when used)."""
-        from minklocpp.data.kitti import kitti_poses_path, kitti_times_path
-
         root, seq = Path(self.root), self._seq()
         velodyne = root / "sequences" / seq / "velodyne"
         files = [kitti_poses_path(root, seq), kitti_times_path(root, seq)]
@@ -116,9 +115,6 @@ class KittiBenchmark:
             return False
 
     def prepare(self, force: bool = False, progress: bool = True) -> dict:
-        from minklocpp.data.kitti import prepare_kitti
-        from minklocpp.data.preprocess import SubmapPreprocessor
-
         state, changes = self.prepared_state(full=True)
         if state == "current" and not force:
             return self._manifest()["summary"]
@@ -139,9 +135,6 @@ class KittiBenchmark:
 
     def validate_raw(self, report) -> None:  # noqa: ANN001 - a minklocpp.data.validate.Report
         """Poses, times and scans of the sequence."""
-        from minklocpp.data.kitti import kitti_scan_path, read_kitti_sequence
-        from minklocpp.data.formats import read_kitti_bin
-
         seq = self._seq()
         try:
             poses, times = read_kitti_sequence(self.root, seq)

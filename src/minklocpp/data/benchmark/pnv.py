@@ -3,6 +3,7 @@ written in the same layout): from raw submaps to tuples, evaluation sets and the
 
 from __future__ import annotations
 
+import hashlib
 import json
 import logging
 import os
@@ -15,6 +16,7 @@ from typing import Sequence
 import numpy as np
 
 from minklocpp.data.benchmark.base import LIDAR2IMAGE, MANIFEST, MANIFEST_FORMAT, EvalSetFiles, PreparedFiles, SourceFileError, plain
+from minklocpp.data.conditions import GENERATED_MANIFEST
 from minklocpp.data.formats import DataFormatError, Locations, read_lidar2image_index, read_locations_csv
 from minklocpp.data.tuples import TrainingTuple, build_evaluation_sets, build_training_tuples
 from minklocpp.io import atomic_write_bytes, atomic_write_json, bytes_fingerprint, file_fingerprint
@@ -207,10 +209,8 @@ class PNVBenchmark:
         """Whether ``path`` is a file an earlier ``prepare`` wrote (the manifest lists it), or lies in a
         dataset the suite generated itself."""
         if self.generated:
-            from minklocpp.data.synthetic.generator import MANIFEST as GENERATED
-
             root = os.path.normpath(Path(self.root).absolute())
-            if (Path(root) / GENERATED).is_file() and os.path.normpath(path.absolute()).startswith(root + os.sep):
+            if (Path(root) / GENERATED_MANIFEST).is_file() and os.path.normpath(path.absolute()).startswith(root + os.sep):
                 return True
         if manifest is None:
             return False
@@ -465,7 +465,5 @@ def _listing_hash(folder: Path, suffix: str) -> str | None:
     """sha256 of the sorted names of the ``*<suffix>`` files in ``folder`` (None: no folder)."""
     if not folder.is_dir():
         return None
-    import hashlib
-
     names = sorted(e.name for e in os.scandir(folder) if e.name.endswith(suffix) and not e.name.startswith("."))
     return hashlib.sha256("\n".join(names).encode()).hexdigest()

@@ -1,5 +1,5 @@
-"""Your own data: scans in common formats, a pose file and optional images -> the prepared
-PointNetVLAD layout that training, evaluation, indexing and localisation read (``data=custom``).
+"""Your own data, the library of the ``data=custom`` kind (:class:`minklocpp.data.benchmark.CustomBenchmark`,
+which turns a folder of scans, a pose file and optional images into the prepared PointNetVLAD layout):
 
 * :mod:`.readers`: scan files (``.bin``, ``.pcd``, ``.ply``, ``.npy``), pose files (CSV, TUM,
   KITTI), scan and image timestamps;
@@ -7,5 +7,5 @@ PointNetVLAD layout that training, evaluation, indexing and localisation read (`
   pipeline (crop, ground removal, downsampling, normalisation);
 * :mod:`.splits`: training / validation / test areas and how an evaluation set is organised (by
   traversal or by time);
-* :mod:`.benchmark`: :class:`CustomBenchmark`, the benchmark ``prepare.py`` / ``validate.py`` run.
+* :mod:`.staging`: the folder a prepare builds the submaps in, and the removal of a killed prepare's leftovers.
 """

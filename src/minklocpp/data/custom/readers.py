@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from minklocpp.data.formats import DataFormatError, read_ply_xyz
+from minklocpp.io import atomic_write_bytes
 
 INTENSITY_FIELDS = ("intensity", "i", "reflectance", "remission", "scalar_intensity")
 
@@ -169,8 +170,6 @@ def read_pcd(path: str | os.PathLike) -> np.ndarray:
 
 def write_pcd(path: str | os.PathLike, points: np.ndarray, binary: bool = True) -> None:
     """Write (N, 3 | 4) float32 points as a PCD v0.7 file (x y z [intensity]), ``binary`` or ``ascii``."""
-    from minklocpp.io import atomic_write_bytes
-
     pts = np.asarray(points, dtype=np.float32)
     fields = ["x", "y", "z", "intensity"][: pts.shape[1]]
     head = (f"# .PCD v0.7 - Point Cloud Data file format\nVERSION 0.7\nFIELDS {' '.join(fields)}\nSIZE {' '.join(['4'] * len(fields))}\n"

@@ -1,4 +1,5 @@
-"""``data=custom``: a folder of scans, a pose file and optional images -> the prepared layout.
+"""The ``data=custom`` kind: a folder of scans, a pose file and optional images -> the prepared layout
+(the readers, submaps, splits and staging it uses: :mod:`minklocpp.data.custom`).
 
 Raw layout (only ever read)::
 
@@ -32,7 +33,6 @@ import json
 import logging
 import os
 import pickle
-import re
 import shutil
 import time
 import zlib
@@ -43,29 +43,20 @@ from typing import Any, Callable
 import numpy as np
 from tqdm import tqdm
 
+from minklocpp.data.benchmark.base import CUSTOM_MANIFEST_FORMAT, MANIFEST, EvalSetFiles, PreparedFiles
 from minklocpp.data.benchmark.pnv import nearest_in_time
 from minklocpp.data.custom.readers import ScanReader, StemFrameIndex, StemTimestamps, Trajectory, interpolate_poses
 from minklocpp.data.custom.splits import RunElements, TimeSplit, densest_square, in_squares
+from minklocpp.data.custom.staging import STAGING_MARKER, STAGING_PREFIX, clean_staging
 from minklocpp.data.custom.submaps import CloudPipeline, SingleScan
 from minklocpp.data.formats import DataFormatError, write_cloud_bin
-from minklocpp.data.tuples import build_training_tuples
 from minklocpp.data.sources import changed_sources, record_sources, relative_name
-from minklocpp.io import atomic_write_bytes, atomic_write_json
-from minklocpp.io import process_identity, process_is_gone
+from minklocpp.data.tuples import build_training_tuples
+from minklocpp.io import atomic_write_bytes, atomic_write_json, process_identity
 
 log = logging.getLogger(__name__)
 
-MANIFEST = "minklocpp_prepared.json"
-# 3: sources fingerprinted by content (a SHA-256 per scan, pose file and image), not by names and sizes
-MANIFEST_FORMAT = "custom-3"
 LOCATION = "custom"
-
-
-def _prepared_files_types():
-    # the data module's contract; imported late so this module does not pin where it lives
-    from minklocpp.data.benchmark import EvalSetFiles, PreparedFiles
-
-    return EvalSetFiles, PreparedFiles
 
 
 @dataclass
@@ -118,59 +109,6 @@ def _raise(where: str, message: str) -> None:
 
 def _us(t: np.ndarray) -> np.ndarray:
     return np.round(np.asarray(t, dtype=np.float64) * 1e6).astype(np.int64)
-
-
-# the submaps are built in <prepared_dir>/.staging-<pid>/, which holds STAGING_MARKER (who builds it) first
-STAGING_PREFIX = ".staging-"
-STAGING_MARKER = "minklocpp_staging.json"
-# .<name>.<pid>.<8 hex>.tmp: the temporary name of minklocpp.io.atomic_write
-_ATOMIC_TMP = re.compile(r"^\..+\.(\d+)\.[0-9a-f]{8}\.tmp$")
-
-
-def clean_staging(out: Path) -> list[Path]:
-    """Remove what a killed prepare left in ``out``: every ``.staging-<pid>`` folder whose marker names a
-    process of this host that has ended (a folder of the old, markerless scheme: its PID is free here and it
-    holds nothing but ``.bin`` submaps), and the temporary files of its atomic writes (the PID in their name
-    is free here) in ``out`` and ``out/images/<run>/``. Returns what was removed; raises ``FileExistsError``
-    naming a staging folder that a running prepare (or one on another host, which cannot be checked) still owns."""
-    removed: list[Path] = []
-    if not out.is_dir():
-        return removed
-    for folder in sorted(out.glob(f"{STAGING_PREFIX}*")):
-        if not folder.is_dir() or not folder.name[len(STAGING_PREFIX):].isdigit():
-            continue
-        marker = folder / STAGING_MARKER
-        try:
-            owner = json.loads(marker.read_text()) if marker.is_file() else None
-        except (OSError, json.JSONDecodeError):
-            owner = None
-        if not isinstance(owner, dict):
-            pid = int(folder.name[len(STAGING_PREFIX):])
-            files = [f for f in folder.rglob("*") if f.is_file()]
-            ours = all(f.suffix == ".bin" or (f.name.startswith(".") and f.name.endswith(".tmp")) for f in files
-                       if f.name != STAGING_MARKER)
-            if not ours or process_is_gone(process_identity(pid)) is not True or pid == os.getpid():
-                continue  # not recognisably a dead prepare's: left alone (the next check names the folder)
-        else:
-            gone = process_is_gone(owner)
-            if gone is not True:
-                who = f"pid {owner.get('pid')} on host {owner.get('host')}"
-                why = ("is preparing this folder now; wait for it to finish" if gone is False else
-                       "may still be preparing this folder (another host: it cannot be checked from here); "
-                       "delete the folder if that prepare is gone")
-                raise FileExistsError(f"{folder}: a prepare ({who}) {why}")
-        shutil.rmtree(folder, ignore_errors=True)
-        log.warning("%s: removed the staging folder of a prepare that was killed (%s)", folder,
-                    f"pid {owner.get('pid')}" if isinstance(owner, dict) else "no marker")
-        removed.append(folder)
-    # the temporary files of atomic writes (minklocpp.io.atomic_write) a killed prepare was making
-    for folder in [out, *sorted(p for p in (out / "images").glob("*") if p.is_dir())]:
-        for f in folder.glob(".*.tmp") if folder.is_dir() else []:
-            m = _ATOMIC_TMP.match(f.name)
-            if m and f.is_file() and process_is_gone(process_identity(int(m.group(1)))) is True:
-                f.unlink(missing_ok=True)
-                removed.append(f)
-    return removed
 
 
 @dataclass
@@ -245,8 +183,7 @@ class CustomBenchmark:
     def _out(self) -> Path:
         return Path(self.prepared_dir)
 
-    def files(self):  # -> PreparedFiles
-        EvalSetFiles, PreparedFiles = _prepared_files_types()
+    def files(self) -> PreparedFiles:
         out = self._out.resolve()
         spec = self._manifest() or {}
         has = spec.get("has", {})
@@ -276,7 +213,7 @@ class CustomBenchmark:
             return None
         if not isinstance(m, dict):
             return None
-        ok = m.get("format") == MANIFEST_FORMAT or (any_format and str(m.get("format", "")).startswith("custom-"))
+        ok = m.get("format") == CUSTOM_MANIFEST_FORMAT or (any_format and str(m.get("format", "")).startswith("custom-"))
         return m if ok else None
 
     def _spec(self) -> dict:
@@ -321,7 +258,7 @@ class CustomBenchmark:
         config changed); ``"sources"`` with the changed sources (path, what changed). ``full``: hash every
         source (else an unchanged size and modification time is trusted, :func:`changed_sources`)."""
         old = self._manifest(any_format=True)
-        if old is not None and old.get("format") != MANIFEST_FORMAT:
+        if old is not None and old.get("format") != CUSTOM_MANIFEST_FORMAT:
             return "old", []
         m = self._manifest()
         if not m or m.get("complete") is not True:
@@ -609,7 +546,7 @@ class CustomBenchmark:
                         "; ".join(because[:5]), f"; ... {len(because) - 5} more" if len(because) > 5 else "")
         elif state == "old":
             because = [f"{self._out / MANIFEST}: written by an earlier version (format {self._manifest(any_format=True).get('format')}, "
-                       f"no content hashes of the sources; this version writes {MANIFEST_FORMAT})"]
+                       f"no content hashes of the sources; this version writes {CUSTOM_MANIFEST_FORMAT})"]
             log.warning("%s; preparing again", because[0])
         t0 = time.perf_counter()
         surveys = self.survey()
@@ -620,7 +557,6 @@ class CustomBenchmark:
             raise FileExistsError(f"{out}: holds files minklocpp prepare did not write (no {MANIFEST}); nothing was written. "
                                   "Set data.prepared_dir to an empty or new folder")
         sources = self._sources()
-        EvalSetFiles, _ = _prepared_files_types()
         files = self.files()
         pickles: dict[Path, bytes] = {}
         if "train" in build:
@@ -643,7 +579,7 @@ class CustomBenchmark:
                 raise DataFormatError(f"{self.root}: the runs' images have different suffixes {sorted(suffixes)}; the prepared layout needs one")
             suffix = suffixes.pop() if suffixes else suffix
             pickles[out.resolve() / "lidar2image_ndx.pickle"] = pickle.dumps(build["index"], protocol=4)
-        head = {"format": MANIFEST_FORMAT, "spec": self._spec(), "sources": sources,
+        head = {"format": CUSTOM_MANIFEST_FORMAT, "spec": self._spec(), "sources": sources,
                 "has": {"val": has_val, "image_suffix": suffix}}
         # clouds: built into a staging folder first, so a scan that fails to read or to make a submap
         # (named in the error) leaves the prepared folder as it was
