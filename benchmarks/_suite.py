@@ -17,15 +17,24 @@ REPO = Path(__file__).resolve().parents[1]
 # resizes its stored 96x128 images to 240x320, which costs the same compute as stored 240x320 ones)
 SIZES: dict[str, list[str]] = {
     "default": ["preset=cpu"],
-    "paper": ["preset=paper", "data.root=${paths.data_dir}/synthetic", "data.generator.camera.image_size=[96,128]",
-              "data.loader.train_image_transform.size=[240,320]", "data.loader.num_workers=0"],
+    "paper": [
+        "preset=paper",
+        "data.root=${paths.data_dir}/synthetic",
+        "data.generator.camera.image_size=[96,128]",
+        "data.loader.train_image_transform.size=[240,320]",
+        "data.loader.num_workers=0",
+    ],
 }
 
 
 def suite_config(size: str, overrides: list[str] | None = None, output_dir: str = "/tmp/minklocpp_bench") -> DictConfig:
     """The composed train config of ``size`` (``default`` | ``paper``) plus ``overrides``."""
     with initialize_config_dir(version_base="1.3", config_dir=str(REPO / "conf")):
-        cfg = compose("train", overrides=SIZES[size] + [f"paths.output_dir={output_dir}"] + (overrides or []), return_hydra_config=True)
+        cfg = compose(
+            "train",
+            overrides=SIZES[size] + [f"paths.output_dir={output_dir}"] + (overrides or []),
+            return_hydra_config=True,
+        )
     HydraConfig.instance().set_config(cfg)
     return cfg
 

@@ -79,8 +79,14 @@ def whole_epoch(cfg, dm, module, batches: int) -> dict:  # noqa: ANN001
 
     clock = EpochClock()
     trainer = hydra.utils.instantiate(
-        cfg.trainer, callbacks=build_callbacks(cfg) + [clock.callback], logger=build_logger(cfg), max_epochs=1,
-        limit_train_batches=batches, enable_progress_bar=False, enable_model_summary=False, num_sanity_val_steps=0,
+        cfg.trainer,
+        callbacks=build_callbacks(cfg) + [clock.callback],
+        logger=build_logger(cfg),
+        max_epochs=1,
+        limit_train_batches=batches,
+        enable_progress_bar=False,
+        enable_model_summary=False,
+        num_sanity_val_steps=0,
     )
     save = trainer.save_checkpoint
 

@@ -82,7 +82,9 @@ def make_set(
     return np.concatenate(run_l), np.concatenate(pos_l), np.concatenate(q_l), np.concatenate(x_l)
 
 
-def authors_evaluate(database_sets: list[dict], query_sets: list[dict], x_db: list[np.ndarray], x_q: list[np.ndarray]) -> dict[str, Any]:
+def authors_evaluate(
+    database_sets: list[dict], query_sets: list[dict], x_db: list[np.ndarray], x_q: list[np.ndarray]
+) -> dict[str, Any]:
     """``evaluate_dataset`` + ``get_recall`` of MinkLoc++ ``eval/evaluate.py`` (embedding left out)."""
 
     def get_recall(m: int, n: int) -> tuple[np.ndarray, list[float], float]:
@@ -202,7 +204,11 @@ def main() -> None:
         and np.array_equal(ours.recall_at_n, ref["ave_recall"])
         and ours.num_pairs == ref["count"]
     )
-    assert identical, {"ours": ours.to_dict(), "ref_ar1": ref["ave_recall"][0], "ref_ar1p": ref["ave_one_percent_recall"]}
+    assert identical, {
+        "ours": ours.to_dict(),
+        "ref_ar1": ref["ave_recall"][0],
+        "ref_ar1p": ref["ave_one_percent_recall"],
+    }
     assert abs(ours.average_similarity - float(ref["average_similarity"])) <= 1e-5 * abs(ours.average_similarity)
 
     our_med, ref_med = statistics.median(our_times), statistics.median(ref_times)
@@ -230,7 +236,10 @@ def main() -> None:
         "ar1": ours.ar1,
         "ar1p": ours.ar1p,
         "recall_at_n": [round(v, 6) for v in ours.recall_at_n.tolist()],
-        "average_similarity": {"suite_float64": ours.average_similarity, "authors_float32": float(ref["average_similarity"])},
+        "average_similarity": {
+            "suite_float64": ours.average_similarity,
+            "authors_float32": float(ref["average_similarity"]),
+        },
         "ground_truth_s": {"median": round(statistics.median(gt_times), 4), "times": [round(v, 4) for v in gt_times]},
         "suite_evaluate_s": {
             "first_call": round(first_call, 4),
@@ -275,7 +284,11 @@ def embedding_throughput(n: int) -> dict:
             for b in dl:
                 net(b)
         dt = time.perf_counter() - t0
-        out[name] = {"batch_size": bs, "elements_per_s": round(len(subset) / dt, 1), "ms_per_element": round(1000 * dt / len(subset), 2)}
+        out[name] = {
+            "batch_size": bs,
+            "elements_per_s": round(len(subset) / dt, 1),
+            "ms_per_element": round(1000 * dt / len(subset), 2),
+        }
     out["speedup"] = round(out["batched"]["elements_per_s"] / out["one_at_a_time"]["elements_per_s"], 2)
     return out
 

@@ -53,7 +53,9 @@ def _clouds(n: int, count: int) -> tuple[list[np.ndarray], str]:
     if files:
         pick = files[:: max(1, len(files) // count)][:count]
         rng = np.random.default_rng(0)
-        return [keep_points(read_cloud_bin(f, 4096), n, rng).astype(np.float32) for f in pick], "synthetic benchmark submaps"
+        return [
+            keep_points(read_cloud_bin(f, 4096), n, rng).astype(np.float32) for f in pick
+        ], "synthetic benchmark submaps"
     return [surface_cloud(n, seed=i) for i in range(count)], "surface clouds (data/synthetic not generated)"
 
 
@@ -71,10 +73,17 @@ def measure(size: str, threads: int, repeats: int) -> dict:
     graphs = export_graphs(net, step)
     options = ort.SessionOptions()
     options.intra_op_num_threads, options.inter_op_num_threads = threads, 1
-    out: dict = {"points": spec["max_points"], "quantization_step": step, "image_hw": list(spec["image_size"]), "clouds": source}
+    out: dict = {
+        "points": spec["max_points"],
+        "quantization_step": step,
+        "image_hw": list(spec["image_size"]),
+        "clouds": source,
+    }
     for name in ("cloud", "fused"):
         example = (torch.from_numpy(clouds[0]),) if name == "cloud" else (torch.from_numpy(clouds[0]), image)
-        session = ort.InferenceSession(to_onnx(graphs[name], name, example), options, providers=["CPUExecutionProvider"])
+        session = ort.InferenceSession(
+            to_onnx(graphs[name], name, example), options, providers=["CPUExecutionProvider"]
+        )
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             script = torch.jit.load(io.BytesIO(to_torchscript(graphs[name], example)))
@@ -82,8 +91,12 @@ def measure(size: str, threads: int, repeats: int) -> dict:
         key = "cloud" if name == "cloud" else "fused"
         runs = {
             "eager_ms": lambda c: eager_descriptors(net, c, img, step)[key],
-            "onnxruntime_ms": lambda c: session.run(None, {"points": c} if img is None else {"points": c, "image": img.numpy()}),
-            "torchscript_ms": lambda c: script(torch.from_numpy(c)) if img is None else script(torch.from_numpy(c), img),
+            "onnxruntime_ms": lambda c: session.run(
+                None, {"points": c} if img is None else {"points": c, "image": img.numpy()}
+            ),
+            "torchscript_ms": lambda c: (
+                script(torch.from_numpy(c)) if img is None else script(torch.from_numpy(c), img)
+            ),
         }
         times: dict[str, list[float]] = {k: [] for k in runs}
         with torch.no_grad():
@@ -118,9 +131,20 @@ def main() -> None:
     torch.set_num_threads(args.threads)
     load_before = os.getloadavg()
     results = {size: measure(size, args.threads, args.repeats) for size in args.sizes}
-    print(json.dumps({"benchmark": "export_latency", "threads": args.threads, "repeats": args.repeats, "per": "element (batch 1), median ms",
-                      "load_average_1min": {"before": round(load_before[0], 2), "after": round(os.getloadavg()[0], 2)},
-                      "cpus": os.cpu_count(), "torch": torch.__version__, **results}))
+    print(
+        json.dumps(
+            {
+                "benchmark": "export_latency",
+                "threads": args.threads,
+                "repeats": args.repeats,
+                "per": "element (batch 1), median ms",
+                "load_average_1min": {"before": round(load_before[0], 2), "after": round(os.getloadavg()[0], 2)},
+                "cpus": os.cpu_count(),
+                "torch": torch.__version__,
+                **results,
+            }
+        )
+    )
 
 
 if __name__ == "__main__":

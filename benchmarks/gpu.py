@@ -8,7 +8,8 @@ paper's batch of 160, and print one JSON object with the peak GPU memory of each
 
 It runs from the source tree without the virtualenv (``python benchmarks/gpu.py``), on any PyTorch >= 2.4
 with Lightning, torchmetrics, TensorBoard and onnxruntime installed. hydra-core, omegaconf, antlr4,
-pytorch-metric-learning, faiss-cpu, pytest and scipy (which pytorch-metric-learning imports) are imported if present, else installed offline with
+pytorch-metric-learning, faiss-cpu, pytest and scipy (which pytorch-metric-learning imports) are imported if
+present, else installed offline with
 ``pip install --no-index --find-links <wheels> --target .gpu_deps`` from ``--wheels`` /
 ``$MINKLOCPP_WHEELS`` / ``./wheels`` (``make gpu-wheels`` downloads them for Python 3.12 here); spconv's
 comparison is skipped when spconv cannot be imported.
@@ -30,10 +31,19 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 DEPS = REPO / ".gpu_deps"
 # import name -> distribution name
-NEEDED = {"hydra": "hydra-core", "omegaconf": "omegaconf", "antlr4": "antlr4-python3-runtime",
-          "pytorch_metric_learning": "pytorch-metric-learning", "faiss": "faiss-cpu", "pytest": "pytest", "iniconfig": "iniconfig",
-          "pluggy": "pluggy", "pygments": "pygments", "packaging": "packaging",
-          "scipy": "scipy"}
+NEEDED = {
+    "hydra": "hydra-core",
+    "omegaconf": "omegaconf",
+    "antlr4": "antlr4-python3-runtime",
+    "pytorch_metric_learning": "pytorch-metric-learning",
+    "faiss": "faiss-cpu",
+    "pytest": "pytest",
+    "iniconfig": "iniconfig",
+    "pluggy": "pluggy",
+    "pygments": "pygments",
+    "packaging": "packaging",
+    "scipy": "scipy",
+}
 BUDGET_S = 8 * 60
 
 
@@ -56,9 +66,24 @@ def ensure_dependencies(wheels: Path | None) -> dict:
     info = {"installed_from_wheels": []}
     if missing:
         if wheels is None or not wheels.is_dir():
-            raise SystemExit(f"gpu check: missing {missing} and no wheel folder (--wheels, $MINKLOCPP_WHEELS or ./wheels; make gpu-wheels)")
-        cmd = [sys.executable, "-m", "pip", "install", "--no-index", "--find-links", str(wheels), "--target", str(DEPS),
-               "--no-deps", "--quiet", *missing]
+            raise SystemExit(
+                f"gpu check: missing {missing} and no wheel folder "
+                "(--wheels, $MINKLOCPP_WHEELS or ./wheels; make gpu-wheels)"
+            )
+        cmd = [
+            sys.executable,
+            "-m",
+            "pip",
+            "install",
+            "--no-index",
+            "--find-links",
+            str(wheels),
+            "--target",
+            str(DEPS),
+            "--no-deps",
+            "--quiet",
+            *missing,
+        ]
         proc = subprocess.run(cmd, capture_output=True, text=True)
         if proc.returncode != 0:
             raise SystemExit(f"gpu check: offline install of {missing} failed:\n{proc.stderr[-2000:]}")
@@ -73,8 +98,18 @@ def ensure_dependencies(wheels: Path | None) -> dict:
 def run_tests(timeout: float) -> dict:
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join([str(REPO / "src"), str(DEPS), str(REPO / "tests"), env.get("PYTHONPATH", "")])
-    cmd = [sys.executable, "-m", "pytest", "-m", "gpu", "-q", "-p", "no:cacheprovider", "tests/test_gpu.py",
-           "tests/sparse/test_sparse_conv_exact.py"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "pytest",
+        "-m",
+        "gpu",
+        "-q",
+        "-p",
+        "no:cacheprovider",
+        "tests/test_gpu.py",
+        "tests/sparse/test_sparse_conv_exact.py",
+    ]
     t0 = time.time()
     try:
         proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, cwd=REPO, env=env)
@@ -82,7 +117,12 @@ def run_tests(timeout: float) -> dict:
         return {"status": "timeout", "seconds": round(time.time() - t0, 1)}
     last = (proc.stdout.strip().splitlines() or [""])[-1]
     counts = {k: int(v) for v, k in re.findall(r"(\d+) (passed|failed|skipped|error|errors)", last)}
-    out = {"status": "passed" if proc.returncode == 0 else "failed", "summary": last, **counts, "seconds": round(time.time() - t0, 1)}
+    out = {
+        "status": "passed" if proc.returncode == 0 else "failed",
+        "summary": last,
+        **counts,
+        "seconds": round(time.time() - t0, 1),
+    }
     if proc.returncode != 0:
         out["output_tail"] = proc.stdout[-3000:]
     return out
@@ -130,8 +170,15 @@ def timings(deadline: float) -> dict:
         pos = torch.zeros(b, b, dtype=torch.bool)
         idx = torch.arange(0, b - 1, 2)
         pos[idx, idx + 1] = pos[idx + 1, idx] = True
-        return Batch(coords, torch.ones(coords.shape[0], 1), torch.randn(b, 3, 240, 320), torch.zeros(b, 2, dtype=torch.float64),
-                     torch.arange(b), pos, ~pos & ~torch.eye(b, dtype=torch.bool)).to("cuda")
+        return Batch(
+            coords,
+            torch.ones(coords.shape[0], 1),
+            torch.randn(b, 3, 240, 320),
+            torch.zeros(b, 2, dtype=torch.float64),
+            torch.arange(b),
+            pos,
+            ~pos & ~torch.eye(b, dtype=torch.bool),
+        ).to("cuda")
 
     out: dict = {}
     b32 = batch(32)
@@ -144,13 +191,17 @@ def timings(deadline: float) -> dict:
     except ImportError as e:
         out["spconv"] = f"skipped: spconv not importable ({e})"
     for name, model in backends.items():
+
         def cloud_fb(m=model) -> None:
             m.cloud(b32.coords, b32.feats, 32).square().sum().backward()
+
         ms, mb = _timed(cloud_fb)
         out[f"cloud_branch_fwd_bwd_32x4096_{name}"] = {"ms": ms, "peak_gpu_mb": mb}
         model.zero_grad(set_to_none=True)
     if "spconv" in backends:
-        out["cloud_branch_torch_vs_spconv"] = round(out["cloud_branch_fwd_bwd_32x4096_torch"]["ms"] / out["cloud_branch_fwd_bwd_32x4096_spconv"]["ms"], 3)
+        out["cloud_branch_torch_vs_spconv"] = round(
+            out["cloud_branch_fwd_bwd_32x4096_torch"]["ms"] / out["cloud_branch_fwd_bwd_32x4096_spconv"]["ms"], 3
+        )
         del backends["spconv"]
     ms, mb = _timed(lambda: net.image(b32.images).square().sum().backward())
     out["image_branch_fwd_bwd_32x240x320"] = {"ms": ms, "peak_gpu_mb": mb}
@@ -163,15 +214,21 @@ def timings(deadline: float) -> dict:
             continue
         data = data if data is not None else batch(160)
         for precision, dtype in (("fp32", None), ("bf16", torch.bfloat16)):
+
             def step() -> None:
                 opt.zero_grad(set_to_none=True)
                 with torch.autocast("cuda", dtype=dtype or torch.float32, enabled=dtype is not None):
                     total = loss_fn(net(data).as_dict(), data.positives_mask, data.negatives_mask).total
                 total.backward()
                 opt.step()
+
             try:
                 ms, mb = _timed(step, repeats=3, warmup=1)
-                out[f"train_step_batch{b}_{precision}"] = {"ms": ms, "samples_per_s": round(b / ms * 1000, 1), "peak_gpu_mb": mb}
+                out[f"train_step_batch{b}_{precision}"] = {
+                    "ms": ms,
+                    "samples_per_s": round(b / ms * 1000, 1),
+                    "peak_gpu_mb": mb,
+                }
             except torch.cuda.OutOfMemoryError:
                 out[f"train_step_batch{b}_{precision}"] = "out of GPU memory"
                 torch.cuda.empty_cache()
@@ -194,13 +251,21 @@ def main() -> int:
         print("skipped: no CUDA")
         print(json.dumps({"benchmark": "gpu", "skipped": "no CUDA", "torch": torch.__version__}))
         return 0
-    result = {"benchmark": "gpu", "device": torch.cuda.get_device_name(0), "gpus": torch.cuda.device_count(), "torch": torch.__version__,
-              "cuda": torch.version.cuda, "python": sys.version.split()[0]}
+    result = {
+        "benchmark": "gpu",
+        "device": torch.cuda.get_device_name(0),
+        "gpus": torch.cuda.device_count(),
+        "torch": torch.__version__,
+        "cuda": torch.version.cuda,
+        "python": sys.version.split()[0],
+    }
     result.update(ensure_dependencies(args.wheels))
     if not args.skip_tests:
         result["tests"] = run_tests(timeout=BUDGET_S * 0.5)
     result["timings"] = timings(deadline=start + BUDGET_S * 0.85)
-    result["peak_gpu_memory_mb"] = max([v["peak_gpu_mb"] for v in result["timings"].values() if isinstance(v, dict)] or [0])
+    result["peak_gpu_memory_mb"] = max(
+        [v["peak_gpu_mb"] for v in result["timings"].values() if isinstance(v, dict)] or [0]
+    )
     result["wall_s"] = round(time.time() - start, 1)
     print(json.dumps(result))
     return 0 if result.get("tests", {}).get("status", "passed") == "passed" else 1

@@ -46,7 +46,11 @@ def measure(size: str, repeats: int, batch: int) -> dict:
     ev = dm.eval_dataloader("test")
     one = next(iter(torch.utils.data.DataLoader(ev.dataset, batch_size=1, collate_fn=ev.collate_fn)))
     full = next(iter(ev))
-    params = {name: sum(p.numel() for p in getattr(net, name).parameters()) for name in ("cloud", "image", "fusion") if getattr(net, name) is not None}
+    params = {
+        name: sum(p.numel() for p in getattr(net, name).parameters())
+        for name in ("cloud", "image", "fusion")
+        if getattr(net, name) is not None
+    }
     params["total"] = sum(p.numel() for p in net.parameters())
 
     def cloud_fwd() -> torch.Tensor:
@@ -58,8 +62,14 @@ def measure(size: str, repeats: int, batch: int) -> dict:
     def model_fwd() -> torch.Tensor:
         return net(b).fused
 
-    out: dict = {"size": size, "threads": torch.get_num_threads(), "batch": b.batch_size, "parameters": params,
-                 "voxels_per_cloud": round(b.coords.shape[0] / b.batch_size, 1), "image_hw": list(b.images.shape[2:])}
+    out: dict = {
+        "size": size,
+        "threads": torch.get_num_threads(),
+        "batch": b.batch_size,
+        "parameters": params,
+        "voxels_per_cloud": round(b.coords.shape[0] / b.batch_size, 1),
+        "image_hw": list(b.images.shape[2:]),
+    }
     net.train()
     for name, fn in (("cloud_branch", cloud_fwd), ("image_branch", image_fwd), ("model", model_fwd)):
         with torch.no_grad():
@@ -91,8 +101,11 @@ def main() -> None:
         return
     results = {}
     for size in args.sizes:
-        proc = subprocess.run([sys.executable, __file__, "--child", size, "--repeats", str(repeats), "--batch", str(args.batch)],
-                              capture_output=True, text=True)
+        proc = subprocess.run(
+            [sys.executable, __file__, "--child", size, "--repeats", str(repeats), "--batch", str(args.batch)],
+            capture_output=True,
+            text=True,
+        )
         if proc.returncode != 0:
             raise SystemExit(f"benchmark of size {size} failed:\n{proc.stderr[-3000:]}")
         results[size] = json.loads(proc.stdout.strip().splitlines()[-1])

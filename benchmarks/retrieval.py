@@ -37,7 +37,11 @@ def measure(index: PlaceIndex, queries: np.ndarray, k: int) -> dict:
         t = time.perf_counter()
         index.search("fused", q[None], k)
         single.append(time.perf_counter() - t)
-    return {"ids": ids, "batch_ms_per_query": round(1000 * batch_s / len(queries), 4), "single_query_ms": round(1000 * statistics.median(single), 4)}
+    return {
+        "ids": ids,
+        "batch_ms_per_query": round(1000 * batch_s / len(queries), 4),
+        "single_query_ms": round(1000 * statistics.median(single), 4),
+    }
 
 
 def main() -> None:
@@ -49,15 +53,28 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
     rng = np.random.default_rng(args.seed)
-    out = {"benchmark": "retrieval", "faiss_threads": faiss.omp_get_max_threads(), "dim": args.dim, "queries": args.queries, "k": args.k, "sizes": {}}
+    out = {
+        "benchmark": "retrieval",
+        "faiss_threads": faiss.omp_get_max_threads(),
+        "dim": args.dim,
+        "queries": args.queries,
+        "k": args.k,
+        "sizes": {},
+    }
     for n in args.sizes:
         db = place_like(n, args.dim, rng)
         # queries: revisits of database places
-        queries = db[rng.integers(0, n, args.queries)] + 0.35 * rng.standard_normal((args.queries, args.dim), dtype=np.float32)
+        queries = db[rng.integers(0, n, args.queries)] + 0.35 * rng.standard_normal(
+            (args.queries, args.dim), dtype=np.float32
+        )
         pos, runs, rel = np.zeros((n, 2)), np.zeros(n, dtype=int), np.arange(n)
         row: dict = {}
         exact_ids = None
-        kinds = (("exact", ExactIndex()), ("ivf", IVFIndex(nlist=int(4 * np.sqrt(n)), nprobe=16)), ("hnsw", HNSWIndex(m=32, ef_construction=80, ef_search=64)))
+        kinds = (
+            ("exact", ExactIndex()),
+            ("ivf", IVFIndex(nlist=int(4 * np.sqrt(n)), nprobe=16)),
+            ("hnsw", HNSWIndex(m=32, ef_construction=80, ef_search=64)),
+        )
         for name, kind in kinds:
             t0 = time.perf_counter()
             index = PlaceIndex.build({"fused": db}, pos, runs, rel, kind)
@@ -68,10 +85,17 @@ def main() -> None:
                 exact_ids = ids
             top1 = float(np.mean(ids[:, 0] == exact_ids[:, 0]))
             recall_k = float(np.mean([len(set(a) & set(b)) / args.k for a, b in zip(ids, exact_ids)]))
-            row[name] = {"build_s": round(build_s, 3), **m, "top1_agreement_with_exact": round(top1, 4), f"recall@{args.k}_vs_exact": round(recall_k, 4),
-                         "params": kind.describe()}
+            row[name] = {
+                "build_s": round(build_s, 3),
+                **m,
+                "top1_agreement_with_exact": round(top1, 4),
+                f"recall@{args.k}_vs_exact": round(recall_k, 4),
+                "params": kind.describe(),
+            }
         for name in ("ivf", "hnsw"):
-            row[name]["speedup_vs_exact_batch"] = round(row["exact"]["batch_ms_per_query"] / max(row[name]["batch_ms_per_query"], 1e-9), 2)
+            row[name]["speedup_vs_exact_batch"] = round(
+                row["exact"]["batch_ms_per_query"] / max(row[name]["batch_ms_per_query"], 1e-9), 2
+            )
         out["sizes"][str(n)] = row
     print(json.dumps(out))
 

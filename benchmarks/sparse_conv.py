@@ -71,8 +71,14 @@ IMPLEMENTATIONS: dict[str, tuple[str, int | str, dict[str, str]]] = {
     # starts (minklocpp.training.threads); OMP_NUM_THREADS is left unset for it
     "torch_auto": ("torch", "auto", {}),
 }
-DEFAULT_IMPLEMENTATIONS = ["spconv_1thread", "torch_1thread", "torch_2threads", "fused_avx512_1thread",
-                           "fused_avx512_2threads", "fused_avx2_1thread"]
+DEFAULT_IMPLEMENTATIONS = [
+    "spconv_1thread",
+    "torch_1thread",
+    "torch_2threads",
+    "fused_avx512_1thread",
+    "fused_avx512_2threads",
+    "fused_avx2_1thread",
+]
 
 
 def _plane(origin: list[float], u: list[float], v: list[float]) -> tuple[str, tuple]:
@@ -141,8 +147,9 @@ def _worker(impl: str, args: argparse.Namespace, out_dir: Path) -> None:
     backend = backends[backend_name]()
     forced = IMPLEMENTATIONS[impl][2].get("MINKLOCPP_FUSED_ISA")
     if forced and backend.isa != forced:
-        raise RuntimeError(f"{impl}: this CPU runs the {backend.isa} kernels, not {forced} "
-                           f"(it has {fused_backend.cpu_isas()})")
+        raise RuntimeError(
+            f"{impl}: this CPU runs the {backend.isa} kernels, not {forced} (it has {fused_backend.cpu_isas()})"
+        )
     torch.manual_seed(0)
     model = MinkFPN(out_channels=128, backend=backend)
     rss_before = _rss_mb()
@@ -166,7 +173,9 @@ def _worker(impl: str, args: argparse.Namespace, out_dir: Path) -> None:
             threads = apply_threads("auto")  # a fresh look at the free cores (its 0.25 s window is not timed)
         start, cpu = time.perf_counter(), time.process_time()
         step()
-        print(f"{1e3 * (time.perf_counter() - start):.3f} {1e3 * (time.process_time() - cpu):.3f} {threads}", flush=True)
+        print(
+            f"{1e3 * (time.perf_counter() - start):.3f} {1e3 * (time.process_time() - cpu):.3f} {threads}", flush=True
+        )
     torch.save({"descriptor": result["descriptor"], "conv0_grad": model.conv0.weight.grad}, out_dir / f"{impl}.pt")
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     stats = {
@@ -216,15 +225,30 @@ def _measure(impls: list[str], args: argparse.Namespace, out_dir: Path) -> dict:
         errors[impl] = lines[-1] if lines else "worker failed"
 
     for impl in impls:  # start (and warm up) one at a time
-        cmd = [sys.executable, __file__, "--worker", impl, "--out-dir", str(out_dir), "--batch", str(args.batch),
-               "--points", str(args.points), "--warmup", str(args.warmup), "--seed", str(args.seed)]
+        cmd = [
+            sys.executable,
+            __file__,
+            "--worker",
+            impl,
+            "--out-dir",
+            str(out_dir),
+            "--batch",
+            str(args.batch),
+            "--points",
+            str(args.points),
+            "--warmup",
+            str(args.warmup),
+            "--seed",
+            str(args.seed),
+        ]
         _, threads, extra_env = IMPLEMENTATIONS[impl]
         env = dict(os.environ, OMP_NUM_THREADS=str(threads), **extra_env)
         if threads == "auto":
             env.pop("OMP_NUM_THREADS")
         with open(out_dir / f"{impl}.err", "w") as err:
-            workers[impl] = subprocess.Popen(cmd, env=env, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                                             stderr=err, text=True)
+            workers[impl] = subprocess.Popen(
+                cmd, env=env, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=err, text=True
+            )
         if workers[impl].stdout.readline().strip() != "ready":
             fail(impl)
     times: dict[str, list[float]] = {i: [] for i in workers}
@@ -238,7 +262,7 @@ def _measure(impls: list[str], args: argparse.Namespace, out_dir: Path) -> dict:
             time.sleep(0.5)
         try:
             live = [i for i in workers if i not in stopped]
-            for impl in live[r % max(len(live), 1):] + live[: r % max(len(live), 1)]:
+            for impl in live[r % max(len(live), 1) :] + live[: r % max(len(live), 1)]:
                 workers[impl].stdin.write("step\n")
                 workers[impl].stdin.flush()
                 reply = workers[impl].stdout.readline().split()
@@ -262,9 +286,12 @@ def _measure(impls: list[str], args: argparse.Namespace, out_dir: Path) -> dict:
             results[impl] = {"error": (out_dir / f"{impl}.err").read_text().strip()[-300:] or "worker failed"}
             continue
         stats = json.loads((out_dir / f"{impl}.json").read_text())
-        stats.update(median_ms=round(statistics.median(times[impl]), 1), min_ms=round(min(times[impl]), 1),
-                     times_ms=[round(t, 1) for t in times[impl]],
-                     cpu_per_wall=[round(c / t, 2) for c, t in zip(cpu[impl], times[impl])])
+        stats.update(
+            median_ms=round(statistics.median(times[impl]), 1),
+            min_ms=round(min(times[impl]), 1),
+            times_ms=[round(t, 1) for t in times[impl]],
+            cpu_per_wall=[round(c / t, 2) for c, t in zip(cpu[impl], times[impl])],
+        )
         if args.hog:
             for label, on in (("idle", False), ("hog", True)):
                 ts = [t for t, h in zip(times[impl], hogged[impl]) if h == on]
@@ -345,11 +372,18 @@ def main() -> None:
     parser.add_argument("--warmup", type=int, default=1)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--quick", action="store_true", help="batch 4 x 2048 points, 3 repeats")
-    parser.add_argument("--iteration-limit", type=float, default=60.0,
-                        help="stop timing an implementation after an iteration slower than this (s)")
+    parser.add_argument(
+        "--iteration-limit",
+        type=float,
+        default=60.0,
+        help="stop timing an implementation after an iteration slower than this (s)",
+    )
     parser.add_argument("--only", choices=sorted(IMPLEMENTATIONS), action="append", help="run a subset")
-    parser.add_argument("--hog", action="store_true",
-                        help="alternate rounds without and with a busy-looping process on one core (--repeats of each)")
+    parser.add_argument(
+        "--hog",
+        action="store_true",
+        help="alternate rounds without and with a busy-looping process on one core (--repeats of each)",
+    )
     parser.add_argument("--worker", choices=sorted(IMPLEMENTATIONS), help=argparse.SUPPRESS)
     parser.add_argument("--out-dir", type=Path, help=argparse.SUPPRESS)
     args = parser.parse_args()
@@ -385,8 +419,11 @@ def main() -> None:
             for impl in impls:
                 if impl != ref and "median_ms" in results[impl]:
                     results[impl][f"ratio_vs_{ref}"] = round(results[impl]["median_ms"] / base["median_ms"], 3)
-    results["median_cpu_per_wall"] = {i: round(statistics.median(r["cpu_per_wall"]), 2) for i, r in results.items()
-                                      if isinstance(r, dict) and r.get("cpu_per_wall")}
+    results["median_cpu_per_wall"] = {
+        i: round(statistics.median(r["cpu_per_wall"]), 2)
+        for i, r in results.items()
+        if isinstance(r, dict) and r.get("cpu_per_wall")
+    }
     if "spconv_1thread" in outputs:
         ref = outputs["spconv_1thread"]
         for impl, out in outputs.items():

@@ -33,8 +33,14 @@ def measure(experiment: str, batch: int, chunk: int | None) -> dict:
     else:
         loss = float(staged_backward(module.net, b, module.loss, chunk).total)
     seconds = time.perf_counter() - t0
-    return {"batch": b.batch_size, "chunk": chunk, "seconds": round(seconds, 2), "loss": loss,
-            "peak_rss_mb": round(peak_rss_mb(), 1), "rss_before_step_mb": round(base, 1)}
+    return {
+        "batch": b.batch_size,
+        "chunk": chunk,
+        "seconds": round(seconds, 2),
+        "loss": loss,
+        "peak_rss_mb": round(peak_rss_mb(), 1),
+        "rss_before_step_mb": round(base, 1),
+    }
 
 
 def main() -> None:
@@ -50,8 +56,21 @@ def main() -> None:
         return
     res = {}
     for mode in ("full", "staged"):
-        cmd = [sys.executable, __file__, "--child", mode, "--batch", str(a.batch), "--chunk", str(a.chunk), "--experiment", a.experiment]
-        res[mode] = json.loads(subprocess.run(cmd, capture_output=True, text=True, check=True).stdout.strip().splitlines()[-1])
+        cmd = [
+            sys.executable,
+            __file__,
+            "--child",
+            mode,
+            "--batch",
+            str(a.batch),
+            "--chunk",
+            str(a.chunk),
+            "--experiment",
+            a.experiment,
+        ]
+        res[mode] = json.loads(
+            subprocess.run(cmd, capture_output=True, text=True, check=True).stdout.strip().splitlines()[-1]
+        )
     print(json.dumps({"experiment": a.experiment, "threads": 1, **res}, indent=2))
 
 

@@ -93,8 +93,14 @@ def _trainer(cfg, steps: int, timer: StepTimer):  # noqa: ANN001, ANN202
     # the suite's own trainer, callbacks and logger; one epoch of ``steps`` batches, no validation
     # (the checkpoint callbacks act at the end of an epoch and need validation: left out)
     return hydra.utils.instantiate(
-        cfg.trainer, callbacks=build_callbacks(cfg) + [timer.callback], logger=build_logger(cfg), max_epochs=1,
-        limit_train_batches=steps, limit_val_batches=0, enable_progress_bar=False, enable_model_summary=False,
+        cfg.trainer,
+        callbacks=build_callbacks(cfg) + [timer.callback],
+        logger=build_logger(cfg),
+        max_epochs=1,
+        limit_train_batches=steps,
+        limit_val_batches=0,
+        enable_progress_bar=False,
+        enable_model_summary=False,
         enable_checkpointing=False,
     )
 
@@ -102,8 +108,17 @@ def _trainer(cfg, steps: int, timer: StepTimer):  # noqa: ANN001, ANN202
 def measure(steps: int, rounds: int, batch: int, overrides: list[str]) -> dict:
 
     out_dir = Path("/tmp/minklocpp_bench_train_step")
-    cfg = suite_config("default", [f"data.loader.batch_size={batch}", "callbacks.checkpoint=null", "callbacks.last_checkpoint=null",
-                                   "callbacks.batch_size=null", *overrides], output_dir=str(out_dir))
+    cfg = suite_config(
+        "default",
+        [
+            f"data.loader.batch_size={batch}",
+            "callbacks.checkpoint=null",
+            "callbacks.last_checkpoint=null",
+            "callbacks.batch_size=null",
+            *overrides,
+        ],
+        output_dir=str(out_dir),
+    )
     load_before = os.getloadavg()
     from minklocpp.training.threads import apply_threads
 
@@ -206,7 +221,9 @@ def measure(steps: int, rounds: int, batch: int, overrides: list[str]) -> dict:
         "breakdown_ms_per_sample": {
             "train_step (Lightning, measured)": round(ms_step, 2),
             "load_elements (files, point subset, augmentation, image transform)": ms["load_elements"],
-            "  the same without the element cache (epoch 0, or cache_mb=0)": ms.get("load_elements_uncached", ms["load_elements"]),
+            "  the same without the element cache (epoch 0, or cache_mb=0)": ms.get(
+                "load_elements_uncached", ms["load_elements"]
+            ),
             "collate (quantisation, masks)": ms["collate"],
             "forward (incl. kernel maps)": ms["forward"],
             "  of which kernel maps": ms.get("kernel_maps", 0.0),
@@ -214,7 +231,9 @@ def measure(steps: int, rounds: int, batch: int, overrides: list[str]) -> dict:
             "backward": ms["backward"],
             "optimizer": ms["optimizer"],
             # the rest: Lightning's loop, hooks, logging; data loading not hidden behind workers
-            "rest (step - compute - data done in workers)": round(ms_step - compute - (0.0 if dm.num_workers else data), 2),
+            "rest (step - compute - data done in workers)": round(
+                ms_step - compute - (0.0 if dm.num_workers else data), 2
+            ),
         },
         "loadavg_before": [round(x, 2) for x in load_before],
         "loadavg_after": [round(x, 2) for x in os.getloadavg()],

@@ -46,9 +46,16 @@ def measure(size: str, steps: int, batch: int, warmup: int = 2) -> dict:
             n += b.batch_size
             t_data += t1 - t0
             t_step += t2 - t1
-    return {"size": size, "threads": torch.get_num_threads(), "batch": batch, "steps": steps,
-            "samples_per_s": round(n / (t_data + t_step), 2), "data_ms_per_sample": round(1000 * t_data / n, 2),
-            "compute_ms_per_sample": round(1000 * t_step / n, 2), "peak_rss_mb": round(peak_rss_mb(), 1)}
+    return {
+        "size": size,
+        "threads": torch.get_num_threads(),
+        "batch": batch,
+        "steps": steps,
+        "samples_per_s": round(n / (t_data + t_step), 2),
+        "data_ms_per_sample": round(1000 * t_data / n, 2),
+        "compute_ms_per_sample": round(1000 * t_step / n, 2),
+        "peak_rss_mb": round(peak_rss_mb(), 1),
+    }
 
 
 def main() -> None:
@@ -63,8 +70,11 @@ def main() -> None:
         return
     results = {}
     for size in args.sizes:
-        proc = subprocess.run([sys.executable, __file__, "--child", size, "--steps", str(args.steps), "--batch", str(args.batch)],
-                              capture_output=True, text=True)
+        proc = subprocess.run(
+            [sys.executable, __file__, "--child", size, "--steps", str(args.steps), "--batch", str(args.batch)],
+            capture_output=True,
+            text=True,
+        )
         if proc.returncode != 0:
             raise SystemExit(f"throughput of size {size} failed:\n{proc.stderr[-3000:]}")
         results[size] = json.loads(proc.stdout.strip().splitlines()[-1])

@@ -1,7 +1,7 @@
 """Evaluate a checkpoint with the PointNetVLAD protocol (AR@1, AR@1%, Recall@N per descriptor).
 
-    python src/eval.py ckpt_path=logs/train/runs/<run>/checkpoints/last.ckpt
-    python src/eval.py ckpt_path=<run dir> data=kitti data.root=/path/kitti_odometry
+python src/eval.py ckpt_path=logs/train/runs/<run>/checkpoints/last.ckpt
+python src/eval.py ckpt_path=<run dir> data=kitti data.root=/path/kitti_odometry
 """
 
 import hydra

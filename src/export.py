@@ -1,7 +1,7 @@
 """Export a trained network (cloud branch with its kernel maps, image branch, fused model) for deployment.
 
-    python src/export.py ckpt_path=logs/train/runs/<run>                      # ONNX into <run>/export/onnx
-    python src/export.py ckpt_path=<run> format=torchscript                  # TorchScript (trusted artefact)
+python src/export.py ckpt_path=logs/train/runs/<run>                      # ONNX into <run>/export/onnx
+python src/export.py ckpt_path=<run> format=torchscript                  # TorchScript (trusted artefact)
 """
 
 import hydra

@@ -1,7 +1,7 @@
 """Build a place index (faiss, exact by default) from a dataset with a trained model.
 
-    python src/index.py ckpt_path=logs/train/runs/<run>                 # the synthetic test database
-    python src/index.py ckpt_path=<run> index=hnsw out=logs/index/hnsw
+python src/index.py ckpt_path=logs/train/runs/<run>                 # the synthetic test database
+python src/index.py ckpt_path=<run> index=hnsw out=logs/index/hnsw
 """
 
 import hydra

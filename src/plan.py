@@ -76,16 +76,26 @@ def freeze(args: argparse.Namespace) -> int:
     root = Path(_git("rev-parse", "--show-toplevel"))
     dirty = _git("status", "--porcelain", "--", str(root / "src"), str(root / "conf"))
     if dirty:
-        raise RuntimeError("src/ or conf/ has uncommitted changes, which the frozen code would not have; commit "
-                           "them first:\n" + dirty)
+        raise RuntimeError(
+            "src/ or conf/ has uncommitted changes, which the frozen code would not have; commit them first:\n" + dirty
+        )
     commit = _git("rev-parse", "HEAD")
     runs = Path(args.runs).resolve()
     code = runs / ".code" / commit[:12]
     if not (code / "src" / "plan.py").is_file():
         code.parent.mkdir(parents=True, exist_ok=True)
         _git("worktree", "add", "--detach", str(code), commit)
-    argv = [sys.executable, str(code / "src" / "plan.py"), *(str(Path(p).resolve()) for p in args.plans),
-            "--runs", str(runs), "--threads", str(args.threads), "--jobs", str(args.jobs)]
+    argv = [
+        sys.executable,
+        str(code / "src" / "plan.py"),
+        *(str(Path(p).resolve()) for p in args.plans),
+        "--runs",
+        str(runs),
+        "--threads",
+        str(args.threads),
+        "--jobs",
+        str(args.jobs),
+    ]
     argv += ["--max-runs", str(args.max_runs)] * (args.max_runs is not None) + ["--commit"] * args.commit
     argv += ["--list"] * args.list
     logging.getLogger("plan").info("code of %s from %s", commit[:12], code)

@@ -1,8 +1,8 @@
 """Prepare a dataset: tuples, evaluation sets, lidar->image index (and the synthetic benchmark).
 
-    python src/prepare.py data=synthetic
-    python src/prepare.py data=oxford data.root=/path/benchmark_datasets data.image_root=/path/images4lidar_small20
-    python src/prepare.py data=kitti data.root=/path/kitti_odometry
+python src/prepare.py data=synthetic
+python src/prepare.py data=oxford data.root=/path/benchmark_datasets data.image_root=/path/images4lidar_small20
+python src/prepare.py data=kitti data.root=/path/kitti_odometry
 """
 
 import hydra

@@ -49,20 +49,35 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("dirs", nargs="+", help="run or multirun directories (searched recursively for results.json)")
     ap.add_argument("--out", help="also write the Markdown here")
-    ap.add_argument("--baselines", nargs="*", default=None,
-                    help="directories of training-free baseline runs (default: logs/baseline if it exists; none: --baselines)")
+    ap.add_argument(
+        "--baselines",
+        nargs="*",
+        default=None,
+        help="directories of training-free baseline runs (default: logs/baseline if it exists; none: --baselines)",
+    )
     ap.add_argument("--claims", action="store_true", help="the claims table instead of the ablation tables")
-    ap.add_argument("--archive", help="copy the runs' summaries (no checkpoints) into this folder, e.g. docs/results/<table>")
+    ap.add_argument(
+        "--archive", help="copy the runs' summaries (no checkpoints) into this folder, e.g. docs/results/<table>"
+    )
     ap.add_argument("--plots", help="also write the figures of the loss-weight tables into this folder")
-    ap.add_argument("--gallery", action="store_true",
-                    help="retrieval gallery of each run: a PNG per query, its top-5 per head green (true) / red "
-                         f"(false), into --plots (default {VIEWS_DIR})")
-    ap.add_argument("--only-wrong", action="store_true",
-                    help="with --gallery: only queries whose top-1 (primary descriptor) is false")
+    ap.add_argument(
+        "--gallery",
+        action="store_true",
+        help="retrieval gallery of each run: a PNG per query, its top-5 per head green (true) / red "
+        f"(false), into --plots (default {VIEWS_DIR})",
+    )
+    ap.add_argument(
+        "--only-wrong",
+        action="store_true",
+        help="with --gallery: only queries whose top-1 (primary descriptor) is false",
+    )
     ap.add_argument("--n", type=int, default=None, help="with --gallery: queries per run (default 8)")
-    ap.add_argument("--map", action="store_true",
-                    help="failure map of each run: every query on the map coloured by top-1 success per head, false "
-                         f"matches drawn as lines, into --plots (default {VIEWS_DIR})")
+    ap.add_argument(
+        "--map",
+        action="store_true",
+        help="failure map of each run: every query on the map coloured by top-1 success per head, false "
+        f"matches drawn as lines, into --plots (default {VIEWS_DIR})",
+    )
     args = ap.parse_args(argv)
     try:  # before anything is read: never into a run directory or another artefact of the suite
         if args.out and Path(args.out).is_dir():
@@ -84,7 +99,11 @@ def main(argv: list[str] | None = None) -> int:
         given = find_runs(args.dirs)
         runs = list(given)
         if runs:
-            extra = args.baselines if args.baselines is not None else (["logs/baseline"] if Path("logs/baseline").is_dir() else [])
+            extra = (
+                args.baselines
+                if args.baselines is not None
+                else (["logs/baseline"] if Path("logs/baseline").is_dir() else [])
+            )
             known = {r.path.resolve() for r in runs}
             runs += [r for r in find_runs(extra) if r.path.resolve() not in known and r.results.get("baseline")]
     except FileNotFoundError as e:
@@ -129,16 +148,25 @@ def write_views(runs: list[Run], args: argparse.Namespace) -> int:
             try:
                 datasets[run.path] = run_dataset(run)
             except (OSError, ValueError) as e:
-                print(f"report: --gallery of {run.path}: its dataset cannot be read, so nothing was drawn: {e}",
-                      file=sys.stderr)
+                print(
+                    f"report: --gallery of {run.path}: its dataset cannot be read, so nothing was drawn: {e}",
+                    file=sys.stderr,
+                )
                 return 1
     if not todo:
         return 1
 
     def fill(folder: Path) -> None:
         for run in todo:
-            write_run_views(run, folder, gallery=args.gallery, failure_map=args.map, n=args.n or 8,
-                            only_wrong=args.only_wrong, dataset=datasets.get(run.path))
+            write_run_views(
+                run,
+                folder,
+                gallery=args.gallery,
+                failure_map=args.map,
+                n=args.n or 8,
+                only_wrong=args.only_wrong,
+                dataset=datasets.get(run.path),
+            )
 
     try:
         written = write_into_shared_folder(args.plots or VIEWS_DIR, PLOTS_KIND, 1, fill, "--plots")

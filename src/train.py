@@ -1,10 +1,10 @@
 """Train MinkLoc++ and test the validation-selected checkpoint.
 
-    python src/train.py                                  # the embedded default (synthetic benchmark, CPU)
-    python src/train.py fusion=concat loss.alpha=0.5     # any config group / value
-    python src/train.py preset=paper trainer=gpu         # paper-scale settings (GPU)
-    python src/train.py ckpt_path=last                   # resume the newest interrupted run
-    python src/train.py --explain loss.alpha preset=sweep_round2  # where a value comes from (src/explain.py), no run
+python src/train.py                                  # the embedded default (synthetic benchmark, CPU)
+python src/train.py fusion=concat loss.alpha=0.5     # any config group / value
+python src/train.py preset=paper trainer=gpu         # paper-scale settings (GPU)
+python src/train.py ckpt_path=last                   # resume the newest interrupted run
+python src/train.py --explain loss.alpha preset=sweep_round2  # where a value comes from (src/explain.py), no run
 """
 
 import sys

@@ -1,6 +1,6 @@
 """Scan a dataset and report every problem; exit status 1 if any error was found.
 
-    python src/validate.py data=oxford data.root=/path/benchmark_datasets data.image_root=/path/images
+python src/validate.py data=oxford data.root=/path/benchmark_datasets data.image_root=/path/images
 """
 
 import sys

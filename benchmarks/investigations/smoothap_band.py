@@ -10,7 +10,8 @@ With ``--normalize`` the descriptors are L2-normalised (``model.normalize_descri
 ``+sweep=claims_recipes`` trains them since the raw-descriptor recipe did not learn at that budget). Prints one
 JSON object.
 
-    OMP_NUM_THREADS=1 python benchmarks/investigations/smoothap_band.py [--taus 0.01 0.1 1.0] [--batches 3] [--normalize]
+    OMP_NUM_THREADS=1 python benchmarks/investigations/smoothap_band.py \
+        [--taus 0.01 0.1 1.0] [--batches 3] [--normalize]
 """
 
 from __future__ import annotations
@@ -30,11 +31,18 @@ from _suite import prepared_suite, suite_config  # noqa: E402
 
 from minklocpp.losses.smoothap import TruncatedSmoothAPHead, select_positives  # noqa: E402
 
-RECIPE = ["experiment=minkloc3dv2", "data.loader.batch_size=128", "module.batch_split_size=32", "data.loader.max_points=1024"]
+RECIPE = [
+    "experiment=minkloc3dv2",
+    "data.loader.batch_size=128",
+    "module.batch_split_size=32",
+    "data.loader.max_points=1024",
+]
 BAND = 0.01 * 0.25  # 1 % of the sigmoid's largest slope, sigma'(0) = 1/4
 
 
-def band_statistics(embeddings: torch.Tensor, positives: torch.Tensor, negatives: torch.Tensor, tau: float, k: int) -> dict:
+def band_statistics(
+    embeddings: torch.Tensor, positives: torch.Tensor, negatives: torch.Tensor, tau: float, k: int
+) -> dict:
     """embeddings (B, D), masks (B, B) bool -> the band share, the share of negatives above a selected positive
     and the loss, over the anchors with a positive and their k most similar positives (as the loss selects them)."""
     sim = -torch.cdist(embeddings, embeddings)
@@ -81,14 +89,29 @@ def main() -> None:
             for t in args.taus:
                 per_tau[t].append(band_statistics(e, p, n, t, k))
     med = statistics.median
-    print(json.dumps({
-        "benchmark": "smoothap_band", "recipe": recipe, "batches": len(norms), "batch_size": int(cfg.data.loader.batch_size),
-        "positives_per_query": k, "descriptor_norm": round(med(norms), 2), "positive_distance": round(med(pos_d), 2),
-        "negative_distance": round(med(neg_d), 2), "positives_per_anchor": round(med(positives_per_anchor), 2),
-        "per_tau": {str(t): {key: round(med(s[key] for s in v), 4) for key in ("in_band", "negative_above_positive", "loss")}
-                    for t, v in per_tau.items()},
-        "note": "medians over the batches; in_band: share of (anchor, selected positive, negative) terms whose sigmoid slope exceeds 1 % of its maximum",
-    }))
+    print(
+        json.dumps(
+            {
+                "benchmark": "smoothap_band",
+                "recipe": recipe,
+                "batches": len(norms),
+                "batch_size": int(cfg.data.loader.batch_size),
+                "positives_per_query": k,
+                "descriptor_norm": round(med(norms), 2),
+                "positive_distance": round(med(pos_d), 2),
+                "negative_distance": round(med(neg_d), 2),
+                "positives_per_anchor": round(med(positives_per_anchor), 2),
+                "per_tau": {
+                    str(t): {
+                        key: round(med(s[key] for s in v), 4) for key in ("in_band", "negative_above_positive", "loss")
+                    }
+                    for t, v in per_tau.items()
+                },
+                "note": "medians over the batches; in_band: share of (anchor, selected positive, negative) terms "
+                "whose sigmoid slope exceeds 1 % of its maximum",
+            }
+        )
+    )
 
 
 if __name__ == "__main__":

@@ -13,8 +13,8 @@ one intra-op thread, which is spconv's only correct CPU setting. Timed rounds ar
   norms, ReLUs, ECA, 1x1 convolutions, the residual adds, autograd and the descriptor. Any backend pays it.
 - ``gemms``: the matrix products the torch backend issues for those convolutions, forward and backward, on the
   same piece sizes (``functional.CHUNK_ROWS`` rows). Their operands are the leading rows and columns of buffers
-  allocated once, so there are no gathers, no scatters and no kernel maps. These are the FLOPs the convolutions need, at the rate
-  MKL reaches on these shapes.
+  allocated once, so there are no gathers, no scatters and no kernel maps. These are the FLOPs the convolutions
+  need, at the rate MKL reaches on these shapes.
 
 ``floor_ms = convs_free + gemms``: what a backend pays that runs these products as fast as MKL does on these
 pieces, even with gathers, scatter-adds and kernel maps for free. The fused kernels multiply with their own
@@ -170,8 +170,10 @@ def _piece_bandwidth(rows: int, table_rows: int, channels: int, repeats: int = 2
     index = torch.randperm(table_rows)[:rows].sort().values
     piece = torch.empty(rows, channels)
     moved = {"gather": 2 * rows * channels * 4, "scatter_add": 3 * rows * channels * 4}  # scatter-add reads its target
-    ops = {"gather": lambda: torch.index_select(table, 0, index, out=piece),
-           "scatter_add": lambda: out.index_add_(0, index, piece)}
+    ops = {
+        "gather": lambda: torch.index_select(table, 0, index, out=piece),
+        "scatter_add": lambda: out.index_add_(0, index, piece),
+    }
     result = {}
     for name, op in ops.items():
         op()
@@ -230,7 +232,9 @@ def main() -> None:
         torch.manual_seed(0)
         models[name] = MinkFPN(out_channels=128, backend=backend)
     runs: dict[str, Callable[[], None]] = {
-        name: (lambda m=models[name]: _step(m, coords, feats, args.batch, None)) for name in backends if name != "convs_free"
+        name: (lambda m=models[name]: _step(m, coords, feats, args.batch, None))
+        for name in backends
+        if name != "convs_free"
     }
     runs["convs_free"] = lambda: _step(models["convs_free"], coords, feats, args.batch, free_input)
     runs["gemms"] = _gemm_replay(recorder.records)
@@ -242,7 +246,7 @@ def main() -> None:
     load_before = os.getloadavg()[0]
     names = list(runs)
     for r in range(args.repeats):
-        for name in names[r % len(names):] + names[: r % len(names)]:
+        for name in names[r % len(names) :] + names[: r % len(names)]:
             start, start_cpu = time.perf_counter(), time.process_time()
             runs[name]()
             times[name].append(time.perf_counter() - start)
@@ -262,8 +266,11 @@ def main() -> None:
         "gemm_gflop": round(flops / 1e9, 2),
         "gemm_gflop_per_s": round(flops / 1e9 / (ms["gemms"] / 1e3), 1),
         "floor_ms": round(floor, 1),
-        "piece_bandwidth": {"what": f"one {CHUNK_ROWS}-row piece, 64 channels, of a 50768-row table (the stride-8 set of the default batch)",
-                            **_piece_bandwidth(CHUNK_ROWS, 50768, 64)},
+        "piece_bandwidth": {
+            "what": f"one {CHUNK_ROWS}-row piece, 64 channels, of a 50768-row table "
+            "(the stride-8 set of the default batch)",
+            **_piece_bandwidth(CHUNK_ROWS, 50768, 64),
+        },
         "ratio_vs_spconv": {
             **{name: round(ms[name] / ms["spconv"], 3) for name in ("torch", "fused", "convs_free") if name in ms},
             "floor": round(floor / ms["spconv"], 3),

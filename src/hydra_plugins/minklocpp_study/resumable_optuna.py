@@ -62,8 +62,9 @@ def _fail(storage: Any, trial: optuna.trial.FrozenTrial, reason: str) -> None:
     storage.set_trial_state(trial._trial_id, TrialState.FAIL)
 
 
-def fail_stale_trials(study: optuna.Study, stale_after_s: float, now: float | None = None, wait: bool = False,
-                      poll_s: float | None = None) -> list[int]:
+def fail_stale_trials(
+    study: optuna.Study, stale_after_s: float, now: float | None = None, wait: bool = False, poll_s: float | None = None
+) -> list[int]:
     """Mark FAIL every RUNNING trial whose worker is dead; returns their trial numbers.
 
     Dead: the worker process it records (:data:`WORKER`) ran on this host and has ended, or it has had no
@@ -91,9 +92,12 @@ def fail_stale_trials(study: optuna.Study, stale_after_s: float, now: float | No
     if not wait or not watch:
         return failed
     poll = min(1.0, stale_after_s / 10) if poll_s is None else float(poll_s)
-    log.info("trials %s are RUNNING with a recent heartbeat, from workers that cannot be checked from this host: "
-             "waiting up to %.1f s for their next heartbeat", sorted(t.number for t, _ in watch.values()),
-             stale_after_s)
+    log.info(
+        "trials %s are RUNNING with a recent heartbeat, from workers that cannot be checked from this host: "
+        "waiting up to %.1f s for their next heartbeat",
+        sorted(t.number for t, _ in watch.values()),
+        stale_after_s,
+    )
     while watch:
         time.sleep(poll)
         for trial_id, (t, last) in list(watch.items()):
@@ -116,8 +120,12 @@ def next_free_job_idx(sweep_dir: Path) -> int:
 def counted_trials(study: optuna.Study) -> dict[str, int]:
     """Trials that count toward ``n_trials``: finished (COMPLETE, PRUNED) and running elsewhere."""
     states = [t.state for t in study.get_trials(deepcopy=False)]
-    return {"complete": states.count(TrialState.COMPLETE), "pruned": states.count(TrialState.PRUNED),
-            "running": states.count(TrialState.RUNNING), "failed": states.count(TrialState.FAIL)}
+    return {
+        "complete": states.count(TrialState.COMPLETE),
+        "pruned": states.count(TrialState.PRUNED),
+        "running": states.count(TrialState.RUNNING),
+        "failed": states.count(TrialState.FAIL),
+    }
 
 
 class _Heartbeat:
@@ -202,11 +210,15 @@ class _ResumableImpl(OptunaSweeperImpl):
             self.base_seed = int(sampler.keywords.get("seed") or 0)
             self.sampler = sampler(seed=self.base_seed)
         elif not isinstance(sampler, functools.partial):
-            log.warning("hydra.sweeper.sampler is not a partial (_partial_: true): its seed cannot follow the study, "
-                        "so a restarted study may re-propose earlier points")
+            log.warning(
+                "hydra.sweeper.sampler is not a partial (_partial_: true): its seed cannot follow the study, "
+                "so a restarted study may re-propose earlier points"
+            )
         self._heartbeat: _Heartbeat | None = None
 
-    def _configure_trials(self, trials: list[Trial], search_space_distributions: dict, fixed_params: dict) -> Sequence[Sequence[str]]:
+    def _configure_trials(
+        self, trials: list[Trial], search_space_distributions: dict, fixed_params: dict
+    ) -> Sequence[Sequence[str]]:
         # called right before each launch: a continued study in the same sweep directory gets new job
         # directories instead of writing over the earlier trials' runs
         self.job_idx = max(self.job_idx, next_free_job_idx(Path(str(self.config.hydra.sweep.dir))))
@@ -222,25 +234,48 @@ class _ResumableImpl(OptunaSweeperImpl):
         return overrides
 
     def sweep(self, arguments: list[str]) -> None:
-        study = optuna.create_study(study_name=self.study_name, storage=self.storage, sampler=self.sampler,
-                                    directions=self._get_directions(), load_if_exists=True)
+        study = optuna.create_study(
+            study_name=self.study_name,
+            storage=self.storage,
+            sampler=self.sampler,
+            directions=self._get_directions(),
+            load_if_exists=True,
+        )
         stale = fail_stale_trials(study, self.stale_after_s, wait=True)
         if stale:
-            log.warning("study %s: trials %s were RUNNING, but their worker died (it ended, or no heartbeat "
-                        "for %g s): marked FAIL", study.study_name, stale, self.stale_after_s)
+            log.warning(
+                "study %s: trials %s were RUNNING, but their worker died (it ended, or no heartbeat "
+                "for %g s): marked FAIL",
+                study.study_name,
+                stale,
+                self.stale_after_s,
+            )
         counts = counted_trials(study)
         done = counts["complete"] + counts["pruned"] + counts["running"]
         to_go = max(self.total_trials - done, 0)
-        log.info("study %s: %d complete, %d pruned, %d running elsewhere, %d failed; n_trials=%d in total: %d to run here",
-                 study.study_name, counts["complete"], counts["pruned"], counts["running"], counts["failed"], self.total_trials, to_go)
+        log.info(
+            "study %s: %d complete, %d pruned, %d running elsewhere, %d failed; n_trials=%d in total: %d to run here",
+            study.study_name,
+            counts["complete"],
+            counts["pruned"],
+            counts["running"],
+            counts["failed"],
+            self.total_trials,
+            to_go,
+        )
         if to_go == 0:
             if counts["complete"]:
                 best = study.best_trial
                 Path(self.config.hydra.sweep.dir).mkdir(parents=True, exist_ok=True)
-                OmegaConf.save(OmegaConf.create({"name": "optuna", "best_params": best.params, "best_value": best.value}),
-                               f"{self.config.hydra.sweep.dir}/optimization_results.yaml")
-            log.info("study %s already has n_trials=%d trials: nothing to run (raise hydra.sweeper.n_trials to continue it)",
-                     study.study_name, self.total_trials)
+                OmegaConf.save(
+                    OmegaConf.create({"name": "optuna", "best_params": best.params, "best_value": best.value}),
+                    f"{self.config.hydra.sweep.dir}/optimization_results.yaml",
+                )
+            log.info(
+                "study %s already has n_trials=%d trials: nothing to run (raise hydra.sweeper.n_trials to continue it)",
+                study.study_name,
+                self.total_trials,
+            )
             return
         self.n_trials = to_go
         with _Heartbeat(study._storage, self.heartbeat_interval_s) as hb:
@@ -250,7 +285,11 @@ class _ResumableImpl(OptunaSweeperImpl):
             except BaseException:
                 failed = hb.fail_unfinished("interrupted: the sweep of this worker stopped before the trial finished")
                 if failed:
-                    log.warning("study %s: trials (ids) %s of this worker were interrupted: marked FAIL", study.study_name, failed)
+                    log.warning(
+                        "study %s: trials (ids) %s of this worker were interrupted: marked FAIL",
+                        study.study_name,
+                        failed,
+                    )
                 raise
             finally:
                 self._heartbeat = None
@@ -260,8 +299,30 @@ class ResumableOptunaSweeper(OptunaSweeper):
     """``OptunaSweeper`` with heartbeats, stale-trial cleanup, a study-derived sampler seed and
     ``n_trials`` as the study's total (see the module doc)."""
 
-    def __init__(self, sampler: Any, direction: Any, storage: Any | None, study_name: str | None, n_trials: int, n_jobs: int,
-                 max_failure_rate: float = 0.0, search_space: DictConfig | None = None, custom_search_space: str | None = None,
-                 params: DictConfig | None = None, heartbeat_interval_s: float = 30.0) -> None:
-        self.sweeper = _ResumableImpl(sampler, direction, storage, study_name, n_trials, n_jobs, max_failure_rate, search_space,
-                                      custom_search_space, params, heartbeat_interval_s=heartbeat_interval_s)
+    def __init__(
+        self,
+        sampler: Any,
+        direction: Any,
+        storage: Any | None,
+        study_name: str | None,
+        n_trials: int,
+        n_jobs: int,
+        max_failure_rate: float = 0.0,
+        search_space: DictConfig | None = None,
+        custom_search_space: str | None = None,
+        params: DictConfig | None = None,
+        heartbeat_interval_s: float = 30.0,
+    ) -> None:
+        self.sweeper = _ResumableImpl(
+            sampler,
+            direction,
+            storage,
+            study_name,
+            n_trials,
+            n_jobs,
+            max_failure_rate,
+            search_space,
+            custom_search_space,
+            params,
+            heartbeat_interval_s=heartbeat_interval_s,
+        )

@@ -30,14 +30,14 @@ import numpy as np
 @dataclass
 class LoopClosureResult:
     """Attributes:
-        num_queries: frames with at least one earlier frame outside the exclusion window.
-        num_revisits: of those, the ones with an earlier frame within ``revisit_radius``.
-        recall_at_1: percent of the revisit queries whose top-1 lies within ``revisit_radius``.
-        f1_max: the largest F1 over the thresholds (0..1); threshold_f1_max the descriptor distance
-            that gives it; precision_f1_max / recall_f1_max there.
-        thresholds, precision, recall: the precision-recall curve (one point per distinct top-1
-            distance, increasing threshold; precision 1 where nothing is predicted).
-        revisit_radius, false_radius, exclusion_s: the parameters.
+    num_queries: frames with at least one earlier frame outside the exclusion window.
+    num_revisits: of those, the ones with an earlier frame within ``revisit_radius``.
+    recall_at_1: percent of the revisit queries whose top-1 lies within ``revisit_radius``.
+    f1_max: the largest F1 over the thresholds (0..1); threshold_f1_max the descriptor distance
+        that gives it; precision_f1_max / recall_f1_max there.
+    thresholds, precision, recall: the precision-recall curve (one point per distinct top-1
+        distance, increasing threshold; precision 1 where nothing is predicted).
+    revisit_radius, false_radius, exclusion_s: the parameters.
     """
 
     num_queries: int
@@ -58,7 +58,9 @@ class LoopClosureResult:
         return asdict(self)
 
 
-def top1_earlier(descriptors: np.ndarray, times: np.ndarray, exclusion_s: float, chunk: int = 512) -> tuple[np.ndarray, np.ndarray]:
+def top1_earlier(
+    descriptors: np.ndarray, times: np.ndarray, exclusion_s: float, chunk: int = 512
+) -> tuple[np.ndarray, np.ndarray]:
     """For frames sorted by time: the nearest-descriptor frame among those at least ``exclusion_s``
     earlier. Returns (index (N,) int64, -1 where there is none; squared distance (N,) float64)."""
     d = np.asarray(descriptors, dtype=np.float64)
@@ -75,8 +77,11 @@ def top1_earlier(descriptors: np.ndarray, times: np.ndarray, exclusion_s: float,
         if m == 0:
             continue
         # exact float64 differences (no expansion): a tie in distance resolves to the earlier frame
-        block = ((d[rows, None, :] - d[None, :m, :]) ** 2).sum(axis=2) if rows.size * m * d.shape[1] <= 1 << 24 else (
-            np.maximum(sq[rows, None] + sq[None, :m] - 2.0 * d[rows] @ d[:m].T, 0.0))
+        block = (
+            ((d[rows, None, :] - d[None, :m, :]) ** 2).sum(axis=2)
+            if rows.size * m * d.shape[1] <= 1 << 24
+            else (np.maximum(sq[rows, None] + sq[None, :m] - 2.0 * d[rows] @ d[:m].T, 0.0))
+        )
         block[np.arange(m)[None, :] >= limit[rows][:, None]] = np.inf
         j = np.argmin(block, axis=1)
         val = block[np.arange(rows.size), j]
@@ -141,11 +146,19 @@ def loop_closure(
         f1 = np.where(prec + rec > 0, 2 * prec * rec / np.where(prec + rec > 0, prec + rec, 1.0), 0.0)
     k = int(np.argmax(f1)) if f1.size else -1
     return LoopClosureResult(
-        num_queries=int(q.size), num_revisits=n_rev, recall_at_1=r1,
-        f1_max=float(f1[k]) if k >= 0 else 0.0, threshold_f1_max=float(thr[k]) if k >= 0 and f1[k] > 0 else None,
-        precision_f1_max=float(prec[k]) if k >= 0 else 0.0, recall_f1_max=float(rec[k]) if k >= 0 else 0.0,
-        thresholds=thr.tolist(), precision=prec.tolist(), recall=rec.tolist(),
-        revisit_radius=float(revisit_radius), false_radius=fr, exclusion_s=float(exclusion_s),
+        num_queries=int(q.size),
+        num_revisits=n_rev,
+        recall_at_1=r1,
+        f1_max=float(f1[k]) if k >= 0 else 0.0,
+        threshold_f1_max=float(thr[k]) if k >= 0 and f1[k] > 0 else None,
+        precision_f1_max=float(prec[k]) if k >= 0 else 0.0,
+        recall_f1_max=float(rec[k]) if k >= 0 else 0.0,
+        thresholds=thr.tolist(),
+        precision=prec.tolist(),
+        recall=rec.tolist(),
+        revisit_radius=float(revisit_radius),
+        false_radius=fr,
+        exclusion_s=float(exclusion_s),
     )
 
 
@@ -163,7 +176,9 @@ class StemTimes:
         try:
             return np.asarray([int(Path(r).stem) for r in rel_paths], dtype=np.float64) * float(self.unit_s)
         except ValueError as e:
-            raise ValueError(f"eval.loop_closure.times: a submap name is not a timestamp ({e}); set data.element_times") from None
+            raise ValueError(
+                f"eval.loop_closure.times: a submap name is not a timestamp ({e}); set data.element_times"
+            ) from None
 
 
 @dataclass
@@ -178,7 +193,9 @@ class FrameTimesFile:
         times = read_kitti_times(os.fspath(self.path))
         frames = np.asarray([int(Path(r).stem) for r in rel_paths], dtype=np.int64)
         if frames.size and frames.max() >= times.shape[0]:
-            raise ValueError(f"{self.path}: {times.shape[0]} times, but the evaluation set has frame {int(frames.max())}")
+            raise ValueError(
+                f"{self.path}: {times.shape[0]} times, but the evaluation set has frame {int(frames.max())}"
+            )
         return times[frames]
 
 
@@ -212,6 +229,9 @@ def evaluate_loop_closure(
     keep[first] = True
     for run, idx in trajectories(rel).items():
         idx = idx[keep[idx]]
-        out[run] = {name: loop_closure(d[idx], times[idx], positions[idx], revisit_radius, exclusion_s, false_radius).to_dict()
-                    for name, d in descriptors.items() if d is not None}
+        out[run] = {
+            name: loop_closure(d[idx], times[idx], positions[idx], revisit_radius, exclusion_s, false_radius).to_dict()
+            for name, d in descriptors.items()
+            if d is not None
+        }
     return out

@@ -11,7 +11,8 @@ evenly spaced ones (the same pairs for every descriptor and k). Per descriptor a
   true pose, with the median translation and rotation errors; ``wrong_confident``: the share of all verified answers
   with a pose outside those bounds (what must stay near 0);
 * ``ms_per_query``: CPU time of the query's preparation plus the registrations of its k candidates (one thread;
-  the database side is prepared once per element, as an index would store it, and not counted).
+  the database side is prepared once per element, as an index would store it, and not counted; a candidate beyond
+  the distance gate, which can give no pose, is not registered).
 
 The pose of an element comes from the metric source (:mod:`minklocpp.data.metric`); the registrations of the
 largest k are computed once and reused for the smaller ones (the top-k is a prefix of the top-K).
@@ -28,7 +29,8 @@ import numpy as np
 from minklocpp.data.layout import EvalLayout
 from minklocpp.data.metric import SubmapMetric
 from minklocpp.evaluation.retrieval import retrieve
-from minklocpp.verification import PreparedCloud, Verification, Verifier, answer
+from minklocpp.verification import PreparedCloud, Verification, Verifier, answer, within_distance_gate
+from minklocpp.verification.verifier import BEYOND
 from minklocpp.verification.se3 import pose_error, world_pose
 
 
@@ -89,11 +91,13 @@ class VerificationProtocol:
         prepared: dict[int, PreparedCloud | None] = {}
         prep_s: dict[int, float] = {}
 
-        def prep(e: int) -> PreparedCloud | None:
+        def prep(e: int, query: bool) -> PreparedCloud | None:
             if e not in prepared:
-                t = time.process_time()
                 m = metric[e]
-                prepared[e] = None if m is None else self.verifier.prepare(m.to_metric(cloud_of(e)))
+                cloud = None if m is None else m.to_metric(cloud_of(e))
+                t = time.process_time()
+                how = self.verifier.prepare_query if query else self.verifier.prepare_candidate
+                prepared[e] = None if cloud is None else how(cloud)
                 prep_s[e] = time.process_time() - t
             return prepared[e]
 
@@ -120,14 +124,17 @@ class VerificationProtocol:
                 ranks, hits = retrieve(desc[db_el], desc[truth.query_elements], k, truth.truth_keys)
                 ranks, hits = ranks[q_rows], hits[q_rows]
                 for (row, e), rk, ht in zip(sel, ranks, hits):
-                    qp = prep(e)
+                    qp = prep(e, True)
                     cands = [int(db_el[i]) for i in rk]
                     dist = np.linalg.norm(desc[cands] - desc[e][None], axis=1)
                     ver = []
-                    for c in cands:
+                    for c, near in zip(cands, within_distance_gate(dist, self.max_distance_ratio)):
                         key = (e, c)
+                        if not near:  # never gives a pose (answer's distance gate): not registered
+                            ver.append(Verification.unverified(BEYOND))
+                            continue
                         if key not in cache:
-                            cache[key] = self.verifier.verify(qp, prep(c))
+                            cache[key] = self.verifier.verify(qp, prep(c, False))
                         ver.append(cache[key])
                     rows.add(self, metric, e, cands, dist, ver, ht, prep_s[e])
             out["heads"][h] = rows.summary(self)

@@ -65,7 +65,9 @@ class TruncatedSmoothAPHead:
         self.tau = float(tau)
         self.positives_per_query = int(positives_per_query)
 
-    def __call__(self, embeddings: torch.Tensor, positives_mask: torch.Tensor, negatives_mask: torch.Tensor) -> HeadStats:
+    def __call__(
+        self, embeddings: torch.Tensor, positives_mask: torch.Tensor, negatives_mask: torch.Tensor
+    ) -> HeadStats:
         """embeddings (B, D); masks (B, B) bool. Returns the head's loss (0-d, with gradient) and statistics."""
         pos_mask, neg_mask = positives_mask.bool(), negatives_mask.bool()
         b = embeddings.shape[0]
@@ -91,7 +93,9 @@ class TruncatedSmoothAPHead:
         with torch.no_grad():
             d = dist.detach()
             # an anchor is active when a negative is strictly closer than its farthest selected positive
-            far_pos = torch.where(valid, d.gather(1, top), torch.full_like(s_top, float("-inf"))).max(dim=1).values  # (B,)
+            far_pos = (
+                torch.where(valid, d.gather(1, top), torch.full_like(s_top, float("-inf"))).max(dim=1).values
+            )  # (B,)
             near_neg = torch.where(neg_mask, d, torch.full_like(d, float("inf"))).min(dim=1).values  # (B,)
             active = anchors & (near_neg < far_pos)
             fp = far_pos[anchors]

@@ -38,7 +38,9 @@ class MinedTriplets:
 
 
 @torch.no_grad()
-def mine_batch_hard(embeddings: torch.Tensor, positives_mask: torch.Tensor, negatives_mask: torch.Tensor) -> MinedTriplets:
+def mine_batch_hard(
+    embeddings: torch.Tensor, positives_mask: torch.Tensor, negatives_mask: torch.Tensor
+) -> MinedTriplets:
     """Batch-hard mining with masks (the authors' ``HardTripletMinerWithMasks``).
 
     For each anchor: the positive at the largest distance and the negative at the smallest one,
@@ -88,7 +90,9 @@ class BatchHardTripletHead:
             reducer=reducers.AvgNonZeroReducer(collect_stats=True),
         )
 
-    def __call__(self, embeddings: torch.Tensor, positives_mask: torch.Tensor, negatives_mask: torch.Tensor) -> HeadStats:
+    def __call__(
+        self, embeddings: torch.Tensor, positives_mask: torch.Tensor, negatives_mask: torch.Tensor
+    ) -> HeadStats:
         mined = mine_batch_hard(embeddings, positives_mask, negatives_mask)
         norm = float(embeddings.detach().norm(dim=1).mean())
         if len(mined) == 0:
@@ -127,7 +131,9 @@ class MultiHeadTripletLoss(nn.Module):
             if not 0.0 <= float(v) <= 1.0:
                 raise ValueError(f"loss.{key} must lie in [0, 1], got {v}")
         if float(alpha) + float(beta) > 1.0 + 1e-9:
-            raise ValueError(f"loss.alpha + loss.beta must be <= 1 (the fused weight is 1 - alpha - beta), got {alpha} + {beta}")
+            raise ValueError(
+                f"loss.alpha + loss.beta must be <= 1 (the fused weight is 1 - alpha - beta), got {alpha} + {beta}"
+            )
         self.alpha, self.beta = float(alpha), float(beta)
         self.head = BatchHardTripletHead(margin, swap)
 
@@ -135,7 +141,9 @@ class MultiHeadTripletLoss(nn.Module):
     def weights(self) -> dict[str, float]:
         return {"fused": max(1.0 - self.alpha - self.beta, 0.0), "cloud": self.alpha, "image": self.beta}
 
-    def forward(self, descriptors: dict[str, torch.Tensor | None], positives_mask: torch.Tensor, negatives_mask: torch.Tensor) -> LossOutput:
+    def forward(
+        self, descriptors: dict[str, torch.Tensor | None], positives_mask: torch.Tensor, negatives_mask: torch.Tensor
+    ) -> LossOutput:
         """descriptors: name -> (B, D) or None; masks (B, B) bool."""
         weights = self.weights
         for name, w in weights.items():
@@ -167,8 +175,17 @@ def check_finite_loss(out: LossOutput, where: str) -> None:
     whose loss is not finite, with their weights; a None total (no weighted head) passes."""
     if out.total is None or bool(torch.isfinite(out.total.detach()).all()):
         return
-    bad = [f"'{name}' (weight {out.weights.get(name, 0.0):g}, loss {float(s.loss.detach()):g})"
-           for name, s in out.heads.items() if not bool(torch.isfinite(s.loss.detach()).all())]
-    heads = f"the non-finite head loss: {', '.join(bad)}" if bad else "every head's loss is finite, their weighted sum is not"
-    raise NonFiniteLossError(f"training stopped: the loss is {float(out.total.detach()):g} at {where}; {heads}. No step was taken "
-                             "with it; lower the learning rate, check the data (validate.py) or resume from an earlier checkpoint")
+    bad = [
+        f"'{name}' (weight {out.weights.get(name, 0.0):g}, loss {float(s.loss.detach()):g})"
+        for name, s in out.heads.items()
+        if not bool(torch.isfinite(s.loss.detach()).all())
+    ]
+    heads = (
+        f"the non-finite head loss: {', '.join(bad)}"
+        if bad
+        else "every head's loss is finite, their weighted sum is not"
+    )
+    raise NonFiniteLossError(
+        f"training stopped: the loss is {float(out.total.detach()):g} at {where}; {heads}. No step was taken "
+        "with it; lower the learning rate, check the data (validate.py) or resume from an earlier checkpoint"
+    )

@@ -160,16 +160,20 @@ class Plan:
                 continue
             epochs = (r.config.get("trainer") or {}).get("max_epochs")
             if self.epochs is not None and epochs is not None and int(epochs) != self.epochs:
-                raise ValueError(f"{self.path}: arm '{arm.row}' seed {seed} ({r.path}) trained {epochs} epochs, "
-                                 f"the plan's budget is {self.epochs}")
+                raise ValueError(
+                    f"{self.path}: arm '{arm.row}' seed {seed} ({r.path}) trained {epochs} epochs, "
+                    f"the plan's budget is {self.epochs}"
+                )
             if seed in held[arm.row]:
                 raise ValueError(f"{self.path}: arm '{arm.row}' has two runs with seed {seed} (one is {r.path})")
             held[arm.row].add(seed)
             planned.append(r)
         for a in self.arms:
             if held[a.row] != set(a.done):
-                raise ValueError(f"{self.path}: arm '{a.row}' lists done seeds {sorted(a.done)}, but the runs hold planned "
-                                 f"seeds {sorted(held[a.row])}; update its 'done' list")
+                raise ValueError(
+                    f"{self.path}: arm '{a.row}' lists done seeds {sorted(a.done)}, but the runs hold planned "
+                    f"seeds {sorted(held[a.row])}; update its 'done' list"
+                )
         return planned, exploratory
 
 
@@ -213,8 +217,12 @@ def load_plan(path: str | Path) -> Plan:
             raise ValueError(f"{where}.done lists seeds {sorted(set(done) - set(arm_seeds))} that are not planned")
         source = a.get("from")
         if source is not None:
-            if not (isinstance(source, dict) and isinstance(source.get("table"), str) and isinstance(source.get("row"), str)):
-                raise ValueError(f"{where}.from must be a mapping with 'table' and 'row' (the arm that trains these runs)")
+            if not (
+                isinstance(source, dict) and isinstance(source.get("table"), str) and isinstance(source.get("row"), str)
+            ):
+                raise ValueError(
+                    f"{where}.from must be a mapping with 'table' and 'row' (the arm that trains these runs)"
+                )
             source = (source["table"], source["row"])
         arms.append(Arm(a["row"], a["overrides"], arm_seeds, done, bool(a.get("descriptive", False)), source))
     rows = [a.row for a in arms]
@@ -223,15 +231,24 @@ def load_plan(path: str | Path) -> Plan:
     plateau = data.get("plateau")
     if plateau is not None:
         keys = ("points", "step", "max_epochs")
-        ok = isinstance(plateau, dict) and set(plateau) == set(keys) and all(
-            isinstance(plateau[k], (int, float)) and not isinstance(plateau[k], bool) and plateau[k] > 0 for k in keys)
+        ok = (
+            isinstance(plateau, dict)
+            and set(plateau) == set(keys)
+            and all(
+                isinstance(plateau[k], (int, float)) and not isinstance(plateau[k], bool) and plateau[k] > 0
+                for k in keys
+            )
+        )
         if not ok or not all(isinstance(plateau[k], int) for k in keys[1:]):
-            raise ValueError(f"{path}: 'plateau' must be a mapping of points (AR@1 points > 0), step and max_epochs "
-                             f"(positive integers), got {plateau!r}")
+            raise ValueError(
+                f"{path}: 'plateau' must be a mapping of points (AR@1 points > 0), step and max_epochs "
+                f"(positive integers), got {plateau!r}"
+            )
         plateau = Plateau(float(plateau["points"]), plateau["step"], plateau["max_epochs"])
         if epochs is not None:
-            raise ValueError(f"{path}: 'plateau' continues runs past their first budget, so 'epochs' must be null "
-                             f"(got {epochs})")
+            raise ValueError(
+                f"{path}: 'plateau' continues runs past their first budget, so 'epochs' must be null (got {epochs})"
+            )
     margins: dict[str, float | None] = {}
     if not isinstance(data["claims"], list):
         raise ValueError(f"{path}: 'claims' must be a list")
@@ -242,8 +259,19 @@ def load_plan(path: str | Path) -> Plan:
         if m is not None and (isinstance(m, bool) or not isinstance(m, (int, float)) or not m > 0):
             raise ValueError(f"{path}: claims[{i}].margin must be a positive number of AR@1 points, got {m!r}")
         margins[c["text"]] = None if m is None else float(m)
-    return Plan(path, data["table"], data["dataset"], data["budget"], data["preset"], epochs, seeds, tuple(arms),
-                margins, str(data.get("note", "")), plateau)
+    return Plan(
+        path,
+        data["table"],
+        data["dataset"],
+        data["budget"],
+        data["preset"],
+        epochs,
+        seeds,
+        tuple(arms),
+        margins,
+        str(data.get("note", "")),
+        plateau,
+    )
 
 
 def find_plans(runs: Iterable[Run]) -> list[Plan]:

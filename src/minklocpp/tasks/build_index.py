@@ -49,8 +49,14 @@ def build_index(cfg: DictConfig) -> Path:
     runs = [Path(layout.rel_path[i]).parent.parent.name for i in db]
     index_type = hydra.utils.instantiate(cfg.index)
     pipeline = InputPipeline.of_datamodule(dm)  # what the database went through: queries will too
-    meta = {"model_fingerprint": model_fingerprint(net), "checkpoint": str(ckpt.resolve()), "dataset": cfg.data.name, "set": cfg.index_set,
-            PIPELINE_KEY: pipeline.to_dict(), "cloud_root": str(Path(dm.files.cloud_root).resolve())}
+    meta = {
+        "model_fingerprint": model_fingerprint(net),
+        "checkpoint": str(ckpt.resolve()),
+        "dataset": cfg.data.name,
+        "set": cfg.index_set,
+        PIPELINE_KEY: pipeline.to_dict(),
+        "cloud_root": str(Path(dm.files.cloud_root).resolve()),
+    }
     if dm.use_cloud:  # what a query submap must look like (localize.py refuses others, e.g. a float32 file)
         meta["cloud"] = index_cloud_stats([Path(dm.files.cloud_root) / layout.rel_path[i] for i in db], dm.num_points)
     vecs = {k: np.concatenate(v) for k, v in vectors.items()}
@@ -58,15 +64,22 @@ def build_index(cfg: DictConfig) -> Path:
         bad = ~np.isfinite(v).all(axis=1)
         if bad.any():
             first = layout.rel_path[db[int(np.flatnonzero(bad)[0])]]
-            raise ValueError(f"ckpt_path: {ckpt}: the '{name}' descriptors of {int(bad.sum())} of {len(v)} database places are not finite "
-                             f"(NaN or inf; the first: {first}); no index was written")
+            raise ValueError(
+                f"ckpt_path: {ckpt}: the '{name}' descriptors of {int(bad.sum())} of {len(v)} database places "
+                "are not finite "
+                f"(NaN or inf; the first: {first}); no index was written"
+            )
     # the model's answer to the probe query: an ONNX export must reproduce it to be used with this index
     try:
-        meta["probe"] = record_probe(lambda c, i: model_outputs(net, pipeline, c, i), set(net.descriptor_dims), pipeline.max_points)
+        meta["probe"] = record_probe(
+            lambda c, i: model_outputs(net, pipeline, c, i), set(net.descriptor_dims), pipeline.max_points
+        )
     except ValueError as e:
         raise ValueError(f"ckpt_path: {ckpt}: {e}; no index was written") from e
     index = PlaceIndex.build(vecs, layout.position[db], runs, [layout.rel_path[i] for i in db], index_type, meta)
     out = index.save(cfg.out)
-    print(f"place index of {len(index)} places ({', '.join(f'{k}: {d}-d' for k, d in index.meta['dims'].items())}, "
-          f"{index.meta['index_type']['type']}) written to {out.resolve()}")
+    print(
+        f"place index of {len(index)} places ({', '.join(f'{k}: {d}-d' for k, d in index.meta['dims'].items())}, "
+        f"{index.meta['index_type']['type']}) written to {out.resolve()}"
+    )
     return out

@@ -38,8 +38,15 @@ def evaluate(cfg: DictConfig) -> dict:
     check_conditions(cfg, datamodule)  # eval.protocol: the split by condition, before anything is embedded
     build_verification(cfg)  # eval.verify: its settings, before anything is embedded
     # evaluation only: no loss, no optimizer
-    module = PlaceRecognitionModule(net, primary=meta.primary, output_dir=cfg.paths.output_dir, dataset_name=cfg.data.name,
-                                    model_config=meta.model_config, modality_config=meta.modality_config, input_config=meta.input_config)
+    module = PlaceRecognitionModule(
+        net,
+        primary=meta.primary,
+        output_dir=cfg.paths.output_dir,
+        dataset_name=cfg.data.name,
+        model_config=meta.model_config,
+        modality_config=meta.modality_config,
+        input_config=meta.input_config,
+    )
     trainer = hydra.utils.instantiate(cfg.trainer, logger=build_logger(cfg), callbacks=[], plugins=[SafeCheckpointIO()])
     module.checkpoint_path = str(path)
     try:
@@ -75,7 +82,12 @@ def select_corruptions(cfg: DictConfig, names: list[str] | None = None) -> dict:
 
 
 @torch.no_grad()
-def run_robustness(module: PlaceRecognitionModule, datamodule, set_name: str, corruptions: dict) -> list[dict]:  # noqa: ANN001
+def run_robustness(
+    module: PlaceRecognitionModule,
+    datamodule,  # noqa: ANN001
+    set_name: str,
+    corruptions: dict,
+) -> list[dict]:
     """Per corruption: re-embed the corrupted queries, evaluate against the clean database."""
     layout = datamodule.layouts[set_name]
     clean = module.last_descriptors
@@ -97,7 +109,9 @@ def run_robustness(module: PlaceRecognitionModule, datamodule, set_name: str, co
             has_image.append(batch.has_image.numpy() if batch.has_image is not None else np.zeros(n, bool))
         q = {k: np.concatenate(v) for k, v in descs.items()}
         res = evaluate_corrupted(layout, clean, q, np.concatenate(has_cloud), np.concatenate(has_image))
-        rows.append({"corruption": name, "description": corruption.describe(), **{k: r.to_dict() for k, r in res.items()}})
+        rows.append(
+            {"corruption": name, "description": corruption.describe(), **{k: r.to_dict() for k, r in res.items()}}
+        )
     return rows
 
 

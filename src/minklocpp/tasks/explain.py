@@ -66,7 +66,7 @@ class Explanation:
 def _source_name(default: ResultDefault, path: str, cwd: Path) -> str:
     """``conf/preset/cpu.yaml`` for a file of a config directory, ``pkg://hydra.conf/...`` for Hydra's own."""
     if path.startswith("file://"):
-        file = Path(path[len("file://"):]) / f"{default.config_path}.yaml"
+        file = Path(path[len("file://") :]) / f"{default.config_path}.yaml"
         try:
             return str(file.resolve().relative_to(cwd))
         except ValueError:
@@ -97,8 +97,9 @@ def composition(config_name: str, overrides: Sequence[str], config_dir: Path = C
         sweeps = [o.input_line for o in parsed if o.is_sweep_override()]
         if sweeps:
             raise ValueError(f"explain one value at a time: the overrides {sweeps} sweep several")
-        defaults = create_defaults_list(repo=repo, config_name=config_name, overrides_list=parsed,
-                                        prepend_hydra=True, skip_missing=False)
+        defaults = create_defaults_list(
+            repo=repo, config_name=config_name, overrides_list=parsed, prepend_hydra=True, skip_missing=False
+        )
         steps = []
         for default in defaults.defaults:
             loaded = loader._load_single_config(default=default, repo=repo)
@@ -109,8 +110,11 @@ def composition(config_name: str, overrides: Sequence[str], config_dir: Path = C
         OmegaConf.set_readonly(cfg.hydra, False)
         for override in defaults.config_overrides:
             ConfigLoaderImpl._apply_overrides_to_config([override], cfg)
-            value = None if override.is_delete() else OmegaConf.to_container(
-                OmegaConf.create({"v": override.value()}), resolve=False)["v"]
+            value = (
+                None
+                if override.is_delete()
+                else OmegaConf.to_container(OmegaConf.create({"v": override.value()}), resolve=False)["v"]
+            )
             content: dict = {}
             _put(content, override.key_or_group.split("."), value)
             steps.append(Step(COMMAND_LINE, "", content, override))
@@ -157,7 +161,7 @@ def _setting(step: Step, key: str) -> Setting | None:
             return Setting(COMMAND_LINE, f"~{step.override.key_or_group}", _ABSENT)
         return Setting(COMMAND_LINE, step.override.input_line or written, value)
     if step.package and (written == step.package or written.startswith(step.package + ".")):
-        written = written[len(step.package) + 1:] or written
+        written = written[len(step.package) + 1 :] or written
     return Setting(step.source, written, value)
 
 
@@ -165,8 +169,9 @@ def _under(key: str, prefix: str) -> bool:
     return not prefix or key == prefix or key.startswith(prefix + ".")
 
 
-def explain(keys: Sequence[str], config_name: str = "train", overrides: Sequence[str] = (),
-            config_dir: Path = CONF) -> list[Explanation]:
+def explain(
+    keys: Sequence[str], config_name: str = "train", overrides: Sequence[str] = (), config_dir: Path = CONF
+) -> list[Explanation]:
     """Every key of the composed config under each of ``keys`` (a key or a prefix such as ``data.loader``):
     its final value and the steps that set it. Raises ValueError naming a key the composition never sets."""
     made = composition(config_name, overrides, config_dir)

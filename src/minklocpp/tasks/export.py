@@ -37,12 +37,13 @@ EXPORT_KIND = "export"
 TRUST = {
     "onnx": "ONNX files are operator graphs that ONNX Runtime interprets; they cannot run Python code.",
     "torchscript": "TorchScript files are code: torch.jit.load runs what they contain. Load only files you exported "
-                   "yourself (trusted artefacts); the suite itself never loads a TorchScript file it did not just write.",
+    "yourself (trusted artefacts); the suite itself never loads a TorchScript file it did not just write.",
 }
 
 
-def eager_descriptors(net: torch.nn.Module, points: np.ndarray | None, image: torch.Tensor | None,
-                      pipeline: InputPipeline) -> dict[str, torch.Tensor]:
+def eager_descriptors(
+    net: torch.nn.Module, points: np.ndarray | None, image: torch.Tensor | None, pipeline: InputPipeline
+) -> dict[str, torch.Tensor]:
     """The eager network's descriptors of one element, its points quantised by ``pipeline`` as the evaluation
     loader does (no subsampling): name -> (1, D)."""
     coords = feats = None
@@ -95,18 +96,31 @@ def input_format(pipeline: InputPipeline) -> dict[str, Any]:
     """The manifest's ``input_format``: how a deployment feeds the graphs, in words, beside the pipeline's facts."""
     cube = pipeline.quantizer is None
     return {
-        "points": {"dtype": "float32", "shape": ["N", 3],
-                   "frame": "the training submaps' frame (PointNetVLAD: centred, scaled into [-1, 1])",
-                   "subsample": "if N > max_points, keep a random subset of max_points points in their original order "
-                                "(minklocpp.data.datasets.keep_points; the evaluation loader seeds it per submap); then feed them",
-                   "quantize": ("inside the graphs cloud / fused: floor(p / quantization_step) in float32, duplicate voxels merged, "
-                                "feature 1 per voxel") if cube else
-                               "by the pipeline's quantizer (minklocpp.data.quantize), outside the graph: use cloud_voxels / fused_voxels"},
-        "voxels": {"dtype": "int64", "shape": ["M", 3],
-                   "what": "the quantised points (floor(p / quantization_step), or the quantizer's cells); duplicates allowed"},
-        "image": {"dtype": "float32", "shape": [1, 3, "H", "W"],
-                  "steps": "RGB uint8 (H, W, 3) -> resize to image_size with antialias (torchvision) -> /255 -> "
-                           "(x - image_mean) / image_std per channel -> (1, 3, H, W)"},
+        "points": {
+            "dtype": "float32",
+            "shape": ["N", 3],
+            "frame": "the training submaps' frame (PointNetVLAD: centred, scaled into [-1, 1])",
+            "subsample": "if N > max_points, keep a random subset of max_points points in their original order "
+            "(minklocpp.data.datasets.keep_points; the evaluation loader seeds it per submap); then feed them",
+            "quantize": (
+                "inside the graphs cloud / fused: floor(p / quantization_step) in float32, duplicate voxels merged, "
+                "feature 1 per voxel"
+            )
+            if cube
+            else "by the pipeline's quantizer (minklocpp.data.quantize), outside the graph: "
+            "use cloud_voxels / fused_voxels",
+        },
+        "voxels": {
+            "dtype": "int64",
+            "shape": ["M", 3],
+            "what": "the quantised points (floor(p / quantization_step), or the quantizer's cells); duplicates allowed",
+        },
+        "image": {
+            "dtype": "float32",
+            "shape": [1, 3, "H", "W"],
+            "steps": "RGB uint8 (H, W, 3) -> resize to image_size with antialias (torchvision) -> /255 -> "
+            "(x - image_mean) / image_std per channel -> (1, 3, H, W)",
+        },
         "batch": "one element per call (outputs are (1, D))",
     }
 
@@ -129,9 +143,17 @@ def max_abs_difference(got: list[torch.Tensor], ref: list[torch.Tensor | None]) 
     return worst
 
 
-def export_network(net: torch.nn.Module, pipeline: InputPipeline | dict, out_dir: str | Path, fmt: str = "onnx", *,
-                   checkpoint: str | None = None, primary: str | None = None, check_points: tuple[int, ...] | None = None,
-                   tolerance: float = 1e-4) -> Path:
+def export_network(
+    net: torch.nn.Module,
+    pipeline: InputPipeline | dict,
+    out_dir: str | Path,
+    fmt: str = "onnx",
+    *,
+    checkpoint: str | None = None,
+    primary: str | None = None,
+    check_points: tuple[int, ...] | None = None,
+    tolerance: float = 1e-4,
+) -> Path:
     """Export ``net`` (a MinkLocPP in any mode; it is not changed) with its input pipeline (an
     :class:`InputPipeline`, or a checkpoint's stored ``input_config``) into ``out_dir``; returns the manifest path.
 
@@ -156,14 +178,20 @@ def export_network(net: torch.nn.Module, pipeline: InputPipeline | dict, out_dir
         gen = torch.Generator().manual_seed(0)
         images = [torch.randn(1, 3, h, w, generator=gen) for _ in sizes]
         clouds = [surface_cloud(n, seed=i) for i, n in enumerate(sizes)]
-        eager = [eager_descriptors(net, c if net.cloud is not None else None, im if net.image is not None else None, pipeline)
-                 for c, im in zip(clouds, images)]
+        eager = [
+            eager_descriptors(
+                net, c if net.cloud is not None else None, im if net.image is not None else None, pipeline
+            )
+            for c, im in zip(clouds, images)
+        ]
         source = checkpoint or "this network"
         for n, ref in zip(sizes, eager):  # a diverged (NaN / inf) network has nothing to export
             for head, v in ref.items():
                 if not bool(torch.isfinite(v).all()):
-                    raise NonFiniteExportError(f"export: {source}: the network's '{head}' descriptor of a {n}-point check cloud is "
-                                               f"not finite (NaN or inf); nothing was exported (did its training diverge?)")
+                    raise NonFiniteExportError(
+                        f"export: {source}: the network's '{head}' descriptor of a {n}-point check cloud is "
+                        f"not finite (NaN or inf); nothing was exported (did its training diverge?)"
+                    )
         files: dict[str, bytes] = {}
         checks: dict[str, float] = {}
         for name, graph in graphs.items():
@@ -176,12 +204,23 @@ def export_network(net: torch.nn.Module, pipeline: InputPipeline | dict, out_dir
                 got = run(*_inputs(name, cloud, image, pipeline))
                 for out, g in zip(SIGNATURES[name][1], got):
                     if not bool(torch.isfinite(g).all()):
-                        raise NonFiniteExportError(f"export: {source}: the {fmt} graph '{name}' emits non-finite values (NaN or inf) "
-                                                   f"in '{out}' on a {n}-point check cloud; nothing was exported")
+                        raise NonFiniteExportError(
+                            f"export: {source}: the {fmt} graph '{name}' emits non-finite values (NaN or inf) "
+                            f"in '{out}' on a {n}-point check cloud; nothing was exported"
+                        )
                 worst = max(worst, max_abs_difference(got, _reference(name, ref)))
             if not worst <= tolerance:
-                raise RuntimeError(f"export: the {fmt} graph '{name}' differs from the eager network by {worst:.3g} (> {tolerance})")
-            log.info("%s graph %s: %d bytes in %.1f s, max |exported - eager| = %.2g", fmt, name, len(data), time.perf_counter() - t0, worst)
+                raise RuntimeError(
+                    f"export: the {fmt} graph '{name}' differs from the eager network by {worst:.3g} (> {tolerance})"
+                )
+            log.info(
+                "%s graph %s: %d bytes in %.1f s, max |exported - eager| = %.2g",
+                fmt,
+                name,
+                len(data),
+                time.perf_counter() - t0,
+                worst,
+            )
             files[name], checks[name] = data, worst
     finally:
         net.train(was_training)
@@ -190,7 +229,13 @@ def export_network(net: torch.nn.Module, pipeline: InputPipeline | dict, out_dir
     for name, data in files.items():
         file = name + FORMATS[fmt]
         inputs, outputs = SIGNATURES[name]
-        entries[name] = {"file": file, "sha256": sha256_bytes(data), "bytes": len(data), "inputs": inputs, "outputs": outputs}
+        entries[name] = {
+            "file": file,
+            "sha256": sha256_bytes(data),
+            "bytes": len(data),
+            "inputs": inputs,
+            "outputs": outputs,
+        }
     import onnxruntime
 
     manifest = {
@@ -233,8 +278,18 @@ def export(cfg: DictConfig) -> Path:
     out = Path(cfg.out) if cfg.get("out") else default_export_dir(ckpt, str(cfg.format))
     check_output_folder(out, EXPORT_KIND, "out")
     launch.record()
-    manifest = export_network(net, pipeline, out, str(cfg.format), checkpoint=str(ckpt.resolve()), primary=meta.primary,
-                              tolerance=float(cfg.tolerance))
-    print(f"{cfg.format} export of {ckpt} ({', '.join(f'{k}: {d}-d' for k, d in net.descriptor_dims.items())}) written to {out.resolve()}"
-          f"{'' if cfg.format == 'onnx' else ' (TorchScript: a trusted artefact, it runs code when loaded)'}")
+    manifest = export_network(
+        net,
+        pipeline,
+        out,
+        str(cfg.format),
+        checkpoint=str(ckpt.resolve()),
+        primary=meta.primary,
+        tolerance=float(cfg.tolerance),
+    )
+    print(
+        f"{cfg.format} export of {ckpt} ({', '.join(f'{k}: {d}-d' for k, d in net.descriptor_dims.items())}) "
+        f"written to {out.resolve()}"
+        f"{'' if cfg.format == 'onnx' else ' (TorchScript: a trusted artefact, it runs code when loaded)'}"
+    )
     return manifest

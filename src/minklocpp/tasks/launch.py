@@ -41,8 +41,15 @@ class RunLogHandler(logging.FileHandler):
     never opens, let alone appends to, the log file of the directory it was refused. ``delay`` is always on;
     at most ``held`` records wait (the oldest are dropped beyond)."""
 
-    def __init__(self, filename: str, mode: str = "a", encoding: str | None = None, delay: bool = True,
-                 errors: str | None = None, held: int = 10_000) -> None:
+    def __init__(
+        self,
+        filename: str,
+        mode: str = "a",
+        encoding: str | None = None,
+        delay: bool = True,
+        errors: str | None = None,
+        held: int = 10_000,
+    ) -> None:
         super().__init__(filename, mode, encoding, delay=True, errors=errors)
         self._held: collections.deque[logging.LogRecord] | None = collections.deque(maxlen=held)
 
@@ -97,9 +104,11 @@ class Launch:
         option = "hydra.sweep.dir/hydra.sweep.subdir" if hc.mode == RunMode.MULTIRUN else "hydra.run.dir"
         files = {}
         if hc.output_subdir is None:
-            files = {RunDir.CONFIG: OmegaConf.to_yaml(cfg),
-                     RunDir.HYDRA_CONFIG: OmegaConf.to_yaml(HydraConfig.instance().cfg),
-                     RunDir.OVERRIDES: OmegaConf.to_yaml(hc.overrides.task)}
+            files = {
+                RunDir.CONFIG: OmegaConf.to_yaml(cfg),
+                RunDir.HYDRA_CONFIG: OmegaConf.to_yaml(HydraConfig.instance().cfg),
+                RunDir.OVERRIDES: OmegaConf.to_yaml(hc.overrides.task),
+            }
         run_dir = Path(hc.runtime.output_dir)
         output_dir = OmegaConf.select(cfg, "paths.output_dir", default=None)
         output_dir = Path(output_dir) if output_dir and Path(output_dir).absolute() != run_dir.absolute() else None

@@ -37,6 +37,9 @@ def prepare(cfg: DictConfig) -> dict:
     files = benchmark.files()
     if files.train_tuples or files.eval_sets:
         where = Path(files.train_tuples or next(iter(files.eval_sets.values())).query).parent
-        print(f"prepared files in {where} (sources are only read: {files.cloud_root}" + (f", {files.image_root})" if files.image_root else ")"))
+        print(
+            f"prepared files in {where} (sources are only read: {files.cloud_root}"
+            + (f", {files.image_root})" if files.image_root else ")")
+        )
     print(json.dumps(summary, indent=2, default=str))
     return summary

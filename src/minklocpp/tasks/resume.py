@@ -73,8 +73,10 @@ def newest_unfinished_run(log_dir: str | os.PathLike, task_name: str = "train") 
     unfinished = [c.parent.parent for c in cands if not RunDir(c.parent.parent).is_finished()]
     if not unfinished:
         skipped = len(cands) - len(unfinished)
-        raise ResumeError(f"ckpt_path=last: no unfinished run with {RunDir.LAST} under {root}"
-                          + (f" ({skipped} finished run(s) skipped: they are not resumed)" if skipped else ""))
+        raise ResumeError(
+            f"ckpt_path=last: no unfinished run with {RunDir.LAST} under {root}"
+            + (f" ({skipped} finished run(s) skipped: they are not resumed)" if skipped else "")
+        )
     return unfinished[-1]
 
 
@@ -92,8 +94,11 @@ def locate(spec: str, log_dir: str | os.PathLike, task_name: str = "train") -> t
     if p.is_file():
         run = p.parent.parent
         if p.parent.name != RunDir.CHECKPOINTS or not (run / RunDir.CONFIG).is_file():
-            raise ResumeError(f"ckpt_path={spec}: not inside a run directory (<run>/checkpoints/*.ckpt next to <run>/.hydra/config.yaml), "
-                              "so there is no config to resume with; to evaluate it use eval.py")
+            raise ResumeError(
+                f"ckpt_path={spec}: not inside a run directory "
+                "(<run>/checkpoints/*.ckpt next to <run>/.hydra/config.yaml), "
+                "so there is no config to resume with; to evaluate it use eval.py"
+            )
         return run, p
     raise ResumeError(f"ckpt_path={spec}: neither a checkpoint file, a run directory, nor `last`")
 
@@ -123,7 +128,9 @@ def config_diff(old: dict[str, Any], new: dict[str, Any]) -> dict[str, tuple[Any
     """``key -> (old, new)`` over flattened configs (a missing side is :data:`_MISSING`), ignoring the
     keys that steer the resume."""
     keys = sorted((set(old) | set(new)) - _IGNORED)
-    return {k: (old.get(k, _MISSING), new.get(k, _MISSING)) for k in keys if old.get(k, _MISSING) != new.get(k, _MISSING)}
+    return {
+        k: (old.get(k, _MISSING), new.get(k, _MISSING)) for k in keys if old.get(k, _MISSING) != new.get(k, _MISSING)
+    }
 
 
 def format_diff(diff: dict[str, tuple[Any, Any]]) -> str:
@@ -151,14 +158,19 @@ def _compose(config_name: str, overrides: list[str]) -> dict[str, Any]:
     return flatten(compose(config_name=config_name, overrides=overrides))
 
 
-def resume_changes(saved: DictConfig, original_overrides: list[str], new_overrides: list[str], config_name: str = "train") -> dict[str, tuple[Any, Any]]:
+def resume_changes(
+    saved: DictConfig, original_overrides: list[str], new_overrides: list[str], config_name: str = "train"
+) -> dict[str, tuple[Any, Any]]:
     """What ``new_overrides`` would change in the run's saved config: the keys where composing the run's
     original overrides plus the new ones differs from composing the original ones alone (so edits to the
     config files since the run do not count), with their values taken against ``saved``."""
     if not new_overrides:
         return {}
     base = _compose(config_name, [o for o in original_overrides if override_key(o) not in RESUME_KEYS])
-    changed = _compose(config_name, _merge_overrides([o for o in original_overrides if override_key(o) not in RESUME_KEYS], new_overrides))
+    changed = _compose(
+        config_name,
+        _merge_overrides([o for o in original_overrides if override_key(o) not in RESUME_KEYS], new_overrides),
+    )
     effect = config_diff(base, changed)
     saved_flat = flatten(saved)
     diff = {}
@@ -196,7 +208,9 @@ def _record(run_dir: Path, overrides: list[str], diff: dict[str, tuple[Any, Any]
     entry = {
         "time": _dt.datetime.now().isoformat(timespec="seconds"),
         "overrides": list(overrides),
-        "changes": {k: {"old": None if a is _MISSING else a, "new": None if b is _MISSING else b} for k, (a, b) in diff.items()},
+        "changes": {
+            k: {"old": None if a is _MISSING else a, "new": None if b is _MISSING else b} for k, (a, b) in diff.items()
+        },
     }
     ov_path = run / RunDir.OVERRIDES
     original = list(OmegaConf.load(ov_path)) if ov_path.is_file() else []
@@ -214,8 +228,10 @@ def prepare_resume(cfg: DictConfig, config_name: str = "train") -> Resume:
     ckpt = ckpt.resolve()
     which = RunDir(run_dir).finished_by()
     if which is not None:
-        raise ResumeError(f"ckpt_path={cfg.ckpt_path}: the run {run_dir} is finished ({which}); it is not resumed, so its "
-                          "results stay as they are. Evaluate it with eval.py, or start a new run.")
+        raise ResumeError(
+            f"ckpt_path={cfg.ckpt_path}: the run {run_dir} is finished ({which}); it is not resumed, so its "
+            "results stay as they are. Evaluate it with eval.py, or start a new run."
+        )
     saved_path = run_dir / RunDir.CONFIG
     if not saved_path.is_file():
         raise ResumeError(f"ckpt_path={cfg.ckpt_path}: {saved_path} is missing, so the run's config is unknown")
@@ -227,14 +243,17 @@ def prepare_resume(cfg: DictConfig, config_name: str = "train") -> Resume:
     try:
         diff = resume_changes(saved, original, new, config_name)
     except Exception as e:  # noqa: BLE001 - composition errors of the user's overrides
-        raise ResumeError(f"ckpt_path={cfg.ckpt_path}: cannot check the overrides {new} against the run's config: {e}") from e
+        raise ResumeError(
+            f"ckpt_path={cfg.ckpt_path}: cannot check the overrides {new} against the run's config: {e}"
+        ) from e
     allowed = bool(cfg.get("resume_allow_overrides", False))
     refused = {k: v for k, v in diff.items() if not is_location(k)}
     if refused and not allowed:
         raise ResumeError(
             f"ckpt_path={cfg.ckpt_path}: resuming {run_dir} with overrides that change its config ({saved_path}):\n"
             f"{format_diff(refused)}\n"
-            "A resumed run keeps its own config. Drop these overrides (they are not needed to resume), start a new run, "
+            "A resumed run keeps its own config. Drop these overrides (they are not needed to resume), "
+            "start a new run, "
             f"or pass resume_allow_overrides=true to apply them (recorded in {run_dir / RunDir.RESUME_RECORD})."
         )
     run_cfg = apply_changes(saved, diff) if diff else OmegaConf.create(OmegaConf.to_container(saved, resolve=False))
@@ -251,23 +270,36 @@ def prepare_resume(cfg: DictConfig, config_name: str = "train") -> Resume:
 # ----------------------------------------------------------------------------- architecture
 
 
-def check_weights_fit(model_state: dict, ckpt_state: dict, ckpt: Path, changed_keys: list[str] | None = None, limit: int = 5) -> None:
+def check_weights_fit(
+    model_state: dict, ckpt_state: dict, ckpt: Path, changed_keys: list[str] | None = None, limit: int = 5
+) -> None:
     """Raise :class:`ResumeError` with a readable summary if the checkpoint's weights do not fit the model
     (missing / unexpected keys, shape mismatches), instead of a raw state_dict error."""
     missing = [k for k in model_state if k not in ckpt_state]
     unexpected = [k for k in ckpt_state if k not in model_state]
-    shapes = [(k, tuple(ckpt_state[k].shape), tuple(v.shape)) for k, v in model_state.items()
-              if k in ckpt_state and hasattr(v, "shape") and hasattr(ckpt_state[k], "shape") and tuple(ckpt_state[k].shape) != tuple(v.shape)]
+    shapes = [
+        (k, tuple(ckpt_state[k].shape), tuple(v.shape))
+        for k, v in model_state.items()
+        if k in ckpt_state
+        and hasattr(v, "shape")
+        and hasattr(ckpt_state[k], "shape")
+        and tuple(ckpt_state[k].shape) != tuple(v.shape)
+    ]
     if not (missing or unexpected or shapes):
         return
-    lines = [f"the checkpoint {ckpt} does not fit the model of this config: "
-             f"{len(missing)} missing, {len(unexpected)} unexpected and {len(shapes)} differently shaped weights"]
+    lines = [
+        f"the checkpoint {ckpt} does not fit the model of this config: "
+        f"{len(missing)} missing, {len(unexpected)} unexpected and {len(shapes)} differently shaped weights"
+    ]
     lines += [f"  shape {k}: checkpoint {a} vs model {b}" for k, a, b in shapes[:limit]]
     lines += [f"  missing in the checkpoint: {k}" for k in missing[:limit]]
     lines += [f"  not in the model: {k}" for k in unexpected[:limit]]
     model_keys = [k for k in (changed_keys or []) if k.split(".")[0] in ("model", "modality")]
     if model_keys:
-        lines.append(f"The architecture changed on resume ({', '.join(model_keys)}): a run cannot continue with another network; start a new run.")
+        lines.append(
+            f"The architecture changed on resume ({', '.join(model_keys)}): "
+            "a run cannot continue with another network; start a new run."
+        )
     else:
         lines.append("The network was built from the run's config; the model code may have changed since the run.")
     raise ResumeError("\n".join(lines))

@@ -74,14 +74,26 @@ def train_command(job: Job, threads: int | str, python: str = sys.executable) ->
     """The command that trains (or resumes) ``job`` in its folder."""
     if (job.run_dir / "checkpoints" / "last.ckpt").is_file():
         return [python, str(TRAIN_SCRIPT), f"ckpt_path={job.run_dir}", f"threads={threads}"]
-    return [python, str(TRAIN_SCRIPT), *shlex.split(job.planned.arm.overrides), f"seed={job.planned.seed}",
-            f"threads={threads}", f"hydra.run.dir={job.run_dir}"]
+    return [
+        python,
+        str(TRAIN_SCRIPT),
+        *shlex.split(job.planned.arm.overrides),
+        f"seed={job.planned.seed}",
+        f"threads={threads}",
+        f"hydra.run.dir={job.run_dir}",
+    ]
 
 
 def continue_command(job: Job, epochs: int, threads: int | str, python: str = sys.executable) -> list[str]:
     """The command that continues ``job``'s finished (reopened) run to ``epochs`` epochs."""
-    return [python, str(TRAIN_SCRIPT), f"ckpt_path={job.run_dir}", f"trainer.max_epochs={epochs}",
-            "resume_allow_overrides=true", f"threads={threads}"]
+    return [
+        python,
+        str(TRAIN_SCRIPT),
+        f"ckpt_path={job.run_dir}",
+        f"trainer.max_epochs={epochs}",
+        "resume_allow_overrides=true",
+        f"threads={threads}",
+    ]
 
 
 REOPENED = ("results.json", "finished.json", "diagnostics.json", "descriptors.npz")
@@ -120,8 +132,14 @@ def plans_sharing(plan: Plan, row: str, results_root: Path) -> list[tuple[Path, 
 class Runner:
     """Trains jobs (``jobs_at_once`` in parallel, each at ``threads``) and files each finished run."""
 
-    def __init__(self, threads: int | str = 1, jobs_at_once: int = 1, commit: bool = False,
-                 repo: Path | None = None, python: str = sys.executable) -> None:
+    def __init__(
+        self,
+        threads: int | str = 1,
+        jobs_at_once: int = 1,
+        commit: bool = False,
+        repo: Path | None = None,
+        python: str = sys.executable,
+    ) -> None:
         self.threads, self.jobs_at_once, self.commit, self.python = threads, jobs_at_once, commit, python
         self.repo = repo
         self._lock = threading.Lock()  # one archive / plan edit / commit at a time
@@ -140,12 +158,21 @@ class Runner:
                 return False
         while job.plan.plateau is not None and (epochs := job.plan.plateau.next_budget(run := load_run(job.run_dir))):
             if not (job.run_dir / "checkpoints" / "last.ckpt").is_file():
-                log.error("%s: the plateau rule continues it to %d epochs, but %s has no checkpoints/last.ckpt",
-                          job.name, epochs, job.run_dir)
+                log.error(
+                    "%s: the plateau rule continues it to %d epochs, but %s has no checkpoints/last.ckpt",
+                    job.name,
+                    epochs,
+                    job.run_dir,
+                )
                 return False
             done = int(run.config.trainer.max_epochs)
-            log.info("%s: plateau missed at %d epochs; continuing to %d (summaries kept in %s)", job.name, done, epochs,
-                     reopen(job.run_dir, done))
+            log.info(
+                "%s: plateau missed at %d epochs; continuing to %d (summaries kept in %s)",
+                job.name,
+                done,
+                epochs,
+                reopen(job.run_dir, done),
+            )
             if not self._train(job, continue_command(job, epochs, self.threads, self.python)):
                 return False
         with self._lock:
@@ -204,23 +231,35 @@ class Runner:
             return []
         out = subprocess.run(["make", "-s", "tables"], cwd=repo, capture_output=True, text=True)
         if out.returncode != 0:
-            log.error("%s: make tables failed (the run is archived; regenerate by hand): %s", job.name, out.stderr[-500:])
+            log.error(
+                "%s: make tables failed (the run is archived; regenerate by hand): %s", job.name, out.stderr[-500:]
+            )
             return []
-        return [repo / "docs" / "results" / "tables.md", repo / "docs" / "results" / "claims.md", repo / "docs" / "results.md"]
+        return [
+            repo / "docs" / "results" / "tables.md",
+            repo / "docs" / "results" / "claims.md",
+            repo / "docs" / "results.md",
+        ]
 
     def _commit(self, job: Job, paths: list[Path]) -> None:
         rel = [str(p) for p in paths]
         code = subprocess.run(["git", "rev-parse", "HEAD"], cwd=TRAIN_SCRIPT.parents[1], capture_output=True, text=True)
         epochs = load_run(job.run_dir).config.trainer.max_epochs
         longer = f" ({epochs} epochs)" if (job.run_dir / "resume_overrides.yaml").is_file() else ""
-        message = (f"results: {job.plan.table} {job.planned.arm.row}, seed {job.planned.seed}{longer}\n\n"
-                   f"Planned run of {job.plan.path} ({job.plan.budget}), trained by src/plan.py in {job.run_dir}\n"
-                   f"with the code of commit {code.stdout.strip() or 'unknown (not a git checkout)'}.")
+        message = (
+            f"results: {job.plan.table} {job.planned.arm.row}, seed {job.planned.seed}{longer}\n\n"
+            f"Planned run of {job.plan.path} ({job.plan.budget}), trained by src/plan.py in {job.run_dir}\n"
+            f"with the code of commit {code.stdout.strip() or 'unknown (not a git checkout)'}."
+        )
         for attempt in range(5):  # another git command may hold the index lock for a moment
             add = subprocess.run(["git", "add", "--", *rel], cwd=self.repo, capture_output=True, text=True)
-            done = add.returncode == 0 and subprocess.run(
-                ["git", "commit", "-q", "-m", message, "--", *rel], cwd=self.repo, capture_output=True, text=True
-            ).returncode == 0
+            done = (
+                add.returncode == 0
+                and subprocess.run(
+                    ["git", "commit", "-q", "-m", message, "--", *rel], cwd=self.repo, capture_output=True, text=True
+                ).returncode
+                == 0
+            )
             if done:
                 log.info("%s: committed %s", job.name, ", ".join(rel))
                 return

@@ -16,7 +16,14 @@ from minklocpp.tasks.run_log import follow_run_log
 from minklocpp.reporting.report import floor_table
 from minklocpp.run_dir import RunDir
 from minklocpp.sparse.auto_backend import backend_record
-from minklocpp.tasks.common import build_callbacks, build_datamodule, build_logger, build_module, results_table, setup_runtime
+from minklocpp.tasks.common import (
+    build_callbacks,
+    build_datamodule,
+    build_logger,
+    build_module,
+    results_table,
+    setup_runtime,
+)
 from minklocpp.training.checkpoint_guard import CheckpointGuard, SafeCheckpointIO, checkpoint_dirs, probe_writable
 
 log = logging.getLogger(__name__)
@@ -80,7 +87,9 @@ def _fit_and_test(cfg: DictConfig, resume: Resume | None, out: Path) -> float | 
     datamodule = build_datamodule(cfg)
     module = build_module(cfg)
     if resume is not None:
-        check_weights_fit(module.state_dict(), resume.checkpoint.get("state_dict", {}), resume.ckpt, list(resume.changes))
+        check_weights_fit(
+            module.state_dict(), resume.checkpoint.get("state_dict", {}), resume.ckpt, list(resume.changes)
+        )
         if trainer_is_rank_zero():
             resume.record()
     plugins = [SafeCheckpointIO()]
@@ -109,8 +118,10 @@ def _fit_and_test(cfg: DictConfig, resume: Resume | None, out: Path) -> float | 
         print(floor_table(module.last_results, datamodule.name, datamodule.test_set, cfg.paths.log_dir))
         print(f"\nrun directory: {out.resolve()}\nTensorBoard:   tensorboard --logdir {out.resolve()}")
     if trainer.is_global_zero:
-        RunDir(out).mark_finished("test" if cfg.get("test") else "fit",
-                                  os.path.relpath(best, out.resolve()) if best and _inside(best, out) else best)
+        RunDir(out).mark_finished(
+            "test" if cfg.get("test") else "fit",
+            os.path.relpath(best, out.resolve()) if best and _inside(best, out) else best,
+        )
     return value
 
 
