@@ -1,4 +1,6 @@
-"""Shared fixtures: a tiny dataset in the PointNetVLAD layout written by hand."""
+"""Shared fixtures: a tiny dataset in the PointNetVLAD layout written by hand, and one tiny trained run (with its
+place index and its robustness evaluation) per test session. The session fixtures are built once for all the
+pytest-xdist workers of a run (``tinyrun.once``): read them, copy them to change them."""
 
 from __future__ import annotations
 
@@ -9,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from tinydata import REPO, TEST_REGIONS, VAL_REGIONS, write_tiny_pnv
-from tinyrun import run_script, tiny_overrides
+from tinyrun import load_process, once, run_script, save_process, session_root, tiny_overrides
 
 # one log folder per pytest-xdist worker: `ckpt_path=last` looks for the newest run under it
 os.environ.setdefault("MINKLOCPP_LOGS", str(REPO / ".pytest_logs" / os.environ.get("PYTEST_XDIST_WORKER", "main")))
@@ -17,7 +19,13 @@ os.environ.setdefault("MINKLOCPP_LOGS", str(REPO / ".pytest_logs" / os.environ.g
 
 @pytest.fixture(scope="session")
 def tiny_pnv(tmp_path_factory: pytest.TempPathFactory) -> dict:
-    return write_tiny_pnv(tmp_path_factory.mktemp("tiny_pnv"))
+    def build(folder: Path) -> None:
+        (folder / "data").mkdir(parents=True)
+        info = write_tiny_pnv(folder / "data")
+        (folder / "info.json").write_text(json.dumps({k: str(v) if isinstance(v, Path) else v for k, v in info.items()}))
+
+    info = json.loads((once(session_root(tmp_path_factory), "tiny_pnv", build) / "info.json").read_text())
+    return {**info, "root": Path(info["root"]), "image_root": Path(info["image_root"])}
 
 
 @pytest.fixture
@@ -37,35 +45,45 @@ def tiny_benchmark(tiny_pnv: dict, tmp_path: Path):
 
 @pytest.fixture(scope="session")
 def trained_run(tiny_pnv, tmp_path_factory):
-    """Two short epochs of the multimodal model on the tiny dataset; returns the run directory."""
-    tmp = tmp_path_factory.mktemp("trained")
-    run = tmp / "run"
-    proc = run_script("train.py", tiny_overrides(tiny_pnv, tmp, run) + ["trainer.max_epochs=2", "scheduler.milestones=[1]"])
-    assert proc.returncode == 0, proc.stderr[-4000:]
-    return tmp, run, proc
+    """Two short epochs of the multimodal model on the tiny dataset; returns its folder (the prepared data, the
+    logs), the run directory and the training process."""
+    def build(tmp: Path) -> None:
+        tmp.mkdir()
+        proc = run_script("train.py", tiny_overrides(tiny_pnv, tmp, tmp / "run") + ["trainer.max_epochs=2", "scheduler.milestones=[1]"])
+        assert proc.returncode == 0, proc.stderr[-4000:]
+        save_process(proc, tmp / "train_process.json")
+
+    tmp = once(session_root(tmp_path_factory), "trained", build)
+    return tmp, tmp / "run", load_process(tmp / "train_process.json")
 
 
 @pytest.fixture(scope="session")
-def trained_index(trained_run, tiny_pnv):
+def trained_index(trained_run, tiny_pnv, tmp_path_factory):
     """index.py of ``trained_run``'s selected checkpoint (read it; copy it to change it); returns the index
     folder and the checkpoint (absolute path string)."""
     tmp, run, _ = trained_run
-    out = tmp / "index"
     ckpt = str(run / json.loads((run / "results.json").read_text())["checkpoint"])  # relative to the run dir
-    proc = run_script("index.py", tiny_overrides(tiny_pnv, tmp, tmp / "index_run", data_only=True) + [f"ckpt_path={ckpt}", f"out={out}"])
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    return out, ckpt
+
+    def build(folder: Path) -> None:
+        folder.mkdir()
+        proc = run_script("index.py", tiny_overrides(tiny_pnv, tmp, folder / "index_run", data_only=True) + [f"ckpt_path={ckpt}", f"out={folder / 'index'}"])
+        assert proc.returncode == 0, proc.stderr[-3000:]
+
+    return once(session_root(tmp_path_factory), "trained_index", build) / "index", ckpt
 
 
 @pytest.fixture(scope="session")
-def robust_eval(trained_run, tiny_pnv):
+def robust_eval(trained_run, tiny_pnv, tmp_path_factory):
     """eval.py of ``trained_run``'s selected checkpoint with every corruption (the clean test too); returns
     its run directory and the process."""
     tmp, run, _ = trained_run
     res = json.loads((run / "results.json").read_text())
-    out = tmp / "robust"
-    proc = run_script("eval.py", tiny_overrides(tiny_pnv, tmp, out) + [f"ckpt_path={run / res['checkpoint']}", "eval.corruptions=[all]"])
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    return out, proc
 
+    def build(folder: Path) -> None:
+        folder.mkdir()
+        proc = run_script("eval.py", tiny_overrides(tiny_pnv, tmp, folder / "robust") + [f"ckpt_path={run / res['checkpoint']}", "eval.corruptions=[all]"])
+        assert proc.returncode == 0, proc.stderr[-3000:]
+        save_process(proc, folder / "eval_process.json")
 
+    folder = once(session_root(tmp_path_factory), "robust_eval", build)
+    return folder / "robust", load_process(folder / "eval_process.json")

@@ -3,11 +3,15 @@
 from __future__ import annotations
 
 import contextlib
+import fcntl
 import importlib.util
 import io
+import json
 import os
+import shutil
 import subprocess
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from types import ModuleType
 
@@ -15,6 +19,37 @@ import lightning as L
 
 from tinydata import REPO, TEST_REGIONS, VAL_REGIONS
 
+
+def session_root(factory) -> Path:  # noqa: ANN001 (pytest.TempPathFactory)
+    """The temporary folder of the whole test session: with pytest-xdist, the parent of the workers' own
+    (``popen-gw0``, ...), which every worker of one ``pytest -n`` run shares."""
+    base = factory.getbasetemp()
+    return base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
+
+
+def once(root: Path, name: str, build: Callable[[Path], None]) -> Path:
+    """``root / name``, made by ``build(root / name)`` once per test session although several pytest-xdist workers
+    ask for it: the first builds it under a file lock, the others wait for it, then everybody reads it (copy it
+    to change it). A build that failed (its exception fails the asking test) is removed and redone by the next."""
+    folder, done = root / name, root / f".{name}.done"
+    with open(root / f".{name}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)  # released when the file closes, or when the worker dies
+        if not done.exists():
+            shutil.rmtree(folder, ignore_errors=True)
+            build(folder)
+            done.touch()
+    return folder
+
+
+def save_process(proc: subprocess.CompletedProcess, path: Path) -> None:
+    """``proc`` as JSON, for the workers that did not run it (``load_process``)."""
+    path.write_text(json.dumps({"args": [str(a) for a in proc.args], "returncode": proc.returncode, "stdout": proc.stdout,
+                                "stderr": proc.stderr}))
+
+
+def load_process(path: Path) -> subprocess.CompletedProcess:
+    d = json.loads(path.read_text())
+    return subprocess.CompletedProcess(d["args"], d["returncode"], d["stdout"], d["stderr"])
 
 
 def tiny_overrides(info: dict, tmp: Path, run_dir: Path | None = None, data_only: bool = False) -> list[str]:

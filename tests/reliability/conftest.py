@@ -6,14 +6,16 @@ from pathlib import Path
 
 import pytest
 
-from run_helpers import finished_run
+from run_helpers import finished_run, prepare_work
+from tinyrun import once, session_root
 
 
 @pytest.fixture(scope="session")
-def work(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """One folder per session for every run-side case (its prepared tiny data, and the finished and the killed
-    run of run_helpers, each trained once per session; tests copy a run before changing it)."""
-    return tmp_path_factory.mktemp("run_work")
+def work(tiny_pnv, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """One folder per session for every run-side case, shared by the pytest-xdist workers (its prepared tiny data,
+    and the finished and the killed run of run_helpers, each trained once per session; tests copy a run before
+    changing it)."""
+    return once(session_root(tmp_path_factory), "run_work", lambda folder: prepare_work(tiny_pnv, folder))
 
 
 @pytest.fixture(scope="module")

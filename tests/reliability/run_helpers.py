@@ -12,13 +12,11 @@ from pathlib import Path
 import lightning as L
 
 from tinydata import REPO
-from tinyrun import run_hydra_main, run_script, tiny_overrides
+from tinyrun import once, run_hydra_main, run_script, tiny_overrides
 
 HERE = Path(__file__).resolve().parent
 # the training subprocess imports the test-only callbacks below
 ENV = {"PYTHONPATH": os.pathsep.join([str(REPO / "tests"), str(HERE)])}
-
-_cache: dict[str, Path] = {}
 
 
 def run(script: str, overrides: list[str], timeout: float = 600) -> subprocess.CompletedProcess:
@@ -55,28 +53,28 @@ def common(info: dict, work: Path) -> list[str]:
     return tiny_overrides(info, work) + ["trainer.max_epochs=2", "scheduler.milestones=[1]", "seed=7", "loss.margin=0.3"]
 
 
+def prepare_work(info: dict, work: Path) -> None:
+    """``work`` with the tiny data prepared, before two workers train into it at once (in this process)."""
+    work.mkdir()
+    ok(run_hydra_main("prepare.py", tiny_overrides(info, work, work / "prepare_run", data_only=True)))
+
+
 def unfinished_run(info: dict, work: Path) -> Path:
     """A run of 2 epochs killed during its second epoch (epoch 0 and its checkpoints complete), built once
-    per session under ``work``; copy it before changing it."""
-    key = f"unfinished:{work}"
-    if key not in _cache:
-        run_dir = work / "unfinished"
+    per session under ``work`` (``tinyrun.once``); copy it before changing it."""
+    def build(run_dir: Path) -> None:
         proc = run("train.py", common(info, work) + [f"hydra.run.dir={run_dir}", "+callbacks.kill._target_=tinyrun.KillAfterEpoch",
                                                      "+callbacks.kill.epoch=0", "+callbacks.effective._target_=run_helpers.RecordEffectiveConfig"])
         assert proc.returncode == -9, proc.stderr[-3000:]
         assert (run_dir / "checkpoints" / "last.ckpt").is_file() and not (run_dir / "results.json").exists()
-        _cache[key] = run_dir
-    return _cache[key]
+
+    return once(work, "unfinished", build)
 
 
 def finished_run(info: dict, work: Path) -> Path:
-    """A finished 1-epoch run (results.json, finished.json), built once per session under ``work``."""
-    key = f"finished:{work}"
-    if key not in _cache:
-        run_dir = work / "finished"
-        ok(run("train.py", tiny_overrides(info, work) + ["trainer.max_epochs=1", f"hydra.run.dir={run_dir}"]))
-        _cache[key] = run_dir
-    return _cache[key]
+    """A finished 1-epoch run (results.json, finished.json), built once per session under ``work``
+    (``tinyrun.once``); copy it before changing it."""
+    return once(work, "finished", lambda run_dir: ok(run("train.py", tiny_overrides(info, work) + ["trainer.max_epochs=1", f"hydra.run.dir={run_dir}"])))
 
 
 def copy_run(src: Path, dst: Path) -> Path:
