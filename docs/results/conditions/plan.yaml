@@ -28,7 +28,7 @@ arms:
   - row: 3D
     overrides: experiment=minkloc3d_gem preset=converged_round2 +ablation.table=modality_converged
     from: {table: modality_converged, row: 3D}
-    done: [1]
+    done: [1, 2]
   - row: RGB + 3D
     overrides: experiment=minklocpp preset=converged_round2 +ablation.table=modality_converged
     from: {table: modality_converged, row: RGB + 3D}

@@ -23,7 +23,7 @@ arms:
     done: [1, 2]
   - row: 3D
     overrides: experiment=minkloc3d_gem preset=converged_round2 +ablation.table=modality_converged
-    done: [1]
+    done: [1, 2]
   - row: RGB + 3D
     overrides: experiment=minklocpp preset=converged_round2 +ablation.table=modality_converged
     done: [1]

@@ -27,7 +27,7 @@ arms:
     overrides: experiment=minkloc3d_gem preset=converged_round2 +ablation.table=modality_converged
     from: {table: modality_converged, row: 3D}
     seeds: [1, 2, 3, 4, 5]
-    done: [1]
+    done: [1, 2]
   - row: "MinkLoc++ (batch 16 growing to 160, pairs, LR 0.003 (image 0.001), raw descriptors)"
     overrides: experiment=minklocpp preset=converged_round2 +ablation.table=modality_converged
     from: {table: modality_converged, row: RGB + 3D}

@@ -1,0 +1,8 @@
+- experiment=minkloc3d_gem
+- preset=converged
+- +ablation.table=modality_converged
+- seed=2
+- threads=1
+- ckpt_path=/work/main/logs/plans/modality_converged/3d_s2
+- trainer.max_epochs=72
+- resume_allow_overrides=true
