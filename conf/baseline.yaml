@@ -12,6 +12,10 @@ defaults:
   - baseline: scan_context
   # per-condition localisation (the paper's Tab. VII): eval/protocol=conditions
   - eval/protocol: null
+  # same-direction and reverse revisits scored apart: eval/directions=split
+  - eval/directions: null
+  # the corruptions eval.corruptions may name (conf/eval/available/default.yaml)
+  - eval/available: default
   # the log file waits until the run directory is claimed (conf/hydra/job_logging/minklocpp.yaml)
   - override hydra/job_logging: minklocpp
 
@@ -23,6 +27,12 @@ threads: auto
 eval_set: test
 # pick the parameters on the validation set (baseline.grid) before scoring; false uses baseline.descriptor as is
 tune: true
+
+eval:
+  # degraded queries against the clean database, as in eval.py (the queries' random draws keyed by
+  # data.loader.seed and the submap, as there): the rotation table's baselines
+  #   python src/baseline.py baseline=scan_context tune=false 'eval.corruptions=[yaw_30,yaw_90,yaw_180,yaw_random]'
+  corruptions: []
 
 hydra:
   run:

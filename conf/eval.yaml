@@ -15,6 +15,8 @@ defaults:
   - eval/verify: null
   # same-direction and reverse revisits scored apart: eval/directions=split
   - eval/directions: null
+  # the corruptions eval.corruptions may name
+  - eval/available: default
   # the log file waits until the run directory is claimed (conf/hydra/job_logging/minklocpp.yaml)
   - override hydra/job_logging: minklocpp
 
@@ -50,25 +52,7 @@ eval:
     false_radius: null
     # each element's time: the dataset's element_times (KITTI: times.txt), else the file stem in microseconds
     times: ${oc.select:data.element_times,null}
-  # each with its severity (override e.g. eval.available.image_dark.factor=0.1)
-  available:
-    image_missing: {_target_: minklocpp.evaluation.corruptions.ImageMissing}
-    image_black: {_target_: minklocpp.evaluation.corruptions.ImageBlack}
-    image_dark: {_target_: minklocpp.evaluation.corruptions.ImageDark, factor: 0.25, gamma: 1.5, noise: 4.0}
-    image_noise: {_target_: minklocpp.evaluation.corruptions.ImageNoise, sigma: 25.0}
-    image_blur: {_target_: minklocpp.evaluation.corruptions.ImageBlur, radius: 2.0}
-    cloud_missing: {_target_: minklocpp.evaluation.corruptions.CloudMissing}
-    point_dropout_25: {_target_: minklocpp.evaluation.corruptions.PointDropout, rate: 0.25}
-    point_dropout_50: {_target_: minklocpp.evaluation.corruptions.PointDropout, rate: 0.5}
-    point_dropout_75: {_target_: minklocpp.evaluation.corruptions.PointDropout, rate: 0.75}
-    point_noise: {_target_: minklocpp.evaluation.corruptions.PointNoise, sigma: 0.01}
-    occluding_block: {_target_: minklocpp.evaluation.corruptions.OccludingBlock, area: 0.2}
-    # the query cloud turned about its vertical axis (fixed yaw, or a seeded random yaw per query); the
-    # rotation table: eval.corruptions=[yaw_30,yaw_90,yaw_180,yaw_random]
-    yaw_30: {_target_: minklocpp.evaluation.corruptions.YawRotation, angle_deg: 30.0}
-    yaw_90: {_target_: minklocpp.evaluation.corruptions.YawRotation, angle_deg: 90.0}
-    yaw_180: {_target_: minklocpp.evaluation.corruptions.YawRotation, angle_deg: 180.0}
-    yaw_random: {_target_: minklocpp.evaluation.corruptions.YawRotation, angle_deg: null}
+  # the corruptions eval.corruptions may name: conf/eval/available/default.yaml (eval.available)
 
 hydra:
   run:

@@ -79,6 +79,13 @@ def _rng(*key: int) -> np.random.Generator:
     return np.random.default_rng([int(k) & 0xFFFFFFFF for k in key])
 
 
+def corruption_rng(seed: int, key: int) -> np.random.Generator:
+    """The stream a corruption of one evaluation element draws from (robustness evaluation): keyed by the
+    seed and the element's :func:`element_key` alone, so ``eval.py`` and ``baseline.py`` degrade a query alike
+    (the same random yaw, the same dropped points' draw)."""
+    return _rng(seed, key, 0xC0AA)
+
+
 class ElementCache:
     """What loading an element computes that does not change between epochs, kept in memory: the
     checked cloud of a submap file (before its random point subset and augmentation) and the decoded,
@@ -238,7 +245,7 @@ class PlaceDataset(Dataset):
             else:
                 img = self.load_image(i, rng) if self.use_image else None
             if self.corruption is not None and self.corrupt[i]:
-                pts_c, img_c = self.corruption(pts, img, _rng(self.seed, key, 0xC0AA))
+                pts_c, img_c = self.corruption(pts, img, corruption_rng(self.seed, key))
                 if self.use_cloud:
                     sample["has_cloud"] = pts_c is not None
                     pts = pts_c if pts_c is not None else np.zeros((0, 3))

@@ -1,5 +1,7 @@
 """Training-free baselines with the PointNetVLAD protocol: tuned on the validation set, scored on the
-evaluation set, written like any run (results.json, descriptors.npz)."""
+evaluation set, written like any run (results.json, descriptors.npz); as in ``eval.py``, optionally with degraded
+queries (``eval.corruptions``: results.json's ``robustness``) and revisits split by direction
+(``eval/directions=split``: ``directions``)."""
 
 from __future__ import annotations
 
@@ -15,14 +17,18 @@ from omegaconf import DictConfig, OmegaConf
 from tqdm import tqdm
 
 from minklocpp.baselines.base import Baseline
-from minklocpp.data.datasets import Element
+from minklocpp.data.datasets import Element, corruption_rng, element_key
 from minklocpp.data.formats import read_cloud_bin, read_image
 from minklocpp.data.layout import EvalLayout
 from minklocpp.evaluation.protocol import RecallResult, evaluate
+from minklocpp.evaluation.robustness import RobustResult
 from minklocpp.run_dir import RunDir
 from minklocpp.tasks.common import build_datamodule, setup_runtime
 from minklocpp.tasks.conditions import check_conditions, run_conditions
+from minklocpp.tasks.config_checks import check_eval_config
+from minklocpp.tasks.evaluate import robustness_table, select_corruptions
 from minklocpp.tasks.launch import Launch
+from minklocpp.tasks.protocols import build_directions, run_directions
 
 log = logging.getLogger(__name__)
 
@@ -66,6 +72,41 @@ def score(baseline: Baseline, raw: RawSet, desc: np.ndarray | None = None) -> tu
     return result, desc
 
 
+def corrupted_queries(baseline: Baseline, raw: RawSet, corruption: Any, seed: int) -> np.ndarray | None:
+    """(Q, D) descriptors of ``raw``'s queries (``layout.is_query`` order) from inputs degraded by ``corruption``,
+    each drawing from :func:`~minklocpp.data.datasets.corruption_rng` of ``seed`` and its submap, as ``eval.py``'s
+    queries do; None when the corruption removes a sensor the baseline needs."""
+    out = []
+    for i in np.flatnonzero(raw.layout.is_query):
+        pts = raw.clouds[i] if raw.clouds is not None else None
+        img = raw.images[i] if raw.images is not None else None
+        pts, img = corruption(pts, img, corruption_rng(seed, element_key(raw.layout.rel_path[i])))
+        if (raw.clouds is not None and pts is None) or (raw.images is not None and img is None):
+            return None
+        out.append(baseline.describe({"cloud": pts, "image": img, "fused": (pts, img)}[baseline.modality]))
+    return np.stack(out)
+
+
+def robustness(baseline: Baseline, raw: RawSet, desc: np.ndarray, corruptions: dict[str, Any], seed: int) -> list[dict]:
+    """Per corruption: the degraded queries against the clean database ``desc`` (N, D), ranked by the baseline;
+    rows shaped like ``eval.py``'s (``{"corruption", "description", <head>: {ar1, ar1p, recall_at_n, used}}``)."""
+    head = baseline.modality
+    q_idx = np.flatnonzero(raw.layout.is_query)
+    rows = []
+    for name, corruption in corruptions.items():
+        queries = corrupted_queries(baseline, raw, corruption, seed)
+        if queries is None:
+            res = RobustResult(None, None)
+        else:
+            mixed = desc.copy()
+            mixed[q_idx] = queries
+            result = evaluate(raw.layout, mixed, ranker=lambda db, q, k, m=mixed: baseline.rank(m[q], m[db], k),
+                              name=f"{head} (corrupted queries)")
+            res = RobustResult(result, head)
+        rows.append({"corruption": name, "description": corruption.describe(), head: res.to_dict()})
+    return rows
+
+
 def grid_points(grid: DictConfig | dict | None) -> list[dict[str, Any]]:
     """Every combination of a ``{dotted key: [values]}`` grid ([{}] when empty)."""
     grid = OmegaConf.to_container(grid, resolve=True) if OmegaConf.is_config(grid) else dict(grid or {})
@@ -91,6 +132,8 @@ def run_baseline(cfg: DictConfig) -> dict[str, Any]:
     write results.json and descriptors.npz into the run directory (new, or a baseline run's:
     :mod:`minklocpp.tasks.launch`). Returns results.json's content."""
     launch = Launch.start(cfg).check()
+    corruption_names = check_eval_config(cfg)  # eval.corruptions and eval.directions, before any data is read
+    build_directions(cfg)
     launch.record()
     setup_runtime(cfg)
     out = Path(cfg.paths.output_dir)
@@ -129,6 +172,13 @@ def run_baseline(cfg: DictConfig) -> dict[str, Any]:
     conditions = run_conditions(cfg, raw.layout, {head: desc}, {head: lambda db, q, k: baseline.rank(desc[q], desc[db], k)})
     if conditions is not None:  # eval.protocol (minklocpp.tasks.conditions)
         doc["conditions"] = conditions
+    corruptions = select_corruptions(cfg, corruption_names)
+    if corruptions:  # eval.corruptions: the queries' draws keyed as eval.py's (data.loader.seed, the submap)
+        doc["robustness"] = robustness(baseline, raw, desc, corruptions, int(cfg.data.loader.seed))
+        print("\nDegraded queries (clean database):\n" + robustness_table(doc["robustness"]))
+    directions = run_directions(cfg, raw.layout, {head: desc}, {head: lambda db, q, k: baseline.rank(desc[q], desc[db], k)})
+    if directions is not None:  # eval.directions
+        doc["directions"] = directions
     layout = raw.layout
     run = RunDir(out)
     run.write_descriptors({"run": layout.run, "is_query": layout.is_query, "position": layout.position,

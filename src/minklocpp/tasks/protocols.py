@@ -48,12 +48,13 @@ def build_directions(cfg: DictConfig) -> DirectionSplit | None:
     return build_option(cfg, "eval.directions", DirectionSplit)
 
 
-def run_directions(cfg: DictConfig, layout: Any, descriptors: dict) -> dict | None:
-    """``eval.directions`` on the evaluated set's descriptors (None when it is not configured); prints its table."""
+def run_directions(cfg: DictConfig, layout: Any, descriptors: dict, rankers: dict | None = None) -> dict | None:
+    """``eval.directions`` on the evaluated set's descriptors (None when it is not configured; ``rankers``: heads
+    ranked by their own distance, the training-free baselines); prints its table."""
     split = build_directions(cfg)
     if split is None:
         return None
-    result = split(layout, descriptors)
+    result = split(layout, descriptors, rankers)
     print("\n" + directions_text(result))
     return result
 
