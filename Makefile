@@ -32,11 +32,13 @@ figures: $(STAMP)
 # The README's ablation tables and the claims table, regenerated from the run summaries committed under
 # docs/results/ (docs/results/README.md says which sweep made each and how to add runs).
 RESULTS ?= docs/results/modality docs/results/loss_weights docs/results/shortcut docs/results/optuna docs/results/pooling docs/results/aggregation docs/results/recipes docs/results/recipes_converged docs/results/modality_converged docs/results/loss_weights_converged docs/results/dropout_converged docs/results/recipes_v2_converged docs/results/procedure_sweep docs/results/procedure_converged docs/results/conditions
+# The generalisation protocols (docs/generalisation.md): unseen towns, reverse revisits, rotated queries
+TOWNS ?= docs/results/towns docs/results/towns_reverse
 tables: $(STAMP)
 	$(PY) src/report.py $(RESULTS) --baselines docs/results/baselines --out docs/results/tables.md
 	$(PY) src/report.py $(RESULTS) --baselines docs/results/baselines --claims --out docs/results/claims.md
 	$(PY) -m minklocpp.reporting.sync_page docs/results.md docs/results/tables.md docs/results/claims.md
-	$(PY) src/report.py docs/results/towns --baselines docs/results/towns --out docs/results/towns.md
+	$(PY) src/report.py $(TOWNS) --baselines $(TOWNS) --out docs/results/towns.md
 
 # The test suite CI runs: everything except GPU-only tests, one pytest-xdist worker per logical CPU, each file
 # on one worker so that its fixtures are made once (TEST_JOBS=0: one process); the 25 slowest are listed. One

@@ -1,0 +1,6 @@
+- ckpt_path=/work/main/logs/plans/modality_converged/3d_s1
+- data=synthetic_reverse
+- eval/directions=split
+- eval/directions/poses=generated
+- threads=1
+- trainer.enable_progress_bar=false

@@ -1,0 +1,6 @@
+- baseline=fused
+- data=synthetic_reverse
+- tune=false
+- threads=1
+- eval/directions=split
+- eval/directions/poses=generated

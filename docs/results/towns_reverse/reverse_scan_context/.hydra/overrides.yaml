@@ -1,0 +1,6 @@
+- baseline=scan_context
+- data=synthetic_reverse
+- tune=false
+- threads=1
+- eval/directions=split
+- eval/directions/poses=generated
