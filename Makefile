@@ -33,7 +33,7 @@ figures: $(STAMP)
 # docs/results/ (docs/results/README.md says which sweep made each and how to add runs).
 RESULTS ?= docs/results/modality docs/results/loss_weights docs/results/shortcut docs/results/optuna docs/results/pooling docs/results/aggregation docs/results/recipes docs/results/recipes_converged docs/results/modality_converged docs/results/loss_weights_converged docs/results/dropout_converged docs/results/recipes_v2_converged docs/results/procedure_sweep docs/results/procedure_converged docs/results/conditions
 # The generalisation protocols (docs/generalisation.md): unseen towns, reverse revisits, rotated queries
-TOWNS ?= docs/results/towns docs/results/towns_reverse
+TOWNS ?= docs/results/towns docs/results/towns_reverse docs/results/towns_rotation
 tables: $(STAMP)
 	$(PY) src/report.py $(RESULTS) --baselines docs/results/baselines --out docs/results/tables.md
 	$(PY) src/report.py $(RESULTS) --baselines docs/results/baselines --claims --out docs/results/claims.md

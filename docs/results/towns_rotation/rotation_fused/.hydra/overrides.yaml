@@ -1,0 +1,6 @@
+- baseline=fused
+- data=synthetic
+- tune=false
+- threads=1
+- data.loader.seed=1
+- eval.corruptions=[yaw_30,yaw_90,yaw_180,yaw_random,occluding_block]
