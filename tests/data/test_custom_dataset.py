@@ -1,8 +1,8 @@
 """data=custom end to end: synthetic scans placed along the real KITTI-00 trajectory (KITTI poses,
-numbered .bin scans, images), validated, prepared, trained (fast_dev_run, and one batch for a
-checkpoint), evaluated with the PointNetVLAD and the loop-closure protocols, indexed and localised;
-validate.py naming every problem of a broken dataset; the two real HDL-32E scans read in every format
-and accumulated into one submap by their real relative pose."""
+numbered .bin scans, images), validated, prepared, trained (one batch, for a checkpoint), evaluated with the
+PointNetVLAD and the loop-closure protocols, indexed and localised; validate.py naming every problem of a
+broken dataset; the two real HDL-32E scans read in every format and accumulated into one submap by their real
+relative pose."""
 
 from __future__ import annotations
 
@@ -55,10 +55,12 @@ def test_custom_kitti00_prepare_train_evaluate_localize(kitti_custom):
     prep = tmp / "prepared"
     ov = overrides(raw, prep, tmp)
     before = tree_digest(raw)
-    v = _ok(run_hydra_main("validate.py", ov))  # in-process; the second validate.py below is the command line
+    # validate.py, prepare.py and index.py in-process: their command lines run in tests/data/test_validate.py,
+    # tests/reliability/test_data_prepare.py and tests/conftest.py; train.py and eval.py run here as commands
+    v = _ok(run_hydra_main("validate.py", ov))
     assert "0 errors" in v.stdout and "909 scans" in v.stdout
     assert not prep.exists()  # validate writes nothing
-    p = _ok(run_script("prepare.py", ov))
+    p = _ok(run_hydra_main("prepare.py", ov))
     summary = json.loads((prep / "minklocpp_prepared.json").read_text())["summary"]
     assert summary["runs"] == {"kitti00": summary["submaps"]} and summary["submaps"] > 800  # min_spacing 1 m drops standstills
     assert summary["training_tuples"] > 300 and summary["sets"]["test"]["queries"] > 20
@@ -67,13 +69,12 @@ def test_custom_kitti00_prepare_train_evaluate_localize(kitti_custom):
     clouds = sorted((prep / "custom" / "kitti00" / "submaps").glob("*.bin"))
     assert len(clouds) == summary["submaps"] and all(c.stat().st_size == 256 * 24 for c in clouds[:50])
     assert (prep / "lidar2image_ndx.pickle").is_file() and len(list((prep / "images" / "kitti00").glob("*.png"))) == summary["images"]
-    again = _ok(run_hydra_main("prepare.py", ov))  # in-process; the first prepare.py above is the command line
+    again = _ok(run_hydra_main("prepare.py", ov))
     assert json.loads(again.stdout[again.stdout.index("{"):])["seconds"] == summary["seconds"]  # up to date: not rebuilt
-    v = _ok(run_script("validate.py", ov))  # the prepared files, checked as training reads them
+    v = _ok(run_hydra_main("validate.py", ov))  # the prepared files, checked as training reads them
     assert "0 errors" in v.stdout and "evaluation sets" in v.stdout
 
-    _ok(run_script("train.py", ov + RUN + ["debug=fast_dev_run", f"hydra.run.dir={tmp / 'fdr'}"]))
-    run = tmp / "run"
+    run = tmp / "run"  # one training batch, the validation and the test sets (debug=fast_dev_run: tests/training)
     _ok(run_script("train.py", ov + RUN + ["trainer.max_epochs=1", "+trainer.limit_train_batches=1", f"hydra.run.dir={run}"]))
 
     ev = tmp / "eval"
@@ -90,7 +91,7 @@ def test_custom_kitti00_prepare_train_evaluate_localize(kitti_custom):
     assert "loop closure (revisit <= 5.0 m" in out.stdout
 
     index = tmp / "index"
-    _ok(run_script("index.py", ov + ["threads=1", f"ckpt_path={run}", f"out={index}", f"hydra.run.dir={tmp / 'index_run'}"]))
+    _ok(run_hydra_main("index.py", ov + ["threads=1", f"ckpt_path={run}", f"out={index}", f"hydra.run.dir={tmp / 'index_run'}"]))
     query = clouds[len(clouds) // 2]
     loc = _ok(run_main("localize.py", ["--index", str(index), "--cloud", str(query), "-k", "3", "--json"]))
     assert len(json.loads(loc.stdout)["matches"]) == 3
@@ -156,7 +157,7 @@ def test_a_bad_scan_stops_prepare_before_anything_is_written(tmp_path):
 
 
 def test_prepared_dir_inside_the_sources_is_refused(tmp_path):
-    with pytest.raises(ValueError, match="lies inside data.root"):
+    with pytest.raises(ValueError, match=r"^prepared_dir \(.*\) lies inside root"):
         CustomBenchmark(root=str(tmp_path), prepared_dir=str(tmp_path / "prepared"), poses=CsvPoses())
 
 
