@@ -149,7 +149,11 @@ def test_no_positive_in_the_batch_gives_a_zero_loss_with_a_graph():
     assert float(stats.loss.detach()) == 0.0 and stats.num_triplets == 0 and stats.loss.requires_grad
 
 
-@pytest.mark.parametrize("kwargs", [{"tau": 0.0}, {"positives_per_query": 0}, {"positives_per_query": 1.5}])
-def test_bad_settings_are_refused(kwargs):
-    with pytest.raises(ValueError, match="loss."):
+@pytest.mark.parametrize("kwargs, match", [
+    ({"tau": 0.0}, "^tau must be > 0, got 0.0"), ({"positives_per_query": 0}, "^positives_per_query must be >= 1, got 0"),
+    ({"positives_per_query": 1.5}, "^positives_per_query must be an integer, got 1.5")])
+def test_bad_settings_are_refused_naming_the_argument(kwargs, match):
+    """The head names its argument; the task that builds it from ``loss`` names the full key
+    (tests/test_config_checks.py)."""
+    with pytest.raises(ValueError, match=match):
         TruncatedSmoothAPHead(**kwargs)

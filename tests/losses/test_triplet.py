@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import torch
 
-from minklocpp.losses.triplet import BatchHardTripletHead, MultiHeadTripletLoss, mine_batch_hard
+from minklocpp.losses.triplet import BatchHardTripletHead, MultiHeadTripletLoss, head_weights, mine_batch_hard
 
 
 def _masks(labels: list[int], ignore: set[tuple[int, int]] = frozenset()):
@@ -118,10 +118,21 @@ def test_multi_head_weighting(case, alpha, beta):
         assert out.heads[k].num_active == _brute(descs[k].numpy(), pos.numpy(), neg.numpy())[2]
 
 
-@pytest.mark.parametrize("alpha,beta,match", [(-0.1, 0.0, "loss.alpha"), (0.5, 1.2, "loss.beta"), (0.7, 0.4, r"alpha \+ loss.beta")])
-def test_bad_weights_fail_with_the_key(alpha, beta, match):
+@pytest.mark.parametrize("alpha,beta,margin,match", [
+    (-0.1, 0.0, 0.2, "^alpha must be >= 0, got -0.1"), (0.5, 1.2, 0.2, "^beta must be <= 1, got 1.2"),
+    (0.7, 0.4, 0.2, r"^alpha \+ beta must be <= 1 \(the fused weight is 1 - alpha - beta\), got 0.7 \+ 0.4"),
+    ("abc", 0.0, 0.2, "^alpha must be a number, got 'abc'"), (0.5, 0.0, 0.0, "^margin must be > 0, got 0.0")])
+def test_bad_weights_fail_naming_the_argument(alpha, beta, margin, match):
+    """The loss names its argument; the task that builds it from ``loss`` names the full key
+    (tests/test_config_checks.py)."""
     with pytest.raises(ValueError, match=match):
-        MultiHeadTripletLoss(alpha, beta)
+        MultiHeadTripletLoss(alpha, beta, margin)
+
+
+def test_the_head_weights_are_eq_1():
+    assert head_weights(0.25, 0.5) == {"fused": 0.25, "cloud": 0.25, "image": 0.5}
+    assert MultiHeadTripletLoss(0.25, 0.5).weights == head_weights(0.25, 0.5)
+    assert head_weights(1.0, 0.0) == {"fused": 0.0, "cloud": 1.0, "image": 0.0}
 
 
 def test_missing_descriptor_with_weight_fails_clearly(case):

@@ -8,6 +8,7 @@ import lightning as L
 import numpy as np
 from torch.utils.data import DataLoader, DistributedSampler
 
+from minklocpp.arguments import number
 from minklocpp.data.benchmark import Benchmark, PreparedFiles
 from minklocpp.data.datasets import Collate, Element, ElementCache, ImageLookup, PlaceDataset
 from minklocpp.data.formats import read_lidar2image_index
@@ -85,37 +86,28 @@ class PlaceRecognitionDataModule(L.LightningDataModule):
         cache_mb: float = 512.0,
     ) -> None:
         super().__init__()
-        if isinstance(positives_per_place, bool) or int(positives_per_place) < 2:
-            raise ValueError(f"data.loader.positives_per_place must be an integer >= 2, got {positives_per_place}")
-        self.positives_per_place = int(positives_per_place)
-        for key, v in (("batch_size", batch_size), ("val_batch_size", val_batch_size), ("eval_batch_size", eval_batch_size)):
-            if int(v) < (4 if key != "eval_batch_size" else 1):
-                raise ValueError(f"data.{key} must be >= {4 if key != 'eval_batch_size' else 1}, got {v}")
-        if not quantization_step > 0:
-            raise ValueError(f"data.quantization_step must be > 0, got {quantization_step}")
-        if max_points is not None and int(max_points) < 1:
-            raise ValueError(f"data.max_points must be >= 1 or null, got {max_points}")
+        self.positives_per_place = number("positives_per_place", positives_per_place, integer=True, minimum=2)
+        self.batch_size = number("batch_size", batch_size, integer=True, minimum=4)
+        self.val_batch_size = number("val_batch_size", val_batch_size, integer=True, minimum=4)
+        self.eval_batch_size = number("eval_batch_size", eval_batch_size, integer=True, minimum=1)
+        self.quantization_step = number("quantization_step", quantization_step, minimum=0, strict_min=True)
+        self.num_points = number("num_points", num_points, integer=True, minimum=1, nullable=True)
+        self.max_points = number("max_points", max_points, integer=True, minimum=1, nullable=True)
+        self.num_workers = number("num_workers", num_workers, integer=True, minimum=0)
+        self.seed = number("seed", seed, integer=True)
+        self.train_image_choices = number("train_image_choices", train_image_choices, integer=True, minimum=1)
+        self.train_image_window_s = number("train_image_window_s", train_image_window_s, minimum=0, nullable=True)
+        cache_mb = number("cache_mb", cache_mb, minimum=0)
         self.benchmark = benchmark
         self.name = name
         self.use_cloud, self.use_image = bool(use_cloud), bool(use_image)
-        self.num_points, self.max_points = num_points, max_points
-        self.quantization_step = float(quantization_step)
         self.quantizer = quantizer_from_spec(quantizer)
-        self.batch_size = int(batch_size)
-        self.val_batch_size, self.eval_batch_size = int(val_batch_size), int(eval_batch_size)
-        self.num_workers, self.seed = int(num_workers), int(seed)
         self.cloud_augment, self.batch_augment, self.val_batch_augment = cloud_augment, batch_augment, val_batch_augment
         self.train_image_transform = train_image_transform or ImageTransform()
         self.eval_image_transform = eval_image_transform or ImageTransform()
-        self.train_image_choices = int(train_image_choices)
-        if train_image_window_s is not None and not float(train_image_window_s) >= 0:
-            raise ValueError(f"data.loader.train_image_window_s must be >= 0 or null, got {train_image_window_s}")
-        self.train_image_window_s = None if train_image_window_s is None else float(train_image_window_s)
         self.skip_bad, self.prepare_if_missing, self.pin_memory = skip_bad, prepare_if_missing, pin_memory
         self.test_set = test_set
-        if not float(cache_mb) >= 0:
-            raise ValueError(f"data.loader.cache_mb must be >= 0, got {cache_mb}")
-        self.element_cache = ElementCache(cache_mb) if float(cache_mb) > 0 else None
+        self.element_cache = ElementCache(cache_mb) if cache_mb > 0 else None
         self.files: PreparedFiles | None = None
         self.train_tuples: dict[int, TrainingTuple] | None = None
         self.val_tuples: dict[int, TrainingTuple] | None = None
@@ -160,7 +152,6 @@ class PlaceRecognitionDataModule(L.LightningDataModule):
 
     def set_batch_size(self, batch_size: int) -> None:
         """Used by the dynamic batch-size callback; applies from the next epoch."""
-        self.batch_size = int(batch_size)
         if self.train_sampler is not None:
             self.train_sampler.batch_size = self.batch_size
 

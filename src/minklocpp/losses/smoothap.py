@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import torch
 
+from minklocpp.arguments import number
 from minklocpp.losses.triplet import HeadStats, MultiHeadTripletLoss
 
 
@@ -58,12 +59,8 @@ class TruncatedSmoothAPHead:
     """
 
     def __init__(self, tau: float = 0.01, positives_per_query: int = 4) -> None:
-        if not tau > 0:
-            raise ValueError(f"loss.tau must be > 0, got {tau}")
-        if int(positives_per_query) < 1 or float(positives_per_query) != int(positives_per_query):
-            raise ValueError(f"loss.positives_per_query must be an integer >= 1, got {positives_per_query}")
-        self.tau = float(tau)
-        self.positives_per_query = int(positives_per_query)
+        self.tau = number("tau", tau, minimum=0, strict_min=True)
+        self.positives_per_query = number("positives_per_query", positives_per_query, integer=True, minimum=1)
 
     def __call__(
         self, embeddings: torch.Tensor, positives_mask: torch.Tensor, negatives_mask: torch.Tensor

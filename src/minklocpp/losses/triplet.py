@@ -15,6 +15,7 @@ import torch
 from pytorch_metric_learning import distances, losses, reducers
 from torch import nn
 
+from minklocpp.arguments import number
 from minklocpp.heads import HEADS
 
 
@@ -80,9 +81,7 @@ class BatchHardTripletHead:
     """One head: mine the hardest triplets, then PML's triplet margin loss on them."""
 
     def __init__(self, margin: float = 0.2, swap: bool = True) -> None:
-        if not margin > 0:
-            raise ValueError(f"loss.margin must be > 0, got {margin}")
-        self.margin = margin
+        self.margin = margin = number("margin", margin, minimum=0, strict_min=True)
         self.loss_fn = losses.TripletMarginLoss(
             margin=margin,
             swap=swap,
@@ -116,8 +115,13 @@ class LossOutput:
     weights: dict[str, float] = field(default_factory=dict)
 
 
+def head_weights(alpha: float, beta: float) -> dict[str, float]:
+    """The weight of each head in the paper's Eq. 1: fused 1 - alpha - beta, cloud alpha, image beta."""
+    return {"fused": max(1.0 - alpha - beta, 0.0), "cloud": alpha, "image": beta}
+
+
 class MultiHeadTripletLoss(nn.Module):
-    """L = (1 - alpha - beta) L_F + alpha L_PC + beta L_RGB (the paper's Eq. 1).
+    """L = (1 - alpha - beta) L_F + alpha L_PC + beta L_RGB (the paper's Eq. 1, :func:`head_weights`).
 
     A term enters the total only when its weight is > 0; the statistics of all heads with a
     descriptor are always computed. ``alpha`` scales the cloud head and ``beta`` the image head.
@@ -127,19 +131,15 @@ class MultiHeadTripletLoss(nn.Module):
 
     def __init__(self, alpha: float = 0.5, beta: float = 0.0, margin: float = 0.2, swap: bool = True) -> None:
         super().__init__()
-        for key, v in (("alpha", alpha), ("beta", beta)):
-            if not 0.0 <= float(v) <= 1.0:
-                raise ValueError(f"loss.{key} must lie in [0, 1], got {v}")
-        if float(alpha) + float(beta) > 1.0 + 1e-9:
-            raise ValueError(
-                f"loss.alpha + loss.beta must be <= 1 (the fused weight is 1 - alpha - beta), got {alpha} + {beta}"
-            )
-        self.alpha, self.beta = float(alpha), float(beta)
+        self.alpha = number("alpha", alpha, minimum=0, maximum=1)
+        self.beta = number("beta", beta, minimum=0, maximum=1)
+        if self.alpha + self.beta > 1.0 + 1e-9:
+            raise ValueError(f"alpha + beta must be <= 1 (the fused weight is 1 - alpha - beta), got {alpha} + {beta}")
         self.head = BatchHardTripletHead(margin, swap)
 
     @property
     def weights(self) -> dict[str, float]:
-        return {"fused": max(1.0 - self.alpha - self.beta, 0.0), "cloud": self.alpha, "image": self.beta}
+        return head_weights(self.alpha, self.beta)
 
     def forward(
         self, descriptors: dict[str, torch.Tensor | None], positives_mask: torch.Tensor, negatives_mask: torch.Tensor

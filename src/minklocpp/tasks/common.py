@@ -8,7 +8,6 @@ import os
 from pathlib import Path
 from typing import Any
 
-import hydra
 import lightning as L
 import torch
 from omegaconf import DictConfig, OmegaConf, open_dict
@@ -17,6 +16,7 @@ from minklocpp.checkpoints import CheckpointMeta, build_network, load_network, s
 from minklocpp.data.input_pipeline import InputPipeline
 from minklocpp.reporting.runs import Run
 from minklocpp.run_dir import RunDir
+from minklocpp.tasks.instantiate import build
 from minklocpp.tasks.overrides import command_line_keys
 from minklocpp.training.checkpoint_guard import name_checkpoints
 from minklocpp.training.threads import AdaptiveThreads, apply_threads
@@ -33,10 +33,13 @@ def setup_runtime(cfg: DictConfig) -> None:
 
 
 def build_datamodule(cfg: DictConfig) -> L.LightningDataModule:
-    """The benchmark of ``cfg.data`` and its data module."""
-    benchmark = hydra.utils.instantiate(cfg.data.benchmark)
-    # objects are passed to a partial: instantiate() would turn a dataclass argument into a config
-    return hydra.utils.instantiate(cfg.data.loader, _partial_=True)(benchmark=benchmark, name=cfg.data.name)
+    """The benchmark of ``cfg.data`` and its data module (a bad argument: a ConfigError naming its full key)."""
+    return build(cfg, "data.loader", benchmark=build(cfg, "data.benchmark"), name=cfg.data.name)
+
+
+def build_loss(cfg: DictConfig) -> Any:
+    """The loss of ``cfg.loss`` (a bad weight or margin: a ConfigError naming its full key)."""
+    return build(cfg, "loss")
 
 
 def run_datamodule(run: Run, **loader_overrides: Any) -> L.LightningDataModule:
@@ -58,12 +61,11 @@ def build_module(cfg: DictConfig) -> L.LightningModule:
     warn_fine_tuning_rate_from_scratch(cfg)
     model_config = OmegaConf.to_container(cfg.model, resolve=True)
     net = build_network(model_config, "model")
-    loss = hydra.utils.instantiate(cfg.loss)
-    optimizer = hydra.utils.instantiate(cfg.optimizer)
-    scheduler = hydra.utils.instantiate(cfg.scheduler) if cfg.get("scheduler") else None
-    return hydra.utils.instantiate(cfg.module, _partial_=True)(
-        net=net, loss=loss, optimizer=optimizer, scheduler=scheduler, model_config=model_config,
-        modality_config=OmegaConf.to_container(cfg.modality, resolve=True), input_config=input_config(cfg))
+    optimizer = build(cfg, "optimizer")
+    scheduler = build(cfg, "scheduler") if cfg.get("scheduler") else None
+    return build(cfg, "module", net=net, loss=build_loss(cfg), optimizer=optimizer, scheduler=scheduler,
+                 model_config=model_config, modality_config=OmegaConf.to_container(cfg.modality, resolve=True),
+                 input_config=input_config(cfg))
 
 
 def load_for_evaluation(cfg: DictConfig) -> tuple[Path, torch.nn.Module, CheckpointMeta, L.LightningDataModule]:
@@ -150,7 +152,7 @@ def subsample_seed(stored: dict, ckpt: Path) -> int | None:
 
 
 def build_callbacks(cfg: DictConfig) -> list[L.Callback]:
-    callbacks = [hydra.utils.instantiate(c) for c in (cfg.get("callbacks") or {}).values() if c is not None]
+    callbacks = [build(cfg, f"callbacks.{name}") for name, c in (cfg.get("callbacks") or {}).items() if c is not None]
     if str(cfg.get("threads")).lower() == "auto":  # follow the free cores during training too
         callbacks.append(AdaptiveThreads())
     name_checkpoints(callbacks)
@@ -158,7 +160,7 @@ def build_callbacks(cfg: DictConfig) -> list[L.Callback]:
 
 
 def build_logger(cfg: DictConfig) -> Any:
-    return hydra.utils.instantiate(cfg.logger) if cfg.get("logger") else False
+    return build(cfg, "logger") if cfg.get("logger") else False
 
 
 def find_checkpoint(spec: str, log_dir: str | os.PathLike, task_name: str = "train") -> Path:

@@ -1,22 +1,25 @@
 """Checks of a composed config that run before any work (no data read, no network built), each error
-naming the full config key."""
+naming the full config key: the rules that span config groups (the loss heads against the model's
+descriptors, the batch-size growth against its start, the image sizes against the image branch, a choice
+for a branch the modality does not use), and the values of constructors the suite does not own (the
+optimiser's rate, the trainer's epochs). A value of one object is checked by its own constructor, once
+(:mod:`minklocpp.arguments`); :func:`check_arguments` builds the cheap ones at start, so their errors too
+come before any work, named by the full key (:func:`minklocpp.tasks.instantiate.build`)."""
 
 from __future__ import annotations
 
 import logging
-import math
 from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
+from minklocpp.arguments import number
+from minklocpp.losses.triplet import head_weights
+from minklocpp.tasks.common import build_datamodule, build_loss
+from minklocpp.tasks.instantiate import ConfigError
 from minklocpp.tasks.overrides import command_line_overrides, override_key
 
 log = logging.getLogger(__name__)
-
-
-class ConfigError(ValueError):
-    """A config value that cannot work, named by its full key."""
-
 
 _ABSENT = object()
 
@@ -25,35 +28,30 @@ def _get(cfg: DictConfig, key: str) -> Any:
     return OmegaConf.select(cfg, key, default=_ABSENT, throw_on_missing=False)
 
 
-def _number(cfg: DictConfig, key: str, *, integer: bool = False, minimum: float | None = None, maximum: float | None = None,
-            strict_min: bool = False, nullable: bool = False) -> float | int | None:
-    """The value of ``key`` checked to be a number (an int if ``integer``) within bounds; absent keys pass."""
+def _number(cfg: DictConfig, key: str, **bounds: Any) -> float | int | None:
+    """The value of ``key`` checked by :func:`minklocpp.arguments.number` (``bounds`` its keywords); absent keys
+    pass."""
     v = _get(cfg, key)
-    if v is _ABSENT or (v is None and nullable):
+    if v is _ABSENT:
         return None
-    kind = "an integer" if integer else "a number"
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or (integer and not float(v).is_integer()):
-        raise ConfigError(f"{key} must be {kind}{' or null' if nullable else ''}, got {v!r}")
-    if isinstance(v, float) and not math.isfinite(v):
-        raise ConfigError(f"{key} must be finite, got {v}")
-    if minimum is not None and (v <= minimum if strict_min else v < minimum):
-        raise ConfigError(f"{key} must be {'>' if strict_min else '>='} {minimum:g}, got {v}")
-    if maximum is not None and v > maximum:
-        raise ConfigError(f"{key} must be <= {maximum:g}, got {v}")
-    return v
+    try:
+        return number(key, v, **bounds)
+    except ValueError as e:
+        raise ConfigError(str(e)) from None
 
 
-def check_loader(cfg: DictConfig) -> None:
-    """data.loader.* numbers (the data module names them data.<key>; here they get their full key)."""
-    _number(cfg, "data.loader.batch_size", integer=True, minimum=4)
-    _number(cfg, "data.loader.val_batch_size", integer=True, minimum=4)
-    _number(cfg, "data.loader.eval_batch_size", integer=True, minimum=1)
-    _number(cfg, "data.loader.quantization_step", minimum=0, strict_min=True)
-    _number(cfg, "data.loader.max_points", integer=True, minimum=1, nullable=True)
-    _number(cfg, "data.loader.num_points", integer=True, minimum=1, nullable=True)
-    _number(cfg, "data.loader.num_workers", integer=True, minimum=0)
-    _number(cfg, "data.loader.train_image_choices", integer=True, minimum=1)
-    check_image_sizes(cfg)
+def _given_number(cfg: DictConfig, key: str) -> float | None:
+    """The value of ``key`` if it is a number, else None (its own constructor names a bad one)."""
+    v = _get(cfg, key)
+    return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else None
+
+
+def check_arguments(cfg: DictConfig) -> None:
+    """Build the loss and the data module (with its benchmark) once and drop them: their constructors check their
+    own arguments (``loss.alpha``, ``data.loader.batch_size``, ``data.benchmark.positive_radius``, ...), and
+    building them reads no data, so a bad value stops the command here, before any work, named by its full key."""
+    build_loss(cfg)
+    build_datamodule(cfg)
 
 
 # ResNet18 up to layer3 reduces an image by 16 in each direction
@@ -78,13 +76,13 @@ def check_image_sizes(cfg: DictConfig) -> None:
 
 def check_batch_sizes(cfg: DictConfig) -> None:
     """The dynamic batch size grows from data.loader.batch_size up to callbacks.batch_size.limit."""
-    start = _number(cfg, "data.loader.batch_size", integer=True, minimum=4)
+    start = _given_number(cfg, "data.loader.batch_size")
     limit = _number(cfg, "callbacks.batch_size.limit", integer=True, minimum=4, nullable=True)
     _number(cfg, "callbacks.batch_size.threshold", minimum=0, strict_min=True, maximum=1)
     _number(cfg, "callbacks.batch_size.rate", minimum=1, strict_min=True)
     if start is not None and limit is not None and limit < start:
-        raise ConfigError(f"callbacks.batch_size.limit={limit} is below data.loader.batch_size={start}, the size training starts at; "
-                          f"raise the limit or lower the batch size")
+        raise ConfigError(f"callbacks.batch_size.limit={limit} is below data.loader.batch_size={start:g}, the size "
+                          "training starts at; raise the limit or lower the batch size")
 
 
 def _branches(cfg: DictConfig) -> dict[str, bool]:
@@ -95,23 +93,19 @@ def _branches(cfg: DictConfig) -> dict[str, bool]:
 
 
 def check_loss(cfg: DictConfig) -> None:
-    """loss.alpha / loss.beta / loss.margin, and that every head with weight > 0 has a descriptor."""
-    alpha = _number(cfg, "loss.alpha", minimum=0, maximum=1)
-    beta = _number(cfg, "loss.beta", minimum=0, maximum=1)
-    _number(cfg, "loss.margin", minimum=0, strict_min=True)
+    """Every head that loss.alpha / loss.beta give a weight > 0 has a descriptor in the model (the weights
+    themselves are the loss's own arguments)."""
+    alpha, beta = _given_number(cfg, "loss.alpha"), _given_number(cfg, "loss.beta")
     if alpha is None or beta is None:
         return
-    if alpha + beta > 1 + 1e-9:
-        raise ConfigError(f"loss.alpha + loss.beta must be <= 1 (the fused weight is 1 - alpha - beta), got {alpha} + {beta}")
     has = _branches(cfg)
-    weights = {"fused": 1.0 - alpha - beta, "cloud": alpha, "image": beta}
     modality = _get(cfg, "modality.name")
-    for head, w in weights.items():
+    fixes = {"cloud": "loss.alpha=1 loss.beta=0", "image": "loss.alpha=0 loss.beta=1"}
+    for head, w in head_weights(alpha, beta).items():
         if w > 1e-12 and not has[head]:
-            fix = {"cloud": "loss.alpha=1 loss.beta=0", "image": "loss.alpha=0 loss.beta=1"}.get(str(modality), "loss.alpha / loss.beta")
             raise ConfigError(
-                f"loss.alpha={alpha:g}, loss.beta={beta:g} give the {head} head the weight {w:g}, but modality={modality} has no "
-                f"{head} descriptor; for this modality set {fix}"
+                f"loss.alpha={alpha:g}, loss.beta={beta:g} give the {head} head the weight {w:g}, but modality={modality} "
+                f"has no {head} descriptor; for this modality set {fixes.get(str(modality), 'loss.alpha / loss.beta')}"
             )
 
 
@@ -154,8 +148,9 @@ def check_lr_overrides(cfg: DictConfig) -> None:
 
 
 def check_train_config(cfg: DictConfig, overrides: list[str] | None = None) -> None:
-    """Every cross-field and type check of a training config, before any data is read."""
-    check_loader(cfg)
+    """Every check of a training config, before any data is read: the rules across groups, then the arguments
+    of the loss and the data module (:func:`check_arguments`)."""
+    check_image_sizes(cfg)
     check_batch_sizes(cfg)
     check_loss(cfg)
     _number(cfg, "seed", integer=True)
@@ -163,12 +158,14 @@ def check_train_config(cfg: DictConfig, overrides: list[str] | None = None) -> N
     _number(cfg, "trainer.max_epochs", integer=True, minimum=-1)
     check_lr_overrides(cfg)
     check_unused_choices(cfg, command_line_overrides() if overrides is None else overrides)
+    check_arguments(cfg)
 
 
 def check_eval_config(cfg: DictConfig) -> list[str]:
     """Checks of an evaluation config before the checkpoint or the data are read; returns the corruption
-    names of ``eval.corruptions`` (``[all]`` expanded), each one checked against ``eval.available``."""
-    check_loader(cfg)
+    names of ``eval.corruptions`` (``[all]`` expanded), each one checked against ``eval.available``. The data
+    module's own arguments are checked when it is built, after the checkpoint has set its input pipeline."""
+    check_image_sizes(cfg)
     _number(cfg, "seed", integer=True)
     names = _get(cfg, "eval.corruptions")
     names = [] if names in (None, _ABSENT) else names

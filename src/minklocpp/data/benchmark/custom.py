@@ -43,6 +43,7 @@ from typing import Any, Callable
 import numpy as np
 from tqdm import tqdm
 
+from minklocpp.arguments import number
 from minklocpp.data.benchmark.base import CUSTOM_MANIFEST_FORMAT, MANIFEST, EvalSetFiles, PreparedFiles
 from minklocpp.data.benchmark.pnv import nearest_in_time
 from minklocpp.data.custom.readers import ScanReader, StemFrameIndex, StemTimestamps, Trajectory, interpolate_poses
@@ -81,8 +82,8 @@ class ImageSource:
 
     def __post_init__(self) -> None:
         self.suffixes = tuple(str(s).lower() if str(s).startswith(".") else f".{str(s).lower()}" for s in self.suffixes)
-        if not float(self.max_dt_s) > 0 or int(self.num_images) < 1:
-            raise ValueError(f"data.benchmark.images: max_dt_s must be > 0 and num_images >= 1, got {self.max_dt_s}, {self.num_images}")
+        self.max_dt_s = number("max_dt_s", self.max_dt_s, minimum=0, strict_min=True)
+        self.num_images = number("num_images", self.num_images, integer=True, minimum=1)
 
 
 @dataclass
@@ -157,25 +158,24 @@ class CustomBenchmark:
 
     def __post_init__(self) -> None:
         if self.poses is None:
-            raise ValueError("data.benchmark.poses: choose a pose reader (data/poses=csv | tum | kitti)")
+            raise ValueError("poses: choose a pose reader (data/poses=csv | tum | kitti)")
         for key in ("runs", "train_runs", "eval_runs", "test_regions", "val_regions", "sensor_to_pose"):
             v = getattr(self, key)
             if v is not None and not isinstance(v, (str, bytes)):
                 setattr(self, key, [list(x) if hasattr(x, "__iter__") and not isinstance(x, str) else x for x in v])
         for key in ("positive_radius", "negative_radius", "eval_radius", "test_half_size", "val_half_size", "max_pose_gap_s"):
-            if not float(getattr(self, key)) > 0:
-                raise ValueError(f"data.benchmark.{key} must be > 0, got {getattr(self, key)}")
+            setattr(self, key, number(key, getattr(self, key), minimum=0, strict_min=True))
         if self.negative_radius < self.positive_radius:
-            raise ValueError(f"data.benchmark.negative_radius ({self.negative_radius}) must be >= positive_radius ({self.positive_radius})")
+            raise ValueError(f"negative_radius ({self.negative_radius}) must be >= positive_radius ({self.positive_radius})")
         for key in ("test_regions", "val_regions"):
             for r in getattr(self, key) or []:
                 if len(r) != 3 or float(r[2]) <= 0:
-                    raise ValueError(f"data.benchmark.{key}: each region is [northing, easting, half_size > 0], got {list(r)}")
+                    raise ValueError(f"{key}: each region is [northing, easting, half_size > 0], got {list(r)}")
         if self.sensor_to_pose is not None and np.asarray(self.sensor_to_pose, dtype=np.float64).shape != (4, 4):
-            raise ValueError(f"data.benchmark.sensor_to_pose must be a 4x4 matrix (nested rows) or null, got {self.sensor_to_pose}")
+            raise ValueError(f"sensor_to_pose must be a 4x4 matrix (nested rows) or null, got {self.sensor_to_pose}")
         root, prep = Path(self.root).absolute(), Path(self.prepared_dir).absolute()
         if prep == root or root in prep.parents:
-            raise ValueError(f"data.prepared_dir ({prep}) lies inside data.root ({root}); the source folder is only read, "
+            raise ValueError(f"prepared_dir ({prep}) lies inside root ({root}); the source folder is only read, "
                              "so the prepared files need a folder of their own")
 
     # ------------------------------------------------------------------ paths

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from minklocpp.arguments import number
 from minklocpp.data.benchmark.base import MANIFEST, EvalSetFiles, PreparedFiles
 from minklocpp.data.formats import DataFormatError, read_kitti_bin
 from minklocpp.data.kitti import (KITTI_IMAGE_PATTERN, kitti_poses_path, kitti_scan_path, kitti_times_path,
@@ -51,10 +52,11 @@ class KittiBenchmark:
 
     def __post_init__(self) -> None:
         for key in ("database_time", "positive_radius", "max_range"):
-            if not float(getattr(self, key)) > 0:
-                raise ValueError(f"data.benchmark.{key} must be > 0, got {getattr(self, key)}")
-        if float(self.min_displacement) < 0:
-            raise ValueError(f"data.benchmark.min_displacement must be >= 0, got {self.min_displacement}")
+            setattr(self, key, number(key, getattr(self, key), minimum=0, strict_min=True))
+        self.min_displacement = number("min_displacement", self.min_displacement, minimum=0)
+        self.min_range = number("min_range", self.min_range, minimum=0)
+        self.num_points = number("num_points", self.num_points, integer=True, minimum=1)
+        self.num_workers = number("num_workers", self.num_workers, integer=True, minimum=0)
 
     def _seq(self) -> str:
         return f"{int(self.sequence):02d}" if str(self.sequence).isdigit() else str(self.sequence)

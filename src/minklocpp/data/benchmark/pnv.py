@@ -15,6 +15,7 @@ from typing import Sequence
 
 import numpy as np
 
+from minklocpp.arguments import number
 from minklocpp.data.benchmark.base import LIDAR2IMAGE, MANIFEST, MANIFEST_FORMAT, EvalSetFiles, PreparedFiles, SourceFileError, plain
 from minklocpp.data.conditions import GENERATED_MANIFEST
 from minklocpp.data.formats import DataFormatError, Locations, read_lidar2image_index, read_locations_csv
@@ -179,19 +180,14 @@ class PNVBenchmark:
         for key in ("train_runs", "eval_runs", "test_regions", "val_regions"):
             setattr(self, key, plain(getattr(self, key)))
         for key in ("positive_radius", "negative_radius", "eval_radius", "val_half_size"):
-            if not float(getattr(self, key)) > 0:
-                raise ValueError(f"data.benchmark.{key} must be > 0, got {getattr(self, key)}")
+            setattr(self, key, number(key, getattr(self, key), minimum=0, strict_min=True))
         if self.negative_radius < self.positive_radius:
-            raise ValueError(
-                f"data.benchmark.negative_radius ({self.negative_radius}) must be >= data.benchmark.positive_radius ({self.positive_radius})"
-            )
-        if int(self.num_images) < 1:
-            raise ValueError(f"data.benchmark.num_images must be >= 1, got {self.num_images}")
+            raise ValueError(f"negative_radius ({self.negative_radius}) must be >= positive_radius ({self.positive_radius})")
+        self.num_images = number("num_images", self.num_images, integer=True, minimum=1)
         for key in ("test_regions", "val_regions"):
-            regs = getattr(self, key)
-            for r in regs or []:
+            for r in getattr(self, key) or []:
                 if len(r) != 3 or float(r[2]) <= 0:
-                    raise ValueError(f"data.benchmark.{key}: each region is [northing, easting, half_size > 0], got {list(r)}")
+                    raise ValueError(f"{key}: each region is [northing, easting, half_size > 0], got {list(r)}")
 
     # ------------------------------------------------------------------ paths
     @property
