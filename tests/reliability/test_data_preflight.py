@@ -9,7 +9,7 @@ from PIL import Image
 
 from minklocpp.data.preflight import PreflightError, check_cloud_file, check_image_file
 from tinydata import write_tiny_pnv
-from tinyrun import run_script, tiny_overrides
+from tinyrun import run_hydra_main, tiny_overrides
 
 
 def _datamodule(info: dict, tmp: Path, *extra: str):
@@ -49,7 +49,7 @@ def test_training_stops_at_start_naming_every_bad_file(broken):
     """Before: training ran until the first bad element and died mid-epoch. After: exit 1 before the
     first batch, with the list of bad files."""
     info, tmp, bad = broken
-    proc = run_script("train.py", tiny_overrides(info, tmp / "b", tmp / "b" / "run") + ["debug=fast_dev_run"], timeout=300)
+    proc = run_hydra_main("train.py", tiny_overrides(info, tmp / "b", tmp / "b" / "run") + ["debug=fast_dev_run"])  # in-process: a refusal
     assert proc.returncode == 1
     assert "pre-flight: 3 of the" in proc.stderr
     assert f"{bad['truncated']}: {64 * 24 - 8} bytes, expected {64 * 24} (64 points x 3 float64)" in proc.stderr

@@ -30,8 +30,8 @@ from minklocpp.localization.localizer import NonFiniteDescriptorError, QueryPipe
 from minklocpp.losses.triplet import HeadStats, LossOutput, NonFiniteLossError, check_finite_loss
 from minklocpp.tasks import export as export_task
 from minklocpp.tasks.export import NonFiniteExportError, export_network, max_abs_difference
-from run_helpers import ENV, digest, tree_digest
-from tinyrun import run_hydra_main, run_main, run_script, tiny_overrides
+from run_helpers import digest, tree_digest
+from tinyrun import run_hydra_main, run_main, tiny_overrides
 
 
 class PoisonImageBranch(L.Callback):
@@ -175,8 +175,8 @@ def test_the_index_records_the_probe_and_the_real_export_passes(index_and_export
     assert set(probe["outputs"]["cloud+image"]) == {"fused", "cloud", "image"} and set(probe["outputs"]["cloud"]) == {"cloud"}
     loc = Localizer.load(ie["index"], runtime="onnx", export_dir=ie["good"])
     assert loc.localize(cloud=ie["query"], k=1).matches[0].distance < 1e-3
-    proc = run_script("localize.py", ["--index", str(ie["index"]), "--cloud", str(ie["query"]), "--runtime", "onnx", "--export", str(ie["good"]),
-                                      "--json", "-k", "1"])
+    proc = run_main("localize.py", ["--index", str(ie["index"]), "--cloud", str(ie["query"]), "--runtime", "onnx", "--export", str(ie["good"]),
+                                    "--json", "-k", "1"])  # in-process (tests/test_localization.py runs its command line)
     assert proc.returncode == 0, proc.stderr
     assert json.loads(proc.stdout)["matches"][0]["distance"] < 1e-3
 
@@ -264,7 +264,7 @@ def test_the_metric_refuses_non_finite_descriptors_naming_the_head() -> None:
 def test_eval_of_a_nan_checkpoint_exits_1_naming_the_head_and_writes_no_results(nan_checkpoint, trained_run, tiny_pnv) -> None:
     tmp, _, _ = trained_run
     out = nan_checkpoint.parent.parent / "eval_out"
-    proc = run_script("eval.py", tiny_overrides(tiny_pnv, tmp, out) + [f"ckpt_path={nan_checkpoint}"])
+    proc = run_hydra_main("eval.py", tiny_overrides(tiny_pnv, tmp, out) + [f"ckpt_path={nan_checkpoint}"])  # in-process: a refusal
     assert proc.returncode == 1, proc.stdout[-2000:] + proc.stderr[-3000:]
     assert f"ckpt_path: {nan_checkpoint}: the 'fused' descriptors of " in proc.stderr
     assert "are not finite (NaN or inf; the first is element 0: " in proc.stderr
@@ -295,8 +295,8 @@ def test_training_stops_at_a_non_finite_loss_naming_the_step_and_heads(trained_r
     tmp, _, _ = trained_run
     run = tmp_path / "run"
     extra = [] if split is None else [f"module.batch_split_size={split}"]
-    proc = run_script("train.py", tiny_overrides(tiny_pnv, tmp, run) + extra + [
-        "trainer.max_epochs=1", "+callbacks.poison._target_=test_non_finite.PoisonImageBranch", "+callbacks.poison.batch=0"], extra_env=ENV)
+    proc = run_hydra_main("train.py", tiny_overrides(tiny_pnv, tmp, run) + extra + [  # in-process: stops at step 0
+        "trainer.max_epochs=1", "+callbacks.poison._target_=test_non_finite.PoisonImageBranch", "+callbacks.poison.batch=0"])
     assert proc.returncode == 1, proc.stdout[-2000:] + proc.stderr[-3000:]
     msg = "training stopped: the loss is nan at step 0 (epoch 0, batch 0); the non-finite head loss: 'fused' (weight "
     assert msg in proc.stderr, proc.stderr[-3000:]
