@@ -11,7 +11,7 @@ import pytest
 from customdata import write_two_runs
 from minklocpp.data.datasets import Collate
 from minklocpp.data.quantize import CylindricalQuantizer, MetricVoxelQuantizer, quantizer_from_spec, spec_of
-from tinyrun import run_main, run_script
+from tinyrun import run_hydra_main, run_main, run_script
 
 
 def test_cylindrical_cells_by_hand():
@@ -68,7 +68,8 @@ def test_custom_run_with_cylindrical_cells_trains_evaluates_localises(tmp_path):
     assert proc.returncode == 0, proc.stderr[-4000:]
     assert json.loads((tmp_path / "eval" / "results.json").read_text())["cloud"]["ar1"] == pytest.approx(
         json.loads((tmp_path / "run" / "results.json").read_text())["cloud"]["ar1"])
-    proc = run_script("index.py", no_q + ["threads=1", f"ckpt_path={tmp_path / 'run'}", f"out={tmp_path / 'index'}", f"hydra.run.dir={tmp_path / 'ix'}"])
+    proc = run_hydra_main("index.py", no_q + ["threads=1", f"ckpt_path={tmp_path / 'run'}", f"out={tmp_path / 'index'}",  # in-process
+                                              f"hydra.run.dir={tmp_path / 'ix'}"])  # (tests/conftest.py runs index.py's command line)
     assert proc.returncode == 0, proc.stderr[-4000:]
     meta = json.loads((tmp_path / "index" / "meta.json").read_text())
     assert meta["pipeline"]["quantizer"]["_target_"] == "minklocpp.data.quantize.CylindricalQuantizer"
