@@ -90,3 +90,13 @@ def test_the_translation_names_each_parameter_once():
     assert str(config_error("x", ValueError("cannot read the file"), f)) == "x: cannot read the file"
     assert str(config_error("eval.protocol", ValueError("eval.protocol.poses: no alpha here"), f)) == \
         "eval.protocol.poses: no alpha here"
+
+
+@pytest.mark.parametrize("script", ["prepare.py", "validate.py"])
+def test_prepare_and_validate_name_a_benchmark_argument_by_its_full_key(script, tmp_path):
+    from tinyrun import run_hydra_main
+
+    proc = run_hydra_main(script, ["data=kitti", f"data.root={tmp_path / 'kitti'}", "data.benchmark.positive_radius=0",
+                                   f"data.prepared_dir={tmp_path / 'prepared'}", f"hydra.run.dir={tmp_path / 'run'}"])
+    assert proc.returncode != 0 and "data.benchmark.positive_radius must be > 0, got 0" in proc.stdout + proc.stderr
+    assert not (tmp_path / "prepared").exists()

@@ -6,10 +6,10 @@ import json
 import time
 from pathlib import Path
 
-import hydra
 from omegaconf import DictConfig, OmegaConf
 
 from minklocpp.io import refuse_other_artefact
+from minklocpp.tasks.instantiate import build
 from minklocpp.tasks.launch import Launch
 
 # the artefact kind of a folder prepare.py writes into (the prepared files' manifest decides which files are its own)
@@ -30,7 +30,7 @@ def prepare(cfg: DictConfig) -> dict:
     launch = Launch.start(cfg).check()
     check_data_folders(cfg)
     launch.record()
-    benchmark = hydra.utils.instantiate(cfg.data.benchmark)
+    benchmark = build(cfg, "data.benchmark")  # a bad argument: a ConfigError naming its full key
     t0 = time.perf_counter()
     summary = benchmark.prepare(force=bool(cfg.get("force")), progress=True)
     print(f"prepared {cfg.data.name} in {time.perf_counter() - t0:.1f} s")
