@@ -1,0 +1,4 @@
+- ckpt_path=logs/plans/modality_converged/3d_s2
+- data=synthetic_seasons
+- eval/protocol=conditions
+- threads=1
