@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from tinyrun import run_script, tiny_overrides
+from tinyrun import run_hydra_main, run_script, tiny_overrides
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "reliability"))
 from data_layout import oxford_pickles_overrides, plant_authors_layout  # noqa: E402  (the authors' pickles, by hand)
@@ -108,7 +108,7 @@ def test_authors_pickles_query_one_condition_against_another(conditions_runs, tm
     assert proc.returncode == 0, proc.stderr[-3000:]
     res = _check_result(json.loads((out / "results.json").read_text()), info["runs"], {"fused", "cloud", "image"})
     assert res["database"] == 12 and res["conditions"]["night"]["num_queries"] == 12  # the authors' sets: every submap
-    bad = run_script(
+    bad = run_hydra_main(  # in-process: a refusal at start (the eval.py above is the command line)
         "eval.py",
         oxford_pickles_overrides(info, tmp_path)
         + common[:-1]
