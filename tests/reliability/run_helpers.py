@@ -29,6 +29,13 @@ def refused_here(script: str, overrides: list[str]) -> subprocess.CompletedProce
     return run_hydra_main(script, overrides)
 
 
+def resumed_here(script: str, overrides: list[str]) -> subprocess.CompletedProcess:
+    """A resume (or a sweep) that runs its epochs in this process (``tinyrun.run_hydra_main``, ~8 CPU s less
+    than ``run``), for tests of what it writes into the run directory; the resume's command line keeps one
+    ``run`` test (test_run_resume.py), and a run killed or given a callback that patches torch stays a ``run``."""
+    return run_hydra_main(script, overrides)
+
+
 def ok(proc: subprocess.CompletedProcess) -> None:
     assert proc.returncode == 0, f"exit {proc.returncode}\nSTDOUT:\n{proc.stdout[-3000:]}\nSTDERR:\n{proc.stderr[-6000:]}"
 

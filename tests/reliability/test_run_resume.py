@@ -10,7 +10,8 @@ import shutil
 
 import yaml
 
-from run_helpers import common, copy_run, digest, effective, failed, finished_run, ok, refused_here, run, tree_digest, unfinished_run
+from run_helpers import (common, copy_run, digest, effective, failed, finished_run, ok, refused_here, resumed_here, run, tree_digest,
+                         unfinished_run)
 from tinyrun import tiny_overrides
 
 
@@ -26,7 +27,8 @@ def test_resume_with_a_changed_value_is_refused_with_a_diff(tiny_pnv, work, tmp_
 
 
 def test_resume_without_overrides_runs_the_runs_own_config(tiny_pnv, work, tmp_path):
-    """Only the data overrides and ckpt_path: the run's seed=7 and loss.margin=0.3 (not the defaults 42 / 0.2)."""
+    """Only the data overrides and ckpt_path: the run's seed=7 and loss.margin=0.3 (not the defaults 42 / 0.2).
+    The resume's command line, as a command; the other resumes here run in-process."""
     run_dir = copy_run(unfinished_run(tiny_pnv, work), tmp_path / "run")
     config_before = digest(run_dir / ".hydra" / "config.yaml")
     ok(run("train.py", tiny_overrides(tiny_pnv, work, tmp_path / "launch") + [f"ckpt_path={run_dir}"]))
@@ -39,8 +41,8 @@ def test_resume_without_overrides_runs_the_runs_own_config(tiny_pnv, work, tmp_p
 
 def test_allowed_overrides_are_applied_and_recorded(tiny_pnv, work, tmp_path):
     run_dir = copy_run(unfinished_run(tiny_pnv, work), tmp_path / "run")
-    ok(run("train.py", common(tiny_pnv, work) + [f"hydra.run.dir={tmp_path / 'launch'}", f"ckpt_path={run_dir}",
-                                                  "resume_allow_overrides=true", "loss.margin=0.4"]))
+    ok(resumed_here("train.py", common(tiny_pnv, work) + [f"hydra.run.dir={tmp_path / 'launch'}", f"ckpt_path={run_dir}",
+                                                           "resume_allow_overrides=true", "loss.margin=0.4"]))
     record = yaml.safe_load((run_dir / "resume_overrides.yaml").read_text())
     assert record[-1]["changes"] == {"loss.margin": {"old": 0.3, "new": 0.4}} and "loss.margin=0.4" in record[-1]["overrides"]
     assert yaml.safe_load((run_dir / ".hydra" / "config.yaml").read_text())["loss"]["margin"] == 0.4
@@ -68,7 +70,7 @@ def test_last_resumes_the_newest_unfinished_run_and_never_a_finished_one(tiny_pn
     os.utime(unfinished / "checkpoints" / "last.ckpt", (1_000_000_000, 1_000_000_000))  # the finished run is newer
     results_before = digest(finished / "results.json")
     ov = [o for o in common(tiny_pnv, work) if not o.startswith("paths.log_dir")] + [f"paths.log_dir={logs}", f"hydra.run.dir={tmp_path / 'launch'}"]
-    ok(run("train.py", ov + ["ckpt_path=last"]))
+    ok(resumed_here("train.py", ov + ["ckpt_path=last"]))
     assert (unfinished / "results.json").is_file() and digest(finished / "results.json") == results_before
     # now every run is finished: `last` finds nothing to resume and changes nothing
     before = tree_digest(logs)
@@ -98,7 +100,7 @@ def test_a_moved_run_dir_resumes_tests_and_names_its_checkpoint_relative(tiny_pn
     moved = tmp_path / "elsewhere" / "run"
     shutil.copytree(unfinished_run(tiny_pnv, work), tmp_path / "original")
     shutil.move(str(tmp_path / "original"), str(moved))
-    ok(run("train.py", tiny_overrides(tiny_pnv, work, tmp_path / "launch") + [f"ckpt_path={moved}"]))
+    ok(resumed_here("train.py", tiny_overrides(tiny_pnv, work, tmp_path / "launch") + [f"ckpt_path={moved}"]))
     res = json.loads((moved / "results.json").read_text())
     assert not os.path.isabs(res["checkpoint"]) and (moved / res["checkpoint"]).is_file()
     assert res["checkpoint"].startswith("checkpoints/epoch") and "val_ar1_" in res["checkpoint"]
