@@ -17,7 +17,7 @@ import pytest
 import yaml
 
 from minklocpp.run_dir import RunDir
-from run_helpers import copy_run, failed, refused_here, run, tree_digest
+from run_helpers import copy_run, failed, refused_here, tree_digest
 from tinyrun import tiny_overrides
 
 
@@ -76,8 +76,8 @@ def test_a_second_sweep_in_the_same_sweep_directory_leaves_the_first_sweeps_runs
         (sweep / "1" / name).unlink()
     (sweep / "1" / RunDir.LOCK).write_text(json.dumps({"pid": live_pid, "host": socket.gethostname()}))
     before = {job: tree_digest(sweep / job) for job in ("0", "1")}
-    proc = run("train.py", ["-m"] + tiny_overrides(tiny_pnv, work)
-               + ["trainer.max_epochs=1", f"hydra.sweep.dir={sweep}", "seed=2,3"])
+    proc = refused_here("train.py", ["-m"] + tiny_overrides(tiny_pnv, work)  # in-process: both jobs are refused at start
+                        + ["trainer.max_epochs=1", f"hydra.sweep.dir={sweep}", "seed=2,3"])
     out = failed(proc)
     assert proc.returncode == 1
     # Hydra prints the first failed job's error; the second job's refusal shows in its unchanged directory
