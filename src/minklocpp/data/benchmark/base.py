@@ -7,8 +7,12 @@ their paths as :class:`PreparedFiles`; the data module only ever reads :class:`P
 
 from __future__ import annotations
 
+import json
+import logging
+import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Protocol
 
 #: the manifest every kind writes last into its prepared folder (what it was prepared from, and how)
@@ -19,6 +23,32 @@ MANIFEST = "minklocpp_prepared.json"
 MANIFEST_FORMAT = 2
 CUSTOM_MANIFEST_FORMAT = "custom-3"
 LIDAR2IMAGE = "lidar2image_ndx.pickle"
+
+log = logging.getLogger(__name__)
+
+
+def check_regions(name: str, regions: Sequence[Sequence[float]] | None) -> None:
+    """Each square of the argument ``name`` is ``[northing, easting, half_size > 0]`` (metres)."""
+    for r in regions or []:
+        if len(r) != 3 or float(r[2]) <= 0:
+            raise ValueError(f"{name}: each region is [northing, easting, half_size > 0], got {list(r)}")
+
+
+def read_manifest(prepared_dir: str | os.PathLike) -> dict | None:
+    """The :data:`MANIFEST` of ``prepared_dir`` as a dict, or None (no file, not JSON, not an object)."""
+    try:
+        m = json.loads((Path(prepared_dir) / MANIFEST).read_text())
+    except (OSError, json.JSONDecodeError):
+        return None
+    return m if isinstance(m, dict) else None
+
+
+def warn_reprepare(prepared_dir: str | os.PathLike, because: list[str]) -> None:
+    """Log why ``prepared_dir`` is prepared again (its first five reasons, ``where: why``), if there is a reason."""
+    if because:
+        more = f"; ... {len(because) - 5} more" if len(because) > 5 else ""
+        log.warning("%s: prepared from other sources (%s%s); preparing again", prepared_dir, "; ".join(because[:5]),
+                    more)
 
 
 @dataclass(frozen=True)

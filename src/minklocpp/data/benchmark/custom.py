@@ -44,7 +44,8 @@ import numpy as np
 from tqdm import tqdm
 
 from minklocpp.arguments import number
-from minklocpp.data.benchmark.base import CUSTOM_MANIFEST_FORMAT, MANIFEST, EvalSetFiles, PreparedFiles
+from minklocpp.data.benchmark.base import (CUSTOM_MANIFEST_FORMAT, LIDAR2IMAGE, MANIFEST, EvalSetFiles, PreparedFiles,
+                                           check_regions, read_manifest, warn_reprepare)
 from minklocpp.data.benchmark.pnv import nearest_in_time
 from minklocpp.data.custom.readers import ScanReader, StemFrameIndex, StemTimestamps, Trajectory, interpolate_poses
 from minklocpp.data.custom.splits import RunElements, TimeSplit, densest_square, in_squares
@@ -168,9 +169,7 @@ class CustomBenchmark:
         if self.negative_radius < self.positive_radius:
             raise ValueError(f"negative_radius ({self.negative_radius}) must be >= positive_radius ({self.positive_radius})")
         for key in ("test_regions", "val_regions"):
-            for r in getattr(self, key) or []:
-                if len(r) != 3 or float(r[2]) <= 0:
-                    raise ValueError(f"{key}: each region is [northing, easting, half_size > 0], got {list(r)}")
+            check_regions(key, getattr(self, key))
         if self.sensor_to_pose is not None and np.asarray(self.sensor_to_pose, dtype=np.float64).shape != (4, 4):
             raise ValueError(f"sensor_to_pose must be a 4x4 matrix (nested rows) or null, got {self.sensor_to_pose}")
         root, prep = Path(self.root).absolute(), Path(self.prepared_dir).absolute()
@@ -199,7 +198,7 @@ class CustomBenchmark:
             cloud_root=str(out),
             image_root=str(out / "images") if self.images is not None else None,
             image_pattern="{run}/{timestamp}" + suffix,
-            lidar2image=str(out / "lidar2image_ndx.pickle") if self.images is not None else None,
+            lidar2image=str(out / LIDAR2IMAGE) if self.images is not None else None,
             train_tuples=str(out / "training_queries.pickle") if train else None,
             val_tuples=str(out / "val_queries.pickle") if has.get("val", val) else None,
             eval_sets=sets,
@@ -207,11 +206,8 @@ class CustomBenchmark:
 
     def _manifest(self, any_format: bool = False) -> dict | None:
         """The manifest of this layout (``any_format``: of any earlier custom layout too), or None."""
-        try:
-            m = json.loads((self._out / MANIFEST).read_text())
-        except (OSError, json.JSONDecodeError):
-            return None
-        if not isinstance(m, dict):
+        m = read_manifest(self._out)
+        if m is None:
             return None
         ok = m.get("format") == CUSTOM_MANIFEST_FORMAT or (any_format and str(m.get("format", "")).startswith("custom-"))
         return m if ok else None
@@ -541,13 +537,10 @@ class CustomBenchmark:
         if state == "current" and not force:
             return self._manifest()["summary"]
         because = [f"{where}: {why}" for where, why in changes]
-        if changes:
-            log.warning("%s: %d source file(s) changed since it was prepared (%s%s); preparing again", self.prepared_dir, len(changes),
-                        "; ".join(because[:5]), f"; ... {len(because) - 5} more" if len(because) > 5 else "")
-        elif state == "old":
+        if state == "old":
             because = [f"{self._out / MANIFEST}: written by an earlier version (format {self._manifest(any_format=True).get('format')}, "
                        f"no content hashes of the sources; this version writes {CUSTOM_MANIFEST_FORMAT})"]
-            log.warning("%s; preparing again", because[0])
+        warn_reprepare(self.prepared_dir, because)
         t0 = time.perf_counter()
         surveys = self.survey()
         build = self.build(surveys)
@@ -578,7 +571,7 @@ class CustomBenchmark:
             if len(suffixes) > 1:
                 raise DataFormatError(f"{self.root}: the runs' images have different suffixes {sorted(suffixes)}; the prepared layout needs one")
             suffix = suffixes.pop() if suffixes else suffix
-            pickles[out.resolve() / "lidar2image_ndx.pickle"] = pickle.dumps(build["index"], protocol=4)
+            pickles[out.resolve() / LIDAR2IMAGE] = pickle.dumps(build["index"], protocol=4)
         head = {"format": CUSTOM_MANIFEST_FORMAT, "spec": self._spec(), "sources": sources,
                 "has": {"val": has_val, "image_suffix": suffix}}
         # clouds: built into a staging folder first, so a scan that fails to read or to make a submap

@@ -10,7 +10,8 @@ from pathlib import Path
 import numpy as np
 
 from minklocpp.arguments import number
-from minklocpp.data.benchmark.base import MANIFEST, EvalSetFiles, PreparedFiles
+from minklocpp.data.benchmark.base import (LIDAR2IMAGE, MANIFEST, EvalSetFiles, PreparedFiles, read_manifest,
+                                           warn_reprepare)
 from minklocpp.data.formats import DataFormatError, read_kitti_bin
 from minklocpp.data.kitti import (KITTI_IMAGE_PATTERN, kitti_poses_path, kitti_scan_path, kitti_times_path,
                                   prepare_kitti, read_kitti_sequence)
@@ -67,7 +68,7 @@ class KittiBenchmark:
             cloud_root=str(out),
             image_root=str((Path(self.root) / "sequences").resolve()),
             image_pattern=KITTI_IMAGE_PATTERN,
-            lidar2image=str(out / "kitti" / seq / "lidar2image_ndx.pickle"),
+            lidar2image=str(out / "kitti" / seq / LIDAR2IMAGE),
             train_tuples=None,
             val_tuples=None,
             eval_sets={"test": EvalSetFiles(str(out / f"kitti_{seq}_evaluation_database.pickle"), str(out / f"kitti_{seq}_evaluation_query.pickle"))},
@@ -90,11 +91,7 @@ class KittiBenchmark:
         return {relative_name(p, root): p for p in files if p.is_file()}
 
     def _manifest(self) -> dict | None:
-        try:
-            m = json.loads((Path(self.prepared_dir) / MANIFEST).read_text())
-        except (OSError, json.JSONDecodeError):
-            return None
-        return m if isinstance(m, dict) else None
+        return read_manifest(self.prepared_dir)
 
     def prepared_state(self, full: bool = False) -> tuple[str, list[tuple[str, str]]]:
         """(state, changes): ``"current"``, ``"missing"``, ``"spec"`` (the config changed), ``"old"`` (a manifest
@@ -123,9 +120,7 @@ class KittiBenchmark:
         because = [f"{where}: {why}" for where, why in changes]
         if state == "old":
             because = [f"{Path(self.prepared_dir) / MANIFEST}: written by an earlier version (no content hashes of the sources)"]
-        if because:
-            log.warning("%s: prepared from other sources (%s%s); preparing again", self.prepared_dir, "; ".join(because[:5]),
-                        f"; ... {len(because) - 5} more" if len(because) > 5 else "")
+        warn_reprepare(self.prepared_dir, because)
         sources = record_sources(self._source_files())  # hashed before the scans are read
         pre = SubmapPreprocessor(num_points=self.num_points, max_range=self.max_range, min_range=self.min_range, ground_removal=self.ground_removal)
         summary = prepare_kitti(self.root, self._seq(), self.prepared_dir, pre, self.database_time, self.positive_radius,

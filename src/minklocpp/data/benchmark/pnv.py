@@ -16,7 +16,8 @@ from typing import Sequence
 import numpy as np
 
 from minklocpp.arguments import number
-from minklocpp.data.benchmark.base import LIDAR2IMAGE, MANIFEST, MANIFEST_FORMAT, EvalSetFiles, PreparedFiles, SourceFileError, plain
+from minklocpp.data.benchmark.base import (LIDAR2IMAGE, MANIFEST, MANIFEST_FORMAT, EvalSetFiles, PreparedFiles, SourceFileError, plain,
+                                           check_regions, read_manifest)
 from minklocpp.data.conditions import GENERATED_MANIFEST
 from minklocpp.data.formats import DataFormatError, Locations, read_lidar2image_index, read_locations_csv
 from minklocpp.data.tuples import TrainingTuple, build_evaluation_sets, build_training_tuples
@@ -185,9 +186,7 @@ class PNVBenchmark:
             raise ValueError(f"negative_radius ({self.negative_radius}) must be >= positive_radius ({self.positive_radius})")
         self.num_images = number("num_images", self.num_images, integer=True, minimum=1)
         for key in ("test_regions", "val_regions"):
-            for r in getattr(self, key) or []:
-                if len(r) != 3 or float(r[2]) <= 0:
-                    raise ValueError(f"{key}: each region is [northing, easting, half_size > 0], got {list(r)}")
+            check_regions(key, getattr(self, key))
 
     # ------------------------------------------------------------------ paths
     @property
@@ -195,11 +194,7 @@ class PNVBenchmark:
         return Path(self.prepared_dir or self.root)
 
     def _read_manifest(self) -> dict | None:
-        try:
-            m = json.loads((self._prepared / MANIFEST).read_text())
-        except (OSError, json.JSONDecodeError):
-            return None
-        return m if isinstance(m, dict) else None
+        return read_manifest(self._prepared)
 
     def _owned(self, path: Path, manifest: dict | None) -> bool:
         """Whether ``path`` is a file an earlier ``prepare`` wrote (the manifest lists it), or lies in a
