@@ -150,7 +150,8 @@ def test_no_positive_in_the_batch_gives_a_zero_loss_with_a_graph():
 
 
 @pytest.mark.parametrize("kwargs, match", [
-    ({"tau": 0.0}, "^tau must be > 0, got 0.0"), ({"positives_per_query": 0}, "^positives_per_query must be >= 1, got 0"),
+    ({"tau": 0.0}, "^tau must be > 0, got 0.0"),
+    ({"positives_per_query": 0}, "^positives_per_query must be >= 1, got 0"),
     ({"positives_per_query": 1.5}, "^positives_per_query must be an integer, got 1.5")])
 def test_bad_settings_are_refused_naming_the_argument(kwargs, match):
     """The head names its argument; the task that builds it from ``loss`` names the full key

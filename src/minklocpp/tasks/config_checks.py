@@ -104,8 +104,9 @@ def check_loss(cfg: DictConfig) -> None:
     for head, w in head_weights(alpha, beta).items():
         if w > 1e-12 and not has[head]:
             raise ConfigError(
-                f"loss.alpha={alpha:g}, loss.beta={beta:g} give the {head} head the weight {w:g}, but modality={modality} "
-                f"has no {head} descriptor; for this modality set {fixes.get(str(modality), 'loss.alpha / loss.beta')}"
+                f"loss.alpha={alpha:g}, loss.beta={beta:g} give the {head} head the weight {w:g}, but "
+                f"modality={modality} has no {head} descriptor; for this modality set "
+                f"{fixes.get(str(modality), 'loss.alpha / loss.beta')}"
             )
 
 

@@ -167,7 +167,8 @@ class CustomBenchmark:
         for key in ("positive_radius", "negative_radius", "eval_radius", "test_half_size", "val_half_size", "max_pose_gap_s"):
             setattr(self, key, number(key, getattr(self, key), minimum=0, strict_min=True))
         if self.negative_radius < self.positive_radius:
-            raise ValueError(f"negative_radius ({self.negative_radius}) must be >= positive_radius ({self.positive_radius})")
+            raise ValueError(f"negative_radius ({self.negative_radius}) must be >= positive_radius "
+                             f"({self.positive_radius})")
         for key in ("test_regions", "val_regions"):
             check_regions(key, getattr(self, key))
         if self.sensor_to_pose is not None and np.asarray(self.sensor_to_pose, dtype=np.float64).shape != (4, 4):
@@ -209,7 +210,8 @@ class CustomBenchmark:
         m = read_manifest(self._out)
         if m is None:
             return None
-        ok = m.get("format") == CUSTOM_MANIFEST_FORMAT or (any_format and str(m.get("format", "")).startswith("custom-"))
+        fmt = m.get("format")
+        ok = fmt == CUSTOM_MANIFEST_FORMAT or (any_format and str(fmt or "").startswith("custom-"))
         return m if ok else None
 
     def _spec(self) -> dict:

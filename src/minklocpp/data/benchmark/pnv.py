@@ -16,8 +16,8 @@ from typing import Sequence
 import numpy as np
 
 from minklocpp.arguments import number
-from minklocpp.data.benchmark.base import (LIDAR2IMAGE, MANIFEST, MANIFEST_FORMAT, EvalSetFiles, PreparedFiles, SourceFileError, plain,
-                                           check_regions, read_manifest)
+from minklocpp.data.benchmark.base import (LIDAR2IMAGE, MANIFEST, MANIFEST_FORMAT, EvalSetFiles, PreparedFiles,
+                                           SourceFileError, check_regions, plain, read_manifest)
 from minklocpp.data.conditions import GENERATED_MANIFEST
 from minklocpp.data.formats import DataFormatError, Locations, read_lidar2image_index, read_locations_csv
 from minklocpp.data.tuples import TrainingTuple, build_evaluation_sets, build_training_tuples
@@ -183,7 +183,8 @@ class PNVBenchmark:
         for key in ("positive_radius", "negative_radius", "eval_radius", "val_half_size"):
             setattr(self, key, number(key, getattr(self, key), minimum=0, strict_min=True))
         if self.negative_radius < self.positive_radius:
-            raise ValueError(f"negative_radius ({self.negative_radius}) must be >= positive_radius ({self.positive_radius})")
+            raise ValueError(f"negative_radius ({self.negative_radius}) must be >= positive_radius "
+                             f"({self.positive_radius})")
         self.num_images = number("num_images", self.num_images, integer=True, minimum=1)
         for key in ("test_regions", "val_regions"):
             check_regions(key, getattr(self, key))
@@ -201,7 +202,8 @@ class PNVBenchmark:
         dataset the suite generated itself."""
         if self.generated:
             root = os.path.normpath(Path(self.root).absolute())
-            if (Path(root) / GENERATED_MANIFEST).is_file() and os.path.normpath(path.absolute()).startswith(root + os.sep):
+            inside = os.path.normpath(path.absolute()).startswith(root + os.sep)
+            if inside and (Path(root) / GENERATED_MANIFEST).is_file():
                 return True
         if manifest is None:
             return False
