@@ -101,3 +101,14 @@ def test_prepare_and_validate_name_a_benchmark_argument_by_its_full_key(script, 
                                    f"data.prepared_dir={tmp_path / 'prepared'}", f"hydra.run.dir={tmp_path / 'run'}"])
     assert proc.returncode != 0 and "data.benchmark.positive_radius must be > 0, got 0" in proc.stdout + proc.stderr
     assert not (tmp_path / "prepared").exists()
+
+
+def test_an_evaluation_names_a_loader_value_by_its_full_key():
+    """eval.py builds the data module after the checkpoint has set its input pipeline; its constructor's error
+    comes out with the full key there."""
+    from minklocpp.tasks.common import build_datamodule
+
+    with initialize_config_dir(version_base="1.3", config_dir=str(CONF)):
+        cfg = compose("eval", overrides=["ckpt_path=x.ckpt", "data.loader.eval_batch_size=0"])
+    with pytest.raises(ConfigError, match=r"^data.loader.eval_batch_size must be >= 1, got 0$"):
+        build_datamodule(cfg)
