@@ -11,10 +11,20 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from minklocpp.verification import BevYawSearch, SmallGicp, Verification, Verifier, answer, rerank, rerank_scores
+from minklocpp.verification import (
+    BevYawSearch,
+    GicpStage,
+    SmallGicp,
+    Verification,
+    Verifier,
+    answer,
+    rerank,
+    rerank_scores,
+    verify_candidates,
+)
 from minklocpp.verification.fine import FineResult
 from minklocpp.verification.se3 import compose, invert, planar_pose, pose_error, transform_points, world_pose, yaw_of
-from minklocpp.verification.verifier import DIVERGED, NO_METRIC, POOR_FIT, TOO_FEW
+from minklocpp.verification.verifier import AMBIGUOUS, BEYOND, DIVERGED, NO_METRIC, OUTRANKED, POOR_FIT, TOO_FEW
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from clouds import street  # noqa: E402
@@ -115,7 +125,7 @@ def test_degraded_inputs_are_unverified_never_confident(scene):
     assert v.verify(scene[:10], scene).reason == TOO_FEW
     noise = rng.uniform(-30, 30, (1500, 3))  # another place altogether: no structure in common
     r = v.verify(noise, scene)
-    assert not r.verified and r.confidence == 0.0 and r.reason in (POOR_FIT, DIVERGED)
+    assert not r.verified and r.confidence == 0.0 and r.reason in (POOR_FIT, DIVERGED, AMBIGUOUS)
     with pytest.raises(ValueError, match="expected an \\(N, 3\\) cloud"):
         v.verify(scene[:, :2], scene)
 
@@ -129,7 +139,7 @@ def test_a_registration_that_wanders_off_or_breaks_is_diverged(scene):
 
     class Broken(SmallGicp):
         def align(self, source, target, init):  # noqa: ANN001, ANN201
-            return FineResult(np.full((4, 4), np.nan), False, 3, 0.0, float("inf"), len(source))
+            return FineResult(np.full((4, 4), np.nan), False, 3, 0.0, float("inf"), 0)
 
     r = Verifier(fine=Broken()).verify(query, cand)
     assert not r.verified and r.reason == DIVERGED
@@ -140,3 +150,67 @@ def test_bad_settings_are_refused_naming_the_key():
         BevYawSearch(cell_m=0.0)
     with pytest.raises(ValueError, match="verify.fine.registration_type"):
         SmallGicp(registration_type="NDT")
+    with pytest.raises(ValueError, match="verify.fine.stages"):
+        SmallGicp(stages=[{"correspondence_m": 1.0, "max_iterations": 0}])
+    with pytest.raises(ValueError, match="verify.fine.stages"):
+        SmallGicp(stages=[])
+
+
+def test_prepared_clouds_give_what_fresh_ones_give(scene):
+    """The per-cloud data (a query's rotated BEV spectra and downsampled sources, a candidate's target spectra and
+    KD-tree) computed once and reused across pairs: the same registrations as from the bare arrays."""
+    v = Verifier()
+    poses = [planar_pose(x, y, math.radians(a)) for a, x, y in CASES[:3]]
+    query, _ = pair(scene, np.eye(4), 6)
+    cands = [pair(scene, invert(T), 7 + i)[1] for i, T in enumerate(poses)]
+    q = v.prepare_query(query)
+    assert q.bev.source_cache[0] and len(q.fine.sources) == 2 and q.fine.fitness is not None and q.bev.target is None
+    for cand in cands:
+        c = v.prepare_candidate(cand)
+        assert c.bev.target is not None and c.fine.target is not None and not c.bev.source_cache
+        a, b = v.verify(q, c), v.verify(query, cand)
+        assert a.verified == b.verified and a.inlier_ratio == pytest.approx(b.inlier_ratio)
+        assert np.allclose(a.T_candidate_query, b.T_candidate_query)
+
+
+def test_stages_end_early_when_a_pair_cannot_fit(scene):
+    T_cq = planar_pose(1.0, 0.5, math.radians(3.0))
+    query, cand = pair(scene, T_cq, 8)
+    init = np.eye(4)  # a metre and 3 degrees off
+    full = SmallGicp().align(query, cand, init)
+    assert max(pose_error(full.T_target_source, T_cq)) < 0.3
+    assert full.converged and full.inlier_ratio > 0.8 and full.num_source > 1000  # fitness on the 0.25 m cloud
+    # a first stage that must converge in one iteration with a vanishing stop: ends there, unconverged
+    first = GicpStage(3.0, 1.0, 1, rotation_epsilon_deg=1e-9, translation_epsilon_m=1e-12, must_converge=True)
+    stop = SmallGicp(stages=[first, GicpStage(1.0)]).align(query, cand, init)
+    assert stop.iterations <= 1 and not stop.converged  # (small_gicp counts the first update as 0)
+    # one that asks for every source point within 1 cm (none is): the tight stage never moves the guess
+    stop = SmallGicp(stages=[GicpStage(0.01, 1.0, 1, min_inlier_share=1.0), GicpStage(1.0)]).align(query, cand, init)
+    assert np.allclose(stop.T_target_source, init) and stop.inlier_ratio < full.inlier_ratio
+
+
+def test_pruned_verification_gives_the_answer_of_verifying_every_candidate():
+    """Against registering every candidate: the same re-ranked first candidate and pose, with fewer registrations
+    (those beyond the distance gate or unable to outrank a verified one are skipped)."""
+    rng = np.random.default_rng(9)
+    skipped = 0
+    for _ in range(300):
+        k = int(rng.integers(1, 10))
+        d = np.sort(rng.uniform(0.5, 1.0, k)) * rng.choice([1.0, 1.6], k).cumprod() ** 0.3
+        poses = [planar_pose(float(i), 0.0, 0.0) for i in range(k)]
+        vers = [
+            Verification(planar_pose(0.1, 0.0, 0.0), True, "", float(c), float(c), 0.1)
+            if rng.random() < 0.4
+            else Verification.unverified(POOR_FIT)
+            for c in rng.choice([0.6, 0.75, 0.9, 1.0], k)
+        ]
+        w, ratio = float(rng.choice([0.5, 1.0, 2.0])), float(rng.choice([1.1, 1.3, 10.0]))
+        calls = []
+        pruned = verify_candidates(lambda i: calls.append(i) or vers[i], d, w, ratio)
+        full, lazy = answer(poses, vers, d, w, ratio), answer(poses, pruned, d, w, ratio)
+        assert lazy.order[0] == full.order[0] and lazy.candidate == full.candidate
+        assert lazy.verified == full.verified and (full.pose is None or np.allclose(lazy.pose, full.pose))
+        assert calls == sorted(calls) and all(p.reason in (BEYOND, OUTRANKED) for i, p in enumerate(pruned)
+                                               if i not in calls)
+        skipped += k - len(calls)
+    assert skipped > 0

@@ -28,18 +28,24 @@ verifier:
     size: 128
     yaw_steps: 36
     max_range_m: 40.0
-    hypotheses: 3
-    coarse_points: 2000
+    hypotheses: 2
+    coarse_points: 1000
   fine:
     _target_: minklocpp.verification.SmallGicp
     registration_type: GICP
+    # the target (each database submap, prepared once) and the points the fitness counts
     downsampling_m: 0.25
-    coarse_correspondence_m: 3.0
-    max_correspondence_m: 1.0
-    max_iterations: 15
     inlier_m: 0.5
-    early_exit_ratio: 0.5
     num_threads: 1
+    # wide from the coarse guess, a 2-iteration probe that ends pairs with < 60 % of the query within 1 m, tight;
+    # each on the query at source_downsampling_m (null: downsampling_m); docs/verification.md: the measurement
+    stages:
+      - {_target_: minklocpp.verification.GicpStage, correspondence_m: 3.0, source_downsampling_m: 0.5,
+         max_iterations: 8, rotation_epsilon_deg: 0.1, translation_epsilon_m: 1.0e-3, min_inlier_share: 0.5}
+      - {_target_: minklocpp.verification.GicpStage, correspondence_m: 1.0, source_downsampling_m: 0.5,
+         max_iterations: 2, rotation_epsilon_deg: 0.1, translation_epsilon_m: 1.0e-3, min_inlier_share: 0.6}
+      - {_target_: minklocpp.verification.GicpStage, correspondence_m: 1.0, source_downsampling_m: null,
+         max_iterations: 15, rotation_epsilon_deg: 0.01, translation_epsilon_m: 1.0e-4}
   min_points: 50
   min_inlier_ratio: 0.6
   max_rmse_m: 0.35

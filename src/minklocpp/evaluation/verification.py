@@ -11,8 +11,8 @@ evenly spaced ones (the same pairs for every descriptor and k). Per descriptor a
   true pose, with the median translation and rotation errors; ``wrong_confident``: the share of all verified answers
   with a pose outside those bounds (what must stay near 0);
 * ``ms_per_query``: CPU time of the query's preparation plus the registrations of its k candidates (one thread;
-  the database side is prepared once per element, as an index would store it, and not counted; a candidate beyond
-  the distance gate, which can give no pose, is not registered).
+  the database side is prepared once per element, as an index would store it, and not counted; a candidate that
+  cannot change the answer is not registered: :func:`~minklocpp.verification.verify_candidates`).
 
 The pose of an element comes from the metric source (:mod:`minklocpp.data.metric`); the registrations of the
 largest k are computed once and reused for the smaller ones (the top-k is a prefix of the top-K).
@@ -29,8 +29,7 @@ import numpy as np
 from minklocpp.data.layout import EvalLayout
 from minklocpp.data.metric import SubmapMetric
 from minklocpp.evaluation.retrieval import retrieve
-from minklocpp.verification import PreparedCloud, Verification, Verifier, answer, within_distance_gate
-from minklocpp.verification.verifier import BEYOND
+from minklocpp.verification import PreparedCloud, Verification, Verifier, answer, verify_candidates
 from minklocpp.verification.se3 import pose_error, world_pose
 
 
@@ -127,15 +126,14 @@ class VerificationProtocol:
                     qp = prep(e, True)
                     cands = [int(db_el[i]) for i in rk]
                     dist = np.linalg.norm(desc[cands] - desc[e][None], axis=1)
-                    ver = []
-                    for c, near in zip(cands, within_distance_gate(dist, self.max_distance_ratio)):
-                        key = (e, c)
-                        if not near:  # never gives a pose (answer's distance gate): not registered
-                            ver.append(Verification.unverified(BEYOND))
-                            continue
+
+                    def one(i: int, e: int = e, qp: PreparedCloud | None = qp, cands: list = cands) -> Verification:
+                        key = (e, cands[i])
                         if key not in cache:
-                            cache[key] = self.verifier.verify(qp, prep(c, False))
-                        ver.append(cache[key])
+                            cache[key] = self.verifier.verify(qp, prep(cands[i], False))
+                        return cache[key]
+
+                    ver = verify_candidates(one, dist, self.distance_weight, self.max_distance_ratio)
                     rows.add(self, metric, e, cands, dist, ver, ht, prep_s[e])
             out["heads"][h] = rows.summary(self)
         return out

@@ -18,7 +18,7 @@ import numpy as np
 from minklocpp.data.conditions import timestamp_of
 from minklocpp.data.formats import DataFormatError, read_cloud_bin
 from minklocpp.data.metric import METRIC_CSV, MetricFiles, SubmapMetric, read_metric_csv
-from minklocpp.verification import PoseAnswer, Verifier, answer
+from minklocpp.verification import PoseAnswer, Verification, Verifier, answer, verify_candidates
 from minklocpp.verification.se3 import world_pose, yaw_of
 
 
@@ -88,18 +88,18 @@ def verify_matches(
         rows = MetricFiles(str(cloud_root)).rows(rels)
     except DataFormatError:
         rows = [None] * len(rels)  # no metric files beside the database: every match unverified
-    q = None if query is None else verifier.prepare(query.to_metric(cloud))
-    vers, poses = [], []
-    for rel, row in zip(rels, rows):
-        path = Path(cloud_root) / rel
-        cand = (
-            None if row is None or not path.is_file() else verifier.prepare(row.to_metric(read_cloud_bin(path, None)))
-        )
-        vers.append(verifier.verify(q, cand))
-        poses.append(None if row is None else world_pose(row.northing, row.easting, row.heading))
-    ans = answer(
-        poses, vers, np.array([m.distance for m in matches], dtype=np.float64), distance_weight, max_distance_ratio
-    )
+    q = None if query is None else verifier.prepare_query(query.to_metric(cloud))
+    poses = [None if row is None else world_pose(row.northing, row.easting, row.heading) for row in rows]
+
+    def one(i: int) -> Verification:
+        path = Path(cloud_root) / rels[i]
+        row = rows[i]
+        ok = row is not None and path.is_file()
+        return verifier.verify(q, verifier.prepare_candidate(row.to_metric(read_cloud_bin(path, None))) if ok else None)
+
+    distances = np.array([m.distance for m in matches], dtype=np.float64)
+    vers = verify_candidates(one, distances, distance_weight, max_distance_ratio)  # skips what cannot change it
+    ans = answer(poses, vers, distances, distance_weight, max_distance_ratio)
     reasons = [v.reason or "verified" for v in vers]
     if ans.pose is None:
         return VerifiedPose(ans, None, None, None, None, reasons)

@@ -1,8 +1,8 @@
 """Geometric verification after retrieval: coarse BEV yaw search, fine registration (small_gicp), re-ranking and the
 query's metric 6-DoF pose (docs/verification.md)."""
 
-from minklocpp.verification.coarse import BevYawSearch, CoarseAlignment
-from minklocpp.verification.fine import FineResult, SmallGicp
+from minklocpp.verification.coarse import BevCloud, BevYawSearch, CoarseAlignment
+from minklocpp.verification.fine import FineResult, GicpCloud, GicpStage, SmallGicp
 from minklocpp.verification.verifier import (
     PoseAnswer,
     PreparedCloud,
@@ -11,12 +11,17 @@ from minklocpp.verification.verifier import (
     answer,
     rerank,
     rerank_scores,
+    verify_candidates,
+    within_distance_gate,
 )
 
 __all__ = [
+    "BevCloud",
     "BevYawSearch",
     "CoarseAlignment",
     "FineResult",
+    "GicpCloud",
+    "GicpStage",
     "PoseAnswer",
     "PreparedCloud",
     "SmallGicp",
@@ -25,4 +30,6 @@ __all__ = [
     "answer",
     "rerank",
     "rerank_scores",
+    "verify_candidates",
+    "within_distance_gate",
 ]

@@ -17,12 +17,13 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from minklocpp.verification.coarse import BevYawSearch
-from minklocpp.verification.fine import SmallGicp
+from minklocpp.verification.coarse import BevCloud, BevYawSearch
+from minklocpp.verification.fine import GicpCloud, SmallGicp
 from minklocpp.verification.se3 import compose, invert, is_rigid, rotation_angle_deg
 
 NO_METRIC = "no metric data"
@@ -30,6 +31,8 @@ TOO_FEW = "too few points"
 DIVERGED = "registration diverged"
 POOR_FIT = "poor fit"
 AMBIGUOUS = "ambiguous yaw"
+BEYOND = "beyond the distance gate"
+OUTRANKED = "cannot outrank a verified candidate"
 
 
 @dataclass(frozen=True)
@@ -94,13 +97,33 @@ class Verifier:
     max_rival: float = 0.95
 
     def prepare(self, points: np.ndarray) -> "PreparedCloud":
-        """A metric (N, 3) cloud made ready once for many registrations (finite points, the fine step's
-        downsampled cloud and tree); ValueError for a cloud that is not (N, 3)."""
+        """A metric (N, 3) cloud made ready for many registrations (its finite points; each step's data of it is
+        computed on first use and kept); ValueError for a cloud that is not (N, 3)."""
         p = np.asarray(points, dtype=np.float64)
         if p.ndim != 2 or p.shape[1] < 3:
             raise ValueError(f"verify: expected an (N, 3) cloud, got shape {p.shape}")
         p = np.ascontiguousarray(p[np.isfinite(p[:, :3]).all(axis=1), :3])
-        return PreparedCloud(p, self.fine.prepare(p) if len(p) >= self.min_points else None)
+        if len(p) < self.min_points:
+            return PreparedCloud(p, None, None)
+        return PreparedCloud(p, self.fine.prepare(p), self.coarse.prepare(p))
+
+    def prepare_query(self, points: np.ndarray) -> "PreparedCloud":
+        """:meth:`prepare` with the data of a source computed now (the query's downsampled cloud and covariances,
+        its rotated BEV spectra of the first level), once for all its candidates."""
+        out = self.prepare(points)
+        if out.fine is not None:
+            self.fine.prepare_source(out.fine)
+            self.coarse.prepare_source(out.bev)
+        return out
+
+    def prepare_candidate(self, points: np.ndarray) -> "PreparedCloud":
+        """:meth:`prepare` with the data of a target computed now (the downsampled cloud, covariances and KD-tree,
+        the BEV spectra): what a database entry needs, once for all the queries that retrieve it."""
+        out = self.prepare(points)
+        if out.fine is not None:
+            self.fine.target_of(out.fine)
+            self.coarse.prepare_target(out.bev)
+        return out
 
     def verify(
         self, query: "np.ndarray | PreparedCloud | None", candidate: "np.ndarray | PreparedCloud | None"
@@ -114,7 +137,9 @@ class Verifier:
         c = candidate if isinstance(candidate, PreparedCloud) else self.prepare(candidate)
         if q.fine is None or c.fine is None:
             return Verification.unverified(TOO_FEW)
-        guess = self.coarse.align(q.points, c.points)
+        guess = self.coarse.align(q.bev, c.bev)
+        if guess.rival > self.max_rival:  # another yaw fits about as well: no fine step can settle which
+            return Verification(None, False, AMBIGUOUS, 0.0, 0.0, float("inf"), guess.score, time.process_time() - t0)
         fine = self.fine.align(q.fine, c.fine, guess.T_target_source)
         seconds = time.process_time() - t0
         T = fine.T_target_source
@@ -126,8 +151,6 @@ class Verifier:
             or rotation_angle_deg(step[:3, :3]) > self.max_correction_deg
         ):
             return Verification(None, False, DIVERGED, 0.0, fine.inlier_ratio, fine.rmse_m, guess.score, seconds)
-        if guess.rival > self.max_rival:
-            return Verification(None, False, AMBIGUOUS, 0.0, fine.inlier_ratio, fine.rmse_m, guess.score, seconds)
         ok = fine.inlier_ratio >= self.min_inlier_ratio and fine.rmse_m <= self.max_rmse_m
         return Verification(
             T,
@@ -143,11 +166,50 @@ class Verifier:
 
 @dataclass(frozen=True)
 class PreparedCloud:
-    """A metric cloud ready for registration: ``points`` (N, 3) finite metres and ``fine``, the fine step's
-    preprocessed cloud (None when it has fewer than the verifier's ``min_points``)."""
+    """A metric cloud ready for registration: ``points`` (N, 3) finite metres, ``fine`` and ``bev``, the two steps'
+    data of it (None when it has fewer than the verifier's ``min_points``). Each step computes what it needs of a
+    cloud on first use and keeps it there (a database entry's target data once for all its queries, a query's
+    source data once for all its candidates), so keep one per cloud across registrations."""
 
     points: np.ndarray
-    fine: tuple | None
+    fine: GicpCloud | None
+    bev: BevCloud | None
+
+
+def within_distance_gate(distances: np.ndarray, max_distance_ratio: float) -> np.ndarray:
+    """(k,) bool: the candidates (retrieval order) whose descriptor distance is at most ``max_distance_ratio`` times
+    the top-1's. The others never give a pose (:func:`answer`), so they need not be registered (:data:`BEYOND`)."""
+    d = np.asarray(distances, dtype=np.float64)
+    return d <= float(max_distance_ratio) * max(float(d[0]), 1e-12) if len(d) else np.zeros(0, dtype=bool)
+
+
+def verify_candidates(
+    verify: Callable[[int], Verification],
+    distances: np.ndarray,
+    distance_weight: float = 1.0,
+    max_distance_ratio: float = 1.3,
+) -> list[Verification]:
+    """Verify candidates in retrieval order (``verify(i)`` registers the i-th), skipping those that cannot change
+    what :func:`answer` gives: beyond the distance gate (:data:`BEYOND`), or whose best possible score (confidence 1)
+    does not beat that of a candidate verified before them (:data:`OUTRANKED`; a tie keeps the earlier one). The
+    re-ranked first candidate and the pose are the same as with every candidate registered; only the order of the
+    rest may differ. A verified candidate must have a pose (as every caller's candidates without metric data are
+    :data:`NO_METRIC`)."""
+    d = np.asarray(distances, dtype=np.float64)
+    near = within_distance_gate(d, max_distance_ratio)
+    penalty = rerank_scores(d, np.zeros(len(d)), distance_weight)  # a candidate's score is its confidence + this
+    best = -math.inf
+    out: list[Verification] = []
+    for i in range(len(d)):
+        if not near[i]:
+            out.append(Verification.unverified(BEYOND))
+        elif 1.0 + penalty[i] <= best:
+            out.append(Verification.unverified(OUTRANKED))
+        else:
+            out.append(verify(i))
+            if out[-1].verified:
+                best = max(best, out[-1].confidence + float(penalty[i]))
+    return out
 
 
 def rerank_scores(distances: np.ndarray, confidence: np.ndarray, distance_weight: float) -> np.ndarray:
@@ -200,12 +262,14 @@ def answer(
             unverified whatever its fit (geometry alone confirms look-alike streets far away).
     """
     d = np.asarray(distances, dtype=np.float64)
-    near = d <= float(max_distance_ratio) * max(float(d[0]), 1e-12) if len(d) else np.zeros(0, bool)
+    near = within_distance_gate(d, max_distance_ratio)
     conf = np.array([v.confidence for v in verifications], dtype=np.float64) * near
     order = rerank(d, conf, distance_weight)
     usable = [int(i) for i in order if verifications[i].verified and near[i] and candidate_poses[i] is not None]
     if not usable:
-        reasons = sorted({x.reason for x in verifications if x.reason}) or ["no candidates"]
+        reasons = sorted({x.reason for x in verifications if x.reason})
+        # the candidates left unregistered (verify_candidates) say nothing of why the registered ones failed
+        reasons = [r for r in reasons if r not in (BEYOND, OUTRANKED)] or reasons or ["no candidates"]
         return PoseAnswer(None, False, 0.0, "; ".join(reasons), int(order[0]) if len(order) else 0, order)
     best = usable[0]
     v = verifications[best]
