@@ -20,6 +20,8 @@ success_deg: 5.0
 max_pairs: 300
 # descriptors verified (null: every one the model gives)
 heads: null
+# with eval.loop_closure.enabled=true: the earlier frames verified per query (results.json: loop_closure ... verified)
+loop_closure_k: 5
 verifier:
   _target_: minklocpp.verification.Verifier
   coarse:

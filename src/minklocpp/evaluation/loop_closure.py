@@ -20,11 +20,13 @@ not counted.
 from __future__ import annotations
 
 import os
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
+
+from minklocpp.verification import Verification, answer, verify_candidates
 
 
 @dataclass
@@ -117,22 +119,156 @@ def loop_closure(
     d, t, p = d[order], t[order], p[order]
     best, dist = top1_earlier(d, t, exclusion_s)
     valid = best >= 0
+    revisit = _revisits(t, p, valid, revisit_radius, exclusion_s)
+    return _score(p, valid, revisit, best, dist, revisit_radius, fr, exclusion_s)
+
+
+def topk_earlier(
+    descriptors: np.ndarray, times: np.ndarray, exclusion_s: float, k: int, chunk: int = 512
+) -> tuple[np.ndarray, np.ndarray]:
+    """For frames sorted by time: the ``k`` nearest-descriptor frames among those at least ``exclusion_s`` earlier,
+    nearest first (ties: the earlier frame; the first column is :func:`top1_earlier`'s). Returns (index (N, k) int64,
+    -1 where there are fewer; squared distance (N, k) float64, inf there)."""
+    d = np.asarray(descriptors, dtype=np.float64)
+    t = np.asarray(times, dtype=np.float64)
+    n, k = d.shape[0], int(k)
     limit = np.searchsorted(t, t - float(exclusion_s), side="right")
-    revisit = np.zeros(t.shape[0], dtype=bool)
+    idx = np.full((n, k), -1, dtype=np.int64)
+    dist = np.full((n, k), np.inf)
+    for s in range(0, n, chunk):
+        rows = np.arange(s, min(n, s + chunk))
+        m = int(limit[rows].max()) if rows.size else 0
+        if m == 0:
+            continue
+        block = ((d[rows, None, :] - d[None, :m, :]) ** 2).sum(axis=2)
+        block[np.arange(m)[None, :] >= limit[rows][:, None]] = np.inf
+        j = np.argsort(block, axis=1, kind="stable")[:, :k]
+        val = np.take_along_axis(block, j, axis=1)
+        ok = np.isfinite(val)
+        idx[rows, : j.shape[1]] = np.where(ok, j, -1)
+        dist[rows, : j.shape[1]] = val
+    return idx, dist
+
+
+@dataclass
+class VerifiedLoopClosure:
+    """Loop closure with geometric verification of the top-k earlier candidates.
+
+    Attributes:
+        result: the :class:`LoopClosureResult` of the verified detector: a query's candidate is
+            :func:`~minklocpp.verification.answer`'s for its top-k (the first verified one of the re-ranked order,
+            else the re-ranked first), and it predicts a loop only when that candidate is verified, at the
+            threshold swept over its descriptor distance; Recall@1 is that candidate's.
+        k: candidates verified per query; verified: queries with a verified candidate; registrations: pairs
+            registered (the others could not change the answer); ms_per_query: CPU ms of the registrations.
+    """
+
+    result: LoopClosureResult
+    k: int
+    verified: int
+    registrations: int
+    ms_per_query: float
+
+    def to_dict(self) -> dict:
+        return {**self.result.to_dict(), "k": self.k, "verified": self.verified,
+                "registrations": self.registrations, "ms_per_query": self.ms_per_query}
+
+
+def verified_loop_closure(
+    descriptors: np.ndarray,
+    times: np.ndarray,
+    positions: np.ndarray,
+    verify: Callable[[int, int], Verification],
+    k: int = 5,
+    revisit_radius: float = 3.0,
+    exclusion_s: float = 30.0,
+    false_radius: float | None = None,
+    distance_weight: float = 1.0,
+    max_distance_ratio: float = 1.3,
+) -> VerifiedLoopClosure:
+    """:func:`loop_closure` with each query's top-k earlier frames verified and re-ranked
+    (:class:`VerifiedLoopClosure`).
+
+    Args:
+        descriptors, times, positions: as :func:`loop_closure` (frames in the caller's order).
+        verify: ``verify(query frame, candidate frame)`` (indices in the caller's order) -> its
+            :class:`~minklocpp.verification.Verification`.
+        k: candidates per query; distance_weight, max_distance_ratio: of :func:`~minklocpp.verification.answer`.
+    """
+    d = np.asarray(descriptors, dtype=np.float64)
+    t = np.asarray(times, dtype=np.float64).reshape(-1)
+    p = np.asarray(positions, dtype=np.float64).reshape(-1, 2)
+    if not (d.ndim == 2 and d.shape[0] == t.shape[0] == p.shape[0]):
+        raise ValueError(f"descriptors {d.shape}, times {t.shape} and positions {p.shape} must have one row per frame")
+    if int(k) < 1:
+        raise ValueError(f"eval.verify.loop_closure_k must be >= 1, got {k}")
+    fr = float(revisit_radius if false_radius is None else false_radius)
+    if not float(revisit_radius) > 0 or float(exclusion_s) < 0 or fr < float(revisit_radius):
+        raise ValueError(f"need revisit_radius > 0, exclusion_s >= 0 and false_radius >= revisit_radius, got "
+                         f"{revisit_radius}, {exclusion_s}, {false_radius}")
+    order = np.argsort(t, kind="stable")
+    d, t, p = d[order], t[order], p[order]
+    idx, sq = topk_earlier(d, t, exclusion_s, k)
+    valid = idx[:, 0] >= 0
+    revisit = _revisits(t, p, valid, revisit_radius, exclusion_s)
+    best = np.full(len(t), -1, dtype=np.int64)
+    dist = np.full(len(t), np.inf)
+    predicts = np.zeros(len(t), dtype=bool)
+    registered, seconds = 0, 0.0
+    for i in np.flatnonzero(valid):
+        cands = idx[i][idx[i] >= 0]
+        dd = np.sqrt(sq[i, : len(cands)])
+        calls: list[int] = []
+
+        def one(j: int, i: int = i, cands: np.ndarray = cands, calls: list[int] = calls) -> Verification:
+            calls.append(j)
+            return verify(int(order[i]), int(order[cands[j]]))
+
+        vers = verify_candidates(one, dd, distance_weight, max_distance_ratio)
+        registered += len(calls)
+        seconds += sum(vers[j].seconds for j in calls)
+        ans = answer([np.eye(4)] * len(cands), vers, dd, distance_weight, max_distance_ratio)
+        best[i], dist[i], predicts[i] = cands[ans.candidate], sq[i, ans.candidate], ans.verified
+    result = _score(p, valid, revisit, best, dist, revisit_radius, fr, exclusion_s, predicts)
+    n_q = max(int(valid.sum()), 1)
+    return VerifiedLoopClosure(result, int(k), int(predicts.sum()), registered, 1000.0 * seconds / n_q)
+
+
+def _revisits(t: np.ndarray, p: np.ndarray, valid: np.ndarray, revisit_radius: float, exclusion_s: float) -> np.ndarray:
+    """(N,) bool for time-sorted frames: some frame at least ``exclusion_s`` earlier lies within ``revisit_radius``."""
     from scipy.spatial import cKDTree
 
+    limit = np.searchsorted(t, t - float(exclusion_s), side="right")
+    revisit = np.zeros(t.shape[0], dtype=bool)
     if valid.any():
         tree = cKDTree(p)
         for i, hits in zip(np.flatnonzero(valid), tree.query_ball_point(p[valid], r=float(revisit_radius))):
             revisit[i] = any(j < limit[i] for j in hits)
+    return revisit
+
+
+def _score(
+    p: np.ndarray,
+    valid: np.ndarray,
+    revisit: np.ndarray,
+    best: np.ndarray,
+    dist: np.ndarray,
+    revisit_radius: float,
+    false_radius: float,
+    exclusion_s: float,
+    predicts: np.ndarray | None = None,
+) -> LoopClosureResult:
+    """The result of time-sorted queries with candidate ``best`` (-1: none) at squared descriptor distance ``dist``;
+    ``predicts``: (N,) bool, the queries that may predict a loop at all (None: every valid one)."""
     cand_dist = np.where(valid, np.linalg.norm(p - p[np.maximum(best, 0)], axis=1), np.inf)
     correct = valid & (cand_dist <= float(revisit_radius))
-    wrong = valid & (cand_dist > fr)
+    wrong = valid & (cand_dist > false_radius)
     q = np.flatnonzero(valid)
     n_rev = int(revisit[q].sum())
     r1 = 100.0 * float(correct[q][revisit[q]].mean()) if n_rev else None
-    # sweep the threshold over the sorted top-1 distances: predicted = dist <= tau
-    o = q[np.argsort(dist[q], kind="stable")]
+    # sweep the threshold over the sorted distances of the queries that may predict: predicted = dist <= tau
+    cand = q if predicts is None else q[predicts[q]]
+    o = cand[np.argsort(dist[cand], kind="stable")]
     dq = np.sqrt(dist[o])
     tp = np.cumsum(correct[o])
     fp = np.cumsum(wrong[o])
@@ -157,12 +293,9 @@ def loop_closure(
         precision=prec.tolist(),
         recall=rec.tolist(),
         revisit_radius=float(revisit_radius),
-        false_radius=fr,
+        false_radius=float(false_radius),
         exclusion_s=float(exclusion_s),
     )
-
-
-# --------------------------------------------------------------------------- times of evaluation elements
 
 
 @dataclass
@@ -215,12 +348,18 @@ def evaluate_loop_closure(
     revisit_radius: float = 3.0,
     exclusion_s: float = 30.0,
     false_radius: float | None = None,
+    verify: Callable[[int, int], Verification] | None = None,
+    verify_k: int = 5,
+    distance_weight: float = 1.0,
+    max_distance_ratio: float = 1.3,
 ) -> dict:
-    """Per trajectory (run folder) of an evaluation set and per descriptor: :func:`loop_closure`.
-    An element listed twice (database and query of one set) counts once.
+    """Per trajectory (run folder) of an evaluation set and per descriptor: :func:`loop_closure`, and with
+    ``verify`` (``verify(element, element)``, the set's element indices) also :func:`verified_loop_closure` of the
+    top ``verify_k`` under the key ``verified``. An element listed twice (database and query of one set) counts
+    once.
 
     Returns:
-        ``{run: {descriptor: LoopClosureResult dict}}``.
+        ``{run: {descriptor: LoopClosureResult dict (+ "verified": VerifiedLoopClosure dict)}}``.
     """
     out: dict = {}
     rel = list(rel_paths)
@@ -229,9 +368,15 @@ def evaluate_loop_closure(
     keep[first] = True
     for run, idx in trajectories(rel).items():
         idx = idx[keep[idx]]
-        out[run] = {
-            name: loop_closure(d[idx], times[idx], positions[idx], revisit_radius, exclusion_s, false_radius).to_dict()
-            for name, d in descriptors.items()
-            if d is not None
-        }
+        out[run] = {}
+        for name, d in descriptors.items():
+            if d is None:
+                continue
+            r = loop_closure(d[idx], times[idx], positions[idx], revisit_radius, exclusion_s, false_radius).to_dict()
+            if verify is not None:
+                r["verified"] = verified_loop_closure(
+                    d[idx], times[idx], positions[idx], lambda a, b, idx=idx: verify(int(idx[a]), int(idx[b])),
+                    verify_k, revisit_radius, exclusion_s, false_radius, distance_weight, max_distance_ratio,
+                ).to_dict()
+            out[run][name] = r
     return out

@@ -45,6 +45,8 @@ class VerificationProtocol:
         success_m, success_deg: a pose is right within these bounds of the query's true pose.
         max_pairs: evenly spaced (query, database run) pairs kept (None: all).
         heads: descriptors scored (None: every one given).
+        loop_closure_k: earlier frames verified per query in the loop-closure evaluation (``eval.loop_closure``,
+            :func:`~minklocpp.evaluation.loop_closure.verified_loop_closure`).
     """
 
     metric: object
@@ -56,6 +58,7 @@ class VerificationProtocol:
     success_deg: float = 5.0
     max_pairs: int | None = 300
     heads: Sequence[str] | None = None
+    loop_closure_k: int = 5
 
     def __post_init__(self) -> None:
         self.ks = sorted({int(k) for k in self.ks})
@@ -65,6 +68,29 @@ class VerificationProtocol:
             raise ValueError(f"eval.verify.max_pairs must be >= 1 or null, got {self.max_pairs}")
         if not (self.success_m > 0 and self.success_deg > 0):
             raise ValueError("eval.verify.success_m and success_deg must be > 0")
+        if int(self.loop_closure_k) < 1:
+            raise ValueError(f"eval.verify.loop_closure_k must be >= 1, got {self.loop_closure_k}")
+
+    def pair_verifier(
+        self, layout: EvalLayout, cloud_of: Callable[[int], np.ndarray]
+    ) -> Callable[[int, int], Verification]:
+        """``verify(query element, candidate element)`` over ``layout`` (``cloud_of(element)``: its normalised
+        (P, 3) cloud): each element's cloud is prepared once, whatever role it plays, and each pair registered once."""
+        metric = self.metric.metric(layout)
+        prepared: dict[int, PreparedCloud | None] = {}
+        done: dict[tuple[int, int], Verification] = {}
+
+        def prep(e: int) -> PreparedCloud | None:
+            if e not in prepared:
+                prepared[e] = None if metric[e] is None else self.verifier.prepare(metric[e].to_metric(cloud_of(e)))
+            return prepared[e]
+
+        def verify(query: int, candidate: int) -> Verification:
+            if (query, candidate) not in done:
+                done[(query, candidate)] = self.verifier.verify(prep(query), prep(candidate))
+            return done[(query, candidate)]
+
+        return verify
 
     def pairs(self, layout: EvalLayout) -> list[tuple[int, int, np.ndarray]]:
         """(database run, query row in its truth, element id) triples, thinned to ``max_pairs``."""

@@ -22,6 +22,7 @@ from minklocpp.evaluation.directions import DirectionSplit, directions_text
 from minklocpp.evaluation.loop_closure import StemTimes, evaluate_loop_closure
 from minklocpp.tasks.conditions import run_conditions
 from minklocpp.tasks.instantiate import build_option
+from minklocpp.tasks.verify import loop_closure_verifier
 
 
 def _names(cfg: DictConfig) -> list[str]:
@@ -79,16 +80,18 @@ def run_sets(cfg: DictConfig, module: Any, datamodule: Any, trainer: Any) -> dic
     return out
 
 
-def run_loop_closure(cfg: DictConfig, module: Any) -> dict | None:
-    """``eval.loop_closure`` on the descriptors of the evaluated set, per trajectory and descriptor."""
+def run_loop_closure(cfg: DictConfig, module: Any, cloud_root: str | None = None) -> dict | None:
+    """``eval.loop_closure`` on the descriptors of the evaluated set, per trajectory and descriptor; with
+    ``eval.verify`` set and the set's clouds under ``cloud_root``, also verified (the key ``verified``)."""
     lc = cfg.get("eval", {}).get("loop_closure")
     if not lc or not lc.get("enabled"):
         return None
     layout = module.last_layout
     times_of = hydra.utils.instantiate(lc.times) if lc.get("times") is not None else StemTimes()
     times = np.asarray(times_of(layout.rel_path), dtype=np.float64)
+    false_radius = None if lc.get("false_radius") is None else float(lc.false_radius)
     res = evaluate_loop_closure(module.last_descriptors, layout.rel_path, layout.position, times, float(lc.revisit_radius),
-                                float(lc.exclusion_s), None if lc.get("false_radius") is None else float(lc.false_radius))
+                                float(lc.exclusion_s), false_radius, **loop_closure_verifier(cfg, layout, cloud_root))
     return {"revisit_radius": float(lc.revisit_radius), "exclusion_s": float(lc.exclusion_s), "trajectories": res}
 
 
@@ -102,18 +105,27 @@ def sets_table(sets: dict[str, dict]) -> str:
 
 def loop_closure_table(doc: dict) -> str:
     lines = [f"loop closure (revisit <= {doc['revisit_radius']} m, frames >= {doc['exclusion_s']} s apart)",
-             f"{'trajectory':<14}{'descriptor':<12}{'F1max':>7}{'R@1':>8}{'revisits':>10}{'queries':>9}"]
+             f"{'trajectory':<14}{'descriptor':<12}{'F1max':>7}{'R@1':>8}{'revisits':>10}{'queries':>9}"
+             f"{'verified F1max':>16}{'R@1':>8}{'k':>4}{'ms/query':>10}"]
     for run, per in doc["trajectories"].items():
         for name, r in per.items():
             r1 = f"{r['recall_at_1']:.2f}" if r["recall_at_1"] is not None else "—"
-            lines.append(f"{run:<14}{name:<12}{r['f1_max']:>7.3f}{r1:>8}{r['num_revisits']:>10}{r['num_queries']:>9}")
+            v = r.get("verified")
+            ver = ""
+            if v is not None:  # eval.verify: the same detector with its top-k verified
+                vr1 = f"{v['recall_at_1']:.2f}" if v["recall_at_1"] is not None else "—"
+                ver = f"{v['f1_max']:>16.3f}{vr1:>8}{v['k']:>4}{v['ms_per_query']:>10.0f}"
+            lines.append(
+                f"{run:<14}{name:<12}{r['f1_max']:>7.3f}{r1:>8}{r['num_revisits']:>10}{r['num_queries']:>9}{ver}"
+            )
     return "\n".join(lines)
 
 
 def run_protocols(cfg: DictConfig, module: Any, datamodule: Any, trainer: Any) -> dict:
     """The protocols as configured; returns the keys to add to results.json and prints their tables."""
     extra: dict = {}
-    lc = run_loop_closure(cfg, module)  # on eval_set's descriptors, before other sets replace them
+    # on eval_set's descriptors, before other sets replace them
+    lc = run_loop_closure(cfg, module, getattr(getattr(datamodule, "files", None), "cloud_root", None))
     conditions = run_conditions(cfg, module.last_layout, module.last_descriptors, checkpoint=module.checkpoint_path)
     if conditions is not None:  # eval.protocol (minklocpp.tasks.conditions)
         extra["conditions"] = conditions
