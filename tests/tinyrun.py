@@ -136,10 +136,12 @@ def _entry(script: str) -> ModuleType:
 
 def run_hydra_main(script: str, overrides: list[str]) -> subprocess.CompletedProcess:
     """Run the Hydra entry script ``src/<script>`` in this process (its ``@hydra.main`` with ``overrides`` as the
-    command line), for tests of refusals at start: the exit code and what it printed (Hydra's console log and
-    the last line of ``clear_errors``) as a ``CompletedProcess``, as ``run_script`` gives them, ~10 s sooner.
-    The process state a task sets (logging, torch's thread count, environment, working directory, Hydra's
-    global state) is put back afterwards. A test of a real run keeps ``run_script``."""
+    command line): the exit code and what it printed (Hydra's console log and the last line of ``clear_errors``)
+    as a ``CompletedProcess``, as ``run_script`` gives them, ~8 CPU s sooner (no Python start, no imports).
+    The process state a task sets (logging, torch's thread count and deterministic mode, environment, working
+    directory, Hydra's global state) is put back afterwards. For refusals, and for runs whose command line has
+    its own ``run_script`` test; a run that is killed, or whose callback patches torch or the process, keeps
+    ``run_script``."""
     import logging
 
     import torch
@@ -152,6 +154,8 @@ def run_hydra_main(script: str, overrides: list[str]) -> subprocess.CompletedPro
                      for name, lg in logging.Logger.manager.loggerDict.items() if isinstance(lg, logging.Logger)}
     saved_root = (root.level, list(root.handlers))
     saved_env, saved_argv, threads, here = dict(os.environ), list(sys.argv), torch.get_num_threads(), Path.cwd()
+    deterministic = (torch.are_deterministic_algorithms_enabled(), torch.is_deterministic_algorithms_warn_only_enabled())
+    cudnn = (torch.backends.cudnn.deterministic, torch.backends.cudnn.benchmark)
     saved_hydra_config = HydraConfig.instance().cfg
     out, err = io.StringIO(), io.StringIO()
     os.chdir(REPO)
@@ -167,6 +171,8 @@ def run_hydra_main(script: str, overrides: list[str]) -> subprocess.CompletedPro
         sys.argv = saved_argv
         os.chdir(here)
         torch.set_num_threads(threads)
+        torch.use_deterministic_algorithms(deterministic[0], warn_only=deterministic[1])  # trainer.deterministic=true sets it
+        torch.backends.cudnn.deterministic, torch.backends.cudnn.benchmark = cudnn
         os.environ.clear()
         os.environ.update(saved_env)
         GlobalHydra.instance().clear()

@@ -102,10 +102,10 @@ def test_eval_of_a_run_dir_uses_its_selected_checkpoint_and_input_pipeline(train
     assert ev["input_pipeline"]["quantization_step"] == 0.05  # what was fed, beside Hydra's saved command line
     for name in ("fused", "cloud", "image"):
         assert ev[name]["recall_at_n"] == pytest.approx(res[name]["recall_at_n"])
-    # an explicit override wins over the checkpoint's pipeline
+    # an explicit override wins over the checkpoint's pipeline (in-process: the command line ran above)
     coarse = tmp / "eval_coarse"
-    proc = run_script("eval.py", [o for o in dataset_only if not o.startswith("hydra.run.dir")]
-                      + [f"ckpt_path={run}", "data.loader.quantization_step=0.2", f"hydra.run.dir={coarse}"])
+    proc = run_hydra_main("eval.py", [o for o in dataset_only if not o.startswith("hydra.run.dir")]
+                          + [f"ckpt_path={run}", "data.loader.quantization_step=0.2", f"hydra.run.dir={coarse}"])
     _ok(proc)
     same, other = np.load(out / "descriptors.npz"), np.load(coarse / "descriptors.npz")
     np.testing.assert_array_equal(same["image"], other["image"])
@@ -176,9 +176,9 @@ def test_ddp_two_processes_and_gathered_metrics(tiny_pnv, tmp_path):
     _ok(proc)
     res = _results(run)
     assert res["fused"]["num_pairs"] > 0
-    # the 2-process test metric equals a single-process evaluation of the same checkpoint
+    # the 2-process test metric equals a single-process evaluation of the same checkpoint (in this process)
     out = tmp_path / "eval"
-    ev = run_script("eval.py", tiny_overrides(tiny_pnv, tmp_path, out) + [f"ckpt_path={run / res['checkpoint']}"])
+    ev = run_hydra_main("eval.py", tiny_overrides(tiny_pnv, tmp_path, out) + [f"ckpt_path={run / res['checkpoint']}"])
     _ok(ev)
     single = _results(out)
     for name in ("fused", "cloud", "image"):
@@ -196,7 +196,8 @@ def test_kill_and_resume_matches_an_uninterrupted_run(tiny_pnv, tmp_path):
     assert killed.returncode == -9, killed.stderr[-2000:]
     assert torch.load(part / "checkpoints" / "last.ckpt", weights_only=True)["epoch"] == 1
     assert not (part / "results.json").exists()
-    resumed = run_script("train.py", common + [f"hydra.run.dir={tmp_path / 'resume_launch'}", f"ckpt_path={part}"])
+    # the resume in this process (its command line: tests/reliability/test_run_resume.py)
+    resumed = run_hydra_main("train.py", common + [f"hydra.run.dir={tmp_path / 'resume_launch'}", f"ckpt_path={part}"])
     _ok(resumed)
     a, b = _results(full), _results(part)
     for name in ("fused", "cloud", "image"):
