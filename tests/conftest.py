@@ -8,6 +8,12 @@ import json
 import os
 from pathlib import Path
 
+# Before torch loads OpenMP: idle OpenMP threads sleep instead of spinning. The tests that pin 2 threads
+# share 2 cores with the other pytest-xdist worker, where spinning threads wait on descheduled ones:
+# test_overfit_one_batch[2] took 207 s beside two busy processes, 26 s with this (its loss trajectory depends
+# on the thread count, not on how idle threads wait).
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
 import pytest
 
 from tinydata import REPO, TEST_REGIONS, VAL_REGIONS, write_tiny_pnv
