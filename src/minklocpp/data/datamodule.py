@@ -51,6 +51,10 @@ class PlaceRecognitionDataModule(L.LightningDataModule):
         skip_bad: skip (and count) elements that fail to load instead of stopping.
         prepare_if_missing: build missing prepared files in :meth:`prepare_data`; otherwise fail.
         test_set: the evaluation set the test loop uses (``test``, or ``val``).
+        num_workers: DataLoader worker processes of every loader (0: loading runs between the steps); ``auto``:
+            none, except that the training loader gets one from the second epoch on while a core is spare
+            (:class:`minklocpp.training.loader_workers.SpareCoreWorker` sets :attr:`train_num_workers`
+            between epochs). Workers change no batch: every random draw is seeded per element and per batch.
         cache_mb: memory budget of the :class:`ElementCache` the training and validation loaders share across
             epochs (each submap file read and each image decoded and resized once; the random point subset,
             augmentation and normalisation stay per epoch, so batches are the same as without it); 0: off.
@@ -69,7 +73,7 @@ class PlaceRecognitionDataModule(L.LightningDataModule):
         positives_per_place: int = 2,
         val_batch_size: int = 160,
         eval_batch_size: int = 32,
-        num_workers: int = 0,
+        num_workers: int | str = 0,
         seed: int = 0,
         cloud_augment: ComposeCloud | None = None,
         batch_augment: ComposeCloud | None = None,
@@ -93,7 +97,12 @@ class PlaceRecognitionDataModule(L.LightningDataModule):
         self.quantization_step = number("quantization_step", quantization_step, minimum=0, strict_min=True)
         self.num_points = number("num_points", num_points, integer=True, minimum=1, nullable=True)
         self.max_points = number("max_points", max_points, integer=True, minimum=1, nullable=True)
-        self.num_workers = number("num_workers", num_workers, integer=True, minimum=0)
+        self.auto_workers = isinstance(num_workers, str) and num_workers.lower() == "auto"
+        if isinstance(num_workers, str) and not self.auto_workers:
+            raise ValueError(f"num_workers must be an integer >= 0 or auto, got {num_workers!r}")
+        self.num_workers = 0 if self.auto_workers else number("num_workers", num_workers, integer=True, minimum=0)
+        # workers of the training loader built next (None: num_workers); SpareCoreWorker sets it between epochs
+        self.train_num_workers: int | None = None
         self.seed = number("seed", seed, integer=True)
         self.train_image_choices = number("train_image_choices", train_image_choices, integer=True, minimum=1)
         self.train_image_window_s = number("train_image_window_s", train_image_window_s, minimum=0, nullable=True)
@@ -172,8 +181,9 @@ class PlaceRecognitionDataModule(L.LightningDataModule):
             cache=self.element_cache if cached else None,
         )
 
-    def _loader(self, dataset: PlaceDataset, collate: Collate, **kw) -> DataLoader:
-        return DataLoader(dataset, collate_fn=collate, num_workers=self.num_workers, pin_memory=self.pin_memory, **kw)
+    def _loader(self, dataset: PlaceDataset, collate: Collate, workers: int | None = None, **kw) -> DataLoader:
+        workers = self.num_workers if workers is None else workers
+        return DataLoader(dataset, collate_fn=collate, num_workers=workers, pin_memory=self.pin_memory, **kw)
 
     @staticmethod
     def _elements(tuples: dict[int, TrainingTuple]) -> list[Element]:
@@ -192,7 +202,7 @@ class PlaceRecognitionDataModule(L.LightningDataModule):
         self.train_sampler.set_epoch(epoch)
         collate = Collate(self.quantization_step, self.train_tuples, self.batch_augment, self.seed, self.quantizer)
         collate.epoch = epoch
-        return self._loader(ds, collate, batch_sampler=self.train_sampler)
+        return self._loader(ds, collate, self.train_num_workers, batch_sampler=self.train_sampler)
 
     def val_tuple_dataloader(self) -> DataLoader:
         """Validation tuples in fixed pair batches (the loss and active-triplet statistics)."""

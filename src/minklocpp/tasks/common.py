@@ -19,6 +19,7 @@ from minklocpp.run_dir import RunDir
 from minklocpp.tasks.instantiate import build
 from minklocpp.tasks.overrides import command_line_keys
 from minklocpp.training.checkpoint_guard import name_checkpoints
+from minklocpp.training.loader_workers import SpareCoreWorker
 from minklocpp.training.threads import AdaptiveThreads, apply_threads
 
 log = logging.getLogger(__name__)
@@ -155,6 +156,8 @@ def build_callbacks(cfg: DictConfig) -> list[L.Callback]:
     callbacks = [build(cfg, f"callbacks.{name}") for name, c in (cfg.get("callbacks") or {}).items() if c is not None]
     if str(cfg.get("threads")).lower() == "auto":  # follow the free cores during training too
         callbacks.append(AdaptiveThreads())
+    if str(OmegaConf.select(cfg, "data.loader.num_workers")).lower() == "auto":  # a worker while a core is spare
+        callbacks.append(SpareCoreWorker())
     name_checkpoints(callbacks)
     return callbacks
 
