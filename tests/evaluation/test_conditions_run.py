@@ -10,10 +10,8 @@ from pathlib import Path
 
 import pytest
 
+from data_layout import oxford_pickles_overrides, plant_authors_layout  # the authors' pickles, by hand
 from tinyrun import run_hydra_main, run_script, tiny_overrides
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "reliability"))
-from data_layout import oxford_pickles_overrides, plant_authors_layout  # noqa: E402  (the authors' pickles, by hand)
 
 pytestmark = pytest.mark.slow
 

@@ -1,4 +1,4 @@
-"""The authors' Oxford layout, planted by hand for the data-side reliability tests: the tiny
+"""The authors' Oxford layout, planted by hand for the data-side tests: the tiny
 PointNetVLAD dataset (tests/tinydata.py) plus the pickles the authors publish in ``benchmark_datasets/``
 and ``images/lidar2image_ndx.pickle``, and byte-level snapshots to prove sources are never touched."""
 
