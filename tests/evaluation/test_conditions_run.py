@@ -5,13 +5,12 @@ authors' pickles included; the Tab. VII table drawn from those run directories, 
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
 
 import pytest
 
 from data_layout import oxford_pickles_overrides, plant_authors_layout  # the authors' pickles, by hand
-from tinyrun import run_hydra_main, run_script, tiny_overrides
+from tinyrun import run_hydra_main, run_main, run_script, tiny_overrides
 
 pytestmark = pytest.mark.slow
 
@@ -138,22 +137,8 @@ def test_the_table_is_drawn_from_the_run_directories(conditions_runs):
     assert any(line.startswith("| training-free bev_grid | 3D | — | LPD-Net |") for line in lines)
     assert "| paper: LPD-Net | 3D | — | — | — | 77.3 |" in table
     assert "| oracle (nearest in position) | — | — | — | 100.0 | 100.0 |" in table
-    # report.py draws it beside the other tables
-    proc = run_script_report([ev, base], conditions_runs["tmp"] / "report.md")
+    # report.py draws it beside the other tables (in-process: tests/reporting/test_gallery.py runs its command line)
+    proc = run_main("report.py", [str(ev), str(base), "--baselines", "--out", str(conditions_runs["tmp"] / "report.md")])
     assert proc.returncode == 0, proc.stderr[-2000:]
     text = (conditions_runs["tmp"] / "report.md").read_text()
     assert "Localisation per condition (paper Tab. VII)" in text and table in text
-
-
-def run_script_report(dirs: list[Path], out: Path):
-    import subprocess
-
-    from tinydata import REPO
-
-    return subprocess.run(
-        [sys.executable, str(REPO / "src" / "report.py"), *map(str, dirs), "--baselines", "--out", str(out)],
-        capture_output=True,
-        text=True,
-        timeout=600,
-        cwd=REPO,
-    )
