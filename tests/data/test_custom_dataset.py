@@ -56,7 +56,7 @@ def test_custom_kitti00_prepare_train_evaluate_localize(kitti_custom):
     ov = overrides(raw, prep, tmp)
     before = tree_digest(raw)
     # validate.py, prepare.py and index.py in-process: their command lines run in tests/data/test_validate.py,
-    # tests/reliability/test_data_prepare.py and tests/conftest.py; train.py and eval.py run here as commands
+    # tests/data/test_prepare.py and tests/conftest.py; train.py and eval.py run here as commands
     v = _ok(run_hydra_main("validate.py", ov))
     assert "0 errors" in v.stdout and "909 scans" in v.stdout
     assert not prep.exists()  # validate writes nothing
