@@ -129,6 +129,9 @@ class VerificationProtocol:
         kmax = self.ks[-1]
         out: dict = {
             "pairs": len(pairs),
+            # per pair (the order of the per-k hit strings): the query element and the database run
+            "query_elements": [int(e) for _, _, e in pairs],
+            "database_runs": [int(m) for m, _, _ in pairs],
             "ks": list(self.ks),
             "success_m": self.success_m,
             "success_deg": self.success_deg,
@@ -227,6 +230,9 @@ class _Rows:
                     "gained": int(np.sum(~np.asarray(r["before"]) & np.asarray(r["after"]))),
                     "lost": int(np.sum(np.asarray(r["before"]) & ~np.asarray(r["after"]))),
                 },
+                # top-1 hit per pair (query_elements' order), before / after: for paired statistics over places
+                "hits_before": "".join("1" if b else "0" for b in r["before"]),
+                "hits_after": "".join("1" if a else "0" for a in r["after"]),
             }
         return out
 
