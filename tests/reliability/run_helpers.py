@@ -29,10 +29,10 @@ def refused_here(script: str, overrides: list[str]) -> subprocess.CompletedProce
     return run_hydra_main(script, overrides)
 
 
-def resumed_here(script: str, overrides: list[str]) -> subprocess.CompletedProcess:
-    """A resume (or a sweep) that runs its epochs in this process (``tinyrun.run_hydra_main``, ~8 CPU s less
-    than ``run``), for tests of what it writes into the run directory; the resume's command line keeps one
-    ``run`` test (test_run_resume.py), and a run killed or given a callback that patches torch stays a ``run``."""
+def trained_here(script: str, overrides: list[str]) -> subprocess.CompletedProcess:
+    """A training, resume or evaluation that runs in this process (``tinyrun.run_hydra_main``, ~8 CPU s less
+    than ``run``), for tests of what it writes into the run directory; each command line keeps a ``run`` test
+    (the resume's: test_run_resume.py), and a run killed or given a callback that patches torch stays a ``run``."""
     return run_hydra_main(script, overrides)
 
 

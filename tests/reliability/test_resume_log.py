@@ -10,7 +10,7 @@ from __future__ import annotations
 from pathlib import Path
 
 
-from run_helpers import copy_run, ok, resumed_here, unfinished_run
+from run_helpers import copy_run, ok, trained_here, unfinished_run
 from tinyrun import tiny_overrides
 
 
@@ -24,7 +24,7 @@ def test_a_resume_launched_elsewhere_appends_the_resumed_epochs_to_the_runs_trai
     before = log.read_text()
     assert "epoch 0" in before and "epoch 1" not in before  # killed during epoch 1
     launch = tmp_path / "launch"
-    ok(resumed_here("train.py", tiny_overrides(tiny_pnv, work, launch) + [f"ckpt_path={run_dir}"]))
+    ok(trained_here("train.py", tiny_overrides(tiny_pnv, work, launch) + [f"ckpt_path={run_dir}"]))
     after = log.read_text()
     assert after.startswith(before)  # appended, not rewritten
     added = after[len(before):]

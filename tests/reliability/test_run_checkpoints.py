@@ -16,7 +16,7 @@ import torch
 from minklocpp.checkpoints import safe_load, score_from_name, selected_in_run
 from minklocpp.run_dir import RunDir
 from minklocpp.io import write_marker
-from run_helpers import copy_run, failed, finished_run, ok, refused_here, run
+from run_helpers import copy_run, failed, finished_run, ok, refused_here, run, trained_here
 from tinyrun import tiny_overrides
 
 
@@ -58,7 +58,8 @@ def test_checkpoint_names_keep_the_score_apart_and_paths_inside_are_relative(tin
 
 def test_a_run_without_validation_is_named_by_epoch_not_by_a_zero_score(tiny_pnv, tmp_path):
     run_dir = tmp_path / "run"
-    ok(run("train.py", tiny_overrides(tiny_pnv, tmp_path, run_dir) + ["trainer.max_epochs=1", "callbacks.checkpoint.monitor=null", "test=false"]))
+    ok(trained_here("train.py", tiny_overrides(tiny_pnv, tmp_path, run_dir) + ["trainer.max_epochs=1", "callbacks.checkpoint.monitor=null",
+                                                                             "test=false"]))
     names = sorted(p.name for p in (run_dir / "checkpoints").glob("*.ckpt"))
     assert names == ["epoch000.ckpt", "last.ckpt"]
     assert json.loads((run_dir / "finished.json").read_text())["stage"] == "fit"
@@ -74,7 +75,7 @@ def test_eval_of_a_run_dir_uses_the_selected_checkpoint_when_last_ckpt_is_trunca
         (run_dir / RunDir.SELECTION).unlink()
     assert selected_in_run(run_dir).name == best
     out_dir = tmp_path / "eval"
-    ok(run("eval.py", tiny_overrides(tiny_pnv, work, out_dir) + [f"ckpt_path={run_dir}"]))
+    ok(trained_here("eval.py", tiny_overrides(tiny_pnv, work, out_dir) + [f"ckpt_path={run_dir}"]))
     assert Path(json.loads((out_dir / "results.json").read_text())["checkpoint"]).name == best
     with pytest.raises(Exception, match="unreadable checkpoint"):
         safe_load(last)

@@ -10,7 +10,7 @@ import shutil
 
 import yaml
 
-from run_helpers import (common, copy_run, digest, effective, failed, finished_run, ok, refused_here, resumed_here, run, tree_digest,
+from run_helpers import (common, copy_run, digest, effective, failed, finished_run, ok, refused_here, trained_here, run, tree_digest,
                          unfinished_run)
 from tinyrun import tiny_overrides
 
@@ -41,7 +41,7 @@ def test_resume_without_overrides_runs_the_runs_own_config(tiny_pnv, work, tmp_p
 
 def test_allowed_overrides_are_applied_and_recorded(tiny_pnv, work, tmp_path):
     run_dir = copy_run(unfinished_run(tiny_pnv, work), tmp_path / "run")
-    ok(resumed_here("train.py", common(tiny_pnv, work) + [f"hydra.run.dir={tmp_path / 'launch'}", f"ckpt_path={run_dir}",
+    ok(trained_here("train.py", common(tiny_pnv, work) + [f"hydra.run.dir={tmp_path / 'launch'}", f"ckpt_path={run_dir}",
                                                            "resume_allow_overrides=true", "loss.margin=0.4"]))
     record = yaml.safe_load((run_dir / "resume_overrides.yaml").read_text())
     assert record[-1]["changes"] == {"loss.margin": {"old": 0.3, "new": 0.4}} and "loss.margin=0.4" in record[-1]["overrides"]
@@ -70,7 +70,7 @@ def test_last_resumes_the_newest_unfinished_run_and_never_a_finished_one(tiny_pn
     os.utime(unfinished / "checkpoints" / "last.ckpt", (1_000_000_000, 1_000_000_000))  # the finished run is newer
     results_before = digest(finished / "results.json")
     ov = [o for o in common(tiny_pnv, work) if not o.startswith("paths.log_dir")] + [f"paths.log_dir={logs}", f"hydra.run.dir={tmp_path / 'launch'}"]
-    ok(resumed_here("train.py", ov + ["ckpt_path=last"]))
+    ok(trained_here("train.py", ov + ["ckpt_path=last"]))
     assert (unfinished / "results.json").is_file() and digest(finished / "results.json") == results_before
     # now every run is finished: `last` finds nothing to resume and changes nothing
     before = tree_digest(logs)
@@ -100,7 +100,7 @@ def test_a_moved_run_dir_resumes_tests_and_names_its_checkpoint_relative(tiny_pn
     moved = tmp_path / "elsewhere" / "run"
     shutil.copytree(unfinished_run(tiny_pnv, work), tmp_path / "original")
     shutil.move(str(tmp_path / "original"), str(moved))
-    ok(resumed_here("train.py", tiny_overrides(tiny_pnv, work, tmp_path / "launch") + [f"ckpt_path={moved}"]))
+    ok(trained_here("train.py", tiny_overrides(tiny_pnv, work, tmp_path / "launch") + [f"ckpt_path={moved}"]))
     res = json.loads((moved / "results.json").read_text())
     assert not os.path.isabs(res["checkpoint"]) and (moved / res["checkpoint"]).is_file()
     assert res["checkpoint"].startswith("checkpoints/epoch") and "val_ar1_" in res["checkpoint"]
