@@ -24,7 +24,7 @@ from PIL import Image
 from minklocpp.reporting.gallery import GalleryGeometry
 from minklocpp.reporting.maps import PANEL_PX
 from minklocpp.training.views import hparam_metric_tags
-from tinyrun import run_script, tiny_overrides
+from tinyrun import run_hydra_main, run_script, tiny_overrides
 
 HPARAM_KEYS = {"preset", "experiment", "data", "modality", "cloud_backbone", "cloud_pooling", "image_pooling",
                "fusion", "modality_dropout", "loss", "alpha", "beta", "points", "max_points", "voxel", "image_size",
@@ -151,7 +151,8 @@ def tb_runs(tiny_pnv, tmp_path_factory):
     killed = run_script("train.py", sweep_args + common, timeout=900)
     assert killed.returncode == -9, killed.stderr[-3000:]
     assert (sweep / "0" / "results.json").is_file() and not (sweep / "1" / "results.json").exists()
-    _ok(run_script("train.py", common + [f"hydra.run.dir={tmp / 'resume_launch'}", f"ckpt_path={sweep / '1'}"]))
+    # the resume in this process (its command line: tests/reliability/test_run_resume.py)
+    _ok(run_hydra_main("train.py", common + [f"hydra.run.dir={tmp / 'resume_launch'}", f"ckpt_path={sweep / '1'}"]))
     return sweep
 
 
