@@ -46,6 +46,7 @@ from minklocpp.data.synthetic.conditions import CONDITIONS
 from minklocpp.data.synthetic.lidar import LidarConfig, ScanCache
 from minklocpp.data.synthetic.regions import in_boxes, to_local
 from minklocpp.data.synthetic.scene import RunScene, no_murals, place_murals
+from minklocpp.data.synthetic.submaps import count_distinct, density_line, density_summary, make_submap
 from minklocpp.data.synthetic.town import Town, TownConfig, route_polygon, sample_cars
 from minklocpp.data.synthetic.trajectory import Trajectory, TrajectoryConfig, centreline, make_trajectory
 
@@ -114,6 +115,10 @@ class SyntheticTownGenerator:
         write_poses: also write ``pointcloud_poses_20m.csv`` per traversal: the true pose of every evaluation
             submap (northing, easting and heading, without the GPS error of the locations CSV), the ground
             truth of the pose criterion (:class:`minklocpp.data.conditions.PoseFiles`).
+        distinct_points: refill a submap that the preprocessor's [-1, 1] box leaves short of ``num_points`` with the
+            other non-ground returns inside the box instead of duplicates (:mod:`~minklocpp.data.synthetic.submaps`;
+            the dense variants, ``data=synthetic_dense``); False (the standard town): the preprocessor as it is.
+            Either way the summary counts the distinct points of every written submap (``submap_points``).
         workers: processes used by :meth:`generate` (0 or 1: in this process). Does not change the output.
             Workers are spawned, so a script calling :meth:`generate` needs the usual
             ``if __name__ == "__main__":`` guard. They never outlive the call: SIGTERM, SIGINT or an
@@ -137,6 +142,7 @@ class SyntheticTownGenerator:
     reference_run: int = 0
     reverse_runs: list[int] = field(default_factory=list)
     write_poses: bool = False
+    distinct_points: bool = False
     workers: int = 2
     town: TownConfig = field(default_factory=TownConfig)
     trajectory: TrajectoryConfig = field(default_factory=TrajectoryConfig)
@@ -290,16 +296,22 @@ class SyntheticTownGenerator:
         total = sum(n for _, n in tasks)
         key = _config_key(self)
         bar = tqdm(total=total, desc="synthetic town", unit="file", disable=not progress)
+        distinct: list[int] = []  # distinct points of every written submap
         if self.workers <= 1:
             for task, _ in tasks:
-                bar.update(_run_task(key, task, str(root), str(image_root)))
+                written, counts = _run_task(key, task, str(root), str(image_root))
+                bar.update(written)
+                distinct += counts
         else:
             with _WorkerPool(self.workers) as pool:
                 futures = [pool.submit(_run_task, key, task, str(root), str(image_root)) for task, _ in tasks]
                 for fut in as_completed(futures):
-                    bar.update(fut.result())
+                    written, counts = fut.result()
+                    bar.update(written)
+                    distinct += counts
         bar.close()
         summary = self._summary(plans, root, image_root)
+        summary["submap_points"] = density_summary(distinct, self.num_points)
         summary["seconds"] = round(time.perf_counter() - t_start, 3)
         manifest = {"generator": "minklocpp.data.synthetic", "version": MANIFEST_VERSION, **identity,
                     "complete": True, "summary": summary}
@@ -308,7 +320,8 @@ class SyntheticTownGenerator:
             tqdm.write(
                 f"synthetic town: {summary['num_runs']} runs, {summary['training_submaps']} training / "
                 f"{summary['evaluation_submaps']} evaluation submaps, {summary['images']} images, "
-                f"{summary['queries_in_test_boxes']} queries in test boxes, {summary['seconds']:.1f} s",
+                f"{summary['queries_in_test_boxes']} queries in test boxes, {summary['seconds']:.1f} s; "
+                + density_line(summary["submap_points"]),
                 file=sys.stderr,
             )
         return summary
@@ -430,6 +443,8 @@ def _identity(config: dict) -> dict:
         d.pop("write_poses", None)
     if not d.get("reverse_runs"):  # the reverse traversals' key, absent from the standard town's identity
         d.pop("reverse_runs", None)
+    if not d.get("distinct_points"):  # the dense variants' refill, absent from the standard town's identity
+        d.pop("distinct_points", None)
     if isinstance(d.get("town"), dict):  # the town character's knobs at the standard town's values
         d["town"] = {k: v for k, v in d["town"].items() if k not in _TOWN_DEFAULTS or v != _TOWN_DEFAULTS[k]}
     if not d.get("image_shortcut"):
@@ -541,8 +556,8 @@ def _run_scene(key: str, run: int) -> RunScene:
     return RunScene.assemble(town, cars, murals, window_seed=gen.seed * 1000 + run)
 
 
-def _run_task(key: str, task: tuple, root: str, image_root: str) -> int:
-    """Do one work item; returns the number of files written."""
+def _run_task(key: str, task: tuple, root: str, image_root: str) -> tuple[int, list[int]]:
+    """Do one work item; returns the number of files written and the distinct points of each submap written."""
     gen = _from_key(key)
     kind, run = task[0], task[1]
     plan = _plans(key)[run]
@@ -556,13 +571,15 @@ def _run_task(key: str, task: tuple, root: str, image_root: str) -> int:
         items = [(s, 0, j) for j, s in enumerate(plan.train_s) if lo <= s < hi]
         items += [(s, 1, j) for j, s in enumerate(plan.eval_s) if lo <= s < hi]
         items.sort()
+        counts = []
         for s, which, j in items:
             raw = cache.submap(float(s), gen.submap_length_m)
-            cloud = pre(raw, np.random.default_rng([gen.seed, 7, run, which, j]))
+            cloud = make_submap(pre, raw, np.random.default_rng([gen.seed, 7, run, which, j]), gen.distinct_points)
             ts = plan.train_ts[j] if which == 0 else plan.eval_ts[j]
             write_cloud_bin(run_dir / (TRAIN_FOLDER if which == 0 else EVAL_FOLDER) / f"{ts}.bin", cloud)
+            counts.append(count_distinct(cloud))
             cache.drop_before(float(s) - gen.submap_length_m)
-        return len(items)
+        return len(items), counts
     i0, i1 = task[2], task[3]
     sky_phase = np.random.default_rng([gen.seed, 5, run]).uniform(0, 2 * np.pi, 3)
     xy, hd = plan.trajectory.pose(plan.image_s[i0:i1])
@@ -573,7 +590,7 @@ def _run_task(key: str, task: tuple, root: str, image_root: str) -> int:
         imgs = render_frames(scene, xy[b0:b1], hd[b0:b1], cond, rngs, gen.camera, sky_phase)
         for k in range(b0, b1):
             write_image(out / f"{plan.image_ts[i0 + k]}.png", imgs[k - b0])
-    return i1 - i0
+    return i1 - i0, []
 
 
 # ---------------------------------------------------------------------- the worker pool
