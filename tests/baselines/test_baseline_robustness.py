@@ -21,7 +21,8 @@ N_PLACES = 6
 def _turn(pts: np.ndarray, deg: float) -> np.ndarray:
     """(N, 3) turned by ``deg`` about z, written out by hand."""
     a = np.deg2rad(deg)
-    return np.c_[np.cos(a) * pts[:, 0] - np.sin(a) * pts[:, 1], np.sin(a) * pts[:, 0] + np.cos(a) * pts[:, 1], pts[:, 2]]
+    c, s = np.cos(a), np.sin(a)
+    return np.c_[c * pts[:, 0] - s * pts[:, 1], s * pts[:, 0] + c * pts[:, 1], pts[:, 2]]
 
 
 def _raw() -> SimpleNamespace:
@@ -31,8 +32,9 @@ def _raw() -> SimpleNamespace:
     clouds = places + [p + rng.normal(0, 0.005, p.shape) for p in places]
     runs = np.repeat([0, 1], N_PLACES)
     paths = [f"run{r}/pointcloud_20m/{i:04d}.bin" for r in (0, 1) for i in range(N_PLACES)]
-    layout = EvalLayout.from_positions(runs, np.tile(np.c_[np.arange(N_PLACES) * 100.0, np.zeros(N_PLACES)], (2, 1)),
-                                       np.r_[np.zeros(N_PLACES, bool), np.ones(N_PLACES, bool)], radius=10.0, rel_paths=paths)
+    positions = np.tile(np.c_[np.arange(N_PLACES) * 100.0, np.zeros(N_PLACES)], (2, 1))
+    is_query = np.r_[np.zeros(N_PLACES, bool), np.ones(N_PLACES, bool)]
+    layout = EvalLayout.from_positions(runs, positions, is_query, radius=10.0, rel_paths=paths)
     return SimpleNamespace(layout=layout, clouds=clouds, images=None)
 
 

@@ -17,7 +17,8 @@ FUSED_CKPT = "logs/plans/modality_converged/rgb_3d_s1/checkpoints/epoch050.ckpt"
 
 def _split(same: tuple[float, float], reverse: tuple[float | None, float | None], n: tuple[int, int]) -> dict:
     return {"same": {"recall_at_1": same[0], "ar1": same[1], "num_queries": n[0], "num_pairs": 4},
-            "reverse": {"recall_at_1": reverse[0], "ar1": reverse[1], "num_queries": n[1], "num_pairs": 4 if n[1] else 0}}
+            "reverse": {"recall_at_1": reverse[0], "ar1": reverse[1], "num_queries": n[1],
+                        "num_pairs": 4 if n[1] else 0}}
 
 
 def _directions(heads: dict, reverse: int) -> dict:
@@ -79,7 +80,8 @@ def test_reverse_revisits_each_head_and_baseline_same_beside_reverse():
 
 
 def rotation_runs() -> list[Run]:
-    yaw = [_yaw(30.0, cloud=_cloud(30.0, 50.0)), _yaw(None, cloud=_cloud(20.0, 30.0)), _yaw(180.0, cloud=_cloud(35.0, 45.0))]
+    yaw = [_yaw(30.0, cloud=_cloud(30.0, 50.0)), _yaw(None, cloud=_cloud(20.0, 30.0)),
+           _yaw(180.0, cloud=_cloud(35.0, 45.0))]
     return [
         _eval("std_3d", "synthetic", CKPT, {"cloud": _cloud(70.0, 80.0)},
               robustness=yaw + [{"corruption": "occluding_block", "description": "occluding_block (area=0.2)",
@@ -97,12 +99,14 @@ def test_rotation_table_is_ar1_against_the_yaw_clean_first_random_then_occlusion
     assert lines[0] == "| method | test set | 0° (clean) | yaw 30° | yaw 180° | random yaw | occluding block |"
     assert lines[2:5] == [
         "| 3d_s1 (cloud) | synthetic | 70.0 / 80.0 | 30.0 / 50.0 | 35.0 / 45.0 | 20.0 / 30.0 | 60.0 / 70.0 |",
-        "| rgb_3d_s1 (fused) | synthetic | 75.0 / 85.0 | 40.0 / 55.0 [cloud] | — | — | — |",  # the head that answered
+        # the fused head answered with the cloud
+        "| rgb_3d_s1 (fused) | synthetic | 75.0 / 85.0 | 40.0 / 55.0 [cloud] | — | — | — |",
         "| scan_context (cloud), training-free | synthetic | 9.0 / 14.0 | 9.0 / 13.0 | 9.5 / 13.5 | 8.0 / 12.0 | — |",
     ]
     assert rotation_table([_eval("plain", "synthetic", CKPT, {"cloud": _cloud(70.0, 80.0)})]) == ""
-    occluded_only = [{"corruption": "occluding_block", "description": "occluding_block (area=0.2)", "cloud": _cloud(6.0, 7.0)}]
-    assert rotation_table([_eval("occl", "synthetic", CKPT, {"cloud": _cloud(70.0, 80.0)}, robustness=occluded_only)]) == ""
+    occluded = [{"corruption": "occluding_block", "description": "occluding_block (area=0.2)", "cloud": _cloud(6.0, 7.0)}]
+    only_occluded = _eval("occl", "synthetic", CKPT, {"cloud": _cloud(70.0, 80.0)}, robustness=occluded)
+    assert rotation_table([only_occluded]) == ""
 
 
 def test_the_protocols_runs_leave_the_other_tables_and_the_towns_table_as_they_were():
@@ -122,4 +126,5 @@ def test_the_protocols_runs_leave_the_other_tables_and_the_towns_table_as_they_w
     # a checkpoint evaluated only on reverse revisits is taken out of the other tables too
     assert split_towns(reverse_runs()[1:])[1] == []
     text = report(mine, [])
-    assert text.index("### Generalisation to unseen towns") < text.index("### Reverse revisits") < text.index("### Rotated")
+    order = [text.index(t) for t in ("### Generalisation to unseen towns", "### Reverse revisits", "### Rotated")]
+    assert order == sorted(order)

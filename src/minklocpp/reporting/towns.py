@@ -203,8 +203,8 @@ def directions_table(runs: list[Run]) -> str:
             lines.append(f"| {label} | {dataset} | {_mean_cell(same)} | {_mean_cell(rev)} | "
                          + (f"{np.mean(gaps):+.1f}" if gaps else "—") + f" | {', '.join(sorted(counts))} |")
     note = (f"R@1 pooled over the split's (query, database run) evaluations, AR@1 the mean over run pairs holding one "
-            f"(%); a revisit is reverse when the query's heading differs from its nearest true neighbour's by more than "
-            f"{'/'.join(f'{d:g}' for d in deg)}° (`eval/directions=split`). Mean ± std over checkpoints of one name; "
+            "(%); a revisit is reverse when the query's heading differs from its nearest true neighbour's by more "
+            f"than {'/'.join(f'{d:g}' for d in deg)}° (`eval/directions=split`). Mean ± std over checkpoints of one name; "
             "training-free rows untuned, the floor.")
     return "\n".join(lines) + "\n\n" + note
 
@@ -249,8 +249,8 @@ def rotation_table(runs: list[Run]) -> str:
             lines.append(f"| {label} | {dataset} | " + " | ".join(cells) + " |")
     note = ("AR@1 / AR@1% (%) with every query cloud turned about its vertical axis against the clean database "
             "(`eval.corruptions=[yaw_30,yaw_90,yaw_180,yaw_random]`; random: a seeded yaw per query, the same draw for "
-            "models and baselines of one `data.loader.seed`); the image is not turned. Occluding block: the points of a "
-            "random square of a fifth of the cloud's extent removed. Mean ± std over checkpoints of one name; "
+            "models and baselines of one `data.loader.seed`); the image is not turned. Occluding block: the points "
+            "of a random square of a fifth of the cloud's extent removed. Mean ± std over checkpoints of one name; "
             "training-free rows untuned (Scan Context is rotation-invariant by design).")
     return "\n".join(lines) + "\n\n" + note
 
@@ -261,7 +261,8 @@ def towns_section(runs: list[Run]) -> str:
         return ""
     parts = []
     if any(_is_eval(r) and _dataset(r) in TOWNS for r in runs):
-        parts.append("### Generalisation to unseen towns (refined protocol, PointNetVLAD Tab. 3)\n\n" + towns_table(runs))
+        title = "### Generalisation to unseen towns (refined protocol, PointNetVLAD Tab. 3)"
+        parts.append(title + "\n\n" + towns_table(runs))
     if table := directions_table(runs):
         parts.append("### Reverse revisits (same-direction vs reverse, KITTI 08)\n\n" + table)
     if table := rotation_table(runs):

@@ -176,7 +176,8 @@ def run_baseline(cfg: DictConfig) -> dict[str, Any]:
     if corruptions:  # eval.corruptions: the queries' draws keyed as eval.py's (data.loader.seed, the submap)
         doc["robustness"] = robustness(baseline, raw, desc, corruptions, int(cfg.data.loader.seed))
         print("\nDegraded queries (clean database):\n" + robustness_table(doc["robustness"]))
-    directions = run_directions(cfg, raw.layout, {head: desc}, {head: lambda db, q, k: baseline.rank(desc[q], desc[db], k)})
+    rankers = {head: lambda db, q, k: baseline.rank(desc[q], desc[db], k)}
+    directions = run_directions(cfg, raw.layout, {head: desc}, rankers)
     if directions is not None:  # eval.directions
         doc["directions"] = directions
     layout = raw.layout
