@@ -57,16 +57,22 @@ class ImageLookup:
         self.pattern = pattern
         self.index = index
 
-    def candidates(self, element: Element, window_s: float | None = None) -> list[Path]:
+    def candidates(self, element: Element, window_s: float | None = None, limit: int | None = None) -> list[Path]:
         """Image files of ``element``, closest in time first; with ``window_s``, only those taken within
-        ± ``window_s`` seconds of the submap's timestamp (the closest always, whatever its distance).
+        ± ``window_s`` seconds of the submap's timestamp (the closest always, whatever its distance); with
+        ``limit``, the first ``limit`` of them (paths are built for those alone: a third of the time of loading
+        a cached evaluation element went into the 20 paths of which it uses one).
         Timestamps are in microseconds (Oxford, the synthetic benchmark)."""
-        ts = self.index.get(element.timestamp)
+        stamp = element.timestamp
+        ts = self.index.get(stamp)
         if not ts:
-            raise DataFormatError(f"lidar2image index: no images for lidar timestamp {element.timestamp} ({element.rel_path})")
+            raise DataFormatError(f"lidar2image index: no images for lidar timestamp {stamp} ({element.rel_path})")
         if window_s is not None:
-            ts = [ts[0]] + [t for t in ts[1:] if abs(int(t) - element.timestamp) <= window_s * 1e6]
-        return [self.image_root / self.pattern.format(run=element.run, timestamp=t) for t in ts]
+            ts = [ts[0]] + [t for t in ts[1:] if abs(int(t) - stamp) <= window_s * 1e6]
+        if limit is not None:
+            ts = ts[: max(int(limit), 1)]
+        run = element.run
+        return [self.image_root / self.pattern.format(run=run, timestamp=t) for t in ts]
 
 
 def element_key(rel_path: str) -> int:
@@ -226,7 +232,8 @@ class PlaceDataset(Dataset):
 
     def image_path(self, i: int, rng: np.random.Generator) -> Path:
         """The image file of element ``i``: drawn among the closest (training) or the closest."""
-        cands = self.images.candidates(self.elements[i], self.image_window_s if self.image_choices > 1 else None)
+        window = self.image_window_s if self.image_choices > 1 else None
+        cands = self.images.candidates(self.elements[i], window, limit=self.image_choices)
         k = min(self.image_choices, len(cands))
         return cands[int(rng.integers(0, k))] if k > 1 else cands[0]
 
