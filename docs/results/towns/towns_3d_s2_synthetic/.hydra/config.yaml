@@ -1,7 +1,7 @@
 task_name: eval
 seed: 42
 threads: 1
-ckpt_path: /work/main/logs/plans/modality_converged/rgb_3d_s1
+ckpt_path: logs/plans/modality_converged/3d_s2
 eval_set: test
 data:
   loader:
@@ -90,6 +90,12 @@ eval:
     exclusion_s: 30.0
     false_radius: null
     times: ${oc.select:data.element_times,null}
+  directions:
+    poses:
+      _target_: minklocpp.data.conditions.TrajectoryHeadings
+      min_step_m: 1.0
+    _target_: minklocpp.evaluation.directions.DirectionSplit
+    reverse_deg: 90.0
   available:
     image_missing:
       _target_: minklocpp.evaluation.corruptions.ImageMissing
@@ -164,7 +170,7 @@ trainer:
   check_val_every_n_epoch: 1
   log_every_n_steps: 10
   deterministic: false
-  enable_progress_bar: false
+  enable_progress_bar: true
   enable_model_summary: true
 logger:
   _target_: lightning.pytorch.loggers.TensorBoardLogger

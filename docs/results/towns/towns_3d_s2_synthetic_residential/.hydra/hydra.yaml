@@ -1,6 +1,6 @@
 hydra:
   run:
-    dir: logs/eval/runs/rotation_rgb_3d_s1
+    dir: logs/eval/runs/towns_3d_s2_synthetic_residential
   sweep:
     dir: multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}
     subdir: ${hydra.job.num}
@@ -110,18 +110,16 @@ hydra:
   output_subdir: null
   overrides:
     hydra:
-    - hydra.run.dir=logs/eval/runs/rotation_rgb_3d_s1
+    - hydra.run.dir=logs/eval/runs/towns_3d_s2_synthetic_residential
     - hydra.mode=RUN
     task:
-    - ckpt_path=/work/main/logs/plans/modality_converged/rgb_3d_s1
-    - data=synthetic
-    - eval.corruptions=[yaw_30,yaw_90,yaw_180,yaw_random,occluding_block]
+    - ckpt_path=logs/plans/modality_converged/3d_s2
+    - data=synthetic_residential
     - threads=1
-    - trainer.enable_progress_bar=false
   job:
     name: eval
     chdir: false
-    override_dirname: ckpt_path=/work/main/logs/plans/modality_converged/rgb_3d_s1,data=synthetic,eval.corruptions=[yaw_30,yaw_90,yaw_180,yaw_random,occluding_block],threads=1,trainer.enable_progress_bar=false
+    override_dirname: ckpt_path=logs/plans/modality_converged/3d_s2,data=synthetic_residential,threads=1
     id: ???
     num: ???
     config_name: eval
@@ -146,7 +144,7 @@ hydra:
     - path: ''
       schema: structured
       provider: schema
-    output_dir: /work/main/logs/eval/runs/rotation_rgb_3d_s1
+    output_dir: /work/main/logs/eval/runs/towns_3d_s2_synthetic_residential
     choices:
       eval/available: default
       eval/directions: null
@@ -156,7 +154,7 @@ hydra:
       logger: tensorboard
       trainer: default
       modality: multimodal
-      data: synthetic
+      data: synthetic_residential
       data/loader: default
       paths: default
       hydra/env: default

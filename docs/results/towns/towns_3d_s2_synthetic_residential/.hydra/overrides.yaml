@@ -1,0 +1,3 @@
+- ckpt_path=logs/plans/modality_converged/3d_s2
+- data=synthetic_residential
+- threads=1

@@ -1,0 +1,5 @@
+- ckpt_path=logs/plans/modality_converged/rgb_3d_s1
+- data=synthetic
+- threads=1
+- eval.corruptions=[yaw_30,yaw_90,yaw_180,yaw_random,occluding_block]
+- eval/directions=split

@@ -1,0 +1,3 @@
+- ckpt_path=logs/plans/modality_converged/rgb_3d_s1
+- data=synthetic_residential
+- threads=1

@@ -1,5 +1,0 @@
-- ckpt_path=/work/main/logs/plans/modality_converged/rgb_3d_s1
-- data=synthetic
-- eval.corruptions=[yaw_30,yaw_90,yaw_180,yaw_random,occluding_block]
-- threads=1
-- trainer.enable_progress_bar=false
