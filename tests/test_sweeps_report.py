@@ -10,7 +10,7 @@ import pytest
 import yaml
 
 from tinydata import REPO
-from tinyrun import run_main, run_script, tiny_overrides
+from tinyrun import run_hydra_main, run_main, run_script, tiny_overrides
 
 # ----------------------------------------------------------------------------- report.py on fixture runs
 
@@ -126,7 +126,7 @@ def test_two_job_multirun_sweep_and_report(tiny_pnv, tmp_path):
     assert proc.returncode == 0, proc.stderr[-4000:]
     results = sorted(sweep_dir.glob("*/results.json"))
     assert len(results) == 2
-    rep = run_script("report.py", [str(sweep_dir)])
+    rep = run_main("report.py", [str(sweep_dir)])  # in-process (tests/reporting/test_gallery.py runs its command line)
     assert rep.returncode == 0, rep.stderr
     assert "Modalities" in rep.stdout and "| RGB |" in rep.stdout and "| 3D |" in rep.stdout
 
@@ -146,8 +146,8 @@ def test_optuna_two_trials_persist_and_resume(tiny_pnv, tmp_path):
     study = optuna.load_study(study_name="minklocpp_loss_weights", storage=f"sqlite:///{db}")
     assert len(study.trials) == 2 and all(t.state == optuna.trial.TrialState.COMPLETE for t in study.trials)
     assert all(t.params["loss.alpha"] + t.params["loss.beta"] <= 1 + 1e-12 for t in study.trials)
-    # the same command continues the stored study: n_trials is the study's total
-    proc = run_script("train.py", ov + ["hydra.sweeper.n_trials=3"], timeout=900)
+    # the same command continues the stored study: n_trials is the study's total (in this process: the command ran above)
+    proc = run_hydra_main("train.py", ov + ["hydra.sweeper.n_trials=3"])
     assert proc.returncode == 0, proc.stderr[-4000:]
     assert len(optuna.load_study(study_name="minklocpp_loss_weights", storage=f"sqlite:///{db}").trials) == 3
 
