@@ -9,12 +9,16 @@ Two measurements, each at 1 thread and at 2 threads (``torch.set_num_threads``),
 (b) the same epoch's batches phase by phase: load (cached and uncached), collate, cloud forward, image
     forward, fusion + loss + mining, the backward split exactly into the loss's part (to the descriptors)
     and each branch's part (``torch.autograd.backward`` from the descriptors' gradients), the optimiser step;
-    and the validation retrieval split into embedding and the recall computation.
+    and validation: the loss on the validation tuples (fetching their batches, then the forward and the loss) and
+    the retrieval (fetching the validation set's batches, embedding them, the recall computation).
 
 ``second_core_share`` per part is 1 - t(2 threads) / t(1 thread): the fraction of that part's one-thread time
 that the second core removed (0 when it gains nothing). Prints one JSON object.
 
-    python benchmarks/epoch_profile.py [--batches 40] [--override key=value ...]
+    python benchmarks/epoch_profile.py [--batches 40] [--cprofile out.pstats] [--override key=value ...]
+
+``--cprofile`` writes the profile of the 1-thread whole epoch (``python -m pstats out.pstats``) and adds its 25
+largest functions by own time to the JSON: where per-step Python overhead would show.
 """
 
 from __future__ import annotations
@@ -147,25 +151,55 @@ def phases(dm, module, batches: int) -> dict:  # noqa: ANN001
                     torch.autograd.backward(x, g)
         with timed(t, "optimizer"):
             opt.step()
-    # the validation retrieval: embed every element of the validation set, then the recalls
-    from minklocpp.evaluation.metric import PlaceRecognitionMetric
-
-    if "val" in dm.layouts:
-        metric = PlaceRecognitionMetric(dm.layouts["val"], tuple(module.descriptor_names))
-        net.eval()
-        loaders = dm.val_dataloader()
-        kinds = getattr(dm, "val_loader_kinds", ["tuples", "eval"])
-        eval_loader = loaders[kinds.index("eval")] if isinstance(loaders, (list, tuple)) else loaders
-        with torch.no_grad(), timed(t, "val_embed"):
-            for vb in eval_loader:
-                metric.update(net(vb).as_dict(), vb.ids)
-        with timed(t, "val_recall"):
-            metric.compute()
-        net.train()
+    validation_phases(dm, module, t)
     return {"seconds": {k: round(v, 3) for k, v in t.items()}, "samples": n}
 
 
-def measure(batches: int, overrides: list[str]) -> dict:
+def validation_phases(dm, module, t: dict) -> None:  # noqa: ANN001
+    """Adds to ``t`` the validation loop's parts as the trainer runs them (eval mode, inference mode): the tuple
+    batches fetched (``val_tuples_fetch``) and their loss (``val_tuples_loss``), the validation set's batches
+    fetched (``val_fetch``), embedded (``val_embed``) and its recalls (``val_recall``)."""
+    from minklocpp.evaluation.metric import PlaceRecognitionMetric
+
+    net = module.net
+    loaders = dm.val_dataloader()
+    metric = PlaceRecognitionMetric(dm.layouts["val"], tuple(module.descriptor_names)) if "val" in dm.layouts else None
+    net.eval()
+    with torch.inference_mode():
+        for kind, loader in zip(list(dm.val_loader_kinds), loaders):
+            fetch, work = ("val_tuples_fetch", "val_tuples_loss") if kind == "tuples" else ("val_fetch", "val_embed")
+            batches = iter(loader)
+            while True:
+                with timed(t, fetch):
+                    vb = next(batches, None)
+                if vb is None:
+                    break
+                with timed(t, work):
+                    if kind == "tuples":
+                        module._loss(vb)
+                    else:
+                        metric.update(net(vb).as_dict(), vb.ids)
+        if metric is not None:
+            with timed(t, "val_recall"):
+                metric.compute()
+    net.train()
+
+
+def profiled(run, path: str) -> tuple:  # noqa: ANN001
+    """(``run()``'s result, the 25 largest functions by own time) with cProfile on, the stats written to ``path``."""
+    import cProfile
+    import pstats
+
+    prof = cProfile.Profile()
+    result = prof.runcall(run)
+    prof.dump_stats(path)
+    stats = pstats.Stats(prof).stats  # (file, line, name) -> (calls, primitive calls, own s, cumulative s, callers)
+    top = sorted(stats.items(), key=lambda kv: -kv[1][2])[:25]
+    return result, [{"function": f"{Path(k[0]).name}:{k[1]}({k[2]})", "calls": v[0], "own_s": round(v[2], 3),
+                     "cumulative_s": round(v[3], 3)} for k, v in top]
+
+
+def measure(batches: int, overrides: list[str], cprofile: str | None = None) -> dict:
     out_dir = Path("/tmp/minklocpp_bench_epoch_profile")
     cfg = suite_config("default", ["preset=converged", "threads=1", *overrides], output_dir=str(out_dir))
     load_before = os.getloadavg()
@@ -177,9 +211,15 @@ def measure(batches: int, overrides: list[str]) -> dict:
         phases(dm, module, 2)  # warm-up: kernel maps, allocator, element cache of the first batches
         result[f"phases_{threads}thread"] = phases(dm, module, batches)
         dm, module = prepared_suite(cfg)
-        result[f"epoch_{threads}thread"] = whole_epoch(cfg, dm, module, batches)
+        if cprofile and threads == 1:
+            result["epoch_1thread"], result["cprofile_top_own_time"] = profiled(
+                lambda: whole_epoch(cfg, dm, module, batches), cprofile
+            )
+            result["cprofile"] = cprofile
+        else:
+            result[f"epoch_{threads}thread"] = whole_epoch(cfg, dm, module, batches)
     share = {}
-    for kind in ("phases", "epoch"):
+    for kind in ("phases",) if cprofile else ("phases", "epoch"):  # a profiled epoch is slower: no share
         one, two = result[f"{kind}_1thread"]["seconds"], result[f"{kind}_2thread"]["seconds"]
         share[kind] = {k: round(max(0.0, 1 - two[k] / one[k]), 3) for k in one if k in two and one[k] > 0.01}
     result["second_core_share"] = share
@@ -194,9 +234,10 @@ def measure(batches: int, overrides: list[str]) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--batches", type=int, default=40, help="training batches per measured epoch")
+    ap.add_argument("--cprofile", default=None, help="write the 1-thread whole epoch's cProfile stats here")
     ap.add_argument("--override", nargs="*", default=[], help="Hydra overrides of the train config")
     args = ap.parse_args()
-    print(json.dumps(measure(args.batches, args.override)))
+    print(json.dumps(measure(args.batches, args.override, args.cprofile)))
 
 
 if __name__ == "__main__":
