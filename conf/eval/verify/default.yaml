@@ -4,7 +4,8 @@
 #   python src/eval.py ckpt_path=<run> data=oxford_pickles data.root=... eval/verify=default eval/verify/metric=nominal
 defaults:
   # each submap's pose and way back to metres: generated (the synthetic town's, written on first use) |
-  # files (pointcloud_metric_20m.csv beside each run) | nominal (no metric frame: a stated scale)
+  # files (pointcloud_metric_20m.csv beside each run) | prepared (those data=custom / data=kitti write in
+  # data.prepared_dir) | nominal (no metric frame: a stated scale)
   - metric: generated
   - _self_
 
