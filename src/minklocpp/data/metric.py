@@ -9,7 +9,8 @@ of that frame in the map (x east, y north, z up) is its position and heading (ra
 Sources (``metric(layout)`` -> one :class:`SubmapMetric`, or None where a submap has none, per element):
 
 * :class:`MetricFiles`: ``pointcloud_metric_20m.csv`` beside each run's locations (the synthetic generator's,
-  written by :mod:`minklocpp.data.synthetic.metric` without touching the existing files);
+  written by :mod:`minklocpp.data.synthetic.metric` without touching the existing files; ``data=custom`` and
+  ``data=kitti`` write theirs when they prepare, from the poses with :func:`sensor_rows`);
 * :class:`NominalMetric`: for data without a metric frame (the authors' Oxford pickles keep only normalised clouds
   and positions): a stated nominal scale, centroid at the origin and the heading of travel, so registration runs
   in a nominal frame and its metres are only as good as that scale.
@@ -104,6 +105,22 @@ def read_metric_csv(path: str | os.PathLike) -> MetricTable:
     return MetricTable(ts, a[:, 1], a[:, 2], np.radians(a[:, 3]), a[:, 4:7], a[:, 7], a[:, 8] != 0)
 
 
+def sensor_rows(poses: np.ndarray, planar_axes: tuple[int, int] = (1, 0)) -> tuple[np.ndarray, ...]:
+    """Pose rows of sensors from (M, 4, 4) world <- sensor poses (the sensor frame: x forward, y left, z up).
+
+    ``planar_axes``: the world axes that are [northing, easting]; the map's up is east x north. Returns (M,)
+    northing, easting, heading (radians counter-clockwise from east: the sensor's x axis in the map plane) and
+    tilt (degrees between the sensor's z axis and the map's up: roll and pitch, which a row does not keep)."""
+    poses = np.asarray(poses, dtype=np.float64).reshape(-1, 4, 4)
+    n_ax, e_ax = (int(a) for a in planar_axes)
+    north, east = np.eye(3)[n_ax], np.eye(3)[e_ax]
+    up = np.cross(east, north)
+    forward = poses[:, :3, 0]
+    heading = np.arctan2(forward @ north, forward @ east)
+    tilt = np.degrees(np.arccos(np.clip(poses[:, :3, 2] @ up, -1.0, 1.0)))
+    return poses[:, n_ax, 3].copy(), poses[:, e_ax, 3].copy(), heading, tilt
+
+
 @dataclass
 class MetricFiles:
     """Metric rows from each run's :data:`METRIC_CSV` (``root``: the folder the layout's paths start from).
@@ -126,8 +143,9 @@ class MetricFiles:
             if path not in tables:
                 if not path.is_file():
                     raise DataFormatError(f"{path}: no metric file (the submaps' poses and normalisation); for the "
-                                          "synthetic town use eval.verify.metric=generated, for data without a metric "
-                                          "frame eval.verify.metric=nominal")
+                                          "synthetic town use eval/verify/metric=generated, for data=custom and "
+                                          "data=kitti eval/verify/metric=prepared (prepare.py writes them), for data "
+                                          "without a metric frame eval/verify/metric=nominal")
                 t = read_metric_csv(path)
                 tables[path] = (t, {int(ts): j for j, ts in enumerate(t.timestamps)})
             table, rows = tables[path]

@@ -20,8 +20,9 @@ MANIFEST = "minklocpp_prepared.json"
 #: its ``format`` tag, by the layout that writes it. PointNetVLAD layouts (``pnv``, ``synthetic``), 2: paths
 #: relative to the dataset, source fingerprints, the list of files written. Custom layouts (``custom``),
 #: "custom-3": sources fingerprinted by content (a SHA-256 per scan, pose file and image). KITTI writes none.
+#: "custom-4": and each run's metric file (pointcloud_metric_20m.csv: submap poses and normalisation).
 MANIFEST_FORMAT = 2
-CUSTOM_MANIFEST_FORMAT = "custom-3"
+CUSTOM_MANIFEST_FORMAT = "custom-4"
 LIDAR2IMAGE = "lidar2image_ndx.pickle"
 
 log = logging.getLogger(__name__)

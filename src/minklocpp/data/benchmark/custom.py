@@ -12,6 +12,7 @@ Raw layout (only ever read)::
 reads; stems are microseconds)::
 
     custom/<run>/submaps/<timestamp_us>.bin            float64 P x 3 in [-1, 1]
+    custom/<run>/pointcloud_metric_20m.csv             each submap's pose and way back to metres (data.metric)
     images/<run>/<image_timestamp_us><suffix>          the images the index uses, copied byte for byte
     lidar2image_ndx.pickle                             submap timestamp -> image timestamps by |dt|
     training_queries.pickle, val_queries.pickle        training / validation tuples
@@ -52,6 +53,7 @@ from minklocpp.data.custom.splits import RunElements, TimeSplit, densest_square,
 from minklocpp.data.custom.staging import STAGING_MARKER, STAGING_PREFIX, clean_staging
 from minklocpp.data.custom.submaps import CloudPipeline, SingleScan
 from minklocpp.data.formats import DataFormatError, write_cloud_bin
+from minklocpp.data.metric import METRIC_CSV, MetricTable, sensor_rows, write_metric_csv
 from minklocpp.data.sources import changed_sources, record_sources, relative_name
 from minklocpp.data.tuples import build_training_tuples
 from minklocpp.io import atomic_write_bytes, atomic_write_json, process_identity
@@ -59,6 +61,9 @@ from minklocpp.io import atomic_write_bytes, atomic_write_json, process_identity
 log = logging.getLogger(__name__)
 
 LOCATION = "custom"
+#: a submap whose sensor z axis leans further than this from the map's up is named in the log: a metric row keeps
+#: position and heading only, so registration sees its roll and pitch as part of the scene
+MAX_TILT_DEG = 10.0
 
 
 @dataclass
@@ -516,8 +521,10 @@ class CustomBenchmark:
     def _rng(self, run: str, ts: int) -> np.random.Generator:
         return np.random.default_rng([int(self.seed), int(ts) & 0x7FFFFFFFFFFFFFFF, zlib.crc32(run.encode())])
 
-    def make_submap(self, s: RunSurvey, plan, ts: int) -> np.ndarray:  # noqa: ANN001 - a SubmapPlan
-        """Read the plan's scans, move them into the anchor's frame, run the pipeline."""
+    def make_submap(self, s: RunSurvey, plan, ts: int, with_transform: bool = False):  # noqa: ANN001, ANN201
+        """Read the plan's scans (a SubmapPlan), move them into the anchor's frame, run the pipeline: the (P, 3)
+        cloud, or with ``with_transform`` (cloud, centroid (3,) metres, metres_per_unit) as
+        :meth:`CloudPipeline.with_transform`."""
         anchor_inv = np.linalg.inv(s.poses[plan.anchor])
         parts = []
         for m in plan.members:
@@ -527,7 +534,8 @@ class CustomBenchmark:
                 pts[:, :3] = pts[:, :3] @ T[:3, :3].T + T[:3, 3]
             parts.append(pts)
         try:
-            return self.pipeline(np.concatenate(parts), self._rng(s.name, ts))
+            out = self.pipeline.with_transform(np.concatenate(parts), self._rng(s.name, ts))
+            return out if with_transform else out[0]
         except ValueError as e:
             raise DataFormatError(f"{s.files[plan.anchor]}: cannot make a submap ({e}; data.benchmark.pipeline)") from e
 
@@ -540,8 +548,8 @@ class CustomBenchmark:
             return self._manifest()["summary"]
         because = [f"{where}: {why}" for where, why in changes]
         if state == "old":
-            because = [f"{self._out / MANIFEST}: written by an earlier version (format {self._manifest(any_format=True).get('format')}, "
-                       f"no content hashes of the sources; this version writes {CUSTOM_MANIFEST_FORMAT})"]
+            because = [f"{self._out / MANIFEST}: written by an earlier version (format {self._old_format()}, "
+                       f"{self._old_lacks()}; this version writes {CUSTOM_MANIFEST_FORMAT})"]
         warn_reprepare(self.prepared_dir, because)
         t0 = time.perf_counter()
         surveys = self.survey()
@@ -581,6 +589,7 @@ class CustomBenchmark:
         elements, plans = build["elements"], build["plans"]
         n_total = sum(len(e) for e in elements)
         raw_points = []
+        transforms: dict[str, list[tuple[np.ndarray, float]]] = {s.name: [] for s in surveys}
         created = not out.exists()
         staging = out / f"{STAGING_PREFIX}{os.getpid()}"
         bar = tqdm(total=n_total, desc="submaps", unit="submap", disable=not progress)
@@ -588,7 +597,8 @@ class CustomBenchmark:
             atomic_write_json(staging / STAGING_MARKER, process_identity(), indent=None)
             for s, e in zip(surveys, elements):
                 for plan, rel, ts in zip(plans[s.name], e.rel_paths, e.timestamps.tolist()):
-                    cloud = self.make_submap(s, plan, ts)
+                    cloud, centroid, metres_per_unit = self.make_submap(s, plan, ts, True)
+                    transforms[s.name].append((centroid, metres_per_unit))
                     raw_points.append(cloud.shape[0])
                     write_cloud_bin(staging / rel, cloud)
                     bar.update()
@@ -605,16 +615,50 @@ class CustomBenchmark:
                 (out / rel).parent.mkdir(parents=True, exist_ok=True)
                 os.replace(staging / rel, out / rel)
         shutil.rmtree(staging, ignore_errors=True)
+        metric = self._write_metric(surveys, elements, plans, transforms)
         for name, src in build.get("images", {}).items():
             atomic_write_bytes(out / "images" / name, src.read_bytes(), fsync=False)
         for path, data in pickles.items():
             atomic_write_bytes(path, data)
         summary = {**build["summary"], "submaps": n_total, "points_per_submap": {"min": int(min(raw_points)), "max": int(max(raw_points))},
-                   "seconds": round(time.perf_counter() - t0, 2), **({"reprepared_because": because} if because else {})}
+                   "metric": metric, "seconds": round(time.perf_counter() - t0, 2),
+                   **({"reprepared_because": because} if because else {})}
         summary = json.loads(json.dumps(summary, default=str))
         atomic_write_json(out / MANIFEST, {**head, "complete": True, "summary": summary,
                                            "prepared_from": str(Path(self.root).absolute())})
         return summary
+
+    def _write_metric(self, surveys: list[RunSurvey], elements: list[RunElements], plans: dict[str, list],
+                      transforms: dict[str, list[tuple[np.ndarray, float]]]) -> dict:
+        """Write each run's :data:`~minklocpp.data.metric.METRIC_CSV` beside its submaps: the anchor sensor's pose
+        (position, heading) and the submap's normalisation; returns the manifest summary's ``metric`` entry."""
+        files, tilts = [], []
+        for s, e in zip(surveys, elements):
+            anchors = [p.anchor for p in plans[s.name]]
+            north, east, heading, tilt = sensor_rows(s.poses[anchors], s.trajectory.planar_axes)
+            rows = transforms[s.name]
+            table = MetricTable(e.timestamps.copy(), north, east, heading,
+                                np.asarray([c for c, _ in rows], dtype=np.float64).reshape(-1, 3),
+                                np.asarray([m for _, m in rows], dtype=np.float64),
+                                np.full(len(rows), bool(self.pipeline.negate)))
+            path = self._out / LOCATION / s.name / METRIC_CSV
+            write_metric_csv(path, table)
+            files.append(relative_name(path, self._out))
+            tilts.append(float(tilt.max()) if tilt.size else 0.0)
+            if tilt.size and tilt.max() > MAX_TILT_DEG:
+                log.warning("%s: %d of %d submaps' sensors lean more than %.0f degrees from the map's up (at most "
+                            "%.1f); the metric file keeps position and heading only, so verification treats their "
+                            "roll and pitch as scene (check data.benchmark.sensor_to_pose and poses.planar)",
+                            path, int((tilt > MAX_TILT_DEG).sum()), tilt.size, MAX_TILT_DEG, float(tilt.max()))
+        return {"files": files, "frame": "the anchor scan's sensor frame",
+                "max_tilt_deg": round(max(tilts, default=0.0), 3)}
+
+    def _old_format(self) -> str:
+        return str(self._manifest(any_format=True).get("format"))
+
+    def _old_lacks(self) -> str:
+        """What an earlier manifest format lacks, in words."""
+        return "no metric files" if self._old_format() == "custom-3" else "no content hashes of the sources"
 
     # ------------------------------------------------------------------ validation
     def validate_raw(self, report) -> None:  # noqa: ANN001 - a minklocpp.data.validate.Report
@@ -655,8 +699,9 @@ class CustomBenchmark:
         for where, why in changes:
             report.error(where, f"{why}; the prepared files in {self.prepared_dir} were made from the old one: run prepare.py again")
         if state == "old":
-            report.info(self._out / MANIFEST, f"written by an earlier version (format {self._manifest(any_format=True).get('format')}, without "
-                                              "content hashes of the sources): prepare.py prepares the data again")
+            lacks = self._old_lacks().replace("no ", "without ", 1)
+            report.info(self._out / MANIFEST, f"written by an earlier version (format {self._old_format()}, {lacks}): "
+                                              "prepare.py prepares the data again")
         elif state in ("missing", "spec"):
             what = "the submaps, tuples, evaluation sets" + (" and the image index" if self.images else "")
             report.info(self.prepared_dir, f"prepare.py builds {what} here")

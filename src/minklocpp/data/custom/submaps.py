@@ -129,12 +129,20 @@ class CloudPipeline:
             raise ValueError(f"data.benchmark.pipeline.min_range must be >= 0, got {self.min_range}")
 
     def __call__(self, points: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """(N, >=3) metres -> the stored (P, 3) cloud."""
+        return self.with_transform(points, rng)[0]
+
+    def with_transform(self, points: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, float]:
+        """:meth:`__call__`'s cloud (the same bytes from the same generator state) and the way back to metres:
+        (cloud (P, 3), centroid (3,) metres, metres_per_unit), with ``metric = centroid + sign * metres_per_unit *
+        cloud`` (``sign`` -1 when ``negate``) in the anchor sensor's frame; ``scale_m``: centroid 0, ``scale_m``."""
         pts = np.asarray(points, dtype=np.float64)
         if pts.ndim != 2 or pts.shape[1] < 3:
             raise ValueError(f"expected (N, >=3) points, got shape {pts.shape}")
         pts = pts[np.isfinite(pts[:, :3]).all(axis=1), :3]
         if self.max_range is not None or self.min_range > 0:
-            pts = crop_range(pts, float(self.max_range) if self.max_range is not None else np.inf, float(self.min_range))
+            far = float(self.max_range) if self.max_range is not None else np.inf
+            pts = crop_range(pts, far, float(self.min_range))
         if self.z_min is not None:
             pts = pts[pts[:, 2] >= float(self.z_min)]
         if self.z_max is not None:
@@ -148,8 +156,11 @@ class CloudPipeline:
         if self.num_points is not None:
             pts = grid_downsample_to(pts, int(self.num_points), rng)
         if self.scale_m is None:
+            centroid = pts[:, :3].mean(axis=0)
+            metres_per_unit = float(np.linalg.norm(pts[:, :3] - centroid, axis=1).mean()) / float(self.mean_radius)
             pts = normalize_pnv(pts, float(self.mean_radius), bool(self.negate))
         else:
+            centroid, metres_per_unit = np.zeros(3), float(self.scale_m)
             pts = pts / float(self.scale_m)
             pts = -pts if self.negate else pts
         inside = np.all(np.abs(pts) <= 1.0, axis=1)
@@ -159,4 +170,4 @@ class CloudPipeline:
             pts = pts[inside]
             if self.num_points is not None:
                 pts = resample_to(pts, int(self.num_points), rng)
-        return pts
+        return pts, centroid, metres_per_unit
