@@ -144,7 +144,8 @@ def test_prepare_kitti_is_deterministic_across_workers(fake_kitti: tuple[Path, l
     prepare_kitti(root, "00", a, database_time=1.0, progress=False)
     prepare_kitti(root, 0, b, database_time=1.0, progress=True, num_workers=2)  # int sequence id -> "00"
     files_a = sorted(p.relative_to(a) for p in a.rglob("*") if p.is_file())
-    assert files_a == sorted(p.relative_to(b) for p in b.rglob("*") if p.is_file()) and len(files_a) == 6
+    assert files_a == sorted(p.relative_to(b) for p in b.rglob("*") if p.is_file())
+    assert len(files_a) == 7  # 3 clouds, the index, 2 pickles and the metric file
     for rel in files_a:
         assert (a / rel).read_bytes() == (b / rel).read_bytes(), rel
 

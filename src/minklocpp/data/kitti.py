@@ -5,6 +5,7 @@ Raw layout (the official odometry download)::
     <root>/sequences/<seq>/velodyne/<frame:06d>.bin   float32 N x 4 (x fwd, y left, z up, reflectance)
     <root>/sequences/<seq>/image_2/<frame:06d>.png    left colour camera, synchronised with the scan
     <root>/sequences/<seq>/times.txt                  one float per line, seconds from the start
+    <root>/sequences/<seq>/calib.txt                  optional; its ``Tr`` (3x4): velodyne -> camera 0
     <root>/poses/<seq>.txt                            3x4 row-major camera-0 poses (x right, y down, z forward)
 
 Protocol (paper Sec. IV, after CORAL; EgoNN ``datasets/kitti/generate_evaluation_set.py``): sequence 00,
@@ -19,6 +20,7 @@ Prepared layout (the PointNetVLAD evaluation format read by the rest of the proj
 
     <out_root>/kitti/<seq>/pointcloud_<num_points>/<frame:06d>.bin   float64 num_points x 3, in [-1, 1]
     <out_root>/kitti/<seq>/lidar2image_ndx.pickle                     {frame: [frame]}
+    <out_root>/kitti/<seq>/pointcloud_metric_20m.csv                  each frame's LiDAR pose and normalisation
     <out_root>/kitti_<seq>_evaluation_database.pickle                 [db_dict, {}]
     <out_root>/kitti_<seq>_evaluation_query.pickle                    [{}, query_dict]
 """
@@ -26,6 +28,7 @@ Prepared layout (the PointNetVLAD evaluation format read by the rest of the proj
 from __future__ import annotations
 
 import dataclasses
+import logging
 import multiprocessing
 import os
 from concurrent.futures import ProcessPoolExecutor
@@ -38,7 +41,10 @@ from scipy.spatial import cKDTree
 from tqdm import tqdm
 
 from minklocpp.data.formats import DataFormatError, read_kitti_bin, write_cloud_bin, write_pickle
+from minklocpp.data.metric import METRIC_CSV, MetricTable, sensor_rows, write_metric_csv
 from minklocpp.data.preprocess import SubmapPreprocessor
+
+log = logging.getLogger(__name__)
 
 #: Image of a scan, relative to ``<root>/sequences``; ``run`` is the sequence, ``timestamp`` the frame id.
 KITTI_IMAGE_PATTERN = "{run}/image_2/{timestamp:06d}.png"
@@ -77,6 +83,11 @@ def kitti_poses_path(root: str | os.PathLike, seq: str | int) -> Path:
 def kitti_times_path(root: str | os.PathLike, seq: str | int) -> Path:
     """``<root>/sequences/<seq>/times.txt``."""
     return Path(root) / "sequences" / _seq_name(seq) / "times.txt"
+
+
+def kitti_calib_path(root: str | os.PathLike, seq: str | int) -> Path:
+    """``<root>/sequences/<seq>/calib.txt``."""
+    return Path(root) / "sequences" / _seq_name(seq) / "calib.txt"
 
 
 def kitti_cloud_rel_path(seq: str | int, frame: int, num_points: int = 4096) -> str:
@@ -138,6 +149,40 @@ def read_kitti_times(path: str | os.PathLike) -> np.ndarray:
         i = int(bad[0]) + 1
         raise DataFormatError(f"{path}:{i + 1}: time {float(t[i])!r} is not after the previous line's {float(t[i - 1])!r}")
     return t
+
+
+#: velodyne (x forward, y left, z up) -> camera 0 (x right, y down, z forward) without the lever arm: the
+#: rotation of KITTI's ``Tr`` to within a degree, used where a sequence has no ``calib.txt``
+VELO_TO_CAM_NOMINAL = np.array([[0.0, -1.0, 0.0, 0.0], [0.0, 0.0, -1.0, 0.0], [1.0, 0.0, 0.0, 0.0],
+                                [0.0, 0.0, 0.0, 1.0]])
+
+
+def read_kitti_calib(path: str | os.PathLike) -> np.ndarray | None:
+    """The ``Tr`` line of a KITTI ``calib.txt`` (``Tr: 12 floats``, velodyne -> camera 0) as a (4, 4) transform,
+    or None when there is no file (DataFormatError for a file without a usable ``Tr``)."""
+    path = Path(path)
+    if not path.is_file():
+        return None
+    try:
+        lines = path.read_text().splitlines()
+    except (OSError, UnicodeDecodeError) as e:
+        raise DataFormatError(f"{path}: cannot read the calibration ({e})") from e
+    for i, line in enumerate(lines):
+        key, sep, rest = line.partition(":")
+        if sep and key.strip() in ("Tr", "Tr_velo_to_cam"):
+            try:
+                vals = np.asarray([float(v) for v in rest.split()], dtype=np.float64)
+            except ValueError:
+                raise DataFormatError(f"{path}:{i + 1}: cannot parse {line.strip()!r} as 12 floats") from None
+            if vals.shape != (12,) or not np.isfinite(vals).all():
+                raise DataFormatError(f"{path}:{i + 1}: Tr needs 12 finite floats (3x4 row-major), got {vals.size}")
+            T = np.eye(4)
+            T[:3] = vals.reshape(3, 4)
+            if abs(np.linalg.det(T[:3, :3]) - 1.0) > 1e-3:
+                raise DataFormatError(f"{path}:{i + 1}: Tr's rotation has determinant {np.linalg.det(T[:3, :3]):.6f}, "
+                                      "not 1")
+            return T
+    raise DataFormatError(f"{path}: no 'Tr:' line (the velodyne -> camera 0 transform)")
 
 
 def read_kitti_sequence(root: str | os.PathLike, seq: str | int) -> tuple[np.ndarray, np.ndarray]:
@@ -326,17 +371,32 @@ def preprocess_kitti_scan(
     return preprocessor(scan, kitti_frame_rng(seq, frame, seed))
 
 
-def _prepare_frame(job: tuple[str, str, int, str, SubmapPreprocessor, int]) -> tuple[int, int]:
-    """Read, preprocess and write one scan. Returns (frame, number of raw points)."""
+def _prepare_frame(job: tuple[str, str, int, str, SubmapPreprocessor, int]) -> tuple[int, int, np.ndarray, float]:
+    """Read, preprocess and write one scan. Returns (frame, number of raw points, centroid (3,) metres,
+    metres_per_unit): the cloud's way back to metres in the Velodyne frame."""
     root, seq, frame, out_path, preprocessor, seed = job
     path = kitti_scan_path(root, seq, frame)
     scan = read_kitti_bin(path)
     try:
-        cloud = preprocess_kitti_scan(scan, preprocessor, seq, frame, seed)
+        cloud, centroid, metres_per_unit = preprocessor.with_transform(scan, kitti_frame_rng(seq, frame, seed))
     except ValueError as e:
         raise DataFormatError(f"{path}: cannot make a submap ({e})") from e
     write_cloud_bin(out_path, cloud)
-    return frame, int(scan.shape[0])
+    return frame, int(scan.shape[0]), centroid, metres_per_unit
+
+
+def kitti_metric_table(poses: np.ndarray, frames: np.ndarray, centroids: np.ndarray, metres_per_unit: np.ndarray,
+                       velo_to_cam: np.ndarray | None, negated: bool = True) -> MetricTable:
+    """The metric rows of ``frames`` (K,): the Velodyne's pose, camera-0 pose (N, 3, 4) @ ``velo_to_cam`` (4, 4), in
+    the map (northing = z, easting = x; up = -y), heading along its x axis; ``velo_to_cam`` None: the camera's
+    position with :data:`VELO_TO_CAM_NOMINAL` (the heading of its optical axis)."""
+    T = np.tile(np.eye(4), (len(frames), 1, 1))
+    T[:, :3, :] = np.asarray(poses, dtype=np.float64)[np.asarray(frames, dtype=np.int64)]
+    T = T @ (VELO_TO_CAM_NOMINAL if velo_to_cam is None else np.asarray(velo_to_cam, dtype=np.float64))
+    north, east, heading, _ = sensor_rows(T, (2, 0))
+    return MetricTable(np.asarray(frames, dtype=np.int64).copy(), north, east, heading,
+                       np.asarray(centroids, dtype=np.float64).reshape(-1, 3),
+                       np.asarray(metres_per_unit, dtype=np.float64), np.full(len(frames), bool(negated)))
 
 
 def prepare_kitti(
@@ -372,6 +432,7 @@ def prepare_kitti(
     preprocessor = kitti_preprocessor() if preprocessor is None else preprocessor
     out_root = Path(out_root)
     poses, times = read_kitti_sequence(root, seq)
+    velo_to_cam = read_kitti_calib(kitti_calib_path(root, seq))
     split = kitti_split(poses, times, database_time, positive_radius, min_displacement)
     frames = np.concatenate([split.database, split.queries])
     missing = [p for p in (kitti_scan_path(root, seq, f) for f in frames) if not p.is_file()]
@@ -391,18 +452,19 @@ def prepare_kitti(
         for f in frames
     ]
     raw_counts = np.zeros(frames.size, dtype=np.int64)
+    centroids, scales = np.zeros((frames.size, 3)), np.zeros(frames.size)
     bar = tqdm(total=len(jobs), desc=f"KITTI {seq}", unit="scan", disable=not progress)
     try:
         if num_workers > 0:
             # spawn, not fork: the caller may hold threads (torch, OpenMP) that fork would copy half-locked
             with ProcessPoolExecutor(max_workers=num_workers, mp_context=multiprocessing.get_context("spawn")) as pool:
                 results = pool.map(_prepare_frame, jobs, chunksize=max(1, len(jobs) // (16 * num_workers)))
-                for i, (_, n) in enumerate(results):
-                    raw_counts[i] = n
+                for i, (_, n, c, m) in enumerate(results):
+                    raw_counts[i], centroids[i], scales[i] = n, c, m
                     bar.update()
         else:
             for i, job in enumerate(jobs):
-                raw_counts[i] = _prepare_frame(job)[1]
+                _, raw_counts[i], centroids[i], scales[i] = _prepare_frame(job)
                 bar.update()
     finally:
         bar.close()
@@ -411,6 +473,17 @@ def prepare_kitti(
     index_path = seq_dir / "lidar2image_ndx.pickle"
     db_path = out_root / f"kitti_{seq}_evaluation_database.pickle"
     query_path = out_root / f"kitti_{seq}_evaluation_query.pickle"
+    metric_path = seq_dir / METRIC_CSV
+    write_metric_csv(metric_path, kitti_metric_table(poses, frames, centroids, scales, velo_to_cam,
+                                                     preprocessor.negate))
+    if velo_to_cam is None:
+        frame = f"camera 0 (no calib.txt at {kitti_calib_path(root, seq)}: the heading is the camera's)"
+        log.warning("%s: no calib.txt at %s, so the metric file's poses are camera 0's (its position and the "
+                    "heading of its optical axis, the Velodyne's axes taken as the nominal rotation); verification "
+                    "works in that frame, its poses about 0.3 m from the LiDAR's", metric_path,
+                    kitti_calib_path(root, seq))
+    else:
+        frame = "velodyne (camera 0 pose @ calib.txt Tr)"
     write_pickle(index_path, {f: [f] for f in with_image})
     write_pickle(db_path, database_sets)
     write_pickle(query_path, query_sets)
@@ -435,6 +508,7 @@ def prepare_kitti(
         "lidar2image_index": str(index_path),
         "database_pickle": str(db_path),
         "query_pickle": str(query_path),
+        "metric": {"file": str(metric_path), "frame": frame},
         "image_root": str(Path(root) / "sequences"),
         "image_pattern": KITTI_IMAGE_PATTERN,
     }

@@ -1,4 +1,5 @@
-"""KITTI Odometry as an evaluation-only benchmark (the paper's Table II protocol)."""
+"""KITTI Odometry as an evaluation-only benchmark (the paper's Table II protocol); beside the clouds,
+``kitti/<seq>/pointcloud_metric_20m.csv`` gives verification each frame's LiDAR pose and normalisation."""
 
 from __future__ import annotations
 
@@ -13,8 +14,8 @@ from minklocpp.arguments import number
 from minklocpp.data.benchmark.base import (LIDAR2IMAGE, MANIFEST, EvalSetFiles, PreparedFiles, read_manifest,
                                            warn_reprepare)
 from minklocpp.data.formats import DataFormatError, read_kitti_bin
-from minklocpp.data.kitti import (KITTI_IMAGE_PATTERN, kitti_poses_path, kitti_scan_path, kitti_times_path,
-                                  prepare_kitti, read_kitti_sequence)
+from minklocpp.data.kitti import (KITTI_IMAGE_PATTERN, kitti_calib_path, kitti_poses_path, kitti_scan_path,
+                                  kitti_times_path, prepare_kitti, read_kitti_sequence)
 from minklocpp.data.preprocess import SubmapPreprocessor
 from minklocpp.data.sources import changed_sources, record_sources, relative_name
 from minklocpp.io import atomic_write_json
@@ -83,10 +84,11 @@ class KittiBenchmark:
 
     def _source_files(self) -> dict[str, Path]:
         """The raw files the prepared clouds and sets are made from (relative to ``root`` -> path): the poses,
-        the times and every Velodyne scan of the sequence (the images are read from ``root`` when used)."""
+        the times, the calibration (when there is one) and every Velodyne scan of the sequence (the images are read
+        from ``root`` when used)."""
         root, seq = Path(self.root), self._seq()
         velodyne = root / "sequences" / seq / "velodyne"
-        files = [kitti_poses_path(root, seq), kitti_times_path(root, seq)]
+        files = [kitti_poses_path(root, seq), kitti_times_path(root, seq), kitti_calib_path(root, seq)]
         files += sorted(velodyne.glob("*.bin")) if velodyne.is_dir() else []
         return {relative_name(p, root): p for p in files if p.is_file()}
 
@@ -95,14 +97,14 @@ class KittiBenchmark:
 
     def prepared_state(self, full: bool = False) -> tuple[str, list[tuple[str, str]]]:
         """(state, changes): ``"current"``, ``"missing"``, ``"spec"`` (the config changed), ``"old"`` (a manifest
-        of an earlier version, without content hashes) or ``"sources"`` with the changed raw files
+        of an earlier version, without content hashes or metric file) or ``"sources"`` with the changed raw files
         (:func:`minklocpp.data.sources.changed_sources`; ``full``: hash every file)."""
         m = self._manifest()
         if m is None:
             return "missing", []
         if m.get("spec") != self._spec():
             return "spec", []
-        if "sources" not in m:
+        if "sources" not in m or "metric" not in m:
             return "old", []
         changes = changed_sources(m["sources"], self._source_files(), full)
         return ("sources", changes) if changes else ("current", [])
@@ -119,7 +121,8 @@ class KittiBenchmark:
             return self._manifest()["summary"]
         because = [f"{where}: {why}" for where, why in changes]
         if state == "old":
-            because = [f"{Path(self.prepared_dir) / MANIFEST}: written by an earlier version (no content hashes of the sources)"]
+            lacks = "no content hashes of the sources" if "sources" not in self._manifest() else "no metric file"
+            because = [f"{Path(self.prepared_dir) / MANIFEST}: written by an earlier version ({lacks})"]
         warn_reprepare(self.prepared_dir, because)
         sources = record_sources(self._source_files())  # hashed before the scans are read
         pre = SubmapPreprocessor(num_points=self.num_points, max_range=self.max_range, min_range=self.min_range, ground_removal=self.ground_removal)
@@ -127,7 +130,8 @@ class KittiBenchmark:
                                 self.min_displacement, progress=progress, seed=self.seed, num_workers=self.num_workers,
                                 require_images=self.require_images)
         summary = json.loads(json.dumps({**summary, **({"reprepared_because": because} if because else {})}, default=str))
-        atomic_write_json(Path(self.prepared_dir) / MANIFEST, {"spec": self._spec(), "sources": sources, "summary": summary})
+        atomic_write_json(Path(self.prepared_dir) / MANIFEST, {"spec": self._spec(), "sources": sources,
+                                                               "metric": summary["metric"], "summary": summary})
         return summary
 
     def validate_raw(self, report) -> None:  # noqa: ANN001 - a minklocpp.data.validate.Report
@@ -157,5 +161,6 @@ class KittiBenchmark:
         for where, why in changes:
             report.error(where, f"{why}; the prepared clouds in {self.prepared_dir} were made from the old one: run prepare.py again")
         if state == "old":
-            report.info(Path(self.prepared_dir) / MANIFEST, "written by an earlier version (without content hashes of the sources): "
+            lacks = "content hashes of the sources" if "sources" not in self._manifest() else "metric file"
+            report.info(Path(self.prepared_dir) / MANIFEST, f"written by an earlier version (without {lacks}): "
                                                            "prepare.py prepares the sequence again")
