@@ -1,0 +1,4 @@
+- baseline=fused
+- data=synthetic
+- tune=false
+- threads=1

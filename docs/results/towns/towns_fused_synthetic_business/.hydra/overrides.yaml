@@ -1,0 +1,4 @@
+- baseline=fused
+- data=synthetic_business
+- tune=false
+- threads=1

@@ -1,0 +1,4 @@
+- baseline=fused
+- data=synthetic_campus
+- tune=false
+- threads=1

@@ -1,0 +1,4 @@
+- baseline=fused
+- data=synthetic_residential
+- tune=false
+- threads=1

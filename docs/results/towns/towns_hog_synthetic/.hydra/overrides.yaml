@@ -1,0 +1,4 @@
+- baseline=hog
+- data=synthetic
+- tune=false
+- threads=1

@@ -1,0 +1,4 @@
+- baseline=hog
+- data=synthetic_business
+- tune=false
+- threads=1

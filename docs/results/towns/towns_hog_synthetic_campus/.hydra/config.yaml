@@ -1,0 +1,208 @@
+task_name: baseline
+seed: 42
+threads: 1
+eval_set: test
+tune: false
+eval:
+  corruptions: []
+  available:
+    image_missing:
+      _target_: minklocpp.evaluation.corruptions.ImageMissing
+    image_black:
+      _target_: minklocpp.evaluation.corruptions.ImageBlack
+    image_dark:
+      _target_: minklocpp.evaluation.corruptions.ImageDark
+      factor: 0.25
+      gamma: 1.5
+      noise: 4.0
+    image_noise:
+      _target_: minklocpp.evaluation.corruptions.ImageNoise
+      sigma: 25.0
+    image_blur:
+      _target_: minklocpp.evaluation.corruptions.ImageBlur
+      radius: 2.0
+    cloud_missing:
+      _target_: minklocpp.evaluation.corruptions.CloudMissing
+    point_dropout_25:
+      _target_: minklocpp.evaluation.corruptions.PointDropout
+      rate: 0.25
+    point_dropout_50:
+      _target_: minklocpp.evaluation.corruptions.PointDropout
+      rate: 0.5
+    point_dropout_75:
+      _target_: minklocpp.evaluation.corruptions.PointDropout
+      rate: 0.75
+    point_noise:
+      _target_: minklocpp.evaluation.corruptions.PointNoise
+      sigma: 0.01
+    occluding_block:
+      _target_: minklocpp.evaluation.corruptions.OccludingBlock
+      area: 0.2
+    yaw_30:
+      _target_: minklocpp.evaluation.corruptions.YawRotation
+      angle_deg: 30.0
+    yaw_90:
+      _target_: minklocpp.evaluation.corruptions.YawRotation
+      angle_deg: 90.0
+    yaw_180:
+      _target_: minklocpp.evaluation.corruptions.YawRotation
+      angle_deg: 180.0
+    yaw_random:
+      _target_: minklocpp.evaluation.corruptions.YawRotation
+      angle_deg: null
+paths:
+  root_dir: ${oc.env:MINKLOCPP_ROOT,.}
+  data_dir: ${oc.env:MINKLOCPP_DATA,${paths.root_dir}/data}
+  log_dir: ${oc.env:MINKLOCPP_LOGS,${paths.root_dir}/logs}
+  output_dir: ${hydra:runtime.output_dir}
+data:
+  loader:
+    _target_: minklocpp.data.datamodule.PlaceRecognitionDataModule
+    use_cloud: ${modality.use_cloud}
+    use_image: ${modality.use_image}
+    num_points: 4096
+    max_points: null
+    quantization_step: 0.01
+    quantizer: null
+    batch_size: 8
+    positives_per_place: 2
+    val_batch_size: 160
+    eval_batch_size: 32
+    num_workers: 0
+    pin_memory: false
+    cache_mb: 512
+    seed: ${seed}
+    skip_bad: false
+    prepare_if_missing: true
+    cloud_augment: null
+    batch_augment: null
+    val_batch_augment: ${.batch_augment}
+    train_image_transform:
+      _target_: minklocpp.data.transforms.ImageTransform
+      size: null
+      color_jitter: null
+      erasing_p: 0.0
+      erasing_scale:
+      - 0.1
+      - 0.4
+    eval_image_transform:
+      _target_: minklocpp.data.transforms.ImageTransform
+      size: ${..train_image_transform.size}
+    train_image_choices: 20
+    train_image_window_s: null
+  name: synthetic_campus
+  root: ${paths.data_dir}/synthetic_campus
+  image_root: ${.root}/images4lidar
+  generator:
+    _target_: minklocpp.data.synthetic.SyntheticTownGenerator
+    seed: 2015
+    conditions:
+    - day
+    - overcast
+    - night
+    - rain
+    - snow
+    num_points: 4096
+    image_shortcut: false
+    shortcut_margin_m: 15.0
+    workers: 2
+    camera:
+      image_size:
+      - 96
+      - 128
+    test_regions:
+    - - 5736200.0
+      - 621425.0
+      - 80.0
+    - - 5736340.0
+      - 621792.0
+      - 80.0
+    - - 5736500.0
+      - 621582.0
+      - 80.0
+    val_regions:
+    - - 5736200.0
+      - 621674.0
+      - 45.0
+    town:
+      origin_northing: 5736200.0
+      origin_easting: 621400.0
+      block_widths_m:
+      - 150.0
+      - 170.0
+      - 140.0
+      block_heights_m:
+      - 140.0
+      - 160.0
+      route_map:
+      - '###'
+      - '##.'
+      building_width_m:
+      - 24.0
+      - 55.0
+      building_depth_m:
+      - 18.0
+      - 35.0
+      floors:
+      - 2
+      - 5
+      setback_m:
+      - 4.0
+      - 12.0
+      flush_prob: 0.0
+      gap_prob: 0.6
+      gap_m:
+      - 10.0
+      - 30.0
+      gap_fill_prob: 0.15
+      gap_tree_prob: 0.8
+      tower_prob: 0.05
+      shop_prob: 0.05
+      tree_side_prob: 0.9
+      tree_spacing_m:
+      - 10.0
+      - 18.0
+      parking_side_prob: 0.3
+  benchmark:
+    _target_: minklocpp.data.benchmark.SyntheticBenchmark
+    generator: ${..generator}
+    benchmark:
+      _target_: minklocpp.data.benchmark.PNVBenchmark
+      root: ${data.root}
+      image_root: ${data.image_root}
+      index_path: ${data.root}/lidar2image_ndx.pickle
+      location: oxford
+      train_runs: null
+      eval_runs: null
+      positive_radius: 10.0
+      negative_radius: 50.0
+      eval_radius: 25.0
+      num_images: 20
+modality:
+  name: multimodal
+  use_cloud: true
+  use_image: true
+  primary: fused
+model:
+  cloud_dim: 128
+  image_dim: 128
+callbacks:
+  batch_size:
+    limit: 160
+baseline:
+  name: hog
+  descriptor:
+    _target_: minklocpp.baselines.HOG
+    height: 48
+    width: 64
+    cell: 4
+    bins: 9
+  grid:
+    cell:
+    - 4
+    - 8
+    - 16
+    bins:
+    - 6
+    - 9
+    - 12

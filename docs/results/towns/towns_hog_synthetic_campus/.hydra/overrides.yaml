@@ -1,0 +1,4 @@
+- baseline=hog
+- data=synthetic_campus
+- tune=false
+- threads=1

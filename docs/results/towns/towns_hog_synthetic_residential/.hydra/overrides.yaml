@@ -1,0 +1,4 @@
+- baseline=hog
+- data=synthetic_residential
+- tune=false
+- threads=1
