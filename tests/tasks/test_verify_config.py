@@ -32,7 +32,9 @@ def test_each_metric_source_composes(metric, cls):
     proto = build_verification(eval_cfg("eval/verify=default", f"eval/verify/metric={metric}"))
     assert isinstance(proto, VerificationProtocol) and isinstance(proto.metric, cls)
     assert proto.ks == [1, 5, 25] and isinstance(proto.verifier.fine, SmallGicp)
-    assert proto.verifier.fine.max_iterations == 15 and proto.verifier.min_inlier_ratio == 0.6
+    stages = proto.verifier.fine.stages  # wide, a 2-iteration probe, tight (conf/eval/verify/default.yaml)
+    assert [s.max_iterations for s in stages] == [8, 2, 15] and stages[1].min_inlier_share == 0.6
+    assert proto.verifier.min_inlier_ratio == 0.6
     assert proto.max_distance_ratio == 1.3 and proto.verifier.max_rival == 0.95
 
 
