@@ -195,8 +195,15 @@ def profiled(run, path: str) -> tuple:  # noqa: ANN001
     prof.dump_stats(path)
     stats = pstats.Stats(prof).stats  # (file, line, name) -> (calls, primitive calls, own s, cumulative s, callers)
     top = sorted(stats.items(), key=lambda kv: -kv[1][2])[:25]
-    return result, [{"function": f"{Path(k[0]).name}:{k[1]}({k[2]})", "calls": v[0], "own_s": round(v[2], 3),
-                     "cumulative_s": round(v[3], 3)} for k, v in top]
+    return result, [
+        {
+            "function": f"{Path(k[0]).name}:{k[1]}({k[2]})",
+            "calls": v[0],
+            "own_s": round(v[2], 3),
+            "cumulative_s": round(v[3], 3),
+        }
+        for k, v in top
+    ]
 
 
 def measure(batches: int, overrides: list[str], cprofile: str | None = None) -> dict:

@@ -31,8 +31,9 @@ def main() -> None:
     ap.add_argument("--place-m", type=float, default=20.0, help="side of the squares that group queries into places")
     args = ap.parse_args()
     root = args.root
-    layout = EvalLayout.from_pnv(*load_evaluation_sets(root / "oxford_evaluation_database.pickle",
-                                                       root / "oxford_evaluation_query.pickle"))
+    layout = EvalLayout.from_pnv(
+        *load_evaluation_sets(root / "oxford_evaluation_database.pickle", root / "oxford_evaluation_query.pickle")
+    )
     with np.load(args.run / "descriptors.npz", allow_pickle=False) as z:
         key = {(str(r), bool(q)): i for i, (r, q) in enumerate(zip(z["rel_path"], z["is_query"]))}
         order = np.array([key[(str(r), bool(q))] for r, q in zip(layout.rel_path, layout.is_query)])
@@ -57,12 +58,15 @@ def places_table(doc: dict, layout: EvalLayout, place_m: float) -> str:
     for h, per in doc["heads"].items():
         for k, r in per.items():
             d = np.frombuffer(r["hits_after"].encode(), np.uint8).astype(np.int64) - np.frombuffer(
-                r["hits_before"].encode(), np.uint8)
+                r["hits_before"].encode(), np.uint8
+            )
             per_place = [100.0 * float(d[place == p].astype(np.float64).mean()) for p in range(place.max() + 1)]
             c = one_sample_t(per_place)
             sign = "—" if r["sign_test_p"] is None else f"{r['sign_test_p']:.3g}"
-            lines.append(f"{h:<8} k={k:<3} {c.diff:+.2f} points [{c.low:+.2f}, {c.high:+.2f}], p = {c.p_value:.3g}, "
-                         f"{c.verdict}; sign test over pairs p = {sign}")
+            lines.append(
+                f"{h:<8} k={k:<3} {c.diff:+.2f} points [{c.low:+.2f}, {c.high:+.2f}], p = {c.p_value:.3g}, "
+                f"{c.verdict}; sign test over pairs p = {sign}"
+            )
     return "\n".join(lines)
 
 

@@ -26,18 +26,34 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--image", help="query image (.png / .jpg, RGB)")
     ap.add_argument("-k", type=int, default=5, help="number of matches (default 5)")
     ap.add_argument("--ckpt", help="the checkpoint, if not where the index says")
-    ap.add_argument("--runtime", choices=["torch", "onnx"], default="torch",
-                    help="onnx: the network's ONNX export (<run>/export/onnx, or --export) run with ONNX Runtime")
+    ap.add_argument(
+        "--runtime",
+        choices=["torch", "onnx"],
+        default="torch",
+        help="onnx: the network's ONNX export (<run>/export/onnx, or --export) run with ONNX Runtime",
+    )
     ap.add_argument("--export", help="the export folder, if not <run>/export/onnx")
     ap.add_argument("--json", action="store_true", help="print JSON instead of a table")
-    ap.add_argument("--no-input-check", action="store_true",
-                    help="accept a cloud whose point count or spread differs from the submaps the model was trained on")
-    ap.add_argument("--verify", action="store_true",
-                    help="register the matches onto the query cloud: its pose in the map and a confidence (docs/verification.md)")
-    ap.add_argument("--map", help="with --verify: where the index's submaps and their metric files are (default: the "
-                                  "folder src/index.py recorded)")
-    ap.add_argument("--query-scale", type=float,
-                    help="with --verify: metres per unit of a query without a metric file beside it (a nominal scale)")
+    ap.add_argument(
+        "--no-input-check",
+        action="store_true",
+        help="accept a cloud whose point count or spread differs from the submaps the model was trained on",
+    )
+    ap.add_argument(
+        "--verify",
+        action="store_true",
+        help="register the matches onto the query cloud: its pose in the map and a confidence (docs/verification.md)",
+    )
+    ap.add_argument(
+        "--map",
+        help="with --verify: where the index's submaps and their metric files are (default: the "
+        "folder src/index.py recorded)",
+    )
+    ap.add_argument(
+        "--query-scale",
+        type=float,
+        help="with --verify: metres per unit of a query without a metric file beside it (a nominal scale)",
+    )
     args = ap.parse_args(argv)
     if not args.cloud and not args.image:
         ap.error("give --cloud, --image or both")
@@ -50,9 +66,13 @@ def main(argv: list[str] | None = None) -> int:
         if args.verify:
             root = args.map or loc.index.meta.get("cloud_root")
             if not root:
-                raise ValueError(f"{args.index}: the index records no folder of its submaps (built before --verify); "
-                                 "pass --map or rebuild it with src/index.py")
-            verified = verify_matches(res.matches, read_query_cloud(args.cloud), query_metric(args.cloud, args.query_scale), root)
+                raise ValueError(
+                    f"{args.index}: the index records no folder of its submaps (built before --verify); "
+                    "pass --map or rebuild it with src/index.py"
+                )
+            verified = verify_matches(
+                res.matches, read_query_cloud(args.cloud), query_metric(args.cloud, args.query_scale), root
+            )
     except (DataFormatError, IndexMismatchError, FileNotFoundError, ValueError) as e:
         print(f"localize: {e}", file=sys.stderr)
         return 1
@@ -69,8 +89,11 @@ def main(argv: list[str] | None = None) -> int:
     if verified is not None:
         a = verified.answer
         if a.verified:
-            print(f"pose: northing {verified.northing:.2f}  easting {verified.easting:.2f}  heading {verified.heading_deg:.1f} deg  "
-                  f"(verified on match {a.candidate + 1}, confidence {a.confidence:.2f})")
+            print(
+                f"pose: northing {verified.northing:.2f}  easting {verified.easting:.2f}  heading "
+                f"{verified.heading_deg:.1f} deg  "
+                f"(verified on match {a.candidate + 1}, confidence {a.confidence:.2f})"
+            )
         else:
             print(f"pose: unverified ({a.reason}); the answer is the best match's position, without a pose")
     return 0

@@ -28,7 +28,9 @@ def tiny_pnv(tmp_path_factory: pytest.TempPathFactory) -> dict:
     def build(folder: Path) -> None:
         (folder / "data").mkdir(parents=True)
         info = write_tiny_pnv(folder / "data")
-        (folder / "info.json").write_text(json.dumps({k: str(v) if isinstance(v, Path) else v for k, v in info.items()}))
+        (folder / "info.json").write_text(
+            json.dumps({k: str(v) if isinstance(v, Path) else v for k, v in info.items()})
+        )
 
     info = json.loads((once(session_root(tmp_path_factory), "tiny_pnv", build) / "info.json").read_text())
     return {**info, "root": Path(info["root"]), "image_root": Path(info["image_root"])}
@@ -53,9 +55,13 @@ def tiny_benchmark(tiny_pnv: dict, tmp_path: Path):
 def trained_run(tiny_pnv, tmp_path_factory):
     """Two short epochs of the multimodal model on the tiny dataset; returns its folder (the prepared data, the
     logs), the run directory and the training process."""
+
     def build(tmp: Path) -> None:
         tmp.mkdir()
-        proc = run_script("train.py", tiny_overrides(tiny_pnv, tmp, tmp / "run") + ["trainer.max_epochs=2", "scheduler.milestones=[1]"])
+        proc = run_script(
+            "train.py",
+            tiny_overrides(tiny_pnv, tmp, tmp / "run") + ["trainer.max_epochs=2", "scheduler.milestones=[1]"],
+        )
         assert proc.returncode == 0, proc.stderr[-4000:]
         save_process(proc, tmp / "train_process.json")
 
@@ -72,7 +78,11 @@ def trained_index(trained_run, tiny_pnv, tmp_path_factory):
 
     def build(folder: Path) -> None:
         folder.mkdir()
-        proc = run_script("index.py", tiny_overrides(tiny_pnv, tmp, folder / "index_run", data_only=True) + [f"ckpt_path={ckpt}", f"out={folder / 'index'}"])
+        proc = run_script(
+            "index.py",
+            tiny_overrides(tiny_pnv, tmp, folder / "index_run", data_only=True)
+            + [f"ckpt_path={ckpt}", f"out={folder / 'index'}"],
+        )
         assert proc.returncode == 0, proc.stderr[-3000:]
 
     return once(session_root(tmp_path_factory), "trained_index", build) / "index", ckpt
@@ -87,7 +97,11 @@ def robust_eval(trained_run, tiny_pnv, tmp_path_factory):
 
     def build(folder: Path) -> None:
         folder.mkdir()
-        proc = run_script("eval.py", tiny_overrides(tiny_pnv, tmp, folder / "robust") + [f"ckpt_path={run / res['checkpoint']}", "eval.corruptions=[all]"])
+        proc = run_script(
+            "eval.py",
+            tiny_overrides(tiny_pnv, tmp, folder / "robust")
+            + [f"ckpt_path={run / res['checkpoint']}", "eval.corruptions=[all]"],
+        )
         assert proc.returncode == 0, proc.stderr[-3000:]
         save_process(proc, folder / "eval_process.json")
 

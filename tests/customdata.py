@@ -24,8 +24,16 @@ def read_kitti_rows(path: Path) -> np.ndarray:
     return np.loadtxt(path).reshape(-1, 3, 4)
 
 
-def write_custom_kitti_run(run_dir: Path, poses_path: Path, times_path: Path, every: int = 5, limit: int | None = None,
-                           scan_range: float = 35.0, seed: int = 0, images: bool = True) -> dict:
+def write_custom_kitti_run(
+    run_dir: Path,
+    poses_path: Path,
+    times_path: Path,
+    every: int = 5,
+    limit: int | None = None,
+    scan_range: float = 35.0,
+    seed: int = 0,
+    images: bool = True,
+) -> dict:
     """Write one run: ``scans/<frame:06d>.bin``, ``poses.txt``, ``times.txt`` and ``images/<frame:06d>.png``.
 
     Every ``every``-th frame of the real trajectory gets a scan (the pose file keeps every pose).
@@ -81,7 +89,11 @@ def write_custom_kitti_run(run_dir: Path, poses_path: Path, times_path: Path, ev
 
 def tree_digest(root: Path) -> dict[str, tuple[int, float]]:
     """Every file under ``root`` with its size and modification time (to show the sources are untouched)."""
-    return {str(p.relative_to(root)): (p.stat().st_size, p.stat().st_mtime_ns) for p in sorted(root.rglob("*")) if p.is_file()}
+    return {
+        str(p.relative_to(root)): (p.stat().st_size, p.stat().st_mtime_ns)
+        for p in sorted(root.rglob("*"))
+        if p.is_file()
+    }
 
 
 def matrix_to_quaternion(R: np.ndarray) -> np.ndarray:

@@ -16,8 +16,12 @@ from minklocpp.data.tuples import build_evaluation_sets, build_training_tuples
 from tinydata import TEST_REGIONS, VAL_REGIONS, write_tiny_pnv
 from tinyrun import tiny_overrides
 
-AUTHORS_PICKLES = ("training_queries_baseline.pickle", "test_queries_baseline.pickle",
-                   "oxford_evaluation_database.pickle", "oxford_evaluation_query.pickle")
+AUTHORS_PICKLES = (
+    "training_queries_baseline.pickle",
+    "test_queries_baseline.pickle",
+    "oxford_evaluation_database.pickle",
+    "oxford_evaluation_query.pickle",
+)
 
 
 def _rows(root: Path, run: str, folder: str, csv: str) -> tuple[list[str], np.ndarray, np.ndarray]:
@@ -34,9 +38,16 @@ def plant_authors_layout(base: Path, with_index: bool = True, num_points: int = 
     for run in runs:
         r, t, p = _rows(root, run, "pointcloud_20m_10overlap", "pointcloud_locations_20m_10overlap.csv")
         rel, ts, pos = rel + r, ts + list(t), pos + list(p)
+
     def pnv(tuples: dict) -> dict:  # the PointNetVLAD dict format
-        return {i: {"query": t.rel_scan_filepath, "positives": t.positives.tolist(),
-                    "negatives": [j for j in range(len(tuples)) if j not in set(t.non_negatives.tolist())]} for i, t in tuples.items()}
+        return {
+            i: {
+                "query": t.rel_scan_filepath,
+                "positives": t.positives.tolist(),
+                "negatives": [j for j in range(len(tuples)) if j not in set(t.non_negatives.tolist())],
+            }
+            for i, t in tuples.items()
+        }
 
     train = pnv(build_training_tuples(rel, np.asarray(ts), np.asarray(pos)))
     test = pnv(build_training_tuples(rel[:8], np.asarray(ts[:8]), np.asarray(pos[:8])))
@@ -50,8 +61,15 @@ def plant_authors_layout(base: Path, with_index: bool = True, num_points: int = 
         index = {}
         for run in runs:
             img_ts = sorted(int(p.stem) for p in (info["image_root"] / run).glob("*.png"))
-            lidar = np.concatenate([_rows(root, run, f, c)[1] for f, c in (("pointcloud_20m_10overlap", "pointcloud_locations_20m_10overlap.csv"),
-                                                                        ("pointcloud_20m", "pointcloud_locations_20m.csv"))])
+            lidar = np.concatenate(
+                [
+                    _rows(root, run, f, c)[1]
+                    for f, c in (
+                        ("pointcloud_20m_10overlap", "pointcloud_locations_20m_10overlap.csv"),
+                        ("pointcloud_20m", "pointcloud_locations_20m.csv"),
+                    )
+                ]
+            )
             for t, row in zip(lidar, nearest_in_time(lidar, np.asarray(img_ts), 20)):
                 index[int(t)] = [int(x) for x in row]
         (info["image_root"] / "lidar2image_ndx.pickle").write_bytes(pickle.dumps(index, protocol=2))
@@ -83,10 +101,24 @@ def data_overrides(info: dict, tmp: Path, prepared: Path | None = None, index: b
 def oxford_pickles_overrides(info: dict, tmp: Path, **files: str) -> list[str]:
     """``data=oxford_pickles`` on the planted authors' folder (``files``: replace a pickle path)."""
     root = info["root"]
-    out = ["data=oxford_pickles", f"data.root={root}", f"data.image_root={info['image_root']}",
-           f"data.loader.num_points={info['num_points']}", f"paths.log_dir={tmp / 'logs'}", f"paths.data_dir={tmp / 'data'}"]
+    out = [
+        "data=oxford_pickles",
+        f"data.root={root}",
+        f"data.image_root={info['image_root']}",
+        f"data.loader.num_points={info['num_points']}",
+        f"paths.log_dir={tmp / 'logs'}",
+        f"paths.data_dir={tmp / 'data'}",
+    ]
     out += [f"data.benchmark.{k}={v}" for k, v in files.items()]
     return out
 
 
-__all__ = ["AUTHORS_PICKLES", "TEST_REGIONS", "VAL_REGIONS", "data_overrides", "oxford_pickles_overrides", "plant_authors_layout", "snapshot"]
+__all__ = [
+    "AUTHORS_PICKLES",
+    "TEST_REGIONS",
+    "VAL_REGIONS",
+    "data_overrides",
+    "oxford_pickles_overrides",
+    "plant_authors_layout",
+    "snapshot",
+]

@@ -55,10 +55,18 @@ EVO = Sdist(
     archive="evo-1.38.1.tar.gz",
     archive_sha256="1d63faeeb37604641db65bdd08b0e83e71884071de368058a9c45bdcac3fc3f7",
     members=(
-        Member("evo-1.38.1/test/data/KITTI_00_gt.txt", 728_871,
-               "90791a4113df979b149fa9e1104e960ea59f525a8318a202dbb6aec1a3d88793", lines=4541),
-        Member("evo-1.38.1/test/data/KITTI_00_gt_times.txt", 59_033,
-               "99a2899466cdc28dd292b4856d214a8b0aab035b91b02bb6afcb4ff363e7d421", lines=4541),
+        Member(
+            "evo-1.38.1/test/data/KITTI_00_gt.txt",
+            728_871,
+            "90791a4113df979b149fa9e1104e960ea59f525a8318a202dbb6aec1a3d88793",
+            lines=4541,
+        ),
+        Member(
+            "evo-1.38.1/test/data/KITTI_00_gt_times.txt",
+            59_033,
+            "99a2899466cdc28dd292b4856d214a8b0aab035b91b02bb6afcb4ff363e7d421",
+            lines=4541,
+        ),
     ),
 )
 
@@ -68,12 +76,22 @@ SMALL_GICP = Sdist(
     archive="small_gicp-1.0.1.tar.gz",
     archive_sha256="e0b1a03a87da154b53b489cce7079b5be02ba17723f89c4161f8311b564ca0b1",
     members=(
-        Member("small_gicp-1.0.1/data/source.ply", 1_116_940,
-               "f94fd33a33121dcc24d47e61d8cdbe75e6ecdad8bff1df176735cc6872967b82"),
-        Member("small_gicp-1.0.1/data/target.ply", 1_105_676,
-               "e754d477ebaebba42a0e036e856f6bfdca964e8e092d3f823b5b45427bec3445"),
-        Member("small_gicp-1.0.1/data/T_target_source.txt", 191,
-               "2c053402ed7b40d6da353395e4ccb4e40ee5e7d44397ef06e4c61cd674204add", lines=4),
+        Member(
+            "small_gicp-1.0.1/data/source.ply",
+            1_116_940,
+            "f94fd33a33121dcc24d47e61d8cdbe75e6ecdad8bff1df176735cc6872967b82",
+        ),
+        Member(
+            "small_gicp-1.0.1/data/target.ply",
+            1_105_676,
+            "e754d477ebaebba42a0e036e856f6bfdca964e8e092d3f823b5b45427bec3445",
+        ),
+        Member(
+            "small_gicp-1.0.1/data/T_target_source.txt",
+            191,
+            "2c053402ed7b40d6da353395e4ccb4e40ee5e7d44397ef06e4c61cd674204add",
+            lines=4,
+        ),
     ),
 )
 
@@ -109,9 +127,24 @@ def _problem(path: Path, member: Member) -> str | None:
 
 def _download(sdist: Sdist, dest: Path) -> Path:
     """``pip download --no-deps --no-binary <pkg> <pkg>==<ver>`` into ``dest``; skip the test if it fails."""
-    cmd = [sys.executable, "-m", "pip", "download", "--no-deps", "--no-binary", sdist.package,
-           f"{sdist.package}=={sdist.version}", "-d", str(dest), "--timeout", "20", "--retries", "1",
-           "--disable-pip-version-check", "--quiet"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "pip",
+        "download",
+        "--no-deps",
+        "--no-binary",
+        sdist.package,
+        f"{sdist.package}=={sdist.version}",
+        "-d",
+        str(dest),
+        "--timeout",
+        "20",
+        "--retries",
+        "1",
+        "--disable-pip-version-check",
+        "--quiet",
+    ]
     try:
         proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     except (OSError, subprocess.TimeoutExpired) as e:

@@ -47,7 +47,16 @@ def test_every_option_composes_and_instantiates(group, option, tmp_path):
         extra += [f"data.root={tmp_path}/raw"] if option != "synthetic" else []
     primary, more = PRIMARY.get(group, ("train", []))
     cfg = _resolve(_compose([f"{group}={option}"] + extra + more, primary))
-    if group in {"model", "cloud_pooling", "image_pooling", "fusion", "modality", "cloud_block", "sparse_backend", "experiment"}:
+    if group in {
+        "model",
+        "cloud_pooling",
+        "image_pooling",
+        "fusion",
+        "modality",
+        "cloud_block",
+        "sparse_backend",
+        "experiment",
+    }:
         if group == "sparse_backend" and option == "spconv":
             pytest.importorskip("spconv")
         if group == "sparse_backend" and option == "fused_cpu":

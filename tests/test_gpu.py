@@ -18,8 +18,13 @@ pytestmark = [pytest.mark.gpu, pytest.mark.skipif(not torch.cuda.is_available(),
 
 def _layers(backend) -> list[torch.nn.Module]:
     torch.manual_seed(1)
-    return [SubmanifoldConv3d(1, 16, 5, backend), StridedConv3d(16, 16, backend), SubmanifoldConv3d(16, 32, 3, backend),
-            SubmanifoldConv3d(32, 32, 1, backend), TransposedConv3d(32, 8, backend)]
+    return [
+        SubmanifoldConv3d(1, 16, 5, backend),
+        StridedConv3d(16, 16, backend),
+        SubmanifoldConv3d(16, 32, 3, backend),
+        SubmanifoldConv3d(32, 32, 1, backend),
+        TransposedConv3d(32, 8, backend),
+    ]
 
 
 def _clouds(b: int, n: int, step: float = 0.01) -> torch.Tensor:
@@ -76,8 +81,15 @@ def test_training_step_on_cuda(dtype) -> None:
     loss_fn = hydra.utils.instantiate(cfg.loss)
     coords = _clouds(4, 1024, 0.02)
     pos = torch.tensor([[0, 1, 0, 0], [1, 0, 0, 0], [0, 0, 0, 1], [0, 0, 1, 0]], dtype=torch.bool)
-    batch = Batch(coords, torch.ones(coords.shape[0], 1), torch.randn(4, 3, 48, 64), torch.zeros(4, 2, dtype=torch.float64),
-                  torch.arange(4), pos, ~pos & ~torch.eye(4, dtype=torch.bool)).to("cuda")
+    batch = Batch(
+        coords,
+        torch.ones(coords.shape[0], 1),
+        torch.randn(4, 3, 48, 64),
+        torch.zeros(4, 2, dtype=torch.float64),
+        torch.arange(4),
+        pos,
+        ~pos & ~torch.eye(4, dtype=torch.bool),
+    ).to("cuda")
     scaler = torch.amp.GradScaler("cuda", enabled=dtype is torch.float16)
     with torch.autocast("cuda", dtype=dtype or torch.float32, enabled=dtype is not None):
         total = loss_fn(net(batch).as_dict(), batch.positives_mask, batch.negatives_mask).total
@@ -91,8 +103,12 @@ def test_ddp_fast_dev_run_over_nccl(tiny_pnv, tmp_path) -> None:
     from tinyrun import run_script, tiny_overrides
 
     n = torch.cuda.device_count()
-    overrides = tiny_overrides(tiny_pnv, tmp_path, tmp_path / "run") + ["debug=fast_dev_run", "trainer=ddp", "trainer.accelerator=gpu",
-                                                                        f"trainer.devices={n}"]
+    overrides = tiny_overrides(tiny_pnv, tmp_path, tmp_path / "run") + [
+        "debug=fast_dev_run",
+        "trainer=ddp",
+        "trainer.accelerator=gpu",
+        f"trainer.devices={n}",
+    ]
     proc = run_script("train.py", overrides, timeout=420)
     assert proc.returncode == 0, proc.stderr[-4000:]
     assert "distributed_backend=nccl" in proc.stdout + proc.stderr  # Lightning's start-up line

@@ -27,8 +27,10 @@ def test_skips_without_cuda() -> None:
 
 
 def test_skips_without_pytorch() -> None:
-    code = ("import sys, runpy; sys.modules['torch'] = None; sys.argv = [sys.argv[1]]; "
-            "runpy.run_path(sys.argv[0], run_name='__main__')")
+    code = (
+        "import sys, runpy; sys.modules['torch'] = None; sys.argv = [sys.argv[1]]; "
+        "runpy.run_path(sys.argv[0], run_name='__main__')"
+    )
     proc = _run(["-c", code, str(SCRIPT)], dict(os.environ))
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert proc.stdout.startswith("skipped: no PyTorch")

@@ -123,8 +123,10 @@ def violations(src: Path, doc: Path) -> list[str]:
             if room in (ENTRY, PACKAGE) or other == room:
                 continue
             if not _allowed(target, rooms.get(room, set())):
-                problems.append(f"{where}:{line}: {room} imports {target}, which {doc.name} does not allow "
-                                f"({room} may import {sorted(rooms[room]) or 'nothing of the package'})")
+                problems.append(
+                    f"{where}:{line}: {room} imports {target}, which {doc.name} does not allow "
+                    f"({room} may import {sorted(rooms[room]) or 'nothing of the package'})"
+                )
     problems += [f"import cycle: {' -> '.join(c + [c[0]])}" for c in cycles(graph)]
     return problems
 
@@ -191,16 +193,30 @@ CLEAN = {
 }
 
 
-@pytest.mark.parametrize("planted, message", [
-    ({"minklocpp/data/layout.py": "def f():\n    from minklocpp.models.net import Net\n"},
-     r"minklocpp/data/layout.py:2: data imports minklocpp.models.net, which architecture.md does not allow"),
-    ({"minklocpp/models/net.py": "from minklocpp.data import layout\n"}, r"models imports minklocpp.data.layout"),
-    ({"minklocpp/data/batch.py": "from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n    from omegaconf import DictConfig\n"},
-     r"minklocpp/data/batch.py:3: imports omegaconf; omegaconf is only for"),
-    ({"minklocpp/models/net.py": "import hydra.utils\n"}, r"imports hydra.utils; hydra is only for"),
-    ({"minklocpp/data/batch.py": "from .layout import X\n"}, r"import cycle: minklocpp.data.batch -> minklocpp.data.layout -> minklocpp.data.batch"),
-    ({"minklocpp/gadgets/__init__.py": ""}, r"room 'gadgets' is not in the table"),
-])
+@pytest.mark.parametrize(
+    "planted, message",
+    [
+        (
+            {"minklocpp/data/layout.py": "def f():\n    from minklocpp.models.net import Net\n"},
+            r"minklocpp/data/layout.py:2: data imports minklocpp.models.net, which architecture.md does not allow",
+        ),
+        ({"minklocpp/models/net.py": "from minklocpp.data import layout\n"}, r"models imports minklocpp.data.layout"),
+        (
+            {
+                "minklocpp/data/batch.py": (
+                    "from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n    from omegaconf import DictConfig\n"
+                )
+            },
+            r"minklocpp/data/batch.py:3: imports omegaconf; omegaconf is only for",
+        ),
+        ({"minklocpp/models/net.py": "import hydra.utils\n"}, r"imports hydra.utils; hydra is only for"),
+        (
+            {"minklocpp/data/batch.py": "from .layout import X\n"},
+            r"import cycle: minklocpp.data.batch -> minklocpp.data.layout -> minklocpp.data.batch",
+        ),
+        ({"minklocpp/gadgets/__init__.py": ""}, r"room 'gadgets' is not in the table"),
+    ],
+)
 def test_a_planted_violation_is_found(tmp_path, planted, message):
     src = _tree(tmp_path / "src", CLEAN)
     assert violations(src, DOC) == []  # the clean tree passes
@@ -222,12 +238,15 @@ def pipeline_keys(src: Path) -> set[str]:
     module with ``ast``) but :data:`SHARED_WORDS`."""
     tree = ast.parse((src / PIPELINE_MODULE).read_text())
     (cls,) = [n for n in tree.body if isinstance(n, ast.ClassDef) and n.name == "InputPipeline"]
-    return {n.target.id for n in cls.body if isinstance(n, ast.AnnAssign) and isinstance(n.target, ast.Name)} - SHARED_WORDS
+    return {
+        n.target.id for n in cls.body if isinstance(n, ast.AnnAssign) and isinstance(n.target, ast.Name)
+    } - SHARED_WORDS
 
 
 def _key_uses(tree: ast.AST, keys: set[str]) -> list[tuple[int, str]]:
     """(line, key) of every string constant in ``keys`` used as a dict key: in a dict display, a subscript, an
     ``in`` test or the key argument of ``get`` / ``pop`` / ``setdefault``."""
+
     def key(node: ast.AST | None) -> str | None:
         return node.value if isinstance(node, ast.Constant) and node.value in keys else None
 
@@ -240,8 +259,12 @@ def _key_uses(tree: ast.AST, keys: set[str]) -> list[tuple[int, str]]:
             found = [key(node.slice)]
         elif isinstance(node, ast.Compare) and any(isinstance(op, (ast.In, ast.NotIn)) for op in node.ops):
             found = [key(node.left)]
-        elif isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute) and node.args \
-                and node.func.attr in ("get", "pop", "setdefault"):
+        elif (
+            isinstance(node, ast.Call)
+            and isinstance(node.func, ast.Attribute)
+            and node.args
+            and node.func.attr in ("get", "pop", "setdefault")
+        ):
             found = [key(node.args[0])]
         out += [(node.lineno, k) for k in found if k is not None]
     return out
@@ -255,8 +278,10 @@ def pipeline_violations(src: Path) -> list[str]:
         if path.relative_to(src) == PIPELINE_MODULE or "__pycache__" in path.parts:
             continue
         for line, k in _key_uses(ast.parse(path.read_text(), str(path)), keys):
-            problems.append(f"{path.relative_to(src.parent)}:{line}: uses the input pipeline's key '{k}'; only "
-                            f"InputPipeline ({PIPELINE_MODULE.as_posix()}) reads or writes its schema")
+            problems.append(
+                f"{path.relative_to(src.parent)}:{line}: uses the input pipeline's key '{k}'; only "
+                f"InputPipeline ({PIPELINE_MODULE.as_posix()}) reads or writes its schema"
+            )
     return problems
 
 
@@ -266,12 +291,15 @@ def test_nothing_but_input_pipeline_reads_or_writes_the_pipeline_schema():
     assert not problems, "\n".join(problems)
 
 
-@pytest.mark.parametrize("planted, line", [
-    ('meta = {"pipeline": {"quantization_step": 0.01, "max_points": None}}\n', 1),
-    ("def f(p):\n    return p['image_size']\n", 2),
-    ("def f(p):\n    return p.get('quantizer')\n", 2),
-    ("def f(p):\n    return 'image_mean' in p\n", 2),
-])
+@pytest.mark.parametrize(
+    "planted, line",
+    [
+        ('meta = {"pipeline": {"quantization_step": 0.01, "max_points": None}}\n', 1),
+        ("def f(p):\n    return p['image_size']\n", 2),
+        ("def f(p):\n    return p.get('quantizer')\n", 2),
+        ("def f(p):\n    return 'image_mean' in p\n", 2),
+    ],
+)
 def test_a_planted_pipeline_dict_is_found(tmp_path, planted, line):
     src = _tree(tmp_path / "src", {**CLEAN, PIPELINE_MODULE.as_posix(): (SRC / PIPELINE_MODULE).read_text()})
     assert pipeline_violations(src) == []
@@ -284,26 +312,51 @@ RUN_DIR_MODULE = Path("minklocpp") / "run_dir.py"
 # the modules that may spell a file name of the run directory, the names, and why each may
 RUN_FILE_EXCEPTIONS: dict[str, tuple[set[str], str]] = {
     "minklocpp/io.py": (
-        {"minklocpp_artefact.json", "checkpoints", "results.json", "finished.json", "descriptors.npz", ".run.lock",
-         ".hydra", "config.yaml"},
+        {
+            "minklocpp_artefact.json",
+            "checkpoints",
+            "results.json",
+            "finished.json",
+            "descriptors.npz",
+            ".run.lock",
+            ".hydra",
+            "config.yaml",
+        },
         "defines ARTEFACT_MARKER (the marker of every folder the suite writes; RunDir.MARKER is it) and recognises an "
-        "unmarked run directory by its files in a refusal; io lies below run_dir, which writes through it"),
+        "unmarked run directory by its files in a refusal; io lies below run_dir, which writes through it",
+    ),
     "minklocpp/sparse/auto_backend.py": (
-        {"sparse_backend.json"}, "its per-machine cache ~/.cache/minklocpp/sparse_backend.json shares the name"),
+        {"sparse_backend.json"},
+        "its per-machine cache ~/.cache/minklocpp/sparse_backend.json shares the name",
+    ),
     "minklocpp/tasks/run_plan.py": (
-        {"results.json", "finished.json", "diagnostics.json", "descriptors.npz", "checkpoints", "last.ckpt",
-         "resume_overrides.yaml"},
-        "the plan runner's, edited only with the plans it runs (a frozen copy of it is running them)"),
+        {
+            "results.json",
+            "finished.json",
+            "diagnostics.json",
+            "descriptors.npz",
+            "checkpoints",
+            "last.ckpt",
+            "resume_overrides.yaml",
+        },
+        "the plan runner's, edited only with the plans it runs (a frozen copy of it is running them)",
+    ),
 }
 
 
 def run_file_words(src: Path) -> set[str]:
     """Every part of a path of ``RunDir.FILES`` (``checkpoints/last.ckpt`` -> checkpoints, last.ckpt), read from
     its module with ``ast``: the string constants of the class's upper-case attributes, ``io.ARTEFACT_MARKER``."""
+
     def constants(tree: ast.AST) -> dict[str, str]:
-        return {n.targets[0].id: n.value.value for n in ast.walk(tree) if isinstance(n, ast.Assign)
-                and isinstance(n.targets[0], ast.Name) and isinstance(n.value, ast.Constant)
-                and isinstance(n.value.value, str)}
+        return {
+            n.targets[0].id: n.value.value
+            for n in ast.walk(tree)
+            if isinstance(n, ast.Assign)
+            and isinstance(n.targets[0], ast.Name)
+            and isinstance(n.value, ast.Constant)
+            and isinstance(n.value.value, str)
+        }
 
     tree = ast.parse((src / RUN_DIR_MODULE).read_text())
     (cls,) = [n for n in tree.body if isinstance(n, ast.ClassDef) and n.name == "RunDir"]
@@ -314,8 +367,14 @@ def run_file_words(src: Path) -> set[str]:
 
 def _docstrings(tree: ast.AST) -> set[int]:
     kinds = (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)
-    return {id(n.body[0].value) for n in ast.walk(tree) if isinstance(n, kinds) and n.body
-            and isinstance(n.body[0], ast.Expr) and isinstance(n.body[0].value, ast.Constant)}
+    return {
+        id(n.body[0].value)
+        for n in ast.walk(tree)
+        if isinstance(n, kinds)
+        and n.body
+        and isinstance(n.body[0], ast.Expr)
+        and isinstance(n.body[0].value, ast.Constant)
+    }
 
 
 def run_file_uses(path: Path, words: set[str]) -> list[tuple[int, str, set[str]]]:
@@ -326,8 +385,12 @@ def run_file_uses(path: Path, words: set[str]) -> list[tuple[int, str, set[str]]
     docs = _docstrings(tree)
     out = []
     for node in ast.walk(tree):
-        if isinstance(node, ast.Constant) and isinstance(node.value, str) and id(node) not in docs \
-                and not any(c.isspace() for c in node.value):
+        if (
+            isinstance(node, ast.Constant)
+            and isinstance(node.value, str)
+            and id(node) not in docs
+            and not any(c.isspace() for c in node.value)
+        ):
             named = set(node.value.split("/")) & words
             if named:
                 out.append((node.lineno, node.value, named))
@@ -346,9 +409,11 @@ def run_file_violations(src: Path, exceptions: dict[str, tuple[set[str], str]]) 
         for line, value, named in run_file_uses(path, words):
             used[rel.as_posix()] |= named & allowed
             if named - allowed:
-                problems.append(f"{path.relative_to(src.parent)}:{line}: '{value}' spells a run file's name; only "
-                                f"RunDir ({RUN_DIR_MODULE.as_posix()}) names the run directory's files: use its "
-                                "attributes")
+                problems.append(
+                    f"{path.relative_to(src.parent)}:{line}: '{value}' spells a run file's name; only "
+                    f"RunDir ({RUN_DIR_MODULE.as_posix()}) names the run directory's files: use its "
+                    "attributes"
+                )
     for module, (names, _) in exceptions.items():
         if (src / module).is_file() and names - used[module]:
             problems.append(f"src/{module}: the exception for {sorted(names - used[module])} is no longer needed")
@@ -356,22 +421,40 @@ def run_file_violations(src: Path, exceptions: dict[str, tuple[set[str], str]]) 
 
 
 def test_nothing_but_run_dir_spells_the_run_directorys_file_names():
-    assert run_file_words(SRC) >= {"results.json", "finished.json", "selection.json", "history.json", ".run.lock",
-                                   "resume_overrides.yaml", "diagnostics.json", "descriptors.npz",
-                                   "minklocpp_artefact.json", "sparse_backend.json"}
+    assert run_file_words(SRC) >= {
+        "results.json",
+        "finished.json",
+        "selection.json",
+        "history.json",
+        ".run.lock",
+        "resume_overrides.yaml",
+        "diagnostics.json",
+        "descriptors.npz",
+        "minklocpp_artefact.json",
+        "sparse_backend.json",
+    }
     problems = run_file_violations(SRC, RUN_FILE_EXCEPTIONS)
     assert not problems, "\n".join(problems)
 
 
-@pytest.mark.parametrize("planted, found", [
-    ('def f(run):\n    return run / "results.json"\n', "2: 'results.json' spells"),
-    ('def f(run):\n    return f"{run}/history.json"\n', "2: '/history.json' spells"),
-    ('GLOB = "**/checkpoints/last.ckpt"\n', "1: '**/checkpoints/last.ckpt' spells"),
-    ('def f(run):\n    """Reads results.json."""\n    raise OSError(f"{run}: no results.json")\n', None),
-])
+@pytest.mark.parametrize(
+    "planted, found",
+    [
+        ('def f(run):\n    return run / "results.json"\n', "2: 'results.json' spells"),
+        ('def f(run):\n    return f"{run}/history.json"\n', "2: '/history.json' spells"),
+        ('GLOB = "**/checkpoints/last.ckpt"\n', "1: '**/checkpoints/last.ckpt' spells"),
+        ('def f(run):\n    """Reads results.json."""\n    raise OSError(f"{run}: no results.json")\n', None),
+    ],
+)
 def test_a_planted_run_file_name_is_found(tmp_path, planted, found):
-    src = _tree(tmp_path / "src", {**CLEAN, RUN_DIR_MODULE.as_posix(): (SRC / RUN_DIR_MODULE).read_text(),
-                                   "minklocpp/io.py": (SRC / "minklocpp" / "io.py").read_text()})
+    src = _tree(
+        tmp_path / "src",
+        {
+            **CLEAN,
+            RUN_DIR_MODULE.as_posix(): (SRC / RUN_DIR_MODULE).read_text(),
+            "minklocpp/io.py": (SRC / "minklocpp" / "io.py").read_text(),
+        },
+    )
     exceptions = {"minklocpp/io.py": RUN_FILE_EXCEPTIONS["minklocpp/io.py"]}
     assert run_file_violations(src, exceptions) == []
     _tree(src, {"minklocpp/reporting/reader.py": planted})

@@ -15,7 +15,12 @@ from tinyrun import run_main, run_script
 def _db(n: int = 300, seed: int = 0):
     r = np.random.default_rng(seed)
     vecs = {"fused": r.normal(size=(n, 16)).astype(np.float32), "cloud": r.normal(size=(n, 8)).astype(np.float32)}
-    return vecs, r.normal(size=(n, 2)) * 100, np.array([f"run{i % 3}" for i in range(n)]), np.array([f"f/{i}.bin" for i in range(n)])
+    return (
+        vecs,
+        r.normal(size=(n, 2)) * 100,
+        np.array([f"run{i % 3}" for i in range(n)]),
+        np.array([f"f/{i}.bin" for i in range(n)]),
+    )
 
 
 @pytest.mark.parametrize("kind", [ExactIndex(), IVFIndex(nlist=4, nprobe=4), HNSWIndex(m=8)])
@@ -78,10 +83,20 @@ def test_localize_finds_the_true_place_for_a_clean_query(built_index, tiny_pnv, 
     image = read_image(dm._images.candidates(el)[0])
     # the database of another run: drop the query's own run from the index
     keep = loc.index.runs != el.run
-    others = PlaceIndex.build({k: v[keep] for k, v in loc.index.vectors.items()}, loc.index.positions[keep], loc.index.runs[keep],
-                              loc.index.rel_paths[keep], ExactIndex(), loc.index.meta)
+    others = PlaceIndex.build(
+        {k: v[keep] for k, v in loc.index.vectors.items()},
+        loc.index.positions[keep],
+        loc.index.runs[keep],
+        loc.index.rel_paths[keep],
+        ExactIndex(),
+        loc.index.meta,
+    )
     loc_other = Localizer(loc.net, others, loc.pipeline)
-    for kwargs, used in (({"cloud": cloud, "image": image}, "fused"), ({"cloud": cloud}, "cloud"), ({"image": image}, "image")):
+    for kwargs, used in (
+        ({"cloud": cloud, "image": image}, "fused"),
+        ({"cloud": cloud}, "cloud"),
+        ({"image": image}, "image"),
+    ):
         res = loc_other.localize(k=3, **kwargs)
         assert res.used == used
         assert np.hypot(*(np.array(res.position) - d["position"][q])) <= 25.0, (used, res)
@@ -91,7 +106,9 @@ def test_localize_finds_the_true_place_for_a_clean_query(built_index, tiny_pnv, 
     proc = run_script("localize.py", ["--index", str(out), "--cloud", str(path), "--json", "-k", "2"])
     assert proc.returncode == 0, proc.stderr
     doc = json.loads(proc.stdout)
-    assert doc["used"] == "cloud" and doc["matches"][0]["rel_path"] == el.rel_path and doc["matches"][0]["distance"] < 1e-3
+    assert (
+        doc["used"] == "cloud" and doc["matches"][0]["rel_path"] == el.rel_path and doc["matches"][0]["distance"] < 1e-3
+    )
 
 
 def test_localizer_runs_the_onnx_export(built_index, tiny_pnv, trained_run):
@@ -102,7 +119,9 @@ def test_localizer_runs_the_onnx_export(built_index, tiny_pnv, trained_run):
 
     tmp, run, _ = trained_run
     out, ckpt = built_index
-    proc = run_script("export.py", [f"ckpt_path={run / ckpt}", f"paths.log_dir={tmp / 'logs'}", f"hydra.run.dir={tmp / 'export_run'}"])
+    proc = run_script(
+        "export.py", [f"ckpt_path={run / ckpt}", f"paths.log_dir={tmp / 'logs'}", f"hydra.run.dir={tmp / 'export_run'}"]
+    )
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert (run / "export" / "onnx" / "manifest.json").is_file()
     eager, onnx = Localizer.load(out), Localizer.load(out, runtime="onnx")
@@ -132,8 +151,13 @@ def test_localize_rejects_bad_queries_and_foreign_indexes(built_index, tmp_path)
     np.save(wrong, np.zeros((10, 2)))
     far = tmp_path / "far.npy"
     np.save(far, np.full((10, 3), 5.0))
-    for args, msg in ((["--cloud", str(bad)], "multiple of 3"), (["--cloud", str(wrong)], r"\(N, 3\)"), (["--cloud", str(far)], "outside"),
-                      (["--cloud", str(tmp_path / "nope.bin")], "not found"), (["--image", str(bad)], "cannot read image")):
+    for args, msg in (
+        (["--cloud", str(bad)], "multiple of 3"),
+        (["--cloud", str(wrong)], r"\(N, 3\)"),
+        (["--cloud", str(far)], "outside"),
+        (["--cloud", str(tmp_path / "nope.bin")], "not found"),
+        (["--image", str(bad)], "cannot read image"),
+    ):
         proc = run_main("localize.py", ["--index", str(out)] + args)  # in-process; the clean query above runs the CLI
         assert proc.returncode == 1 and "localize:" in proc.stderr, (args, proc.stderr)
         assert __import__("re").search(msg, proc.stderr), (msg, proc.stderr)
@@ -153,9 +177,23 @@ def test_eval_robustness_table_and_fallback(robust_eval):
     out, proc = robust_eval  # eval.py eval.corruptions=[all] of the trained run (tests/conftest.py)
     doc = json.loads((out / "results.json").read_text())
     rows = {r["corruption"]: r for r in doc["robustness"]}
-    assert set(rows) == {"image_missing", "image_black", "image_dark", "image_noise", "image_blur", "cloud_missing",
-                         "point_dropout_25", "point_dropout_50", "point_dropout_75", "point_noise", "occluding_block",
-                         "yaw_30", "yaw_90", "yaw_180", "yaw_random"}
+    assert set(rows) == {
+        "image_missing",
+        "image_black",
+        "image_dark",
+        "image_noise",
+        "image_blur",
+        "cloud_missing",
+        "point_dropout_25",
+        "point_dropout_50",
+        "point_dropout_75",
+        "point_noise",
+        "occluding_block",
+        "yaw_30",
+        "yaw_90",
+        "yaw_180",
+        "yaw_random",
+    }
     # a yaw turn leaves the image descriptor's result unchanged
     assert rows["yaw_90"]["image"]["ar1"] == pytest.approx(doc["image"]["ar1"], abs=1e-9)
     # a missing sensor: the fused model answers with the other one, exactly its clean result

@@ -31,10 +31,18 @@ def write_run(root: Path, run: str, items: list[tuple[int, np.ndarray, float, fl
         mpu = float(np.linalg.norm(local - c, axis=1).mean()) / 0.5
         write_cloud_bin(root / run / "pointcloud_20m" / f"{ts}.bin", -(local - c) / mpu)
         rows.append((ts, n, e, h, c, mpu))
-    write_metric_csv(root / run / METRIC_CSV, MetricTable(
-        np.array([r[0] for r in rows]), np.array([r[1] for r in rows]), np.array([r[2] for r in rows]),
-        np.array([r[3] for r in rows]), np.array([r[4] for r in rows]), np.array([r[5] for r in rows]),
-        np.ones(len(rows), bool)))
+    write_metric_csv(
+        root / run / METRIC_CSV,
+        MetricTable(
+            np.array([r[0] for r in rows]),
+            np.array([r[1] for r in rows]),
+            np.array([r[2] for r in rows]),
+            np.array([r[3] for r in rows]),
+            np.array([r[4] for r in rows]),
+            np.array([r[5] for r in rows]),
+            np.ones(len(rows), bool),
+        ),
+    )
 
 
 def test_the_pose_of_a_query_from_its_matches(tmp_path):
@@ -51,8 +59,10 @@ def test_the_pose_of_a_query_from_its_matches(tmp_path):
     qm = query_metric(q_path)
     assert qm is not None and not qm.nominal
     # the descriptor put the wrong street first: verification re-ranks and answers with the right one
-    matches = [Match(1, (0.0, 300.0), "db", "db/pointcloud_20m/2000.bin", 0.5),
-               Match(2, (0.0, 0.0), "db", "db/pointcloud_20m/1000.bin", 0.6)]
+    matches = [
+        Match(1, (0.0, 300.0), "db", "db/pointcloud_20m/2000.bin", 0.5),
+        Match(2, (0.0, 0.0), "db", "db/pointcloud_20m/1000.bin", 0.6),
+    ]
     vp = verify_matches(matches, cloud, qm, tmp_path)
     assert vp.answer.verified and vp.answer.candidate == 1 and vp.answer.order.tolist() == [1, 0]
     assert math.hypot(vp.northing - q_pose[0], vp.easting - q_pose[1]) < 0.1

@@ -10,9 +10,20 @@ import pytest
 from test_sweeps_report import _fake_run, _res
 
 
-def _baseline(root, name: str, head: str, ar1: float, num_queries: int = 100, dataset: str = "synthetic", val: float = 20.0):
-    res = {"dataset": dataset, "eval_set": "test", "primary": head, head: {"ar1": ar1, "ar1p": ar1 + 5, "num_queries": num_queries},
-           "baseline": {"name": name, "params": {"cells": 8}, "tuning": [{"params": {"cells": 8}, "val_ar1": val, "val_ar1p": val}]}}
+def _baseline(
+    root, name: str, head: str, ar1: float, num_queries: int = 100, dataset: str = "synthetic", val: float = 20.0
+):
+    res = {
+        "dataset": dataset,
+        "eval_set": "test",
+        "primary": head,
+        head: {"ar1": ar1, "ar1p": ar1 + 5, "num_queries": num_queries},
+        "baseline": {
+            "name": name,
+            "params": {"cells": 8},
+            "tuning": [{"params": {"cells": 8}, "val_ar1": val, "val_ar1p": val}],
+        },
+    }
     return _fake_run(root, f"b_{name}_{dataset}_{num_queries}", {}, res)
 
 
@@ -54,9 +65,19 @@ def test_learning_table_and_curves(tmp_path):
     from minklocpp.reporting.report import plateau_gain, report
     from minklocpp.reporting.runs import find_runs
 
-    rising = [{"epoch": e, "batch_size": 16, "seconds": 60.0, "val": {"ar1": 10.0 + 2 * e, "ar1_fused": 10.0 + 2 * e}} for e in range(10)]
-    flat = [{"epoch": e, "batch_size": 16 if e < 5 else 22, "seconds": 30.0, "val": {"ar1": min(10.0 + 5 * e, 30.0), "ar1_fused": 30.0}}
-            for e in range(10)]
+    rising = [
+        {"epoch": e, "batch_size": 16, "seconds": 60.0, "val": {"ar1": 10.0 + 2 * e, "ar1_fused": 10.0 + 2 * e}}
+        for e in range(10)
+    ]
+    flat = [
+        {
+            "epoch": e,
+            "batch_size": 16 if e < 5 else 22,
+            "seconds": 30.0,
+            "val": {"ar1": min(10.0 + 5 * e, 30.0), "ar1_fused": 30.0},
+        }
+        for e in range(10)
+    ]
     _learned(tmp_path, "a", "multimodal", 35.0, "learning", rising, {"name": "default", "changes": "nothing"})
     _learned(tmp_path, "b", "multimodal", 45.0, "learning", flat, {"name": "image_window", "changes": "window"})
     _baseline(tmp_path, "fused", "fused", 41.0, val=33.0)
@@ -76,8 +97,17 @@ def test_floor_table_beside_a_trained_model(tmp_path):
     from minklocpp.reporting.report import floor_table
 
     def rr(ar1: float) -> RecallResult:
-        return RecallResult(ar1=ar1, ar1p=ar1, recall_at_n=[ar1], num_pairs=2, num_queries=100, pair_ar1=None,
-                            pair_ar1p=None, pair_num_queries=None, average_similarity=0.0)
+        return RecallResult(
+            ar1=ar1,
+            ar1p=ar1,
+            recall_at_n=[ar1],
+            num_pairs=2,
+            num_queries=100,
+            pair_ar1=None,
+            pair_ar1p=None,
+            pair_num_queries=None,
+            average_similarity=0.0,
+        )
 
     assert "no baseline run" in floor_table({"fused": rr(50.0)}, "synthetic", "test", tmp_path)
     _baseline(tmp_path / "baseline", "fused", "fused", 40.0)
@@ -99,13 +129,23 @@ def test_optuna_scatter_plots_every_trial_with_its_rank_correlation_and_the_floo
     for k, (val, test) in enumerate([(20.0, 25.0), (30.0, 33.0), (40.0, 48.0), (50.0, 45.0)]):
         res = _res(test, test + 10)
         res["val_ar1_best"] = val
-        _fake_run(tmp_path, f"t{k}", {"ablation": {"table": "optuna_loss_weights"}, "loss": {"alpha": 0.1 * k, "beta": 0.2}}, res)
+        _fake_run(
+            tmp_path,
+            f"t{k}",
+            {"ablation": {"table": "optuna_loss_weights"}, "loss": {"alpha": 0.1 * k, "beta": 0.2}},
+            res,
+        )
     _baseline(tmp_path, "fused", "fused", 41.0)
     runs = find_runs([tmp_path])
     fig = optuna_scatter([r for r in runs if r.path.name.startswith("t")])
     ax = fig.axes[0]
     assert ax.get_title() == "4 trials, Spearman ρ = 0.80"
-    assert sorted(map(tuple, ax.collections[0].get_offsets().tolist())) == [(20.0, 25.0), (30.0, 33.0), (40.0, 48.0), (50.0, 45.0)]
+    assert sorted(map(tuple, ax.collections[0].get_offsets().tolist())) == [
+        (20.0, 25.0),
+        (30.0, 33.0),
+        (40.0, 48.0),
+        (50.0, 45.0),
+    ]
     assert [t.get_text() for t in ax.texts][:2] == ["α 0.00, β 0.20", "α 0.10, β 0.20"]
     paths = write_plots(runs, tmp_path / "figs")
     assert [p.name for p in paths] == ["optuna_synthetic.png"] and paths[0].stat().st_size > 10_000

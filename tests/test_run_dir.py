@@ -34,7 +34,8 @@ def spec_rows(doc: Path) -> list[tuple[str, str | None]]:
         elif inside and not set(cells[0]) <= set("-: "):
             files = re.findall(r"`([^`]+)`", cells[0])
             names = re.findall(r"`([A-Z_]+)`", cells[1])
-            assert files and (names or cells[1] == "—"), f"{doc.name}: row {line[:60]!r}: a file and a RunDir name or —"
+            why = f"{doc.name}: row {line[:60]!r}: a file and a RunDir name or —"
+            assert files and (names or cells[1] == "—"), why
             rows += [(f.rstrip("/"), names[0] if names else None) for f in files]
     if not rows:
         raise AssertionError(f"{doc}: no table with the header | file | `RunDir` | ...")
@@ -54,8 +55,13 @@ def test_the_document_specifies_every_file_of_run_dir_and_nothing_else():
 
 def test_results_are_written_and_patched_in_their_old_bytes(tmp_path):
     run = RunDir(tmp_path / "run")
-    doc = {"dataset": "synthetic", "checkpoint": "checkpoints/epoch001.ckpt", "primary": "fused",
-           "val_ar1_best": None, "fused": {"ar1": 50.0, "ar1p": 75.5}}
+    doc = {
+        "dataset": "synthetic",
+        "checkpoint": "checkpoints/epoch001.ckpt",
+        "primary": "fused",
+        "val_ar1_best": None,
+        "fused": {"ar1": 50.0, "ar1p": 75.5},
+    }
     run.write_results(doc)
     assert (run / RunDir.RESULTS).read_bytes() == json.dumps(doc, indent=2).encode()
     robustness, sets = [{"corruption": "jitter", "fused": {"ar1": 40.0}}], {"val": {"fused": {"ar1": 1.0}}}
@@ -65,7 +71,15 @@ def test_results_are_written_and_patched_in_their_old_bytes(tmp_path):
     old["robustness"] = robustness
     old = {**old, **{"sets": sets, "primary": "cloud"}}
     assert (run / RunDir.RESULTS).read_bytes() == json.dumps(old, indent=2).encode()
-    assert list(run.read_results()) == ["dataset", "checkpoint", "primary", "val_ar1_best", "fused", "robustness", "sets"]
+    assert list(run.read_results()) == [
+        "dataset",
+        "checkpoint",
+        "primary",
+        "val_ar1_best",
+        "fused",
+        "robustness",
+        "sets",
+    ]
 
 
 def test_the_other_files_keep_their_formats(tmp_path):
@@ -82,7 +96,8 @@ def test_the_other_files_keep_their_formats(tmp_path):
     dt.datetime.fromisoformat(finished["time"])
     write_selection(run / RunDir.CHECKPOINTS, {"selected": "epoch001.ckpt", "score": 1.5})
     assert (run / RunDir.SELECTION).read_text() == json.dumps(
-        {"selected": "epoch001.ckpt", "score": 1.5, "last": "last.ckpt"}, indent=2)
+        {"selected": "epoch001.ckpt", "score": 1.5, "last": "last.ckpt"}, indent=2
+    )
     arrays = {"run": np.arange(3, dtype=np.int64), "fused": np.ones((3, 2), np.float32)}
     run.write_descriptors(arrays)
     with np.load(run / RunDir.DESCRIPTORS) as d:

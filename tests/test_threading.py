@@ -39,7 +39,9 @@ def at_thread_counts(fn: Callable[[], T], counts: tuple[int, ...]) -> list[T]:
 
 def _policy(env: dict) -> str:
     code = "import minklocpp, os; print(os.environ.get('OMP_WAIT_POLICY', 'unset'))"
-    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True).stdout.strip()
+    return subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True
+    ).stdout.strip()
 
 
 def test_importing_the_suite_leaves_the_wait_policy_to_the_user() -> None:
@@ -80,20 +82,44 @@ def test_cloud_descriptors_do_not_depend_on_the_thread_count() -> None:
 def test_threads_for_the_free_cores() -> None:
     from minklocpp.training.threads import threads_for
 
-    table = {(2, 0.0): 2, (2, 0.2): 2, (2, 0.3): 1, (2, 1.0): 1, (2, 1.3): 1, (2, 3.0): 1, (1, 0.0): 1,
-             (4, 1.0): 3, (4, 1.3): 2, (16, 0.26): 15, (16, 0.0): 16}
+    table = {
+        (2, 0.0): 2,
+        (2, 0.2): 2,
+        (2, 0.3): 1,
+        (2, 1.0): 1,
+        (2, 1.3): 1,
+        (2, 3.0): 1,
+        (1, 0.0): 1,
+        (4, 1.0): 3,
+        (4, 1.3): 2,
+        (16, 0.26): 15,
+        (16, 0.0): 16,
+    }
     assert {k: threads_for(*k) for k in table} == table
 
 
-def _fake_proc(root, cpus: dict[int, list[int]], own: list[int], children: dict[int, list[int]]):  # noqa: ANN001, ANN202
+def _fake_proc(  # noqa: ANN202
+    root,  # noqa: ANN001
+    cpus: dict[int, list[int]],
+    own: list[int],
+    children: dict[int, list[int]],
+):
     """A /proc with ``cpuN`` lines (user nice system idle iowait irq softirq steal), this process's
     utime stime cutime cstime, and live children with their utime stime."""
     total = [sum(v[i] for v in cpus.values()) for i in range(8)]
-    lines = ["cpu " + " ".join(map(str, total + [0, 0]))] + [f"cpu{c} " + " ".join(map(str, v + [0, 0])) for c, v in cpus.items()]
+    lines = ["cpu " + " ".join(map(str, total + [0, 0]))] + [
+        f"cpu{c} " + " ".join(map(str, v + [0, 0])) for c, v in cpus.items()
+    ]
     (root / "stat").write_text("\n".join(lines + ["intr 1 2 3", "ctxt 4"]) + "\n")
 
     def pid_stat(name: str, ticks: list[int]) -> str:  # fields 1-13, then utime stime cutime cstime, then more
-        return f"42 ({name}) R " + " ".join(["1"] * 10) + " " + " ".join(map(str, ticks + [0] * (4 - len(ticks)))) + " 20 0 1 0"
+        return (
+            f"42 ({name}) R "
+            + " ".join(["1"] * 10)
+            + " "
+            + " ".join(map(str, ticks + [0] * (4 - len(ticks))))
+            + " 20 0 1 0"
+        )
 
     (root / "self" / "task" / "42").mkdir(parents=True, exist_ok=True)
     (root / "self" / "stat").write_text(pid_stat("python) (x", own))  # a command name with ") (" in it
@@ -108,15 +134,23 @@ def test_cpu_sample_counts_this_process_and_its_workers_as_own(tmp_path) -> None
 
     tick = os.sysconf("SC_CLK_TCK")
     # cpu0, cpu1 are ours; cpu2 (busy, another cgroup's) is not
-    _fake_proc(tmp_path, {0: [100, 0, 50, 400, 10, 0, 0, 5], 1: [300, 5, 40, 100, 0, 3, 2, 0], 2: [999, 0, 0, 0, 0, 0, 0, 0]},
-               own=[60, 20, 7, 3], children={77: [30, 10]})
+    _fake_proc(
+        tmp_path,
+        {0: [100, 0, 50, 400, 10, 0, 0, 5], 1: [300, 5, 40, 100, 0, 3, 2, 0], 2: [999, 0, 0, 0, 0, 0, 0, 0]},
+        own=[60, 20, 7, 3],
+        children={77: [30, 10]},
+    )
     a = th.cpu_sample([0, 1], tmp_path)
     assert a.cores == 2
     assert a.busy * tick == (100 + 50 + 5) + (300 + 5 + 40 + 3 + 2)  # idle and iowait are not busy; steal is
     assert a.own * tick == 60 + 20 + 7 + 3 + 30 + 10
     # 1 s later: others used one core (100 ticks), this process 40 ticks, its worker 20
-    _fake_proc(tmp_path, {0: [160, 0, 50, 440, 10, 0, 0, 5], 1: [400, 5, 40, 100, 0, 3, 2, 0], 2: [999, 0, 0, 0, 0, 0, 0, 0]},
-               own=[100, 20, 7, 3], children={77: [50, 10]})
+    _fake_proc(
+        tmp_path,
+        {0: [160, 0, 50, 440, 10, 0, 0, 5], 1: [400, 5, 40, 100, 0, 3, 2, 0], 2: [999, 0, 0, 0, 0, 0, 0, 0]},
+        own=[100, 20, 7, 3],
+        children={77: [50, 10]},
+    )
     b = th.cpu_sample([0, 1], tmp_path)
     b = th.CpuSample(a.time + 1.0, b.busy, b.own, b.cores)
     assert abs(th.others_busy_cores(a, b) - (160 - 60) / tick) < 1e-9
@@ -195,7 +229,10 @@ def test_apply_threads_and_the_training_callback(monkeypatch) -> None:
             th.apply_threads(0)
     finally:
         torch.set_num_threads(previous)
-    kinds = {spec: [type(c).__name__ for c in build_callbacks(OmegaConf.create({"threads": spec, "callbacks": {}}))] for spec in ("auto", 1, None)}
+    kinds = {
+        spec: [type(c).__name__ for c in build_callbacks(OmegaConf.create({"threads": spec, "callbacks": {}}))]
+        for spec in ("auto", 1, None)
+    }
     assert kinds == {"auto": ["AdaptiveThreads"], 1: [], None: []}
 
 

@@ -17,8 +17,16 @@ TEST_REGIONS = [[N0 + 185.0, E0, 30.0]]
 VAL_REGIONS = [[N0 + 70.0, E0, 40.0]]
 
 
-def write_tiny_pnv(root: Path, runs: int = 3, places: int = 24, spacing: float = 10.0, num_points: int = 64, seed: int = 0,
-                   image_hw: tuple[int, int] = (24, 32), images_per_submap: int = 3) -> dict:
+def write_tiny_pnv(
+    root: Path,
+    runs: int = 3,
+    places: int = 24,
+    spacing: float = 10.0,
+    num_points: int = 64,
+    seed: int = 0,
+    image_hw: tuple[int, int] = (24, 32),
+    images_per_submap: int = 3,
+) -> dict:
     """A minimal benchmark in the exact PointNetVLAD layout.
 
     Each run drives the same straight route (northing grows ``spacing`` m per training submap);
@@ -34,7 +42,10 @@ def write_tiny_pnv(root: Path, runs: int = 3, places: int = 24, spacing: float =
         run = f"2014-0{r + 1}-1{r}-10-00-00"
         info["runs"].append(run)
         t0 = 1_400_000_000_000_000 + r * 10_000_000_000
-        layouts = (("pointcloud_20m_10overlap", "pointcloud_locations_20m_10overlap.csv", 1), ("pointcloud_20m", "pointcloud_locations_20m.csv", 2))
+        layouts = (
+            ("pointcloud_20m_10overlap", "pointcloud_locations_20m_10overlap.csv", 1),
+            ("pointcloud_20m", "pointcloud_locations_20m.csv", 2),
+        )
         for folder, csv, step in layouts:
             idx = np.arange(0, places, step)
             ts = t0 + idx * 1_000_000 + (0 if step == 1 else 500_000)

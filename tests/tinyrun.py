@@ -43,8 +43,16 @@ def once(root: Path, name: str, build: Callable[[Path], None]) -> Path:
 
 def save_process(proc: subprocess.CompletedProcess, path: Path) -> None:
     """``proc`` as JSON, for the workers that did not run it (``load_process``)."""
-    path.write_text(json.dumps({"args": [str(a) for a in proc.args], "returncode": proc.returncode, "stdout": proc.stdout,
-                                "stderr": proc.stderr}))
+    path.write_text(
+        json.dumps(
+            {
+                "args": [str(a) for a in proc.args],
+                "returncode": proc.returncode,
+                "stdout": proc.stdout,
+                "stderr": proc.stderr,
+            }
+        )
+    )
 
 
 def load_process(path: Path) -> subprocess.CompletedProcess:
@@ -85,13 +93,22 @@ def tiny_overrides(info: dict, tmp: Path, run_dir: Path | None = None, data_only
     return out
 
 
-def run_script(script: str, overrides: list[str], timeout: float = 600, extra_env: dict | None = None) -> subprocess.CompletedProcess:
+def run_script(
+    script: str, overrides: list[str], timeout: float = 600, extra_env: dict | None = None
+) -> subprocess.CompletedProcess:
     """Run ``src/<script>`` with Hydra overrides; the tests directory is importable (test-only callbacks)."""
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join([str(REPO / "tests"), env.get("PYTHONPATH", "")])
     env.setdefault("OMP_NUM_THREADS", "1")
     env.update(extra_env or {})
-    return subprocess.run([sys.executable, str(REPO / "src" / script), *overrides], capture_output=True, text=True, timeout=timeout, env=env, cwd=REPO)
+    return subprocess.run(
+        [sys.executable, str(REPO / "src" / script), *overrides],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        env=env,
+        cwd=REPO,
+    )
 
 
 _scripts: dict[str, ModuleType] = {}
@@ -150,11 +167,17 @@ def run_hydra_main(script: str, overrides: list[str]) -> subprocess.CompletedPro
 
     main = _entry(script).main
     root = logging.getLogger()
-    saved_loggers = {name: (lg.level, list(lg.handlers), lg.propagate, lg.disabled)
-                     for name, lg in logging.Logger.manager.loggerDict.items() if isinstance(lg, logging.Logger)}
+    saved_loggers = {
+        name: (lg.level, list(lg.handlers), lg.propagate, lg.disabled)
+        for name, lg in logging.Logger.manager.loggerDict.items()
+        if isinstance(lg, logging.Logger)
+    }
     saved_root = (root.level, list(root.handlers))
     saved_env, saved_argv, threads, here = dict(os.environ), list(sys.argv), torch.get_num_threads(), Path.cwd()
-    deterministic = (torch.are_deterministic_algorithms_enabled(), torch.is_deterministic_algorithms_warn_only_enabled())
+    deterministic = (
+        torch.are_deterministic_algorithms_enabled(),
+        torch.is_deterministic_algorithms_warn_only_enabled(),
+    )
     cudnn = (torch.backends.cudnn.deterministic, torch.backends.cudnn.benchmark)
     saved_hydra_config = HydraConfig.instance().cfg
     out, err = io.StringIO(), io.StringIO()
@@ -171,7 +194,9 @@ def run_hydra_main(script: str, overrides: list[str]) -> subprocess.CompletedPro
         sys.argv = saved_argv
         os.chdir(here)
         torch.set_num_threads(threads)
-        torch.use_deterministic_algorithms(deterministic[0], warn_only=deterministic[1])  # trainer.deterministic=true sets it
+        torch.use_deterministic_algorithms(
+            deterministic[0], warn_only=deterministic[1]
+        )  # trainer.deterministic=true sets it
         torch.backends.cudnn.deterministic, torch.backends.cudnn.benchmark = cudnn
         os.environ.clear()
         os.environ.update(saved_env)
@@ -198,7 +223,9 @@ class KillAfterEpoch(L.Callback):
     def __init__(self, epoch: int) -> None:
         self.epoch = int(epoch)
 
-    def on_train_batch_end(self, trainer: L.Trainer, pl_module: L.LightningModule, outputs, batch, batch_idx: int) -> None:  # noqa: ANN001
+    def on_train_batch_end(
+        self, trainer: L.Trainer, pl_module: L.LightningModule, outputs, batch, batch_idx: int
+    ) -> None:  # noqa: ANN001
         if trainer.current_epoch == self.epoch + 1 and batch_idx == 0 and trainer.ckpt_path is None:
             import signal
 

@@ -14,8 +14,16 @@ import numbers
 from typing import Any
 
 
-def number(name: str, value: Any, *, integer: bool = False, minimum: float | None = None, maximum: float | None = None,
-           strict_min: bool = False, nullable: bool = False) -> float | int | None:
+def number(
+    name: str,
+    value: Any,
+    *,
+    integer: bool = False,
+    minimum: float | None = None,
+    maximum: float | None = None,
+    strict_min: bool = False,
+    nullable: bool = False,
+) -> float | int | None:
     """``value`` checked to be a finite number (an integer if ``integer``; an integral float counts) within
     ``[minimum, maximum]`` (``minimum`` excluded if ``strict_min``); None passes if ``nullable``.
 

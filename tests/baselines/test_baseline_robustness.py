@@ -85,8 +85,11 @@ def test_baseline_command_scores_rotated_queries_and_directions(tiny_pnv, tmp_pa
 
     run = tmp_path / "run"
     common = tiny_overrides(tiny_pnv, tmp_path, run, data_only=True) + ["baseline=scan_context", "tune=false"]
-    proc = run_script("baseline.py", common + ["eval.corruptions=[yaw_90,yaw_random,cloud_missing]",
-                                               "eval/directions=split", f"hydra.run.dir={run}"])
+    proc = run_script(
+        "baseline.py",
+        common
+        + ["eval.corruptions=[yaw_90,yaw_random,cloud_missing]", "eval/directions=split", f"hydra.run.dir={run}"],
+    )
     assert proc.returncode == 0, proc.stderr[-3000:]
     doc = json.loads((run / "results.json").read_text())
     rows = {r["corruption"]: r for r in doc["robustness"]}

@@ -49,10 +49,14 @@ def test_scan_context_binning_matches_brute_force():
 def test_scan_context_hand_placed_points():
     sc = ScanContext(rings=2, sectors=4, max_radius=1.0)
     # angle +pi/4 + pi = sector 2 of 4; radius 0.3 -> ring 0; z = 0.5 -> 1.5
-    pts = np.array([[0.3 * np.cos(np.pi / 4), 0.3 * np.sin(np.pi / 4), 0.5],
-                    [0.3 * np.cos(np.pi / 4), 0.3 * np.sin(np.pi / 4), 0.2],  # same bin, lower: max keeps 1.5
-                    [-0.7, 0.0, -0.5],  # rho 0.7 -> ring 1, angle pi -> sector 3 (clipped from 4)
-                    [2.0, 0.0, 0.9]])  # outside max_radius: ignored
+    pts = np.array(
+        [
+            [0.3 * np.cos(np.pi / 4), 0.3 * np.sin(np.pi / 4), 0.5],
+            [0.3 * np.cos(np.pi / 4), 0.3 * np.sin(np.pi / 4), 0.2],  # same bin, lower: max keeps 1.5
+            [-0.7, 0.0, -0.5],  # rho 0.7 -> ring 1, angle pi -> sector 3 (clipped from 4)
+            [2.0, 0.0, 0.9],
+        ]
+    )  # outside max_radius: ignored
     m = sc.describe(pts).reshape(2, 4)
     expected = np.zeros((2, 4))
     expected[0, 2] = 1.5
@@ -157,8 +161,16 @@ def test_baseline_command_writes_a_run_tuned_on_val(tiny_pnv, tmp_path):
     from tinyrun import run_hydra_main, run_script, tiny_overrides
 
     run = tmp_path / "run"
-    proc = run_script("baseline.py", tiny_overrides(tiny_pnv, tmp_path, run, data_only=True)
-                      + ["baseline=bev_grid", "baseline.grid.cells=[2,4]", "baseline.grid.height_weight=[0.0,1.0]", f"hydra.run.dir={run}"])
+    proc = run_script(
+        "baseline.py",
+        tiny_overrides(tiny_pnv, tmp_path, run, data_only=True)
+        + [
+            "baseline=bev_grid",
+            "baseline.grid.cells=[2,4]",
+            "baseline.grid.height_weight=[0.0,1.0]",
+            f"hydra.run.dir={run}",
+        ],
+    )
     assert proc.returncode == 0, proc.stderr[-3000:]
     doc = json.loads((run / "results.json").read_text())
     assert doc["primary"] == "cloud" and doc["baseline"]["tuned_on"] == "val" and len(doc["baseline"]["tuning"]) == 4
@@ -168,6 +180,9 @@ def test_baseline_command_writes_a_run_tuned_on_val(tiny_pnv, tmp_path):
     d = np.load(run / "descriptors.npz")
     assert d["cloud"].shape == (len(d["run"]), 2 * best["cells"] ** 2)
     assert "AR@1" in proc.stdout
-    bad = run_hydra_main("baseline.py", tiny_overrides(tiny_pnv, tmp_path, tmp_path / "bad", data_only=True)
-                         + ["baseline=bev_grid", "baseline.grid.nope=[1]"])
+    bad = run_hydra_main(
+        "baseline.py",
+        tiny_overrides(tiny_pnv, tmp_path, tmp_path / "bad", data_only=True)
+        + ["baseline=bev_grid", "baseline.grid.nope=[1]"],
+    )
     assert bad.returncode != 0 and "baseline.grid.nope" in bad.stderr

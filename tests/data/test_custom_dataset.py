@@ -25,17 +25,32 @@ VELO = "[[0,-1,0,0],[0,0,-1,0],[1,0,0,0],[0,0,0,1]]"
 
 
 def overrides(raw, prep, tmp) -> list[str]:
-    return ["data=custom", f"data.root={raw}", f"data.prepared_dir={prep}", "data/poses=kitti", "data/scan_times=frame_index",
-            "data/images=frames", f"data.benchmark.sensor_to_pose={VELO}", "data.loader.num_points=256", "data.benchmark.eval_radius=10",
-            "data.benchmark.split.database_time_s=170", "data.loader.val_batch_size=8", "data.loader.eval_batch_size=32",
-            "data.loader.quantization_step=0.02", f"paths.log_dir={tmp / 'logs'}", f"paths.data_dir={tmp / 'data'}"]
+    return [
+        "data=custom",
+        f"data.root={raw}",
+        f"data.prepared_dir={prep}",
+        "data/poses=kitti",
+        "data/scan_times=frame_index",
+        "data/images=frames",
+        f"data.benchmark.sensor_to_pose={VELO}",
+        "data.loader.num_points=256",
+        "data.benchmark.eval_radius=10",
+        "data.benchmark.split.database_time_s=170",
+        "data.loader.val_batch_size=8",
+        "data.loader.eval_batch_size=32",
+        "data.loader.quantization_step=0.02",
+        f"paths.log_dir={tmp / 'logs'}",
+        f"paths.data_dir={tmp / 'data'}",
+    ]
 
 
 RUN = ["trainer.enable_progress_bar=false", "trainer.enable_model_summary=false", "threads=1"]
 
 
 def _ok(proc):
-    assert proc.returncode == 0, f"exit {proc.returncode}\nSTDOUT:\n{proc.stdout[-3000:]}\nSTDERR:\n{proc.stderr[-5000:]}"
+    assert proc.returncode == 0, (
+        f"exit {proc.returncode}\nSTDOUT:\n{proc.stdout[-3000:]}\nSTDERR:\n{proc.stderr[-5000:]}"
+    )
     return proc
 
 
@@ -62,24 +77,47 @@ def test_custom_kitti00_prepare_train_evaluate_localize(kitti_custom):
     assert not prep.exists()  # validate writes nothing
     p = _ok(run_hydra_main("prepare.py", ov))
     summary = json.loads((prep / "minklocpp_prepared.json").read_text())["summary"]
-    assert summary["runs"] == {"kitti00": summary["submaps"]} and summary["submaps"] > 800  # min_spacing 1 m drops standstills
+    assert (
+        summary["runs"] == {"kitti00": summary["submaps"]} and summary["submaps"] > 800
+    )  # min_spacing 1 m drops standstills
     assert summary["training_tuples"] > 300 and summary["sets"]["test"]["queries"] > 20
     assert "prepared custom" in p.stdout
     assert tree_digest(raw) == before  # the sources are only read
     clouds = sorted((prep / "custom" / "kitti00" / "submaps").glob("*.bin"))
     assert len(clouds) == summary["submaps"] and all(c.stat().st_size == 256 * 24 for c in clouds[:50])
-    assert (prep / "lidar2image_ndx.pickle").is_file() and len(list((prep / "images" / "kitti00").glob("*.png"))) == summary["images"]
+    assert (prep / "lidar2image_ndx.pickle").is_file() and len(
+        list((prep / "images" / "kitti00").glob("*.png"))
+    ) == summary["images"]
     again = _ok(run_hydra_main("prepare.py", ov))
-    assert json.loads(again.stdout[again.stdout.index("{"):])["seconds"] == summary["seconds"]  # up to date: not rebuilt
+    assert (
+        json.loads(again.stdout[again.stdout.index("{") :])["seconds"] == summary["seconds"]
+    )  # up to date: not rebuilt
     v = _ok(run_hydra_main("validate.py", ov))  # the prepared files, checked as training reads them
     assert "0 errors" in v.stdout and "evaluation sets" in v.stdout
 
     run = tmp / "run"  # one training batch, the validation and the test sets (debug=fast_dev_run: tests/training)
-    _ok(run_script("train.py", ov + RUN + ["trainer.max_epochs=1", "+trainer.limit_train_batches=1", f"hydra.run.dir={run}"]))
+    _ok(
+        run_script(
+            "train.py", ov + RUN + ["trainer.max_epochs=1", "+trainer.limit_train_batches=1", f"hydra.run.dir={run}"]
+        )
+    )
 
     ev = tmp / "eval"
-    out = _ok(run_script("eval.py", ov + RUN + [f"ckpt_path={run}", "eval_set=trajectory", "eval.loop_closure.enabled=true",
-                                          "eval.loop_closure.revisit_radius=5", "eval.sets=[test]", f"hydra.run.dir={ev}"]))
+    out = _ok(
+        run_script(
+            "eval.py",
+            ov
+            + RUN
+            + [
+                f"ckpt_path={run}",
+                "eval_set=trajectory",
+                "eval.loop_closure.enabled=true",
+                "eval.loop_closure.revisit_radius=5",
+                "eval.sets=[test]",
+                f"hydra.run.dir={ev}",
+            ],
+        )
+    )
     res = json.loads((ev / "results.json").read_text())
     lc = res["loop_closure"]["trajectories"]["kitti00"]
     assert set(lc) == {"fused", "cloud", "image"}
@@ -91,7 +129,11 @@ def test_custom_kitti00_prepare_train_evaluate_localize(kitti_custom):
     assert "loop closure (revisit <= 5.0 m" in out.stdout
 
     index = tmp / "index"
-    _ok(run_hydra_main("index.py", ov + ["threads=1", f"ckpt_path={run}", f"out={index}", f"hydra.run.dir={tmp / 'index_run'}"]))
+    _ok(
+        run_hydra_main(
+            "index.py", ov + ["threads=1", f"ckpt_path={run}", f"out={index}", f"hydra.run.dir={tmp / 'index_run'}"]
+        )
+    )
     query = clouds[len(clouds) // 2]
     loc = _ok(run_main("localize.py", ["--index", str(index), "--cloud", str(query), "-k", "3", "--json"]))
     assert len(json.loads(loc.stdout)["matches"]) == 3
@@ -122,15 +164,26 @@ def test_validate_names_every_problem(tmp_path):
     (raw / "runB" / "scans" / "503000000.npy").write_bytes(b"not a numpy file")
     shutil.copy(raw / "runB" / "scans" / "504000000.npy", raw / "runB" / "scans" / "540000000.npy")
     (raw / "runB" / "images" / "507020000.png").rename(raw / "runB" / "images" / "507520000.png")
-    ov = ["data=custom", f"data.root={raw}", f"data.prepared_dir={tmp_path / 'prep'}", "data/images=frames", "data.benchmark.test_regions=[]",
-          "data.benchmark.train_runs=[]", "data.benchmark.images.max_dt_s=0.1", f"paths.data_dir={tmp_path}"]
+    ov = [
+        "data=custom",
+        f"data.root={raw}",
+        f"data.prepared_dir={tmp_path / 'prep'}",
+        "data/images=frames",
+        "data.benchmark.test_regions=[]",
+        "data.benchmark.train_runs=[]",
+        "data.benchmark.images.max_dt_s=0.1",
+        f"paths.data_dir={tmp_path}",
+    ]
     before = tree_digest(raw)
     proc = run_hydra_main("validate.py", ov)  # in-process; the KITTI-00 test runs validate.py and prepare.py
     assert proc.returncode == 1, proc.stdout + proc.stderr
     out = proc.stdout
     assert "runA/poses.csv: poses out of time order: pose 4 (t = 103.0 s) is not after pose 3 (t = 104.0 s)" in out
     assert "runB/scans/503000000.npy: cannot read as a numeric .npy array" in out
-    assert "runB/scans/540000000.npy: scan without a pose: t = 540.000000 s lies outside the poses (500.000000 .. 511.000000 s)" in out
+    assert (
+        "runB/scans/540000000.npy: scan without a pose: t = 540.000000 s lies outside the poses (500.000000 .. "
+        "511.000000 s)" in out
+    )
     assert "runB/images: 1 of 12 submaps have no image within 0.1 s" in out and "closest image 0.520 s away" in out
     assert tree_digest(raw) == before and not (tmp_path / "prep").exists()
     # prepare refuses the same data before writing anything
@@ -143,8 +196,14 @@ def test_a_bad_scan_stops_prepare_before_anything_is_written(tmp_path):
     write_two_runs(raw, length=30.0)
     (raw / "run0" / "scans" / "110000000.pcd").write_bytes(b"VERSION 0.7\nFIELDS x y z\n")  # truncated header
     (raw / "run1" / "scans" / "scan_b.npy").write_bytes(b"")  # a name that is no timestamp
-    b = CustomBenchmark(root=str(raw), prepared_dir=str(tmp_path / "prep"), poses=CsvPoses(), test_regions=[], train_runs=[],
-                        pipeline=CloudPipeline(num_points=64, ground_removal=False, min_range=0.0))
+    b = CustomBenchmark(
+        root=str(raw),
+        prepared_dir=str(tmp_path / "prep"),
+        poses=CsvPoses(),
+        test_regions=[],
+        train_runs=[],
+        pipeline=CloudPipeline(num_points=64, ground_removal=False, min_range=0.0),
+    )
     problems = []
     b.survey(lambda where, msg: problems.append((where, msg)))
     assert [(str(w).endswith("scan_b.npy"), "not a timestamp" in m) for w, m in problems] == [(True, True)]
@@ -168,10 +227,19 @@ def test_traversal_split_and_accumulated_submaps_on_two_runs(tmp_path):
     write_two_runs(raw)
     from minklocpp.data.custom.splits import TraversalSplit
 
-    b = CustomBenchmark(root=str(raw), prepared_dir=str(tmp_path / "prep"), poses=CsvPoses(), submaps=AccumulatedSubmaps(6.0, 3.0),
-                        pipeline=CloudPipeline(num_points=128, min_range=0.0, max_range=None, ground_removal=False),
-                        split=TraversalSplit(), test_regions=[[0.0, 75.0, 15.0]], val_regions=[[0.0, 40.0, 10.0]],
-                        positive_radius=3.0, negative_radius=10.0, eval_radius=5.0)
+    b = CustomBenchmark(
+        root=str(raw),
+        prepared_dir=str(tmp_path / "prep"),
+        poses=CsvPoses(),
+        submaps=AccumulatedSubmaps(6.0, 3.0),
+        pipeline=CloudPipeline(num_points=128, min_range=0.0, max_range=None, ground_removal=False),
+        split=TraversalSplit(),
+        test_regions=[[0.0, 75.0, 15.0]],
+        val_regions=[[0.0, 40.0, 10.0]],
+        positive_radius=3.0,
+        negative_radius=10.0,
+        eval_radius=5.0,
+    )
     summary = b.prepare(progress=False)
     assert summary["runs"] == {"run0": 28, "run1": 28}  # centres every 3 m from 3 m to 84 m of the 89 m travelled
     assert summary["sets"]["test"]["database"] == summary["sets"]["test"]["queries"] > 10
@@ -197,12 +265,24 @@ def test_real_hdl32_scans_in_every_format_accumulate_by_their_pose(tmp_path):
     src.astype("<f4").tofile(tmp_path / "src.bin")
     write_pcd(tmp_path / "src_ascii.pcd", src, binary=False)
     for other in ("src.npy", "src.bin", "src_ascii.pcd"):
-        np.testing.assert_allclose(reader(tmp_path / other), reader(run / "scans" / "1000000.ply"), rtol=1e-5, atol=1e-4)
+        np.testing.assert_allclose(
+            reader(tmp_path / other), reader(run / "scans" / "1000000.ply"), rtol=1e-5, atol=1e-4
+        )
     q = matrix_to_quaternion(T[:3, :3])
-    (run / "poses.txt").write_text(f"0.0 0 0 0 0 0 0 1\n1.0 {T[0, 3]} {T[1, 3]} {T[2, 3]} {q[0]} {q[1]} {q[2]} {q[3]}\n")
-    metric = CloudPipeline(num_points=None, min_range=0.0, max_range=None, ground_removal=False, scale_m=100.0, negate=False)
-    bench = CustomBenchmark(root=str(run), prepared_dir=str(tmp_path / "prep"), poses=TumPoses(), submaps=AccumulatedSubmaps(10.0, 1.0),
-                            pipeline=metric, max_pose_gap_s=2.0)
+    (run / "poses.txt").write_text(
+        f"0.0 0 0 0 0 0 0 1\n1.0 {T[0, 3]} {T[1, 3]} {T[2, 3]} {q[0]} {q[1]} {q[2]} {q[3]}\n"
+    )
+    metric = CloudPipeline(
+        num_points=None, min_range=0.0, max_range=None, ground_removal=False, scale_m=100.0, negate=False
+    )
+    bench = CustomBenchmark(
+        root=str(run),
+        prepared_dir=str(tmp_path / "prep"),
+        poses=TumPoses(),
+        submaps=AccumulatedSubmaps(10.0, 1.0),
+        pipeline=metric,
+        max_pose_gap_s=2.0,
+    )
     (survey,) = bench.survey()
     plan = bench.submaps.plan(survey.planar)[0]
     assert sorted(plan.members.tolist()) == [0, 1] and plan.anchor in (0, 1)
@@ -212,6 +292,7 @@ def test_real_hdl32_scans_in_every_format_accumulate_by_their_pose(tmp_path):
     assert together.shape[0] == n0 + scans[1].shape[0]  # nothing cropped, nothing resampled
     other = 1 - plan.anchor
     moved = together[n0:] if other == 1 else together[:n0]
+
     # beyond the near field (ego returns fixed in the sensor frame), the other scan's points fall on the
     # anchor's surfaces once moved by the real pose: the 75th-percentile distance to them is far smaller
     # than unmoved, and than moved the wrong way (the pose inverted)
@@ -224,8 +305,14 @@ def test_real_hdl32_scans_in_every_format_accumulate_by_their_pose(tmp_path):
     aligned, raw, wrong = p75(moved), p75(scans[other]), p75(inverse)
     assert aligned < 0.2 and aligned < 0.6 * raw and aligned < 0.5 * wrong, (aligned, raw, wrong)
     # the standard pipeline turns each real scan into a valid 4096-point submap
-    single = CustomBenchmark(root=str(run), prepared_dir=str(tmp_path / "prep"), poses=TumPoses(), submaps=SingleScan(),
-                             pipeline=CloudPipeline(num_points=4096), max_pose_gap_s=2.0)
+    single = CustomBenchmark(
+        root=str(run),
+        prepared_dir=str(tmp_path / "prep"),
+        poses=TumPoses(),
+        submaps=SingleScan(),
+        pipeline=CloudPipeline(num_points=4096),
+        max_pose_gap_s=2.0,
+    )
     (s,) = single.survey()
     for p in single.submaps.plan(s.planar):
         cloud = single.make_submap(s, p, 0)

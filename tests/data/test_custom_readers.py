@@ -26,8 +26,11 @@ PTS = np.array([[1.5, -2.0, 0.25, 7.0], [3.0, 4.0, -1.0, 200.0], [0.0, 0.5, 9.5,
 
 
 def _pcd_header(kind: str, fields="x y z intensity", size="4 4 4 4", typ="F F F F", count="1 1 1 1", n=3) -> bytes:
-    return (f"# .PCD v0.7 - Point Cloud Data file format\nVERSION 0.7\nFIELDS {fields}\nSIZE {size}\nTYPE {typ}\nCOUNT {count}\n"
-            f"WIDTH {n}\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS {n}\nDATA {kind}\n").encode()
+    return (
+        f"# .PCD v0.7 - Point Cloud Data file format\nVERSION 0.7\nFIELDS {fields}\nSIZE {size}\nTYPE {typ}\nCOUNT "
+        f"{count}\n"
+        f"WIDTH {n}\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS {n}\nDATA {kind}\n"
+    ).encode()
 
 
 def test_pcd_ascii_hand_written(tmp_path):
@@ -48,7 +51,7 @@ def test_pcd_binary_with_padding_double_and_rgb_fields(tmp_path):
 
 def _lzf_literals(data: bytes) -> bytes:
     """LZF of literal runs only (<= 32 bytes each): valid input for any LZF decoder."""
-    return b"".join(bytes([len(data[i:i + 32]) - 1]) + data[i:i + 32] for i in range(0, len(data), 32))
+    return b"".join(bytes([len(data[i : i + 32]) - 1]) + data[i : i + 32] for i in range(0, len(data), 32))
 
 
 def test_pcd_binary_compressed_lzf(tmp_path):
@@ -57,7 +60,9 @@ def test_pcd_binary_compressed_lzf(tmp_path):
     (tmp_path / "c.pcd").write_bytes(_pcd_header("binary_compressed") + struct.pack("<II", len(comp), len(cols)) + comp)
     np.testing.assert_array_equal(read_pcd(tmp_path / "c.pcd"), PTS)
     # a header whose uncompressed size disagrees with the data
-    (tmp_path / "bad.pcd").write_bytes(_pcd_header("binary_compressed") + struct.pack("<II", len(comp), len(cols) + 4) + comp)
+    (tmp_path / "bad.pcd").write_bytes(
+        _pcd_header("binary_compressed") + struct.pack("<II", len(comp), len(cols) + 4) + comp
+    )
     with pytest.raises(DataFormatError, match="bad.pcd.*decompressed to 48 bytes, the header says 52"):
         read_pcd(tmp_path / "bad.pcd")
 
@@ -86,9 +91,13 @@ def test_write_pcd_round_trips_both_kinds(tmp_path):
 
 
 def test_ply_ascii_and_binary_through_the_scan_reader(tmp_path):
-    head = ("ply\nformat {fmt} 1.0\ncomment hand-written\nelement vertex 3\n"
-            "property float x\nproperty float y\nproperty float z\nproperty float intensity\nend_header\n")
-    (tmp_path / "a.ply").write_text(head.format(fmt="ascii") + "".join(" ".join(map(str, p)) + "\n" for p in PTS.tolist()))
+    head = (
+        "ply\nformat {fmt} 1.0\ncomment hand-written\nelement vertex 3\n"
+        "property float x\nproperty float y\nproperty float z\nproperty float intensity\nend_header\n"
+    )
+    (tmp_path / "a.ply").write_text(
+        head.format(fmt="ascii") + "".join(" ".join(map(str, p)) + "\n" for p in PTS.tolist())
+    )
     (tmp_path / "b.ply").write_bytes(head.format(fmt="binary_little_endian").encode() + PTS.astype("<f4").tobytes())
     reader = ScanReader()
     for name in ("a.ply", "b.ply"):

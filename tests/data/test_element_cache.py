@@ -27,14 +27,30 @@ from minklocpp.data.transforms import (
 
 
 def _augmented_dm(benchmark, cache_mb: float) -> PlaceRecognitionDataModule:  # noqa: ANN001
-    cloud = ComposeCloud({"jitter": JitterPoints(0.001, 0.002), "remove_points": RemoveRandomPoints(0.0, 0.1),
-                          "translate": RandomTranslation(0.01), "remove_block": RemoveRandomBlock(p=0.4)})
+    cloud = ComposeCloud(
+        {
+            "jitter": JitterPoints(0.001, 0.002),
+            "remove_points": RemoveRandomPoints(0.0, 0.1),
+            "translate": RandomTranslation(0.01),
+            "remove_block": RemoveRandomBlock(p=0.4),
+        }
+    )
     batch = ComposeCloud({"rotate": RandomRotationZ(5.0), "flip": RandomFlip(0.25, 0.25)})
     dm = PlaceRecognitionDataModule(
-        benchmark, num_points=64, max_points=48, quantization_step=0.05, batch_size=8, val_batch_size=8, eval_batch_size=8,
-        cloud_augment=cloud, batch_augment=batch, val_batch_augment=batch,
+        benchmark,
+        num_points=64,
+        max_points=48,
+        quantization_step=0.05,
+        batch_size=8,
+        val_batch_size=8,
+        eval_batch_size=8,
+        cloud_augment=cloud,
+        batch_augment=batch,
+        val_batch_augment=batch,
         train_image_transform=ImageTransform(size=(12, 16), color_jitter=[0.2, 0.2, 0.2, 0.1], erasing_p=0.5),
-        eval_image_transform=ImageTransform(size=(12, 16)), train_image_window_s=1.0, cache_mb=cache_mb,
+        eval_image_transform=ImageTransform(size=(12, 16)),
+        train_image_window_s=1.0,
+        cache_mb=cache_mb,
     )
     dm.prepare_data()
     dm.setup()
@@ -90,7 +106,9 @@ def test_cached_batches_equal_uncached_ones_with_augmentation(tiny_benchmark, mo
             assert reads["clouds"] - before["clouds"] > 0.5 * loaded
     # and the epochs differ (the augmentation is really drawn per epoch)
     e0, e1 = _epoch_batches(oracle, 0)[0], _epoch_batches(oracle, 1)[0]
-    assert not (torch.equal(e0.images, e1.images) and e0.coords.shape == e1.coords.shape and torch.equal(e0.coords, e1.coords))
+    assert not (
+        torch.equal(e0.images, e1.images) and e0.coords.shape == e1.coords.shape and torch.equal(e0.coords, e1.coords)
+    )
     c = cached.element_cache
     assert c.clouds and c.images and c.hits > c.misses
 
@@ -120,8 +138,15 @@ def test_corrupted_elements_bypass_the_cache(tmp_path):
     (tmp_path / rel).parent.mkdir(parents=True)
     np.random.default_rng(0).uniform(-1, 1, (64, 3)).tofile(tmp_path / rel)
     cache = ElementCache()
-    ds = datasets.PlaceDataset([datasets.Element(rel, (0.0, 0.0))], str(tmp_path), None, use_image=False, num_points=64, cache=cache,
-                               corruption=lambda pts, img, rng: (pts * 0.5, img))
+    ds = datasets.PlaceDataset(
+        [datasets.Element(rel, (0.0, 0.0))],
+        str(tmp_path),
+        None,
+        use_image=False,
+        num_points=64,
+        cache=cache,
+        corruption=lambda pts, img, rng: (pts * 0.5, img),
+    )
     assert np.allclose(ds[0]["cloud"], 0.5 * np.fromfile(tmp_path / rel).reshape(-1, 3))
     assert not cache.clouds
     ds.corruption = None

@@ -19,20 +19,38 @@ from minklocpp.localization.exported import MANIFEST, ExportedModel, read_manife
 from minklocpp.localization.index import PlaceIndex
 from tinydata import CONF
 
-CYLINDER = {"_target_": "minklocpp.data.quantize.CylindricalQuantizer", "radial_m": 0.5, "angular_deg": 1.0,
-            "height_m": 0.25, "scale_m": 50.0}
+CYLINDER = {
+    "_target_": "minklocpp.data.quantize.CylindricalQuantizer",
+    "radial_m": 0.5,
+    "angular_deg": 1.0,
+    "height_m": 0.25,
+    "scale_m": 50.0,
+}
 
 # what the code before InputPipeline wrote, key for key (tasks/common.py INPUT_KEYS, tasks/build_index.py, and
 # tasks/export.py's manifest of version 1, prose included)
 OLD_CHECKPOINT = {"max_points": 2048, "quantization_step": 0.02, "quantizer": None, "image_size": [48, 64]}
 OLD_INDEX = {"quantization_step": 0.02, "quantizer": CYLINDER, "max_points": 2048, "image_size": [48, 64], "seed": 42}
 OLD_MANIFEST_PIPELINE = {
-    "points": {"dtype": "float32", "shape": ["N", 3], "frame": "the training submaps' frame (PointNetVLAD: centred, ...)",
-               "max_points": 2048, "subsample": "if N > max_points, keep a random subset ...",
-               "quantization_step": 0.02, "quantizer": None, "quantize": "inside the graphs cloud / fused: ..."},
+    "points": {
+        "dtype": "float32",
+        "shape": ["N", 3],
+        "frame": "the training submaps' frame (PointNetVLAD: centred, ...)",
+        "max_points": 2048,
+        "subsample": "if N > max_points, keep a random subset ...",
+        "quantization_step": 0.02,
+        "quantizer": None,
+        "quantize": "inside the graphs cloud / fused: ...",
+    },
     "voxels": {"dtype": "int64", "shape": ["M", 3], "what": "the quantised points ..."},
-    "image": {"dtype": "float32", "shape": [1, 3, "H", "W"], "size": [48, 64], "steps": "RGB uint8 (H, W, 3) -> ...",
-              "mean": [0.485, 0.456, 0.406], "std": [0.229, 0.224, 0.225]},
+    "image": {
+        "dtype": "float32",
+        "shape": [1, 3, "H", "W"],
+        "size": [48, 64],
+        "steps": "RGB uint8 (H, W, 3) -> ...",
+        "mean": [0.485, 0.456, 0.406],
+        "std": [0.229, 0.224, 0.225],
+    },
     "batch": "one element per call (outputs are (1, D))",
 }
 
@@ -46,30 +64,39 @@ def test_the_schema_round_trips_and_is_versioned():
     assert p.quantizer == CYLINDER and isinstance(p.quantizer_fn, CylindricalQuantizer)
 
 
-@pytest.mark.parametrize("old, expect", [
-    (OLD_CHECKPOINT, InputPipeline(0.02, 2048, (48, 64))),
-    (OLD_INDEX, InputPipeline(0.02, 2048, (48, 64), 42, CYLINDER)),
-    (OLD_MANIFEST_PIPELINE, InputPipeline(0.02, 2048, (48, 64))),
-    ({"points": {"quantization_step": 0.01}}, InputPipeline(0.01)),
-    ({"quantization_step": 0.01, "max_points": None, "image_size": None}, InputPipeline(0.01)),
-])
+@pytest.mark.parametrize(
+    "old, expect",
+    [
+        (OLD_CHECKPOINT, InputPipeline(0.02, 2048, (48, 64))),
+        (OLD_INDEX, InputPipeline(0.02, 2048, (48, 64), 42, CYLINDER)),
+        (OLD_MANIFEST_PIPELINE, InputPipeline(0.02, 2048, (48, 64))),
+        ({"points": {"quantization_step": 0.01}}, InputPipeline(0.01)),
+        ({"quantization_step": 0.01, "max_points": None, "image_size": None}, InputPipeline(0.01)),
+    ],
+)
 def test_the_dicts_written_before_the_schema_still_read(old, expect):
     assert InputPipeline.from_dict(old, "old file") == expect
 
 
-@pytest.mark.parametrize("change, message", [
-    ({"version": 2}, r"^f\.json: pipeline\.version: input pipeline version 2; this version reads 1"),
-    ({"quantization_step": 0}, r"^f\.json: pipeline\.quantization_step: must be a number > 0, got 0$"),
-    ({"max_points": 0}, r"^f\.json: pipeline\.max_points: must be an integer >= 1 or null, got 0$"),
-    ({"image_size": [48]}, r"^f\.json: pipeline\.image_size: must be \[H, W\]"),
-    ({"seed": "x"}, r"^f\.json: pipeline\.seed: must be an integer"),
-    ({"use_image": "yes"}, r"^f\.json: pipeline\.use_image: must be true, false or null"),
-    ({"quantizer": {"_target_": "os.system"}}, r"^f\.json: pipeline\.quantizer: 'os\.system' is not one of"),
-    ({"image_std": [1, 1, 1]}, r"^f\.json: pipeline\.image_std: is \[1, 1, 1\]; this version normalises images with "
-                               r"ImageNet's"),
-    ({"colour": "rgb"}, r"^f\.json: pipeline: unknown keys colour \(an input pipeline of version 1 has"),
-    ({"seed": None}, None),  # deleted below: a missing key
-])
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        ({"version": 2}, r"^f\.json: pipeline\.version: input pipeline version 2; this version reads 1"),
+        ({"quantization_step": 0}, r"^f\.json: pipeline\.quantization_step: must be a number > 0, got 0$"),
+        ({"max_points": 0}, r"^f\.json: pipeline\.max_points: must be an integer >= 1 or null, got 0$"),
+        ({"image_size": [48]}, r"^f\.json: pipeline\.image_size: must be \[H, W\]"),
+        ({"seed": "x"}, r"^f\.json: pipeline\.seed: must be an integer"),
+        ({"use_image": "yes"}, r"^f\.json: pipeline\.use_image: must be true, false or null"),
+        ({"quantizer": {"_target_": "os.system"}}, r"^f\.json: pipeline\.quantizer: 'os\.system' is not one of"),
+        (
+            {"image_std": [1, 1, 1]},
+            r"^f\.json: pipeline\.image_std: is \[1, 1, 1\]; this version normalises images with "
+            r"ImageNet's",
+        ),
+        ({"colour": "rgb"}, r"^f\.json: pipeline: unknown keys colour \(an input pipeline of version 1 has"),
+        ({"seed": None}, None),  # deleted below: a missing key
+    ],
+)
 def test_a_bad_pipeline_is_refused_naming_the_key_and_the_file(change, message):
     d = {**InputPipeline(0.02).to_dict(), **change}
     if message is None:
@@ -90,7 +117,9 @@ def test_an_unversioned_dict_with_an_unknown_key_or_no_step_is_refused():
 
 def _old_index(folder: Path, pipeline: dict) -> Path:
     vecs = {"cloud": np.random.default_rng(0).normal(size=(5, 4)).astype(np.float32)}
-    idx = PlaceIndex.build(vecs, np.zeros((5, 2)), ["r"] * 5, [f"r/{i}.bin" for i in range(5)], meta={"pipeline": pipeline})
+    idx = PlaceIndex.build(
+        vecs, np.zeros((5, 2)), ["r"] * 5, [f"r/{i}.bin" for i in range(5)], meta={"pipeline": pipeline}
+    )
     return idx.save(folder)
 
 
@@ -104,8 +133,14 @@ def test_a_place_index_of_the_old_format_loads_and_a_bad_one_is_refused_on_load(
 
 def _manifest(folder: Path, version: int, pipeline: dict) -> Path:
     folder.mkdir(parents=True)
-    manifest = {"manifest_version": version, "format": "onnx", "model_fingerprint": "0" * 64, "descriptor_dims": {"cloud": 8},
-                "graphs": {"cloud": {"file": "cloud.onnx", "sha256": "0" * 64}}, "input_pipeline": pipeline}
+    manifest = {
+        "manifest_version": version,
+        "format": "onnx",
+        "model_fingerprint": "0" * 64,
+        "descriptor_dims": {"cloud": 8},
+        "graphs": {"cloud": {"file": "cloud.onnx", "sha256": "0" * 64}},
+        "input_pipeline": pipeline,
+    }
     (folder / MANIFEST).write_text(json.dumps(manifest))
     return folder
 
@@ -162,14 +197,20 @@ def test_the_loader_config_gives_the_pipeline_a_checkpoint_stores():
     stored = input_config(cfg)
     p = InputPipeline.from_dict(stored, "input_config")
     assert stored == p.to_dict() and p == InputPipeline(0.02, 1024, (48, 64), 42, None, 4096, True, False)
-    assert p.loader_values() == {"max_points": 1024, "quantization_step": 0.02, "quantizer": None,
-                                 "eval_image_transform.size": [48, 64]}
+    assert p.loader_values() == {
+        "max_points": 1024,
+        "quantization_step": 0.02,
+        "quantizer": None,
+        "eval_image_transform.size": [48, 64],
+    }
     cfg.data.loader.train_image_transform.size = [0, 64]  # the evaluation size follows it
     with pytest.raises(ValueError, match=r"^data\.loader\.eval_image_transform\.size: must be \[H, W\]"):
         input_config(cfg)
 
 
-@pytest.mark.parametrize("stored", [OLD_CHECKPOINT, InputPipeline(0.02, 2048, (48, 64), 42, None, 4096, True, True).to_dict()])
+@pytest.mark.parametrize(
+    "stored", [OLD_CHECKPOINT, InputPipeline(0.02, 2048, (48, 64), 42, None, 4096, True, True).to_dict()]
+)
 def test_evaluation_feeds_the_model_the_checkpoints_pipeline_old_or_new(stored):
     from minklocpp.checkpoints import CheckpointMeta
     from minklocpp.tasks.common import apply_checkpoint_inputs
@@ -181,7 +222,9 @@ def test_evaluation_feeds_the_model_the_checkpoints_pipeline_old_or_new(stored):
     assert (loader.max_points, loader.quantization_step, loader.quantizer) == (2048, 0.02, None)
     assert list(loader.eval_image_transform.size) == [48, 64]
     with pytest.raises(ValueError, match=r"^run/last\.ckpt: input_config\.quantization_step: must be a number > 0"):
-        apply_checkpoint_inputs(cfg, CheckpointMeta(input_config={**stored, "quantization_step": -1.0}), "run/last.ckpt")
+        apply_checkpoint_inputs(
+            cfg, CheckpointMeta(input_config={**stored, "quantization_step": -1.0}), "run/last.ckpt"
+        )
 
 
 def test_evaluation_draws_the_runs_point_subsets(tmp_path):

@@ -60,14 +60,19 @@ def _synthetic_scan(rng: np.random.Generator, offset: float) -> np.ndarray:
     for y in (-9.0, 11.0):
         x, z = rng.uniform(-35, 35, 1500), rng.uniform(-1.7, 5.0, 1500)
         walls.append(np.c_[x + offset * np.sin(x), np.full(1500, y), z])
-    poles = np.concatenate([np.c_[np.full(200, px), np.full(200, py), rng.uniform(-1.7, 3.0, 200)]
-                            for px, py in [(5.0 + offset, 3.0), (-12.0, -4.0 + offset), (20.0, 6.0)]])
+    poles = np.concatenate(
+        [
+            np.c_[np.full(200, px), np.full(200, py), rng.uniform(-1.7, 3.0, 200)]
+            for px, py in [(5.0 + offset, 3.0), (-12.0, -4.0 + offset), (20.0, 6.0)]
+        ]
+    )
     xyz = np.concatenate([ground, *walls, poles])
     return np.c_[xyz, rng.uniform(0, 1, xyz.shape[0])].astype(np.float32)
 
 
-def make_fake_kitti(root: Path, xz: list[tuple[float, float]], times: list[float], seq: str = "00",
-                    images: bool = True) -> list[np.ndarray]:
+def make_fake_kitti(
+    root: Path, xz: list[tuple[float, float]], times: list[float], seq: str = "00", images: bool = True
+) -> list[np.ndarray]:
     """Write ``<root>/poses/<seq>.txt``, ``times.txt``, one scan per frame and (optionally) images."""
     (root / "poses").mkdir(parents=True)
     (root / "poses" / f"{seq}.txt").write_text(_poses_text(xz))
@@ -103,7 +108,9 @@ def _load(path: Path) -> object:
 # --------------------------------------------------------------------------- prepare_kitti (fake tree)
 
 
-def test_prepare_kitti_writes_clouds_pickles_and_index(fake_kitti: tuple[Path, list[np.ndarray]], tmp_path: Path) -> None:
+def test_prepare_kitti_writes_clouds_pickles_and_index(
+    fake_kitti: tuple[Path, list[np.ndarray]], tmp_path: Path
+) -> None:
     root, scans = fake_kitti
     out = tmp_path / "prepared"
     pre = kitti_preprocessor()
@@ -121,12 +128,18 @@ def test_prepare_kitti_writes_clouds_pickles_and_index(fake_kitti: tuple[Path, l
         # the written cloud is this frame's scan through the preprocessor with this frame's generator
         np.testing.assert_array_equal(cloud, preprocess_kitti_scan(scan, pre, "00", f))
 
-    db_sets, q_sets = _load(out / "kitti_00_evaluation_database.pickle"), _load(out / "kitti_00_evaluation_query.pickle")
+    db_sets, q_sets = (
+        _load(out / "kitti_00_evaluation_database.pickle"),
+        _load(out / "kitti_00_evaluation_query.pickle"),
+    )
     assert db_sets == [{0: {"query": "kitti/00/pointcloud_4096/000000.bin", "northing": 0.0, "easting": 0.0}}, {}]
-    assert q_sets == [{}, {
-        0: {"query": "kitti/00/pointcloud_4096/000001.bin", "northing": 3.0, "easting": 0.0, 0: [0]},
-        1: {"query": "kitti/00/pointcloud_4096/000002.bin", "northing": 30.0, "easting": 1.0, 0: []},
-    }]
+    assert q_sets == [
+        {},
+        {
+            0: {"query": "kitti/00/pointcloud_4096/000001.bin", "northing": 3.0, "easting": 0.0, 0: [0]},
+            1: {"query": "kitti/00/pointcloud_4096/000002.bin", "northing": 30.0, "easting": 1.0, 0: []},
+        },
+    ]
     for entry in [*db_sets[0].values(), *q_sets[1].values()]:
         assert (out / entry["query"]).is_file()
 
@@ -138,7 +151,9 @@ def test_prepare_kitti_writes_clouds_pickles_and_index(fake_kitti: tuple[Path, l
     assert not list(out.rglob("*.tmp*"))
 
 
-def test_prepare_kitti_is_deterministic_across_workers(fake_kitti: tuple[Path, list[np.ndarray]], tmp_path: Path) -> None:
+def test_prepare_kitti_is_deterministic_across_workers(
+    fake_kitti: tuple[Path, list[np.ndarray]], tmp_path: Path
+) -> None:
     root, _ = fake_kitti
     a, b = tmp_path / "a", tmp_path / "b"
     prepare_kitti(root, "00", a, database_time=1.0, progress=False)
@@ -301,8 +316,9 @@ def kitti00() -> tuple[Path, Path]:
     return realdata.kitti00_files()
 
 
-def _brute_force_split(poses_path: Path, times_path: Path, radius: float, min_disp: float
-                       ) -> tuple[list[int], list[int], list[list[int]]]:
+def _brute_force_split(
+    poses_path: Path, times_path: Path, radius: float, min_disp: float
+) -> tuple[list[int], list[int], list[list[int]]]:
     """Independent reference: np.loadtxt, plain loops and a full distance matrix."""
     raw = np.loadtxt(poses_path)
     t = np.loadtxt(times_path)
@@ -355,12 +371,19 @@ def test_real_kitti00_evaluation_sets(kitti00: tuple[Path, Path]) -> None:
     assert len(db_sets) == len(q_sets) == 2 and db_sets[1] == {} and q_sets[0] == {}
     assert list(db_sets[0]) == list(range(len(db))) and list(q_sets[1]) == list(range(len(q)))
     for i, f in enumerate(db):
-        assert db_sets[0][i] == {"query": f"kitti/00/pointcloud_4096/{f:06d}.bin",
-                                 "northing": raw[f, 11], "easting": raw[f, 3]}
+        assert db_sets[0][i] == {
+            "query": f"kitti/00/pointcloud_4096/{f:06d}.bin",
+            "northing": raw[f, 11],
+            "easting": raw[f, 3],
+        }
     for i, f in enumerate(q):
         e = q_sets[1][i]
         assert set(e) == {"query", "northing", "easting", 0}
-        assert (e["query"], e["northing"], e["easting"]) == (f"kitti/00/pointcloud_4096/{f:06d}.bin", raw[f, 11], raw[f, 3])
+        assert (e["query"], e["northing"], e["easting"]) == (
+            f"kitti/00/pointcloud_4096/{f:06d}.bin",
+            raw[f, 11],
+            raw[f, 3],
+        )
         assert e[0] == positives[i]
     assert sum(bool(e[0]) for e in q_sets[1].values()) == 621
 

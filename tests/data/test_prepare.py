@@ -16,7 +16,13 @@ from data_layout import data_overrides, oxford_pickles_overrides, plant_authors_
 from minklocpp.data.benchmark import PNVBenchmark, SourceFileError
 from minklocpp.data.benchmark.base import MANIFEST
 from minklocpp.data.benchmark.pnv import auto_val_region, in_regions, nearest_in_time
-from minklocpp.data.formats import read_cloud_bin, read_image, read_lidar2image_index, read_locations_csv, write_cloud_bin
+from minklocpp.data.formats import (
+    read_cloud_bin,
+    read_image,
+    read_lidar2image_index,
+    read_locations_csv,
+    write_cloud_bin,
+)
 from minklocpp.data.tuples import TrainingTuple, load_evaluation_sets, load_training_tuples
 from tinydata import TEST_REGIONS, VAL_REGIONS
 from tinyrun import run_hydra_main, run_script
@@ -68,7 +74,12 @@ def test_evaluation_sets_match_brute_force(tiny_benchmark):
     per_run = []
     for run in runs:
         loc = read_locations_csv(root / "oxford" / run / tiny_benchmark.eval_csv)
-        per_run.append([(f"oxford/{run}/pointcloud_20m/{int(t)}.bin", n, e) for t, n, e in zip(loc.timestamps, loc.northing, loc.easting)])
+        per_run.append(
+            [
+                (f"oxford/{run}/pointcloud_20m/{int(t)}.bin", n, e)
+                for t, n, e in zip(loc.timestamps, loc.northing, loc.easting)
+            ]
+        )
     for name, db_rule, q_rule in (
         ("test", lambda n, e: True, lambda n, e: _inside(n, e, test)),
         ("val", lambda n, e: not _inside(n, e, test), lambda n, e: _inside(n, e, val) and not _inside(n, e, test)),
@@ -157,14 +168,27 @@ def test_minkloc_trainingtuple_pickles_load_through_the_shim(tmp_path):
             self.id, self.timestamp, self.rel_scan_filepath = id, timestamp, rel_scan_filepath
             self.positives, self.non_negatives, self.position = positives, non_negatives, position
 
-    TrainingTupleOrig.__module__, TrainingTupleOrig.__qualname__, TrainingTupleOrig.__name__ = "datasets.oxford", "TrainingTuple", "TrainingTuple"
+    TrainingTupleOrig.__module__, TrainingTupleOrig.__qualname__, TrainingTupleOrig.__name__ = (
+        "datasets.oxford",
+        "TrainingTuple",
+        "TrainingTuple",
+    )
     mod.TrainingTuple = TrainingTupleOrig
     pkg = types.ModuleType("datasets")
     pkg.oxford = mod
     sys.modules["datasets"], sys.modules["datasets.oxford"] = pkg, mod
     try:
-        data = {i: TrainingTupleOrig(i, 100 + i, f"oxford/r/pointcloud_20m_10overlap/{100 + i}.bin", np.array([1 - i]), np.array([0, 1]),
-                                     np.array([1.0, 2.0 + i])) for i in range(2)}
+        data = {
+            i: TrainingTupleOrig(
+                i,
+                100 + i,
+                f"oxford/r/pointcloud_20m_10overlap/{100 + i}.bin",
+                np.array([1 - i]),
+                np.array([0, 1]),
+                np.array([1.0, 2.0 + i]),
+            )
+            for i in range(2)
+        }
         path = tmp_path / "training_queries_baseline.pickle"
         path.write_bytes(pickle.dumps(data))
     finally:
@@ -179,7 +203,14 @@ def test_pointnetvlad_dict_pickles_load_with_positions_from_csv(tiny_pnv, tmp_pa
     run = tiny_pnv["runs"][0]
     loc = read_locations_csv(tiny_pnv["root"] / "oxford" / run / "pointcloud_locations_20m_10overlap.csv")
     rel = [f"oxford/{run}/pointcloud_20m_10overlap/{int(t)}.bin" for t in loc.timestamps[:4]]
-    obj = {i: {"query": rel[i], "positives": [j for j in range(4) if abs(i - j) == 1], "negatives": [j for j in range(4) if abs(i - j) >= 3]} for i in range(4)}
+    obj = {
+        i: {
+            "query": rel[i],
+            "positives": [j for j in range(4) if abs(i - j) == 1],
+            "negatives": [j for j in range(4) if abs(i - j) >= 3],
+        }
+        for i in range(4)
+    }
     path = tmp_path / "pnv.pickle"
     path.write_bytes(pickle.dumps(obj))
     tuples = load_training_tuples(path, tiny_pnv["root"])
@@ -188,10 +219,13 @@ def test_pointnetvlad_dict_pickles_load_with_positions_from_csv(tiny_pnv, tmp_pa
     np.testing.assert_allclose(tuples[2].position, [loc.northing[2], loc.easting[2]])
 
 
-@pytest.mark.parametrize("broken,match", [
-    ({0: {"query": "a", "positives": []}}, "negatives"),
-    ({0: object()}, "unknown tuple element|refusing"),
-])
+@pytest.mark.parametrize(
+    "broken,match",
+    [
+        ({0: {"query": "a", "positives": []}}, "negatives"),
+        ({0: object()}, "unknown tuple element|refusing"),
+    ],
+)
 def test_bad_tuple_pickles_name_the_problem(tmp_path, broken, match):
     path = tmp_path / "bad.pickle"
     try:
@@ -228,7 +262,11 @@ def test_cloud_and_image_readers_round_trip_byte_exactly(tmp_path, tiny_pnv):
 def test_locations_csv_round_trip(tmp_path):
     from minklocpp.data.formats import Locations, write_locations_csv
 
-    loc = Locations(np.array([1400000000000001, 1400000000000002]), np.array([5735000.123456789, 1.5]), np.array([620000.987654321, -2.25]))
+    loc = Locations(
+        np.array([1400000000000001, 1400000000000002]),
+        np.array([5735000.123456789, 1.5]),
+        np.array([620000.987654321, -2.25]),
+    )
     write_locations_csv(tmp_path / "l.csv", loc)
     back = read_locations_csv(tmp_path / "l.csv")
     assert back.timestamps.tolist() == loc.timestamps.tolist()
@@ -250,8 +288,14 @@ def test_wrong_size_bin_names_the_file(tmp_path):
 
 
 def _bench(info: dict, prepared: Path, **kw) -> PNVBenchmark:
-    return PNVBenchmark(root=str(info["root"]), image_root=str(info["image_root"]), prepared_dir=str(prepared),
-                        test_regions=TEST_REGIONS, val_regions=VAL_REGIONS, **kw)
+    return PNVBenchmark(
+        root=str(info["root"]),
+        image_root=str(info["image_root"]),
+        prepared_dir=str(prepared),
+        test_regions=TEST_REGIONS,
+        val_regions=VAL_REGIONS,
+        **kw,
+    )
 
 
 def test_prepare_writes_its_own_folder_and_leaves_every_source_byte(tmp_path):
@@ -265,9 +309,16 @@ def test_prepare_writes_its_own_folder_and_leaves_every_source_byte(tmp_path):
     prepared = tmp_path / "data" / "prepared" / "oxford"
     manifest = json.loads((prepared / MANIFEST).read_text())
     assert manifest["complete"] is True
-    assert sorted(manifest["outputs"]) == sorted(["training_queries_baseline.pickle", "val_queries_baseline.pickle",
-                                                  "oxford_evaluation_database.pickle", "oxford_evaluation_query.pickle",
-                                                  "oxford_val_evaluation_database.pickle", "oxford_val_evaluation_query.pickle"])
+    assert sorted(manifest["outputs"]) == sorted(
+        [
+            "training_queries_baseline.pickle",
+            "val_queries_baseline.pickle",
+            "oxford_evaluation_database.pickle",
+            "oxford_evaluation_query.pickle",
+            "oxford_val_evaluation_database.pickle",
+            "oxford_val_evaluation_query.pickle",
+        ]
+    )
     # the authors' index is used as it is, not rebuilt beside it
     assert manifest["sources"]["lidar2image"]["path"] == "lidar2image_ndx.pickle"
     assert not (prepared / "lidar2image_ndx.pickle").exists()
@@ -284,7 +335,9 @@ def test_prepare_writes_its_own_folder_and_leaves_every_source_byte(tmp_path):
     from tinydata import CONF
 
     with initialize_config_dir(version_base="1.3", config_dir=str(CONF)):
-        cfg = compose("train", overrides=oxford_pickles_overrides(info, tmp_path) + ["callbacks.checkpoint.monitor=null"])
+        cfg = compose(
+            "train", overrides=oxford_pickles_overrides(info, tmp_path) + ["callbacks.checkpoint.monitor=null"]
+        )
     dm = build_datamodule(cfg)
     dm.prepare_data()
     dm.setup()
@@ -361,7 +414,11 @@ def test_a_moved_dataset_is_recognised_not_reprepared(tmp_path):
     bench.prepare(progress=False)
     stamps = {p.name: p.stat().st_mtime_ns for p in prepared.iterdir()}
     shutil.move(tmp_path / "a", tmp_path / "b")
-    moved = {**info, "root": tmp_path / "b" / "benchmark_datasets", "image_root": tmp_path / "b" / "benchmark_datasets" / "images"}
+    moved = {
+        **info,
+        "root": tmp_path / "b" / "benchmark_datasets",
+        "image_root": tmp_path / "b" / "benchmark_datasets" / "images",
+    }
     bench2 = _bench(moved, prepared)
     assert bench2.is_prepared()
     bench2.prepare(progress=False)
@@ -371,7 +428,11 @@ def test_a_moved_dataset_is_recognised_not_reprepared(tmp_path):
     assert (Path(bench2.files().cloud_root) / tuples[0].rel_scan_filepath).is_file()
     # a copy of it elsewhere is the same dataset too
     shutil.copytree(tmp_path / "b", tmp_path / "c")
-    copied = {**info, "root": tmp_path / "c" / "benchmark_datasets", "image_root": tmp_path / "c" / "benchmark_datasets" / "images"}
+    copied = {
+        **info,
+        "root": tmp_path / "c" / "benchmark_datasets",
+        "image_root": tmp_path / "c" / "benchmark_datasets" / "images",
+    }
     assert _bench(copied, prepared).is_prepared()
     # a changed source (one location CSV) is not the same dataset any more
     csv = moved["root"] / "oxford" / info["runs"][0] / "pointcloud_locations_20m.csv"
@@ -411,7 +472,11 @@ def test_in_a_generated_dataset_every_prepared_file_is_the_suites_own(tmp_path):
     stale.write_bytes(pickle.dumps({1: [2]}))
     index = str(stale)
     synthetic = SyntheticBenchmark(_Generated(), _bench(info, info["root"], index_path=index))
-    for name in ("training_queries_baseline.pickle", "oxford_evaluation_database.pickle", "oxford_evaluation_query.pickle"):
+    for name in (
+        "training_queries_baseline.pickle",
+        "oxford_evaluation_database.pickle",
+        "oxford_evaluation_query.pickle",
+    ):
         (info["root"] / name).unlink()  # the authors' files are not part of a generated dataset
     assert synthetic.prepare(progress=False)["prepared"]["lidar2image"]["source"] == "built"
     assert pickle.loads(stale.read_bytes()) != {1: [2]}
@@ -420,6 +485,10 @@ def test_in_a_generated_dataset_every_prepared_file_is_the_suites_own(tmp_path):
     (other / "synthetic.json").unlink()
     (other / MANIFEST).unlink()
     (other / "lidar2image_ndx.pickle").write_bytes(pickle.dumps({1: [2]}))
-    plain = _bench({**info, "root": other, "image_root": other / "images"}, tmp_path / "p2", index_path=str(other / "lidar2image_ndx.pickle"))
+    plain = _bench(
+        {**info, "root": other, "image_root": other / "images"},
+        tmp_path / "p2",
+        index_path=str(other / "lidar2image_ndx.pickle"),
+    )
     with pytest.raises(ValueError, match=r"lidar2image_ndx\.pickle: no images for"):
         plain.prepare(progress=False)

@@ -57,8 +57,14 @@ def write_run(raw: Path) -> dict[int, np.ndarray]:
 
 def custom(raw: Path, prep: Path, **pipeline) -> CustomBenchmark:
     pipe = CloudPipeline(**{"num_points": 4096, "min_range": 0.0, "ground_removal": False, **pipeline})
-    return CustomBenchmark(root=str(raw), prepared_dir=str(prep), poses=CsvPoses(yaw_degrees=True), train_runs=[],
-                           test_regions=[], pipeline=pipe)
+    return CustomBenchmark(
+        root=str(raw),
+        prepared_dir=str(prep),
+        poses=CsvPoses(yaw_degrees=True),
+        train_runs=[],
+        test_regions=[],
+        pipeline=pipe,
+    )
 
 
 @pytest.fixture(scope="module")
@@ -124,8 +130,10 @@ def test_custom_prepared_without_metric_files_is_prepared_again(prepared) -> Non
     (prep / "custom" / "run0" / METRIC_CSV).unlink()
     assert bench.prepared_state() == ("old", [])
     summary = bench.prepare(progress=False)
-    assert summary["reprepared_because"] == [f"{prep / MANIFEST}: written by an earlier version (format custom-3, no "
-                                             f"metric files; this version writes {CUSTOM_MANIFEST_FORMAT})"]
+    assert summary["reprepared_because"] == [
+        f"{prep / MANIFEST}: written by an earlier version (format custom-3, no "
+        f"metric files; this version writes {CUSTOM_MANIFEST_FORMAT})"
+    ]
     assert (prep / "custom" / "run0" / METRIC_CSV).is_file() and bench.is_prepared(full=True)
 
 
@@ -162,9 +170,19 @@ def kitti(tmp: Path, calib: bool) -> KittiBenchmark:
         scan = scan.astype(np.float32)
         write_kitti_bin(seq / "velodyne" / f"{f:06d}.bin", scan)
         write_image(seq / "image_2" / f"{f:06d}.png", np.zeros((6, 8, 3), dtype=np.uint8))
-    return KittiBenchmark(root=str(root), prepared_dir=str(tmp / "prep"), sequence="00", database_time=1.0,
-                          positive_radius=5.0, min_displacement=0.0, num_points=1024, min_range=0.0, max_range=80.0,
-                          num_workers=0, ground_removal=False)
+    return KittiBenchmark(
+        root=str(root),
+        prepared_dir=str(tmp / "prep"),
+        sequence="00",
+        database_time=1.0,
+        positive_radius=5.0,
+        min_displacement=0.0,
+        num_points=1024,
+        min_range=0.0,
+        max_range=80.0,
+        num_workers=0,
+        ground_removal=False,
+    )
 
 
 @pytest.mark.parametrize("calib", [True, False])
@@ -208,8 +226,16 @@ def test_prepared_metric_source_reads_the_prepared_folder(data, tmp_path) -> Non
 
     conf = Path(__file__).resolve().parents[2] / "conf"
     with initialize_config_dir(config_dir=str(conf), version_base="1.3"):
-        cfg = compose(config_name="eval", overrides=["ckpt_path=x", f"data={data}", f"data.root={tmp_path}",
-                                                     f"data.prepared_dir={tmp_path / 'prep'}", "eval/verify=default",
-                                                     "eval/verify/metric=prepared"])
+        cfg = compose(
+            config_name="eval",
+            overrides=[
+                "ckpt_path=x",
+                f"data={data}",
+                f"data.root={tmp_path}",
+                f"data.prepared_dir={tmp_path / 'prep'}",
+                "eval/verify=default",
+                "eval/verify/metric=prepared",
+            ],
+        )
     proto = build_verification(cfg)
     assert isinstance(proto.metric, MetricFiles) and proto.metric.root == str(tmp_path / "prep")

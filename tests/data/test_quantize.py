@@ -27,7 +27,11 @@ def test_cylindrical_cells_by_hand():
 def test_metric_voxels_are_metres_whatever_the_scale():
     pts_m = np.array([[0.05, 0.0, 0.0], [0.15, 0.0, 0.0], [1.05, -0.05, 0.3]])
     for scale in (10.0, 50.0):
-        assert MetricVoxelQuantizer(voxel_m=0.1, scale_m=scale)(pts_m / scale).tolist() == [[0, 0, 0], [1, 0, 0], [10, -1, 3]]
+        assert MetricVoxelQuantizer(voxel_m=0.1, scale_m=scale)(pts_m / scale).tolist() == [
+            [0, 0, 0],
+            [1, 0, 0],
+            [10, -1, 3],
+        ]
 
 
 def test_collate_uses_the_quantizer():
@@ -53,23 +57,62 @@ def test_custom_run_with_cylindrical_cells_trains_evaluates_localises(tmp_path):
     raw = tmp_path / "raw"
     write_two_runs(raw)
     q = "{_target_:minklocpp.data.quantize.CylindricalQuantizer,scale_m:20,radial_m:0.5,angular_deg:2,height_m:0.25}"
-    data = ["data=custom", f"data.root={raw}", f"data.prepared_dir={tmp_path / 'prep'}", "data/split=traversal", "data/submaps=accumulate",
-            "data.benchmark.submaps.length_m=6", "data.benchmark.submaps.stride_m=3", "data.benchmark.pipeline.ground_removal=false",
-            "data.benchmark.pipeline.min_range=0", "data.benchmark.pipeline.max_range=20", "data.benchmark.pipeline.scale_m=20",
-            "data.benchmark.test_regions=[[0,75,15]]", "data.benchmark.val_regions=[[0,40,10]]", "data.benchmark.positive_radius=3",
-            "data.benchmark.negative_radius=10", "data.benchmark.eval_radius=5", "data.loader.num_points=128", f"data.loader.quantizer={q}",
-            "data.loader.val_batch_size=8", "data.loader.eval_batch_size=16", f"paths.log_dir={tmp_path / 'logs'}", f"paths.data_dir={tmp_path / 'd'}"]
-    run_opts = ["modality=cloud", "trainer.enable_progress_bar=false", "trainer.enable_model_summary=false", "threads=1"]
-    proc = run_script("train.py", data + run_opts + ["trainer.max_epochs=1", "+trainer.limit_train_batches=1", f"hydra.run.dir={tmp_path / 'run'}"])
+    data = [
+        "data=custom",
+        f"data.root={raw}",
+        f"data.prepared_dir={tmp_path / 'prep'}",
+        "data/split=traversal",
+        "data/submaps=accumulate",
+        "data.benchmark.submaps.length_m=6",
+        "data.benchmark.submaps.stride_m=3",
+        "data.benchmark.pipeline.ground_removal=false",
+        "data.benchmark.pipeline.min_range=0",
+        "data.benchmark.pipeline.max_range=20",
+        "data.benchmark.pipeline.scale_m=20",
+        "data.benchmark.test_regions=[[0,75,15]]",
+        "data.benchmark.val_regions=[[0,40,10]]",
+        "data.benchmark.positive_radius=3",
+        "data.benchmark.negative_radius=10",
+        "data.benchmark.eval_radius=5",
+        "data.loader.num_points=128",
+        f"data.loader.quantizer={q}",
+        "data.loader.val_batch_size=8",
+        "data.loader.eval_batch_size=16",
+        f"paths.log_dir={tmp_path / 'logs'}",
+        f"paths.data_dir={tmp_path / 'd'}",
+    ]
+    run_opts = [
+        "modality=cloud",
+        "trainer.enable_progress_bar=false",
+        "trainer.enable_model_summary=false",
+        "threads=1",
+    ]
+    proc = run_script(
+        "train.py",
+        data
+        + run_opts
+        + ["trainer.max_epochs=1", "+trainer.limit_train_batches=1", f"hydra.run.dir={tmp_path / 'run'}"],
+    )
     assert proc.returncode == 0, proc.stderr[-4000:]
     # eval.py without the quantizer on the command line: the checkpoint brings it back
     no_q = [o for o in data if not o.startswith("data.loader.quantizer")]
-    proc = run_script("eval.py", no_q + run_opts + [f"ckpt_path={tmp_path / 'run'}", f"hydra.run.dir={tmp_path / 'eval'}"])
+    proc = run_script(
+        "eval.py", no_q + run_opts + [f"ckpt_path={tmp_path / 'run'}", f"hydra.run.dir={tmp_path / 'eval'}"]
+    )
     assert proc.returncode == 0, proc.stderr[-4000:]
     assert json.loads((tmp_path / "eval" / "results.json").read_text())["cloud"]["ar1"] == pytest.approx(
-        json.loads((tmp_path / "run" / "results.json").read_text())["cloud"]["ar1"])
-    proc = run_hydra_main("index.py", no_q + ["threads=1", f"ckpt_path={tmp_path / 'run'}", f"out={tmp_path / 'index'}",  # in-process
-                                              f"hydra.run.dir={tmp_path / 'ix'}"])  # (tests/conftest.py runs index.py's command line)
+        json.loads((tmp_path / "run" / "results.json").read_text())["cloud"]["ar1"]
+    )
+    proc = run_hydra_main(
+        "index.py",
+        no_q
+        + [
+            "threads=1",
+            f"ckpt_path={tmp_path / 'run'}",
+            f"out={tmp_path / 'index'}",  # in-process
+            f"hydra.run.dir={tmp_path / 'ix'}",
+        ],
+    )  # (tests/conftest.py runs index.py's command line)
     assert proc.returncode == 0, proc.stderr[-4000:]
     meta = json.loads((tmp_path / "index" / "meta.json").read_text())
     assert meta["pipeline"]["quantizer"]["_target_"] == "minklocpp.data.quantize.CylindricalQuantizer"

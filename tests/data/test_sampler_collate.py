@@ -35,7 +35,14 @@ def test_batches_are_pairs_of_positives_covering_the_epoch():
 
 
 def test_elements_without_positives_are_never_anchors():
-    positives = [np.array([1]), np.array([0]), np.array([], dtype=np.int64), np.array([4]), np.array([3]), np.array([], dtype=np.int64)]
+    positives = [
+        np.array([1]),
+        np.array([0]),
+        np.array([], dtype=np.int64),
+        np.array([4]),
+        np.array([3]),
+        np.array([], dtype=np.int64),
+    ]
     batches = generate_pair_batches(positives, 4, random.Random(3))
     used = {x for b in batches for x in b}
     assert 2 not in used and 5 not in used
@@ -65,7 +72,6 @@ def test_ddp_shards_are_disjoint_and_equal():
     assert set(flat) <= {tuple(b) for b in full}
 
 
-
 def _positives_in_batch(batch: list[int], positives) -> list[int]:
     """Brute force: per element of the batch, how many of its positives the batch holds."""
     return [sum(1 for o in batch if o != x and o in set(positives[x].tolist())) for x in batch]
@@ -80,7 +86,7 @@ def test_place_batches_give_every_member_of_a_group_its_positives():
     for b in batches:
         assert len(b) == len(set(b)) and len(b) >= 6
         for g in range(0, len(b), 3):
-            group = b[g:g + 3]
+            group = b[g : g + 3]
             assert all(p in tuples[group[0]].positives for p in group[1:])  # the anchor's positives
     counts = [c for b in batches for c in _positives_in_batch(b, positives)]
     assert np.mean(counts) >= 2.0 and sum(c >= 2 for c in counts) >= 0.9 * len(counts)
@@ -93,8 +99,11 @@ def test_place_batches_give_every_member_of_a_group_its_positives():
 def test_place_batches_fill_a_short_group_from_used_positives_never_twice_in_a_batch():
     # element 0 has positives 1..4; the others only 0: after the first group {0, a, b} the later anchors' only
     # positive is used, so their groups borrow it (once per batch) and stay short where the batch holds it
-    positives = ([np.array([1, 2, 3, 4])] + [np.array([0]) for _ in range(4)]
-                 + [np.array([6, 7]), np.array([5, 7]), np.array([5, 6])])
+    positives = (
+        [np.array([1, 2, 3, 4])]
+        + [np.array([0]) for _ in range(4)]
+        + [np.array([6, 7]), np.array([5, 7]), np.array([5, 6])]
+    )
     for seed in range(20):
         for b in generate_place_batches(positives, 6, random.Random(seed), 3):
             assert len(b) == len(set(b))
@@ -113,6 +122,7 @@ def test_place_sampler_option_and_the_pair_default_unchanged():
     with pytest.raises(ValueError, match="positives_per_place"):
         PairBatchSampler(positives, 8, per_place=1)
 
+
 def test_quantize_is_floor_and_unique():
     pts = np.array([[0.005, 0.0, 0.0], [0.009, 0.001, 0.0], [-0.001, 0.0, 0.0], [0.0, 0.0, 0.0]])
     assert quantize(pts, 0.01).tolist() == [[-1, 0, 0], [0, 0, 0]]
@@ -120,8 +130,14 @@ def test_quantize_is_floor_and_unique():
 
 def test_collate_masks_and_coords():
     tuples = _route_tuples(10, spacing=6.0)
-    samples = [{"id": i, "position": tuple(tuples[i].position), "cloud": np.random.default_rng(i).uniform(-1, 1, (50, 3)).astype(np.float32)}
-               for i in (0, 1, 5, 9)]
+    samples = [
+        {
+            "id": i,
+            "position": tuple(tuples[i].position),
+            "cloud": np.random.default_rng(i).uniform(-1, 1, (50, 3)).astype(np.float32),
+        }
+        for i in (0, 1, 5, 9)
+    ]
     batch = Collate(0.01, tuples)(samples)
     ids = [0, 1, 5, 9]
     for a in range(4):
@@ -166,7 +182,9 @@ def test_cloud_augmentations_do_what_they_say():
     np.testing.assert_allclose(rot[:, 2], pts[:, 2])
     angle = np.degrees(np.arctan2(rot[0, 1], rot[0, 0]) - np.arctan2(pts[0, 1], pts[0, 0]))
     assert abs((angle + 180) % 360 - 180) <= 5.0
-    flips = {tuple(np.sign(T.RandomFlip()(np.ones((1, 3)), np.random.default_rng(s))[0]).astype(int)) for s in range(50)}
+    flips = {
+        tuple(np.sign(T.RandomFlip()(np.ones((1, 3)), np.random.default_rng(s))[0]).astype(int)) for s in range(50)
+    }
     assert flips == {(1, 1, 1), (-1, 1, 1), (1, -1, 1)}
 
 
@@ -183,5 +201,7 @@ def test_image_transform_is_reproducible_and_normalised():
     c = tr(img, np.random.default_rng(6))
     assert a.shape == (3, 12, 16) and torch.equal(a, b) and not torch.equal(a, c)
     plain = T.ImageTransform()(img)
-    expect = (torch.from_numpy(img).permute(2, 0, 1).float() / 255 - torch.tensor(T.IMAGENET_MEAN)[:, None, None]) / torch.tensor(T.IMAGENET_STD)[:, None, None]
+    expect = (
+        torch.from_numpy(img).permute(2, 0, 1).float() / 255 - torch.tensor(T.IMAGENET_MEAN)[:, None, None]
+    ) / torch.tensor(T.IMAGENET_STD)[:, None, None]
     torch.testing.assert_close(plain, expect)

@@ -15,9 +15,21 @@ from scipy.spatial import cKDTree
 from minklocpp.data.formats import read_cloud_bin, read_image, read_locations_csv
 from minklocpp.data.preprocess import SubmapPreprocessor, fit_ground_plane
 from minklocpp.data.synthetic.generator import MURALS_VERSION, _identity
-from minklocpp.data.synthetic import (CONDITIONS, DEFAULT_TEST_REGIONS, DEFAULT_VAL_REGIONS, EVAL_CSV, EVAL_FOLDER,
-                                      MANIFEST, TRAIN_CSV, TRAIN_FOLDER, CameraConfig, LidarConfig,
-                                      SyntheticTownGenerator, TownConfig, in_boxes)
+from minklocpp.data.synthetic import (
+    CONDITIONS,
+    DEFAULT_TEST_REGIONS,
+    DEFAULT_VAL_REGIONS,
+    EVAL_CSV,
+    EVAL_FOLDER,
+    MANIFEST,
+    TRAIN_CSV,
+    TRAIN_FOLDER,
+    CameraConfig,
+    LidarConfig,
+    SyntheticTownGenerator,
+    TownConfig,
+    in_boxes,
+)
 
 N0, E0 = 5734850.0, 619700.0  # default town origin (UTM)
 # an L-shaped 0.6 km loop: test box on its north-west end, validation box on its south-east corner
@@ -44,8 +56,11 @@ def tiny(**overrides) -> SyntheticTownGenerator:
 
 def digest(folder: Path) -> dict[str, str]:
     """Relative path -> sha1 of every data file (manifest excluded: it records paths and seconds)."""
-    return {str(p.relative_to(folder)): hashlib.sha1(p.read_bytes()).hexdigest()
-            for p in sorted(folder.rglob("*")) if p.is_file() and p.name != MANIFEST}
+    return {
+        str(p.relative_to(folder)): hashlib.sha1(p.read_bytes()).hexdigest()
+        for p in sorted(folder.rglob("*"))
+        if p.is_file() and p.name != MANIFEST
+    }
 
 
 @pytest.fixture(scope="module")
@@ -121,8 +136,11 @@ def test_clouds_are_normalised_and_ground_free(dataset):
     plan = gen.plan()[0]
     written = [plane_fraction(c) for c in clouds[::6]]
     with_ground = [
-        plane_fraction(SubmapPreprocessor(num_points=gen.num_points, ground_removal=False)(
-            gen.raw_submap(0, s), np.random.default_rng(0)))
+        plane_fraction(
+            SubmapPreprocessor(num_points=gen.num_points, ground_removal=False)(
+                gen.raw_submap(0, s), np.random.default_rng(0)
+            )
+        )
         for s in plan.train_s[::6]
     ]
     assert np.median(written) < 0.15
@@ -139,7 +157,9 @@ def test_same_seed_same_bytes_any_workers_and_different_seed_differs(dataset, tm
     other.generate(tmp_path / "b" / "benchmark", tmp_path / "b" / "images", progress=False)
     new, old = digest(tmp_path / "b" / "benchmark"), digest(root)
     assert set(new).isdisjoint(old)  # other run names and timestamps
-    c_new = [read_cloud_bin(tmp_path / "b" / "benchmark" / k, num_points=1024) for k in sorted(new) if k.endswith(".bin")][:20]
+    c_new = [
+        read_cloud_bin(tmp_path / "b" / "benchmark" / k, num_points=1024) for k in sorted(new) if k.endswith(".bin")
+    ][:20]
     c_old = [read_cloud_bin(root / k, num_points=1024) for k in sorted(old) if k.endswith(".bin")][:20]
     assert not any(np.array_equal(a, b) for a, b in zip(c_new, c_old))
 
@@ -172,8 +192,12 @@ def test_night_is_darker_than_day_and_rain_changes_the_image(dataset):
     rain = np.array([gen.render_image(0, k, "rain").astype(float) for k in frames])
     assert np.all(night < 0.5 * day)
     assert rain.mean() < day.mean()
-    assert all(not np.array_equal(gen.render_image(0, k, c), gen.render_image(0, k, "day")) for c in CONDITIONS
-               if c != "day" for k in (0, 5))
+    assert all(
+        not np.array_equal(gen.render_image(0, k, c), gen.render_image(0, k, "day"))
+        for c in CONDITIONS
+        if c != "day"
+        for k in (0, 5)
+    )
 
 
 def test_rain_drops_returns_and_adds_spurious_near_ones(dataset):
@@ -266,8 +290,9 @@ def test_reuses_a_complete_dataset_and_refuses_another_config(dataset, tmp_path)
     redo = small.generate(tmp_path / "b", tmp_path / "i", progress=False)
     assert not redo["reused"] and not stray.exists() and (tmp_path / "b" / MANIFEST).exists()
     # overwrite replaces the old runs instead of mixing them with the new ones
-    other = tiny(seed=9, conditions=["day"], camera=small.camera).generate(tmp_path / "b", tmp_path / "i",
-                                                                           progress=False, overwrite=True)
+    other = tiny(seed=9, conditions=["day"], camera=small.camera).generate(
+        tmp_path / "b", tmp_path / "i", progress=False, overwrite=True
+    )
     assert sorted(p.name for p in (tmp_path / "b" / "oxford").iterdir()) == [r["name"] for r in other["runs"]]
     assert sorted(p.name for p in (tmp_path / "i").iterdir()) == [r["name"] for r in other["runs"]]
 
@@ -295,4 +320,6 @@ def test_config_from_plain_mappings_like_hydra():
     with pytest.raises(ValueError, match="unknown conditions"):
         SyntheticTownGenerator(conditions=["fog"])
     with pytest.raises(ValueError, match="single loop|touches itself"):
-        SyntheticTownGenerator(town={"block_widths_m": [90, 80], "block_heights_m": [80, 70], "route_map": ["#.", ".#"]}).plan()
+        SyntheticTownGenerator(
+            town={"block_widths_m": [90, 80], "block_heights_m": [80, 70], "route_map": ["#.", ".#"]}
+        ).plan()

@@ -55,8 +55,9 @@ def test_the_standard_path_is_the_preprocessor_and_the_dense_one_refills_from_th
     assert (metric[:, 0] < 11).all() and (metric[:, 2] > 0.25).all()
     # a submap the first pass fills already is left as it was; the same generator state gives the same cloud
     full = _raw(far=0)
-    np.testing.assert_array_equal(make_submap(PRE, full, np.random.default_rng(4), distinct=True),
-                                  PRE(full, np.random.default_rng(4)))
+    np.testing.assert_array_equal(
+        make_submap(PRE, full, np.random.default_rng(4), distinct=True), PRE(full, np.random.default_rng(4))
+    )
     np.testing.assert_array_equal(dense, make_submap(PRE, raw, np.random.default_rng(3), distinct=True))
 
 
@@ -77,9 +78,16 @@ def test_the_generation_counts_the_distinct_points_of_every_file_it_writes(tmp_p
     """A tiny town written twice, with and without the refill: the summary's counts are the files' (brute force), the
     refill only adds distinct points, and a submap the preprocessor filled already is the same file."""
     n0, e0 = 5734850.0, 619700.0
-    common = dict(seed=7, conditions=["day"], workers=0, camera={"image_size": [24, 32]}, num_points=2048,
-                  test_regions=[[n0 + 150.0, e0 + 20.0, 40.0]], val_regions=[[n0 + 10.0, e0 + 170.0, 30.0]],
-                  town=TownConfig(block_widths_m=[90.0, 80.0], block_heights_m=[80.0, 70.0], route_map=["#.", "##"]))
+    common = dict(
+        seed=7,
+        conditions=["day"],
+        workers=0,
+        camera={"image_size": [24, 32]},
+        num_points=2048,
+        test_regions=[[n0 + 150.0, e0 + 20.0, 40.0]],
+        val_regions=[[n0 + 10.0, e0 + 170.0, 30.0]],
+        town=TownConfig(block_widths_m=[90.0, 80.0], block_heights_m=[80.0, 70.0], route_map=["#.", "##"]),
+    )
     counts, clouds = {}, {}
     for distinct in (False, True):
         root = tmp_path / str(distinct)

@@ -32,7 +32,9 @@ def prepared_from_plan(gen: SyntheticTownGenerator, root: Path) -> dict:
         if gen.write_poses:
             write_poses_csv(run / POSES_CSV, gen._true_poses(p))
     regions = gen.regions()
-    build = PNVBenchmark(root=str(root), test_regions=regions["test_regions"], val_regions=regions["val_regions"]).build()
+    build = PNVBenchmark(
+        root=str(root), test_regions=regions["test_regions"], val_regions=regions["val_regions"]
+    ).build()
     return build
 
 
@@ -45,7 +47,12 @@ def towns() -> dict[str, SyntheticTownGenerator]:
 def test_each_town_keeps_the_standard_sensors_and_conditions_and_lays_out_its_sets(towns, name, tmp_path):
     gen, std = towns[name], towns["synthetic"]
     assert (gen.conditions, gen.lidar, gen.camera, gen.num_points, gen.trajectory) == (
-        std.conditions, std.lidar, std.camera, std.num_points, std.trajectory)
+        std.conditions,
+        std.lidar,
+        std.camera,
+        std.num_points,
+        std.trajectory,
+    )
     assert gen.town != std.town and gen.seed != std.seed and gen.reverse_runs == []
     summary = prepared_from_plan(gen, tmp_path).summary
     length = gen.plan()[0].trajectory.length
@@ -80,8 +87,16 @@ def test_the_towns_have_their_character(towns):
 
 def test_character_knobs_at_their_defaults_leave_the_town_and_identity_alone():
     base = tiny()
-    same = tiny(town=TownConfig(block_widths_m=[90.0, 80.0], block_heights_m=[80.0, 70.0], route_map=["#.", "##"],
-                                gap_tree_prob=0.5, gap_fill_weights=None, tower_floors=(2, 5)))
+    same = tiny(
+        town=TownConfig(
+            block_widths_m=[90.0, 80.0],
+            block_heights_m=[80.0, 70.0],
+            route_map=["#.", "##"],
+            gap_tree_prob=0.5,
+            gap_fill_weights=None,
+            tower_floors=(2, 5),
+        )
+    )
     assert same.config_dict() == base.config_dict() and "gap_tree_prob" not in base.config_dict()["town"]
     a, b = Town.build(base.town, np.random.default_rng(1)), Town.build(same.town, np.random.default_rng(1))
     assert np.array_equal(a.prims.seg_a, b.prims.seg_a) and np.array_equal(a.materials.kind, b.materials.kind)
@@ -89,8 +104,11 @@ def test_character_knobs_at_their_defaults_leave_the_town_and_identity_alone():
     kinds = Town.build(hedges, np.random.default_rng(1)).materials.kind
     assert (kinds == HEDGE).sum() > 0 and (kinds == WALL).sum() == (kinds == FENCE).sum() == 0
     assert (kinds == TRUNK).sum() == 0 and "gap_fill_weights" in tiny(town=hedges).config_dict()["town"]
-    for bad, match in (({"gap_tree_prob": 1.5}, "gap_tree_prob"), ({"gap_fill_weights": (0, 0, 0)}, "gap_fill_weights"),
-                       ({"tower_floors": (5, 2)}, "tower_floors")):
+    for bad, match in (
+        ({"gap_tree_prob": 1.5}, "gap_tree_prob"),
+        ({"gap_fill_weights": (0, 0, 0)}, "gap_fill_weights"),
+        ({"tower_floors": (5, 2)}, "tower_floors"),
+    ):
         with pytest.raises(ValueError, match=match):
             TownConfig(**bad)
 
@@ -124,7 +142,9 @@ def test_reverse_traversals_drive_the_loop_the_other_way(tmp_path):
     build = prepared_from_plan(gen, tmp_path)
     files = build.eval_sets["test"]
     layout = EvalLayout.from_pnv(*files)
-    res = DirectionSplit(PoseFiles(str(tmp_path)))(layout, {"cloud": np.random.default_rng(0).normal(size=(len(layout), 4))})
+    res = DirectionSplit(PoseFiles(str(tmp_path)))(
+        layout, {"cloud": np.random.default_rng(0).normal(size=(len(layout), 4))}
+    )
     per = res["heads"]["cloud"]
     assert per["same"]["num_pairs"] == 2 and per["reverse"]["num_pairs"] == 4  # (0, 1), (1, 0) | every pair with 2
     assert res["counts"]["same"] > 0 and res["counts"]["reverse"] > 0

@@ -21,7 +21,9 @@ from tinyrun import run_hydra_main, run_script, tiny_overrides
 
 
 def _bench(root: Path) -> PNVBenchmark:
-    return PNVBenchmark(root=str(root), image_root=str(root / "images"), test_regions=TEST_REGIONS, val_regions=VAL_REGIONS)
+    return PNVBenchmark(
+        root=str(root), image_root=str(root / "images"), test_regions=TEST_REGIONS, val_regions=VAL_REGIONS
+    )
 
 
 @pytest.fixture
@@ -30,8 +32,13 @@ def corrupted(tmp_path):
     info = write_tiny_pnv(tmp_path / "ds", num_points=4096)
     root = info["root"]
     # the authors' layout: images/lidar2image_ndx.pickle exists (used as it is, so a lost image is a fault)
-    scratch = PNVBenchmark(root=str(root), image_root=str(root / "images"), prepared_dir=str(tmp_path / "scratch"),
-                           test_regions=TEST_REGIONS, val_regions=VAL_REGIONS)
+    scratch = PNVBenchmark(
+        root=str(root),
+        image_root=str(root / "images"),
+        prepared_dir=str(tmp_path / "scratch"),
+        test_regions=TEST_REGIONS,
+        val_regions=VAL_REGIONS,
+    )
     scratch.prepare(progress=False)
     (root / "images" / "lidar2image_ndx.pickle").write_bytes(Path(scratch.files().lidar2image).read_bytes())
     bench = _bench(root)
@@ -115,7 +122,11 @@ def test_validate_reports_every_planted_fault(corrupted):
 
 def test_validate_script_exits_nonzero_and_names_files(corrupted, tmp_path):
     info, bench, faults = corrupted
-    ov = [o for o in tiny_overrides(info, tmp_path, data_only=True) if not o.startswith(("data.prepared_dir", "data.benchmark.index_path"))]
+    ov = [
+        o
+        for o in tiny_overrides(info, tmp_path, data_only=True)
+        if not o.startswith(("data.prepared_dir", "data.benchmark.index_path"))
+    ]
     proc = run_hydra_main("validate.py", ov)  # in-process (exit code and report)
     assert proc.returncode == 1, proc.stdout[-2000:] + proc.stderr[-2000:]
     assert str(faults["nan"]) in proc.stdout and "errors" in proc.stdout.splitlines()[-1]
@@ -136,7 +147,10 @@ def _loader_dataset(info, tmp_path, skip_bad: bool):
     from minklocpp.tasks.common import build_datamodule
 
     with initialize_config_dir(version_base="1.3", config_dir=str(CONF)):
-        overrides = tiny_overrides(info, tmp_path) + [f"paths.output_dir={tmp_path}", f"data.loader.skip_bad={str(skip_bad).lower()}"]
+        overrides = tiny_overrides(info, tmp_path) + [
+            f"paths.output_dir={tmp_path}",
+            f"data.loader.skip_bad={str(skip_bad).lower()}",
+        ]
         cfg = compose("train", overrides=overrides, return_hydra_config=True)
     HydraConfig.instance().set_config(cfg)
     dm = build_datamodule(cfg)
@@ -190,7 +204,12 @@ def test_evaluation_query_keys_out_of_order_are_an_error_naming_the_file(tmp_pat
     proc = run_hydra_main("validate.py", oxford_pickles_overrides(info, tmp_path, test_query=str(bad)))
     assert proc.returncode == 1
     errors = _lines(proc, "ERROR")
-    assert len(errors) == 1 and str(bad) in errors[0] and "run 1: keys must be 0.." in errors[0] and "found key 1 at position 0" in errors[0]
+    assert (
+        len(errors) == 1
+        and str(bad) in errors[0]
+        and "run 1: keys must be 0.." in errors[0]
+        and "found key 1 at position 0" in errors[0]
+    )
 
 
 def test_neighbour_index_out_of_range_is_an_error_naming_the_file(tmp_path):
@@ -215,7 +234,9 @@ def test_a_bad_cloud_is_reported_once(tmp_path):
     missing.unlink()
     proc = run_hydra_main("validate.py", data_overrides(info, tmp_path))
     assert proc.returncode == 1
-    assert [ln for ln in _lines(proc, "ERROR") if str(bad) in ln] == [f"ERROR   {bad}: {64 * 24 - 24} bytes, expected {64 * 24} (64 x 3 float64)"]
+    assert [ln for ln in _lines(proc, "ERROR") if str(bad) in ln] == [
+        f"ERROR   {bad}: {64 * 24 - 24} bytes, expected {64 * 24} (64 x 3 float64)"
+    ]
     assert len([ln for ln in _lines(proc, "ERROR") if str(missing) in ln]) == 1
     assert len(_lines(proc, "ERROR")) == 2
 
@@ -225,5 +246,8 @@ def test_without_image_root_validate_says_images_are_not_checked(tmp_path):
     ov = [o for o in data_overrides(info, tmp_path) if not o.startswith("data.image_root")] + ["data.image_root=null"]
     proc = run_hydra_main("validate.py", ov)
     assert proc.returncode == 0, proc.stdout[-3000:]
-    assert any("data.image_root: not set: images and the lidar->image index are not checked" in ln for ln in _lines(proc, "INFO"))
+    assert any(
+        "data.image_root: not set: images and the lidar->image index are not checked" in ln
+        for ln in _lines(proc, "INFO")
+    )
     assert "images" not in proc.stdout.splitlines()[-1].split(":")[0]

@@ -215,7 +215,10 @@ def _brute(x, db, q, pos, head, rec, dist, ang, radius):
         d = ((x[db] - x[e]) ** 2).sum(1)
         top = db[int(np.argmin(d))]
         near = db[int(np.argmin(((pos[db] - pos[e]) ** 2).sum(1)))]
-        ok = lambda m: (np.linalg.norm(pos[m] - pos[e]) <= dist) and (heading_error_deg(head[m], head[e]) <= ang)  # noqa: E731
+
+        def ok(m: int) -> bool:
+            return (np.linalg.norm(pos[m] - pos[e]) <= dist) and (heading_error_deg(head[m], head[e]) <= ang)
+
         succ.append(ok(top)), orc.append(ok(near)), r1.append(np.linalg.norm(rec[top] - rec[e]) <= radius)
     return 100 * np.mean(succ), 100 * np.mean(r1), 100 * np.mean(orc)
 

@@ -204,9 +204,8 @@ def test_report_hook_keeps_the_other_runs_apart(runs):
 
     text = tables_with_conditions(runs, report)
     assert [r.path.name for r in seen] == ["plain"]
-    assert (
-        text.startswith("OTHER TABLES\n") and "Localisation per condition (paper Tab. VII) — synthetic_seasons" in text
-    )
+    assert text.startswith("OTHER TABLES\n")
+    assert "Localisation per condition (paper Tab. VII) — synthetic_seasons" in text
     assert tables_with_conditions([r for r in runs if r.path.name == "plain"], report) == "OTHER TABLES\n"
 
 
@@ -222,8 +221,15 @@ def test_the_plan_beside_the_table_lists_progress_and_per_seed_differences(tmp_p
         {"row": "3D", "overrides": "x", "from": {"table": "m", "row": "3D"}, "done": [1, 2]},
         {"row": "RGB + 3D", "overrides": "x", "from": {"table": "m", "row": "RGB + 3D"}, "done": [1, 2, 3]},
     ]
-    plan = {"table": "conditions", "dataset": "synthetic_seasons", "budget": "b", "preset": "p", "seeds": [1, 2, 3, 4],
-            "arms": arms, "claims": [{"text": t} for t in (DAY_CLAIM, RAIN_CLAIM, NIGHT_CLAIM)]}
+    plan = {
+        "table": "conditions",
+        "dataset": "synthetic_seasons",
+        "budget": "b",
+        "preset": "p",
+        "seeds": [1, 2, 3, 4],
+        "arms": arms,
+        "claims": [{"text": t} for t in (DAY_CLAIM, RAIN_CLAIM, NIGHT_CLAIM)],
+    }
     (folder / "plan.yaml").write_text(yaml.safe_dump(plan, allow_unicode=True))
     runs = find_runs([folder])
     table = conditions_table(runs)

@@ -138,7 +138,9 @@ def test_the_table_is_drawn_from_the_run_directories(conditions_runs):
     assert "| paper: LPD-Net | 3D | — | — | — | 77.3 |" in table
     assert "| oracle (nearest in position) | — | — | — | 100.0 | 100.0 |" in table
     # report.py draws it beside the other tables (in-process: tests/reporting/test_gallery.py runs its command line)
-    proc = run_main("report.py", [str(ev), str(base), "--baselines", "--out", str(conditions_runs["tmp"] / "report.md")])
+    proc = run_main(
+        "report.py", [str(ev), str(base), "--baselines", "--out", str(conditions_runs["tmp"] / "report.md")]
+    )
     assert proc.returncode == 0, proc.stderr[-2000:]
     text = (conditions_runs["tmp"] / "report.md").read_text()
     assert "Localisation per condition (paper Tab. VII)" in text and table in text

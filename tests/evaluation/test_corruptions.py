@@ -92,10 +92,17 @@ def test_occluding_block_removes_a_square_over_the_full_height(grid):
     assert not np.any(np.all((out[:, :2] >= lo) & (out[:, :2] <= hi), axis=1))
 
 
-@pytest.mark.parametrize("name,has_cloud,has_image,expect", [
-    ("fused", True, True, "fused"), ("fused", True, False, "cloud"), ("fused", False, True, "image"), ("fused", False, False, None),
-    ("cloud", False, True, None), ("image", True, True, "image"),
-])
+@pytest.mark.parametrize(
+    "name,has_cloud,has_image,expect",
+    [
+        ("fused", True, True, "fused"),
+        ("fused", True, False, "cloud"),
+        ("fused", False, True, "image"),
+        ("fused", False, False, None),
+        ("cloud", False, True, None),
+        ("image", True, True, "image"),
+    ],
+)
 def test_fallback_rule(name, has_cloud, has_image, expect):
     assert fallback_descriptor(name, has_cloud, has_image, {"fused", "cloud", "image"}) == expect
 
@@ -110,7 +117,11 @@ def _layout():
 def test_fallback_equals_the_single_modality_result_exactly():
     layout = _layout()
     r = np.random.default_rng(0)
-    clean = {"fused": r.normal(size=(len(layout), 16)), "cloud": r.normal(size=(len(layout), 8)), "image": r.normal(size=(len(layout), 8))}
+    clean = {
+        "fused": r.normal(size=(len(layout), 16)),
+        "cloud": r.normal(size=(len(layout), 8)),
+        "image": r.normal(size=(len(layout), 8)),
+    }
     q = np.flatnonzero(layout.is_query)
     # image missing: the queries' image descriptors are garbage, their cloud ones unchanged
     corrupted = {"fused": r.normal(size=(q.size, 16)), "cloud": clean["cloud"][q], "image": r.normal(size=(q.size, 8))}

@@ -65,7 +65,9 @@ def test_hand_computed_values():
 
 
 @pytest.mark.parametrize("seed", range(6))
-@pytest.mark.parametrize("exclusion_s,revisit_radius,false_radius", [(5.0, 3.0, None), (0.0, 4.0, None), (12.0, 3.0, 10.0)])
+@pytest.mark.parametrize(
+    "exclusion_s,revisit_radius,false_radius", [(5.0, 3.0, None), (0.0, 4.0, None), (12.0, 3.0, 10.0)]
+)
 def test_matches_brute_force(seed, exclusion_s, revisit_radius, false_radius):
     rng = np.random.default_rng(seed)
     n = 60
@@ -90,7 +92,9 @@ def test_order_of_frames_does_not_matter_and_per_trajectory_grouping():
     b = loop_closure(desc[perm], t[perm], pos[perm], 3.0, 5.0)
     assert a.to_dict() == b.to_dict()
     rel = [f"custom/run{'A' if i < 20 else 'B'}/submaps/{i}.bin" for i in range(40)]
-    res = evaluate_loop_closure({"cloud": np.r_[desc, desc]}, rel + rel[:1], np.r_[pos, pos, pos[:1]], np.r_[t, t, t[:1]], 3.0, 5.0)
+    res = evaluate_loop_closure(
+        {"cloud": np.r_[desc, desc]}, rel + rel[:1], np.r_[pos, pos, pos[:1]], np.r_[t, t, t[:1]], 3.0, 5.0
+    )
     assert set(res) == {"runA", "runB"} and res["runA"]["cloud"]["f1_max"] == pytest.approx(a.f1_max)
     assert res["runA"]["cloud"]["num_queries"] == 15  # the duplicate element counts once
 
@@ -116,10 +120,15 @@ def test_kitti_config_gives_frame_times_for_loop_closure(tmp_path):
     seq.mkdir(parents=True)
     (seq / "times.txt").write_text("0.0\n0.1\n0.25\n")
     with initialize_config_dir(version_base="1.3", config_dir=str(CONF)):
-        cfg = compose("eval", overrides=["data=kitti", f"data.root={tmp_path}", "ckpt_path=x.ckpt", f"paths.output_dir={tmp_path}"])
+        cfg = compose(
+            "eval",
+            overrides=["data=kitti", f"data.root={tmp_path}", "ckpt_path=x.ckpt", f"paths.output_dir={tmp_path}"],
+        )
         other = compose("eval", overrides=["ckpt_path=x.ckpt", f"paths.output_dir={tmp_path}"])
     times = hydra.utils.instantiate(cfg.eval.loop_closure.times)
-    np.testing.assert_allclose(times(["kitti/00/pointcloud_4096/000002.bin", "kitti/00/pointcloud_4096/000000.bin"]), [0.25, 0.0])
+    np.testing.assert_allclose(
+        times(["kitti/00/pointcloud_4096/000002.bin", "kitti/00/pointcloud_4096/000000.bin"]), [0.25, 0.0]
+    )
     with pytest.raises(ValueError, match="3 times, but the evaluation set has frame 7"):
         times(["kitti/00/pointcloud_4096/000007.bin"])
     assert OmegaConf.to_container(other.eval.loop_closure, resolve=True)["times"] is None

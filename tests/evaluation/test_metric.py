@@ -46,7 +46,9 @@ def _feed(metric: PlaceRecognitionMetric, order: list[int], desc: dict[str, torc
 
 def _shards(n: int, world: int, seed: int) -> list[list[int]]:
     """The element ids each rank of a shuffled DistributedSampler sees (padded by repeating elements)."""
-    return [list(DistributedSampler(range(n), num_replicas=world, rank=r, shuffle=True, seed=seed)) for r in range(world)]
+    return [
+        list(DistributedSampler(range(n), num_replicas=world, rank=r, shuffle=True, seed=seed)) for r in range(world)
+    ]
 
 
 def test_single_process_matches_evaluate_and_omits_missing_names():
@@ -72,7 +74,9 @@ def test_reset_clears_state():
     _feed(metric, list(range(len(layout))), {"fused": _descriptors(layout, 4, 0)}, batch=50)
     metric.reset()
     _feed(metric, list(range(len(layout) - 1)), {"fused": _descriptors(layout, 4, 0)}, batch=50)
-    with pytest.raises(ValueError, match=r"fused: 1 of the 127 evaluation elements were never seen \(first missing ids: \[126\]\)"):
+    with pytest.raises(
+        ValueError, match=r"fused: 1 of the 127 evaluation elements were never seen \(first missing ids: \[126\]\)"
+    ):
         metric.compute()
 
 

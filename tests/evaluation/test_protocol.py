@@ -110,7 +110,9 @@ def _assert_matches_oracle(layout: EvalLayout, x: np.ndarray) -> RecallResult:
     # Same counts and the same float operations in the same order: bit-identical.
     np.testing.assert_array_equal(res.recall_at_n, ref["ave_recall"])
     assert res.ar1 == ref["ave_recall"][0] or (math.isnan(res.ar1) and math.isnan(ref["ave_recall"][0]))
-    assert res.ar1p == ref["ave_one_percent_recall"] or (math.isnan(res.ar1p) and math.isnan(ref["ave_one_percent_recall"]))
+    assert res.ar1p == ref["ave_one_percent_recall"] or (
+        math.isnan(res.ar1p) and math.isnan(ref["ave_one_percent_recall"])
+    )
     np.testing.assert_array_equal(res.pair_ar1, ref["pair_ar1"])
     assert res.pair_top1 == ref["pair_top1"]  # per-query top-1 hits, the input of paired statistics
     np.testing.assert_allclose(res.average_similarity, ref["average_similarity"], rtol=1e-12, equal_nan=True)
@@ -258,7 +260,10 @@ def test_queries_without_positives_are_skipped():
         {i: {"query": f"b/{i}", "northing": 0.0, "easting": 0.0} for i in range(5)},
     ]
     query_sets = [
-        {0: {"query": "qa/0", "northing": 0.0, "easting": 0.0, 1: [2]}, 1: {"query": "qa/1", "northing": 0.0, "easting": 0.0, 1: []}},
+        {
+            0: {"query": "qa/0", "northing": 0.0, "easting": 0.0, 1: [2]},
+            1: {"query": "qa/1", "northing": 0.0, "easting": 0.0, 1: []},
+        },
         {0: {"query": "qb/0", "northing": 0.0, "easting": 0.0, 0: []}},
     ]
     layout = EvalLayout.from_pnv(database_sets, query_sets)
@@ -298,7 +303,21 @@ def test_tiny_database_retrieves_all(db_size):
 
 @pytest.mark.parametrize(
     "n, k",
-    [(1, 1), (49, 1), (50, 1), (51, 1), (149, 1), (150, 2), (151, 2), (249, 2), (250, 2), (251, 3), (350, 4), (450, 4), (2600, 26)],
+    [
+        (1, 1),
+        (49, 1),
+        (50, 1),
+        (51, 1),
+        (149, 1),
+        (150, 2),
+        (151, 2),
+        (249, 2),
+        (250, 2),
+        (251, 3),
+        (350, 4),
+        (450, 4),
+        (2600, 26),
+    ],
 )
 def test_one_percent_k_rounds_half_to_even(n, k):
     assert one_percent_k(n) == k == max(int(round(n / 100.0)), 1)
@@ -306,7 +325,16 @@ def test_one_percent_k_rounds_half_to_even(n, k):
 
 @pytest.mark.parametrize(
     "db_size, rank, hit",
-    [(149, 1, False), (150, 1, True), (151, 1, True), (250, 1, True), (250, 2, False), (251, 2, True), (2600, 24, True), (2600, 25, False)],
+    [
+        (149, 1, False),
+        (150, 1, True),
+        (151, 1, True),
+        (250, 1, True),
+        (250, 2, False),
+        (251, 2, True),
+        (2600, 24, True),
+        (2600, 25, False),
+    ],
 )
 def test_one_percent_recall_threshold(db_size, rank, hit):
     """The only true neighbour at 0-based rank ``rank``; k = max(round(N/100), 1), capped at 25 retrieved."""
@@ -323,8 +351,7 @@ def test_one_percent_recall_threshold(db_size, rank, hit):
 
 def _brute_truth(db_pos, q_pos, radius):
     return [
-        np.array([j for j in range(len(db_pos)) if math.dist(q, db_pos[j]) <= radius], dtype=np.int64)
-        for q in q_pos
+        np.array([j for j in range(len(db_pos)) if math.dist(q, db_pos[j]) <= radius], dtype=np.int64) for q in q_pos
     ]
 
 
@@ -372,8 +399,14 @@ def test_from_positions_and_pnv_round_trip():
 
 
 def test_from_pnv_sorts_and_dedups_truth_and_orders_elements():
-    database_sets = [{0: {"query": "a0", "northing": 1.0, "easting": 2.0}, 1: {"query": "a1", "northing": 3.0, "easting": 4.0}}, {}]
-    query_sets = [{}, {0: {"query": "q0", "northing": 5.0, "easting": 6.0, 0: [1, 0, 1], 1: [7]}}]  # own-run key ignored
+    database_sets = [
+        {0: {"query": "a0", "northing": 1.0, "easting": 2.0}, 1: {"query": "a1", "northing": 3.0, "easting": 4.0}},
+        {},
+    ]
+    query_sets = [
+        {},
+        {0: {"query": "q0", "northing": 5.0, "easting": 6.0, 0: [1, 0, 1], 1: [7]}},
+    ]  # own-run key ignored
     layout = EvalLayout.from_pnv(database_sets, query_sets)
     assert layout.rel_path == ["a0", "a1", "q0"]
     assert layout.run.tolist() == [0, 0, 1] and layout.is_query.tolist() == [False, False, True]
@@ -383,7 +416,10 @@ def test_from_pnv_sorts_and_dedups_truth_and_orders_elements():
 
 
 def _good_sets():
-    database_sets = [{0: {"query": "a", "northing": 0.0, "easting": 0.0}}, {0: {"query": "b", "northing": 0.0, "easting": 0.0}}]
+    database_sets = [
+        {0: {"query": "a", "northing": 0.0, "easting": 0.0}},
+        {0: {"query": "b", "northing": 0.0, "easting": 0.0}},
+    ]
     query_sets = [
         {0: {"query": "qa", "northing": 0.0, "easting": 0.0, 1: [0]}},
         {0: {"query": "qb", "northing": 0.0, "easting": 0.0, 0: [0]}},
@@ -394,13 +430,22 @@ def _good_sets():
 @pytest.mark.parametrize(
     "mutate, message",
     [
-        (lambda d, q: q[0][0].__setitem__(1, [0, 1]), r"query run 0, index 0, key 1: index 1 is out of range for database run 1 \(1 entries\)"),
+        (
+            lambda d, q: q[0][0].__setitem__(1, [0, 1]),
+            r"query run 0, index 0, key 1: index 1 is out of range for database run 1 \(1 entries\)",
+        ),
         (lambda d, q: q[1][0].__setitem__(0, [-1]), r"query run 1, index 0, key 0: index -1 is out of range"),
         (lambda d, q: q[0][0].pop(1), r"query run 0, index 0: missing the ground-truth key 1"),
         (lambda d, q: q[0][0].__setitem__(5, [0]), r"query run 0, index 0: key 5 is not a run index"),
-        (lambda d, q: q[0][0].__setitem__(1, [0.5]), r"query run 0, index 0, key 1: ground truth must be a flat list of int"),
+        (
+            lambda d, q: q[0][0].__setitem__(1, [0.5]),
+            r"query run 0, index 0, key 1: ground truth must be a flat list of int",
+        ),
         (lambda d, q: d[1][0].pop("northing"), r"database run 1, index 0: missing key 'northing'"),
-        (lambda d, q: d[0][0].__setitem__("easting", float("nan")), r"database run 0, index 0: northing/easting must be finite"),
+        (
+            lambda d, q: d[0][0].__setitem__("easting", float("nan")),
+            r"database run 0, index 0: northing/easting must be finite",
+        ),
         (lambda d, q: d[0].__setitem__(3, d[0].pop(0)), r"database run 0: keys must be 0..0 in order, found key 3"),
         (lambda d, q: q.pop(), r"2 database runs but 1 query runs"),
     ],
@@ -419,7 +464,9 @@ def test_evaluate_rejects_bad_descriptors():
         evaluate(layout, np.zeros((3, 2)))
     x = np.zeros((4, 2))
     x[2, 1] = np.inf
-    with pytest.raises(ValueError, match=r"1 of 4 evaluation elements are not finite \(NaN or inf; the first is element 2: "):
+    with pytest.raises(
+        ValueError, match=r"1 of 4 evaluation elements are not finite \(NaN or inf; the first is element 2: "
+    ):
         evaluate(layout, x)
     with pytest.raises(ValueError, match=r"^the 'cloud' descriptors of 1 of 4 .*refused, not scored"):
         evaluate(layout, x, name="cloud")

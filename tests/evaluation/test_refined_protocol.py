@@ -24,7 +24,9 @@ def _inhouse_run(root, name, places, rng, base):
     ts = 1_500_000_000_000_000 + np.arange(places) * 1_000_000 + hash(name) % 1000 * 10_000_000
     north = base[0] + np.arange(places) * 10.0 + rng.normal(0, 0.5, places)
     east = np.full(places, base[1]) + rng.normal(0, 0.5, places)
-    write_locations_csv(root / "inhouse_datasets" / name / "pointcloud_centroids_25.csv", Locations(ts.astype(np.int64), north, east))
+    write_locations_csv(
+        root / "inhouse_datasets" / name / "pointcloud_centroids_25.csv", Locations(ts.astype(np.int64), north, east)
+    )
     rels = []
     for i, t in enumerate(ts):
         rel = f"inhouse_datasets/{name}/pointcloud_25m_25/{int(t)}.bin"
@@ -42,8 +44,10 @@ def write_refined(root):
     from minklocpp.data.formats import read_locations_csv
 
     for run in info["runs"]:
-        for folder, csv, target in (("pointcloud_20m_10overlap", "pointcloud_locations_20m_10overlap.csv", train),
-                                    ("pointcloud_20m", "pointcloud_locations_20m.csv", None)):
+        for folder, csv, target in (
+            ("pointcloud_20m_10overlap", "pointcloud_locations_20m_10overlap.csv", train),
+            ("pointcloud_20m", "pointcloud_locations_20m.csv", None),
+        ):
             loc = read_locations_csv(root / "oxford" / run / csv)
             rels = [f"oxford/{run}/{folder}/{int(t)}.bin" for t in loc.timestamps]
             if target is not None:
@@ -59,8 +63,14 @@ def write_refined(root):
         sets[s] = ([(r[0], r[2]) for r in runs],)
     tuples = build_training_tuples(train[0], np.asarray(train[1]), np.asarray(train[2]), 10.0, 50.0)
     n = len(tuples)
-    pnv = {i: {"query": t.rel_scan_filepath, "positives": t.positives.tolist(),
-               "negatives": np.setdiff1d(np.arange(n), t.non_negatives).tolist()} for i, t in tuples.items()}
+    pnv = {
+        i: {
+            "query": t.rel_scan_filepath,
+            "positives": t.positives.tolist(),
+            "negatives": np.setdiff1d(np.arange(n), t.non_negatives).tolist(),
+        }
+        for i, t in tuples.items()
+    }
     (root / "training_queries_refine.pickle").write_bytes(pickle.dumps(pnv, protocol=2))
     for name, (runs,) in sets.items():
         db, q = build_evaluation_sets(runs, runs, 25.0)
@@ -72,16 +82,41 @@ def write_refined(root):
 def test_refined_protocol_trains_and_scores_every_set(tmp_path):
     root = tmp_path / "benchmark_datasets"
     write_refined(root)
-    common = ["data=refined_pickles", f"data.root={root}", "modality=cloud", "data.loader.num_points=64",
-              "data.loader.quantization_step=0.05", "data.loader.eval_batch_size=16", "trainer.enable_progress_bar=false",
-              "trainer.enable_model_summary=false", f"paths.log_dir={tmp_path / 'logs'}", f"paths.data_dir={tmp_path / 'data'}", "threads=1"]
+    common = [
+        "data=refined_pickles",
+        f"data.root={root}",
+        "modality=cloud",
+        "data.loader.num_points=64",
+        "data.loader.quantization_step=0.05",
+        "data.loader.eval_batch_size=16",
+        "trainer.enable_progress_bar=false",
+        "trainer.enable_model_summary=false",
+        f"paths.log_dir={tmp_path / 'logs'}",
+        f"paths.data_dir={tmp_path / 'data'}",
+        "threads=1",
+    ]
     run = tmp_path / "run"
-    proc = run_script("train.py", common + ["callbacks.checkpoint.monitor=null", "trainer.max_epochs=1", "+trainer.limit_train_batches=1",
-                                            f"hydra.run.dir={run}"])
+    proc = run_script(
+        "train.py",
+        common
+        + [
+            "callbacks.checkpoint.monitor=null",
+            "trainer.max_epochs=1",
+            "+trainer.limit_train_batches=1",
+            f"hydra.run.dir={run}",
+        ],
+    )
     assert proc.returncode == 0, proc.stderr[-4000:]
     out = tmp_path / "eval"
-    proc = run_script("eval.py", common + [f"ckpt_path={run / 'checkpoints' / 'last.ckpt'}", "eval.sets=[oxford,business,residential,university]",
-                                           f"hydra.run.dir={out}"])
+    proc = run_script(
+        "eval.py",
+        common
+        + [
+            f"ckpt_path={run / 'checkpoints' / 'last.ckpt'}",
+            "eval.sets=[oxford,business,residential,university]",
+            f"hydra.run.dir={out}",
+        ],
+    )
     assert proc.returncode == 0, proc.stderr[-4000:]
     res = json.loads((out / "results.json").read_text())
     assert set(res["sets"]) == {"oxford", "business", "residential", "university"}
@@ -91,5 +126,9 @@ def test_refined_protocol_trains_and_scores_every_set(tmp_path):
     # eval_set=test is the Oxford set: the same numbers at the top level
     assert res["cloud"]["ar1"] == pytest.approx(res["sets"]["oxford"]["cloud"]["ar1"])
     assert "Evaluation sets (eval.sets)" in proc.stdout
-    bad = run_hydra_main("eval.py", common + [f"ckpt_path={run / 'checkpoints' / 'last.ckpt'}", "eval.sets=[campus]", f"hydra.run.dir={tmp_path / 'bad'}"])
+    bad = run_hydra_main(
+        "eval.py",
+        common
+        + [f"ckpt_path={run / 'checkpoints' / 'last.ckpt'}", "eval.sets=[campus]", f"hydra.run.dir={tmp_path / 'bad'}"],
+    )
     assert bad.returncode != 0 and "eval.sets: ['campus'] are not evaluation sets" in bad.stderr

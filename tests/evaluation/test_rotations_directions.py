@@ -43,8 +43,12 @@ def test_rotated_queries_hurt_a_heading_bound_descriptor_not_an_invariant_one():
     rng = np.random.default_rng(5)
     places = [rng.uniform(-1, 1, (30, 3)) for _ in range(6)]
     runs = np.repeat([0, 1], 6)
-    layout = EvalLayout.from_positions(runs, np.tile(np.c_[np.arange(6) * 100.0, np.zeros(6)], (2, 1)),
-                                       np.r_[np.zeros(6, bool), np.ones(6, bool)], radius=10.0)
+    layout = EvalLayout.from_positions(
+        runs,
+        np.tile(np.c_[np.arange(6) * 100.0, np.zeros(6)], (2, 1)),
+        np.r_[np.zeros(6, bool), np.ones(6, bool)],
+        radius=10.0,
+    )
     raw = lambda p: np.sort(p[:, 0] * 3 + p[:, 1])  # noqa: E731 - heading-bound
     radial = lambda p: np.sort(np.hypot(p[:, 0], p[:, 1]))  # noqa: E731 - invariant to yaw
     clouds = places + places
@@ -53,8 +57,9 @@ def test_rotated_queries_hurt_a_heading_bound_descriptor_not_an_invariant_one():
     res = {}
     for name, f in (("cloud", raw), ("image", radial)):
         clean = np.stack([f(c) for c in clouds])
-        res[name] = evaluate_corrupted(layout, {name: clean}, {name: np.stack([f(c) for c in q])},
-                                       np.ones(6, bool), np.ones(6, bool))[name].result.ar1
+        res[name] = evaluate_corrupted(
+            layout, {name: clean}, {name: np.stack([f(c) for c in q])}, np.ones(6, bool), np.ones(6, bool)
+        )[name].result.ar1
     assert res["image"] == 100.0 and res["cloud"] < 50.0
 
 
@@ -104,8 +109,10 @@ def brute_force(layout: EvalLayout, pos: np.ndarray, heading: np.ndarray, desc: 
             hit = top1 in set(truth.tolist())
             hits[split].append(hit)
             pair[split].setdefault((m, n), []).append(hit)
-    return {s: (100 * np.mean(hits[s]), np.mean([100 * np.mean(v) for v in pair[s].values()]), len(hits[s]),
-                len(pair[s])) for s in hits}
+    return {
+        s: (100 * np.mean(hits[s]), np.mean([100 * np.mean(v) for v in pair[s].values()]), len(hits[s]), len(pair[s]))
+        for s in hits
+    }
 
 
 def test_direction_split_matches_a_brute_force(loop):

@@ -105,12 +105,15 @@ def test_a_perfect_ranking_has_no_active_anchor_and_almost_no_loss():
     emb2[1] = torch.tensor([5.0, 5.05])  # element 1 now sits inside place 1's cluster
     stats2 = TruncatedSmoothAPHead(tau=0.01, positives_per_query=4)(emb2, pos, neg)
     loss2, _, active2, _, _ = _brute(emb2, pos, neg, 0.01, 4)
-    assert stats2.num_active == active2 == 4  # 0 (2 and 3 are nearer than 1), 1, and 2 and 3 (1 is nearer than their positive)
+    assert (
+        stats2.num_active == active2 == 4
+    )  # 0 (2 and 3 are nearer than 1), 1, and 2 and 3 (1 is nearer than their positive)
     assert float(stats2.loss) == pytest.approx(float(loss2))
 
 
 def test_float32_large_batch_is_finite_with_duplicates():
-    """cdist takes its matrix-product path above 25 rows; identical embeddings (distance 0) must not give NaN gradients."""
+    """cdist takes its matrix-product path above 25 rows; identical embeddings (distance 0) must not give NaN
+    gradients."""
     g = torch.Generator().manual_seed(0)
     labels = [i // 2 for i in range(64)]
     emb = torch.randn(32, 16, generator=g)[labels].clone()  # positives identical to each other
@@ -127,8 +130,11 @@ def test_float32_large_batch_is_finite_with_duplicates():
 def test_multi_head_weights_and_statistics_of_every_head(case):
     emb, pos, neg = case
     g = torch.Generator().manual_seed(1)
-    descs = {"fused": emb, "cloud": emb + 0.3 * torch.randn(emb.shape, generator=g, dtype=emb.dtype),
-             "image": emb.flip(0).clone()}
+    descs = {
+        "fused": emb,
+        "cloud": emb + 0.3 * torch.randn(emb.shape, generator=g, dtype=emb.dtype),
+        "image": emb.flip(0).clone(),
+    }
     loss = MultiHeadTruncatedSmoothAP(alpha=0.3, beta=0.2, tau=0.1, positives_per_query=2)
     out = loss(descs, pos, neg)
     per_head = {n: _brute(d, pos, neg, 0.1, 2) for n, d in descs.items()}
@@ -149,10 +155,14 @@ def test_no_positive_in_the_batch_gives_a_zero_loss_with_a_graph():
     assert float(stats.loss.detach()) == 0.0 and stats.num_triplets == 0 and stats.loss.requires_grad
 
 
-@pytest.mark.parametrize("kwargs, match", [
-    ({"tau": 0.0}, "^tau must be > 0, got 0.0"),
-    ({"positives_per_query": 0}, "^positives_per_query must be >= 1, got 0"),
-    ({"positives_per_query": 1.5}, "^positives_per_query must be an integer, got 1.5")])
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"tau": 0.0}, "^tau must be > 0, got 0.0"),
+        ({"positives_per_query": 0}, "^positives_per_query must be >= 1, got 0"),
+        ({"positives_per_query": 1.5}, "^positives_per_query must be an integer, got 1.5"),
+    ],
+)
 def test_bad_settings_are_refused_naming_the_argument(kwargs, match):
     """The head names its argument; the task that builds it from ``loss`` names the full key
     (tests/test_config_checks.py)."""

@@ -108,20 +108,32 @@ def test_loss_gradient_flows_and_zero_loss_when_separated():
 def test_multi_head_weighting(case, alpha, beta):
     emb, pos, neg = case
     g = torch.Generator().manual_seed(1)
-    descs = {"fused": emb, "cloud": torch.randn(8, 3, generator=g, dtype=torch.float64) * 0.1,
-             "image": torch.randn(8, 4, generator=g, dtype=torch.float64) * 0.1}
+    descs = {
+        "fused": emb,
+        "cloud": torch.randn(8, 3, generator=g, dtype=torch.float64) * 0.1,
+        "image": torch.randn(8, 4, generator=g, dtype=torch.float64) * 0.1,
+    }
     out = MultiHeadTripletLoss(alpha, beta)(descs, pos, neg)
-    expect = sum(w * _brute(descs[k].numpy(), pos.numpy(), neg.numpy())[0] for k, w in (("fused", 1 - alpha - beta), ("cloud", alpha), ("image", beta)))
+    expect = sum(
+        w * _brute(descs[k].numpy(), pos.numpy(), neg.numpy())[0]
+        for k, w in (("fused", 1 - alpha - beta), ("cloud", alpha), ("image", beta))
+    )
     assert float(out.total) == pytest.approx(expect, rel=1e-9)
     assert set(out.heads) == {"fused", "cloud", "image"}  # stats of every head, also with weight 0
     for k in out.heads:
         assert out.heads[k].num_active == _brute(descs[k].numpy(), pos.numpy(), neg.numpy())[2]
 
 
-@pytest.mark.parametrize("alpha,beta,margin,match", [
-    (-0.1, 0.0, 0.2, "^alpha must be >= 0, got -0.1"), (0.5, 1.2, 0.2, "^beta must be <= 1, got 1.2"),
-    (0.7, 0.4, 0.2, r"^alpha \+ beta must be <= 1 \(the fused weight is 1 - alpha - beta\), got 0.7 \+ 0.4"),
-    ("abc", 0.0, 0.2, "^alpha must be a number, got 'abc'"), (0.5, 0.0, 0.0, "^margin must be > 0, got 0.0")])
+@pytest.mark.parametrize(
+    "alpha,beta,margin,match",
+    [
+        (-0.1, 0.0, 0.2, "^alpha must be >= 0, got -0.1"),
+        (0.5, 1.2, 0.2, "^beta must be <= 1, got 1.2"),
+        (0.7, 0.4, 0.2, r"^alpha \+ beta must be <= 1 \(the fused weight is 1 - alpha - beta\), got 0.7 \+ 0.4"),
+        ("abc", 0.0, 0.2, "^alpha must be a number, got 'abc'"),
+        (0.5, 0.0, 0.0, "^margin must be > 0, got 0.0"),
+    ],
+)
 def test_bad_weights_fail_naming_the_argument(alpha, beta, margin, match):
     """The loss names its argument; the task that builds it from ``loss`` names the full key
     (tests/test_config_checks.py)."""

@@ -143,12 +143,14 @@ def test_block_factories_and_hydra_config() -> None:
     assert all(type(stage[0]) is BasicBlock for stage in plain.blocks)
     assert plain.blocks[0][0].norm1.momentum == 0.05
     assert _count(MinkFPN()) - _count(MinkFPN(block=BasicBlock)) == 3 * 3  # three ECA Conv1d(k=3)
-    cfg = OmegaConf.create({
-        "_target_": "minklocpp.models.cloud.MinkFPN",
-        "out_channels": 256,
-        "block": {"_target_": "minklocpp.models.cloud.ECABasicBlock", "_partial_": True},
-        "backend": {"_target_": "minklocpp.sparse.TorchBackend"},
-    })
+    cfg = OmegaConf.create(
+        {
+            "_target_": "minklocpp.models.cloud.MinkFPN",
+            "out_channels": 256,
+            "block": {"_target_": "minklocpp.models.cloud.ECABasicBlock", "_partial_": True},
+            "backend": {"_target_": "minklocpp.sparse.TorchBackend"},
+        }
+    )
     model = instantiate(cfg)
     assert isinstance(model.backend, TorchBackend) and _count(model) == 1_055_721
     assert all(conv.backend is model.backend for conv in model.modules() if isinstance(conv, SubmanifoldConv3d))

@@ -23,7 +23,13 @@ def _batch(b: int = 3) -> Batch:
         c = torch.unique(torch.randint(-12, 12, (150, 3), generator=g), dim=0)
         coords.append(torch.cat([torch.full((c.shape[0], 1), i), c], 1))
     coords = torch.cat(coords).int()
-    return Batch(coords, torch.ones(coords.shape[0], 1), torch.rand(b, 3, 32, 48, generator=g), torch.zeros(b, 2, dtype=torch.float64), torch.arange(b))
+    return Batch(
+        coords,
+        torch.ones(coords.shape[0], 1),
+        torch.rand(b, 3, 32, 48, generator=g),
+        torch.zeros(b, 2, dtype=torch.float64),
+        torch.arange(b),
+    )
 
 
 def _net(overrides: list[str]):
@@ -43,7 +49,9 @@ def test_single_modality_shapes(modality, pooling):
     assert net.descriptor_dims == {modality: 256}
 
 
-@pytest.mark.parametrize("fusion,cloud_pooling,image_pooling", [(f, "gem", "gem") for f in FUSIONS] + [("concat", p, p) for p in POOLINGS])
+@pytest.mark.parametrize(
+    "fusion,cloud_pooling,image_pooling", [(f, "gem", "gem") for f in FUSIONS] + [("concat", p, p) for p in POOLINGS]
+)
 def test_multimodal_shapes(fusion, cloud_pooling, image_pooling):
     net, _ = _net([f"fusion={fusion}", f"cloud_pooling={cloud_pooling}", f"image_pooling={image_pooling}"])
     net.train()

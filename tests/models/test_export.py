@@ -109,14 +109,21 @@ def test_manifest_records_pipeline_fingerprint_and_files(net, onnx_dir) -> None:
     assert manifest["model_fingerprint"] == model_fingerprint(net)
     assert manifest["descriptor_dims"] == {"fused": 256, "cloud": 128, "image": 128}
     assert InputPipeline.from_dict(manifest["input_pipeline"], "manifest") == PIPELINE
-    assert manifest["input_pipeline"] == PIPELINE.to_dict()  # the versioned schema, as the index and checkpoints store it
+    assert (
+        manifest["input_pipeline"] == PIPELINE.to_dict()
+    )  # the versioned schema, as the index and checkpoints store it
     assert ExportedModel.load(onnx_dir, threads=1).input_pipeline == PIPELINE
     assert set(manifest["input_format"]) == {"points", "voxels", "image", "batch"}
     assert set(manifest["graphs"]) == {"cloud", "cloud_voxels", "image", "fused", "fused_voxels"}
     assert max(manifest["check"]["max_abs_diff"].values()) <= TOL
     listed = [e["file"] for e in manifest["graphs"].values()] + ["manifest.json"]
     assert sorted(p.name for p in onnx_dir.iterdir()) == sorted(listed + [ARTEFACT_MARKER])
-    assert read_marker(onnx_dir) == {**read_marker(onnx_dir), "kind": "export", "format": "onnx", "files": sorted(listed)}
+    assert read_marker(onnx_dir) == {
+        **read_marker(onnx_dir),
+        "kind": "export",
+        "format": "onnx",
+        "files": sorted(listed),
+    }
 
 
 def test_a_changed_file_is_refused(onnx_dir, tmp_path) -> None:
@@ -146,7 +153,13 @@ def test_torchscript_descriptors_equal_eager(net, tmp_path) -> None:
 
 
 @pytest.mark.parametrize(
-    ("pooling", "extra"), [("mac", []), ("netvlad", []), ("gem", ["model.cloud.normalize=true"]), ("netvlad", ["model.cloud.normalize=true"])]
+    ("pooling", "extra"),
+    [
+        ("mac", []),
+        ("netvlad", []),
+        ("gem", ["model.cloud.normalize=true"]),
+        ("netvlad", ["model.cloud.normalize=true"]),
+    ],
 )
 def test_cloud_graph_of_other_poolings(pooling: str, extra: list[str]) -> None:
     import onnxruntime as ort

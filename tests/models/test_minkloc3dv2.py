@@ -44,7 +44,12 @@ def v2_cloud_branch(feature_size: int) -> int:
     stage4 = _sub(2, 64, 64) + _bn(64) + _eca_block(64, 32)  # 32,768 + 128 + 85,187
     # top-down: 1x1 from stage 4 (32 ch) to F, then two (k2 transposed conv F->F + 1x1 lateral from
     # stage 3 (64 ch), stage 2 (128 ch)); no bias, no BN
-    top_down = _sub(1, 32, feature_size) + 2 * _sub(2, feature_size, feature_size) + _sub(1, 64, feature_size) + _sub(1, 128, feature_size)
+    top_down = (
+        _sub(1, 32, feature_size)
+        + 2 * _sub(2, feature_size, feature_size)
+        + _sub(1, 64, feature_size)
+        + _sub(1, 128, feature_size)
+    )
     gem = 1  # the trainable p
     return stem + stage1 + stage2 + stage3 + stage4 + top_down + gem
 
@@ -78,7 +83,9 @@ def test_minkloc3dv2_parameter_count_and_shapes():
     assert net.cloud.backbone.output_stride == 4
     d = net(_batch())
     assert d.cloud.shape == (3, 256) and torch.isfinite(d.cloud).all()
-    assert cfg.module.batch_split_size == 128 and cfg.data.loader.batch_size == 2048 and cfg.callbacks.batch_size is None
+    assert (
+        cfg.module.batch_split_size == 128 and cfg.data.loader.batch_size == 2048 and cfg.callbacks.batch_size is None
+    )
 
 
 def test_minklocpp_v2_parameter_count_and_shapes():
@@ -94,7 +101,9 @@ def test_minklocpp_v2_parameter_count_and_shapes():
 @pytest.mark.parametrize("backbone,planes", [("minkloc", [32, 64, 64]), ("minkloc3dv2", [64, 128, 64, 32])])
 def test_cloud_backbone_group(backbone, planes):
     with initialize_config_dir(version_base="1.3", config_dir=str(CONF)):
-        cfg = compose("train", overrides=[f"cloud_backbone={backbone}", "modality=cloud", "data=oxford", "data.root=/x"])
+        cfg = compose(
+            "train", overrides=[f"cloud_backbone={backbone}", "modality=cloud", "data=oxford", "data.root=/x"]
+        )
     net = hydra.utils.instantiate(cfg.model)
     assert list(net.cloud.backbone.planes) == planes and net.cloud.backbone.out_channels == 256
     if backbone == "minkloc3dv2":

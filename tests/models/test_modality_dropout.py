@@ -51,14 +51,16 @@ def test_a_dropped_branch_gets_no_gradient_from_the_fused_term():
     torch.manual_seed(3)
     c, i = drop(cloud, image)
     fused = torch.cat([c, i], 1)
-    (fused ** 2).sum().backward()
+    (fused**2).sum().backward()
     dropped = (c == 0).all(1)
     assert dropped.sum() > 40
     assert (cloud.grad[dropped] == 0).all() and (cloud.grad[~dropped] != 0).all()
     assert (image.grad != 0).all()
 
 
-@pytest.mark.parametrize("rate,modalities", [(1.0, ["cloud"]), (-0.1, ["cloud"]), (0.5, []), (0.5, ["lidar"]), (0.5, ["image", "image"])])
+@pytest.mark.parametrize(
+    "rate,modalities", [(1.0, ["cloud"]), (-0.1, ["cloud"]), (0.5, []), (0.5, ["lidar"]), (0.5, ["image", "image"])]
+)
 def test_bad_arguments_name_the_argument(rate, modalities):
     with pytest.raises(ValueError, match="rate|modalities"):
         ModalityDropout(rate=rate, modalities=modalities)

@@ -57,7 +57,9 @@ def test_dense_flattening_matches_global_pooling():
     f, i, b = flatten_dense(x)
     torch.testing.assert_close(SPoC()(f, i, b), x.mean(dim=(2, 3)))
     torch.testing.assert_close(MAC()(f, i, b), x.amax(dim=(2, 3)))
-    torch.testing.assert_close(GeM()(f, i, b).double(), F.avg_pool2d(x.clamp(min=1e-6).pow(3), (4, 5)).pow(1 / 3).flatten(1))
+    torch.testing.assert_close(
+        GeM()(f, i, b).double(), F.avg_pool2d(x.clamp(min=1e-6).pow(3), (4, 5)).pow(1 / 3).flatten(1)
+    )
 
 
 def _netvlad_reference(nv: NetVLAD, x: torch.Tensor) -> torch.Tensor:
@@ -106,13 +108,17 @@ def test_netvlad_masked_padding_ignores_padding_rows(sets):
     unmasked.load_state_dict(nv.state_dict())
     out3 = unmasked(torch.cat([feats, extra]), torch.cat([index, torch.full((9,), 3)]), 4)
     torch.testing.assert_close(out3[:3], unmasked(feats, index, b))
-    alone = torch.cat([unmasked(feats[index == i], torch.zeros(int((index == i).sum()), dtype=torch.long), 1) for i in range(b)])
+    alone = torch.cat(
+        [unmasked(feats[index == i], torch.zeros(int((index == i).sum()), dtype=torch.long), 1) for i in range(b)]
+    )
     torch.testing.assert_close(alone, out)
     unmasked.train()
     padded_in = unmasked(torch.cat([feats, extra]), torch.cat([index, torch.full((9,), 3)]), 4)
     masked_train = NetVLAD(4, 6, cluster_size=3, mask_padding=True).double().train()
     masked_train.load_state_dict(nv.state_dict())
-    assert not torch.allclose(padded_in, masked_train(torch.cat([feats, extra]), torch.cat([index, torch.full((9,), 3)]), 4))
+    assert not torch.allclose(
+        padded_in, masked_train(torch.cat([feats, extra]), torch.cat([index, torch.full((9,), 3)]), 4)
+    )
 
 
 def test_fusions_against_formulas():
@@ -126,7 +132,9 @@ def test_fusions_against_formulas():
     mlp = AddFusion(3, 3, head=MLPHead).eval()
     l1, bn, _, l2 = mlp.head
     assert l1.bias is None
-    h = torch.relu((((c + i) @ l1.weight.T) - bn.running_mean) / torch.sqrt(bn.running_var + bn.eps) * bn.weight + bn.bias)
+    h = torch.relu(
+        (((c + i) @ l1.weight.T) - bn.running_mean) / torch.sqrt(bn.running_var + bn.eps) * bn.weight + bn.bias
+    )
     torch.testing.assert_close(mlp(c, i), h @ l2.weight.T + l2.bias)
     assert ConcatFusion(3, 5, head=FCHead, out_dim=7)(c, torch.rand(4, 5)).shape == (4, 7)
     with pytest.raises(ValueError, match="equal descriptor sizes"):

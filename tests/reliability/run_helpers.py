@@ -37,7 +37,9 @@ def trained_here(script: str, overrides: list[str]) -> subprocess.CompletedProce
 
 
 def ok(proc: subprocess.CompletedProcess) -> None:
-    assert proc.returncode == 0, f"exit {proc.returncode}\nSTDOUT:\n{proc.stdout[-3000:]}\nSTDERR:\n{proc.stderr[-6000:]}"
+    assert proc.returncode == 0, (
+        f"exit {proc.returncode}\nSTDOUT:\n{proc.stdout[-3000:]}\nSTDERR:\n{proc.stderr[-6000:]}"
+    )
 
 
 def failed(proc: subprocess.CompletedProcess) -> str:
@@ -57,7 +59,12 @@ def tree_digest(root: Path) -> dict[str, str]:
 
 def common(info: dict, work: Path) -> list[str]:
     """Tiny-run overrides shared by a run and its resume (the data is prepared once under ``work``)."""
-    return tiny_overrides(info, work) + ["trainer.max_epochs=2", "scheduler.milestones=[1]", "seed=7", "loss.margin=0.3"]
+    return tiny_overrides(info, work) + [
+        "trainer.max_epochs=2",
+        "scheduler.milestones=[1]",
+        "seed=7",
+        "loss.margin=0.3",
+    ]
 
 
 def prepare_work(info: dict, work: Path) -> None:
@@ -69,9 +76,18 @@ def prepare_work(info: dict, work: Path) -> None:
 def unfinished_run(info: dict, work: Path) -> Path:
     """A run of 2 epochs killed during its second epoch (epoch 0 and its checkpoints complete), built once
     per session under ``work`` (``tinyrun.once``); copy it before changing it."""
+
     def build(run_dir: Path) -> None:
-        proc = run("train.py", common(info, work) + [f"hydra.run.dir={run_dir}", "+callbacks.kill._target_=tinyrun.KillAfterEpoch",
-                                                     "+callbacks.kill.epoch=0", "+callbacks.effective._target_=run_helpers.RecordEffectiveConfig"])
+        proc = run(
+            "train.py",
+            common(info, work)
+            + [
+                f"hydra.run.dir={run_dir}",
+                "+callbacks.kill._target_=tinyrun.KillAfterEpoch",
+                "+callbacks.kill.epoch=0",
+                "+callbacks.effective._target_=run_helpers.RecordEffectiveConfig",
+            ],
+        )
         assert proc.returncode == -9, proc.stderr[-3000:]
         assert (run_dir / "checkpoints" / "last.ckpt").is_file() and not (run_dir / "results.json").exists()
 
@@ -81,7 +97,13 @@ def unfinished_run(info: dict, work: Path) -> Path:
 def finished_run(info: dict, work: Path) -> Path:
     """A finished 1-epoch run (results.json, finished.json), built once per session under ``work``
     (``tinyrun.once``); copy it before changing it."""
-    return once(work, "finished", lambda run_dir: ok(run("train.py", tiny_overrides(info, work) + ["trainer.max_epochs=1", f"hydra.run.dir={run_dir}"])))
+    return once(
+        work,
+        "finished",
+        lambda run_dir: ok(
+            run("train.py", tiny_overrides(info, work) + ["trainer.max_epochs=1", f"hydra.run.dir={run_dir}"])
+        ),
+    )
 
 
 def copy_run(src: Path, dst: Path) -> Path:
@@ -119,8 +141,12 @@ class RecordEffectiveConfig(L.Callback):
     def on_fit_start(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
         import json
 
-        row = {"margin": pl_module.loss.head.margin, "seed": int(os.environ.get("PL_GLOBAL_SEED", "-1")), "max_epochs": trainer.max_epochs,
-               "resumed": trainer.ckpt_path is not None}
+        row = {
+            "margin": pl_module.loss.head.margin,
+            "seed": int(os.environ.get("PL_GLOBAL_SEED", "-1")),
+            "max_epochs": trainer.max_epochs,
+            "resumed": trainer.ckpt_path is not None,
+        }
         with open(Path(trainer.default_root_dir) / "effective.jsonl", "a") as f:
             f.write(json.dumps(row) + "\n")
 

@@ -43,11 +43,20 @@ def refused(proc: subprocess.CompletedProcess, *needles: str) -> str:
 
 # ---------------------------------------------------------------------------------------------- custom data
 
+
 def custom_overrides(raw: Path, tmp: Path) -> list[str]:
-    return ["data=custom", f"data.root={raw}", f"data.prepared_dir={tmp / 'prep'}", "data.loader.num_points=64",
-            "data.benchmark.pipeline.ground_removal=false", "data.benchmark.pipeline.min_range=0",
-            "data.benchmark.test_regions=[]",
-            "data.benchmark.train_runs=[]", f"paths.log_dir={tmp / 'logs'}", f"paths.data_dir={tmp / 'data'}"]
+    return [
+        "data=custom",
+        f"data.root={raw}",
+        f"data.prepared_dir={tmp / 'prep'}",
+        "data.loader.num_points=64",
+        "data.benchmark.pipeline.ground_removal=false",
+        "data.benchmark.pipeline.min_range=0",
+        "data.benchmark.test_regions=[]",
+        "data.benchmark.train_runs=[]",
+        f"paths.log_dir={tmp / 'logs'}",
+        f"paths.data_dir={tmp / 'data'}",
+    ]
 
 
 @pytest.fixture
@@ -64,7 +73,9 @@ def test_a_pose_at_1e300_m_names_the_pose_file_and_line(raw, tmp_path):
     lines[5] = f"{t},1e300,0"  # line 6 of the file (the header is line 1)
     poses.write_text("\n".join(lines) + "\n")
     before = tree_digest(raw)
-    line = refused(run_hydra_main("prepare.py", custom_overrides(raw, tmp_path)), f"{poses}:6: position 1e+300 m is beyond")
+    line = refused(
+        run_hydra_main("prepare.py", custom_overrides(raw, tmp_path)), f"{poses}:6: position 1e+300 m is beyond"
+    )
     assert line.startswith("prepare.py: error: ")
     assert tree_digest(raw) == before and not (tmp_path / "prep").exists()
 
@@ -73,8 +84,10 @@ def test_an_ascii_pcd_header_claiming_10_12_points_names_the_scan(raw, tmp_path)
     from minklocpp.data.custom.readers import read_pcd
 
     scan = sorted((raw / "run0" / "scans").glob("*.pcd"))[3]
-    scan.write_bytes(b"VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 1000000000000\nHEIGHT 1\n"
-                     b"POINTS 1000000000000\nDATA ascii\n1 2 3\n4 5 6\n")
+    scan.write_bytes(
+        b"VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 1000000000000\nHEIGHT 1\n"
+        b"POINTS 1000000000000\nDATA ascii\n1 2 3\n4 5 6\n"
+    )
     with pytest.raises(ValueError, match=r"header says 1000000000000 points .* the ascii body has only 2 lines"):
         read_pcd(scan)  # refused before any allocation (was: MemoryError, 21.8 TiB)
     before = tree_digest(raw)
@@ -84,6 +97,7 @@ def test_an_ascii_pcd_header_claiming_10_12_points_names_the_scan(raw, tmp_path)
 
 # ---------------------------------------------------------------------------------------------- index and export
 
+
 @pytest.fixture
 def index_dir(tmp_path: Path) -> Path:
     """A small place index (random descriptors) as src/index.py writes it."""
@@ -92,21 +106,33 @@ def index_dir(tmp_path: Path) -> Path:
     rng = np.random.default_rng(0)
     vecs = {"fused": rng.normal(size=(40, 8)).astype(np.float32)}
     pos = np.c_[np.arange(40) * 5.0, np.zeros(40)]
-    idx = PlaceIndex.build(vecs, pos, ["run0"] * 40, [f"run0/{i}.bin" for i in range(40)],
-                           meta={"checkpoint": str(tmp_path / "run" / "checkpoints" / "last.ckpt"),
-                                 "pipeline": {"quantization_step": 0.01, "max_points": None, "image_size": None}})
+    idx = PlaceIndex.build(
+        vecs,
+        pos,
+        ["run0"] * 40,
+        [f"run0/{i}.bin" for i in range(40)],
+        meta={
+            "checkpoint": str(tmp_path / "run" / "checkpoints" / "last.ckpt"),
+            "pipeline": {"quantization_step": 0.01, "max_points": None, "image_size": None},
+        },
+    )
     return idx.save(tmp_path / "index")
 
 
 def _tree(folder: Path) -> dict[str, str]:
-    return {str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
-            for p in sorted(folder.rglob("*")) if p.is_file()}
+    return {
+        str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted(folder.rglob("*"))
+        if p.is_file()
+    }
 
 
 def _localize(index_dir: Path, *args: str) -> subprocess.CompletedProcess:
     query = index_dir.parent / "query.npy"
     np.save(query, np.random.default_rng(1).uniform(-1, 1, (256, 3)))
-    return run_main("localize.py", ["--index", str(index_dir), "--cloud", str(query), *args])  # in-process: exit code and message
+    return run_main(
+        "localize.py", ["--index", str(index_dir), "--cloud", str(query), *args]
+    )  # in-process: exit code and message
 
 
 def test_a_damaged_faiss_file_names_the_file(index_dir):
@@ -122,10 +148,14 @@ def _export(folder: Path, graph: bytes, drop: str | None = None) -> Path:
 
     folder.mkdir(parents=True)
     (folder / "cloud.onnx").write_bytes(graph)
-    manifest = {"manifest_version": MANIFEST_VERSION, "format": "onnx", "model_fingerprint": "0" * 64,
-                "descriptor_dims": {"cloud": 8},
-                "input_pipeline": {"points": {"quantization_step": 0.01}},
-                "graphs": {"cloud": {"file": "cloud.onnx", "sha256": hashlib.sha256(graph).hexdigest()}}}
+    manifest = {
+        "manifest_version": MANIFEST_VERSION,
+        "format": "onnx",
+        "model_fingerprint": "0" * 64,
+        "descriptor_dims": {"cloud": 8},
+        "input_pipeline": {"points": {"quantization_step": 0.01}},
+        "graphs": {"cloud": {"file": "cloud.onnx", "sha256": hashlib.sha256(graph).hexdigest()}},
+    }
     manifest.pop(drop, None)
     (folder / MANIFEST).write_text(json.dumps(manifest))
     return folder
@@ -150,10 +180,14 @@ def test_a_garbage_onnx_file_names_the_file(index_dir, tmp_path):
 
 # ---------------------------------------------------------------------------------------------- training
 
+
 def test_a_full_disk_during_a_checkpoint_save_names_the_checkpoint(tiny_pnv, tmp_path):
     run_dir = tmp_path / "run"
-    proc = run("train.py", tiny_overrides(tiny_pnv, tmp_path, run_dir) + [
-        "trainer.max_epochs=1", "+callbacks.full._target_=fault_helpers.FullDisk"])
+    proc = run(
+        "train.py",
+        tiny_overrides(tiny_pnv, tmp_path, run_dir)
+        + ["trainer.max_epochs=1", "+callbacks.full._target_=fault_helpers.FullDisk"],
+    )
     line = refused(proc, f"cannot write checkpoint {run_dir / 'checkpoints'}/", "[Errno 28] No space left on device")
     assert line.startswith("train.py: error: ")
     assert not list((run_dir / "checkpoints").glob("*.ckpt")) and not list((run_dir / "checkpoints").glob(".*.tmp"))
@@ -162,7 +196,10 @@ def test_a_full_disk_during_a_checkpoint_save_names_the_checkpoint(tiny_pnv, tmp
 
 def test_an_unknown_lr_override_is_refused_naming_the_key_and_the_submodules(tiny_pnv, tmp_path):
     run_dir = tmp_path / "run"
-    overrides = tiny_overrides(tiny_pnv, tmp_path, run_dir) + ["trainer.max_epochs=1", "+module.lr_overrides.imgae=1e-3"]
+    overrides = tiny_overrides(tiny_pnv, tmp_path, run_dir) + [
+        "trainer.max_epochs=1",
+        "+module.lr_overrides.imgae=1e-3",
+    ]
     proc = run_hydra_main("train.py", overrides)
     refused(proc, "module.lr_overrides.imgae: unknown submodule", "cloud, image, fusion")
     assert not (run_dir / "checkpoints").exists() and not (tmp_path / "prepared").exists()  # refused before any work

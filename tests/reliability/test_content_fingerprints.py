@@ -29,9 +29,17 @@ from tinyrun import run_hydra_main, run_script
 
 
 def _overrides(raw: Path, prep: Path) -> list[str]:
-    return ["data=custom", f"data.root={raw}", f"data.prepared_dir={prep}", "data.benchmark.test_regions=[]", "data.benchmark.train_runs=[]",
-            "data.loader.num_points=64", "data.benchmark.pipeline.ground_removal=false", "data.benchmark.pipeline.min_range=0.0",
-            f"paths.data_dir={prep.parent}"]
+    return [
+        "data=custom",
+        f"data.root={raw}",
+        f"data.prepared_dir={prep}",
+        "data.benchmark.test_regions=[]",
+        "data.benchmark.train_runs=[]",
+        "data.loader.num_points=64",
+        "data.benchmark.pipeline.ground_removal=false",
+        "data.benchmark.pipeline.min_range=0.0",
+        f"paths.data_dir={prep.parent}",
+    ]
 
 
 def _benchmark(raw: Path, prep: Path):  # noqa: ANN202 - a CustomBenchmark, built from the config validate.py reads
@@ -75,17 +83,22 @@ def test_file_record_and_changes_are_content_hashes(tmp_path: Path) -> None:
     assert changed_sources(rec, {"a.bin": a, "b.bin": b}, full=True) == []
     st = a.stat()
     a.write_bytes(b"\x02" + b"\x01" * 2999)  # same size, one byte differs
-    assert changed_sources(rec, {"a.bin": a, "b.bin": b}, full=False) == [(str(a), "changed since the last prepare (same size, "
-                                                                                   "different content: SHA-256 differs)")]
+    assert changed_sources(rec, {"a.bin": a, "b.bin": b}, full=False) == [
+        (str(a), "changed since the last prepare (same size, different content: SHA-256 differs)")
+    ]
     os.utime(a, ns=(st.st_atime_ns, st.st_mtime_ns))  # the old modification time put back: only the full check sees it
     assert changed_sources(rec, {"a.bin": a, "b.bin": b}, full=False) == []
     assert [w for w, _ in changed_sources(rec, {"a.bin": a, "b.bin": b}, full=True)] == [str(a)]
     c = tmp_path / "c.bin"
     c.write_bytes(b"")
-    assert changed_sources(rec, {"a.bin": a, "c.bin": c}, full=False)[:2] == [(str(c), "new since the last prepare"),
-                                                                             ("b.bin", "removed since the last prepare")]
+    assert changed_sources(rec, {"a.bin": a, "c.bin": c}, full=False)[:2] == [
+        (str(c), "new since the last prepare"),
+        ("b.bin", "removed since the last prepare"),
+    ]
     a.write_bytes(b"\x01" * 3001)
-    assert changed_sources({"a.bin": file_record(b)}, {"a.bin": a}, full=False) == [(str(a), "changed since the last prepare (3 -> 3001 bytes)")]
+    assert changed_sources({"a.bin": file_record(b)}, {"a.bin": a}, full=False) == [
+        (str(a), "changed since the last prepare (3 -> 3001 bytes)")
+    ]
 
 
 def test_a_rotated_scan_at_the_same_size_is_detected_and_re_prepared(prepared) -> None:
@@ -104,8 +117,11 @@ def test_a_rotated_scan_at_the_same_size_is_detected_and_re_prepared(prepared) -
 
     proc = run_hydra_main("validate.py", _overrides(raw, prep))
     assert proc.returncode == 1, proc.stdout + proc.stderr
-    assert (f"{scan}: changed since the last prepare (same size, different content: SHA-256 differs); the prepared files in "
-            f"{prep} were made from the old one: run prepare.py again") in proc.stdout
+    assert (
+        f"{scan}: changed since the last prepare (same size, different content: SHA-256 differs); the prepared files "
+        "in "
+        f"{prep} were made from the old one: run prepare.py again"
+    ) in proc.stdout
     assert "1 error" in proc.stdout
 
     proc = run_script("prepare.py", _overrides(raw, prep))
@@ -138,7 +154,9 @@ def test_a_same_size_edit_with_the_old_time_is_found_by_prepare(prepared) -> Non
     os.utime(scan, ns=(st.st_atime_ns, st.st_mtime_ns))
     assert bench.is_prepared() and not bench.is_prepared(full=True)
     summary = bench.prepare(progress=False)
-    assert summary["reprepared_because"] == [f"{scan}: changed since the last prepare (same size, different content: SHA-256 differs)"]
+    assert summary["reprepared_because"] == [
+        f"{scan}: changed since the last prepare (same size, different content: SHA-256 differs)"
+    ]
     assert bench.is_prepared(full=True)
 
 
@@ -166,8 +184,14 @@ def test_pose_files_images_and_the_listing_are_fingerprinted(tmp_path: Path, cha
         write_image(path, np.full((8, 8, 3), 255, np.uint8))
         expect = [(str(path), "changed since the last prepare (same size, different content: SHA-256 differs)")]
         if path.stat().st_size != bench._manifest()["sources"][f"run1/images/{path.name}"]["size"]:
-            expect = [(str(path), f"changed since the last prepare ({bench._manifest()['sources'][f'run1/images/{path.name}']['size']} -> "
-                                  f"{path.stat().st_size} bytes)")]
+            expect = [
+                (
+                    str(path),
+                    "changed since the last prepare "
+                    f"({bench._manifest()['sources'][f'run1/images/{path.name}']['size']} -> "
+                    f"{path.stat().st_size} bytes)",
+                )
+            ]
     elif change == "new_scan":
         path = scans[0].with_name(f"{int(scans[3].stem) + 500_000}.npy")  # between two poses, with its own image
         shutil.copy(scans[3], path)
@@ -196,12 +220,20 @@ def test_an_old_manifest_is_prepared_again_with_a_message(prepared) -> None:
     assert bench.prepared_state() == ("old", []) and not bench.is_prepared()
     report = validate_benchmark(bench, num_points=64, progress=False)
     assert [(str(p.where), p.message) for p in report.problems if "earlier version" in p.message] == [
-        (str(prep / MANIFEST), "written by an earlier version (format custom-2, without content hashes of the sources): "
-                               "prepare.py prepares the data again")]
+        (
+            str(prep / MANIFEST),
+            "written by an earlier version (format custom-2, without content hashes of the sources): "
+            "prepare.py prepares the data again",
+        )
+    ]
     summary = bench.prepare(progress=False)
-    assert summary["reprepared_because"] == [f"{prep / MANIFEST}: written by an earlier version (format custom-2, no content hashes "
-                                             f"of the sources; this version writes {CUSTOM_MANIFEST_FORMAT})"]
-    assert json.loads((prep / MANIFEST).read_text())["format"] == CUSTOM_MANIFEST_FORMAT and bench.is_prepared(full=True)
+    assert summary["reprepared_because"] == [
+        f"{prep / MANIFEST}: written by an earlier version (format custom-2, no content hashes "
+        f"of the sources; this version writes {CUSTOM_MANIFEST_FORMAT})"
+    ]
+    assert json.loads((prep / MANIFEST).read_text())["format"] == CUSTOM_MANIFEST_FORMAT and bench.is_prepared(
+        full=True
+    )
 
 
 def test_kitti_records_its_sources_and_re_prepares_a_changed_scan(tmp_path: Path) -> None:
@@ -219,15 +251,31 @@ def test_kitti_records_its_sources_and_re_prepares_a_changed_scan(tmp_path: Path
     rng = np.random.default_rng(3)
     for f in range(3):
         r, a = rng.uniform(3, 40, 6000), rng.uniform(-np.pi, np.pi, 6000)
-        scan = np.c_[r * np.cos(a), r * np.sin(a), rng.uniform(-1.7, 3, 6000), rng.uniform(0, 1, 6000)].astype(np.float32)
+        scan = np.c_[r * np.cos(a), r * np.sin(a), rng.uniform(-1.7, 3, 6000), rng.uniform(0, 1, 6000)].astype(
+            np.float32
+        )
         write_kitti_bin(seq / "velodyne" / f"{f:06d}.bin", scan)
         write_image(seq / "image_2" / f"{f:06d}.png", np.full((6, 8, 3), 40 * f, dtype=np.uint8))
-    bench = KittiBenchmark(root=str(root), prepared_dir=str(tmp_path / "prep"), sequence="00", database_time=1.0, positive_radius=5.0,
-                           min_displacement=0.0, num_points=4096, min_range=0.0, max_range=80.0, num_workers=1, ground_removal=False)
+    bench = KittiBenchmark(
+        root=str(root),
+        prepared_dir=str(tmp_path / "prep"),
+        sequence="00",
+        database_time=1.0,
+        positive_radius=5.0,
+        min_displacement=0.0,
+        num_points=4096,
+        min_range=0.0,
+        max_range=80.0,
+        num_workers=1,
+        ground_removal=False,
+    )
     bench.prepare(progress=False)
     assert bench.is_prepared(full=True)
     assert set(json.loads((tmp_path / "prep" / "minklocpp_prepared.json").read_text())["sources"]) == {
-        "poses/00.txt", "sequences/00/times.txt", *(f"sequences/00/velodyne/{f:06d}.bin" for f in range(3))}
+        "poses/00.txt",
+        "sequences/00/times.txt",
+        *(f"sequences/00/velodyne/{f:06d}.bin" for f in range(3)),
+    }
     path = seq / "velodyne" / "000001.bin"
     scan = np.fromfile(path, dtype="<f4").reshape(-1, 4)
     rot = scan.copy()
@@ -236,9 +284,12 @@ def test_kitti_records_its_sources_and_re_prepares_a_changed_scan(tmp_path: Path
     assert not bench.is_prepared()
     report = validate_benchmark(bench, num_points=4096, progress=False)
     assert [(str(p.where), p.message.split(";")[0]) for p in report.problems if p.severity == "error"] == [
-        (str(path), "changed since the last prepare (same size, different content: SHA-256 differs)")]
+        (str(path), "changed since the last prepare (same size, different content: SHA-256 differs)")
+    ]
     summary = bench.prepare(progress=False)
-    assert summary["reprepared_because"] == [f"{path}: changed since the last prepare (same size, different content: SHA-256 differs)"]
+    assert summary["reprepared_because"] == [
+        f"{path}: changed since the last prepare (same size, different content: SHA-256 differs)"
+    ]
     cloud = read_cloud_bin(tmp_path / "prep" / "kitti" / "00" / "pointcloud_4096" / "000001.bin")
     pre = SubmapPreprocessor(num_points=4096, max_range=80.0, min_range=0.0, ground_removal=False)
     np.testing.assert_array_equal(cloud, preprocess_kitti_scan(rot, pre, "00", 1))

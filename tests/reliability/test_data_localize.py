@@ -9,7 +9,13 @@ import torch
 
 from minklocpp.data.formats import DataFormatError, read_cloud_bin, write_cloud_bin
 from minklocpp.localization import ExactIndex, Localizer, PlaceIndex
-from minklocpp.localization.localizer import QueryCheck, QueryPipeline, cloud_spread, index_cloud_stats, model_fingerprint
+from minklocpp.localization.localizer import (
+    QueryCheck,
+    QueryPipeline,
+    cloud_spread,
+    index_cloud_stats,
+    model_fingerprint,
+)
 
 
 class _CloudNet(torch.nn.Module):
@@ -48,7 +54,9 @@ def localizer(tmp_path):
         db.append(p)
     net = _CloudNet()
     meta = {"model_fingerprint": model_fingerprint(net), "cloud": index_cloud_stats(db, 4096)}
-    index = PlaceIndex.build({"cloud": np.eye(6, 4, dtype=np.float32)}, np.zeros((6, 2)), ["r"] * 6, [str(p) for p in db], ExactIndex(), meta)
+    index = PlaceIndex.build(
+        {"cloud": np.eye(6, 4, dtype=np.float32)}, np.zeros((6, 2)), ["r"] * 6, [str(p) for p in db], ExactIndex(), meta
+    )
     return Localizer(net, index, QueryPipeline(0.05, None, None)), rng, tmp_path
 
 
@@ -61,7 +69,9 @@ def test_a_float32_bin_read_as_float64_is_refused(localizer):
     from minklocpp.localization.localizer import read_query_cloud
 
     pts = read_query_cloud(path)
-    assert pts.shape == (2048, 3) and np.abs(pts).max() < 0.01  # what the mix-up looks like: half the points, all near 0
+    assert (
+        pts.shape == (2048, 3) and np.abs(pts).max() < 0.01
+    )  # what the mix-up looks like: half the points, all near 0
     with pytest.raises(DataFormatError, match=rf"{path}: 2048 points .*4096-point submaps.*float32 file"):
         loc.localize(cloud=path)
 

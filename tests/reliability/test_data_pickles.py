@@ -78,8 +78,12 @@ def test_the_data_module_and_validate_refuse_a_crafted_index(tmp_path):
 
 
 def test_plain_data_of_every_protocol_and_the_authors_classes_still_load(tmp_path):
-    data = {0: TrainingTuple(0, 5, "oxford/r/pointcloud_20m_10overlap/5.bin", np.array([], np.int64), np.array([0]), np.array([1.0, 2.0])),
-            "extra": [np.float64(1.5), np.int64(3), {1, 2}, frozenset([3]), (1, "a"), b"raw", np.zeros((2, 2), np.float32)]}
+    data = {
+        0: TrainingTuple(
+            0, 5, "oxford/r/pointcloud_20m_10overlap/5.bin", np.array([], np.int64), np.array([0]), np.array([1.0, 2.0])
+        ),
+        "extra": [np.float64(1.5), np.int64(3), {1, 2}, frozenset([3]), (1, "a"), b"raw", np.zeros((2, 2), np.float32)],
+    }
     for protocol in range(pickle.HIGHEST_PROTOCOL + 1):
         path = tmp_path / f"p{protocol}.pickle"
         path.write_bytes(pickle.dumps(data, protocol=protocol))
@@ -92,16 +96,25 @@ def test_plain_data_of_every_protocol_and_the_authors_classes_still_load(tmp_pat
 def test_tuple_pickle_out_of_key_order_is_read_in_id_order(tmp_path):
     """Before: a dict stored in order 2, 0, 1 loaded, and element i's file and its masks belonged to
     different tuples. After: the tuples come back in id order, so element i is tuple i."""
+
     def t(i: int, positives: list[int]) -> TrainingTuple:
-        return TrainingTuple(i, 100 + i, f"oxford/r/pointcloud_20m_10overlap/{100 + i}.bin", np.array(positives, np.int64),
-                             np.array(sorted({i, *positives}), np.int64), np.array([float(i), 0.0]))
+        return TrainingTuple(
+            i,
+            100 + i,
+            f"oxford/r/pointcloud_20m_10overlap/{100 + i}.bin",
+            np.array(positives, np.int64),
+            np.array(sorted({i, *positives}), np.int64),
+            np.array([float(i), 0.0]),
+        )
 
     stored = {2: t(2, [1]), 0: t(0, []), 1: t(1, [2])}
     path = tmp_path / "training_queries_baseline.pickle"
     path.write_bytes(pickle.dumps(stored))
     tuples = load_training_tuples(path)
     assert list(tuples) == [0, 1, 2]
-    assert [v.rel_scan_filepath for v in tuples.values()] == [f"oxford/r/pointcloud_20m_10overlap/{100 + i}.bin" for i in range(3)]
+    assert [v.rel_scan_filepath for v in tuples.values()] == [
+        f"oxford/r/pointcloud_20m_10overlap/{100 + i}.bin" for i in range(3)
+    ]
     # element i of the data module is values()[i]; its mask row must be tuple i's positives
     elements = [v.rel_scan_filepath for v in tuples.values()]
     pos, _ = Collate(0.1, tuples).masks(np.arange(3))

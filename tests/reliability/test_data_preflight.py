@@ -20,7 +20,9 @@ def _datamodule(info: dict, tmp: Path, *extra: str):
     from tinydata import CONF
 
     with initialize_config_dir(version_base="1.3", config_dir=str(CONF)):
-        cfg = compose("train", overrides=tiny_overrides(info, tmp) + [f"paths.output_dir={tmp}", *extra], return_hydra_config=True)
+        cfg = compose(
+            "train", overrides=tiny_overrides(info, tmp) + [f"paths.output_dir={tmp}", *extra], return_hydra_config=True
+        )
     HydraConfig.instance().set_config(cfg)
     return build_datamodule(cfg)
 
@@ -49,7 +51,9 @@ def test_training_stops_at_start_naming_every_bad_file(broken):
     """Before: training ran until the first bad element and died mid-epoch. After: exit 1 before the
     first batch, with the list of bad files."""
     info, tmp, bad = broken
-    proc = run_hydra_main("train.py", tiny_overrides(info, tmp / "b", tmp / "b" / "run") + ["debug=fast_dev_run"])  # in-process: a refusal
+    proc = run_hydra_main(
+        "train.py", tiny_overrides(info, tmp / "b", tmp / "b" / "run") + ["debug=fast_dev_run"]
+    )  # in-process: a refusal
     assert proc.returncode == 1
     assert "pre-flight: 3 of the" in proc.stderr
     assert f"{bad['truncated']}: {64 * 24 - 8} bytes, expected {64 * 24} (64 points x 3 float64)" in proc.stderr
@@ -86,7 +90,11 @@ def test_file_checks(tmp_path):
     assert check_cloud_file(str(b), None) is None
     b.write_bytes(b"\0" * 25)
     assert "not a non-empty whole number" in check_cloud_file(str(b), None)
-    for mode, expect in (("RGB", None), ("RGBA", "PNG is RGBA, 8-bit; expected 8-bit RGB"), ("P", "PNG is palette, 1-bit; expected 8-bit RGB")):
+    for mode, expect in (
+        ("RGB", None),
+        ("RGBA", "PNG is RGBA, 8-bit; expected 8-bit RGB"),
+        ("P", "PNG is palette, 1-bit; expected 8-bit RGB"),
+    ):
         Image.new(mode, (4, 3)).save(tmp_path / f"{mode}.png")  # PIL stores a one-colour palette image with 1 bit
         assert check_image_file(str(tmp_path / f"{mode}.png")) == expect
     Image.new("L", (4, 3)).save(tmp_path / "g.jpg")

@@ -49,16 +49,23 @@ CustomBenchmark(root=sys.argv[1], prepared_dir=sys.argv[2], poses=CsvPoses(), te
 
 
 def _bench(raw: Path, prep: Path) -> CustomBenchmark:
-    return CustomBenchmark(root=str(raw), prepared_dir=str(prep), poses=CsvPoses(), test_regions=[], train_runs=[],
-                           pipeline=CloudPipeline(num_points=64, ground_removal=False, min_range=0.0))
+    return CustomBenchmark(
+        root=str(raw),
+        prepared_dir=str(prep),
+        poses=CsvPoses(),
+        test_regions=[],
+        train_runs=[],
+        pipeline=CloudPipeline(num_points=64, ground_removal=False, min_range=0.0),
+    )
 
 
 def _killed_prepare(raw: Path, prep: Path, tmp: Path) -> Path:
     script = tmp / "killed.py"
     script.write_text(KILLED)
     env = {**os.environ, "PYTHONPATH": str(REPO / "src"), "OMP_NUM_THREADS": "1"}
-    proc = subprocess.run([sys.executable, str(script), str(raw), str(prep)], capture_output=True, text=True, env=env,
-                          timeout=300)
+    proc = subprocess.run(
+        [sys.executable, str(script), str(raw), str(prep)], capture_output=True, text=True, env=env, timeout=300
+    )
     assert proc.returncode == -signal.SIGKILL, proc.stderr[-3000:]
     (staging,) = prep.glob(".staging-*")
     assert json.loads((staging / STAGING_MARKER).read_text())["pid"] == int(staging.name.split("-")[1])
@@ -122,8 +129,10 @@ def test_temporary_files_of_a_killed_writer_are_removed_and_a_live_ones_kept(tmp
     dead = subprocess.Popen([sys.executable, "-c", "pass"])
     dead.wait()
     (tmp_path / "images" / "run0").mkdir(parents=True)
-    stale = [tmp_path / f".training_queries.pickle.{dead.pid}.0a1b2c3d.tmp",
-             tmp_path / "images" / "run0" / f".1400000000000000.png.{dead.pid}.ffffffff.tmp"]
+    stale = [
+        tmp_path / f".training_queries.pickle.{dead.pid}.0a1b2c3d.tmp",
+        tmp_path / "images" / "run0" / f".1400000000000000.png.{dead.pid}.ffffffff.tmp",
+    ]
     live = tmp_path / f".custom_evaluation_query.pickle.{os.getpid()}.0a1b2c3d.tmp"
     other = tmp_path / ".notes.tmp"  # not an atomic-write name
     for f in [*stale, live, other]:

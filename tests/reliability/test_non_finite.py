@@ -41,7 +41,13 @@ class PoisonImageBranch(L.Callback):
     def __init__(self, batch: int = 0) -> None:
         self.batch = int(batch)
 
-    def on_train_batch_start(self, trainer: L.Trainer, pl_module: L.LightningModule, batch, batch_idx: int) -> None:  # noqa: ANN001
+    def on_train_batch_start(
+        self,
+        trainer: L.Trainer,
+        pl_module: L.LightningModule,
+        batch,  # noqa: ANN001
+        batch_idx: int,
+    ) -> None:
         if trainer.current_epoch == 0 and batch_idx == self.batch:
             with torch.no_grad():
                 for p in pl_module.net.image.parameters():
@@ -82,8 +88,15 @@ def test_max_abs_difference_is_nan_aware() -> None:
 def test_export_of_a_nan_checkpoint_exits_1_naming_it(nan_checkpoint, trained_run) -> None:
     tmp, _, _ = trained_run
     out = nan_checkpoint.parent.parent / "export_out"
-    proc = run_hydra_main("export.py", [f"ckpt_path={nan_checkpoint}", f"out={out}", f"paths.log_dir={tmp / 'logs'}",
-                                        f"hydra.run.dir={nan_checkpoint.parent.parent / 'export_run'}"])  # in-process: a refusal
+    proc = run_hydra_main(
+        "export.py",
+        [
+            f"ckpt_path={nan_checkpoint}",
+            f"out={out}",
+            f"paths.log_dir={tmp / 'logs'}",
+            f"hydra.run.dir={nan_checkpoint.parent.parent / 'export_run'}",
+        ],
+    )  # in-process: a refusal
     assert proc.returncode == 1, proc.stdout + proc.stderr[-3000:]
     assert f"export: {nan_checkpoint.resolve()}: the network's 'fused' descriptor" in proc.stderr
     assert "not finite (NaN or inf); nothing was exported" in proc.stderr
@@ -105,8 +118,11 @@ def test_export_refuses_a_graph_that_emits_nan(trained_run, tmp_path, monkeypatc
         return lambda *xs: [torch.full_like(o, float("nan")) for o in run_graph(*xs)]
 
     monkeypatch.setattr(export_task, "_runner", runner)
-    with pytest.raises(NonFiniteExportError, match=r"^export: run\.ckpt: the onnx graph 'cloud_voxels' emits non-finite values \(NaN or inf\) "
-                                                   r"in 'cloud_descriptor' on a \d+-point check cloud; nothing was exported$"):
+    with pytest.raises(
+        NonFiniteExportError,
+        match=r"^export: run\.ckpt: the onnx graph 'cloud_voxels' emits non-finite values \(NaN or inf\) "
+        r"in 'cloud_descriptor' on a \d+-point check cloud; nothing was exported$",
+    ):
         export_network(net, meta.input_config, tmp_path / "out", checkpoint="run.ckpt")
     assert not (tmp_path / "out").exists()
 
@@ -117,11 +133,17 @@ def test_export_refuses_a_graph_that_emits_nan(trained_run, tmp_path, monkeypatc
 def test_index_of_a_nan_checkpoint_exits_1_naming_it(nan_checkpoint, trained_run, tiny_pnv) -> None:
     tmp, _, _ = trained_run
     out = nan_checkpoint.parent.parent / "nan_index"
-    proc = run_hydra_main("index.py", tiny_overrides(tiny_pnv, tmp, nan_checkpoint.parent.parent / "index_run", data_only=True)
-                          + [f"ckpt_path={nan_checkpoint}", f"out={out}"])  # in-process: a refusal
+    proc = run_hydra_main(
+        "index.py",
+        tiny_overrides(tiny_pnv, tmp, nan_checkpoint.parent.parent / "index_run", data_only=True)
+        + [f"ckpt_path={nan_checkpoint}", f"out={out}"],
+    )  # in-process: a refusal
     assert proc.returncode == 1, proc.stdout + proc.stderr[-3000:]
     assert f"ckpt_path: {nan_checkpoint}: the 'fused' descriptors of " in proc.stderr
-    assert "database places are not finite (NaN or inf; the first: " in proc.stderr and "no index was written" in proc.stderr
+    assert (
+        "database places are not finite (NaN or inf; the first: " in proc.stderr
+        and "no index was written" in proc.stderr
+    )
     assert not out.exists()
 
 
@@ -162,7 +184,9 @@ def index_and_exports(trained_run, trained_index, tiny_pnv, tmp_path_factory) ->
     export_network(other_net, meta.input_config, forged, checkpoint="another model")
     m = json.loads((forged / "manifest.json").read_text())
     assert m["model_fingerprint"] != model_fingerprint(net)
-    m["model_fingerprint"] = json.loads((index / "meta.json").read_text())["model_fingerprint"]  # the self-declared claim
+    m["model_fingerprint"] = json.loads((index / "meta.json").read_text())[
+        "model_fingerprint"
+    ]  # the self-declared claim
     (forged / "manifest.json").write_text(json.dumps(m))
     rel = str(np.load(index / "elements.npz")["rel_paths"][0])
     return {"index": index, "good": good, "nan": nan, "forged": forged, "query": tiny_pnv["root"] / rel, "work": work}
@@ -172,11 +196,27 @@ def test_the_index_records_the_probe_and_the_real_export_passes(index_and_export
     ie = index_and_exports
     probe = json.loads((ie["index"] / "meta.json").read_text())["probe"]
     assert set(probe["outputs"]) == {"cloud+image", "cloud", "image"}
-    assert set(probe["outputs"]["cloud+image"]) == {"fused", "cloud", "image"} and set(probe["outputs"]["cloud"]) == {"cloud"}
+    assert set(probe["outputs"]["cloud+image"]) == {"fused", "cloud", "image"} and set(probe["outputs"]["cloud"]) == {
+        "cloud"
+    }
     loc = Localizer.load(ie["index"], runtime="onnx", export_dir=ie["good"])
     assert loc.localize(cloud=ie["query"], k=1).matches[0].distance < 1e-3
-    proc = run_main("localize.py", ["--index", str(ie["index"]), "--cloud", str(ie["query"]), "--runtime", "onnx", "--export", str(ie["good"]),
-                                    "--json", "-k", "1"])  # in-process (tests/test_localization.py runs its command line)
+    proc = run_main(
+        "localize.py",
+        [
+            "--index",
+            str(ie["index"]),
+            "--cloud",
+            str(ie["query"]),
+            "--runtime",
+            "onnx",
+            "--export",
+            str(ie["good"]),
+            "--json",
+            "-k",
+            "1",
+        ],
+    )  # in-process (tests/test_localization.py runs its command line)
     assert proc.returncode == 0, proc.stderr
     assert json.loads(proc.stdout)["matches"][0]["distance"] < 1e-3
 
@@ -188,15 +228,33 @@ def test_localize_refuses_a_nan_export_and_another_models_export(index_and_expor
     ie = index_and_exports
     export = ie[which]
     before = tree_digest(export)
-    proc = run_main("localize.py", ["--index", str(ie["index"]), "--cloud", str(ie["query"]), "--runtime", "onnx", "--export", str(export), "--json"])
+    proc = run_main(
+        "localize.py",
+        [
+            "--index",
+            str(ie["index"]),
+            "--cloud",
+            str(ie["query"]),
+            "--runtime",
+            "onnx",
+            "--export",
+            str(export),
+            "--json",
+        ],
+    )
     assert proc.returncode == 1, proc.stdout + proc.stderr
     assert proc.stdout == ""  # no "matches": [] answer
     last = proc.stderr.strip().splitlines()[-1]
-    assert last.startswith(f"localize: the ONNX export {export} is not the model that built the index: its voxel and image graphs "), last
+    assert last.startswith(
+        f"localize: the ONNX export {export} is not the model that built the index: its voxel and image graphs "
+    ), last
     if which == "nan":
         assert "emit a non-finite 'fused' descriptor (NaN or inf) for the probe query (cloud+image)" in last
     else:
-        assert "give a 'fused' descriptor" in last and "away from the index's model on the probe query (cloud+image" in last
+        assert (
+            "give a 'fused' descriptor" in last
+            and "away from the index's model on the probe query (cloud+image" in last
+        )
     assert "export the checkpoint" in last and "src/export.py" in last
     assert tree_digest(export) == before
     with pytest.raises(IndexMismatchError, match="is not the model that built the index"):
@@ -210,7 +268,10 @@ def test_an_index_without_a_probe_refuses_an_export(index_and_exports, tmp_path)
     meta = json.loads((old / "meta.json").read_text())
     del meta["probe"]  # an index of the previous version
     (old / "meta.json").write_text(json.dumps(meta))
-    with pytest.raises(IndexMismatchError, match=r"records no probe descriptors \(it was built by an earlier version\).*rebuild the index"):
+    with pytest.raises(
+        IndexMismatchError,
+        match=r"records no probe descriptors \(it was built by an earlier version\).*rebuild the index",
+    ):
         Localizer.load(old, runtime="onnx", export_dir=ie["good"])
     assert Localizer.load(old).localize(cloud=ie["query"], k=1).matches  # the PyTorch runtime checks the real weights
 
@@ -236,12 +297,21 @@ class _NaNNet(torch.nn.Module):
 
 def test_a_non_finite_query_descriptor_is_refused_naming_the_model() -> None:
     net = _NaNNet()
-    index = PlaceIndex.build({"cloud": np.eye(3, 4, dtype=np.float32)}, np.zeros((3, 2)), ["r"] * 3, ["a", "b", "c"], ExactIndex(),
-                             {"model_fingerprint": model_fingerprint(net)})
+    index = PlaceIndex.build(
+        {"cloud": np.eye(3, 4, dtype=np.float32)},
+        np.zeros((3, 2)),
+        ["r"] * 3,
+        ["a", "b", "c"],
+        ExactIndex(),
+        {"model_fingerprint": model_fingerprint(net)},
+    )
     loc = Localizer(net, index, QueryPipeline(0.05, None, None), model_name="the checkpoint /runs/x/last.ckpt")
     cloud = np.random.default_rng(0).normal(0, 0.3, (500, 3)).clip(-1, 1)
-    with pytest.raises(NonFiniteDescriptorError, match=r"^the checkpoint /runs/x/last.ckpt gave a non-finite 'cloud' descriptor \(NaN or inf\) "
-                                                       r"for this query; no match is reported"):
+    with pytest.raises(
+        NonFiniteDescriptorError,
+        match=r"^the checkpoint /runs/x/last.ckpt gave a non-finite 'cloud' descriptor \(NaN or inf\) "
+        r"for this query; no match is reported",
+    ):
         loc.localize(cloud=cloud, check_input=False)
 
 
@@ -250,21 +320,30 @@ def test_a_non_finite_query_descriptor_is_refused_naming_the_model() -> None:
 
 def test_the_metric_refuses_non_finite_descriptors_naming_the_head() -> None:
     positions = np.c_[np.arange(6.0) * 100, np.zeros(6)]
-    layout = EvalLayout.from_positions(np.array([0, 0, 0, 1, 1, 1]), np.r_[positions[:3], positions[:3]], np.array([0, 0, 0, 1, 1, 1]) == 1)
+    layout = EvalLayout.from_positions(
+        np.array([0, 0, 0, 1, 1, 1]), np.r_[positions[:3], positions[:3]], np.array([0, 0, 0, 1, 1, 1]) == 1
+    )
     metric = PlaceRecognitionMetric(layout, ("fused", "cloud"))
     good = torch.randn(6, 4, generator=torch.Generator().manual_seed(0))
     bad = good.clone()
     bad[4, 2] = float("nan")
     metric.update({"fused": good, "cloud": bad}, torch.arange(6))
-    with pytest.raises(NonFiniteDescriptorsError, match=r"^the 'cloud' descriptors of 1 of 6 evaluation elements are not finite \(NaN or inf; "
-                                                        r"the first is element 4: .*\); the run is refused, not scored$"):
+    with pytest.raises(
+        NonFiniteDescriptorsError,
+        match=r"^the 'cloud' descriptors of 1 of 6 evaluation elements are not finite \(NaN or inf; "
+        r"the first is element 4: .*\); the run is refused, not scored$",
+    ):
         metric.compute()
 
 
-def test_eval_of_a_nan_checkpoint_exits_1_naming_the_head_and_writes_no_results(nan_checkpoint, trained_run, tiny_pnv) -> None:
+def test_eval_of_a_nan_checkpoint_exits_1_naming_the_head_and_writes_no_results(
+    nan_checkpoint, trained_run, tiny_pnv
+) -> None:
     tmp, _, _ = trained_run
     out = nan_checkpoint.parent.parent / "eval_out"
-    proc = run_hydra_main("eval.py", tiny_overrides(tiny_pnv, tmp, out) + [f"ckpt_path={nan_checkpoint}"])  # in-process: a refusal
+    proc = run_hydra_main(
+        "eval.py", tiny_overrides(tiny_pnv, tmp, out) + [f"ckpt_path={nan_checkpoint}"]
+    )  # in-process: a refusal
     assert proc.returncode == 1, proc.stdout[-2000:] + proc.stderr[-3000:]
     assert f"ckpt_path: {nan_checkpoint}: the 'fused' descriptors of " in proc.stderr
     assert "are not finite (NaN or inf; the first is element 0: " in proc.stderr
@@ -282,9 +361,16 @@ def test_check_finite_loss_names_the_heads_and_the_step() -> None:
     weights = {"fused": 0.5, "cloud": 0.5, "image": 0.0}
     check_finite_loss(LossOutput(torch.tensor(0.3), {"fused": stats(0.2), "cloud": stats(0.4)}, weights), "step 0")
     check_finite_loss(LossOutput(None, {}, weights), "step 0")
-    out = LossOutput(torch.tensor(float("nan")), {"fused": stats(0.2), "cloud": stats(float("nan")), "image": stats(float("inf"))}, weights)
-    with pytest.raises(NonFiniteLossError, match=r"^training stopped: the loss is nan at step 7 \(epoch 1, batch 2\); the non-finite head loss: "
-                                                 r"'cloud' \(weight 0.5, loss nan\), 'image' \(weight 0, loss inf\)\. No step was taken"):
+    out = LossOutput(
+        torch.tensor(float("nan")),
+        {"fused": stats(0.2), "cloud": stats(float("nan")), "image": stats(float("inf"))},
+        weights,
+    )
+    with pytest.raises(
+        NonFiniteLossError,
+        match=r"^training stopped: the loss is nan at step 7 \(epoch 1, batch 2\); the non-finite head loss: "
+        r"'cloud' \(weight 0.5, loss nan\), 'image' \(weight 0, loss inf\)\. No step was taken",
+    ):
         check_finite_loss(out, "step 7 (epoch 1, batch 2)")
 
 
@@ -295,8 +381,16 @@ def test_training_stops_at_a_non_finite_loss_naming_the_step_and_heads(trained_r
     tmp, _, _ = trained_run
     run = tmp_path / "run"
     extra = [] if split is None else [f"module.batch_split_size={split}"]
-    proc = run_hydra_main("train.py", tiny_overrides(tiny_pnv, tmp, run) + extra + [  # in-process: stops at step 0
-        "trainer.max_epochs=1", "+callbacks.poison._target_=test_non_finite.PoisonImageBranch", "+callbacks.poison.batch=0"])
+    proc = run_hydra_main(
+        "train.py",
+        tiny_overrides(tiny_pnv, tmp, run)
+        + extra
+        + [  # in-process: stops at step 0
+            "trainer.max_epochs=1",
+            "+callbacks.poison._target_=test_non_finite.PoisonImageBranch",
+            "+callbacks.poison.batch=0",
+        ],
+    )
     assert proc.returncode == 1, proc.stdout[-2000:] + proc.stderr[-3000:]
     msg = "training stopped: the loss is nan at step 0 (epoch 0, batch 0); the non-finite head loss: 'fused' (weight "
     assert msg in proc.stderr, proc.stderr[-3000:]

@@ -29,9 +29,14 @@ def test_a_sweep_killed_with_minus_9_and_restarted_at_once_completes_every_trial
     storage = f"sqlite:///{db}"
     marker = tmp_path / "killed_once"
     command = tiny_overrides(tiny_pnv, tmp_path) + [
-        "hparams_search=loss_weights", "debug=fast_dev_run", f"hydra.sweeper.storage={storage}",
-        f"hydra.sweep.dir={tmp_path / 'sweep'}", "hydra.sweeper.n_trials=1",
-        "+callbacks.kill._target_=fault_helpers.KillOnce", f"+callbacks.kill.marker={marker}"]
+        "hparams_search=loss_weights",
+        "debug=fast_dev_run",
+        f"hydra.sweeper.storage={storage}",
+        f"hydra.sweep.dir={tmp_path / 'sweep'}",
+        "hydra.sweeper.n_trials=1",
+        "+callbacks.kill._target_=fault_helpers.KillOnce",
+        f"+callbacks.kill.marker={marker}",
+    ]
     first = run("train.py", command, timeout=900)
     assert first.returncode == -9 and marker.is_file(), first.stderr[-3000:]
     (zombie,) = optuna.load_study(study_name=STUDY, storage=storage).trials
@@ -42,8 +47,10 @@ def test_a_sweep_killed_with_minus_9_and_restarted_at_once_completes_every_trial
     ok(again)
     trials = optuna.load_study(study_name=STUDY, storage=storage).trials
     assert [t.state for t in trials] == [TrialState.FAIL, TrialState.COMPLETE]  # n_trials=1 complete
-    assert trials[0].system_attrs[FAIL_REASON] == f"stale: its worker (pid {marker.read_text()} on host " \
+    assert (
+        trials[0].system_attrs[FAIL_REASON] == f"stale: its worker (pid {marker.read_text()} on host "
         f"{trials[0].system_attrs['minklocpp:worker']['host']}) has ended"
+    )
     assert "1 failed; n_trials=1 in total: 1 to run here" in again.stdout + again.stderr
     # it did not wait for the heartbeat to age (the default interval is 30 s)
     assert "waiting up to" not in again.stdout + again.stderr, time.monotonic() - t0
@@ -55,8 +62,13 @@ def _beating(storage, trial_id: int, stop: threading.Event, every_s: float) -> N
 
 
 def test_a_trial_of_another_host_is_judged_by_its_heartbeat_within_one_window(tmp_path):
-    from hydra_plugins.minklocpp_study.resumable_optuna import (FAIL_REASON, HEARTBEAT, WORKER, fail_stale_trials,
-                                                                 stale_window)
+    from hydra_plugins.minklocpp_study.resumable_optuna import (
+        FAIL_REASON,
+        HEARTBEAT,
+        WORKER,
+        fail_stale_trials,
+        stale_window,
+    )
     from minklocpp.io import process_identity
 
     assert stale_window(30) == 37.5
@@ -82,7 +94,7 @@ def test_a_trial_of_another_host_is_judged_by_its_heartbeat_within_one_window(tm
     assert study.trials[dead.number].system_attrs[FAIL_REASON].startswith("stale: no heartbeat for 1.")
     # without waiting, a fresh heartbeat of another host counts as alive, and this host's ended worker as dead
     gone = study.ask()
-    study._storage.set_trial_system_attr(gone._trial_id, WORKER, {**process_identity(), "pid": 2 ** 22 + 1, "start": 1})
+    study._storage.set_trial_system_attr(gone._trial_id, WORKER, {**process_identity(), "pid": 2**22 + 1, "start": 1})
     assert fail_stale_trials(study, stale_after_s=3600) == [gone.number]
 
 

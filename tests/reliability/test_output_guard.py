@@ -36,8 +36,11 @@ def _index(n: int = 12) -> PlaceIndex:
 
 def _index_py(info: dict, work: Path, tmp_path: Path, ckpt: Path, out: Path):
     """index.py refused at start, in this process (tests/test_localization.py runs index.py as a command)."""
-    return refused_here("index.py", tiny_overrides(info, work, tmp_path / "ix_run", data_only=True)
-                        + ["threads=1", f"ckpt_path={ckpt}", f"out={out}"])
+    return refused_here(
+        "index.py",
+        tiny_overrides(info, work, tmp_path / "ix_run", data_only=True)
+        + ["threads=1", f"ckpt_path={ckpt}", f"out={out}"],
+    )
 
 
 # ----------------------------------------------------------------------------- case 1: index.py out=<folder>
@@ -147,7 +150,10 @@ def test_report_never_writes_into_a_run_and_replaces_only_its_own_figures(traine
     before = tree_digest(trained)
     for flag, target in (("--plots", trained), ("--out", trained / "report.md"), ("--out", tmp_path)):
         proc = _report(trained, flag, target)
-        assert proc.returncode == 1 and f"{flag}={target if flag == '--plots' or target == tmp_path else trained}" in proc.stderr
+        assert (
+            proc.returncode == 1
+            and f"{flag}={target if flag == '--plots' or target == tmp_path else trained}" in proc.stderr
+        )
     assert tree_digest(trained) == before
     figs = tmp_path / "figs"
     for _ in range(2):  # the second run replaces the figures the first wrote
@@ -160,7 +166,10 @@ def test_report_never_writes_into_a_run_and_replaces_only_its_own_figures(traine
     (folder / drawn[0]).write_bytes(b"my own figure")  # same name, not the suite's
     mine = tree_digest(folder)
     proc = _report(trained, "--plots", folder)
-    assert proc.returncode == 1 and f"--plots={folder}: {drawn[0]} exists and was not written there by the suite" in proc.stderr
+    assert (
+        proc.returncode == 1
+        and f"--plots={folder}: {drawn[0]} exists and was not written there by the suite" in proc.stderr
+    )
     assert tree_digest(folder) == mine and sorted(p.name for p in tmp_path.iterdir()) == ["figs", "thesis"]
 
 
@@ -202,6 +211,7 @@ def test_the_old_artefact_keeps_a_file_that_appeared_during_the_write(tmp_path, 
 
     def late_file(folder: Path) -> None:
         _fill({"y.txt": "2"})(folder)
+
         # a file lands in the old artefact after the last check (a race): it must survive the replacement
         def check_then_race(*args, **kwargs):  # noqa: ANN002, ANN003, ANN202
             held = real_check(*args, **kwargs)

@@ -78,21 +78,31 @@ def test_killing_the_generator_ends_its_workers_and_their_writes(tmp_path, sig):
     script = tmp_path / "generate.py"
     script.write_text(SCRIPT)
     out = tmp_path / "out"
-    env = {**os.environ, "OMP_NUM_THREADS": "1",
-           "PYTHONPATH": os.pathsep.join([str(REPO / "src"), os.environ.get("PYTHONPATH", "")])}
-    proc = subprocess.Popen([sys.executable, str(script), str(out / "benchmark"), str(out / "images")],
-                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    env = {
+        **os.environ,
+        "OMP_NUM_THREADS": "1",
+        "PYTHONPATH": os.pathsep.join([str(REPO / "src"), os.environ.get("PYTHONPATH", "")]),
+    }
+    proc = subprocess.Popen(
+        [sys.executable, str(script), str(out / "benchmark"), str(out / "images")],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     workers: set[int] = set()
     try:
         # both workers started and the first files are written: the pool is busy mid-dataset
-        busy = lambda: len(_children(proc.pid)) >= 2 and any(out.rglob("*.png")) and any(out.rglob("*.bin"))  # noqa: E731
-        assert _wait(busy, 120), \
-            "the generator wrote nothing in 120 s"
+        def busy() -> bool:
+            return len(_children(proc.pid)) >= 2 and any(out.rglob("*.png")) and any(out.rglob("*.bin"))
+
+        assert _wait(busy, 120), "the generator wrote nothing in 120 s"
         workers = _children(proc.pid)
         proc.send_signal(sig)
         proc.wait(timeout=30)
-        assert _wait(lambda: not any(_alive(w) for w in workers), 10), \
+        assert _wait(lambda: not any(_alive(w) for w in workers), 10), (
             f"workers {[w for w in workers if _alive(w)]} outlived their parent (killed by {sig.name})"
+        )
         after = _files(out)
         time.sleep(1.5)
         assert _files(out) == after  # nothing writes into the dataset any more
@@ -115,7 +125,8 @@ def test_killing_the_generator_ends_its_workers_and_their_writes(tmp_path, sig):
             # an uncaught KeyboardInterrupt exits by SIGINT; one that lands during the pool's own clean-up can end
             # the interpreter with status 1 after its traceback (seen under load): either way, an interrupt
             interrupted = proc.returncode in (-signal.SIGINT, 128 + signal.SIGINT) or (
-                proc.returncode == 1 and "KeyboardInterrupt" in stderr)
+                proc.returncode == 1 and "KeyboardInterrupt" in stderr
+            )
             assert interrupted, f"exit {proc.returncode}: {stderr[-2000:]}"
         leftovers = [Path(p).name for p in after if p.endswith(".tmp")]
         assert all(int(name.split(".")[-3]) in workers for name in leftovers), (leftovers, workers)

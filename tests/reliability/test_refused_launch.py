@@ -36,8 +36,9 @@ def _seed(run_dir: Path) -> int:
 def test_a_new_run_into_a_finished_run_is_refused_and_the_run_not_relabelled(tiny_pnv, work, trained, tmp_path):
     run_dir = copy_run(trained, tmp_path / "run")
     before = tree_digest(run_dir)
-    proc = refused_here("train.py", tiny_overrides(tiny_pnv, work, run_dir)
-                        + ["trainer.max_epochs=1", "seed=99", "loss.alpha=0.1"])
+    proc = refused_here(
+        "train.py", tiny_overrides(tiny_pnv, work, run_dir) + ["trainer.max_epochs=1", "seed=99", "loss.alpha=0.1"]
+    )
     out = failed(proc)
     assert proc.returncode == 1 and f"hydra.run.dir={run_dir} already holds a run (results.json, finished.json" in out
     assert tree_digest(run_dir) == before and _seed(run_dir) == 42  # .hydra/config.yaml and train.log included
@@ -66,8 +67,9 @@ def test_a_refused_resume_launched_into_its_own_run_directory_changes_nothing(ti
     assert tree_digest(run_dir) == before and _seed(run_dir) == 42
 
 
-def test_a_second_sweep_in_the_same_sweep_directory_leaves_the_first_sweeps_runs(tiny_pnv, work, trained, tmp_path,
-                                                                                 live_pid):
+def test_a_second_sweep_in_the_same_sweep_directory_leaves_the_first_sweeps_runs(
+    tiny_pnv, work, trained, tmp_path, live_pid
+):
     """Job 0 of the first sweep finished, job 1 still runs; the second sweep's jobs 0 and 1 are both refused."""
     sweep = tmp_path / "multirun"
     copy_run(trained, sweep / "0")
@@ -76,8 +78,12 @@ def test_a_second_sweep_in_the_same_sweep_directory_leaves_the_first_sweeps_runs
         (sweep / "1" / name).unlink()
     (sweep / "1" / RunDir.LOCK).write_text(json.dumps({"pid": live_pid, "host": socket.gethostname()}))
     before = {job: tree_digest(sweep / job) for job in ("0", "1")}
-    proc = refused_here("train.py", ["-m"] + tiny_overrides(tiny_pnv, work)  # in-process: both jobs are refused at start
-                        + ["trainer.max_epochs=1", f"hydra.sweep.dir={sweep}", "seed=2,3"])
+    proc = refused_here(
+        "train.py",
+        ["-m"]
+        + tiny_overrides(tiny_pnv, work)  # in-process: both jobs are refused at start
+        + ["trainer.max_epochs=1", f"hydra.sweep.dir={sweep}", "seed=2,3"],
+    )
     out = failed(proc)
     assert proc.returncode == 1
     # Hydra prints the first failed job's error; the second job's refusal shows in its unchanged directory

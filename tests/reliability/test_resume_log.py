@@ -27,7 +27,7 @@ def test_a_resume_launched_elsewhere_appends_the_resumed_epochs_to_the_runs_trai
     ok(trained_here("train.py", tiny_overrides(tiny_pnv, work, launch) + [f"ckpt_path={run_dir}"]))
     after = log.read_text()
     assert after.startswith(before)  # appended, not rewritten
-    added = after[len(before):]
+    added = after[len(before) :]
     assert [ln for ln in added.splitlines() if "epoch 1" in ln], added[-3000:]
     # the launch folder's log (if it keeps one) holds nothing the run's lacks
     if (launch / "train.log").exists():

@@ -33,9 +33,16 @@ def test_an_unwritable_checkpoint_dir_fails_before_any_training(tiny_pnv, tmp_pa
 
 def test_a_checkpoint_that_does_not_load_back_stops_training_naming_the_file(tiny_pnv, tmp_path):
     run_dir = tmp_path / "run"
-    out = failed(run("train.py", tiny_overrides(tiny_pnv, tmp_path, run_dir) + [
-        "trainer.max_epochs=2", "+callbacks.truncate._target_=run_helpers.TruncateCheckpointWrites"]))
-    assert re.search(rf"checkpoint {re.escape(str(run_dir / 'checkpoints'))}/epoch000-val_ar1_[0-9.]+\.ckpt does not load back", out), out[-3000:]
+    out = failed(
+        run(
+            "train.py",
+            tiny_overrides(tiny_pnv, tmp_path, run_dir)
+            + ["trainer.max_epochs=2", "+callbacks.truncate._target_=run_helpers.TruncateCheckpointWrites"],
+        )
+    )
+    assert re.search(
+        rf"checkpoint {re.escape(str(run_dir / 'checkpoints'))}/epoch000-val_ar1_[0-9.]+\.ckpt does not load back", out
+    ), out[-3000:]
     assert "epoch 1:" not in out  # the second epoch never ran
     assert not (run_dir / "results.json").exists()
     assert not list((run_dir / "checkpoints").glob("*.ckpt")) and not list((run_dir / "checkpoints").glob(".*.tmp"))
@@ -46,8 +53,13 @@ def test_checkpoint_names_keep_the_score_apart_and_paths_inside_are_relative(tin
     (best,) = [p for p in (run_dir / "checkpoints").glob("*.ckpt") if p.name != "last.ckpt"]
     assert re.fullmatch(r"epoch000-val_ar1_\d+\.\d\d\.ckpt", best.name)
     selection = json.loads((run_dir / RunDir.SELECTION).read_text())
-    assert selection["selected"] == best.name and score_from_name(best.name) == pytest.approx(selection["score"], abs=0.005)
-    assert score_from_name("epoch003-val_ar1_11.29.ckpt") == 11.29 and score_from_name("epoch003-val_ar111.29.ckpt") is None
+    assert selection["selected"] == best.name and score_from_name(best.name) == pytest.approx(
+        selection["score"], abs=0.005
+    )
+    assert (
+        score_from_name("epoch003-val_ar1_11.29.ckpt") == 11.29
+        and score_from_name("epoch003-val_ar111.29.ckpt") is None
+    )
     raw = torch.load(run_dir / "checkpoints" / "last.ckpt", weights_only=True, mmap=True)
     for key, state in raw["callbacks"].items():
         if key.startswith("ModelCheckpoint"):
@@ -58,8 +70,13 @@ def test_checkpoint_names_keep_the_score_apart_and_paths_inside_are_relative(tin
 
 def test_a_run_without_validation_is_named_by_epoch_not_by_a_zero_score(tiny_pnv, tmp_path):
     run_dir = tmp_path / "run"
-    ok(trained_here("train.py", tiny_overrides(tiny_pnv, tmp_path, run_dir) + ["trainer.max_epochs=1", "callbacks.checkpoint.monitor=null",
-                                                                             "test=false"]))
+    ok(
+        trained_here(
+            "train.py",
+            tiny_overrides(tiny_pnv, tmp_path, run_dir)
+            + ["trainer.max_epochs=1", "callbacks.checkpoint.monitor=null", "test=false"],
+        )
+    )
     names = sorted(p.name for p in (run_dir / "checkpoints").glob("*.ckpt"))
     assert names == ["epoch000.ckpt", "last.ckpt"]
     assert json.loads((run_dir / "finished.json").read_text())["stage"] == "fit"

@@ -59,7 +59,9 @@ def test_resume_refuses_a_crafted_last_ckpt_before_lightning_loads_it(tiny_pnv, 
     real = torch.load(run_dir / "checkpoints" / "last.ckpt", weights_only=True)
     _crafted(run_dir / "checkpoints" / "last.ckpt", marker, real)
     before = tree_digest(run_dir)
-    out = failed(refused_here("train.py", tiny_overrides(tiny_pnv, work, tmp_path / "launch") + [f"ckpt_path={run_dir}"]))
+    out = failed(
+        refused_here("train.py", tiny_overrides(tiny_pnv, work, tmp_path / "launch") + [f"ckpt_path={run_dir}"])
+    )
     assert f"{run_dir.resolve() / 'checkpoints' / 'last.ckpt'}: refused to load" in out and not marker.exists()
     assert tree_digest(run_dir) == before
 
@@ -74,10 +76,18 @@ def test_the_suites_checkpoints_need_no_extra_globals(tiny_pnv, work, tmp_path):
         assert ckpt["minklocpp"]["model_config"]["_target_"] == "minklocpp.models.minklocpp.MinkLocPP"
     from omegaconf import OmegaConf
 
-    plain = to_plain({"a": np.float64(1.5), "b": [np.int64(3)], "c": OmegaConf.create({"x": 1}), "d": Path("/x"), "t": torch.ones(1)})
+    plain = to_plain(
+        {"a": np.float64(1.5), "b": [np.int64(3)], "c": OmegaConf.create({"x": 1}), "d": Path("/x"), "t": torch.ones(1)}
+    )
     torch.save(plain, tmp_path / "plain.pt")
     back = safe_load(tmp_path / "plain.pt")
-    assert back["a"] == 1.5 and back["b"] == [3] and back["c"] == {"x": 1} and back["d"] == "/x" and type(back["a"]) is float
+    assert (
+        back["a"] == 1.5
+        and back["b"] == [3]
+        and back["c"] == {"x": 1}
+        and back["d"] == "/x"
+        and type(back["a"]) is float
+    )
 
 
 def test_a_weights_only_checkpoint_whose_model_config_names_foreign_code_is_refused(tiny_pnv, tmp_path):
@@ -86,8 +96,10 @@ def test_a_weights_only_checkpoint_whose_model_config_names_foreign_code_is_refu
     from minklocpp.checkpoints import check_model_config, load_network
 
     marker = tmp_path / "payload_ran"
-    config = {"_target_": "minklocpp.models.minklocpp.MinkLocPP",
-              "cloud": {"_target_": "builtins.open", "_args_": [str(marker), "w"]}}
+    config = {
+        "_target_": "minklocpp.models.minklocpp.MinkLocPP",
+        "cloud": {"_target_": "builtins.open", "_args_": [str(marker), "w"]},
+    }
     path = tmp_path / "plain.ckpt"
     torch.save({"state_dict": {}, "epoch": 0, "minklocpp": {"model_config": config}}, path)
     assert safe_load(path)["minklocpp"]["model_config"] == config  # it is a weights-only file
@@ -95,4 +107,10 @@ def test_a_weights_only_checkpoint_whose_model_config_names_foreign_code_is_refu
         load_network(path)
     out = failed(refused_here("eval.py", tiny_overrides(tiny_pnv, tmp_path, tmp_path / "eval") + [f"ckpt_path={path}"]))
     assert "builtins.open" in out and not marker.exists()
-    check_model_config({"_target_": "minklocpp.models.minklocpp.MinkLocPP", "cloud": {"_target_": "minklocpp.models.encoders.CloudEncoder"}}, path)
+    check_model_config(
+        {
+            "_target_": "minklocpp.models.minklocpp.MinkLocPP",
+            "cloud": {"_target_": "minklocpp.models.encoders.CloudEncoder"},
+        },
+        path,
+    )

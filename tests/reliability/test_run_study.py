@@ -16,12 +16,23 @@ STUDY = "minklocpp_loss_weights"
 
 
 def _sweep(tiny_pnv: dict, tmp_path: Path, db: Path, n_trials: int, name: str) -> None:
-    ok(run("train.py", tiny_overrides(tiny_pnv, tmp_path) + [
-        "hparams_search=loss_weights", "debug=fast_dev_run", f"hydra.sweeper.storage=sqlite:///{db}",
-        f"hydra.sweep.dir={tmp_path / name}", f"hydra.sweeper.n_trials={n_trials}",
-        # the "alive" trial's single heartbeat must outlive the test however slow the machine is (its worker,
-        # this test process, is alive on this host, which the sweeper checks first)
-        "hydra.sweeper.heartbeat_interval_s=7200"], timeout=900))
+    ok(
+        run(
+            "train.py",
+            tiny_overrides(tiny_pnv, tmp_path)
+            + [
+                "hparams_search=loss_weights",
+                "debug=fast_dev_run",
+                f"hydra.sweeper.storage=sqlite:///{db}",
+                f"hydra.sweep.dir={tmp_path / name}",
+                f"hydra.sweeper.n_trials={n_trials}",
+                # the "alive" trial's single heartbeat must outlive the test however slow the machine is (its worker,
+                # this test process, is alive on this host, which the sweeper checks first)
+                "hydra.sweeper.heartbeat_interval_s=7200",
+            ],
+            timeout=900,
+        )
+    )
 
 
 def test_stale_trials_fail_new_points_are_proposed_and_n_trials_is_the_total(tiny_pnv, tmp_path):
@@ -39,7 +50,10 @@ def test_stale_trials_fail_new_points_are_proposed_and_n_trials_is_the_total(tin
 
     _sweep(tiny_pnv, tmp_path, db, n_trials=3, name="first")
     trials = optuna.load_study(study_name=STUDY, storage=storage).trials
-    assert trials[dead.number].state == TrialState.FAIL and "stale" in trials[dead.number].system_attrs["minklocpp:fail_reason"]
+    assert (
+        trials[dead.number].state == TrialState.FAIL
+        and "stale" in trials[dead.number].system_attrs["minklocpp:fail_reason"]
+    )
     assert trials[alive.number].state == TrialState.RUNNING
     done = [t for t in trials if t.state == TrialState.COMPLETE]
     assert len(done) == 2  # 3 in total: the live trial elsewhere counts, the dead one does not

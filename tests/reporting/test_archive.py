@@ -19,7 +19,9 @@ def _job(root: Path, job: str, seed: int, ar1: float) -> Path:
     run = root / job
     (run / ".hydra").mkdir(parents=True)
     (run / ".hydra" / "config.yaml").write_text(
-        f"seed: {seed}\nablation: {{table: modality}}\nmodality: {{name: cloud}}\npaths: {{root_dir: ., output_dir: x}}\n")
+        f"seed: {seed}\nablation: {{table: modality}}\nmodality: {{name: cloud}}\npaths: "
+        f"{{root_dir: ., output_dir: x}}\n"
+    )
     head = {"ar1": ar1, "ar1p": ar1, "num_queries": 4, "pair_top1": [[None, "1100"], ["1010", None]]}
     (run / "results.json").write_text(json.dumps({"dataset": "synthetic", "primary": "cloud", "cloud": head}))
     (run / "diagnostics.json").write_text("{}")
@@ -50,10 +52,22 @@ def test_archive_copies_summaries_not_checkpoints_and_never_overwrites(tmp_path)
 def test_report_script_archives_and_regenerates_from_the_archive(tmp_path):
     _job(tmp_path / "runs", "a", 1, 40.0)
     dest = tmp_path / "archive"
-    cmd = [sys.executable, str(REPO / "src" / "report.py"), str(tmp_path / "runs"), "--baselines", "--archive", str(dest)]
+    cmd = [
+        sys.executable,
+        str(REPO / "src" / "report.py"),
+        str(tmp_path / "runs"),
+        "--baselines",
+        "--archive",
+        str(dest),
+    ]
     first = subprocess.run(cmd, capture_output=True, text=True, cwd=tmp_path)
     assert first.returncode == 0, first.stderr
-    again = subprocess.run([sys.executable, str(REPO / "src" / "report.py"), str(dest), "--baselines"], capture_output=True, text=True, cwd=tmp_path)
+    again = subprocess.run(
+        [sys.executable, str(REPO / "src" / "report.py"), str(dest), "--baselines"],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+    )
     assert again.returncode == 0 and again.stdout == first.stdout
     twice = subprocess.run(cmd, capture_output=True, text=True, cwd=tmp_path)
     assert twice.returncode == 2 and "already archived" in twice.stderr

@@ -22,11 +22,25 @@ import numpy as np
 import pytest
 
 from minklocpp.reporting.places import synthetic_places
-from minklocpp.reporting.statistics import Hits, combined_t, crossed_variance, minimal_detectable_effect, paired_t, t_test
+from minklocpp.reporting.statistics import (
+    Hits,
+    combined_t,
+    crossed_variance,
+    minimal_detectable_effect,
+    paired_t,
+    t_test,
+)
 
-GENERATOR = {"seed": 2014, "conditions": ["day", "overcast", "night", "rain", "snow"], "num_points": 4096,
-             "image_shortcut": False, "shortcut_margin_m": 15.0, "camera": {"image_size": [96, 128]},
-             "test_regions": None, "val_regions": None}  # data.generator of the committed synthetic runs
+GENERATOR = {
+    "seed": 2014,
+    "conditions": ["day", "overcast", "night", "rain", "snow"],
+    "num_points": 4096,
+    "image_shortcut": False,
+    "shortcut_margin_m": 15.0,
+    "camera": {"image_size": [96, 128]},
+    "test_regions": None,
+    "val_regions": None,
+}  # data.generator of the committed synthetic runs
 MU, TAU_U, TAU_A, TAU_W, TAU_V = 0.4, 1.5, 0.25, 0.3, 0.5
 ALPHA = 0.05
 REPLICATES = 1000
@@ -55,12 +69,18 @@ def structure() -> Structure:
     return Structure()
 
 
-def simulate(st: Structure, rng: np.random.Generator, replicates: int, seeds: int, tau_v: float = TAU_V,
-             delta: float = 0.0) -> np.ndarray:
+def simulate(
+    st: Structure, rng: np.random.Generator, replicates: int, seeds: int, tau_v: float = TAU_V, delta: float = 0.0
+) -> np.ndarray:
     """(R, 2, S, Q) bool hits of arms A and B; ``delta`` shifts A's logit (0: no true difference)."""
     p = st.n_places
-    logit = (MU + rng.normal(0, TAU_U, (replicates, 1, 1, p)) + rng.normal(0, tau_v, (replicates, 2, 1, p))
-             + rng.normal(0, TAU_A, (replicates, 2, seeds, 1)) + rng.normal(0, TAU_W, (replicates, 2, seeds, p)))
+    logit = (
+        MU
+        + rng.normal(0, TAU_U, (replicates, 1, 1, p))
+        + rng.normal(0, tau_v, (replicates, 2, 1, p))
+        + rng.normal(0, TAU_A, (replicates, 2, seeds, 1))
+        + rng.normal(0, TAU_W, (replicates, 2, seeds, p))
+    )
     logit[:, 0] += delta
     prob = 1.0 / (1.0 + np.exp(-logit))
     return rng.random((replicates, 2, seeds, st.n_queries)) < prob[..., st.place]
@@ -108,7 +128,9 @@ def test_the_vectorised_rule_is_the_suites_paired_t(structure):
     hits = simulate(structure, np.random.default_rng(5), 1, 3)[0]  # (2, S, Q)
 
     def as_hits(arm: int) -> dict[int, Hits]:
-        return {s + 1: Hits({k: hits[arm, s, structure.pair == j] for j, k in enumerate(structure.keys)}) for s in range(3)}
+        return {
+            s + 1: Hits({k: hits[arm, s, structure.pair == j] for j, k in enumerate(structure.keys)}) for s in range(3)
+        }
 
     c = paired_t(as_hits(0), as_hits(1), places=structure.places)
     p, _, _ = new_rule(structure, hits[None])
@@ -154,7 +176,9 @@ def test_power_at_the_planned_seeds_for_a_five_point_effect(structure):
     delta = shift_for(structure, 5.0)
     power = {}
     for s in (3, 5, 8):
-        p, _, _ = new_rule(structure, simulate(structure, np.random.default_rng(100 + s), REPLICATES // 2, s, delta=delta))
+        p, _, _ = new_rule(
+            structure, simulate(structure, np.random.default_rng(100 + s), REPLICATES // 2, s, delta=delta)
+        )
         power[s] = float((p < ALPHA).mean())
     assert power[3] < power[5] < power[8]
     assert 0.1 < power[5] < 0.8, f"power at 5 seeds for 5 points: {power[5]:.2f}"
@@ -166,18 +190,25 @@ def test_the_printed_minimal_detectable_effect_is_found_with_80_percent_power(st
     hits = simulate(structure, np.random.default_rng(55), REPLICATES, 5)
     d = (hits[:, 0].astype(np.float64) - hits[:, 1]) * structure.weight
     var = crossed_variance((d @ structure.onehot) * structure.n_places)
-    mde = minimal_detectable_effect(float(np.sqrt(np.mean(var.seed_sd ** 2))), float(np.mean(var.place_var)), 5,
-                                    structure.n_places)
-    p, _, _ = new_rule(structure, simulate(structure, np.random.default_rng(75), REPLICATES, 5,
-                                           delta=shift_for(structure, mde)))
+    mde = minimal_detectable_effect(
+        float(np.sqrt(np.mean(var.seed_sd**2))), float(np.mean(var.place_var)), 5, structure.n_places
+    )
+    p, _, _ = new_rule(
+        structure, simulate(structure, np.random.default_rng(75), REPLICATES, 5, delta=shift_for(structure, mde))
+    )
     assert 0.74 < float((p < ALPHA).mean()) < 0.86, (mde, float((p < ALPHA).mean()))
 
 
 def shift_for(st: Structure, points: float) -> float:
     """The logit shift of arm A that raises its expected AR@1 by ``points`` (bisection on simulated means)."""
     rng = np.random.default_rng(0)
-    logit = (MU + rng.normal(0, TAU_U, (4000, st.n_places)) + rng.normal(0, TAU_V, (4000, st.n_places))
-             + rng.normal(0, TAU_A, (4000, 1)) + rng.normal(0, TAU_W, (4000, st.n_places)))
+    logit = (
+        MU
+        + rng.normal(0, TAU_U, (4000, st.n_places))
+        + rng.normal(0, TAU_V, (4000, st.n_places))
+        + rng.normal(0, TAU_A, (4000, 1))
+        + rng.normal(0, TAU_W, (4000, st.n_places))
+    )
 
     def gain(shift: float) -> float:
         return 100.0 * float((1 / (1 + np.exp(-(logit + shift)))).mean() - (1 / (1 + np.exp(-logit))).mean())
@@ -200,15 +231,20 @@ def main() -> None:
             p, seed_only, whole = new_rule(st, hits)
             old = old_rule(st, hits[:OLD_REPLICATES], rng).mean()
             rows.append((s, tau_v, (p < ALPHA).mean(), (whole < ALPHA).mean(), (seed_only < ALPHA).mean(), old))
-    print("| seeds | place effect of the arms (tau_v) | the rule | S - 1 df for both parts | t over seeds alone "
-          "| old rule |")
+    print(
+        "| seeds | place effect of the arms (tau_v) | the rule | S - 1 df for both parts | t over seeds alone "
+        "| old rule |"
+    )
     print("|---|---|---|---|---|---|")
     for s, tau_v, new, whole, seed_only, old in rows:
         print(f"| {s} | {tau_v:g} | {new:.3f} | {whole:.3f} | {seed_only:.3f} | {old:.3f} |")
     delta = shift_for(st, 5.0)
     for s in (3, 5, 8):
         p, _, whole = new_rule(st, simulate(st, np.random.default_rng(100 + s), REPLICATES, s, delta=delta))
-        print(f"power for +5 points at {s} seeds: {(p < ALPHA).mean():.3f} (S - 1 df for both: {(whole < ALPHA).mean():.3f})")
+        print(
+            f"power for +5 points at {s} seeds: {(p < ALPHA).mean():.3f} (S - 1 df for both: "
+            f"{(whole < ALPHA).mean():.3f})"
+        )
 
 
 if __name__ == "__main__":

@@ -32,13 +32,17 @@ def runs():
     assert not missing, f"the Makefile's RESULTS names folders that are not committed: {missing}"
     given = find_runs(folders)
     known = {r.path.resolve() for r in given}
-    return list(given) + [r for r in find_runs([RESULTS / "baselines"]) if r.path.resolve() not in known and r.results.get("baseline")]
+    return list(given) + [
+        r for r in find_runs([RESULTS / "baselines"]) if r.path.resolve() not in known and r.results.get("baseline")
+    ]
 
 
 def test_committed_tables_and_claims_are_what_the_committed_runs_give(runs):
     tables = tables_with_conditions(runs, report)  # src/report.py's tables: Tab. VII after the others
     assert (RESULTS / "tables.md").read_text() == tables, "docs/results/tables.md is stale: run `make tables`"
-    assert (RESULTS / "claims.md").read_text() == claims_report(runs), "docs/results/claims.md is stale: run `make tables`"
+    assert (RESULTS / "claims.md").read_text() == claims_report(runs), (
+        "docs/results/claims.md is stale: run `make tables`"
+    )
 
 
 def _tables(text: str) -> list[list[str]]:
@@ -64,7 +68,9 @@ def test_every_results_table_of_the_results_page_is_regenerated():
     theirs = [t for t in _tables(section) if t[0] in generated]
     assert len(theirs) >= 5, "docs/results.md's claims section holds the regenerated tables"
     stale = [row for t in theirs for row in t[1:] if row not in generated]
-    assert not stale, "docs/results.md rows not in docs/results (copy them from `make tables`):\n" + "\n".join(stale[:5])
+    assert not stale, "docs/results.md rows not in docs/results (copy them from `make tables`):\n" + "\n".join(
+        stale[:5]
+    )
 
 
 def test_the_readme_copies_no_results_table():

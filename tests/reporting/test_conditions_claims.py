@@ -39,18 +39,47 @@ def _hits(row: str, seed: int, cond: str) -> str:
 
 
 def _write(folder, row: str, seed: int, table: str = "modality_converged") -> None:
-    conds = {c: {"runs": [f"run_{c}"], "group": "night" if GROUP_OF[c] == "night" else "day", "num_queries": P,
-                 "oracle": 100.0, "oracle_hits": "1" * P, "places": list(range(P)),
-                 "queries": [f"run_{c}/{i}" for i in range(P)]} for c in GROUP_OF}
+    conds = {
+        c: {
+            "runs": [f"run_{c}"],
+            "group": "night" if GROUP_OF[c] == "night" else "day",
+            "num_queries": P,
+            "oracle": 100.0,
+            "oracle_hits": "1" * P,
+            "places": list(range(P)),
+            "queries": [f"run_{c}/{i}" for i in range(P)],
+        }
+        for c in GROUP_OF
+    }
     heads = {}
     for head in ("fused", "cloud", "image") if row == "RGB + 3D" else (PRIMARY[row],):
-        heads[head] = {c: {"success": 100.0 * _hits(row, seed, c).count("1") / P, "recall_at_1": 100.0,
-                           "hits": _hits(row, seed, c), "recall_hits": "1" * P} for c in GROUP_OF}
-    doc = {"dataset": "synthetic_seasons", "primary": PRIMARY[row], PRIMARY[row]: {"ar1": 50.0, "ar1p": 60.0},
-           "conditions": {"reference": "ref", "database": 100, "distance_m": 5.0, "angle_deg": 10.0,
-                          "recall_radius_m": 25.0, "place_m": 20.0, "poses": "true poses", "unlabelled": [],
-                          "conditions": conds, "heads": heads,
-                          "model": {"seed": seed, "checkpoint": "x", "table": table}}}
+        heads[head] = {
+            c: {
+                "success": 100.0 * _hits(row, seed, c).count("1") / P,
+                "recall_at_1": 100.0,
+                "hits": _hits(row, seed, c),
+                "recall_hits": "1" * P,
+            }
+            for c in GROUP_OF
+        }
+    doc = {
+        "dataset": "synthetic_seasons",
+        "primary": PRIMARY[row],
+        PRIMARY[row]: {"ar1": 50.0, "ar1p": 60.0},
+        "conditions": {
+            "reference": "ref",
+            "database": 100,
+            "distance_m": 5.0,
+            "angle_deg": 10.0,
+            "recall_radius_m": 25.0,
+            "place_m": 20.0,
+            "poses": "true poses",
+            "unlabelled": [],
+            "conditions": conds,
+            "heads": heads,
+            "model": {"seed": seed, "checkpoint": "x", "table": table},
+        },
+    }
     run = folder / f"{PRIMARY[row]}_s{seed}_{table}"
     (run / ".hydra").mkdir(parents=True)
     (run / ".hydra" / "config.yaml").write_text(yaml.safe_dump({"paths": {"root_dir": ".", "output_dir": "x"}}))
@@ -58,11 +87,20 @@ def _write(folder, row: str, seed: int, table: str = "modality_converged") -> No
 
 
 def _plan(folder, done: dict[str, list[int]]) -> None:
-    arms = [{"row": row, "overrides": "x", "from": {"table": "modality_converged", "row": row}, "done": done[row]}
-            for row in PRIMARY]
-    plan = {"table": "conditions", "dataset": "synthetic_seasons", "budget": "converged (preset=converged)",
-            "preset": "converged", "epochs": None, "seeds": list(SEEDS), "arms": arms,
-            "claims": [{"text": t} for t in (DAY_CLAIM, RAIN_CLAIM, NIGHT_CLAIM)]}
+    arms = [
+        {"row": row, "overrides": "x", "from": {"table": "modality_converged", "row": row}, "done": done[row]}
+        for row in PRIMARY
+    ]
+    plan = {
+        "table": "conditions",
+        "dataset": "synthetic_seasons",
+        "budget": "converged (preset=converged)",
+        "preset": "converged",
+        "epochs": None,
+        "seeds": list(SEEDS),
+        "arms": arms,
+        "claims": [{"text": t} for t in (DAY_CLAIM, RAIN_CLAIM, NIGHT_CLAIM)],
+    }
     (folder / "plan.yaml").write_text(yaml.safe_dump(plan, allow_unicode=True))
 
 
@@ -106,16 +144,20 @@ def test_tab_vii_verdicts_are_the_closed_form_t_with_holm_over_the_three(folder)
         half = stats.t.ppf(0.975, 3) * d.std(ddof=1) / 2
         assert (c.low, c.high) == pytest.approx((d.mean() - half, d.mean() + half), rel=1e-9), label
     # one p per claim: the intersection-union test of "best" is its largest p; Holm over the family of three
-    ps = [max(_t_p(list(per_seed[k])) for k in ("RGB + 3D − RGB", "RGB + 3D − 3D")),
-          _t_p(list(per_seed["3D: other day conditions − rain"])),
-          max(_t_p(list(per_seed[k])) for k in ("3D − RGB", "RGB + 3D − RGB night"))]
+    ps = [
+        max(_t_p(list(per_seed[k])) for k in ("RGB + 3D − RGB", "RGB + 3D − 3D")),
+        _t_p(list(per_seed["3D: other day conditions − rain"])),
+        max(_t_p(list(per_seed[k])) for k in ("3D − RGB", "RGB + 3D − RGB night")),
+    ]
     for claim, p, adj in zip(claims.values(), ps, holm(ps)):
         assert claim.p_value == pytest.approx(p, rel=1e-6) and claim.adjusted == pytest.approx(adj, rel=1e-6)
         assert claim.family == "Tab. VII, converged (preset=converged) (3 claims)" and not claim.pending
     assert [c.verdict for c in claims.values()] == ["not resolved", "holds", "holds"]
     # "not resolved" prints its minimal detectable effect at the planned seeds, the largest of its tests'
-    mde = max(minimal_detectable_effect(float(per_seed[k].std(ddof=1)), 0.0, 4, P)
-              for k in ("RGB + 3D − RGB", "RGB + 3D − 3D"))
+    mde = max(
+        minimal_detectable_effect(float(per_seed[k].std(ddof=1)), 0.0, 4, P)
+        for k in ("RGB + 3D − RGB", "RGB + 3D − 3D")
+    )
     sd = per_seed["RGB + 3D − 3D"].std(ddof=1)
     assert mde == pytest.approx((stats.t.ppf(0.975, 3) + stats.t.ppf(0.8, 3)) * sd / 2)  # no place part
     text = claims_report(find_runs([folder]))
@@ -130,8 +172,9 @@ def test_trained_but_not_evaluated_runs_keep_the_verdicts_pending(folder):
     claims = _verdicts(folder)
     for c in claims.values():
         assert c.verdict == "pending" and c.family == "" and math.isnan(c.adjusted)
-        assert c.pending.startswith("pending: 11 of 12 planned runs evaluated; trained, not yet evaluated here: "
-                                    "RGB + 3D seed 4")
+        assert c.pending.startswith(
+            "pending: 11 of 12 planned runs evaluated; trained, not yet evaluated here: RGB + 3D seed 4"
+        )
     assert claims[RAIN_CLAIM].tests[0].comparison.n_seeds == 4  # interim numbers, outside the family
     text = claims_report(find_runs([folder]))
     assert "| pending (11 of 12 planned runs evaluated) |" in text
@@ -163,8 +206,12 @@ def _source(folder, row: str, seed: int, checkpoint: str) -> None:
     """A training run of the arm's source table as archived there (its results name the checkpoint it tested)."""
     run = folder / f"{PRIMARY[row]}_s{seed}"
     (run / ".hydra").mkdir(parents=True)
-    config = {"paths": {"root_dir": ".", "output_dir": "x"}, "seed": seed, "ablation": {"table": "modality_converged"},
-              "modality": {"name": {"RGB": "image", "3D": "cloud", "RGB + 3D": "multimodal"}[row]}}
+    config = {
+        "paths": {"root_dir": ".", "output_dir": "x"},
+        "seed": seed,
+        "ablation": {"table": "modality_converged"},
+        "modality": {"name": {"RGB": "image", "3D": "cloud", "RGB + 3D": "multimodal"}[row]},
+    }
     (run / ".hydra" / "config.yaml").write_text(yaml.safe_dump(config))
     (run / "results.json").write_text(json.dumps({"dataset": "synthetic", "checkpoint": f"checkpoints/{checkpoint}"}))
 
@@ -176,8 +223,10 @@ def test_an_evaluation_of_a_checkpoint_its_source_run_has_replaced_does_not_coun
     runs = find_runs([folder, sources])
     (claims,) = conditions_verdicts(runs, find_plans(find_runs([folder]))).values()
     assert all(c.verdict == "pending" for c in claims)
-    assert claims[0].pending == ("pending: 11 of 12 planned runs evaluated; trained, not yet evaluated here: 3D seed 3 "
-                                 "(trained longer since its evaluation)")
+    assert claims[0].pending == (
+        "pending: 11 of 12 planned runs evaluated; trained, not yet evaluated here: 3D seed 3 "
+        "(trained longer since its evaluation)"
+    )
     assert claims[1].tests[0].comparison.n_seeds == 3  # the stale seed is in no interim number either
 
 

@@ -17,8 +17,13 @@ from minklocpp.data.layout import EvalLayout
 from minklocpp.evaluation.protocol import evaluate
 from minklocpp.reporting.gallery import FALSE, QUERY, TRUE, GalleryGeometry, render_query
 from minklocpp.reporting.maps import PANEL_PX, WRONG_GID, failure_map, query_success
-from minklocpp.reporting.retrievals import (compute_retrievals, gallery_queries, gallery_row, load_run_descriptors,
-                                            macro_ar1)
+from minklocpp.reporting.retrievals import (
+    compute_retrievals,
+    gallery_queries,
+    gallery_row,
+    load_run_descriptors,
+    macro_ar1,
+)
 from minklocpp.reporting.thumbnails import ElementThumbnails, bird_eye_view
 from tinydata import REPO
 from tinyrun import run_script
@@ -71,8 +76,9 @@ def test_gallery_queries_are_chosen_by_identity_not_by_order():
     chosen = [layout.rel_path[e] for e in gallery_queries(layout, compute_retrievals(layout, desc), 4)]
     # the same set in reverse element order (and other descriptors) picks the same submaps
     rev = np.arange(len(layout))[::-1]
-    layout2 = EvalLayout.from_positions(layout.run[rev], layout.position[rev], layout.is_query[rev], RADIUS,
-                                        [layout.rel_path[i] for i in rev])
+    layout2 = EvalLayout.from_positions(
+        layout.run[rev], layout.position[rev], layout.is_query[rev], RADIUS, [layout.rel_path[i] for i in rev]
+    )
     other = compute_retrievals(layout2, np.random.default_rng(5).normal(size=(len(layout), 4)))
     assert [layout2.rel_path[e] for e in gallery_queries(layout2, other, 4)] == chosen
     assert len(set(chosen)) == 4 and all("/q/" in p for p in chosen)
@@ -201,8 +207,11 @@ def test_only_wrong_draws_only_false_top1s(tiny_views, tmp_path, monkeypatch, ca
     assert code == 0, err[-3000:]
     rd = load_run_descriptors(run, RADIUS)
     fused = compute_retrievals(rd.layout, rd.descriptors["fused"])
-    wrong = {f"q_run{int(rd.layout.run[q])}_{int(rd.layout.local_index[q])}" for q in np.unique(fused.query)
-             if not fused.top1[gallery_row(rd.layout, fused, int(q))]}
+    wrong = {
+        f"q_run{int(rd.layout.run[q])}_{int(rd.layout.local_index[q])}"
+        for q in np.unique(fused.query)
+        if not fused.top1[gallery_row(rd.layout, fused, int(q))]
+    }
     drawn = {"q_" + f.stem.split("_", 1)[1] for f in (out / run.name / "gallery").glob("q*.png")}
     assert drawn == wrong
 

@@ -1,5 +1,6 @@
 """The places of the synthetic test set, from the generator's plan alone: they match the committed runs' evaluated
-queries, a place holds about one visit per traversal, and a run they do not match gets None (each query its own place)."""
+queries, a place holds about one visit per traversal, and a run they do not match gets None (each query its own
+place)."""
 
 from __future__ import annotations
 
@@ -18,7 +19,9 @@ def test_places_match_the_committed_runs_evaluated_queries():
     run = load_run(RUN)
     places = places_of(run)
     counts = run.results["fused"]["pair_num_queries"]
-    assert {k: len(v) for k, v in places.items()} == {(m, n): c for m, row in enumerate(counts) for n, c in enumerate(row) if c}
+    assert {k: len(v) for k, v in places.items()} == {
+        (m, n): c for m, row in enumerate(counts) for n, c in enumerate(row) if c
+    }
     labels = np.concatenate(list(places.values()))
     assert len(labels) == run.results["fused"]["num_queries"] == 808 and len(np.unique(labels)) == 43
 

@@ -38,8 +38,9 @@ def _arm_runs() -> list[tuple[Path, str, Path, str]]:
         for arm in plan.arms:
             if arm.source is not None or not arm.done or "(" in arm.overrides:  # prose, not a command line
                 continue
-            mine = sorted((r for r in runs if row_of(plan.table, r) == arm.row and r.seed in arm.done),
-                          key=lambda r: r.path.name)
+            mine = sorted(
+                (r for r in runs if row_of(plan.table, r) == arm.row and r.seed in arm.done), key=lambda r: r.path.name
+            )
             if mine:
                 out.append((path, arm.row, mine[0].path, arm.overrides))
     return out
@@ -70,9 +71,14 @@ def test_every_arm_composes_its_runs_config():
             now = flatten(compose("train", overrides=argv))
             skip = NOT_COMPARED + (("trainer.max_epochs",) if plan.plateau else ())  # the plateau rule extends it
             # keys moved or turned into interpolations since (the config's layout, not its values) are not compared
-            differ = {k: (saved[k], now[k]) for k in saved.keys() & now.keys()
-                      if not k.startswith(skip) and not is_location(k) and saved[k] != now[k]
-                      and not any(isinstance(v, str) and v.startswith("${") for v in (saved[k], now[k]))}
+            differ = {
+                k: (saved[k], now[k])
+                for k in saved.keys() & now.keys()
+                if not k.startswith(skip)
+                and not is_location(k)
+                and saved[k] != now[k]
+                and not any(isinstance(v, str) and v.startswith("${") for v in (saved[k], now[k]))
+            }
             if differ:
                 problems.append(f"{path.parent.name}/plan.yaml, arm '{row}' ({run.name}): {differ}")
     assert not problems, "arms that no longer compose their runs' config:\n" + "\n".join(problems)
@@ -84,5 +90,9 @@ def test_a_frozen_preset_is_its_live_preset_plus_the_pinned_values(frozen, live)
     with initialize_config_dir(str(REPO / "conf"), version_base=None):
         a = flatten(compose("train", overrides=[f"preset={frozen}"]))
         b = flatten(compose("train", overrides=[f"preset={live}"]))
-    assert {k for k in a.keys() | b.keys() if a.get(k) != b.get(k)} == {"loss.alpha", "loss.beta", "data.loader.max_points"}
+    assert {k for k in a.keys() | b.keys() if a.get(k) != b.get(k)} == {
+        "loss.alpha",
+        "loss.beta",
+        "data.loader.max_points",
+    }
     assert (a["loss.alpha"], a["loss.beta"], a["data.loader.max_points"]) == (0.333, 0.333, 1024)

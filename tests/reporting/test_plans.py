@@ -20,10 +20,16 @@ ROOT = Path(__file__).resolve().parents[2]
 def _plan(tmp_path: Path, table: str = "modality", seeds=(1, 2, 3), done=None, **extra) -> Path:
     done = list(seeds) if done is None else done
     data = {
-        "table": table, "dataset": "synthetic", "budget": "12 epochs (preset=cpu)", "preset": "cpu", "epochs": 12,
+        "table": table,
+        "dataset": "synthetic",
+        "budget": "12 epochs (preset=cpu)",
+        "preset": "cpu",
+        "epochs": 12,
         "seeds": list(seeds),
-        "arms": [{"row": "RGB + 3D", "overrides": "experiment=minklocpp", "done": done},
-                 {"row": "3D", "overrides": "experiment=minkloc3d_gem", "done": done}],
+        "arms": [
+            {"row": "RGB + 3D", "overrides": "experiment=minklocpp", "done": done},
+            {"row": "3D", "overrides": "experiment=minkloc3d_gem", "done": done},
+        ],
         "claims": [{"text": "RGB + 3D beats 3D only"}],
     }
     data.update(extra)
@@ -63,7 +69,10 @@ def test_an_unfinished_plan_gives_pending_verdicts_with_its_progress(tmp_path):
 
 def test_done_lists_must_match_the_runs(tmp_path):
     plan = load_plan(_plan(tmp_path, done=[1, 2]))
-    with pytest.raises(ValueError, match=r"plan.yaml: arm 'RGB \+ 3D' lists done seeds \[1, 2\], but the runs hold planned seeds \[1, 2, 3\]"):
+    with pytest.raises(
+        ValueError,
+        match=r"plan.yaml: arm 'RGB \+ 3D' lists done seeds \[1, 2\], but the runs hold planned seeds \[1, 2, 3\]",
+    ):
         check_claims({"modality": _runs((1, 2, 3))}, [], [plan])
 
 
@@ -77,20 +86,28 @@ def test_a_planned_run_of_another_budget_is_refused(tmp_path):
 
 def test_a_claim_the_plan_does_not_name_is_refused(tmp_path):
     plan = load_plan(_plan(tmp_path, claims=[{"text": "RGB + 3D beats RGB only"}]))
-    with pytest.raises(ValueError, match="the claim 'RGB \\+ 3D beats 3D only' of table 'modality' is not among the plan's claims"):
+    with pytest.raises(
+        ValueError, match="the claim 'RGB \\+ 3D beats 3D only' of table 'modality' is not among the plan's claims"
+    ):
         check_claims({"modality": _runs((1, 2, 3))}, [], [plan])
 
 
-@pytest.mark.parametrize("edit, message", [
-    ({"seeds": "1-3"}, "'seeds' must be a list of integer seeds"),
-    ({"seeds": [1, 1]}, "lists a seed twice"),
-    ({"epochs": 0}, "'epochs' must be a positive integer or null"),
-    ({"arms": []}, "'arms' must be a non-empty list"),
-    ({"arms": [{"row": "3D"}]}, r"arms\[0\] needs 'row'"),
-    ({"arms": [{"row": "3D", "overrides": "x", "done": [4]}]}, r"arms\[0\].done lists seeds \[4\] that are not planned"),
-    ({"claims": [{"text": "x", "margin": -1}]}, r"claims\[0\].margin must be a positive number"),
-    ({"budget": ""}, "'budget' must be a non-empty string"),
-])
+@pytest.mark.parametrize(
+    "edit, message",
+    [
+        ({"seeds": "1-3"}, "'seeds' must be a list of integer seeds"),
+        ({"seeds": [1, 1]}, "lists a seed twice"),
+        ({"epochs": 0}, "'epochs' must be a positive integer or null"),
+        ({"arms": []}, "'arms' must be a non-empty list"),
+        ({"arms": [{"row": "3D"}]}, r"arms\[0\] needs 'row'"),
+        (
+            {"arms": [{"row": "3D", "overrides": "x", "done": [4]}]},
+            r"arms\[0\].done lists seeds \[4\] that are not planned",
+        ),
+        ({"claims": [{"text": "x", "margin": -1}]}, r"claims\[0\].margin must be a positive number"),
+        ({"budget": ""}, "'budget' must be a non-empty string"),
+    ],
+)
 def test_bad_plan_files_are_refused_naming_the_file_and_key(tmp_path, edit, message):
     path = _plan(tmp_path, **edit)
     with pytest.raises(ValueError, match=message) as e:
@@ -122,16 +139,31 @@ def test_plans_are_found_beside_the_runs_folders_and_shown_in_the_tables(tmp_pat
     assert "Exploratory runs, beyond the plan" in text and "| RGB + 3D | 4 |" in text
     assert "converged (preset=converged): planned, 0 of 6 planned runs done" in text
     claims = claims_report(runs, plans)
-    assert "| RGB + 3D beats 3D only | 96.7 vs 94.5 AR@1 (Tab. IV) | holds | pending (0 of 6 planned runs done) | — |" in claims
+    assert (
+        "| RGB + 3D beats 3D only | 96.7 vs 94.5 AR@1 (Tab. IV) | holds | pending (0 of 6 planned runs done) | — |"
+        in claims
+    )
 
 
 def test_the_committed_plans_load_and_name_the_converged_tables():
     plans = {p.table: p for p in map(load_plan, sorted((ROOT / "docs" / "results").glob("*/plan.yaml")))}
-    assert {"modality", "loss_weights", "pooling", "aggregation", "recipes", "recipes_converged",
-            "modality_converged", "loss_weights_converged"} <= set(plans)
+    assert {
+        "modality",
+        "loss_weights",
+        "pooling",
+        "aggregation",
+        "recipes",
+        "recipes_converged",
+        "modality_converged",
+        "loss_weights_converged",
+    } <= set(plans)
     for name in ("modality_converged", "loss_weights_converged"):
         p = plans[name]
-        assert p.preset == "converged_round2" and len(p.seeds) >= 5 and all("preset=converged_round2" in a.overrides for a in p.arms)
+        assert (
+            p.preset == "converged_round2"
+            and len(p.seeds) >= 5
+            and all("preset=converged_round2" in a.overrides for a in p.arms)
+        )
     descriptive = [a.row for a in plans["loss_weights_converged"].arms if a.descriptive]
     assert descriptive == ["α = 0.2, β = 0", "α = 0.8, β = 0"]
     assert all(len(a.seeds) == 3 for a in plans["loss_weights_converged"].arms if a.descriptive)

@@ -10,9 +10,22 @@ import pytest
 from scipy import stats
 
 from minklocpp.reporting.statistics import (
-    BETTER, NOT_RESOLVED, WORSE, Hits, combined_t, crossed_variance, equivalence_p, format_p, holm,
-    minimal_detectable_effect, one_sample_t, paired_t, place_bootstrap_se, seed_place_table,
-    smallest_equivalence_margin, summarize,
+    BETTER,
+    NOT_RESOLVED,
+    WORSE,
+    Hits,
+    combined_t,
+    crossed_variance,
+    equivalence_p,
+    format_p,
+    holm,
+    minimal_detectable_effect,
+    one_sample_t,
+    paired_t,
+    place_bootstrap_se,
+    seed_place_table,
+    smallest_equivalence_margin,
+    summarize,
 )
 
 
@@ -27,11 +40,14 @@ def test_hits_from_result_reads_bits_and_gives_the_protocols_ar1():
     assert h.ar1 == pytest.approx(100 * (0.5 + 1.0 + 0.0) / 3)
 
 
-@pytest.mark.parametrize("result, message", [
-    ({}, "no per-query hits"),
-    ({"pair_top1": [[None, "10x"]]}, r"pair_top1\[0\]\[1\]"),
-    ({"pair_top1": [[None, None]]}, "no evaluated pair"),
-])
+@pytest.mark.parametrize(
+    "result, message",
+    [
+        ({}, "no per-query hits"),
+        ({"pair_top1": [[None, "10x"]]}, r"pair_top1\[0\]\[1\]"),
+        ({"pair_top1": [[None, None]]}, "no evaluated pair"),
+    ],
+)
 def test_hits_from_result_rejects_bad_input(result, message):
     with pytest.raises(ValueError, match=message):
         Hits.from_result(result, where="run/results.json fused")
@@ -49,7 +65,10 @@ def test_summarize_matches_the_t_interval_by_hand():
 def _seeded(bits_by_seed: dict[int, list[str]]) -> dict[int, Hits]:
     """seed -> Hits of one pair per string ((0, 1), (1, 0), (0, 2), ...)."""
     keys = [(0, 1), (1, 0), (0, 2), (2, 0)]
-    return {s: Hits({keys[i]: np.array([c == "1" for c in b]) for i, b in enumerate(bits)}) for s, bits in bits_by_seed.items()}
+    return {
+        s: Hits({keys[i]: np.array([c == "1" for c in b]) for i, b in enumerate(bits)})
+        for s, bits in bits_by_seed.items()
+    }
 
 
 def test_without_places_the_rule_is_the_t_interval_over_seeds_of_the_per_seed_differences_plus_the_query_part():
@@ -67,7 +86,7 @@ def test_without_places_the_rule_is_the_t_interval_over_seeds_of_the_per_seed_di
     ms_s = P * x.mean(1).var(ddof=1)
     ms_p = S * x.mean(0).var(ddof=1)
     resid = x - x.mean(1, keepdims=True) - x.mean(0) + x.mean()
-    ms_e = (resid ** 2).sum() / ((S - 1) * (P - 1))
+    ms_e = (resid**2).sum() / ((S - 1) * (P - 1))
     assert ms_s == pytest.approx(0.0) and ms_p > ms_e
     place_se = math.sqrt((ms_p - ms_e) / (S * P))
     assert c.seed_se == pytest.approx(0.0) and c.place_se == pytest.approx(place_se)
@@ -132,7 +151,11 @@ def _brute_place_bootstrap(a: dict[int, Hits], b: dict[int, Hits], places: dict,
 
 def test_place_bootstrap_matches_a_brute_force_resampling_of_places():
     rng = np.random.default_rng(4)
-    places = {(0, 1): np.array([0, 0, 1, 1, 2, 3]), (1, 0): np.array([0, 1, 1, 2, 3, 3, 3]), (0, 2): np.array([2, 2, 4])}
+    places = {
+        (0, 1): np.array([0, 0, 1, 1, 2, 3]),
+        (1, 0): np.array([0, 1, 1, 2, 3, 3, 3]),
+        (0, 2): np.array([2, 2, 4]),
+    }
     a = {s: Hits({k: rng.random(len(v)) < 0.7 for k, v in places.items()}) for s in (1, 2)}
     b = {s: Hits({k: rng.random(len(v)) < 0.4 for k, v in places.items()}) for s in (1, 2)}
     table = seed_place_table(a, b, places)
@@ -220,7 +243,7 @@ def test_combined_t_is_the_paired_t_without_a_place_part_and_banerjees_interval_
 
 def test_tost_against_the_two_one_sided_t_tests_by_hand():
     mean, se, df, m = 0.8, 1.1, 4, 3.0
-    eq, beyond = equivalence_p(mean, se ** 2, 0.0, df, 42, m)
+    eq, beyond = equivalence_p(mean, se**2, 0.0, df, 42, m)
     assert eq == pytest.approx(max(stats.t.sf((mean + m) / se, df), stats.t.cdf((mean - m) / se, df)), rel=1e-9)
     # beyond the margin: the one-sided test on the estimate's side, at alpha / 2 (its p doubled)
     assert beyond == pytest.approx(min(1.0, 2 * stats.t.sf((abs(mean) - m) / se, df)), rel=1e-9)
@@ -262,7 +285,7 @@ def test_minimal_detectable_effect_is_the_power_formula_and_has_a_floor_from_the
     sd, s = 6.0, 5
     expected = (stats.t.ppf(0.975, 4) + stats.t.ppf(0.8, 4)) * sd / math.sqrt(s)
     assert minimal_detectable_effect(sd, 0.0, s, 43) == pytest.approx(expected)
-    both = math.sqrt(expected ** 2 + (stats.t.ppf(0.975, 42) + stats.t.ppf(0.8, 42)) ** 2 * 4.0)
+    both = math.sqrt(expected**2 + (stats.t.ppf(0.975, 42) + stats.t.ppf(0.8, 42)) ** 2 * 4.0)
     assert minimal_detectable_effect(sd, 4.0, s, 43) == pytest.approx(both)
     with_places = [minimal_detectable_effect(sd, 4.0, n, 43) for n in (5, 50, 5000)]
     assert with_places[0] > with_places[1] > with_places[2] > (stats.t.ppf(0.975, 42) + stats.t.ppf(0.8, 42)) * 2.0
@@ -276,11 +299,11 @@ def test_smallest_equivalence_margin_is_the_tost_power_formula():
     sd, s = 6.0, 5
     one = (stats.t.ppf(0.95, 4) + stats.t.ppf(0.9, 4)) * sd / math.sqrt(s)
     assert smallest_equivalence_margin(sd, 0.0, s, 43) == pytest.approx(one)
-    both = math.sqrt(one ** 2 + (stats.t.ppf(0.95, 42) + stats.t.ppf(0.9, 42)) ** 2 * 4.0)
+    both = math.sqrt(one**2 + (stats.t.ppf(0.95, 42) + stats.t.ppf(0.9, 42)) ** 2 * 4.0)
     assert smallest_equivalence_margin(sd, 4.0, s, 43) == pytest.approx(both)
     assert math.isnan(smallest_equivalence_margin(sd, 0.0, 1, 43))
     # the normal-approximation power of TOST at that margin, with known SE, is 80 %
-    se, m = 2.0, smallest_equivalence_margin(2.0 * math.sqrt(10 ** 6), 0.0, 10 ** 6, 43)
+    se, m = 2.0, smallest_equivalence_margin(2.0 * math.sqrt(10**6), 0.0, 10**6, 43)
     z = stats.norm.ppf(0.95)
     assert stats.norm.cdf(m / se - z) - stats.norm.cdf(-m / se + z) == pytest.approx(0.8, abs=1e-4)
 

@@ -14,8 +14,14 @@ GENERATED = (
 
 
 def test_copied_rows_follow_the_table_they_came_from():
-    page = ("intro\n\n" + HEADER + "| RGB | 50.0 |\n| 3D | 40.0 |\n\n"        # the 12-epoch copy, current
-            + "text\n\n" + HEADER + "| RGB | 75.8 |\n| RGB + 3D | pending (2 of 15) |\n| by hand | 1 |\n")
+    page = (
+        "intro\n\n"
+        + HEADER
+        + "| RGB | 50.0 |\n| 3D | 40.0 |\n\n"  # the 12-epoch copy, current
+        + "text\n\n"
+        + HEADER
+        + "| RGB | 75.8 |\n| RGB + 3D | pending (2 of 15) |\n| by hand | 1 |\n"
+    )
     new, changed = sync(page, GENERATED)
     assert changed == 1
     assert "| RGB + 3D | pending (3 of 15) |" in new and "pending (2 of 15)" not in new
@@ -25,9 +31,9 @@ def test_copied_rows_follow_the_table_they_came_from():
 
 def test_an_ambiguous_or_unknown_row_is_left_as_written():
     page = "| a | b |\n|---|---|\n| 0.1 | 3 |\n| 0.6 | 9 |\n"
-    assert sync(page, GENERATED) == (page, 0)                      # 0.6 names two generated rows
+    assert sync(page, GENERATED) == (page, 0)  # 0.6 names two generated rows
     other = "| x | y |\n|---|---|\n| 1 | 2 |\n"
-    assert sync(other, GENERATED) == (other, 0)                     # no generated table has this header
+    assert sync(other, GENERATED) == (other, 0)  # no generated table has this header
 
 
 def test_the_command_rewrites_the_page_in_place(tmp_path):

@@ -8,7 +8,12 @@ from minklocpp.sparse import SparseTensor
 
 
 def random_voxels(
-    batch: int, size: int, occupancy: float, seed: int, low: int = -5, channels: int = 3,
+    batch: int,
+    size: int,
+    occupancy: float,
+    seed: int,
+    low: int = -5,
+    channels: int = 3,
     dtype: torch.dtype = torch.float64,
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Shuffled unique (M, 4) coords in ``[low, low + size)^3`` and (M, C) random features."""

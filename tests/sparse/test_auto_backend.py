@@ -131,13 +131,19 @@ def test_the_record_names_what_ran(fused_ok, monkeypatch, tmp_path) -> None:
     assert path.name == "sparse_backend.json" and record["configured"] == ["AutoBackend()"]
     assert record["auto"]["1"]["backend"] == "fused_cpu" and record["auto"]["1"]["isa"] in fused_backend.ISAS
     assert auto_backend.backend_record(MinkFPN(out_channels=32, backend=FusedCpuBackend(isa="avx2")))["configured"] == [
-        "FusedCpuBackend(isa='avx2')"]
+        "FusedCpuBackend(isa='avx2')"
+    ]
 
 
-def test_a_checkpoint_trained_with_fused_cpu_loads_and_runs_under_the_torch_backend(fused_ok, monkeypatch,
-                                                                                   tmp_path) -> None:
-    config = {"_target_": "minklocpp.models.cloud.MinkFPN", "out_channels": 32, "planes": [32, 32, 32],
-              "backend": {"_target_": "minklocpp.sparse.FusedCpuBackend"}}
+def test_a_checkpoint_trained_with_fused_cpu_loads_and_runs_under_the_torch_backend(
+    fused_ok, monkeypatch, tmp_path
+) -> None:
+    config = {
+        "_target_": "minklocpp.models.cloud.MinkFPN",
+        "out_channels": 32,
+        "planes": [32, 32, 32],
+        "backend": {"_target_": "minklocpp.sparse.FusedCpuBackend"},
+    }
     coords, _ = random_voxels(2, 16, 0.2, seed=3)
     feats = torch.ones(coords.shape[0], 1)
 
@@ -151,8 +157,13 @@ def test_a_checkpoint_trained_with_fused_cpu_loads_and_runs_under_the_torch_back
     descriptor(net).pow(2).sum().backward()  # one training step with the fused kernels
     optimizer.step()
     path = tmp_path / "fused.ckpt"
-    torch.save({"state_dict": {f"net.{k}": v for k, v in net.state_dict().items()},
-                META_KEY: CheckpointMeta(model_config=config).to_dict()}, path)
+    torch.save(
+        {
+            "state_dict": {f"net.{k}": v for k, v in net.state_dict().items()},
+            META_KEY: CheckpointMeta(model_config=config).to_dict(),
+        },
+        path,
+    )
 
     # another machine: no kernels there (the torch backend's code runs), or the config's backend replaced
     monkeypatch.setattr(fused_backend, "_kernels", None)

@@ -48,8 +48,11 @@ def test_gemm_replay_issues_exactly_the_convolutions_products() -> None:
     stood_in = _flops(lambda: floor._step(free_model, coords, feats, 2, reused))
     replay = _flops(floor._gemm_replay(recorder.records))
 
-    convs = [m for m in free_model.modules() if isinstance(m, (StridedConv3d, TransposedConv3d))
-             or (isinstance(m, SubmanifoldConv3d) and m.kernel_size > 1)]
+    convs = [
+        m
+        for m in free_model.modules()
+        if isinstance(m, (StridedConv3d, TransposedConv3d)) or (isinstance(m, SubmanifoldConv3d) and m.kernel_size > 1)
+    ]
     assert len(recorder.records) == len(convs) == 11  # conv0, 3 strided, 2 per block at 3 strides, 1 transposed
     assert stood_in > 0  # the 1x1 convolutions stay real
     assert replay == real - stood_in

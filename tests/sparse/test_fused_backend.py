@@ -34,7 +34,9 @@ def ops():
 # pair counts around every block size the kernels use (6, 8, 12 pairs at a time) and their tails
 @pytest.mark.parametrize("pairs", [0, 1, 5, 13, 97])
 # widths above 64 run in column blocks of 64 and a narrower last block (80, 96, 112, 144)
-@pytest.mark.parametrize("c_in,c_out", [(1, 32), (7, 16), (32, 48), (64, 64), (40, 80), (24, 96), (16, 112), (128, 144)])
+@pytest.mark.parametrize(
+    "c_in,c_out", [(1, 32), (7, 16), (32, 48), (64, 64), (40, 80), (24, 96), (16, 112), (128, 144)]
+)
 def test_kernels_equal_index_add_references(ops, pairs: int, c_in: int, c_out: int) -> None:
     gen = torch.Generator().manual_seed(pairs * 1000 + c_out)
     x, w = torch.randn(50, c_in, generator=gen), torch.randn(c_in, c_out, generator=gen)
@@ -78,9 +80,15 @@ def test_a_weight_of_the_wrong_shape_is_refused_as_the_torch_backend_refuses_it(
 def _layers(backend, widths: tuple[int, ...]) -> list[torch.nn.Module]:
     a, b, c = widths
     return [
-        SubmanifoldConv3d(1, a, 5, backend), SubmanifoldConv3d(a, b, 3, backend), StridedConv3d(b, b, backend),
-        SubmanifoldConv3d(b, c, 3, backend), StridedConv3d(c, c, backend), SubmanifoldConv3d(c, c, 3, backend),
-        TransposedConv3d(c, b, backend), SubmanifoldConv3d(b, b, 1, backend), TransposedConv3d(b, a, backend),
+        SubmanifoldConv3d(1, a, 5, backend),
+        SubmanifoldConv3d(a, b, 3, backend),
+        StridedConv3d(b, b, backend),
+        SubmanifoldConv3d(b, c, 3, backend),
+        StridedConv3d(c, c, backend),
+        SubmanifoldConv3d(c, c, 3, backend),
+        TransposedConv3d(c, b, backend),
+        SubmanifoldConv3d(b, b, 1, backend),
+        TransposedConv3d(b, a, backend),
     ]
 
 
@@ -97,9 +105,12 @@ def _run(backend, widths: tuple[int, ...], input_grad: bool, seed: int = 0):
     return y.F.detach(), leaf.grad, [layer.weight.grad for layer in layers]
 
 
-@pytest.mark.parametrize("widths,input_grad,fused", [((32, 64, 128), False, 8), ((16, 48, 80), True, 7), ((16, 24, 32), False, 3)])
-def test_convolutions_equal_the_torch_backend(ops, monkeypatch: pytest.MonkeyPatch, widths: tuple[int, ...],
-                                              input_grad: bool, fused: int) -> None:
+@pytest.mark.parametrize(
+    "widths,input_grad,fused", [((32, 64, 128), False, 8), ((16, 48, 80), True, 7), ((16, 24, 32), False, 3)]
+)
+def test_convolutions_equal_the_torch_backend(
+    ops, monkeypatch: pytest.MonkeyPatch, widths: tuple[int, ...], input_grad: bool, fused: int
+) -> None:
     """``fused`` of the 8 k > 1 layers run the kernels. With an input gradient, conv0 (1 input channel) runs the
     torch backend's code; with widths (16, 24, 32) so do the layers that write or receive 24-wide rows."""
     calls = []

@@ -50,8 +50,9 @@ CASES = [(1, p) for p in PAIRS] + [(2, p) for p in PAIRS if p > 1000]
 
 @pytest.mark.parametrize("threads,pairs", CASES)
 @pytest.mark.parametrize("c_in,c_out", WIDTHS)
-def test_each_variant_equals_the_index_add_references(ops, isa: str, threads: int, pairs: int, c_in: int,
-                                                       c_out: int) -> None:
+def test_each_variant_equals_the_index_add_references(
+    ops, isa: str, threads: int, pairs: int, c_in: int, c_out: int
+) -> None:
     torch.set_num_threads(threads)
     gen = torch.Generator().manual_seed(pairs * 1000 + c_out)
     x, w = torch.randn(300, c_in, generator=gen), torch.randn(c_in, c_out, generator=gen)
@@ -160,8 +161,13 @@ def _run(backend, widths: tuple[int, int, int], seed: int = 0):
     feats = torch.randn(coords.shape[0], widths[0], generator=gen)
     a, b, c = widths
     torch.manual_seed(seed)
-    layers = [SubmanifoldConv3d(a, b, 3, backend), StridedConv3d(b, c, backend), SubmanifoldConv3d(c, c, 3, backend),
-              TransposedConv3d(c, b, backend), SubmanifoldConv3d(b, a, 5, backend)]
+    layers = [
+        SubmanifoldConv3d(a, b, 3, backend),
+        StridedConv3d(b, c, backend),
+        SubmanifoldConv3d(c, c, 3, backend),
+        TransposedConv3d(c, b, backend),
+        SubmanifoldConv3d(b, a, 5, backend),
+    ]
     leaf = feats.clone().requires_grad_(True)
     y = SparseTensor.from_batch(coords, leaf)
     for layer in layers:
@@ -171,8 +177,9 @@ def _run(backend, widths: tuple[int, int, int], seed: int = 0):
 
 
 @pytest.mark.parametrize("threads", [1, 2])
-def test_convolutions_of_each_variant_equal_the_torch_backend(ops, isa: str, threads: int,
-                                                               monkeypatch: pytest.MonkeyPatch) -> None:
+def test_convolutions_of_each_variant_equal_the_torch_backend(
+    ops, isa: str, threads: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
     torch.set_num_threads(threads)
     calls = []
     apply = fused_backend.FusedPairConvFunction.apply
@@ -210,7 +217,8 @@ def test_a_variant_the_cpu_lacks_warns_and_runs_the_best_it_has(ops, monkeypatch
 
 
 def test_without_the_instructions_a_warning_says_why_and_the_torch_backends_code_runs(
-        ops, monkeypatch: pytest.MonkeyPatch) -> None:
+    ops, monkeypatch: pytest.MonkeyPatch
+) -> None:
     monkeypatch.setattr(fused_backend, "_kernels", None)
     monkeypatch.setattr(fused_backend, "_unavailable", None)
     monkeypatch.setattr(fused_backend, "_supported", lambda module: ())

@@ -22,7 +22,9 @@ def _hand_made() -> SparseTensor:
     block = [[3, x, y, z] for x in range(-2, 2) for y in range(-2, 2) for z in range(-2, 2)]
     coords = torch.tensor(line + edges + block)
     gen = torch.Generator().manual_seed(0)
-    return SparseTensor.from_batch(coords, torch.randn(len(coords), 3, generator=gen, dtype=torch.float64), batch_size=4)
+    return SparseTensor.from_batch(
+        coords, torch.randn(len(coords), 3, generator=gen, dtype=torch.float64), batch_size=4
+    )
 
 
 def _random() -> SparseTensor:
@@ -32,7 +34,12 @@ def _random() -> SparseTensor:
 
 def _network(channels: int) -> torch.nn.ModuleList:
     torch.manual_seed(0)
-    layers = [SubmanifoldConv3d(channels, 4, 3), StridedConv3d(4, 5), SubmanifoldConv3d(5, 6, 5), TransposedConv3d(6, 2)]
+    layers = [
+        SubmanifoldConv3d(channels, 4, 3),
+        StridedConv3d(4, 5),
+        SubmanifoldConv3d(5, 6, 5),
+        TransposedConv3d(6, 2),
+    ]
     return torch.nn.ModuleList(layers).double()
 
 

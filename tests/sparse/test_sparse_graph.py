@@ -45,10 +45,14 @@ def test_maps_equal_the_eager_maps_at_every_stride(kernel_size: int, low: int) -
     e_set, g_set = eager.coordinates, graph.coordinates
     for _ in range(3):  # strides 1, 2, 4
         assert torch.equal(e_set.coords, g_set.coords)
-        assert _pairs_graph(graph_neighbour_table(g_set, kernel_size)) == _pairs_eager(submanifold_map(e_set, kernel_size))
+        assert _pairs_graph(graph_neighbour_table(g_set, kernel_size)) == _pairs_eager(
+            submanifold_map(e_set, kernel_size)
+        )
         e_coarse, smap = strided_map(e_set)
         g_coarse, children = graph_child_table(g_set)
-        eager_pairs = {(q, int(f), int(c)) for q, a, b in smap.groups for f, c in zip(smap.fine_index[a:b], smap.coarse_index[a:b])}
+        eager_pairs = {
+            (q, int(f), int(c)) for q, a, b in smap.groups for f, c in zip(smap.fine_index[a:b], smap.coarse_index[a:b])
+        }
         n = g_set.coords.shape[0]
         assert {(q, f, c) for c, row in enumerate(children.tolist()) for q, f in enumerate(row) if f < n} == eager_pairs
         e_set, g_set = e_coarse, g_coarse
@@ -72,7 +76,20 @@ def test_neighbour_table_of_a_hand_made_set() -> None:
     # a z column, x / y / diagonal neighbours, voxels just outside the k3 and k5 windows, a lone voxel that
     # sorts last (its column windows run past the last key, onto the sentinels)
     voxels = torch.tensor(
-        [[0, 0, 0], [0, 0, 1], [0, 0, 2], [0, 0, -1], [1, 0, 0], [0, -1, 1], [1, 1, 1], [-1, -1, -1], [5, 5, 5], [0, 0, 3], [2, 0, 0], [0, 2, 0]]
+        [
+            [0, 0, 0],
+            [0, 0, 1],
+            [0, 0, 2],
+            [0, 0, -1],
+            [1, 0, 0],
+            [0, -1, 1],
+            [1, 1, 1],
+            [-1, -1, -1],
+            [5, 5, 5],
+            [0, 0, 3],
+            [2, 0, 0],
+            [0, 2, 0],
+        ]
     )
     t = GraphTensor.from_voxels(voxels)
     for k in (3, 5):
@@ -91,7 +108,12 @@ def test_tables_equal_brute_force_at_every_stride(kernel_size: int, low: int) ->
         coarse, children = graph_child_table(g_set)
         rows = {tuple(c): i for i, c in enumerate(coords.tolist())}
         expect = [
-            [rows.get((b, x + qx * stride, y + qy * stride, z + qz * stride), coords.shape[0]) for qx in (0, 1) for qy in (0, 1) for qz in (0, 1)]
+            [
+                rows.get((b, x + qx * stride, y + qy * stride, z + qz * stride), coords.shape[0])
+                for qx in (0, 1)
+                for qy in (0, 1)
+                for qz in (0, 1)
+            ]
             for b, x, y, z in coarse.coords.tolist()
         ]
         assert children.tolist() == expect
@@ -101,8 +123,14 @@ def test_tables_equal_brute_force_at_every_stride(kernel_size: int, low: int) ->
 def test_graph_convolutions_equal_the_eager_backend() -> None:
     torch.manual_seed(0)
     voxels, feats = _one_sample(12, 0.35, seed=3, low=-6)
-    layers = [SubmanifoldConv3d(3, 4, 5), SubmanifoldConv3d(4, 4, 3), StridedConv3d(4, 5), SubmanifoldConv3d(5, 5, 3),
-              SubmanifoldConv3d(5, 6, 1), TransposedConv3d(6, 2)]
+    layers = [
+        SubmanifoldConv3d(3, 4, 5),
+        SubmanifoldConv3d(4, 4, 3),
+        StridedConv3d(4, 5),
+        SubmanifoldConv3d(5, 5, 3),
+        SubmanifoldConv3d(5, 6, 1),
+        TransposedConv3d(6, 2),
+    ]
     for m in layers:
         m.double()
     eager = SparseTensor.from_batch(torch.cat([torch.zeros_like(voxels[:, :1]), voxels], 1), feats, 1)

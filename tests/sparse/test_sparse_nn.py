@@ -81,8 +81,14 @@ def test_backend_from_hydra_config() -> None:
     from hydra.utils import instantiate
     from omegaconf import OmegaConf
 
-    cfg = OmegaConf.create({"_target_": "minklocpp.sparse.SubmanifoldConv3d", "in_channels": 2,
-                            "out_channels": 3, "backend": {"_target_": "minklocpp.sparse.TorchBackend"}})
+    cfg = OmegaConf.create(
+        {
+            "_target_": "minklocpp.sparse.SubmanifoldConv3d",
+            "in_channels": 2,
+            "out_channels": 3,
+            "backend": {"_target_": "minklocpp.sparse.TorchBackend"},
+        }
+    )
     conv = instantiate(cfg)
     assert isinstance(conv.backend, TorchBackend) and conv.weight.shape == (27, 2, 3)
 

@@ -29,9 +29,14 @@ def test_missing_spconv_raises_a_helpful_import_error(monkeypatch: pytest.Monkey
 def _run(backend, coords, feats, seed: int):
     torch.manual_seed(seed)
     layers = [
-        SubmanifoldConv3d(3, 4, 5, backend), SubmanifoldConv3d(4, 4, 1, backend), StridedConv3d(4, 6, backend),
-        SubmanifoldConv3d(6, 6, 3, backend), StridedConv3d(6, 5, backend), SubmanifoldConv3d(5, 5, 3, backend),
-        TransposedConv3d(5, 6, backend), TransposedConv3d(6, 2, backend),
+        SubmanifoldConv3d(3, 4, 5, backend),
+        SubmanifoldConv3d(4, 4, 1, backend),
+        StridedConv3d(4, 6, backend),
+        SubmanifoldConv3d(6, 6, 3, backend),
+        StridedConv3d(6, 5, backend),
+        SubmanifoldConv3d(5, 5, 3, backend),
+        TransposedConv3d(5, 6, backend),
+        TransposedConv3d(6, 2, backend),
     ]
     for layer in layers:
         layer.to(feats.dtype)

@@ -100,26 +100,31 @@ TINY = {
     # p1 extends base (base first, then p1's own); p2 writes its own before base's and switches grp to b
     "preset/p1.yaml": "# @package _global_\ndefaults:\n  - base\n  - _self_\ngrp:\n  x: 6\n",
     "preset/p2.yaml": "# @package _global_\ndefaults:\n  - _self_\n  - base\n  - override /grp: b\n"
-                      "grp:\n  y: 60\ntop: 6\n",
+    "grp:\n  y: 60\ntop: 6\n",
     "exp/e.yaml": "# @package _global_\ndefaults:\n  - override /preset: p2\ngrp:\n  z:\n    deep: 9\n",
 }
 
 
-@pytest.mark.parametrize("name, overrides, key, sources, final", [
-    ("main", [], "grp.x", ["grp/a", "main", "preset/base", "preset/p1"], 6),
-    ("main", [], "grp.y", ["grp/a", "preset/base"], 5),
-    ("main", ["preset=p2"], "grp.x", ["grp/b", "main", "preset/base"], 4),
-    ("main", ["preset=p2"], "top", ["main", "preset/p2", "preset/base"], 4),
-    ("main", ["exp=e"], "grp.z.deep", ["exp/e"], 9),  # e switches the preset to p2, p2 grp to b
-    ("main", ["exp=e", "grp=a", "grp.x=7"], "grp.x", ["grp/a", "main", "preset/base", COMMAND_LINE], 7),
-    ("other", [], "alt.x", ["other", "grp/a"], 2),
-])
+@pytest.mark.parametrize(
+    "name, overrides, key, sources, final",
+    [
+        ("main", [], "grp.x", ["grp/a", "main", "preset/base", "preset/p1"], 6),
+        ("main", [], "grp.y", ["grp/a", "preset/base"], 5),
+        ("main", ["preset=p2"], "grp.x", ["grp/b", "main", "preset/base"], 4),
+        ("main", ["preset=p2"], "top", ["main", "preset/p2", "preset/base"], 4),
+        ("main", ["exp=e"], "grp.z.deep", ["exp/e"], 9),  # e switches the preset to p2, p2 grp to b
+        ("main", ["exp=e", "grp=a", "grp.x=7"], "grp.x", ["grp/a", "main", "preset/base", COMMAND_LINE], 7),
+        ("other", [], "alt.x", ["other", "grp/a"], 2),
+    ],
+)
 def test_a_tiny_tree_against_the_oracle(tmp_path, name, overrides, key, sources, final):
     conf = _files(tmp_path / "conf", TINY)
     (e,) = explain([key], name, overrides, conf)
     assert e.value == final
-    got = [s.source if s.source == COMMAND_LINE else str(Path(s.source).relative_to(conf).with_suffix(""))
-           for s in e.settings]
+    got = [
+        s.source if s.source == COMMAND_LINE else str(Path(s.source).relative_to(conf).with_suffix(""))
+        for s in e.settings
+    ]
     assert got == sources
     check_against_oracle(conf, name, overrides, e)
 
@@ -129,17 +134,21 @@ def test_a_prefix_explains_every_key_under_it(tmp_path):
     found = explain(["grp"], "main", ["exp=e"], conf)
     assert [e.key for e in found] == ["grp.x", "grp.y", "grp.z.deep"]
     for e in found:
-        check_against_oracle(_files(tmp_path / e.key, TINY), "main", ["exp=e"], explain([e.key], "main", ["exp=e"],
-                                                                                         tmp_path / e.key)[0])
+        check_against_oracle(
+            _files(tmp_path / e.key, TINY), "main", ["exp=e"], explain([e.key], "main", ["exp=e"], tmp_path / e.key)[0]
+        )
 
 
-@pytest.mark.parametrize("name, overrides, key", [
-    ("train", [], "loss.alpha"),
-    ("train", ["experiment=minklocpp", "preset=converged_round2"], "loss.alpha"),
-    ("train", ["experiment=minklocpp", "preset=converged_round2", "loss.alpha=0.7"], "loss.alpha"),
-    ("train", ["preset=converged_round2"], "data.loader.max_points"),
-    ("eval", [], "data.loader.test_set"),
-])
+@pytest.mark.parametrize(
+    "name, overrides, key",
+    [
+        ("train", [], "loss.alpha"),
+        ("train", ["experiment=minklocpp", "preset=converged_round2"], "loss.alpha"),
+        ("train", ["experiment=minklocpp", "preset=converged_round2", "loss.alpha=0.7"], "loss.alpha"),
+        ("train", ["preset=converged_round2"], "data.loader.max_points"),
+        ("eval", [], "data.loader.test_set"),
+    ],
+)
 def test_the_real_tree_against_the_oracle(tmp_path, name, overrides, key):
     conf = shutil.copytree(CONF, tmp_path / "conf")
     (e,) = explain([key], name, overrides, conf)
@@ -176,8 +185,13 @@ def test_the_command_lines():
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.splitlines()[0] == "loss.alpha = 0.333"
     assert proc.stdout.splitlines()[-1].endswith("loss.alpha: 0.333    <- final")
-    proc = subprocess.run([sys.executable, "src/explain.py", "-cn", "eval", "loss.alfa"], cwd=REPO,
-                          capture_output=True, text=True, timeout=300)
+    proc = subprocess.run(
+        [sys.executable, "src/explain.py", "-cn", "eval", "loss.alfa"],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert proc.returncode == 1
     assert proc.stderr.strip() == "explain.py: error: eval.yaml composed with [] has no key 'loss.alfa'"
 

@@ -105,14 +105,26 @@ def _calls(root: Path) -> list[list[str]]:
 def test_pending_runs_are_seed_major_with_descriptive_arms_last_and_shared_arms_skipped(tree):
     root, results, _ = tree
     mod = load_plan(results / "mod" / "plan.yaml")
-    assert [(p.arm.row, p.seed) for p in mod.pending()] == [("RGB + 3D", 1), ("3D", 1), ("RGB + 3D", 2), ("3D", 2), ("wide", 1)]
+    assert [(p.arm.row, p.seed) for p in mod.pending()] == [
+        ("RGB + 3D", 1),
+        ("3D", 1),
+        ("RGB + 3D", 2),
+        ("3D", 2),
+        ("wide", 1),
+    ]
     lw = load_plan(results / "lw" / "plan.yaml")
     assert [(p.arm.row, p.seed) for p in lw.pending()] == [("a0", 1), ("a0", 2)]
     assert lw.arm("a05").source == ("mod", "RGB + 3D")
     job = jobs(mod, root / "runs")[0]
     assert job.run_dir == root / "runs" / "mod" / "rgb_3d_s1"
-    assert train_command(job, 1, "py")[2:] == ["experiment=minklocpp", "preset=converged", "+ablation.table=mod", "seed=1",
-                                                 "threads=1", f"hydra.run.dir={job.run_dir}"]
+    assert train_command(job, 1, "py")[2:] == [
+        "experiment=minklocpp",
+        "preset=converged",
+        "+ablation.table=mod",
+        "seed=1",
+        "threads=1",
+        f"hydra.run.dir={job.run_dir}",
+    ]
     assert slug("α = 0.5, β = 0") == "alpha_0.5_beta_0"
 
 
@@ -231,8 +243,10 @@ def test_commit_files_each_run_with_its_plan_and_the_regenerated_tables(tree):
     """--commit: one commit per archived run, holding the run's summaries, the plan's done line and what
     `make tables` regenerated; nothing else that is staged or changed goes in."""
     root, results, fake = tree
-    (root / "Makefile").write_text("tables:\n\techo regenerated > docs/results/tables.md\n"
-                                   "\techo claims > docs/results/claims.md\n\techo page > docs/results.md\n")
+    (root / "Makefile").write_text(
+        "tables:\n\techo regenerated > docs/results/tables.md\n"
+        "\techo claims > docs/results/claims.md\n\techo page > docs/results.md\n"
+    )
     (root / "unrelated.txt").write_text("not the runner's")
     _git(root, "init", "-q")
     _git(root, "-c", "user.name=t", "-c", "user.email=t@t", "commit", "-q", "--allow-empty", "-m", "init")
@@ -242,8 +256,14 @@ def test_commit_files_each_run_with_its_plan_and_the_regenerated_tables(tree):
     assert Runner(commit=True, repo=root, python=fake).run(jobs(mod, root / "runs")[:1]) == []
     assert _git(root, "log", "-1", "--format=%s") == "results: mod RGB + 3D, seed 1"
     files = set(_git(root, "show", "--name-only", "--format=", "HEAD").splitlines())
-    assert {"docs/results/tables.md", "docs/results/claims.md", "docs/results.md", "docs/results/mod/plan.yaml",
-            "docs/results/mod/rgb_3d_s1/results.json", "docs/results/lw/plan.yaml"} <= files  # lw: its 'from' arm
+    assert {
+        "docs/results/tables.md",
+        "docs/results/claims.md",
+        "docs/results.md",
+        "docs/results/mod/plan.yaml",
+        "docs/results/mod/rgb_3d_s1/results.json",
+        "docs/results/lw/plan.yaml",
+    } <= files  # lw: its 'from' arm
     assert "unrelated.txt" not in files
 
 
@@ -346,6 +366,8 @@ def test_a_plateau_rule_needs_a_free_budget(tree):
     path.write_text(PLAN.replace("epochs: null\n", "epochs: 60\nplateau: {points: 1.0, step: 12, max_epochs: 120}\n"))
     with pytest.raises(ValueError, match="'epochs' must be null"):
         load_plan(path)
-    path.write_text(PLAN.replace("epochs: null\n", "epochs: null\nplateau: {points: 1.0, step: 0.5, max_epochs: 120}\n"))
+    path.write_text(
+        PLAN.replace("epochs: null\n", "epochs: null\nplateau: {points: 1.0, step: 0.5, max_epochs: 120}\n")
+    )
     with pytest.raises(ValueError, match="'plateau' must be a mapping"):
         load_plan(path)

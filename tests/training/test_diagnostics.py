@@ -10,7 +10,9 @@ from minklocpp.training.diagnostics import diagnose
 
 def test_paper_table_iii_first_row_names_rgb():
     # alpha = beta = 0: active triplets train PC 87 / RGB 35, val PC 95 / RGB 119 (of ~160 per batch)
-    v = diagnose({"fused": 0.3, "cloud": 87 / 160, "image": 35 / 160}, {"fused": 0.6, "cloud": 95 / 160, "image": 119 / 160})
+    v = diagnose(
+        {"fused": 0.3, "cloud": 87 / 160, "image": 35 / 160}, {"fused": 0.6, "cloud": 95 / 160, "image": 119 / 160}
+    )
     assert v.dominating == "image" and v.raise_weight == "loss.alpha"
     assert v.gap["image"] == pytest.approx((119 - 35) / 160) and v.gap["cloud"] == pytest.approx((95 - 87) / 160)
     assert "image dominates" in v.message and "loss.alpha" in v.message
@@ -31,7 +33,9 @@ def test_single_modality_has_no_diagnosis():
     assert v.dominating is None and v.gap == {"cloud": pytest.approx(0.3)}
 
 
-@pytest.mark.parametrize("bs,frac,expect", [(8, 0.5, 11), (8, 0.7, 8), (152, 0.1, 160), (160, 0.1, 160), (11, 0.69, 15)])
+@pytest.mark.parametrize(
+    "bs,frac,expect", [(8, 0.5, 11), (8, 0.7, 8), (152, 0.1, 160), (160, 0.1, 160), (11, 0.69, 15)]
+)
 def test_dynamic_batch_size_rule(bs, frac, expect):
     assert next_batch_size(bs, frac, 0.7, 1.4, 160) == expect
 

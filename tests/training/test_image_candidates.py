@@ -53,8 +53,13 @@ def test_limited_candidates_are_the_first_of_all(tiny_benchmark, window_s):
 @pytest.mark.parametrize("choices", [1, 3, 20])
 def test_every_loader_loads_the_images_of_the_full_list(tiny_benchmark, choices):
     dm = PlaceRecognitionDataModule(
-        tiny_benchmark, num_points=64, max_points=48, cache_mb=0, train_image_choices=choices,
-        train_image_window_s=1.0, train_image_transform=ImageTransform(size=(12, 16)),
+        tiny_benchmark,
+        num_points=64,
+        max_points=48,
+        cache_mb=0,
+        train_image_choices=choices,
+        train_image_window_s=1.0,
+        train_image_transform=ImageTransform(size=(12, 16)),
     )
     dm.prepare_data()
     dm.setup()

@@ -28,14 +28,30 @@ from minklocpp.training.threads import CpuSample
 
 
 def _augmented_dm(benchmark, num_workers: int | str = 0) -> PlaceRecognitionDataModule:  # noqa: ANN001
-    cloud = ComposeCloud({"jitter": JitterPoints(0.001, 0.002), "remove_points": RemoveRandomPoints(0.0, 0.1),
-                          "translate": RandomTranslation(0.01), "remove_block": RemoveRandomBlock(p=0.4)})
+    cloud = ComposeCloud(
+        {
+            "jitter": JitterPoints(0.001, 0.002),
+            "remove_points": RemoveRandomPoints(0.0, 0.1),
+            "translate": RandomTranslation(0.01),
+            "remove_block": RemoveRandomBlock(p=0.4),
+        }
+    )
     batch = ComposeCloud({"rotate": RandomRotationZ(5.0), "flip": RandomFlip(0.25, 0.25)})
     dm = PlaceRecognitionDataModule(
-        benchmark, num_points=64, max_points=48, quantization_step=0.05, batch_size=8, val_batch_size=8,
-        eval_batch_size=8, cloud_augment=cloud, batch_augment=batch, val_batch_augment=batch,
+        benchmark,
+        num_points=64,
+        max_points=48,
+        quantization_step=0.05,
+        batch_size=8,
+        val_batch_size=8,
+        eval_batch_size=8,
+        cloud_augment=cloud,
+        batch_augment=batch,
+        val_batch_augment=batch,
         train_image_transform=ImageTransform(size=(12, 16), color_jitter=[0.2, 0.2, 0.2, 0.1], erasing_p=0.5),
-        eval_image_transform=ImageTransform(size=(12, 16)), train_image_window_s=1.0, cache_mb=64,
+        eval_image_transform=ImageTransform(size=(12, 16)),
+        train_image_window_s=1.0,
+        cache_mb=64,
         num_workers=num_workers,
     )
     dm.prepare_data()
@@ -154,7 +170,9 @@ def _scalars(run: Path) -> dict[str, list[tuple[int, float]]]:
 
     ea = EventAccumulator(str(run / "tensorboard"))
     ea.Reload()
-    return {t: [(e.step, e.value) for e in ea.Scalars(t)] for t in ea.Tags()["scalars"] if t.startswith(("train/", "val/"))}
+    return {
+        t: [(e.step, e.value) for e in ea.Scalars(t)] for t in ea.Tags()["scalars"] if t.startswith(("train/", "val/"))
+    }
 
 
 @pytest.mark.slow
@@ -164,8 +182,13 @@ def test_a_tiny_run_with_a_worker_equals_one_without(tiny_pnv, tmp_path, monkeyp
     import minklocpp.training.loader_workers as loader_workers
     from tinyrun import run_hydra_main, tiny_overrides
 
-    common = tiny_overrides(tiny_pnv, tmp_path) + ["augment=authors", "trainer.max_epochs=2", "scheduler.milestones=[1]",
-                                                   "trainer.deterministic=true", "seed=3"]
+    common = tiny_overrides(tiny_pnv, tmp_path) + [
+        "augment=authors",
+        "trainer.max_epochs=2",
+        "scheduler.milestones=[1]",
+        "trainer.deterministic=true",
+        "seed=3",
+    ]
     runs = {}
     for workers in ("0", "auto"):
         if workers == "auto":  # this machine may have no spare core: the decision is tested above
@@ -179,8 +202,10 @@ def test_a_tiny_run_with_a_worker_equals_one_without(tiny_pnv, tmp_path, monkeyp
     assert {"val/loss", "val/ar1", "val/epoch_active_fraction_cloud", "train/loss"} <= set(a) and a.keys() == b.keys()
     for tag in a:
         assert a[tag] == b[tag], tag
-    assert json.loads((runs["0"] / "results.json").read_text())["fused"] == \
-        json.loads((runs["auto"] / "results.json").read_text())["fused"]
+    assert (
+        json.loads((runs["0"] / "results.json").read_text())["fused"]
+        == json.loads((runs["auto"] / "results.json").read_text())["fused"]
+    )
     sa = torch.load(runs["0"] / "checkpoints" / "last.ckpt", weights_only=True)["state_dict"]
     sb = torch.load(runs["auto"] / "checkpoints" / "last.ckpt", weights_only=True)["state_dict"]
     assert sa.keys() == sb.keys() and all(torch.equal(sa[k], sb[k]) for k in sa)

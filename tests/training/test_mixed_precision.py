@@ -27,7 +27,13 @@ def test_sparse_convs_under_bf16_autocast_accumulate_in_fp32() -> None:
     torch.manual_seed(0)
     coords, _ = _cloud_batch()
     x = SparseTensor.from_batch(coords, torch.randn(coords.shape[0], 16), 4)
-    layers = [SubmanifoldConv3d(16, 32, 3), StridedConv3d(32, 32), SubmanifoldConv3d(32, 32, 3), SubmanifoldConv3d(32, 16, 1), TransposedConv3d(16, 8)]
+    layers = [
+        SubmanifoldConv3d(16, 32, 3),
+        StridedConv3d(32, 32),
+        SubmanifoldConv3d(32, 32, 3),
+        SubmanifoldConv3d(32, 16, 1),
+        TransposedConv3d(16, 8),
+    ]
 
     def run(autocast: bool) -> torch.Tensor:
         t = x
@@ -64,7 +70,15 @@ def test_bf16_autocast_training_step_of_the_model() -> None:
     coords, feats = _cloud_batch()
     images = torch.randn(4, 3, 48, 64)
     positives = torch.tensor([[0, 1, 0, 0], [1, 0, 0, 0], [0, 0, 0, 1], [0, 0, 1, 0]], dtype=torch.bool)
-    batch = Batch(coords, feats, images, torch.zeros(4, 2, dtype=torch.float64), torch.arange(4), positives, ~positives & ~torch.eye(4, dtype=torch.bool))
+    batch = Batch(
+        coords,
+        feats,
+        images,
+        torch.zeros(4, 2, dtype=torch.float64),
+        torch.arange(4),
+        positives,
+        ~positives & ~torch.eye(4, dtype=torch.bool),
+    )
     opt = torch.optim.SGD(net.parameters(), lr=1e-3)
     before = {k: v.clone() for k, v in net.state_dict().items()}
     with torch.autocast("cpu", dtype=torch.bfloat16):
@@ -81,6 +95,9 @@ def test_bf16_autocast_training_step_of_the_model() -> None:
 
 
 def test_train_fast_dev_run_with_bf16_mixed(tiny_pnv, tmp_path) -> None:
-    proc = run_script("train.py", tiny_overrides(tiny_pnv, tmp_path, tmp_path / "run") + ["debug=fast_dev_run", "trainer.precision=bf16-mixed"])
+    proc = run_script(
+        "train.py",
+        tiny_overrides(tiny_pnv, tmp_path, tmp_path / "run") + ["debug=fast_dev_run", "trainer.precision=bf16-mixed"],
+    )
     assert proc.returncode == 0, proc.stderr[-4000:]
     assert "descriptor    AR@1" in proc.stdout

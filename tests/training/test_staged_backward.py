@@ -38,13 +38,25 @@ def _batch() -> Batch:
             pos[i, j] = labels[i] == labels[j]
             neg[i, j] = labels[i] != labels[j] and {labels[i], labels[j]} != {0, 1}  # places 0 and 1: neither
     images = torch.rand(B, 3, 24, 32, generator=g)
-    return Batch(coords, torch.ones(coords.shape[0], 1), images, torch.zeros(B, 2, dtype=torch.float64), torch.arange(B),
-                 pos, neg, torch.ones(B, dtype=torch.bool), torch.ones(B, dtype=torch.bool))
+    return Batch(
+        coords,
+        torch.ones(coords.shape[0], 1),
+        images,
+        torch.zeros(B, 2, dtype=torch.float64),
+        torch.arange(B),
+        pos,
+        neg,
+        torch.ones(B, dtype=torch.bool),
+        torch.ones(B, dtype=torch.bool),
+    )
 
 
 def _net(overrides: list[str] = ()):
     with initialize_config_dir(version_base="1.3", config_dir=str(CONF)):
-        cfg = compose("train", overrides=list(overrides) + ["data=oxford", "data.root=/x", "model.cloud_dim=16", "model.image_dim=16"])
+        cfg = compose(
+            "train",
+            overrides=list(overrides) + ["data=oxford", "data.root=/x", "model.cloud_dim=16", "model.image_dim=16"],
+        )
     torch.manual_seed(0)
     return hydra.utils.instantiate(cfg.model)
 
@@ -145,7 +157,8 @@ def test_cloud_only_model_and_gradients_accumulate():
 
 
 def test_no_graph_is_larger_than_a_chunk():
-    """Every forward pass that records a graph sees at most ``chunk`` elements; the whole batch only without gradients."""
+    """Every forward pass that records a graph sees at most ``chunk`` elements; the whole batch only without
+    gradients."""
     net, batch = _net(), _batch()
     seen: list[tuple[int, bool]] = []
     hook = net.register_forward_pre_hook(lambda m, args: seen.append((args[0].batch_size, torch.is_grad_enabled())))

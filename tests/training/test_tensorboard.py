@@ -26,16 +26,37 @@ from minklocpp.reporting.maps import PANEL_PX
 from minklocpp.training.views import hparam_metric_tags
 from tinyrun import run_hydra_main, run_script, tiny_overrides
 
-HPARAM_KEYS = {"preset", "experiment", "data", "modality", "cloud_backbone", "cloud_pooling", "image_pooling",
-               "fusion", "modality_dropout", "loss", "alpha", "beta", "points", "max_points", "voxel", "image_size",
-               "lr", "lr_image", "batch_size", "epochs", "seed"}
+HPARAM_KEYS = {
+    "preset",
+    "experiment",
+    "data",
+    "modality",
+    "cloud_backbone",
+    "cloud_pooling",
+    "image_pooling",
+    "fusion",
+    "modality_dropout",
+    "loss",
+    "alpha",
+    "beta",
+    "points",
+    "max_points",
+    "voxel",
+    "image_size",
+    "lr",
+    "lr_image",
+    "batch_size",
+    "epochs",
+    "seed",
+}
 START_TAG, END_TAG = "_hparams_/session_start_info", "_hparams_/session_end_info"
 EXPERIMENT_TAG = "_hparams_/experiment"
 
 
 def _ok(proc) -> None:
-    assert proc.returncode == 0, (f"exit {proc.returncode}\nSTDOUT:\n{proc.stdout[-3000:]}"
-                                  f"\nSTDERR:\n{proc.stderr[-6000:]}")
+    assert proc.returncode == 0, (
+        f"exit {proc.returncode}\nSTDOUT:\n{proc.stdout[-3000:]}\nSTDERR:\n{proc.stderr[-6000:]}"
+    )
 
 
 def _accumulator(run: Path):
@@ -142,12 +163,21 @@ def tb_runs(tiny_pnv, tmp_path_factory):
     its second epoch and then resumed: ``+callbacks.kill.epoch=5,0`` (job 0 is never killed) with the seed tied
     to it, so the two rows differ in a hyperparameter."""
     tmp = tmp_path_factory.mktemp("tensorboard")
-    views = ["callbacks.views.gallery_every_n_epochs=1", "callbacks.views.gallery_queries=3",
-             "callbacks.views.test_gallery_queries=2", "callbacks.views.projector=false"]
+    views = [
+        "callbacks.views.gallery_every_n_epochs=1",
+        "callbacks.views.gallery_queries=3",
+        "callbacks.views.test_gallery_queries=2",
+        "callbacks.views.projector=false",
+    ]
     sweep = tmp / "multirun"
     common = tiny_overrides(tiny_pnv, tmp) + views + ["trainer.max_epochs=2", "scheduler.milestones=[1]"]
-    sweep_args = ["-m", "+callbacks.kill._target_=tinyrun.KillAfterEpoch", "+callbacks.kill.epoch=5,0",
-                  "seed=${callbacks.kill.epoch}", f"hydra.sweep.dir={sweep}"]
+    sweep_args = [
+        "-m",
+        "+callbacks.kill._target_=tinyrun.KillAfterEpoch",
+        "+callbacks.kill.epoch=5,0",
+        "seed=${callbacks.kill.epoch}",
+        f"hydra.sweep.dir={sweep}",
+    ]
     killed = run_script("train.py", sweep_args + common, timeout=900)
     assert killed.returncode == -9, killed.stderr[-3000:]
     assert (sweep / "0" / "results.json").is_file() and not (sweep / "1" / "results.json").exists()
@@ -210,13 +240,36 @@ def test_a_real_tensorboard_serves_the_hparams_and_images_of_a_multirun(tb_runs,
     if port is None:
         pytest.skip("cannot bind a TCP port on 127.0.0.1 here, so no TensorBoard server can start")
     env = {**os.environ, "TF_CPP_MIN_LOG_LEVEL": "3"}
-    proc = subprocess.Popen([sys.executable, "-m", "tensorboard.main", "--logdir", str(sweep), "--host", "127.0.0.1",
-                             "--port", str(port), "--load_fast", "false", "--reload_interval", "0"],
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env, cwd=tmp_path)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "tensorboard.main",
+            "--logdir",
+            str(sweep),
+            "--host",
+            "127.0.0.1",
+            "--port",
+            str(port),
+            "--load_fast",
+            "false",
+            "--reload_interval",
+            "0",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        env=env,
+        cwd=tmp_path,
+    )
     base = f"http://127.0.0.1:{port}"
     statuses = ["STATUS_UNKNOWN", "STATUS_SUCCESS", "STATUS_FAILURE", "STATUS_RUNNING"]
-    request = {"experimentName": "", "allowedStatuses": statuses, "startIndex": 0, "sliceSize": 100,
-               "colParams": [{"hparam": "seed"}, {"metric": {"tag": "test/ar1_fused"}}]}
+    request = {
+        "experimentName": "",
+        "allowedStatuses": statuses,
+        "startIndex": 0,
+        "sliceSize": 100,
+        "colParams": [{"hparam": "seed"}, {"metric": {"tag": "test/ar1_fused"}}],
+    }
 
     def ask(path: str, req: dict) -> dict:
         return json.loads(_get(f"{base}/data/plugin/hparams/{path}?request={urllib.parse.quote(json.dumps(req))}"))
@@ -234,8 +287,9 @@ def test_a_real_tensorboard_serves_the_hparams_and_images_of_a_multirun(tb_runs,
                 experiment = ask("experiment", {"experimentName": ""})
                 groups = ask("session_groups", request)["sessionGroups"]
                 rows = {s["name"]: (g["hparams"].get("seed"), s) for g in groups for s in g["sessions"]}
-                if len(rows) == 2 and all({m["name"]["tag"] for m in s["metricValues"]} >= {"test/ar1_fused"}
-                                          for _, s in rows.values()):
+                if len(rows) == 2 and all(
+                    {m["name"]["tag"] for m in s["metricValues"]} >= {"test/ar1_fused"} for _, s in rows.values()
+                ):
                     break
             except (OSError, ValueError, KeyError) as e:
                 last = e

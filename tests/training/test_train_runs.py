@@ -17,7 +17,9 @@ from tinyrun import run_hydra_main, run_script, tiny_overrides
 
 
 def _ok(proc) -> None:
-    assert proc.returncode == 0, f"exit {proc.returncode}\nSTDOUT:\n{proc.stdout[-3000:]}\nSTDERR:\n{proc.stderr[-6000:]}"
+    assert proc.returncode == 0, (
+        f"exit {proc.returncode}\nSTDOUT:\n{proc.stdout[-3000:]}\nSTDERR:\n{proc.stderr[-6000:]}"
+    )
 
 
 def test_fast_dev_run_of_train(tiny_pnv, tmp_path):
@@ -64,9 +66,23 @@ def test_tensorboard_has_the_promised_scalars(trained_run):
     ea = EventAccumulator(str(run / "tensorboard"))
     ea.Reload()
     tags = set(ea.Tags()["scalars"])
-    for t in ("train/loss", "train/loss_fused", "train/loss_cloud", "train/loss_image", "train/batch_size",
-              "train/epoch_active_fraction_cloud", "val/epoch_active_fraction_image", "val/ar1_fused", "val/ar1p_cloud",
-              "test/ar1_fused", "test/ar1p_image", "train/gem_p_cloud", "lr-Adam/image", "lr-Adam/default", "diagnostics/gap_cloud"):
+    for t in (
+        "train/loss",
+        "train/loss_fused",
+        "train/loss_cloud",
+        "train/loss_image",
+        "train/batch_size",
+        "train/epoch_active_fraction_cloud",
+        "val/epoch_active_fraction_image",
+        "val/ar1_fused",
+        "val/ar1p_cloud",
+        "test/ar1_fused",
+        "test/ar1p_image",
+        "train/gem_p_cloud",
+        "lr-Adam/image",
+        "lr-Adam/default",
+        "diagnostics/gap_cloud",
+    ):
         assert t in tags, f"{t} not logged; have {sorted(tags)[:50]}"
     assert "test/recall_at_n" in ea.Tags()["images"]
     lr = [e.value for e in ea.Scalars("lr-Adam/default")]
@@ -84,7 +100,9 @@ def test_eval_reproduces_the_test_results_of_the_checkpoint(trained_run, robust_
     res = _results(run)
     ev = _results(robust_eval[0])
     for name in ("fused", "cloud", "image"):
-        assert ev[name]["ar1"] == pytest.approx(res[name]["ar1"]) and ev[name]["recall_at_n"] == pytest.approx(res[name]["recall_at_n"])
+        assert ev[name]["ar1"] == pytest.approx(res[name]["ar1"]) and ev[name]["recall_at_n"] == pytest.approx(
+            res[name]["recall_at_n"]
+        )
 
 
 def test_eval_of_a_run_dir_uses_its_selected_checkpoint_and_input_pipeline(trained_run, tiny_pnv):
@@ -93,7 +111,11 @@ def test_eval_of_a_run_dir_uses_its_selected_checkpoint_and_input_pipeline(train
     tmp, run, _ = trained_run
     res = _results(run)
     out = tmp / "eval_rundir"
-    dataset_only = [o for o in tiny_overrides(tiny_pnv, tmp, out) if not o.startswith(("data.loader.quantization_step", "data.loader.max_points"))]
+    dataset_only = [
+        o
+        for o in tiny_overrides(tiny_pnv, tmp, out)
+        if not o.startswith(("data.loader.quantization_step", "data.loader.max_points"))
+    ]
     proc = run_script("eval.py", dataset_only + [f"ckpt_path={run}"])
     _ok(proc)
     ev = _results(out)
@@ -104,8 +126,11 @@ def test_eval_of_a_run_dir_uses_its_selected_checkpoint_and_input_pipeline(train
         assert ev[name]["recall_at_n"] == pytest.approx(res[name]["recall_at_n"])
     # an explicit override wins over the checkpoint's pipeline (in-process: the command line ran above)
     coarse = tmp / "eval_coarse"
-    proc = run_hydra_main("eval.py", [o for o in dataset_only if not o.startswith("hydra.run.dir")]
-                          + [f"ckpt_path={run}", "data.loader.quantization_step=0.2", f"hydra.run.dir={coarse}"])
+    proc = run_hydra_main(
+        "eval.py",
+        [o for o in dataset_only if not o.startswith("hydra.run.dir")]
+        + [f"ckpt_path={run}", "data.loader.quantization_step=0.2", f"hydra.run.dir={coarse}"],
+    )
     _ok(proc)
     same, other = np.load(out / "descriptors.npz"), np.load(coarse / "descriptors.npz")
     np.testing.assert_array_equal(same["image"], other["image"])
@@ -113,7 +138,9 @@ def test_eval_of_a_run_dir_uses_its_selected_checkpoint_and_input_pipeline(train
 
 
 def test_bad_config_values_fail_at_start_naming_the_key(tiny_pnv, tmp_path):
-    proc = run_hydra_main("train.py", tiny_overrides(tiny_pnv, tmp_path) + ["loss.alpha=0.7", "loss.beta=0.5"])  # in-process: refusals
+    proc = run_hydra_main(
+        "train.py", tiny_overrides(tiny_pnv, tmp_path) + ["loss.alpha=0.7", "loss.beta=0.5"]
+    )  # in-process: refusals
     assert proc.returncode != 0 and "loss.alpha + loss.beta" in proc.stderr
     proc = run_hydra_main("train.py", tiny_overrides(tiny_pnv, tmp_path) + ["data.benchmark.negative_radius=5"])
     assert proc.returncode != 0 and "negative_radius" in proc.stderr
@@ -132,10 +159,19 @@ def test_overfit_one_batch(tiny_pnv, tmp_path, threads):
     from minklocpp.tasks.common import build_datamodule, build_module
 
     with initialize_config_dir(version_base="1.3", config_dir=str(CONF)):
-        cfg = compose("train", overrides=tiny_overrides(tiny_pnv, tmp_path) + [
-            f"paths.output_dir={tmp_path}", "data.loader.batch_size=12", "data.loader.cloud_augment=null",
-            "data.loader.batch_augment=null", "data.loader.train_image_transform.color_jitter=null",
-            "data.loader.train_image_transform.erasing_p=0"], return_hydra_config=True)
+        cfg = compose(
+            "train",
+            overrides=tiny_overrides(tiny_pnv, tmp_path)
+            + [
+                f"paths.output_dir={tmp_path}",
+                "data.loader.batch_size=12",
+                "data.loader.cloud_augment=null",
+                "data.loader.batch_augment=null",
+                "data.loader.train_image_transform.color_jitter=null",
+                "data.loader.train_image_transform.erasing_p=0",
+            ],
+            return_hydra_config=True,
+        )
     HydraConfig.instance().set_config(cfg)
     previous = torch.get_num_threads()
     torch.set_num_threads(threads)
@@ -188,11 +224,20 @@ def test_ddp_two_processes_and_gathered_metrics(tiny_pnv, tmp_path):
 
 @pytest.mark.slow
 def test_kill_and_resume_matches_an_uninterrupted_run(tiny_pnv, tmp_path):
-    common = tiny_overrides(tiny_pnv, tmp_path) + ["trainer.max_epochs=3", "scheduler.milestones=[2]", "trainer.deterministic=true", "seed=7"]
+    common = tiny_overrides(tiny_pnv, tmp_path) + [
+        "trainer.max_epochs=3",
+        "scheduler.milestones=[2]",
+        "trainer.deterministic=true",
+        "seed=7",
+    ]
     full = tmp_path / "full"
     _ok(run_script("train.py", common + [f"hydra.run.dir={full}"]))
     part = tmp_path / "part"
-    killed = run_script("train.py", common + [f"hydra.run.dir={part}", "+callbacks.kill._target_=tinyrun.KillAfterEpoch", "+callbacks.kill.epoch=1"])
+    killed = run_script(
+        "train.py",
+        common
+        + [f"hydra.run.dir={part}", "+callbacks.kill._target_=tinyrun.KillAfterEpoch", "+callbacks.kill.epoch=1"],
+    )
     assert killed.returncode == -9, killed.stderr[-2000:]
     assert torch.load(part / "checkpoints" / "last.ckpt", weights_only=True)["epoch"] == 1
     assert not (part / "results.json").exists()

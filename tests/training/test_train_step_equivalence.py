@@ -24,9 +24,15 @@ def _module(cfg) -> PlaceRecognitionModule:  # noqa: ANN001
 
 
 def _dm(benchmark, cache_mb: float) -> PlaceRecognitionDataModule:  # noqa: ANN001
-    dm = PlaceRecognitionDataModule(benchmark, num_points=64, max_points=48, quantization_step=0.05, batch_size=8,
-                                    train_image_transform=ImageTransform(size=(12, 16), color_jitter=[0.2, 0.2, 0.2, 0.1], erasing_p=0.5),
-                                    cache_mb=cache_mb)
+    dm = PlaceRecognitionDataModule(
+        benchmark,
+        num_points=64,
+        max_points=48,
+        quantization_step=0.05,
+        batch_size=8,
+        train_image_transform=ImageTransform(size=(12, 16), color_jitter=[0.2, 0.2, 0.2, 0.1], erasing_p=0.5),
+        cache_mb=cache_mb,
+    )
     dm.prepare_data()
     dm.setup()
     return dm
@@ -45,10 +51,11 @@ def test_a_cached_batch_gives_the_loss_and_gradients_of_the_uncached_one(tiny_be
         module = _module(cfg).train()
         loss = module._loss(batch)
         loss.total.backward()
-        results.append((loss.total.detach(), {n: p.grad.clone() for n, p in module.named_parameters() if p.grad is not None}))
+        results.append(
+            (loss.total.detach(), {n: p.grad.clone() for n, p in module.named_parameters() if p.grad is not None})
+        )
     (la, ga), (lb, gb) = results
     assert cached.element_cache.hits > 0
     assert torch.equal(la, lb) and float(la) > 0
     assert ga.keys() == gb.keys() and len(ga) > 10
     assert all(torch.equal(ga[k], gb[k]) for k in ga)
-

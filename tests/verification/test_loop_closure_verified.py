@@ -101,13 +101,15 @@ def test_equals_a_brute_force_oracle():
             return Verification.unverified(POOR_FIT)
 
         perm = rng.permutation(n)  # any frame order in, time order inside
-        got = verified_loop_closure(desc[perm], t[perm], pos[perm], lambda a, b: verify(perm[a], perm[b]), k, rr, ex,
-                                    fr, w, ratio)
+        got = verified_loop_closure(
+            desc[perm], t[perm], pos[perm], lambda a, b: verify(perm[a], perm[b]), k, rr, ex, fr, w, ratio
+        )
         f1, r1, verified, queries = brute(desc, t, pos, verify, k, rr, ex, fr, w, ratio)
         assert got.result.num_queries == queries and got.verified == verified, trial
         assert got.result.f1_max == pytest.approx(f1), trial
-        assert (got.result.recall_at_1 is None) == (r1 is None) and (r1 is None or got.result.recall_at_1 ==
-                                                                       pytest.approx(r1)), trial
+        assert (got.result.recall_at_1 is None) == (r1 is None) and (
+            r1 is None or got.result.recall_at_1 == pytest.approx(r1)
+        ), trial
 
 
 def test_topk_earlier_starts_with_top1_and_pads():
@@ -125,8 +127,9 @@ def test_topk_earlier_starts_with_top1_and_pads():
 def test_evaluate_loop_closure_adds_the_verified_key():
     desc, t, pos = trajectory()
     rel = [f"loc/run1/velodyne/{i:06d}.bin" for i in range(20)]
-    res = evaluate_loop_closure({"cloud": desc}, rel, pos, t, 3.0, 5.0, verify=geometric(pos), verify_k=5,
-                                max_distance_ratio=1e9)
+    res = evaluate_loop_closure(
+        {"cloud": desc}, rel, pos, t, 3.0, 5.0, verify=geometric(pos), verify_k=5, max_distance_ratio=1e9
+    )
     r = res["run1"]["cloud"]
     assert r["f1_max"] == pytest.approx(loop_closure(desc, t, pos, 3.0, 5.0).f1_max)
     assert r["verified"]["f1_max"] == pytest.approx(1.0) and r["verified"]["k"] == 5

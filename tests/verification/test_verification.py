@@ -210,7 +210,8 @@ def test_pruned_verification_gives_the_answer_of_verifying_every_candidate():
         full, lazy = answer(poses, vers, d, w, ratio), answer(poses, pruned, d, w, ratio)
         assert lazy.order[0] == full.order[0] and lazy.candidate == full.candidate
         assert lazy.verified == full.verified and (full.pose is None or np.allclose(lazy.pose, full.pose))
-        assert calls == sorted(calls) and all(p.reason in (BEYOND, OUTRANKED) for i, p in enumerate(pruned)
-                                               if i not in calls)
+        assert calls == sorted(calls) and all(
+            p.reason in (BEYOND, OUTRANKED) for i, p in enumerate(pruned) if i not in calls
+        )
         skipped += k - len(calls)
     assert skipped > 0

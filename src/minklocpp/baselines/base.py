@@ -32,7 +32,8 @@ class Baseline:
 
     def params(self) -> dict:
         """The descriptor's parameters (recorded in results.json)."""
-        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "modality"}  # type: ignore[arg-type]
+        fields = dataclasses.fields(self)  # type: ignore[arg-type]
+        return {f.name: getattr(self, f.name) for f in fields if f.name != "modality"}
 
 
 def l2_rank(queries: np.ndarray, db: np.ndarray, k: int) -> np.ndarray:

@@ -35,8 +35,11 @@ class DistanceFusion(Baseline):
             raise ValueError(f"baseline.image_weight must be in [0, 1], got {self.image_weight}")
 
     def params(self) -> dict:
-        return {"cloud": {"name": type(self.cloud).__name__, **self.cloud.params()},
-                "image": {"name": type(self.image).__name__, **self.image.params()}, "image_weight": self.image_weight}
+        return {
+            "cloud": {"name": type(self.cloud).__name__, **self.cloud.params()},
+            "image": {"name": type(self.image).__name__, **self.image.params()},
+            "image_weight": self.image_weight,
+        }
 
     def describe(self, x: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
         """(points (P, 3), image (H, W, 3) uint8) -> (Dc + Di,) float32: both descriptors concatenated."""
@@ -62,5 +65,3 @@ class DistanceFusion(Baseline):
             med = float(np.median(dist))
             out += w * dist / (med if med > 0 else 1.0)
         return out
-
-

@@ -63,9 +63,16 @@ class HOG(Baseline):
     def __post_init__(self) -> None:
         if int(self.cell) < 1 or int(self.bins) < 1:
             raise ValueError(f"baseline.cell and baseline.bins must be >= 1, got {self.cell}, {self.bins}")
-        if self.height % self.cell or self.width % self.cell or self.height < 2 * self.cell or self.width < 2 * self.cell:
-            raise ValueError(f"baseline.height / width ({self.height} x {self.width}) must be multiples of baseline.cell "
-                             f"({self.cell}) and at least two cells")
+        if (
+            self.height % self.cell
+            or self.width % self.cell
+            or self.height < 2 * self.cell
+            or self.width < 2 * self.cell
+        ):
+            raise ValueError(
+                f"baseline.height / width ({self.height} x {self.width}) must be multiples of baseline.cell "
+                f"({self.cell}) and at least two cells"
+            )
 
     def describe(self, image: np.ndarray) -> np.ndarray:
         """(H, W, 3) uint8 -> (blocks * 4 * bins,) float32."""
@@ -82,7 +89,9 @@ class HOG(Baseline):
         np.add.at(hist, (cell_id * self.bins + lo).ravel(), (mag * (1 - frac)).ravel())
         np.add.at(hist, (cell_id * self.bins + hi).ravel(), (mag * frac).ravel())
         hist = hist.reshape(ch, cw, self.bins)
-        blocks = np.concatenate([hist[:-1, :-1], hist[1:, :-1], hist[:-1, 1:], hist[1:, 1:]], axis=2)  # (ch-1, cw-1, 4*bins)
+        blocks = np.concatenate(
+            [hist[:-1, :-1], hist[1:, :-1], hist[:-1, 1:], hist[1:, 1:]], axis=2
+        )  # (ch-1, cw-1, 4*bins)
         blocks = blocks / np.sqrt(np.square(blocks).sum(axis=2, keepdims=True) + 1e-6)
         blocks = np.minimum(blocks, 0.2)
         blocks = blocks / np.sqrt(np.square(blocks).sum(axis=2, keepdims=True) + 1e-6)

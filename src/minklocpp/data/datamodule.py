@@ -172,12 +172,29 @@ class PlaceRecognitionDataModule(L.LightningDataModule):
     def _epoch(self) -> int:
         return self.trainer.current_epoch if self.trainer is not None else 0
 
-    def _dataset(self, elements: list[Element], train: bool, image_transform: ImageTransform, image_choices: int,
-                 cached: bool = False) -> PlaceDataset:
+    def _dataset(
+        self,
+        elements: list[Element],
+        train: bool,
+        image_transform: ImageTransform,
+        image_choices: int,
+        cached: bool = False,
+    ) -> PlaceDataset:
         return PlaceDataset(
-            elements, self.files.cloud_root, self._images, self.use_cloud, self.use_image, self.num_points, self.max_points,
-            cloud_transform=self.cloud_augment if train else None, image_transform=image_transform,
-            image_choices=image_choices, image_window_s=self.train_image_window_s, train=train, seed=self.seed, skip_bad=self.skip_bad,
+            elements,
+            self.files.cloud_root,
+            self._images,
+            self.use_cloud,
+            self.use_image,
+            self.num_points,
+            self.max_points,
+            cloud_transform=self.cloud_augment if train else None,
+            image_transform=image_transform,
+            image_choices=image_choices,
+            image_window_s=self.train_image_window_s,
+            train=train,
+            seed=self.seed,
+            skip_bad=self.skip_bad,
             cache=self.element_cache if cached else None,
         )
 
@@ -194,11 +211,14 @@ class PlaceRecognitionDataModule(L.LightningDataModule):
             raise ValueError("this benchmark has no training tuples (evaluation only)")
         epoch = self._epoch()
         rank, world = self._world()
-        ds = self._dataset(self._elements(self.train_tuples), True, self.train_image_transform, self.train_image_choices, cached=True)
+        ds = self._dataset(
+            self._elements(self.train_tuples), True, self.train_image_transform, self.train_image_choices, cached=True
+        )
         ds.set_epoch(epoch)
         positives = [t.positives for t in self.train_tuples.values()]
-        self.train_sampler = PairBatchSampler(positives, self.batch_size, self.seed, None, rank, world,
-                                              self.positives_per_place)
+        self.train_sampler = PairBatchSampler(
+            positives, self.batch_size, self.seed, None, rank, world, self.positives_per_place
+        )
         self.train_sampler.set_epoch(epoch)
         collate = Collate(self.quantization_step, self.train_tuples, self.batch_augment, self.seed, self.quantizer)
         collate.epoch = epoch
@@ -207,9 +227,17 @@ class PlaceRecognitionDataModule(L.LightningDataModule):
     def val_tuple_dataloader(self) -> DataLoader:
         """Validation tuples in fixed pair batches (the loss and active-triplet statistics)."""
         rank, world = self._world()
-        ds = self._dataset(self._elements(self.val_tuples), False, self.eval_image_transform, self.train_image_choices, cached=True)
-        sampler = PairBatchSampler([t.positives for t in self.val_tuples.values()], self.val_batch_size, self.seed + 1, 0, rank, world)
-        return self._loader(ds, Collate(self.quantization_step, self.val_tuples, self.val_batch_augment, self.seed + 1, self.quantizer), batch_sampler=sampler)
+        ds = self._dataset(
+            self._elements(self.val_tuples), False, self.eval_image_transform, self.train_image_choices, cached=True
+        )
+        sampler = PairBatchSampler(
+            [t.positives for t in self.val_tuples.values()], self.val_batch_size, self.seed + 1, 0, rank, world
+        )
+        return self._loader(
+            ds,
+            Collate(self.quantization_step, self.val_tuples, self.val_batch_augment, self.seed + 1, self.quantizer),
+            batch_sampler=sampler,
+        )
 
     def eval_dataloader(self, name: str) -> DataLoader:
         """All elements of evaluation set ``name`` in layout order (element id = batch ``ids``)."""
@@ -220,19 +248,36 @@ class PlaceRecognitionDataModule(L.LightningDataModule):
         ds = self._dataset(elements, False, self.eval_image_transform, 1, cached=name == "val")  # read every epoch
         rank, world = self._world()
         sampler = DistributedSampler(ds, num_replicas=world, rank=rank, shuffle=False) if world > 1 else None
-        return self._loader(ds, Collate(self.quantization_step, quantizer=self.quantizer), batch_size=self.eval_batch_size, sampler=sampler, shuffle=False)
+        return self._loader(
+            ds,
+            Collate(self.quantization_step, quantizer=self.quantizer),
+            batch_size=self.eval_batch_size,
+            sampler=sampler,
+            shuffle=False,
+        )
 
     def element_dataloader(self, name: str, which: str = "all", corruption=None) -> DataLoader:  # noqa: ANN001
         """Elements of evaluation set ``name`` in layout order, single process: ``which`` = all |
         database | queries; ``corruption`` degrades them (robustness evaluation). Batch ``ids`` are
         positions within the selected elements."""
         layout = self.layouts[name]
-        sel = {"all": np.arange(len(layout)), "database": np.flatnonzero(~layout.is_query), "queries": np.flatnonzero(layout.is_query)}[which]
-        elements = [Element(layout.rel_path[i], (float(layout.position[i][0]), float(layout.position[i][1]))) for i in sel]
+        sel = {
+            "all": np.arange(len(layout)),
+            "database": np.flatnonzero(~layout.is_query),
+            "queries": np.flatnonzero(layout.is_query),
+        }[which]
+        elements = [
+            Element(layout.rel_path[i], (float(layout.position[i][0]), float(layout.position[i][1]))) for i in sel
+        ]
         ds = self._dataset(elements, False, self.eval_image_transform, 1)
         ds.corruption = corruption
         ds.corrupt = np.ones(len(elements), dtype=bool) if corruption is not None else None
-        return self._loader(ds, Collate(self.quantization_step, quantizer=self.quantizer), batch_size=self.eval_batch_size, shuffle=False)
+        return self._loader(
+            ds,
+            Collate(self.quantization_step, quantizer=self.quantizer),
+            batch_size=self.eval_batch_size,
+            shuffle=False,
+        )
 
     def val_dataloader(self) -> list[DataLoader]:
         """[validation tuples, validation retrieval set]; ``val_loader_kinds`` names them."""

@@ -203,7 +203,9 @@ class PlaceDataset(Dataset):
         self.image_window_s = None if image_window_s is None else float(image_window_s)
         self.train, self.seed, self.skip_bad = train, int(seed), skip_bad
         self.corruption = corruption
-        self.corrupt = np.ones(len(self.elements), dtype=bool) if corrupt is None and corruption is not None else corrupt
+        self.corrupt = (
+            np.ones(len(self.elements), dtype=bool) if corrupt is None and corruption is not None else corrupt
+        )
         # per-element random streams are keyed by the submap's identity (its relative path), so a submap
         # gets the same point subset in every set, at every position, in every batch
         self.keys = np.asarray([element_key(e.rel_path) for e in self.elements], dtype=np.int64)
@@ -265,7 +267,11 @@ class PlaceDataset(Dataset):
                 sample["cloud"] = pts.astype(np.float32)
             if self.use_image:
                 rng_image = rng if self.train else None
-                sample["image"] = self.image_transform.finish(img, rng_image) if self._cached() else self.image_transform(img, rng_image)
+                sample["image"] = (
+                    self.image_transform.finish(img, rng_image)
+                    if self._cached()
+                    else self.image_transform(img, rng_image)
+                )
             return sample
         except DataFormatError as e:
             if self.skip_bad:
@@ -344,7 +350,9 @@ class Collate:
                 stacked = self.batch_transform(np.concatenate(clouds), rng)
                 clouds = np.split(stacked, np.cumsum([c.shape[0] for c in clouds])[:-1])
             vox = [self.quantizer(c) if self.quantizer is not None else quantize(c, self.step) for c in clouds]
-            coords = torch.from_numpy(np.concatenate([np.c_[np.full((v.shape[0], 1), b, np.int32), v] for b, v in enumerate(vox)]))
+            coords = torch.from_numpy(
+                np.concatenate([np.c_[np.full((v.shape[0], 1), b, np.int32), v] for b, v in enumerate(vox)])
+            )
             feats = torch.ones((coords.shape[0], 1), dtype=torch.float32)
         if "image" in good[0]:
             images = torch.stack([s["image"] for s in good])

@@ -73,7 +73,10 @@ def check_submap(points: np.ndarray, path: str | os.PathLike) -> np.ndarray:
     if not np.isfinite(points).all():
         raise DataFormatError(f"{path}: NaN or inf coordinates")
     if (m := np.abs(points).max()) > 1.0 + 1e-6:
-        raise DataFormatError(f"{path}: coordinates outside [-1, 1] (max |x| = {m:.3f}); a submap is centred and scaled to mean radius 0.5")
+        raise DataFormatError(
+            f"{path}: coordinates outside [-1, 1] (max |x| = {m:.3f}); a submap is centred and scaled to mean radius "
+            "0.5"
+        )
     return points
 
 
@@ -119,9 +122,24 @@ def read_ply_xyz(path: str | os.PathLike) -> np.ndarray:
     header = data[:end].decode("ascii", errors="replace").splitlines()
     body = data[data.index(b"\n", end) + 1 :]
     fmt = next((h.split()[1] for h in header if h.startswith("format")), "")
-    types = {"char": "i1", "uchar": "u1", "short": "<i2", "ushort": "<u2", "int": "<i4", "uint": "<u4",
-             "float": "<f4", "double": "<f8", "float32": "<f4", "float64": "<f8", "int32": "<i4",
-             "uint8": "u1", "int8": "i1", "uint16": "<u2", "int16": "<i2", "uint32": "<u4"}
+    types = {
+        "char": "i1",
+        "uchar": "u1",
+        "short": "<i2",
+        "ushort": "<u2",
+        "int": "<i4",
+        "uint": "<u4",
+        "float": "<f4",
+        "double": "<f8",
+        "float32": "<f4",
+        "float64": "<f8",
+        "int32": "<i4",
+        "uint8": "u1",
+        "int8": "i1",
+        "uint16": "<u2",
+        "int16": "<i2",
+        "uint32": "<u4",
+    }
     count, props, in_vertex = 0, [], False
     for h in header:
         parts = h.split()
@@ -210,7 +228,9 @@ def read_locations_csv(path: str | os.PathLike) -> Locations:
         if not row:
             continue
         try:
-            ts.append(int(float(row[cols[0]])) if "." in row[cols[0]] or "e" in row[cols[0]].lower() else int(row[cols[0]]))
+            ts.append(
+                int(float(row[cols[0]])) if "." in row[cols[0]] or "e" in row[cols[0]].lower() else int(row[cols[0]])
+            )
             n.append(float(row[cols[1]]))
             e.append(float(row[cols[2]]))
         except (ValueError, IndexError):
@@ -251,7 +271,9 @@ def read_image(path: str | os.PathLike, expected_size: tuple[int, int] | None = 
     except (OSError, SyntaxError, ValueError) as e:
         raise DataFormatError(f"{path}: cannot read image ({e})") from e
     if expected_size is not None and arr.shape[:2] != tuple(expected_size):
-        raise DataFormatError(f"{path}: image is {arr.shape[0]}x{arr.shape[1]} (HxW), expected {expected_size[0]}x{expected_size[1]}")
+        raise DataFormatError(
+            f"{path}: image is {arr.shape[0]}x{arr.shape[1]} (HxW), expected {expected_size[0]}x{expected_size[1]}"
+        )
     return arr
 
 
@@ -288,7 +310,17 @@ def read_pickle(path: str | os.PathLike, classes: Mapping[tuple[str, str], type]
         raise DataFormatError(f"{path}: file not found") from None
     except ForbiddenPickleError as e:
         raise UnsafePickleError(f"{path}: {e}") from None
-    except (OSError, pickle.UnpicklingError, EOFError, AttributeError, ImportError, IndexError, TypeError, ValueError, KeyError) as e:
+    except (
+        OSError,
+        pickle.UnpicklingError,
+        EOFError,
+        AttributeError,
+        ImportError,
+        IndexError,
+        TypeError,
+        ValueError,
+        KeyError,
+    ) as e:
         raise DataFormatError(f"{path}: cannot unpickle ({type(e).__name__}: {e})") from e
 
 
@@ -303,7 +335,7 @@ def read_lidar2image_index(path: str | os.PathLike) -> dict[int, list[int]]:
         try:
             out[int(k)] = [int(t) for t in v]
         except (TypeError, ValueError):
-            raise DataFormatError(f"{path}: entry {k!r} is not lidar_ts -> [image_ts, ...] (got {type(v).__name__})") from None
+            raise DataFormatError(
+                f"{path}: entry {k!r} is not lidar_ts -> [image_ts, ...] (got {type(v).__name__})"
+            ) from None
     return out
-
-

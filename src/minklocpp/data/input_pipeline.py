@@ -32,9 +32,16 @@ from minklocpp.data.transforms import IMAGENET_MEAN, IMAGENET_STD, ImageTransfor
 SCHEMA_VERSION = 1
 VERSION_KEY = "version"
 # the keys of data.loader (and of the data module's arguments) each fact is read from
-LOADER_PATHS = {"quantization_step": "quantization_step", "max_points": "max_points", "image_size": "eval_image_transform.size",
-                "seed": "seed", "quantizer": "quantizer", "num_points": "num_points", "use_cloud": "use_cloud",
-                "use_image": "use_image"}
+LOADER_PATHS = {
+    "quantization_step": "quantization_step",
+    "max_points": "max_points",
+    "image_size": "eval_image_transform.size",
+    "seed": "seed",
+    "quantizer": "quantizer",
+    "num_points": "num_points",
+    "use_cloud": "use_cloud",
+    "use_image": "use_image",
+}
 # the facts that define what the model sees: a checkpoint's values replace the evaluation config's
 MODEL_FACTS = ("max_points", "quantization_step", "quantizer", "image_size")
 _LEGACY_FLAT = {"max_points", "quantization_step", "quantizer", "image_size", "seed"}
@@ -103,23 +110,32 @@ class InputPipeline:
         if isinstance(step, bool) or not isinstance(step, (int, float)) or not math.isfinite(step) or not step > 0:
             raise PipelineFieldError("quantization_step", f"must be a number > 0, got {step!r}")
         size = self.image_size
-        if size is not None and (not isinstance(size, (list, tuple)) or len(size) != 2
-                                 or any(isinstance(x, bool) or not isinstance(x, (int, np.integer)) or x < 1 for x in size)):
+        if size is not None and (
+            not isinstance(size, (list, tuple))
+            or len(size) != 2
+            or any(isinstance(x, bool) or not isinstance(x, (int, np.integer)) or x < 1 for x in size)
+        ):
             raise PipelineFieldError("image_size", f"must be [H, W] (two integers >= 1) or null, got {size!r}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)):
             raise PipelineFieldError("seed", f"must be an integer, got {self.seed!r}")
         try:
             spec = spec_of(quantizer_from_spec(self.quantizer))  # only the suite's quantisers are built
         except (TypeError, ValueError) as e:  # their messages start with the config key: name the field once
-            raise PipelineFieldError("quantizer", re.sub(r"^(data\.loader\.)?quantizer:?\s*", "", " ".join(str(e).split()))) from e
-        values = {"quantization_step": float(step), "image_size": None if size is None else (int(size[0]), int(size[1])),
-                  "seed": int(self.seed), "quantizer": spec,
-                  "max_points": _int_or_none("max_points", self.max_points, 1),
-                  "num_points": _int_or_none("num_points", self.num_points, 1),
-                  "use_cloud": _bool_or_none("use_cloud", self.use_cloud),
-                  "use_image": _bool_or_none("use_image", self.use_image),
-                  "image_mean": _triple("image_mean", self.image_mean, IMAGENET_MEAN),
-                  "image_std": _triple("image_std", self.image_std, IMAGENET_STD)}
+            raise PipelineFieldError(
+                "quantizer", re.sub(r"^(data\.loader\.)?quantizer:?\s*", "", " ".join(str(e).split()))
+            ) from e
+        values = {
+            "quantization_step": float(step),
+            "image_size": None if size is None else (int(size[0]), int(size[1])),
+            "seed": int(self.seed),
+            "quantizer": spec,
+            "max_points": _int_or_none("max_points", self.max_points, 1),
+            "num_points": _int_or_none("num_points", self.num_points, 1),
+            "use_cloud": _bool_or_none("use_cloud", self.use_cloud),
+            "use_image": _bool_or_none("use_image", self.use_image),
+            "image_mean": _triple("image_mean", self.image_mean, IMAGENET_MEAN),
+            "image_std": _triple("image_std", self.image_std, IMAGENET_STD),
+        }
         for k, v in values.items():
             object.__setattr__(self, k, v)
 
@@ -142,13 +158,20 @@ class InputPipeline:
         if VERSION_KEY in data:
             version = data.pop(VERSION_KEY)
             if version != SCHEMA_VERSION:
-                raise ValueError(f"{source}.{VERSION_KEY}: input pipeline version {version!r}; this version reads "
-                                 f"{SCHEMA_VERSION} (and the unversioned pipelines written before it)")
+                raise ValueError(
+                    f"{source}.{VERSION_KEY}: input pipeline version {version!r}; this version reads "
+                    f"{SCHEMA_VERSION} (and the unversioned pipelines written before it)"
+                )
             names = [f.name for f in fields(cls)]
             missing, unknown = [k for k in names if k not in data], sorted(set(data) - set(names))
             if missing or unknown:
-                what = [f"no {', '.join(missing)}"] * bool(missing) + [f"unknown keys {', '.join(unknown)}"] * bool(unknown)
-                raise ValueError(f"{source}: {'; '.join(what)} (an input pipeline of version {SCHEMA_VERSION} has {', '.join(names)})")
+                what = [f"no {', '.join(missing)}"] * bool(missing) + [f"unknown keys {', '.join(unknown)}"] * bool(
+                    unknown
+                )
+                raise ValueError(
+                    f"{source}: {'; '.join(what)} (an input pipeline of version {SCHEMA_VERSION} has "
+                    f"{', '.join(names)})"
+                )
         else:
             data = _legacy(data, source)
         if "quantization_step" not in data:
@@ -175,7 +198,9 @@ class InputPipeline:
     def of_datamodule(cls, dm: Any) -> "InputPipeline":
         """The pipeline of a set-up :class:`minklocpp.data.datamodule.PlaceRecognitionDataModule`."""
         size = dm.eval_image_transform.size
-        return cls(dm.quantization_step, dm.max_points, size, dm.seed, dm.quantizer, dm.num_points, dm.use_cloud, dm.use_image)
+        return cls(
+            dm.quantization_step, dm.max_points, size, dm.seed, dm.quantizer, dm.num_points, dm.use_cloud, dm.use_image
+        )
 
     def loader_values(self) -> dict[str, Any]:
         """data.loader path -> value of the facts that define what the model sees (:data:`MODEL_FACTS`)."""
@@ -211,7 +236,9 @@ class InputPipeline:
             feats = torch.ones((coords.shape[0], 1))
         if image is not None:
             images = self.image(image)[None]
-        return Batch(coords, feats, images, torch.zeros(1, 2, dtype=torch.float64), torch.zeros(1, dtype=torch.long)).to(device)
+        return Batch(
+            coords, feats, images, torch.zeros(1, 2, dtype=torch.float64), torch.zeros(1, dtype=torch.long)
+        ).to(device)
 
 
 def _legacy(data: dict, source: str) -> dict:
@@ -222,11 +249,18 @@ def _legacy(data: dict, source: str) -> dict:
         if not isinstance(points, Mapping) or not isinstance(image, Mapping):
             raise ValueError(f"{source}: 'points' and 'image' must be mappings (an export manifest of version 1)")
         out = {k: points[k] for k in ("max_points", "quantization_step", "quantizer") if k in points}
-        out.update({new: image[old] for old, new in (("size", "image_size"), ("mean", "image_mean"), ("std", "image_std"))
-                    if old in image})
+        out.update(
+            {
+                new: image[old]
+                for old, new in (("size", "image_size"), ("mean", "image_mean"), ("std", "image_std"))
+                if old in image
+            }
+        )
         return out
     unknown = sorted(set(data) - _LEGACY_FLAT)
     if unknown:
-        raise ValueError(f"{source}: unknown keys {', '.join(unknown)} in an unversioned input pipeline "
-                         f"(it has {', '.join(sorted(_LEGACY_FLAT))})")
+        raise ValueError(
+            f"{source}: unknown keys {', '.join(unknown)} in an unversioned input pipeline "
+            f"(it has {', '.join(sorted(_LEGACY_FLAT))})"
+        )
     return dict(data)

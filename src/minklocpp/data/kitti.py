@@ -121,7 +121,9 @@ def _read_float_table(path: Path, columns: int, what: str) -> np.ndarray:
         try:
             out[i] = [float(p) for p in parts]
         except ValueError:
-            raise DataFormatError(f"{path}:{i + 1}: cannot parse {line.strip()!r} as {columns} floats ({what})") from None
+            raise DataFormatError(
+                f"{path}:{i + 1}: cannot parse {line.strip()!r} as {columns} floats ({what})"
+            ) from None
         if not np.isfinite(out[i]).all():
             raise DataFormatError(f"{path}:{i + 1}: non-finite value in {line.strip()!r} ({what})")
     return out
@@ -147,14 +149,17 @@ def read_kitti_times(path: str | os.PathLike) -> np.ndarray:
     bad = np.flatnonzero(np.diff(t) <= 0)
     if bad.size:
         i = int(bad[0]) + 1
-        raise DataFormatError(f"{path}:{i + 1}: time {float(t[i])!r} is not after the previous line's {float(t[i - 1])!r}")
+        raise DataFormatError(
+            f"{path}:{i + 1}: time {float(t[i])!r} is not after the previous line's {float(t[i - 1])!r}"
+        )
     return t
 
 
 #: velodyne (x forward, y left, z up) -> camera 0 (x right, y down, z forward) without the lever arm: the
 #: rotation of KITTI's ``Tr`` to within a degree, used where a sequence has no ``calib.txt``
-VELO_TO_CAM_NOMINAL = np.array([[0.0, -1.0, 0.0, 0.0], [0.0, 0.0, -1.0, 0.0], [1.0, 0.0, 0.0, 0.0],
-                                [0.0, 0.0, 0.0, 1.0]])
+VELO_TO_CAM_NOMINAL = np.array(
+    [[0.0, -1.0, 0.0, 0.0], [0.0, 0.0, -1.0, 0.0], [1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]]
+)
 
 
 def read_kitti_calib(path: str | os.PathLike) -> np.ndarray | None:
@@ -179,8 +184,9 @@ def read_kitti_calib(path: str | os.PathLike) -> np.ndarray | None:
             T = np.eye(4)
             T[:3] = vals.reshape(3, 4)
             if abs(np.linalg.det(T[:3, :3]) - 1.0) > 1e-3:
-                raise DataFormatError(f"{path}:{i + 1}: Tr's rotation has determinant {np.linalg.det(T[:3, :3]):.6f}, "
-                                      "not 1")
+                raise DataFormatError(
+                    f"{path}:{i + 1}: Tr's rotation has determinant {np.linalg.det(T[:3, :3]):.6f}, not 1"
+                )
             return T
     raise DataFormatError(f"{path}: no 'Tr:' line (the velodyne -> camera 0 transform)")
 
@@ -291,7 +297,9 @@ def kitti_split(
     if not (np.isfinite(poses).all() and np.isfinite(times).all()):
         raise ValueError("poses and times must be finite")
     if positive_radius <= 0 or min_displacement < 0:
-        raise ValueError(f"need positive_radius > 0 and min_displacement >= 0, got {positive_radius}, {min_displacement}")
+        raise ValueError(
+            f"need positive_radius > 0 and min_displacement >= 0, got {positive_radius}, {min_displacement}"
+        )
     positions = np.stack([poses[:, 2, 3], poses[:, 0, 3]], axis=1)  # [northing, easting] = [z, x]
     frames = np.arange(poses.shape[0], dtype=np.int64)
     db_all, q_all = frames[times < database_time], frames[times >= database_time]
@@ -385,8 +393,14 @@ def _prepare_frame(job: tuple[str, str, int, str, SubmapPreprocessor, int]) -> t
     return frame, int(scan.shape[0]), centroid, metres_per_unit
 
 
-def kitti_metric_table(poses: np.ndarray, frames: np.ndarray, centroids: np.ndarray, metres_per_unit: np.ndarray,
-                       velo_to_cam: np.ndarray | None, negated: bool = True) -> MetricTable:
+def kitti_metric_table(
+    poses: np.ndarray,
+    frames: np.ndarray,
+    centroids: np.ndarray,
+    metres_per_unit: np.ndarray,
+    velo_to_cam: np.ndarray | None,
+    negated: bool = True,
+) -> MetricTable:
     """The metric rows of ``frames`` (K,): the Velodyne's pose, camera-0 pose (N, 3, 4) @ ``velo_to_cam`` (4, 4), in
     the map (northing = z, easting = x; up = -y), heading along its x axis; ``velo_to_cam`` None: the camera's
     position with :data:`VELO_TO_CAM_NOMINAL` (the heading of its optical axis)."""
@@ -394,9 +408,15 @@ def kitti_metric_table(poses: np.ndarray, frames: np.ndarray, centroids: np.ndar
     T[:, :3, :] = np.asarray(poses, dtype=np.float64)[np.asarray(frames, dtype=np.int64)]
     T = T @ (VELO_TO_CAM_NOMINAL if velo_to_cam is None else np.asarray(velo_to_cam, dtype=np.float64))
     north, east, heading, _ = sensor_rows(T, (2, 0))
-    return MetricTable(np.asarray(frames, dtype=np.int64).copy(), north, east, heading,
-                       np.asarray(centroids, dtype=np.float64).reshape(-1, 3),
-                       np.asarray(metres_per_unit, dtype=np.float64), np.full(len(frames), bool(negated)))
+    return MetricTable(
+        np.asarray(frames, dtype=np.int64).copy(),
+        north,
+        east,
+        heading,
+        np.asarray(centroids, dtype=np.float64).reshape(-1, 3),
+        np.asarray(metres_per_unit, dtype=np.float64),
+        np.full(len(frames), bool(negated)),
+    )
 
 
 def prepare_kitti(
@@ -437,7 +457,9 @@ def prepare_kitti(
     frames = np.concatenate([split.database, split.queries])
     missing = [p for p in (kitti_scan_path(root, seq, f) for f in frames) if not p.is_file()]
     if missing:
-        raise DataFormatError(f"{missing[0]}: scan not found ({len(missing)} of {frames.size} kept frames have no scan)")
+        raise DataFormatError(
+            f"{missing[0]}: scan not found ({len(missing)} of {frames.size} kept frames have no scan)"
+        )
     with_image = [int(f) for f in frames if kitti_image_path(root, seq, f).is_file()]
     if require_images and len(with_image) < frames.size:
         absent = sorted(set(int(f) for f in frames) - set(with_image))
@@ -448,7 +470,14 @@ def prepare_kitti(
 
     seq_dir = out_root / "kitti" / seq
     jobs = [
-        (str(root), seq, int(f), str(out_root / kitti_cloud_rel_path(seq, f, preprocessor.num_points)), preprocessor, seed)
+        (
+            str(root),
+            seq,
+            int(f),
+            str(out_root / kitti_cloud_rel_path(seq, f, preprocessor.num_points)),
+            preprocessor,
+            seed,
+        )
         for f in frames
     ]
     raw_counts = np.zeros(frames.size, dtype=np.int64)
@@ -474,14 +503,18 @@ def prepare_kitti(
     db_path = out_root / f"kitti_{seq}_evaluation_database.pickle"
     query_path = out_root / f"kitti_{seq}_evaluation_query.pickle"
     metric_path = seq_dir / METRIC_CSV
-    write_metric_csv(metric_path, kitti_metric_table(poses, frames, centroids, scales, velo_to_cam,
-                                                     preprocessor.negate))
+    write_metric_csv(
+        metric_path, kitti_metric_table(poses, frames, centroids, scales, velo_to_cam, preprocessor.negate)
+    )
     if velo_to_cam is None:
         frame = f"camera 0 (no calib.txt at {kitti_calib_path(root, seq)}: the heading is the camera's)"
-        log.warning("%s: no calib.txt at %s, so the metric file's poses are camera 0's (its position and the "
-                    "heading of its optical axis, the Velodyne's axes taken as the nominal rotation); verification "
-                    "works in that frame, its poses about 0.3 m from the LiDAR's", metric_path,
-                    kitti_calib_path(root, seq))
+        log.warning(
+            "%s: no calib.txt at %s, so the metric file's poses are camera 0's (its position and the "
+            "heading of its optical axis, the Velodyne's axes taken as the nominal rotation); verification "
+            "works in that frame, its poses about 0.3 m from the LiDAR's",
+            metric_path,
+            kitti_calib_path(root, seq),
+        )
     else:
         frame = "velodyne (camera 0 pose @ calib.txt Tr)"
     write_pickle(index_path, {f: [f] for f in with_image})

@@ -140,7 +140,9 @@ class EvalLayout:
             run_truth = []
             for i, per_db in enumerate(truth[qn]):
                 if len(per_db) != self.num_runs:
-                    raise ValueError(f"truth[{qn}][{i}] has {len(per_db)} entries, expected one per run ({self.num_runs})")
+                    raise ValueError(
+                        f"truth[{qn}][{i}] has {len(per_db)} entries, expected one per run ({self.num_runs})"
+                    )
                 if check_truth:
                     row = [
                         _EMPTY if m == qn else _truth_array(per_db[m], qn, i, m, self.num_db(m))
@@ -179,13 +181,23 @@ class EvalLayout:
                     row.append(np.sort(t[t >= 0]) if m != n else _EMPTY)
                 rows.append(row)
             truth.append(rows)
-        return EvalLayout(self.run[sel], self.is_query[sel], new_local[sel], self.position[sel],
-                          [self.rel_path[i] for i in sel], truth, self.num_runs, check_truth=False)
+        return EvalLayout(
+            self.run[sel],
+            self.is_query[sel],
+            new_local[sel],
+            self.position[sel],
+            [self.rel_path[i] for i in sel],
+            truth,
+            self.num_runs,
+            check_truth=False,
+        )
 
     # ------------------------------------------------------------------ construction
 
     @classmethod
-    def from_pnv(cls, database_sets: Sequence[Mapping[Any, Any]], query_sets: Sequence[Mapping[Any, Any]]) -> "EvalLayout":
+    def from_pnv(
+        cls, database_sets: Sequence[Mapping[Any, Any]], query_sets: Sequence[Mapping[Any, Any]]
+    ) -> "EvalLayout":
         """Build from the contents of ``<loc>_evaluation_database.pickle`` / ``_query.pickle``.
 
         Args:
@@ -331,7 +343,11 @@ class EvalLayout:
         for r in range(self.num_runs):
             db: dict[int, dict[Any, Any]] = {}
             for i, e in enumerate(self._db_elements[r]):
-                db[i] = {"query": self.rel_path[e], "northing": float(self.position[e, 0]), "easting": float(self.position[e, 1])}
+                db[i] = {
+                    "query": self.rel_path[e],
+                    "northing": float(self.position[e, 0]),
+                    "easting": float(self.position[e, 1]),
+                }
             qs: dict[int, dict[Any, Any]] = {}
             for i, e in enumerate(self._query_elements[r]):
                 entry: dict[Any, Any] = {

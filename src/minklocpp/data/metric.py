@@ -33,8 +33,17 @@ from minklocpp.io import atomic_write_bytes
 
 METRIC_CSV = "pointcloud_metric_20m.csv"
 """Pose and normalisation of a run's evaluation submaps, beside ``pointcloud_locations_20m.csv``."""
-COLUMNS = ("timestamp", "northing", "easting", "heading_deg", "centroid_x", "centroid_y", "centroid_z",
-           "metres_per_unit", "negated")
+COLUMNS = (
+    "timestamp",
+    "northing",
+    "easting",
+    "heading_deg",
+    "centroid_x",
+    "centroid_y",
+    "centroid_z",
+    "metres_per_unit",
+    "negated",
+)
 
 
 @dataclass(frozen=True)
@@ -71,9 +80,14 @@ class MetricTable:
     negated: np.ndarray
 
     def row(self, j: int) -> SubmapMetric:
-        return SubmapMetric(float(self.northing[j]), float(self.easting[j]), float(self.heading[j]),
-                            np.asarray(self.centroid[j], dtype=np.float64), float(self.metres_per_unit[j]),
-                            bool(self.negated[j]))
+        return SubmapMetric(
+            float(self.northing[j]),
+            float(self.easting[j]),
+            float(self.heading[j]),
+            np.asarray(self.centroid[j], dtype=np.float64),
+            float(self.metres_per_unit[j]),
+            bool(self.negated[j]),
+        )
 
 
 def write_metric_csv(path: str | os.PathLike, table: MetricTable) -> None:
@@ -82,8 +96,15 @@ def write_metric_csv(path: str | os.PathLike, table: MetricTable) -> None:
     buf.write(",".join(COLUMNS) + "\n")
     for j in range(len(table.timestamps)):
         c = table.centroid[j]
-        vals = [table.northing[j], table.easting[j], math.degrees(float(table.heading[j])), c[0], c[1], c[2],
-                table.metres_per_unit[j]]
+        vals = [
+            table.northing[j],
+            table.easting[j],
+            math.degrees(float(table.heading[j])),
+            c[0],
+            c[1],
+            c[2],
+            table.metres_per_unit[j],
+        ]
         cells = [str(int(table.timestamps[j]))] + [repr(float(v)) for v in vals] + [str(int(bool(table.negated[j])))]
         buf.write(",".join(cells) + "\n")
     atomic_write_bytes(path, buf.getvalue().encode(), fsync=False)
@@ -142,10 +163,12 @@ class MetricFiles:
             path = Path(self.root) / Path(rel).parent.parent / self.csv
             if path not in tables:
                 if not path.is_file():
-                    raise DataFormatError(f"{path}: no metric file (the submaps' poses and normalisation); for the "
-                                          "synthetic town use eval/verify/metric=generated, for data=custom and "
-                                          "data=kitti eval/verify/metric=prepared (prepare.py writes them), for data "
-                                          "without a metric frame eval/verify/metric=nominal")
+                    raise DataFormatError(
+                        f"{path}: no metric file (the submaps' poses and normalisation); for the "
+                        "synthetic town use eval/verify/metric=generated, for data=custom and "
+                        "data=kitti eval/verify/metric=prepared (prepare.py writes them), for data "
+                        "without a metric frame eval/verify/metric=nominal"
+                    )
                 t = read_metric_csv(path)
                 tables[path] = (t, {int(ts): j for j, ts in enumerate(t.timestamps)})
             table, rows = tables[path]
@@ -170,5 +193,9 @@ class NominalMetric:
 
     def metric(self, layout: EvalLayout) -> list[SubmapMetric | None]:
         poses = TrajectoryHeadings(self.min_step_m).poses(layout)
-        return [SubmapMetric(float(p[0]), float(p[1]), float(h), np.zeros(3), float(self.metres_per_unit), self.negated,
-                             nominal=True) for p, h in zip(poses.position, poses.heading)]
+        return [
+            SubmapMetric(
+                float(p[0]), float(p[1]), float(h), np.zeros(3), float(self.metres_per_unit), self.negated, nominal=True
+            )
+            for p, h in zip(poses.position, poses.heading)
+        ]

@@ -49,13 +49,18 @@ class PreflightResult:
     bad: list[tuple[str, str]] = field(default_factory=list)
 
     def message(self, hint: bool = True) -> str:
-        lines = [f"pre-flight: {len(self.bad)} of the {self.clouds + self.images} files training reads "
-                 f"({self.clouds} submaps, {self.images} images) are missing or malformed:"]
+        lines = [
+            f"pre-flight: {len(self.bad)} of the {self.clouds + self.images} files training reads "
+            f"({self.clouds} submaps, {self.images} images) are missing or malformed:"
+        ]
         lines += [f"  {p}: {why}" for p, why in self.bad[:_LISTED]]
         if len(self.bad) > _LISTED:
             lines.append(f"  ... and {len(self.bad) - _LISTED} more (all listed in the log)")
         if hint:
-            lines.append("Fix or remove them (python src/validate.py checks a dataset in full), or set data.loader.skip_bad=true to skip them")
+            lines.append(
+                "Fix or remove them (python src/validate.py checks a dataset in full), or set "
+                "data.loader.skip_bad=true to skip them"
+            )
         return "\n".join(lines)
 
 
@@ -90,7 +95,9 @@ def check_image_file(path: str) -> str | None:
         if width == 0 or height == 0:
             return "PNG of size 0"
         if depth != 8 or colour != 2:
-            kind = {0: "grayscale", 3: "palette", 4: "grayscale with alpha", 6: "RGBA"}.get(colour, f"colour type {colour}")
+            kind = {0: "grayscale", 3: "palette", 4: "grayscale with alpha", 6: "RGBA"}.get(
+                colour, f"colour type {colour}"
+            )
             return f"PNG is {kind}, {depth}-bit; expected 8-bit RGB"
         return None
     try:
@@ -162,7 +169,10 @@ def preflight_datamodule(dm: Any, stage: str | None = None) -> PreflightResult:
     result = preflight(clouds, images, dm.num_points, no_index)
     if result.bad:
         if dm.skip_bad:
-            log.warning("%s\ndata.loader.skip_bad=true: the elements that fail are skipped and counted", result.message(hint=False))
+            log.warning(
+                "%s\ndata.loader.skip_bad=true: the elements that fail are skipped and counted",
+                result.message(hint=False),
+            )
         else:
             for p, why in result.bad[_LISTED:]:
                 log.error("pre-flight: %s: %s", p, why)

@@ -135,7 +135,9 @@ def resample_to(points: np.ndarray, num_points: int, rng: np.random.Generator) -
     return np.concatenate([points, points[extra]], axis=0)
 
 
-def grid_downsample_to(points: np.ndarray, num_points: int, rng: np.random.Generator, iterations: int = 12) -> np.ndarray:
+def grid_downsample_to(
+    points: np.ndarray, num_points: int, rng: np.random.Generator, iterations: int = 12
+) -> np.ndarray:
     """PointNetVLAD-style downsampling: the coarsest voxel grid that keeps >= ``num_points``
     voxels (bisection on the voxel size), then a random subset / random duplicates to exactly
     ``num_points``. Gives a spatially even density instead of the sensor's near-field clustering.

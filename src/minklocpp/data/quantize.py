@@ -5,7 +5,8 @@
 Both need submaps stored on a fixed metric scale: ``data=custom`` with ``data.benchmark.pipeline.scale_m``
 set (points divided by ``scale_m`` metres, the sensor at the origin), the same ``scale_m`` given here.
 
-    data.loader.quantizer={_target_: minklocpp.data.quantize.CylindricalQuantizer, scale_m: 50, radial_m: 0.5, angular_deg: 1.0, height_m: 0.25}
+    data.loader.quantizer={_target_: minklocpp.data.quantize.CylindricalQuantizer, \
+        scale_m: 50, radial_m: 0.5, angular_deg: 1.0, height_m: 0.25}
 
 A quantiser is named in checkpoints and place indexes by its class path and plain parameters;
 :func:`quantizer_from_spec` builds only the classes of this module from such a spec (nothing else runs).
@@ -42,11 +43,17 @@ class MetricVoxelQuantizer:
 
     def __post_init__(self) -> None:
         if not (float(self.voxel_m) > 0 and float(self.scale_m) > 0):
-            raise ValueError(f"data.loader.quantizer: voxel_m and scale_m must be > 0, got {self.voxel_m}, {self.scale_m}")
+            raise ValueError(
+                f"data.loader.quantizer: voxel_m and scale_m must be > 0, got {self.voxel_m}, {self.scale_m}"
+            )
 
     def __call__(self, points: np.ndarray) -> np.ndarray:
         """(N, 3) stored points -> (V, 3) int32 unique voxel coordinates."""
-        return _unique_rows(np.floor(np.asarray(points, dtype=np.float64) * (float(self.scale_m) / float(self.voxel_m))).astype(np.int64))
+        return _unique_rows(
+            np.floor(np.asarray(points, dtype=np.float64) * (float(self.scale_m) / float(self.voxel_m))).astype(
+                np.int64
+            )
+        )
 
 
 @dataclass(frozen=True)
@@ -72,9 +79,14 @@ class CylindricalQuantizer:
         rho = np.hypot(p[:, 0], p[:, 1])
         phi = np.arctan2(p[:, 1], p[:, 0]) + np.pi  # [0, 2 pi]
         n_phi = int(np.ceil(360.0 / float(self.angular_deg)))
-        cells = np.stack([np.floor(rho / float(self.radial_m)),
-                          np.minimum(np.floor(np.rad2deg(phi) / float(self.angular_deg)), n_phi - 1),
-                          np.floor(p[:, 2] / float(self.height_m))], axis=1).astype(np.int64)
+        cells = np.stack(
+            [
+                np.floor(rho / float(self.radial_m)),
+                np.minimum(np.floor(np.rad2deg(phi) / float(self.angular_deg)), n_phi - 1),
+                np.floor(p[:, 2] / float(self.height_m)),
+            ],
+            axis=1,
+        ).astype(np.int64)
         return _unique_rows(cells)
 
 
@@ -99,7 +111,9 @@ def quantizer_from_spec(spec: Any) -> Any:
     d = {str(k): v for k, v in dict(spec).items()}
     target = d.pop("_target_", None)
     if target not in QUANTIZERS:
-        raise ValueError(f"quantizer: '{target}' is not one of {sorted(QUANTIZERS)} (a checkpoint or index may name only these)")
+        raise ValueError(
+            f"quantizer: '{target}' is not one of {sorted(QUANTIZERS)} (a checkpoint or index may name only these)"
+        )
     cls = QUANTIZERS[target]
     names = {f.name for f in dataclasses.fields(cls)}
     unknown = set(d) - names

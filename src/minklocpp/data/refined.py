@@ -53,7 +53,9 @@ class RefinedPickles:
                 raise ValueError(f"data.benchmark.sets.{k}: expected [database pickle, query pickle], got {v}")
         for key, name in (("test", self.test), ("val_set", self.val_set)):
             if name is not None and name not in self.sets:
-                raise ValueError(f"data.benchmark.{key}: '{name}' is not one of data.benchmark.sets {sorted(self.sets)}")
+                raise ValueError(
+                    f"data.benchmark.{key}: '{name}' is not one of data.benchmark.sets {sorted(self.sets)}"
+                )
 
     def _path(self, p: str | None) -> str | None:
         return str((Path(self.root) / p).resolve()) if p else None
@@ -65,12 +67,24 @@ class RefinedPickles:
         sets["test"] = sets[self.test]
         if self.val_set:
             sets["val"] = sets[self.val_set]
-        return PreparedFiles(str(Path(self.root).resolve()), None, "{run}/{timestamp}.png", None,
-                             self._path(self.train_tuples), self._path(self.val_tuples), sets)
+        return PreparedFiles(
+            str(Path(self.root).resolve()),
+            None,
+            "{run}/{timestamp}.png",
+            None,
+            self._path(self.train_tuples),
+            self._path(self.val_tuples),
+            sets,
+        )
 
     def _all(self) -> list[str]:
         f = self.files()
-        return [p for p in [f.train_tuples, f.val_tuples] + [x for ev in f.eval_sets.values() for x in (ev.database, ev.query)] if p]
+        return [
+            p
+            for p in [f.train_tuples, f.val_tuples]
+            + [x for ev in f.eval_sets.values() for x in (ev.database, ev.query)]
+            if p
+        ]
 
     def is_prepared(self) -> bool:
         return all(Path(p).is_file() for p in self._all())

@@ -83,8 +83,9 @@ def generate_pair_batches(positives: Sequence[np.ndarray], batch_size: int, rng:
     return batches
 
 
-def generate_place_batches(positives: Sequence[np.ndarray], batch_size: int, rng: random.Random,
-                           per_place: int) -> list[list[int]]:
+def generate_place_batches(
+    positives: Sequence[np.ndarray], batch_size: int, rng: random.Random, per_place: int
+) -> list[list[int]]:
     """One epoch of batches of places: groups of ``per_place`` elements, an anchor and its positives.
 
     Per group: a random unused anchor with positives, then its unused positives in random order, each taken
@@ -135,8 +136,11 @@ def generate_place_batches(positives: Sequence[np.ndarray], batch_size: int, rng
             group.append(p)
             pool.remove(p)
         if len(group) < per_place:
-            used = [int(p) for p in positives[anchor]
-                    if int(p) not in pool and int(p) not in in_batch and int(p) not in group]
+            used = [
+                int(p)
+                for p in positives[anchor]
+                if int(p) not in pool and int(p) not in in_batch and int(p) not in group
+            ]
             group += rng.sample(used, min(len(used), per_place - len(group)))
         current += group
         in_batch.update(group)

@@ -81,7 +81,12 @@ def load_training_tuples(path: str | os.PathLike, root: str | os.PathLike | None
         raise DataFormatError(f"{path}: tuple keys must be integer ids 0..{len(obj) - 1}, found key {bad_keys[0]!r}")
     keys = [int(k) for k in obj]
     if keys != sorted(keys):
-        log.warning("%s: tuple keys are stored in the order %s..., not 0..%d; reading them in id order", path, keys[:3], len(keys) - 1)
+        log.warning(
+            "%s: tuple keys are stored in the order %s..., not 0..%d; reading them in id order",
+            path,
+            keys[:3],
+            len(keys) - 1,
+        )
     first = next(iter(obj.values()))
     if isinstance(first, TrainingTuple):
         out = {}
@@ -94,9 +99,14 @@ def load_training_tuples(path: str | os.PathLike, root: str | os.PathLike | None
                     raise DataFormatError(f"{path}: tuple {k} has no field '{attr}'")
             pos = np.asarray(getattr(t, "position", np.full(2, np.nan)), dtype=np.float64)
             try:
-                out[int(k)] = TrainingTuple(int(t.id), int(t.timestamp), str(t.rel_scan_filepath),
-                                            np.sort(np.asarray(t.positives, dtype=np.int64)),
-                                            np.sort(np.asarray(t.non_negatives, dtype=np.int64)), pos)
+                out[int(k)] = TrainingTuple(
+                    int(t.id),
+                    int(t.timestamp),
+                    str(t.rel_scan_filepath),
+                    np.sort(np.asarray(t.positives, dtype=np.int64)),
+                    np.sort(np.asarray(t.non_negatives, dtype=np.int64)),
+                    pos,
+                )
             except (TypeError, ValueError) as e:
                 raise DataFormatError(f"{path}: tuple {k} has a field of the wrong type ({e})") from None
         check_training_tuples(out, path)
@@ -113,7 +123,9 @@ def _from_pnv_dict(path: Path, obj: dict, root: str | os.PathLike | None) -> dic
             raise DataFormatError(f"{path}: element {k} is a {type(v).__name__}, the others are dicts")
         for key in ("query", "positives", "negatives"):
             if key not in v:
-                raise DataFormatError(f"{path}: element {k} has no key '{key}' (PointNetVLAD format needs query, positives, negatives)")
+                raise DataFormatError(
+                    f"{path}: element {k} has no key '{key}' (PointNetVLAD format needs query, positives, negatives)"
+                )
     positions = _positions_from_csvs(path, [obj[k]["query"] for k in sorted(obj)], root)
     out = {}
     all_ids = np.arange(n, dtype=np.int64)
@@ -122,15 +134,23 @@ def _from_pnv_dict(path: Path, obj: dict, root: str | os.PathLike | None) -> dic
         neg = np.asarray(v["negatives"], dtype=np.int64)
         non_neg = np.setdiff1d(all_ids, neg)
         rel = str(v["query"])
-        out[int(k)] = TrainingTuple(int(k), int(Path(rel).stem), rel, np.sort(np.asarray(v["positives"], dtype=np.int64)),
-                                    non_neg, positions[row])
+        out[int(k)] = TrainingTuple(
+            int(k),
+            int(Path(rel).stem),
+            rel,
+            np.sort(np.asarray(v["positives"], dtype=np.int64)),
+            non_neg,
+            positions[row],
+        )
     check_training_tuples(out, path)
     return out
 
 
 def _positions_from_csvs(path: Path, rel_paths: list[str], root: str | os.PathLike | None) -> np.ndarray:
     if root is None:
-        raise DataFormatError(f"{path}: PointNetVLAD-format tuples carry no positions; give the dataset root to read them from the CSVs")
+        raise DataFormatError(
+            f"{path}: PointNetVLAD-format tuples carry no positions; give the dataset root to read them from the CSVs"
+        )
     cache: dict[Path, dict[int, tuple[float, float]]] = {}
     out = np.zeros((len(rel_paths), 2))
     for i, rel in enumerate(rel_paths):
@@ -182,7 +202,9 @@ def build_training_tuples(
     out = {}
     for i in range(positions.shape[0]):
         p = np.asarray(sorted(j for j in pos[i] if j != i), dtype=np.int64)
-        out[i] = TrainingTuple(i, int(timestamps[i]), rel_paths[i], p, np.asarray(sorted(non_neg[i]), dtype=np.int64), positions[i].copy())
+        out[i] = TrainingTuple(
+            i, int(timestamps[i]), rel_paths[i], p, np.asarray(sorted(non_neg[i]), dtype=np.int64), positions[i].copy()
+        )
     return out
 
 
@@ -204,11 +226,17 @@ def build_evaluation_sets(
     if len(database) != len(queries):
         raise ValueError("database and queries must list the same runs")
     db_sets = [
-        {i: {"query": rel, "northing": float(p[0]), "easting": float(p[1])} for i, (rel, p) in enumerate(zip(paths, np.asarray(pos).reshape(-1, 2)))}
+        {
+            i: {"query": rel, "northing": float(p[0]), "easting": float(p[1])}
+            for i, (rel, p) in enumerate(zip(paths, np.asarray(pos).reshape(-1, 2)))
+        }
         for paths, pos in database
     ]
     q_sets = [
-        {i: {"query": rel, "northing": float(p[0]), "easting": float(p[1])} for i, (rel, p) in enumerate(zip(paths, np.asarray(pos).reshape(-1, 2)))}
+        {
+            i: {"query": rel, "northing": float(p[0]), "easting": float(p[1])}
+            for i, (rel, p) in enumerate(zip(paths, np.asarray(pos).reshape(-1, 2)))
+        }
         for paths, pos in queries
     ]
     for m, (_, db_pos) in enumerate(database):
@@ -218,20 +246,28 @@ def build_evaluation_sets(
             if m == n:
                 continue
             q_pos = np.asarray(q_pos, dtype=np.float64).reshape(-1, 2)
-            hits = tree.query_ball_point(q_pos, r=radius) if tree is not None and q_pos.shape[0] else [[] for _ in range(q_pos.shape[0])]
+            hits = (
+                tree.query_ball_point(q_pos, r=radius)
+                if tree is not None and q_pos.shape[0]
+                else [[] for _ in range(q_pos.shape[0])]
+            )
             for i, h in enumerate(hits):
                 q_sets[n][i][m] = sorted(int(j) for j in h)
     return db_sets, q_sets
 
 
-def load_evaluation_sets(database_path: str | os.PathLike, query_path: str | os.PathLike) -> tuple[list[dict], list[dict]]:
+def load_evaluation_sets(
+    database_path: str | os.PathLike, query_path: str | os.PathLike
+) -> tuple[list[dict], list[dict]]:
     """Read and check a pair of PointNetVLAD evaluation pickles (:func:`check_evaluation_sets`)."""
     db, q = load_pickle(database_path), load_pickle(query_path)
     check_evaluation_sets(db, q, database_path, query_path)
     return db, q
 
 
-def check_evaluation_sets(db: object, q: object, database_where: str | os.PathLike, query_where: str | os.PathLike) -> None:
+def check_evaluation_sets(
+    db: object, q: object, database_where: str | os.PathLike, query_where: str | os.PathLike
+) -> None:
     """Check evaluation sets the way the protocol (:meth:`EvalLayout.from_pnv`) reads them, naming
     the file (``database_where`` / ``query_where``), the run and the key of the first problem.
 
@@ -247,7 +283,9 @@ def check_evaluation_sets(db: object, q: object, database_where: str | os.PathLi
                 raise DataFormatError(f"{where}: run {r} is a {type(s).__name__}, expected a dict")
             for j, k in enumerate(s):
                 if k != j or isinstance(k, bool):
-                    raise DataFormatError(f"{where}: run {r}: keys must be 0..{len(s) - 1} in order, found key {k!r} at position {j}")
+                    raise DataFormatError(
+                        f"{where}: run {r}: keys must be 0..{len(s) - 1} in order, found key {k!r} at position {j}"
+                    )
             for k, e in s.items():
                 if not isinstance(e, dict):
                     raise DataFormatError(f"{where}: run {r} element {k} is a {type(e).__name__}, expected a dict")
@@ -255,7 +293,10 @@ def check_evaluation_sets(db: object, q: object, database_where: str | os.PathLi
                     if key not in e:
                         raise DataFormatError(f"{where}: run {r} element {k} has no key '{key}'")
                 if not isinstance(e["query"], str):
-                    raise DataFormatError(f"{where}: run {r} element {k}: 'query' must be a relative path (str), got {type(e['query']).__name__}")
+                    raise DataFormatError(
+                        f"{where}: run {r} element {k}: 'query' must be a relative path (str), got "
+                        f"{type(e['query']).__name__}"
+                    )
                 try:
                     ok = math.isfinite(float(e["northing"])) and math.isfinite(float(e["easting"]))
                 except (TypeError, ValueError):
@@ -267,20 +308,34 @@ def check_evaluation_sets(db: object, q: object, database_where: str | os.PathLi
     num_runs = len(db)
     for n, s in enumerate(q):
         for k, e in s.items():
-            extra = [m for m in e if not isinstance(m, str) and (not isinstance(m, (int, np.integer)) or not 0 <= m < num_runs)]
+            extra = [
+                m
+                for m in e
+                if not isinstance(m, str) and (not isinstance(m, (int, np.integer)) or not 0 <= m < num_runs)
+            ]
             if extra:
-                raise DataFormatError(f"{query_where}: run {n} query {k}: key {extra[0]!r} is not a run index in 0..{num_runs - 1}")
+                raise DataFormatError(
+                    f"{query_where}: run {n} query {k}: key {extra[0]!r} is not a run index in 0..{num_runs - 1}"
+                )
             for m in range(num_runs):
                 if m == n:
                     continue
                 if m not in e:
-                    raise DataFormatError(f"{query_where}: run {n} query {k} has no key {m} (database indices of run {m})")
+                    raise DataFormatError(
+                        f"{query_where}: run {n} query {k} has no key {m} (database indices of run {m})"
+                    )
                 try:
                     ids = [int(j) for j in e[m]]
                     if any(j != float(x) for j, x in zip(ids, e[m])):
                         raise ValueError("not integers")
                 except (TypeError, ValueError):
-                    raise DataFormatError(f"{query_where}: run {n} query {k} key {m}: expected a list of database indices, got {e[m]!r:.60}") from None
+                    raise DataFormatError(
+                        f"{query_where}: run {n} query {k} key {m}: expected a list of database indices, got "
+                        f"{e[m]!r:.60}"
+                    ) from None
                 bad = [j for j in ids if not 0 <= j < len(db[m])]
                 if bad:
-                    raise DataFormatError(f"{query_where}: run {n} query {k} lists database indices {bad[:3]} outside run {m} (size {len(db[m])})")
+                    raise DataFormatError(
+                        f"{query_where}: run {n} query {k} lists database indices {bad[:3]} outside run {m} (size "
+                        f"{len(db[m])})"
+                    )

@@ -21,7 +21,13 @@ from tqdm import tqdm
 from minklocpp.data.benchmark import PNVBenchmark, PreparedFiles
 from minklocpp.data.benchmark.pnv import list_runs
 from minklocpp.data.formats import DataFormatError, read_lidar2image_index, read_locations_csv
-from minklocpp.data.tuples import TrainingTuple, check_evaluation_sets, check_training_tuples, load_evaluation_sets, load_training_tuples
+from minklocpp.data.tuples import (
+    TrainingTuple,
+    check_evaluation_sets,
+    check_training_tuples,
+    load_evaluation_sets,
+    load_training_tuples,
+)
 from minklocpp.data.layout import EvalLayout
 
 
@@ -99,7 +105,11 @@ def check_cloud(path: Path, num_points: int | None, report: Report) -> None:
         report.error(path, f"{int(bad.sum())} points with NaN or inf coordinates")
         pts = pts[~bad]
     if pts.size and np.abs(pts).max() > 1.0 + 1e-6:
-        report.error(path, f"{int((np.abs(pts) > 1.0 + 1e-6).any(axis=1).sum())} points outside [-1, 1] (max |x| = {np.abs(pts).max():.3g})")
+        report.error(
+            path,
+            f"{int((np.abs(pts) > 1.0 + 1e-6).any(axis=1).sum())} points outside [-1, 1] (max |x| = "
+            f"{np.abs(pts).max():.3g})",
+        )
     if pts.shape[0] and np.ptp(pts, axis=0).max() == 0:
         report.error(path, "all points coincide (an empty cloud)")
 
@@ -122,7 +132,13 @@ def check_image(path: Path, report: Report, sizes: Counter) -> None:
         report.error(path, f"unreadable image ({e})")
         return
     if mode != "RGB":
-        kind = {"L": "grayscale", "LA": "grayscale with alpha", "RGBA": "RGBA", "P": "palette", "I;16": "16-bit grayscale"}.get(mode, mode)
+        kind = {
+            "L": "grayscale",
+            "LA": "grayscale with alpha",
+            "RGBA": "RGBA",
+            "P": "palette",
+            "I;16": "16-bit grayscale",
+        }.get(mode, mode)
         report.error(path, f"image is {kind} (mode {mode}), expected 3-channel RGB")
     sizes[(path, size)] += 1
 
@@ -205,7 +221,9 @@ def load_contents(files: PreparedFiles, report: Report) -> Contents:
     return out
 
 
-def check_contents(contents: Contents, files: PreparedFiles, report: Report, num_points: int | None, progress: bool) -> None:
+def check_contents(
+    contents: Contents, files: PreparedFiles, report: Report, num_points: int | None, progress: bool
+) -> None:
     """Tuples, evaluation sets (as the protocol reads them), the clouds they reference and the images
     the lidar->image index gives for them."""
     root = Path(files.cloud_root)
@@ -218,7 +236,9 @@ def check_contents(contents: Contents, files: PreparedFiles, report: Report, num
             report.error(where, str(e).split(": ", 1)[-1])
         no_pos = [k for k, t in tuples.items() if t.positives.size == 0]
         if no_pos:
-            report.warning(where, f"{len(no_pos)} of {len(tuples)} {name} have no positives (never sampled), e.g. id {no_pos[0]}")
+            report.warning(
+                where, f"{len(no_pos)} of {len(tuples)} {name} have no positives (never sampled), e.g. id {no_pos[0]}"
+            )
         for t in tuples.values():
             referenced[t.rel_scan_filepath] = t.timestamp
     for db_where, q_where, db, q in contents.eval_sets:
@@ -236,7 +256,9 @@ def check_contents(contents: Contents, files: PreparedFiles, report: Report, num
         for n, qs in enumerate(q):
             for k, e in qs.items():
                 if not any(e.get(m) for m in range(len(q)) if m != n):
-                    report.error(f"{q_where} [run {n}, query {k}]", f"query {e['query']} has no true neighbour in any other run")
+                    report.error(
+                        f"{q_where} [run {n}, query {k}]", f"query {e['query']} has no true neighbour in any other run"
+                    )
         for sets in (db, q):
             for s in sets:
                 for e in s.values():
@@ -245,7 +267,9 @@ def check_contents(contents: Contents, files: PreparedFiles, report: Report, num
     for rel in sorted(missing_clouds):
         if str(root / rel) not in report.missing_clouds:  # else already reported by the raw scan
             report.error(root / rel, "referenced by the tuples / evaluation sets but missing")
-    for rel in tqdm([r for r in referenced if r not in missing_clouds], desc="clouds", disable=not progress, leave=False):
+    for rel in tqdm(
+        [r for r in referenced if r not in missing_clouds], desc="clouds", disable=not progress, leave=False
+    ):
         check_cloud(root / rel, num_points, report)
 
     if files.image_root is None:
@@ -293,10 +317,17 @@ def _check_unprepared(bench: PNVBenchmark, report: Report, num_points: int | Non
     for path in build.outputs:
         report.info(path, "will be built by prepare.py")
     contents = Contents(
-        tuples=[(label, str(p), build.tuples[key])
-                for key, label, p in (("train", "training tuples", files.train_tuples), ("val", "validation tuples", files.val_tuples))
-                if key in build.tuples],
-        eval_sets=[(files.eval_sets[n].database, files.eval_sets[n].query, *build.eval_sets[n]) for n in build.eval_sets],
+        tuples=[
+            (label, str(p), build.tuples[key])
+            for key, label, p in (
+                ("train", "training tuples", files.train_tuples),
+                ("val", "validation tuples", files.val_tuples),
+            )
+            if key in build.tuples
+        ],
+        eval_sets=[
+            (files.eval_sets[n].database, files.eval_sets[n].query, *build.eval_sets[n]) for n in build.eval_sets
+        ],
         index_where=files.lidar2image,
         index=build.lidar2image,
     )
@@ -311,7 +342,10 @@ def validate_benchmark(benchmark: object, num_points: int | None = 4096, progres
     report = Report()
     raw = getattr(benchmark, "benchmark", benchmark)  # SyntheticBenchmark wraps a PNVBenchmark
     if isinstance(benchmark, SyntheticBenchmark) and not benchmark._generated():
-        report.info(raw.root, "the synthetic benchmark is not generated yet: prepare.py (or the first training run) generates it")
+        report.info(
+            raw.root,
+            "the synthetic benchmark is not generated yet: prepare.py (or the first training run) generates it",
+        )
         return report
     if isinstance(raw, PNVBenchmark):
         check_pnv_raw(raw, report, progress, num_points)
@@ -322,7 +356,9 @@ def validate_benchmark(benchmark: object, num_points: int | None = 4096, progres
     if isinstance(raw, PNVBenchmark) and not raw.is_prepared():
         _check_unprepared(raw, report, num_points, progress)
         return report
-    prepared = [files.train_tuples, files.val_tuples] + [p for ev in files.eval_sets.values() for p in (ev.database, ev.query)]
+    prepared = [files.train_tuples, files.val_tuples] + [
+        p for ev in files.eval_sets.values() for p in (ev.database, ev.query)
+    ]
     missing = [p for p in prepared if p and not Path(p).is_file()]
     if missing and not isinstance(benchmark, ExistingPickles):  # existing pickles: each missing one is an error below
         for p in missing:

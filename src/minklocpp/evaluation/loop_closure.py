@@ -170,8 +170,13 @@ class VerifiedLoopClosure:
     ms_per_query: float
 
     def to_dict(self) -> dict:
-        return {**self.result.to_dict(), "k": self.k, "verified": self.verified,
-                "registrations": self.registrations, "ms_per_query": self.ms_per_query}
+        return {
+            **self.result.to_dict(),
+            "k": self.k,
+            "verified": self.verified,
+            "registrations": self.registrations,
+            "ms_per_query": self.ms_per_query,
+        }
 
 
 def verified_loop_closure(
@@ -204,8 +209,10 @@ def verified_loop_closure(
         raise ValueError(f"eval.verify.loop_closure_k must be >= 1, got {k}")
     fr = float(revisit_radius if false_radius is None else false_radius)
     if not float(revisit_radius) > 0 or float(exclusion_s) < 0 or fr < float(revisit_radius):
-        raise ValueError(f"need revisit_radius > 0, exclusion_s >= 0 and false_radius >= revisit_radius, got "
-                         f"{revisit_radius}, {exclusion_s}, {false_radius}")
+        raise ValueError(
+            f"need revisit_radius > 0, exclusion_s >= 0 and false_radius >= revisit_radius, got "
+            f"{revisit_radius}, {exclusion_s}, {false_radius}"
+        )
     order = np.argsort(t, kind="stable")
     d, t, p = d[order], t[order], p[order]
     idx, sq = topk_earlier(d, t, exclusion_s, k)
@@ -375,8 +382,16 @@ def evaluate_loop_closure(
             r = loop_closure(d[idx], times[idx], positions[idx], revisit_radius, exclusion_s, false_radius).to_dict()
             if verify is not None:
                 r["verified"] = verified_loop_closure(
-                    d[idx], times[idx], positions[idx], lambda a, b, idx=idx: verify(int(idx[a]), int(idx[b])),
-                    verify_k, revisit_radius, exclusion_s, false_radius, distance_weight, max_distance_ratio,
+                    d[idx],
+                    times[idx],
+                    positions[idx],
+                    lambda a, b, idx=idx: verify(int(idx[a]), int(idx[b])),
+                    verify_k,
+                    revisit_radius,
+                    exclusion_s,
+                    false_radius,
+                    distance_weight,
+                    max_distance_ratio,
                 ).to_dict()
             out[run][name] = r
     return out

@@ -4,8 +4,8 @@
     out = model.describe(points=cloud, image=rgb)     # {"fused": (D,), "cloud": (D,), "image": (D,)}
 
 The folder holds one ``.onnx`` file per graph (``cloud``: raw points -> descriptor, ``cloud_voxels``:
-quantised voxels -> descriptor, ``image``, ``fused`` and ``fused_voxels``) and ``manifest.json``: the input pipeline, the
-descriptor sizes, the fingerprint of the network and the SHA-256 of every file, checked before a file is
+quantised voxels -> descriptor, ``image``, ``fused`` and ``fused_voxels``) and ``manifest.json``: the input
+pipeline, the descriptor sizes, the fingerprint of the network and the SHA-256 of every file, checked before a file is
 opened. The manifest is signed by nothing, so a place index does not trust its fingerprint: the localiser
 runs the graphs on the index's probe query and compares them with the descriptors the index's model gave
 (:mod:`minklocpp.localization.probe`).
@@ -63,18 +63,27 @@ def read_manifest(directory: str | os.PathLike) -> dict:
     except (json.JSONDecodeError, UnicodeDecodeError) as e:
         raise DataFormatError(f"{path}: unreadable ({e})") from e
     if not isinstance(manifest, dict) or manifest.get("manifest_version") not in READS_VERSIONS:
-        raise DataFormatError(f"{path}: manifest version {manifest.get('manifest_version') if isinstance(manifest, dict) else '?'}, "
-                              f"this version reads {' and '.join(map(str, READS_VERSIONS))}")
+        raise DataFormatError(
+            f"{path}: manifest version {manifest.get('manifest_version') if isinstance(manifest, dict) else '?'}, "
+            f"this version reads {' and '.join(map(str, READS_VERSIONS))}"
+        )
     missing = [k for k in MANIFEST_KEYS if k not in manifest]
     if missing:
-        raise DataFormatError(f"{path}: no {', '.join(repr(k) for k in missing)} (a manifest of src/export.py has "
-                              f"{', '.join(MANIFEST_KEYS)}); export the checkpoint again")
+        raise DataFormatError(
+            f"{path}: no {', '.join(repr(k) for k in missing)} (a manifest of src/export.py has "
+            f"{', '.join(MANIFEST_KEYS)}); export the checkpoint again"
+        )
     graphs = manifest["graphs"]
-    bad = [str(n) for n, e in graphs.items() if not isinstance(e, dict) or not {"file", "sha256"} <= set(e)] \
-        if isinstance(graphs, dict) else None
+    bad = (
+        [str(n) for n, e in graphs.items() if not isinstance(e, dict) or not {"file", "sha256"} <= set(e)]
+        if isinstance(graphs, dict)
+        else None
+    )
     if bad is None or bad:
-        raise DataFormatError(f"{path}: 'graphs' must map each graph name to its 'file' and 'sha256'"
-                              + (f" ({', '.join(bad)} lacks them)" if bad else f", got {type(graphs).__name__}"))
+        raise DataFormatError(
+            f"{path}: 'graphs' must map each graph name to its 'file' and 'sha256'"
+            + (f" ({', '.join(bad)} lacks them)" if bad else f", got {type(graphs).__name__}")
+        )
     InputPipeline.from_dict(manifest[PIPELINE_KEY], f"{path}: {PIPELINE_KEY}")  # a ValueError naming the key
     return manifest
 
@@ -103,7 +112,9 @@ class ExportedModel:
         directory = Path(directory)
         manifest = read_manifest(directory)
         if manifest.get("format") != "onnx":
-            raise DataFormatError(f"{directory}: a {manifest.get('format')} export; ONNX Runtime runs format=onnx exports only")
+            raise DataFormatError(
+                f"{directory}: a {manifest.get('format')} export; ONNX Runtime runs format=onnx exports only"
+            )
         options = ort.SessionOptions()
         if threads is not None:
             options.intra_op_num_threads = int(threads)
@@ -112,7 +123,9 @@ class ExportedModel:
         for name, entry in manifest["graphs"].items():
             path = directory / entry["file"]
             if path.parent != directory or not path.is_file():
-                raise DataFormatError(f"{directory}: the manifest names {entry['file']}, which is not a file of this folder")
+                raise DataFormatError(
+                    f"{directory}: the manifest names {entry['file']}, which is not a file of this folder"
+                )
             data = path.read_bytes()
             if sha256_bytes(data) != entry["sha256"]:
                 raise DataFormatError(f"{path}: SHA-256 differs from the manifest (changed after export?)")
@@ -120,8 +133,9 @@ class ExportedModel:
                 sessions[name] = ort.InferenceSession(data, options, providers=["CPUExecutionProvider"])
             except Exception as e:  # noqa: BLE001 - onnxruntime raises its own classes for a file it cannot read
                 why = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
-                raise DataFormatError(f"{path}: ONNX Runtime cannot load this graph ({why[:300]}); "
-                                      "export the checkpoint again") from e
+                raise DataFormatError(
+                    f"{path}: ONNX Runtime cannot load this graph ({why[:300]}); export the checkpoint again"
+                ) from e
         return cls(manifest, sessions, directory)
 
     @property
@@ -140,7 +154,9 @@ class ExportedModel:
     def descriptor_dims(self) -> dict[str, int]:
         return {k: int(v) for k, v in self.manifest["descriptor_dims"].items()}
 
-    def describe(self, points: np.ndarray | None = None, image: np.ndarray | None = None, voxels: np.ndarray | None = None) -> dict[str, np.ndarray]:
+    def describe(
+        self, points: np.ndarray | None = None, image: np.ndarray | None = None, voxels: np.ndarray | None = None
+    ) -> dict[str, np.ndarray]:
         """Descriptors of one element, from ``points`` (N, 3) in the submap frame, already subsampled as
         the manifest's pipeline says (quantised inside the graph), or from ``voxels`` (M, 3) int, the
         quantised points; and ``image`` (3, H, W) or (1, 3, H, W) float32, resized and normalised.
@@ -154,7 +170,9 @@ class ExportedModel:
             if points.ndim != 2 or points.shape[1] != 3 or points.shape[0] == 0:
                 raise ValueError(f"points must be a non-empty (N, 3) array, got shape {points.shape}")
             if "cloud" not in self.sessions and "cloud_voxels" in self.sessions:
-                raise ValueError(f"this export quantises outside the graph ({self.input_pipeline.quantizer}): give voxels")
+                raise ValueError(
+                    f"this export quantises outside the graph ({self.input_pipeline.quantizer}): give voxels"
+                )
             feeds["points"] = points
         if voxels is not None:
             voxels = np.ascontiguousarray(voxels, dtype=np.int64)

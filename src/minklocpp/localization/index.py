@@ -113,8 +113,15 @@ class PlaceIndex:
     origin: str = field(default="the place index", repr=False, compare=False)
 
     @classmethod
-    def build(cls, vectors: dict[str, np.ndarray], positions: np.ndarray, runs, rel_paths, index_type: IndexType | None = None,
-              meta: dict | None = None) -> "PlaceIndex":
+    def build(
+        cls,
+        vectors: dict[str, np.ndarray],
+        positions: np.ndarray,
+        runs,
+        rel_paths,
+        index_type: IndexType | None = None,
+        meta: dict | None = None,
+    ) -> "PlaceIndex":
         """Index every descriptor of ``vectors`` (name -> (N, D)) with ``index_type`` (exact by default)."""
         index_type = index_type or ExactIndex()
         n = int(np.asarray(positions).shape[0])
@@ -129,9 +136,22 @@ class PlaceIndex:
                 raise ValueError(f"descriptors '{name}' contain NaN or inf")
             vecs[name] = v
         meta = dict(meta or {})
-        meta.update({"format_version": FORMAT_VERSION, "count": n, "dims": {k: int(v.shape[1]) for k, v in vecs.items()},
-                     "index_type": index_type.describe(), "created": time.strftime("%Y-%m-%dT%H:%M:%S")})
-        idx = cls(vecs, np.asarray(positions, dtype=np.float64), np.asarray(runs).astype(str), np.asarray(rel_paths).astype(str), meta)
+        meta.update(
+            {
+                "format_version": FORMAT_VERSION,
+                "count": n,
+                "dims": {k: int(v.shape[1]) for k, v in vecs.items()},
+                "index_type": index_type.describe(),
+                "created": time.strftime("%Y-%m-%dT%H:%M:%S"),
+            }
+        )
+        idx = cls(
+            vecs,
+            np.asarray(positions, dtype=np.float64),
+            np.asarray(runs).astype(str),
+            np.asarray(rel_paths).astype(str),
+            meta,
+        )
         idx.indexes = {k: index_type.build(v) for k, v in vecs.items()}
         return idx
 
@@ -143,8 +163,10 @@ class PlaceIndex:
         """The input pipeline of the model that built the index: queries go through it (ValueError naming
         ``meta.json`` and the key if it is absent or invalid)."""
         if PIPELINE_KEY not in self.meta:
-            raise DataFormatError(f"{self.origin}: no '{PIPELINE_KEY}' (the input pipeline of the index's model); "
-                                  "rebuild the index with src/index.py")
+            raise DataFormatError(
+                f"{self.origin}: no '{PIPELINE_KEY}' (the input pipeline of the index's model); "
+                "rebuild the index with src/index.py"
+            )
         return InputPipeline.from_dict(self.meta[PIPELINE_KEY], f"{self.origin}: {PIPELINE_KEY}")
 
     def search(self, name: str, queries: np.ndarray, k: int = 5) -> tuple[np.ndarray, np.ndarray]:
@@ -168,15 +190,26 @@ class PlaceIndex:
         def fill(tmp: Path) -> None:
             for name, index in self.indexes.items():
                 faiss.write_index(index, str(tmp / f"{name}.faiss"))
-            np.savez(tmp / "elements.npz", positions=self.positions, runs=self.runs, rel_paths=self.rel_paths,
-                     **{f"vectors_{k}": v for k, v in self.vectors.items()})
+            np.savez(
+                tmp / "elements.npz",
+                positions=self.positions,
+                runs=self.runs,
+                rel_paths=self.rel_paths,
+                **{f"vectors_{k}": v for k, v in self.vectors.items()},
+            )
             (tmp / "meta.json").write_text(json.dumps(self.meta, indent=2))
 
         return write_artefact_folder(directory, INDEX_KIND, FORMAT_VERSION, fill, option="out")
 
     @classmethod
-    def load(cls, directory: str | os.PathLike, expect_fingerprint: str | None = None, expect_dims: dict[str, int] | None = None) -> "PlaceIndex":
-        """Read an index; refuse it (IndexMismatchError) if it was built by another model or for other descriptor sizes."""
+    def load(
+        cls,
+        directory: str | os.PathLike,
+        expect_fingerprint: str | None = None,
+        expect_dims: dict[str, int] | None = None,
+    ) -> "PlaceIndex":
+        """Read an index; refuse it (IndexMismatchError) if it was built by another model or for other descriptor
+        sizes."""
         d = Path(directory)
         meta_path = d / "meta.json"
         if not meta_path.is_file():
@@ -186,7 +219,9 @@ class PlaceIndex:
         except json.JSONDecodeError as e:
             raise DataFormatError(f"{meta_path}: unreadable ({e})") from e
         if meta.get("format_version") != FORMAT_VERSION:
-            raise DataFormatError(f"{meta_path}: index format {meta.get('format_version')}, this version reads {FORMAT_VERSION}")
+            raise DataFormatError(
+                f"{meta_path}: index format {meta.get('format_version')}, this version reads {FORMAT_VERSION}"
+            )
         if PIPELINE_KEY in meta:  # checked on load: a ValueError naming meta.json and the key
             InputPipeline.from_dict(meta[PIPELINE_KEY], f"{meta_path}: {PIPELINE_KEY}")
         if expect_fingerprint is not None and meta.get("model_fingerprint") != expect_fingerprint:
@@ -197,9 +232,11 @@ class PlaceIndex:
         if expect_dims is not None:
             for name, dim in expect_dims.items():
                 if name in meta["dims"] and meta["dims"][name] != dim:
-                    raise IndexMismatchError(f"{d}: '{name}' descriptors have size {meta['dims'][name]} in the index, the model gives {dim}")
+                    raise IndexMismatchError(
+                        f"{d}: '{name}' descriptors have size {meta['dims'][name]} in the index, the model gives {dim}"
+                    )
         with np.load(d / "elements.npz", allow_pickle=False) as z:  # data only: an object array is refused
-            vecs = {k[len("vectors_"):]: z[k] for k in z.files if k.startswith("vectors_")}
+            vecs = {k[len("vectors_") :]: z[k] for k in z.files if k.startswith("vectors_")}
             idx = cls(vecs, z["positions"], z["runs"], z["rel_paths"], meta, origin=str(meta_path))
         for name in vecs:
             path = d / f"{name}.faiss"
@@ -210,8 +247,10 @@ class PlaceIndex:
             except RuntimeError as e:  # FAISS reports a damaged file as a RuntimeError with its C++ trace
                 why = re.sub(r"^Error in .*? at \S+:\d+: ", "", (str(e).strip().splitlines() or [""])[0])
                 detail = f": {why[:200]}" if why else ""
-                raise DataFormatError(f"{path}: not a readable FAISS index (damaged or truncated{detail}); "
-                                      "rebuild the index with src/index.py") from e
+                raise DataFormatError(
+                    f"{path}: not a readable FAISS index (damaged or truncated{detail}); "
+                    "rebuild the index with src/index.py"
+                ) from e
             if idx.indexes[name].ntotal != len(idx):
                 raise DataFormatError(f"{path}: holds {idx.indexes[name].ntotal} vectors, meta.json says {len(idx)}")
         return idx

@@ -108,12 +108,17 @@ class QueryCheck:
             hint = "; twice the expected count: were float64 values read as float32?"
         elif spread < self.spread[0]:
             hint = "; is it float32 data read as float64, or a cloud not normalised to the [-1, 1] submap frame?"
-        trained = (f"the model was trained and indexed on {self.num_points}-point submaps with a spread (mean distance from "
-                   f"the centroid) of {self.spread[0]:.3g}..{self.spread[1]:.3g}")
+        trained = (
+            f"the model was trained and indexed on {self.num_points}-point submaps with a spread (mean distance from "
+            f"the centroid) of {self.spread[0]:.3g}..{self.spread[1]:.3g}"
+        )
         if self.num_points and not self.num_points / 1.5 <= n <= self.num_points * 1.5:
             raise DataFormatError(f"{where}: {n} points (spread {spread:.3g}); {trained}{hint}")
         if not self.spread[0] <= spread <= self.spread[1]:
-            raise DataFormatError(f"{where}: spread {spread:.3g} of {n} points is outside {self.spread[0]:.3g}..{self.spread[1]:.3g}; {trained}{hint}")
+            raise DataFormatError(
+                f"{where}: spread {spread:.3g} of {n} points is outside {self.spread[0]:.3g}..{self.spread[1]:.3g}; "
+                f"{trained}{hint}"
+            )
         return points
 
 
@@ -124,7 +129,12 @@ def index_cloud_stats(paths: list[str | os.PathLike], num_points: int | None, li
         return {"num_points": num_points}
     pick = np.unique(np.linspace(0, len(paths) - 1, min(limit, len(paths))).round().astype(int))
     spreads = [cloud_spread(read_cloud_bin(paths[i], num_points)) for i in pick]
-    return {"num_points": num_points, "spread_min": float(min(spreads)), "spread_max": float(max(spreads)), "spread_sampled": len(spreads)}
+    return {
+        "num_points": num_points,
+        "spread_min": float(min(spreads)),
+        "spread_max": float(max(spreads)),
+        "spread_sampled": len(spreads),
+    }
 
 
 @dataclass(frozen=True)
@@ -150,8 +160,13 @@ class Localization:
 
 
 @torch.no_grad()
-def model_outputs(net: torch.nn.Module | ExportedModel, pipeline: InputPipeline, cloud: np.ndarray | None, image: np.ndarray | None,
-                  device: torch.device | str = "cpu") -> dict[str, np.ndarray]:
+def model_outputs(
+    net: torch.nn.Module | ExportedModel,
+    pipeline: InputPipeline,
+    cloud: np.ndarray | None,
+    image: np.ndarray | None,
+    device: torch.device | str = "cpu",
+) -> dict[str, np.ndarray]:
     """name -> (D,) float32 descriptors of one query (a cloud, an image or both) through ``pipeline``: the
     eager network, or an export's voxel and image graphs fed with the same voxels and image."""
     if isinstance(net, ExportedModel):
@@ -165,12 +180,19 @@ def model_outputs(net: torch.nn.Module | ExportedModel, pipeline: InputPipeline,
 def export_probe_error(net: ExportedModel, pipeline: InputPipeline, probe: dict | None) -> str | None:
     """Why the export ``net`` is not the model whose probe descriptors an index recorded (None: it is)."""
     if not probe:
-        return "the index records no probe descriptors (it was built by an earlier version), so an export cannot be checked against it"
+        return (
+            "the index records no probe descriptors (it was built by an earlier version), "
+            "so an export cannot be checked against it"
+        )
     describers = {"voxel and image graphs": lambda c, i: model_outputs(net, pipeline, c, i)}
     if "cloud" in net.sessions:  # the raw-point graphs (quantisation inside), fed the points the pipeline keeps
+
         def raw(c: np.ndarray | None, i: np.ndarray | None) -> dict[str, np.ndarray]:
             batch = pipeline.batch(None, i, "cpu")
-            return net.describe(points=None if c is None else c.astype(np.float32), image=None if batch.images is None else batch.images.numpy())
+            return net.describe(
+                points=None if c is None else c.astype(np.float32),
+                image=None if batch.images is None else batch.images.numpy(),
+            )
 
         describers["raw-point graphs"] = raw
     return probe_mismatch(probe, describers)
@@ -183,8 +205,14 @@ class NonFiniteDescriptorError(ValueError):
 class Localizer:
     """A trained network, the input pipeline of its place index and that index, built by that same network."""
 
-    def __init__(self, net: torch.nn.Module | ExportedModel, index: PlaceIndex, pipeline: InputPipeline, device: str | torch.device = "cpu",
-                 model_name: str | None = None) -> None:
+    def __init__(
+        self,
+        net: torch.nn.Module | ExportedModel,
+        index: PlaceIndex,
+        pipeline: InputPipeline,
+        device: str | torch.device = "cpu",
+        model_name: str | None = None,
+    ) -> None:
         """``net``: the network, or its ONNX export (:class:`ExportedModel`, run with ONNX Runtime on the CPU).
         ``model_name``: how messages name the model (default: the export folder, else "the network").
 
@@ -197,24 +225,40 @@ class Localizer:
         fp = net.fingerprint if exported else model_fingerprint(net)
         if index.meta.get("model_fingerprint") != fp:
             raise IndexMismatchError(
-                f"the index was built by another model (fingerprint {str(index.meta.get('model_fingerprint'))[:12]}…, "
+                "the index was built by another model "
+                f"(fingerprint {str(index.meta.get('model_fingerprint'))[:12]}…, "
                 f"this model {fp[:12]}…); rebuild it with src/index.py"
             )
         dims = net.descriptor_dims
         for name, d in index.meta["dims"].items():
             if dims.get(name) != d:
-                raise IndexMismatchError(f"'{name}' descriptors: size {d} in the index, {dims.get(name)} from the model")
+                raise IndexMismatchError(
+                    f"'{name}' descriptors: size {d} in the index, {dims.get(name)} from the model"
+                )
         if exported:
             why = export_probe_error(net, pipeline, index.meta.get("probe"))
             if why is not None:
-                raise IndexMismatchError(f"{model_name} is not the model that built the index: {why}; export the checkpoint "
-                                         f"{index.meta.get('checkpoint')} with src/export.py, or rebuild the index with src/index.py")
-        self.net, self.index, self.pipeline, self.device = net if exported else net.eval().to(device), index, pipeline, device
+                raise IndexMismatchError(
+                    f"{model_name} is not the model that built the index: {why}; export the checkpoint "
+                    f"{index.meta.get('checkpoint')} with src/export.py, or rebuild the index with src/index.py"
+                )
+        self.net, self.index, self.pipeline, self.device = (
+            net if exported else net.eval().to(device),
+            index,
+            pipeline,
+            device,
+        )
         self.query_check = QueryCheck.from_meta(index.meta)
 
     @classmethod
-    def load(cls, index_dir: str | os.PathLike, ckpt_path: str | os.PathLike | None = None, device: str = "cpu", runtime: str = "torch",
-             export_dir: str | os.PathLike | None = None) -> "Localizer":
+    def load(
+        cls,
+        index_dir: str | os.PathLike,
+        ckpt_path: str | os.PathLike | None = None,
+        device: str = "cpu",
+        runtime: str = "torch",
+        export_dir: str | os.PathLike | None = None,
+    ) -> "Localizer":
         """The index in ``index_dir`` and the checkpoint it was built from (or ``ckpt_path``).
 
         ``runtime="onnx"``: run the ONNX export of that checkpoint with ONNX Runtime instead (``export_dir``,
@@ -227,7 +271,9 @@ class Localizer:
         elif runtime != "torch":
             raise ValueError(f"runtime={runtime!r}: choose 'torch' or 'onnx'")
         elif not ckpt.is_file():
-            raise FileNotFoundError(f"{index_dir}: the checkpoint {ckpt} that built this index is not there; pass ckpt_path")
+            raise FileNotFoundError(
+                f"{index_dir}: the checkpoint {ckpt} that built this index is not there; pass ckpt_path"
+            )
         else:
             (net, _), name = load_network(ckpt), f"the checkpoint {ckpt}"
         return cls(net, index, index.pipeline, device, name)
@@ -240,19 +286,29 @@ class Localizer:
         used = fallback_descriptor("fused", cloud is not None, image is not None, set(self.index.indexes))
         if used is None or used not in self.index.indexes:
             given = "cloud" if cloud is not None else "image"
-            raise ValueError(f"this model and index cannot localise from the {given} alone (index descriptors: {sorted(self.index.indexes)})")
+            raise ValueError(
+                f"this model and index cannot localise from the {given} alone (index descriptors: "
+                f"{sorted(self.index.indexes)})"
+            )
         if "fused" not in self.index.indexes:  # a single-modality model
             used = next(iter(self.index.indexes))
             if (used == "cloud" and cloud is None) or (used == "image" and image is None):
                 raise ValueError(f"this is a {used}-only model: give a {used}")
         desc = model_outputs(self.net, self.pipeline, cloud, image, self.device)[used]
         if not np.isfinite(desc).all():
-            raise NonFiniteDescriptorError(f"{self.model_name} gave a non-finite '{used}' descriptor (NaN or inf) for this query; "
-                                           "no match is reported (is the model diverged, or the query broken?)")
+            raise NonFiniteDescriptorError(
+                f"{self.model_name} gave a non-finite '{used}' descriptor (NaN or inf) for this query; "
+                "no match is reported (is the model diverged, or the query broken?)"
+            )
         return used, desc
 
-    def localize(self, cloud: np.ndarray | str | os.PathLike | None = None, image: np.ndarray | str | os.PathLike | None = None, k: int = 5,
-                 check_input: bool = True) -> Localization:
+    def localize(
+        self,
+        cloud: np.ndarray | str | os.PathLike | None = None,
+        image: np.ndarray | str | os.PathLike | None = None,
+        k: int = 5,
+        check_input: bool = True,
+    ) -> Localization:
         """Top-``k`` database places for a query (arrays, or file paths).
 
         ``check_input``: refuse (DataFormatError) a cloud whose point count or spread is not that of the
@@ -271,7 +327,15 @@ class Localizer:
             image = read_image(image)
         used, desc = self.describe(cloud, image)
         dist, ids = self.index.search(used, desc[None], k)
-        matches = [Match(r + 1, (float(self.index.positions[i][0]), float(self.index.positions[i][1])), str(self.index.runs[i]),
-                         str(self.index.rel_paths[i]), float(dist[0, r]))
-                   for r, i in enumerate(ids[0]) if i >= 0]
+        matches = [
+            Match(
+                r + 1,
+                (float(self.index.positions[i][0]), float(self.index.positions[i][1])),
+                str(self.index.runs[i]),
+                str(self.index.rel_paths[i]),
+                float(dist[0, r]),
+            )
+            for r, i in enumerate(ids[0])
+            if i >= 0
+        ]
         return Localization(used, matches)

@@ -56,7 +56,9 @@ def record_probe(describe: Describe, heads: set[str], max_points: int | None) ->
         got = describe(cloud if use_cloud else None, image if use_image else None)
         for head, v in got.items():
             if not np.isfinite(v).all():
-                raise ValueError(f"the model's '{head}' descriptor of the probe query ({combo}) is not finite (NaN or inf)")
+                raise ValueError(
+                    f"the model's '{head}' descriptor of the probe query ({combo}) is not finite (NaN or inf)"
+                )
         outputs[combo] = {head: np.asarray(v, dtype=np.float32).tolist() for head, v in got.items()}
     return {"version": PROBE_VERSION, "seed": PROBE_SEED, "max_points": max_points, "outputs": outputs}
 
@@ -77,11 +79,18 @@ def probe_mismatch(recorded: dict, describers: dict[str, Describe]) -> str | Non
                     return f"its {label} give no '{head}' descriptor for a {combo} query"
                 g, r = np.asarray(got[head], dtype=np.float64), np.asarray(ref, dtype=np.float64)
                 if g.shape != r.shape:
-                    return f"its {label} give a {g.size}-d '{head}' descriptor for a {combo} query, the index's model {r.size}-d"
+                    return (
+                        f"its {label} give a {g.size}-d '{head}' descriptor for a {combo} query, "
+                        f"the index's model {r.size}-d"
+                    )
                 if not np.isfinite(g).all():
-                    return f"its {label} emit a non-finite '{head}' descriptor (NaN or inf) for the probe query ({combo})"
+                    return (
+                        f"its {label} emit a non-finite '{head}' descriptor (NaN or inf) for the probe query ({combo})"
+                    )
                 diff = float(np.abs(g - r).max())
                 if not diff <= PROBE_TOLERANCE * max(1.0, float(np.abs(r).max())):
-                    return (f"its {label} give a '{head}' descriptor {diff:.3g} away from the index's model on the probe "
-                            f"query ({combo}; tolerance {PROBE_TOLERANCE:g} relative)")
+                    return (
+                        f"its {label} give a '{head}' descriptor {diff:.3g} away from the index's model on the probe "
+                        f"query ({combo}; tolerance {PROBE_TOLERANCE:g} relative)"
+                    )
     return None

@@ -38,7 +38,11 @@ def _dataset(run: Run) -> str:
 
 
 def _is_eval(run: Run) -> bool:
-    return run.config.get("task_name") == "eval" and not run.results.get("baseline") and bool(run.results.get("checkpoint"))
+    return (
+        run.config.get("task_name") == "eval"
+        and not run.results.get("baseline")
+        and bool(run.results.get("checkpoint"))
+    )
 
 
 def _is_untuned_baseline(run: Run) -> bool:
@@ -126,7 +130,7 @@ def towns_table(runs: list[Run]) -> str:
     for (name, dataset), b in sorted(latest.items()):
         head = b.results.get("primary")
         cells[(f"{name} ({head}), training-free", "floor")][dataset].append(b.results[head])
-    header = ["method", "trained on"] + [f"{label[d]} AR@1 / AR@1%" for d in columns] + ["gap AR@1 (trained − unseen)"]
+    header = ["method", "trained on", *(f"{label[d]} AR@1 / AR@1%" for d in columns), "gap AR@1 (trained − unseen)"]
     rows = []
     for (name, kind), per in sorted(cells.items(), key=lambda kv: (kv[0][1] != "model", kv[0][0])):
         home_ds = homes.get((name, kind))
@@ -137,9 +141,11 @@ def towns_table(runs: list[Run]) -> str:
         rows.append([name, home_ds or "—"] + [_cell(per.get(d, [])) for d in columns] + [gap])
     out = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
     out += ["| " + " | ".join(r) + " |" for r in rows]
-    note = ("AR@1 / AR@1% (%) on each town's test set (its queries against every traversal's database), mean ± std "
-            "over checkpoints of one name; the unseen towns are never trained on. Training-free rows: untuned "
-            "(`tune=false`), the floor of each town. Gap: the training town's AR@1 minus the mean over the unseen towns.")
+    note = (
+        "AR@1 / AR@1% (%) on each town's test set (its queries against every traversal's database), mean ± std "
+        "over checkpoints of one name; the unseen towns are never trained on. Training-free rows: untuned "
+        "(`tune=false`), the floor of each town. Gap: the training town's AR@1 minus the mean over the unseen towns."
+    )
     return "\n".join(out) + "\n\n" + note
 
 
@@ -185,8 +191,14 @@ def directions_table(runs: list[Run]) -> str:
     if not runs:
         return ""
     sets = sorted({_dataset(r) for r in runs})
-    header = ["method", "test set", "same-direction R@1 / AR@1", "reverse R@1 / AR@1", "reverse − same AR@1",
-              "evaluations same / reverse"]
+    header = [
+        "method",
+        "test set",
+        "same-direction R@1 / AR@1",
+        "reverse R@1 / AR@1",
+        "reverse − same AR@1",
+        "evaluations same / reverse",
+    ]
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
     deg = sorted({float(r.results["directions"]["reverse_deg"]) for r in runs})
     for label, members in _rows_by_method(runs):
@@ -200,12 +212,18 @@ def directions_table(runs: list[Run]) -> str:
             rev = [(s["reverse"]["recall_at_1"], s["reverse"]["ar1"]) for s in splits]
             gaps = [b[1] - a[1] for a, b in zip(same, rev) if a[1] is not None and b[1] is not None]
             counts = {f"{s['same']['num_queries']} / {s['reverse']['num_queries']}" for s in splits}
-            lines.append(f"| {label} | {dataset} | {_mean_cell(same)} | {_mean_cell(rev)} | "
-                         + (f"{np.mean(gaps):+.1f}" if gaps else "—") + f" | {', '.join(sorted(counts))} |")
-    note = (f"R@1 pooled over the split's (query, database run) evaluations, AR@1 the mean over run pairs holding one "
-            "(%); a revisit is reverse when the query's heading differs from its nearest true neighbour's by more "
-            f"than {'/'.join(f'{d:g}' for d in deg)}° (`eval/directions=split`). Mean ± std over checkpoints of one name; "
-            "training-free rows untuned, the floor.")
+            lines.append(
+                f"| {label} | {dataset} | {_mean_cell(same)} | {_mean_cell(rev)} | "
+                + (f"{np.mean(gaps):+.1f}" if gaps else "—")
+                + f" | {', '.join(sorted(counts))} |"
+            )
+    note = (
+        f"R@1 pooled over the split's (query, database run) evaluations, AR@1 the mean over run pairs holding one "
+        "(%); a revisit is reverse when the query's heading differs from its nearest true neighbour's by more "
+        f"than {'/'.join(f'{d:g}' for d in deg)}° (`eval/directions=split`). "
+        "Mean ± std over checkpoints of one name; "
+        "training-free rows untuned, the floor."
+    )
     return "\n".join(lines) + "\n\n" + note
 
 
@@ -247,11 +265,13 @@ def rotation_table(runs: list[Run]) -> str:
                 tag = f" [{', '.join(sorted(used))}]" if used and used != {h for _, h in per} else ""
                 cells.append(_mean_cell([(_ar(g), _ar(g, "ar1p")) for g in got]) + tag)
             lines.append(f"| {label} | {dataset} | " + " | ".join(cells) + " |")
-    note = ("AR@1 / AR@1% (%) with every query cloud turned about its vertical axis against the clean database "
-            "(`eval.corruptions=[yaw_30,yaw_90,yaw_180,yaw_random]`; random: a seeded yaw per query, the same draw for "
-            "models and baselines of one `data.loader.seed`); the image is not turned. Occluding block: the points "
-            "of a random square of a fifth of the cloud's extent removed. Mean ± std over checkpoints of one name; "
-            "training-free rows untuned (Scan Context is rotation-invariant by design).")
+    note = (
+        "AR@1 / AR@1% (%) with every query cloud turned about its vertical axis against the clean database "
+        "(`eval.corruptions=[yaw_30,yaw_90,yaw_180,yaw_random]`; random: a seeded yaw per query, the same draw for "
+        "models and baselines of one `data.loader.seed`); the image is not turned. Occluding block: the points "
+        "of a random square of a fifth of the cloud's extent removed. Mean ± std over checkpoints of one name; "
+        "training-free rows untuned (Scan Context is rotation-invariant by design)."
+    )
     return "\n".join(lines) + "\n\n" + note
 
 

@@ -45,11 +45,16 @@ class RawSet:
         elements = [Element(p, (float(x[0]), float(x[1]))) for p, x in zip(self.layout.rel_path, self.layout.position)]
         self.clouds = self.images = None
         if use_cloud:
-            self.clouds = [read_cloud_bin(Path(f.cloud_root) / e.rel_path, datamodule.num_points)
-                           for e in tqdm(elements, desc=f"{name}: clouds", unit="submap", leave=False)]
+            self.clouds = [
+                read_cloud_bin(Path(f.cloud_root) / e.rel_path, datamodule.num_points)
+                for e in tqdm(elements, desc=f"{name}: clouds", unit="submap", leave=False)
+            ]
         if use_image:
             lookup = datamodule._images
-            self.images = [read_image(lookup.candidates(e)[0]) for e in tqdm(elements, desc=f"{name}: images", unit="image", leave=False)]
+            self.images = [
+                read_image(lookup.candidates(e)[0])
+                for e in tqdm(elements, desc=f"{name}: images", unit="image", leave=False)
+            ]
 
     def inputs(self, modality: str) -> list[Any]:
         """Per element: points, image, or (points, image) for a fused baseline."""
@@ -100,8 +105,12 @@ def robustness(baseline: Baseline, raw: RawSet, desc: np.ndarray, corruptions: d
         else:
             mixed = desc.copy()
             mixed[q_idx] = queries
-            result = evaluate(raw.layout, mixed, ranker=lambda db, q, k, m=mixed: baseline.rank(m[q], m[db], k),
-                              name=f"{head} (corrupted queries)")
+            result = evaluate(
+                raw.layout,
+                mixed,
+                ranker=lambda db, q, k, m=mixed: baseline.rank(m[q], m[db], k),
+                name=f"{head} (corrupted queries)",
+            )
             res = RobustResult(result, head)
         rows.append({"corruption": name, "description": corruption.describe(), head: res.to_dict()})
     return rows
@@ -165,11 +174,18 @@ def run_baseline(cfg: DictConfig) -> dict[str, Any]:
         "eval_set": cfg.eval_set,
         "checkpoint": None,
         "primary": head,
-        "baseline": {"name": cfg.baseline.name, "target": cfg.baseline.descriptor._target_, "params": baseline.params(),
-                     "tuned_on": "val" if tuning else None, "tuning": tuning},
+        "baseline": {
+            "name": cfg.baseline.name,
+            "target": cfg.baseline.descriptor._target_,
+            "params": baseline.params(),
+            "tuned_on": "val" if tuning else None,
+            "tuning": tuning,
+        },
         head: result.to_dict(),
     }
-    conditions = run_conditions(cfg, raw.layout, {head: desc}, {head: lambda db, q, k: baseline.rank(desc[q], desc[db], k)})
+    conditions = run_conditions(
+        cfg, raw.layout, {head: desc}, {head: lambda db, q, k: baseline.rank(desc[q], desc[db], k)}
+    )
     if conditions is not None:  # eval.protocol (minklocpp.tasks.conditions)
         doc["conditions"] = conditions
     corruptions = select_corruptions(cfg, corruption_names)
@@ -182,11 +198,20 @@ def run_baseline(cfg: DictConfig) -> dict[str, Any]:
         doc["directions"] = directions
     layout = raw.layout
     run = RunDir(out)
-    run.write_descriptors({"run": layout.run, "is_query": layout.is_query, "position": layout.position,
-                           "rel_path": np.asarray(layout.rel_path, dtype=str), head: desc.astype(np.float32)})
+    run.write_descriptors(
+        {
+            "run": layout.run,
+            "is_query": layout.is_query,
+            "position": layout.position,
+            "rel_path": np.asarray(layout.rel_path, dtype=str),
+            head: desc.astype(np.float32),
+        }
+    )
     run.write_results(doc)
-    print(f"\n{cfg.data.name} / {cfg.eval_set} set, training-free baseline {cfg.baseline.name} ({head}): "
-          f"AR@1 {result.ar1:.2f}  AR@1% {result.ar1p:.2f}  ({result.num_pairs} pairs, {result.num_queries} queries)")
+    print(
+        f"\n{cfg.data.name} / {cfg.eval_set} set, training-free baseline {cfg.baseline.name} ({head}): "
+        f"AR@1 {result.ar1:.2f}  AR@1% {result.ar1p:.2f}  ({result.num_pairs} pairs, {result.num_queries} queries)"
+    )
     print(f"parameters: {json.dumps(baseline.params())}" + (f" (best of {len(tuning)} on val)" if tuning else ""))
     print(f"results: {(run / RunDir.RESULTS).resolve()}")
     return doc

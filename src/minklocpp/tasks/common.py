@@ -64,9 +64,17 @@ def build_module(cfg: DictConfig) -> L.LightningModule:
     net = build_network(model_config, "model")
     optimizer = build(cfg, "optimizer")
     scheduler = build(cfg, "scheduler") if cfg.get("scheduler") else None
-    return build(cfg, "module", net=net, loss=build_loss(cfg), optimizer=optimizer, scheduler=scheduler,
-                 model_config=model_config, modality_config=OmegaConf.to_container(cfg.modality, resolve=True),
-                 input_config=input_config(cfg))
+    return build(
+        cfg,
+        "module",
+        net=net,
+        loss=build_loss(cfg),
+        optimizer=optimizer,
+        scheduler=scheduler,
+        model_config=model_config,
+        modality_config=OmegaConf.to_container(cfg.modality, resolve=True),
+        input_config=input_config(cfg),
+    )
 
 
 def load_for_evaluation(cfg: DictConfig) -> tuple[Path, torch.nn.Module, CheckpointMeta, L.LightningDataModule]:
@@ -93,10 +101,15 @@ def warn_fine_tuning_rate_from_scratch(cfg: DictConfig) -> None:
     image_lr = (cfg.get("module") or {}).get("lr_overrides", {}).get("image")
     base_lr = (cfg.get("optimizer") or {}).get("lr")
     if image_lr is not None and base_lr is not None and float(image_lr) <= 0.1 * float(base_lr) * (1 + 1e-9):
-        log.warning("model.image.weights is null, so the image branch starts from random weights, but "
-                    "module.lr_overrides.image=%g is a tenth of optimizer.lr=%g or less (a fine-tuning rate for ImageNet weights); "
-                    "from scratch, set module.lr_overrides.image=%g or give model.image.weights=<resnet18.pth>",
-                    float(image_lr), float(base_lr), float(base_lr))
+        log.warning(
+            "model.image.weights is null, so the image branch starts from random weights, but "
+            "module.lr_overrides.image=%g is a tenth of optimizer.lr=%g or less (a fine-tuning rate for ImageNet "
+            "weights); "
+            "from scratch, set module.lr_overrides.image=%g or give model.image.weights=<resnet18.pth>",
+            float(image_lr),
+            float(base_lr),
+            float(base_lr),
+        )
 
 
 def _plain(value: Any) -> Any:
@@ -123,7 +136,9 @@ def apply_checkpoint_inputs(cfg: DictConfig, meta: CheckpointMeta, source: str =
         for path, value in stored.loader_values().items():
             key = f"data.loader.{path}"
             # the evaluation image size follows the training one unless either is given
-            if key in given or (path.startswith("eval_image_transform.") and "data.loader.train_image_transform.size" in given):
+            if key in given or (
+                path.startswith("eval_image_transform.") and "data.loader.train_image_transform.size" in given
+            ):
                 continue
             OmegaConf.update(cfg, key, value, merge=False)
             applied.append(f"{key}={value}")
@@ -179,8 +194,9 @@ def find_checkpoint(spec: str, log_dir: str | os.PathLike, task_name: str = "tra
     if p.is_dir():
         p = p / RunDir.LAST
     if not p.is_file():
-        raise FileNotFoundError(f"ckpt_path: {spec} is neither a checkpoint file nor a run directory with "
-                                f"{RunDir.LAST}")
+        raise FileNotFoundError(
+            f"ckpt_path: {spec} is neither a checkpoint file nor a run directory with {RunDir.LAST}"
+        )
     return p
 
 

@@ -68,10 +68,17 @@ def check_image_sizes(cfg: DictConfig) -> None:
         size = _get(cfg, key)
         if size in (None, _ABSENT):
             continue
-        if isinstance(size, (str, int, float)) or len(size) != 2 or not all(isinstance(v, int) and not isinstance(v, bool) for v in size):
+        if (
+            isinstance(size, (str, int, float))
+            or len(size) != 2
+            or not all(isinstance(v, int) and not isinstance(v, bool) for v in size)
+        ):
             raise ConfigError(f"{key} must be null or [height, width] in pixels, got {size!r}")
         if min(size) < MIN_IMAGE_SIDE:
-            raise ConfigError(f"{key}={list(size)}: each side must be >= {MIN_IMAGE_SIDE} pixels (the image branch reduces it 16-fold)")
+            raise ConfigError(
+                f"{key}={list(size)}: each side must be >= {MIN_IMAGE_SIDE} pixels (the image branch reduces it "
+                "16-fold)"
+            )
 
 
 def check_batch_sizes(cfg: DictConfig) -> None:
@@ -81,8 +88,10 @@ def check_batch_sizes(cfg: DictConfig) -> None:
     _number(cfg, "callbacks.batch_size.threshold", minimum=0, strict_min=True, maximum=1)
     _number(cfg, "callbacks.batch_size.rate", minimum=1, strict_min=True)
     if start is not None and limit is not None and limit < start:
-        raise ConfigError(f"callbacks.batch_size.limit={limit} is below data.loader.batch_size={start:g}, the size "
-                          "training starts at; raise the limit or lower the batch size")
+        raise ConfigError(
+            f"callbacks.batch_size.limit={limit} is below data.loader.batch_size={start:g}, the size "
+            "training starts at; raise the limit or lower the batch size"
+        )
 
 
 def _branches(cfg: DictConfig) -> dict[str, bool]:
@@ -111,8 +120,15 @@ def check_loss(cfg: DictConfig) -> None:
 
 
 # config groups (and a key of each) that only matter for one branch of the model
-_BRANCH_GROUPS = {"cloud_pooling": "cloud", "cloud_backbone": "cloud", "cloud_block": "cloud", "sparse_backend": "cloud",
-                  "image_pooling": "image", "fusion": "fused", "modality_dropout": "fused"}
+_BRANCH_GROUPS = {
+    "cloud_pooling": "cloud",
+    "cloud_backbone": "cloud",
+    "cloud_block": "cloud",
+    "sparse_backend": "cloud",
+    "image_pooling": "image",
+    "fusion": "fused",
+    "modality_dropout": "fused",
+}
 
 
 def check_unused_choices(cfg: DictConfig, overrides: list[str]) -> None:
@@ -124,8 +140,10 @@ def check_unused_choices(cfg: DictConfig, overrides: list[str]) -> None:
     for group, branch in _BRANCH_GROUPS.items():
         if group in given and not has[branch]:
             what = "fuses nothing (it has one branch)" if branch == "fused" else f"has no {branch} branch"
-            raise ConfigError(f"{group}={given[group]} has no effect: the model of modality={modality} {what}; "
-                              f"drop {group}=... or choose a modality that uses it")
+            raise ConfigError(
+                f"{group}={given[group]} has no effect: the model of modality={modality} {what}; "
+                f"drop {group}=... or choose a modality that uses it"
+            )
 
 
 # the top-level submodules of the network (minklocpp.models.minklocpp.MinkLocPP): what module.lr_overrides may name
@@ -139,12 +157,16 @@ def check_lr_overrides(cfg: DictConfig) -> None:
     if rates in (None, _ABSENT):
         return
     if not OmegaConf.is_dict(rates):
-        raise ConfigError(f"module.lr_overrides must map submodule names ({', '.join(LR_OVERRIDE_NAMES)}) to "
-                          f"learning rates, got {rates!r}")
+        raise ConfigError(
+            f"module.lr_overrides must map submodule names ({', '.join(LR_OVERRIDE_NAMES)}) to "
+            f"learning rates, got {rates!r}"
+        )
     for name in rates:
         if name not in LR_OVERRIDE_NAMES:
-            raise ConfigError(f"module.lr_overrides.{name}: unknown submodule; the network's are "
-                              f"{', '.join(LR_OVERRIDE_NAMES)} (a misspelt name would train that branch at optimizer.lr)")
+            raise ConfigError(
+                f"module.lr_overrides.{name}: unknown submodule; the network's are "
+                f"{', '.join(LR_OVERRIDE_NAMES)} (a misspelt name would train that branch at optimizer.lr)"
+            )
         _number(cfg, f"module.lr_overrides.{name}", minimum=0, strict_min=True)
 
 
@@ -171,7 +193,9 @@ def check_eval_config(cfg: DictConfig) -> list[str]:
     names = _get(cfg, "eval.corruptions")
     names = [] if names in (None, _ABSENT) else names
     if isinstance(names, str) or not OmegaConf.is_list(names) and not isinstance(names, list):
-        raise ConfigError(f"eval.corruptions must be a list of names (e.g. [image_missing,point_dropout_50] or [all]), got {names!r}")
+        raise ConfigError(
+            f"eval.corruptions must be a list of names (e.g. [image_missing,point_dropout_50] or [all]), got {names!r}"
+        )
     names = [str(n) for n in names]
     available = list(_get(cfg, "eval.available") or [])
     if names == ["all"]:

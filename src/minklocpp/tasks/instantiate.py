@@ -88,8 +88,9 @@ def build(cfg: DictConfig, key: str, **objects: Any) -> Any:
         raise config_error(key, e, node.get("_target_") if OmegaConf.is_dict(node) else None) from None
 
 
-def build_option(cfg: DictConfig, key: str, expected: type[T],
-                 errors: tuple[type[Exception], ...] = (ValueError, TypeError)) -> T | None:
+def build_option(
+    cfg: DictConfig, key: str, expected: type[T], errors: tuple[type[Exception], ...] = (ValueError, TypeError)
+) -> T | None:
     """The object the optional node ``key`` of ``cfg`` configures (an evaluation option: ``eval.verify``,
     ``eval.protocol``, ...), or None when the node is null.
 

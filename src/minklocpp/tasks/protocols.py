@@ -36,11 +36,16 @@ def check_protocols(cfg: DictConfig, available: list[str]) -> None:
     """Before any set is embedded: the named sets exist and the loop-closure parameters make sense."""
     unknown = [s for s in _names(cfg) if s not in available]
     if unknown:
-        raise ValueError(f"eval.sets: {unknown} are not evaluation sets of data={cfg.data.name}; it has {sorted(available)}")
+        raise ValueError(
+            f"eval.sets: {unknown} are not evaluation sets of data={cfg.data.name}; it has {sorted(available)}"
+        )
     lc = cfg.get("eval", {}).get("loop_closure")
     if lc and lc.get("enabled"):
         if not float(lc.revisit_radius) > 0 or float(lc.exclusion_s) < 0:
-            raise ValueError(f"eval.loop_closure: revisit_radius must be > 0 and exclusion_s >= 0, got {lc.revisit_radius}, {lc.exclusion_s}")
+            raise ValueError(
+                f"eval.loop_closure: revisit_radius must be > 0 and exclusion_s >= 0, got {lc.revisit_radius}, "
+                f"{lc.exclusion_s}"
+            )
     build_directions(cfg)
 
 
@@ -90,8 +95,16 @@ def run_loop_closure(cfg: DictConfig, module: Any, cloud_root: str | None = None
     times_of = hydra.utils.instantiate(lc.times) if lc.get("times") is not None else StemTimes()
     times = np.asarray(times_of(layout.rel_path), dtype=np.float64)
     false_radius = None if lc.get("false_radius") is None else float(lc.false_radius)
-    res = evaluate_loop_closure(module.last_descriptors, layout.rel_path, layout.position, times, float(lc.revisit_radius),
-                                float(lc.exclusion_s), false_radius, **loop_closure_verifier(cfg, layout, cloud_root))
+    res = evaluate_loop_closure(
+        module.last_descriptors,
+        layout.rel_path,
+        layout.position,
+        times,
+        float(lc.revisit_radius),
+        float(lc.exclusion_s),
+        false_radius,
+        **loop_closure_verifier(cfg, layout, cloud_root),
+    )
     return {"revisit_radius": float(lc.revisit_radius), "exclusion_s": float(lc.exclusion_s), "trajectories": res}
 
 
@@ -99,14 +112,19 @@ def sets_table(sets: dict[str, dict]) -> str:
     names = [n for n in ("fused", "cloud", "image") if any(n in r for r in sets.values())]
     lines = [f"{'set':<14}" + "".join(f"{n + ' AR@1 / AR@1%':>26}" for n in names)]
     for s, r in sets.items():
-        lines.append(f"{s:<14}" + "".join(f"{r[n]['ar1']:>12.2f} / {r[n]['ar1p']:6.2f}      " if n in r else f"{'—':>26}" for n in names))
+        lines.append(
+            f"{s:<14}"
+            + "".join(f"{r[n]['ar1']:>12.2f} / {r[n]['ar1p']:6.2f}      " if n in r else f"{'—':>26}" for n in names)
+        )
     return "\n".join(lines)
 
 
 def loop_closure_table(doc: dict) -> str:
-    lines = [f"loop closure (revisit <= {doc['revisit_radius']} m, frames >= {doc['exclusion_s']} s apart)",
-             f"{'trajectory':<14}{'descriptor':<12}{'F1max':>7}{'R@1':>8}{'revisits':>10}{'queries':>9}"
-             f"{'verified F1max':>16}{'R@1':>8}{'k':>4}{'ms/query':>10}"]
+    lines = [
+        f"loop closure (revisit <= {doc['revisit_radius']} m, frames >= {doc['exclusion_s']} s apart)",
+        f"{'trajectory':<14}{'descriptor':<12}{'F1max':>7}{'R@1':>8}{'revisits':>10}{'queries':>9}"
+        f"{'verified F1max':>16}{'R@1':>8}{'k':>4}{'ms/query':>10}",
+    ]
     for run, per in doc["trajectories"].items():
         for name, r in per.items():
             r1 = f"{r['recall_at_1']:.2f}" if r["recall_at_1"] is not None else "—"

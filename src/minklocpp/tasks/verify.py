@@ -41,5 +41,9 @@ def loop_closure_verifier(cfg: DictConfig, layout: Any, cloud_root: str | Path |
         return {}
     root = Path(cloud_root)
     verify = protocol.pair_verifier(layout, lambda e: read_cloud_bin(root / layout.rel_path[e], num_points=None))
-    return {"verify": verify, "verify_k": int(protocol.loop_closure_k), "distance_weight": protocol.distance_weight,
-            "max_distance_ratio": protocol.max_distance_ratio}
+    return {
+        "verify": verify,
+        "verify_k": int(protocol.loop_closure_k),
+        "distance_weight": protocol.distance_weight,
+        "max_distance_ratio": protocol.max_distance_ratio,
+    }

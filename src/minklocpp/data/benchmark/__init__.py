@@ -18,5 +18,15 @@ from minklocpp.data.benchmark.pickles import ExistingPickles
 from minklocpp.data.benchmark.pnv import PNVBenchmark
 from minklocpp.data.benchmark.synthetic import SyntheticBenchmark
 
-__all__ = ["Benchmark", "CustomBenchmark", "EvalSetFiles", "ExistingPickles", "ImageSource", "KittiBenchmark",
-           "PNVBenchmark", "PreparedFiles", "SourceFileError", "SyntheticBenchmark"]
+__all__ = [
+    "Benchmark",
+    "CustomBenchmark",
+    "EvalSetFiles",
+    "ExistingPickles",
+    "ImageSource",
+    "KittiBenchmark",
+    "PNVBenchmark",
+    "PreparedFiles",
+    "SourceFileError",
+    "SyntheticBenchmark",
+]

@@ -48,8 +48,9 @@ def warn_reprepare(prepared_dir: str | os.PathLike, because: list[str]) -> None:
     """Log why ``prepared_dir`` is prepared again (its first five reasons, ``where: why``), if there is a reason."""
     if because:
         more = f"; ... {len(because) - 5} more" if len(because) > 5 else ""
-        log.warning("%s: prepared from other sources (%s%s); preparing again", prepared_dir, "; ".join(because[:5]),
-                    more)
+        log.warning(
+            "%s: prepared from other sources (%s%s); preparing again", prepared_dir, "; ".join(because[:5]), more
+        )
 
 
 @dataclass(frozen=True)

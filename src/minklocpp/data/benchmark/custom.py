@@ -45,8 +45,16 @@ import numpy as np
 from tqdm import tqdm
 
 from minklocpp.arguments import number
-from minklocpp.data.benchmark.base import (CUSTOM_MANIFEST_FORMAT, LIDAR2IMAGE, MANIFEST, EvalSetFiles, PreparedFiles,
-                                           check_regions, read_manifest, warn_reprepare)
+from minklocpp.data.benchmark.base import (
+    CUSTOM_MANIFEST_FORMAT,
+    LIDAR2IMAGE,
+    MANIFEST,
+    EvalSetFiles,
+    PreparedFiles,
+    check_regions,
+    read_manifest,
+    warn_reprepare,
+)
 from minklocpp.data.benchmark.pnv import nearest_in_time
 from minklocpp.data.custom.readers import ScanReader, StemFrameIndex, StemTimestamps, Trajectory, interpolate_poses
 from minklocpp.data.custom.splits import RunElements, TimeSplit, densest_square, in_squares
@@ -169,19 +177,29 @@ class CustomBenchmark:
             v = getattr(self, key)
             if v is not None and not isinstance(v, (str, bytes)):
                 setattr(self, key, [list(x) if hasattr(x, "__iter__") and not isinstance(x, str) else x for x in v])
-        for key in ("positive_radius", "negative_radius", "eval_radius", "test_half_size", "val_half_size", "max_pose_gap_s"):
+        for key in (
+            "positive_radius",
+            "negative_radius",
+            "eval_radius",
+            "test_half_size",
+            "val_half_size",
+            "max_pose_gap_s",
+        ):
             setattr(self, key, number(key, getattr(self, key), minimum=0, strict_min=True))
         if self.negative_radius < self.positive_radius:
-            raise ValueError(f"negative_radius ({self.negative_radius}) must be >= positive_radius "
-                             f"({self.positive_radius})")
+            raise ValueError(
+                f"negative_radius ({self.negative_radius}) must be >= positive_radius ({self.positive_radius})"
+            )
         for key in ("test_regions", "val_regions"):
             check_regions(key, getattr(self, key))
         if self.sensor_to_pose is not None and np.asarray(self.sensor_to_pose, dtype=np.float64).shape != (4, 4):
             raise ValueError(f"sensor_to_pose must be a 4x4 matrix (nested rows) or null, got {self.sensor_to_pose}")
         root, prep = Path(self.root).absolute(), Path(self.prepared_dir).absolute()
         if prep == root or root in prep.parents:
-            raise ValueError(f"prepared_dir ({prep}) lies inside root ({root}); the source folder is only read, "
-                             "so the prepared files need a folder of their own")
+            raise ValueError(
+                f"prepared_dir ({prep}) lies inside root ({root}); the source folder is only read, "
+                "so the prepared files need a folder of their own"
+            )
 
     # ------------------------------------------------------------------ paths
     @property
@@ -194,11 +212,20 @@ class CustomBenchmark:
         has = spec.get("has", {})
         train = not (self.train_runs is not None and len(self.train_runs) == 0)
         val = train and not (self.val_regions is not None and len(self.val_regions) == 0)
-        sets = {"test": EvalSetFiles(str(out / f"{LOCATION}_evaluation_database.pickle"), str(out / f"{LOCATION}_evaluation_query.pickle"))}
-        sets["trajectory"] = EvalSetFiles(str(out / f"{LOCATION}_trajectory_evaluation_database.pickle"),
-                                          str(out / f"{LOCATION}_trajectory_evaluation_query.pickle"))
+        sets = {
+            "test": EvalSetFiles(
+                str(out / f"{LOCATION}_evaluation_database.pickle"), str(out / f"{LOCATION}_evaluation_query.pickle")
+            )
+        }
+        sets["trajectory"] = EvalSetFiles(
+            str(out / f"{LOCATION}_trajectory_evaluation_database.pickle"),
+            str(out / f"{LOCATION}_trajectory_evaluation_query.pickle"),
+        )
         if has.get("val", val):
-            sets["val"] = EvalSetFiles(str(out / f"{LOCATION}_val_evaluation_database.pickle"), str(out / f"{LOCATION}_val_evaluation_query.pickle"))
+            sets["val"] = EvalSetFiles(
+                str(out / f"{LOCATION}_val_evaluation_database.pickle"),
+                str(out / f"{LOCATION}_val_evaluation_query.pickle"),
+            )
         suffix = has.get("image_suffix", ".png")
         return PreparedFiles(
             cloud_root=str(out),
@@ -222,8 +249,10 @@ class CustomBenchmark:
     def _spec(self) -> dict:
         def describe(v: Any) -> Any:
             if dataclasses.is_dataclass(v) and not isinstance(v, type):
-                return {"_target_": f"{type(v).__module__}.{type(v).__qualname__}",
-                        **{f.name: describe(getattr(v, f.name)) for f in dataclasses.fields(v)}}
+                return {
+                    "_target_": f"{type(v).__module__}.{type(v).__qualname__}",
+                    **{f.name: describe(getattr(v, f.name)) for f in dataclasses.fields(v)},
+                }
             if isinstance(v, (list, tuple)):
                 return [describe(x) for x in v]
             return v
@@ -241,8 +270,11 @@ class CustomBenchmark:
             scan_dir = folder / self.scan_dir
             found = list(self.scans.list(scan_dir)) if scan_dir.is_dir() else []
             if self.images is not None and (folder / self.images.folder).is_dir():
-                found += [p for p in sorted((folder / self.images.folder).iterdir())
-                          if p.is_file() and p.suffix.lower() in self.images.suffixes and not p.name.startswith(".")]
+                found += [
+                    p
+                    for p in sorted((folder / self.images.folder).iterdir())
+                    if p.is_file() and p.suffix.lower() in self.images.suffixes and not p.name.startswith(".")
+                ]
             for attr in ("file", "times_file"):
                 rel = getattr(self.poses, attr, None)
                 if rel and (folder / rel).is_file():
@@ -287,7 +319,9 @@ class CustomBenchmark:
         else:
             found = [(p.name, p) for p in sorted(root.iterdir()) if (p / self.scan_dir).is_dir()]
         if not found:
-            raise DataFormatError(f"{root}: no '{self.scan_dir}' folder, neither here nor in a sub-folder (data.benchmark.scan_dir)")
+            raise DataFormatError(
+                f"{root}: no '{self.scan_dir}' folder, neither here nor in a sub-folder (data.benchmark.scan_dir)"
+            )
         if self.runs is not None:
             names = [n for n, _ in found]
             unknown = [r for r in self.runs if str(r) not in names]
@@ -337,9 +371,15 @@ class CustomBenchmark:
             poses, planar, ok = interpolate_poses(traj, times, float(self.max_pose_gap_s))
             for i in np.flatnonzero(~ok)[:20]:
                 t = times[i]
-                why = "its frame number is past the last pose" if not np.isfinite(t) else (
-                    f"t = {t:.6f} s lies outside the poses ({traj.times[0]:.6f} .. {traj.times[-1]:.6f} s)"
-                    if t < traj.times[0] or t > traj.times[-1] else f"t = {t:.6f} s falls in a gap of more than {self.max_pose_gap_s} s between poses")
+                why = (
+                    "its frame number is past the last pose"
+                    if not np.isfinite(t)
+                    else (
+                        f"t = {t:.6f} s lies outside the poses ({traj.times[0]:.6f} .. {traj.times[-1]:.6f} s)"
+                        if t < traj.times[0] or t > traj.times[-1]
+                        else f"t = {t:.6f} s falls in a gap of more than {self.max_pose_gap_s} s between poses"
+                    )
+                )
                 problem(files[i], f"scan without a pose: {why} (data.benchmark.max_pose_gap_s)")
             if (~ok).sum() > 20:
                 problem(folder / self.scan_dir, f"... {int((~ok).sum()) - 20} more scans without a pose")
@@ -362,7 +402,9 @@ class CustomBenchmark:
         if not folder.is_dir():
             problem(folder, "image folder missing (data.benchmark.images.folder; images: null for LiDAR only)")
             return
-        files = sorted(p for p in folder.iterdir() if p.suffix.lower() in self.images.suffixes and not p.name.startswith("."))
+        files = sorted(
+            p for p in folder.iterdir() if p.suffix.lower() in self.images.suffixes and not p.name.startswith(".")
+        )
         if not files:
             problem(folder, f"no images with suffixes {list(self.images.suffixes)}")
             return
@@ -402,7 +444,10 @@ class CustomBenchmark:
     def areas(self, elements: list[RunElements]) -> tuple[list, list, list[str], list[str]]:
         """(test squares, validation squares, training runs, evaluation runs)."""
         names = [e.name for e in elements]
-        train_runs, eval_runs = self._select(self.train_runs, names, "train_runs"), self._select(self.eval_runs, names, "eval_runs")
+        train_runs, eval_runs = (
+            self._select(self.train_runs, names, "train_runs"),
+            self._select(self.eval_runs, names, "eval_runs"),
+        )
         by = {e.name: e for e in elements}
         if self.test_regions is None:
             pos = np.concatenate([by[n].planar for n in eval_runs]) if eval_runs else np.zeros((0, 2))
@@ -429,7 +474,13 @@ class CustomBenchmark:
         elements, plans = self.plan(surveys)
         by = {e.name: e for e in elements}
         test, val, train_runs, eval_runs = self.areas(elements)
-        out: dict[str, Any] = {"elements": elements, "plans": plans, "test_regions": test, "val_regions": val, "summary": {}}
+        out: dict[str, Any] = {
+            "elements": elements,
+            "plans": plans,
+            "test_regions": test,
+            "val_regions": val,
+            "summary": {},
+        }
         summary = out["summary"]
         self._set_summary = {}
         summary["runs"] = {e.name: len(e) for e in elements}
@@ -444,7 +495,9 @@ class CustomBenchmark:
             t = build_training_tuples(rel, ts, pos, float(self.positive_radius), float(self.negative_radius))
             with_pos = sum(1 for x in t.values() if x.positives.size)
             if with_pos == 0:
-                raise ValueError(f"data.benchmark: no {what} submap has a positive within positive_radius = {self.positive_radius} m")
+                raise ValueError(
+                    f"data.benchmark: no {what} submap has a positive within positive_radius = {self.positive_radius} m"
+                )
             summary[f"{what}_tuples"], summary[f"{what}_with_positives"] = len(t), with_pos
             return t
 
@@ -452,7 +505,9 @@ class CustomBenchmark:
             train = [by[n].take(~in_squares(by[n].planar, test + val)) for n in train_runs]
             out["train"] = tuples_of(train, "training")
             if val:
-                val_sel = [by[n].take(in_squares(by[n].planar, val) & ~in_squares(by[n].planar, test)) for n in train_runs]
+                val_sel = [
+                    by[n].take(in_squares(by[n].planar, val) & ~in_squares(by[n].planar, test)) for n in train_runs
+                ]
                 out["val"] = tuples_of(val_sel, "validation")
                 out["val_sets"] = self._sets([e for e in val_sel if len(e)], "val")
         test_sel = [by[n].take(in_squares(by[n].planar, test)) if test else by[n] for n in eval_runs]
@@ -474,22 +529,36 @@ class CustomBenchmark:
             rows = [e for e in s.values() if any(e.get(m) for m in range(len(q)) if m != n)]
             kept.append(dict(enumerate(rows)))
         n_pos = sum(len(s) for s in kept)
-        self_summary = {"database": sum(len(s) for s in db), "queries": n_pos, "queries_without_neighbour_dropped": n_q - n_pos}
+        self_summary = {
+            "database": sum(len(s) for s in db),
+            "queries": n_pos,
+            "queries_without_neighbour_dropped": n_q - n_pos,
+        }
         self._set_summary[name] = self_summary
         if n_pos == 0:
-            raise ValueError(f"data.benchmark: the {name} set has no query with a true neighbour within eval_radius = {self.eval_radius} m "
-                             f"({self_summary}); widen the {name} squares, change the split or the radius")
+            raise ValueError(
+                f"data.benchmark: the {name} set has no query with a true neighbour within eval_radius = "
+                f"{self.eval_radius} m "
+                f"({self_summary}); widen the {name} squares, change the split or the radius"
+            )
         return db, kept
 
     @staticmethod
     def _trajectory_set(runs: list[RunElements]) -> tuple[list[dict], list[dict]]:
         """Every submap of the evaluation runs as one database per run, no queries: the whole
         trajectories, for ``eval.py eval_set=trajectory eval.loop_closure.enabled=true``."""
-        db = [{i: {"query": rel, "northing": float(p[0]), "easting": float(p[1])} for i, (rel, p) in enumerate(zip(r.rel_paths, r.planar))}
-              for r in runs]
+        db = [
+            {
+                i: {"query": rel, "northing": float(p[0]), "easting": float(p[1])}
+                for i, (rel, p) in enumerate(zip(r.rel_paths, r.planar))
+            }
+            for r in runs
+        ]
         return db, [{} for _ in runs]
 
-    def _image_index(self, surveys: list[RunSurvey], elements: list[RunElements]) -> tuple[dict[int, list[int]], dict[str, Path]]:
+    def _image_index(
+        self, surveys: list[RunSurvey], elements: list[RunElements]
+    ) -> tuple[dict[int, list[int]], dict[str, Path]]:
         """lidar->image index over all runs, and prepared image name -> source file."""
         index: dict[int, list[int]] = {}
         copies: dict[str, Path] = {}
@@ -505,12 +574,16 @@ class CustomBenchmark:
                 i = int(np.flatnonzero(far)[0])
                 raise DataFormatError(
                     f"{s.folder / self.images.folder}: {int(far.sum())} of {len(e)} submaps have no image within "
-                    f"{self.images.max_dt_s} s (data.benchmark.images.max_dt_s), e.g. the submap at t = {e.times[i]:.6f} s "
-                    f"(closest image {abs(int(near[i, 0]) - int(e.timestamps[i])) / 1e6:.3f} s away)")
+                    f"{self.images.max_dt_s} s (data.benchmark.images.max_dt_s), e.g. the submap at t = "
+                    f"{e.times[i]:.6f} s "
+                    f"(closest image {abs(int(near[i, 0]) - int(e.timestamps[i])) / 1e6:.3f} s away)"
+                )
             for t, row in zip(e.timestamps.tolist(), near):
                 if t in seen:
-                    raise DataFormatError(f"{s.folder}: submap timestamp {t} us also occurs in run {seen[t]}; the lidar->image index "
-                                          "is keyed by the timestamp alone, so runs with images must not share timestamps")
+                    raise DataFormatError(
+                        f"{s.folder}: submap timestamp {t} us also occurs in run {seen[t]}; the lidar->image index "
+                        "is keyed by the timestamp alone, so runs with images must not share timestamps"
+                    )
                 seen[t] = s.name
                 index[int(t)] = [int(x) for x in row]
                 for x in row:
@@ -548,8 +621,10 @@ class CustomBenchmark:
             return self._manifest()["summary"]
         because = [f"{where}: {why}" for where, why in changes]
         if state == "old":
-            because = [f"{self._out / MANIFEST}: written by an earlier version (format {self._old_format()}, "
-                       f"{self._old_lacks()}; this version writes {CUSTOM_MANIFEST_FORMAT})"]
+            because = [
+                f"{self._out / MANIFEST}: written by an earlier version (format {self._old_format()}, "
+                f"{self._old_lacks()}; this version writes {CUSTOM_MANIFEST_FORMAT})"
+            ]
         warn_reprepare(self.prepared_dir, because)
         t0 = time.perf_counter()
         surveys = self.survey()
@@ -557,16 +632,20 @@ class CustomBenchmark:
         out = self._out
         clean_staging(out)  # a killed prepare's leftovers are its own, not files prepare did not write
         if out.exists() and any(out.iterdir()) and self._manifest(any_format=True) is None:
-            raise FileExistsError(f"{out}: holds files minklocpp prepare did not write (no {MANIFEST}); nothing was written. "
-                                  "Set data.prepared_dir to an empty or new folder")
+            raise FileExistsError(
+                f"{out}: holds files minklocpp prepare did not write (no {MANIFEST}); nothing was written. "
+                "Set data.prepared_dir to an empty or new folder"
+            )
         sources = self._sources()
         files = self.files()
         pickles: dict[Path, bytes] = {}
         if "train" in build:
             pickles[Path(files.train_tuples)] = pickle.dumps(build["train"], protocol=4)
         has_val = "val" in build
-        val_files = EvalSetFiles(str(out.resolve() / f"{LOCATION}_val_evaluation_database.pickle"),
-                                 str(out.resolve() / f"{LOCATION}_val_evaluation_query.pickle"))
+        val_files = EvalSetFiles(
+            str(out.resolve() / f"{LOCATION}_val_evaluation_database.pickle"),
+            str(out.resolve() / f"{LOCATION}_val_evaluation_query.pickle"),
+        )
         if has_val:
             pickles[out.resolve() / "val_queries.pickle"] = pickle.dumps(build["val"], protocol=4)
             pickles[Path(val_files.database)] = pickle.dumps(build["val_sets"][0], protocol=4)
@@ -579,11 +658,18 @@ class CustomBenchmark:
         if self.images is not None:
             suffixes = {Path(k).suffix for k in build["images"]}
             if len(suffixes) > 1:
-                raise DataFormatError(f"{self.root}: the runs' images have different suffixes {sorted(suffixes)}; the prepared layout needs one")
+                raise DataFormatError(
+                    f"{self.root}: the runs' images have different suffixes {sorted(suffixes)}; the prepared layout "
+                    "needs one"
+                )
             suffix = suffixes.pop() if suffixes else suffix
             pickles[out.resolve() / LIDAR2IMAGE] = pickle.dumps(build["index"], protocol=4)
-        head = {"format": CUSTOM_MANIFEST_FORMAT, "spec": self._spec(), "sources": sources,
-                "has": {"val": has_val, "image_suffix": suffix}}
+        head = {
+            "format": CUSTOM_MANIFEST_FORMAT,
+            "spec": self._spec(),
+            "sources": sources,
+            "has": {"val": has_val, "image_suffix": suffix},
+        }
         # clouds: built into a staging folder first, so a scan that fails to read or to make a submap
         # (named in the error) leaves the prepared folder as it was
         elements, plans = build["elements"], build["plans"]
@@ -620,16 +706,28 @@ class CustomBenchmark:
             atomic_write_bytes(out / "images" / name, src.read_bytes(), fsync=False)
         for path, data in pickles.items():
             atomic_write_bytes(path, data)
-        summary = {**build["summary"], "submaps": n_total, "points_per_submap": {"min": int(min(raw_points)), "max": int(max(raw_points))},
-                   "metric": metric, "seconds": round(time.perf_counter() - t0, 2),
-                   **({"reprepared_because": because} if because else {})}
+        summary = {
+            **build["summary"],
+            "submaps": n_total,
+            "points_per_submap": {"min": int(min(raw_points)), "max": int(max(raw_points))},
+            "metric": metric,
+            "seconds": round(time.perf_counter() - t0, 2),
+            **({"reprepared_because": because} if because else {}),
+        }
         summary = json.loads(json.dumps(summary, default=str))
-        atomic_write_json(out / MANIFEST, {**head, "complete": True, "summary": summary,
-                                           "prepared_from": str(Path(self.root).absolute())})
+        atomic_write_json(
+            out / MANIFEST,
+            {**head, "complete": True, "summary": summary, "prepared_from": str(Path(self.root).absolute())},
+        )
         return summary
 
-    def _write_metric(self, surveys: list[RunSurvey], elements: list[RunElements], plans: dict[str, list],
-                      transforms: dict[str, list[tuple[np.ndarray, float]]]) -> dict:
+    def _write_metric(
+        self,
+        surveys: list[RunSurvey],
+        elements: list[RunElements],
+        plans: dict[str, list],
+        transforms: dict[str, list[tuple[np.ndarray, float]]],
+    ) -> dict:
         """Write each run's :data:`~minklocpp.data.metric.METRIC_CSV` beside its submaps: the anchor sensor's pose
         (position, heading) and the submap's normalisation; returns the manifest summary's ``metric`` entry."""
         files, tilts = [], []
@@ -637,21 +735,35 @@ class CustomBenchmark:
             anchors = [p.anchor for p in plans[s.name]]
             north, east, heading, tilt = sensor_rows(s.poses[anchors], s.trajectory.planar_axes)
             rows = transforms[s.name]
-            table = MetricTable(e.timestamps.copy(), north, east, heading,
-                                np.asarray([c for c, _ in rows], dtype=np.float64).reshape(-1, 3),
-                                np.asarray([m for _, m in rows], dtype=np.float64),
-                                np.full(len(rows), bool(self.pipeline.negate)))
+            table = MetricTable(
+                e.timestamps.copy(),
+                north,
+                east,
+                heading,
+                np.asarray([c for c, _ in rows], dtype=np.float64).reshape(-1, 3),
+                np.asarray([m for _, m in rows], dtype=np.float64),
+                np.full(len(rows), bool(self.pipeline.negate)),
+            )
             path = self._out / LOCATION / s.name / METRIC_CSV
             write_metric_csv(path, table)
             files.append(relative_name(path, self._out))
             tilts.append(float(tilt.max()) if tilt.size else 0.0)
             if tilt.size and tilt.max() > MAX_TILT_DEG:
-                log.warning("%s: %d of %d submaps' sensors lean more than %.0f degrees from the map's up (at most "
-                            "%.1f); the metric file keeps position and heading only, so verification treats their "
-                            "roll and pitch as scene (check data.benchmark.sensor_to_pose and poses.planar)",
-                            path, int((tilt > MAX_TILT_DEG).sum()), tilt.size, MAX_TILT_DEG, float(tilt.max()))
-        return {"files": files, "frame": "the anchor scan's sensor frame",
-                "max_tilt_deg": round(max(tilts, default=0.0), 3)}
+                log.warning(
+                    "%s: %d of %d submaps' sensors lean more than %.0f degrees from the map's up (at most "
+                    "%.1f); the metric file keeps position and heading only, so verification treats their "
+                    "roll and pitch as scene (check data.benchmark.sensor_to_pose and poses.planar)",
+                    path,
+                    int((tilt > MAX_TILT_DEG).sum()),
+                    tilt.size,
+                    MAX_TILT_DEG,
+                    float(tilt.max()),
+                )
+        return {
+            "files": files,
+            "frame": "the anchor scan's sensor frame",
+            "max_tilt_deg": round(max(tilts, default=0.0), 3),
+        }
 
     def _old_format(self) -> str:
         return str(self._manifest(any_format=True).get("format"))
@@ -697,11 +809,17 @@ class CustomBenchmark:
         """Whether the prepared files are those of the raw data now: every source hashed against the manifest."""
         state, changes = self.prepared_state(full=True)
         for where, why in changes:
-            report.error(where, f"{why}; the prepared files in {self.prepared_dir} were made from the old one: run prepare.py again")
+            report.error(
+                where,
+                f"{why}; the prepared files in {self.prepared_dir} were made from the old one: run prepare.py again",
+            )
         if state == "old":
             lacks = self._old_lacks().replace("no ", "without ", 1)
-            report.info(self._out / MANIFEST, f"written by an earlier version (format {self._old_format()}, {lacks}): "
-                                              "prepare.py prepares the data again")
+            report.info(
+                self._out / MANIFEST,
+                f"written by an earlier version (format {self._old_format()}, {lacks}): "
+                "prepare.py prepares the data again",
+            )
         elif state in ("missing", "spec"):
             what = "the submaps, tuples, evaluation sets" + (" and the image index" if self.images else "")
             report.info(self.prepared_dir, f"prepare.py builds {what} here")

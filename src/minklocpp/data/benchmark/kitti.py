@@ -11,11 +11,24 @@ from pathlib import Path
 import numpy as np
 
 from minklocpp.arguments import number
-from minklocpp.data.benchmark.base import (LIDAR2IMAGE, MANIFEST, EvalSetFiles, PreparedFiles, read_manifest,
-                                           warn_reprepare)
+from minklocpp.data.benchmark.base import (
+    LIDAR2IMAGE,
+    MANIFEST,
+    EvalSetFiles,
+    PreparedFiles,
+    read_manifest,
+    warn_reprepare,
+)
 from minklocpp.data.formats import DataFormatError, read_kitti_bin
-from minklocpp.data.kitti import (KITTI_IMAGE_PATTERN, kitti_calib_path, kitti_poses_path, kitti_scan_path,
-                                  kitti_times_path, prepare_kitti, read_kitti_sequence)
+from minklocpp.data.kitti import (
+    KITTI_IMAGE_PATTERN,
+    kitti_calib_path,
+    kitti_poses_path,
+    kitti_scan_path,
+    kitti_times_path,
+    prepare_kitti,
+    read_kitti_sequence,
+)
 from minklocpp.data.preprocess import SubmapPreprocessor
 from minklocpp.data.sources import changed_sources, record_sources, relative_name
 from minklocpp.io import atomic_write_json
@@ -72,7 +85,12 @@ class KittiBenchmark:
             lidar2image=str(out / "kitti" / seq / LIDAR2IMAGE),
             train_tuples=None,
             val_tuples=None,
-            eval_sets={"test": EvalSetFiles(str(out / f"kitti_{seq}_evaluation_database.pickle"), str(out / f"kitti_{seq}_evaluation_query.pickle"))},
+            eval_sets={
+                "test": EvalSetFiles(
+                    str(out / f"kitti_{seq}_evaluation_database.pickle"),
+                    str(out / f"kitti_{seq}_evaluation_query.pickle"),
+                )
+            },
         )
 
     def _spec(self) -> dict:
@@ -125,13 +143,32 @@ class KittiBenchmark:
             because = [f"{Path(self.prepared_dir) / MANIFEST}: written by an earlier version ({lacks})"]
         warn_reprepare(self.prepared_dir, because)
         sources = record_sources(self._source_files())  # hashed before the scans are read
-        pre = SubmapPreprocessor(num_points=self.num_points, max_range=self.max_range, min_range=self.min_range, ground_removal=self.ground_removal)
-        summary = prepare_kitti(self.root, self._seq(), self.prepared_dir, pre, self.database_time, self.positive_radius,
-                                self.min_displacement, progress=progress, seed=self.seed, num_workers=self.num_workers,
-                                require_images=self.require_images)
-        summary = json.loads(json.dumps({**summary, **({"reprepared_because": because} if because else {})}, default=str))
-        atomic_write_json(Path(self.prepared_dir) / MANIFEST, {"spec": self._spec(), "sources": sources,
-                                                               "metric": summary["metric"], "summary": summary})
+        pre = SubmapPreprocessor(
+            num_points=self.num_points,
+            max_range=self.max_range,
+            min_range=self.min_range,
+            ground_removal=self.ground_removal,
+        )
+        summary = prepare_kitti(
+            self.root,
+            self._seq(),
+            self.prepared_dir,
+            pre,
+            self.database_time,
+            self.positive_radius,
+            self.min_displacement,
+            progress=progress,
+            seed=self.seed,
+            num_workers=self.num_workers,
+            require_images=self.require_images,
+        )
+        summary = json.loads(
+            json.dumps({**summary, **({"reprepared_because": because} if because else {})}, default=str)
+        )
+        atomic_write_json(
+            Path(self.prepared_dir) / MANIFEST,
+            {"spec": self._spec(), "sources": sources, "metric": summary["metric"], "summary": summary},
+        )
         return summary
 
     def validate_raw(self, report) -> None:  # noqa: ANN001 - a minklocpp.data.validate.Report
@@ -159,8 +196,13 @@ class KittiBenchmark:
                 report.error(path, "NaN or inf values")
         state, changes = self.prepared_state(full=True)
         for where, why in changes:
-            report.error(where, f"{why}; the prepared clouds in {self.prepared_dir} were made from the old one: run prepare.py again")
+            report.error(
+                where,
+                f"{why}; the prepared clouds in {self.prepared_dir} were made from the old one: run prepare.py again",
+            )
         if state == "old":
             lacks = "content hashes of the sources" if "sources" not in self._manifest() else "metric file"
-            report.info(Path(self.prepared_dir) / MANIFEST, f"written by an earlier version (without {lacks}): "
-                                                           "prepare.py prepares the sequence again")
+            report.info(
+                Path(self.prepared_dir) / MANIFEST,
+                f"written by an earlier version (without {lacks}): prepare.py prepares the sequence again",
+            )

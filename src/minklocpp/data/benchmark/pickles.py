@@ -37,11 +37,21 @@ class ExistingPickles:
         if self.val_database and self.val_query:
             sets["val"] = EvalSetFiles(res(self.val_database), res(self.val_query))
         index = self.index_path or (str(Path(self.image_root) / LIDAR2IMAGE) if self.image_root else None)
-        return PreparedFiles(res(self.root), res(self.image_root), self.image_pattern, res(index), res(self.train_tuples), res(self.val_tuples), sets)
+        return PreparedFiles(
+            res(self.root),
+            res(self.image_root),
+            self.image_pattern,
+            res(index),
+            res(self.train_tuples),
+            res(self.val_tuples),
+            sets,
+        )
 
     def _all(self) -> list[str]:
         f = self.files()
-        paths = [f.train_tuples, f.val_tuples, f.lidar2image] + [p for ev in f.eval_sets.values() for p in (ev.database, ev.query)]
+        paths = [f.train_tuples, f.val_tuples, f.lidar2image] + [
+            p for ev in f.eval_sets.values() for p in (ev.database, ev.query)
+        ]
         return [p for p in paths if p]
 
     def is_prepared(self) -> bool:

@@ -16,8 +16,17 @@ from typing import Sequence
 import numpy as np
 
 from minklocpp.arguments import number
-from minklocpp.data.benchmark.base import (LIDAR2IMAGE, MANIFEST, MANIFEST_FORMAT, EvalSetFiles, PreparedFiles,
-                                           SourceFileError, check_regions, plain, read_manifest)
+from minklocpp.data.benchmark.base import (
+    LIDAR2IMAGE,
+    MANIFEST,
+    MANIFEST_FORMAT,
+    EvalSetFiles,
+    PreparedFiles,
+    SourceFileError,
+    check_regions,
+    plain,
+    read_manifest,
+)
 from minklocpp.data.conditions import GENERATED_MANIFEST
 from minklocpp.data.formats import DataFormatError, Locations, read_lidar2image_index, read_locations_csv
 from minklocpp.data.tuples import TrainingTuple, build_evaluation_sets, build_training_tuples
@@ -53,9 +62,14 @@ def auto_val_region(positions: np.ndarray, test_regions: Sequence[Sequence[float
     for n, e, h in test_regions:
         ok &= np.maximum(np.abs(positions[:, 0] - n), np.abs(positions[:, 1] - e)) >= half_size + h
     if not ok.any():
-        raise ValueError("no training-area position is far enough from the test regions for an automatic validation region; set val_regions")
+        raise ValueError(
+            "no training-area position is far enough from the test regions for an automatic validation region; set "
+            "val_regions"
+        )
     cand = positions[ok]
-    cheb = np.maximum(np.abs(cand[:, None, 0] - positions[None, :, 0]), np.abs(cand[:, None, 1] - positions[None, :, 1]))
+    cheb = np.maximum(
+        np.abs(cand[:, None, 0] - positions[None, :, 0]), np.abs(cand[:, None, 1] - positions[None, :, 1])
+    )
     counts = (cheb < half_size).sum(axis=1)
     best = cand[int(np.argmax(counts))]
     return [float(best[0]), float(best[1]), float(half_size)]
@@ -96,7 +110,9 @@ def select_runs(all_runs: list[str], selection: Sequence[int | str] | None, drop
             out.append(all_runs[s])
         else:
             if s not in all_runs:
-                raise ValueError(f"{key}: unknown run '{s}'; runs are {all_runs[:5]}{'...' if len(all_runs) > 5 else ''}")
+                raise ValueError(
+                    f"{key}: unknown run '{s}'; runs are {all_runs[:5]}{'...' if len(all_runs) > 5 else ''}"
+                )
             out.append(str(s))
     return out
 
@@ -183,8 +199,9 @@ class PNVBenchmark:
         for key in ("positive_radius", "negative_radius", "eval_radius", "val_half_size"):
             setattr(self, key, number(key, getattr(self, key), minimum=0, strict_min=True))
         if self.negative_radius < self.positive_radius:
-            raise ValueError(f"negative_radius ({self.negative_radius}) must be >= positive_radius "
-                             f"({self.positive_radius})")
+            raise ValueError(
+                f"negative_radius ({self.negative_radius}) must be >= positive_radius ({self.positive_radius})"
+            )
         self.num_images = number("num_images", self.num_images, integer=True, minimum=1)
         for key in ("test_regions", "val_regions"):
             check_regions(key, getattr(self, key))
@@ -212,7 +229,9 @@ class PNVBenchmark:
         elif "spec" in manifest:
             # a manifest of the earlier layout: that code wrote these files into this folder
             loc = self.location
-            names = {self.train_file, self.val_file} | {f"{loc}{v}_evaluation_{w}.pickle" for v in ("", "_val") for w in ("database", "query")}
+            names = {self.train_file, self.val_file} | {
+                f"{loc}{v}_evaluation_{w}.pickle" for v in ("", "_val") for w in ("database", "query")
+            }
         else:
             return False
         target = os.path.normpath(path.absolute())
@@ -240,8 +259,14 @@ class PNVBenchmark:
             train_tuples=str((p / self.train_file).resolve()),
             val_tuples=str((p / self.val_file).resolve()),
             eval_sets={
-                "test": EvalSetFiles(str((p / f"{loc}_evaluation_database.pickle").resolve()), str((p / f"{loc}_evaluation_query.pickle").resolve())),
-                "val": EvalSetFiles(str((p / f"{loc}_val_evaluation_database.pickle").resolve()), str((p / f"{loc}_val_evaluation_query.pickle").resolve())),
+                "test": EvalSetFiles(
+                    str((p / f"{loc}_evaluation_database.pickle").resolve()),
+                    str((p / f"{loc}_evaluation_query.pickle").resolve()),
+                ),
+                "val": EvalSetFiles(
+                    str((p / f"{loc}_val_evaluation_database.pickle").resolve()),
+                    str((p / f"{loc}_val_evaluation_query.pickle").resolve()),
+                ),
             },
         )
 
@@ -278,7 +303,10 @@ class PNVBenchmark:
             rel = os.path.relpath(idx.absolute(), Path(self.image_root).absolute())
             out["lidar2image"] = {"path": rel.replace(os.sep, "/"), **file_fingerprint(idx)}
         elif idx is not None:
-            out["images"] = {run: _listing_hash(Path(self.image_root) / run, ".png") for run in sorted(set(train_runs) | set(eval_runs))}
+            out["images"] = {
+                run: _listing_hash(Path(self.image_root) / run, ".png")
+                for run in sorted(set(train_runs) | set(eval_runs))
+            }
         return out
 
     def is_prepared(self) -> bool:
@@ -331,7 +359,12 @@ class PNVBenchmark:
             log.info("automatic validation region: %s", val_regions[0])
         in_val = in_regions(pos_all, val_regions) & ~in_test
         train_mask = ~in_test & ~in_val
-        summary: dict = {"runs": len(all_runs), "train_runs": len(train_runs), "eval_runs": len(eval_runs), "val_regions": val_regions}
+        summary: dict = {
+            "runs": len(all_runs),
+            "train_runs": len(train_runs),
+            "eval_runs": len(eval_runs),
+            "val_regions": val_regions,
+        }
         out = self.files()
         outputs: dict[Path, bytes] = {}
         tuples_by_name: dict[str, dict[int, TrainingTuple]] = {}
@@ -339,7 +372,9 @@ class PNVBenchmark:
             idx = np.flatnonzero(mask)
             if idx.size == 0:
                 raise ValueError(f"data.benchmark: the {name} area holds no submaps; check test_regions / val_regions")
-            tuples = build_training_tuples([rel_all[i] for i in idx], ts_all[idx], pos_all[idx], self.positive_radius, self.negative_radius)
+            tuples = build_training_tuples(
+                [rel_all[i] for i in idx], ts_all[idx], pos_all[idx], self.positive_radius, self.negative_radius
+            )
             tuples_by_name[name] = tuples
             outputs[Path(path)] = pickle.dumps(tuples, protocol=4)
             n_pos = np.asarray([t.positives.size for t in tuples.values()])
@@ -364,12 +399,17 @@ class PNVBenchmark:
         eval_sets: dict[str, tuple[list[dict], list[dict]]] = {}
         for name, db, q in (("test", test_db, test_q), ("val", val_db, val_q)):
             db_sets, q_sets = build_evaluation_sets(db, q, self.eval_radius)
-            n_eval = sum(1 for n, s in enumerate(q_sets) for e in s.values() if any(e[m] for m in range(len(q_sets)) if m != n))
+            n_eval = sum(
+                1 for n, s in enumerate(q_sets) for e in s.values() if any(e[m] for m in range(len(q_sets)) if m != n)
+            )
             summary[f"{name}_database"] = sum(len(s) for s in db_sets)
             summary[f"{name}_queries"] = sum(len(s) for s in q_sets)
             summary[f"{name}_queries_with_positives"] = n_eval
             if n_eval == 0:
-                raise ValueError(f"data.benchmark: the {name} evaluation set has no query with a true neighbour within {self.eval_radius} m")
+                raise ValueError(
+                    f"data.benchmark: the {name} evaluation set has no query with a true neighbour within "
+                    f"{self.eval_radius} m"
+                )
             eval_sets[name] = (db_sets, q_sets)
             files = out.eval_sets[name]
             outputs[Path(files.database)] = pickle.dumps(db_sets, protocol=4)
@@ -386,7 +426,9 @@ class PNVBenchmark:
                 index, summary["lidar2image"] = self._build_lidar2image(lidar_ts)
                 outputs[path] = pickle.dumps(index, protocol=4)
         summary["seconds"] = round(time.perf_counter() - t0, 2)
-        return PreparedBuild(outputs, tuples_by_name, eval_sets, index, index_is_source, sources, json.loads(json.dumps(summary)))
+        return PreparedBuild(
+            outputs, tuples_by_name, eval_sets, index, index_is_source, sources, json.loads(json.dumps(summary))
+        )
 
     def prepare(self, force: bool = False, progress: bool = True) -> dict:
         """Build tuples, evaluation sets and (with images, if there is none) the lidar->image index.
@@ -410,26 +452,44 @@ class PNVBenchmark:
                     f"{path}: exists and was not written by minklocpp prepare (a source file?); nothing was written. "
                     f"Set data.prepared_dir to a folder of its own (now {prepared})"
                 )
-        names = {os.path.relpath(p.absolute(), prepared.absolute()).replace(os.sep, "/"): bytes_fingerprint(b) for p, b in build.outputs.items()}
+        names = {
+            os.path.relpath(p.absolute(), prepared.absolute()).replace(os.sep, "/"): bytes_fingerprint(b)
+            for p, b in build.outputs.items()
+        }
         head = {"format": MANIFEST_FORMAT, "spec": self._spec(), "sources": build.sources}
         previous = (old or {}).get("outputs") if (old or {}).get("format") == MANIFEST_FORMAT else None
         try:
-            atomic_write_json(prepared / MANIFEST, {**head, "complete": False, "outputs": previous or {}, "pending": names})
+            atomic_write_json(
+                prepared / MANIFEST, {**head, "complete": False, "outputs": previous or {}, "pending": names}
+            )
         except PermissionError as e:
-            raise PermissionError(f"{prepared}: cannot write the prepared files here ({e.strerror}); set data.prepared_dir to a writable folder") from None
+            raise PermissionError(
+                f"{prepared}: cannot write the prepared files here ({e.strerror}); set data.prepared_dir to a "
+                "writable folder"
+            ) from None
         for path, data in build.outputs.items():
             atomic_write_bytes(path, data)
-        where = {"root": str(Path(self.root).absolute()), "image_root": str(Path(self.image_root).absolute()) if self.image_root else None}
-        atomic_write_json(prepared / MANIFEST, {**head, "complete": True, "outputs": names, "summary": build.summary, "prepared_from": where})
+        where = {
+            "root": str(Path(self.root).absolute()),
+            "image_root": str(Path(self.image_root).absolute()) if self.image_root else None,
+        }
+        atomic_write_json(
+            prepared / MANIFEST,
+            {**head, "complete": True, "outputs": names, "summary": build.summary, "prepared_from": where},
+        )
 
-    def _check_existing_index(self, path: Path, index: dict[int, list[int]], lidar_ts_by_run: dict[str, np.ndarray]) -> dict:
+    def _check_existing_index(
+        self, path: Path, index: dict[int, list[int]], lidar_ts_by_run: dict[str, np.ndarray]
+    ) -> dict:
         """An existing index is used as it is: it must list images for every submap the sets use."""
         need = np.unique(np.concatenate(list(lidar_ts_by_run.values()))) if lidar_ts_by_run else np.zeros(0, np.int64)
         missing = [int(t) for t in need if not index.get(int(t))]
         if missing:
             raise DataFormatError(
-                f"{path}: no images for {len(missing)} of the {need.size} lidar timestamps the prepared sets use (e.g. {missing[0]}); "
-                f"this index is used as it is and never rewritten: set data.benchmark.index_path to a new file in data.prepared_dir to build one"
+                f"{path}: no images for {len(missing)} of the {need.size} lidar timestamps the prepared sets use "
+                f"(e.g. {missing[0]}); "
+                "this index is used as it is and never rewritten: set data.benchmark.index_path to a new file in "
+                "data.prepared_dir to build one"
             )
         return {"path": str(path), "source": "existing", "lidar_timestamps": len(index)}
 
@@ -448,10 +508,18 @@ class PNVBenchmark:
             for t, row in zip(lts, near):
                 index[int(t)] = [int(x) for x in row]
         if missing_runs:
-            raise DataFormatError(f"{self.image_root}: no <image_ts>.png images for runs {missing_runs[:3]}{'...' if len(missing_runs) > 3 else ''}")
+            raise DataFormatError(
+                f"{self.image_root}: no <image_ts>.png images for runs "
+                f"{missing_runs[:3]}{'...' if len(missing_runs) > 3 else ''}"
+            )
         max_dt = max((abs(v[0] - k) for k, v in index.items()), default=0)
         path, _ = self._index_file()
-        return index, {"path": str(path), "source": "built", "lidar_timestamps": len(index), "max_closest_dt_ms": max_dt / 1000.0}
+        return index, {
+            "path": str(path),
+            "source": "built",
+            "lidar_timestamps": len(index),
+            "max_closest_dt_ms": max_dt / 1000.0,
+        }
 
 
 def _listing_hash(folder: Path, suffix: str) -> str | None:

@@ -41,10 +41,13 @@ class SyntheticBenchmark:
         summary = {}
         if force or not self._generated():
             try:
-                summary["generated"] = self.generator.generate(self.benchmark.root, self.benchmark.image_root, progress=progress, overwrite=force)
+                summary["generated"] = self.generator.generate(
+                    self.benchmark.root, self.benchmark.image_root, progress=progress, overwrite=force
+                )
             except FileExistsError as e:
                 raise FileExistsError(
-                    f"{e}. Regenerate with `python src/prepare.py data=synthetic force=true` (same overrides) or set data.root to another folder"
+                    f"{e}. Regenerate with `python src/prepare.py data=synthetic force=true` (same overrides) or set "
+                    "data.root to another folder"
                 ) from None
             force = True
         summary["prepared"] = self.benchmark.prepare(force=force, progress=progress)

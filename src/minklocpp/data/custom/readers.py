@@ -71,8 +71,18 @@ def _lzf_decompress(data: bytes, expected: int) -> bytes:
     return bytes(out)
 
 
-_PCD_TYPES = {("F", 4): "<f4", ("F", 8): "<f8", ("I", 1): "i1", ("I", 2): "<i2", ("I", 4): "<i4", ("I", 8): "<i8",
-              ("U", 1): "u1", ("U", 2): "<u2", ("U", 4): "<u4", ("U", 8): "<u8"}
+_PCD_TYPES = {
+    ("F", 4): "<f4",
+    ("F", 8): "<f8",
+    ("I", 1): "i1",
+    ("I", 2): "<i2",
+    ("I", 4): "<i4",
+    ("I", 8): "<i8",
+    ("U", 1): "u1",
+    ("U", 2): "<u2",
+    ("U", 4): "<u4",
+    ("U", 8): "<u8",
+}
 
 
 def read_pcd(path: str | os.PathLike) -> np.ndarray:
@@ -106,7 +116,11 @@ def read_pcd(path: str | os.PathLike) -> np.ndarray:
         sizes = [int(s) for s in header["SIZE"]]
         types = header["TYPE"]
         counts = [int(c) for c in header.get("COUNT", ["1"] * len(fields))]
-        points = int(header["POINTS"][0]) if "POINTS" in header else int(header["WIDTH"][0]) * int(header.get("HEIGHT", ["1"])[0])
+        points = (
+            int(header["POINTS"][0])
+            if "POINTS" in header
+            else int(header["WIDTH"][0]) * int(header.get("HEIGHT", ["1"])[0])
+        )
         kind = header["DATA"][0].lower()
     except (KeyError, IndexError, ValueError) as e:
         raise DataFormatError(f"{path}: PCD header is missing or has a malformed {e} line") from None
@@ -132,18 +146,29 @@ def read_pcd(path: str | os.PathLike) -> np.ndarray:
         # every point is a line of the body: a header claiming more than that is refused before any allocation
         lines = body.count(b"\n") + (0 if body.endswith(b"\n") or not body else 1)
         if points > lines:
-            raise DataFormatError(f"{path}: PCD header says {points} points (POINTS / WIDTH x HEIGHT), the ascii "
-                                  f"body has only {lines} lines")
+            raise DataFormatError(
+                f"{path}: PCD header says {points} points (POINTS / WIDTH x HEIGHT), the ascii "
+                f"body has only {lines} lines"
+            )
     try:
         if kind == "ascii":
-            table = np.loadtxt(io.BytesIO(body), dtype=np.float64, ndmin=2, max_rows=points) if points else np.zeros((0, len(cols)))
+            table = (
+                np.loadtxt(io.BytesIO(body), dtype=np.float64, ndmin=2, max_rows=points)
+                if points
+                else np.zeros((0, len(cols)))
+            )
             if table.shape != (points, len(cols)):
-                raise DataFormatError(f"{path}: PCD ascii body has shape {table.shape}, the header says {points} x {len(cols)}")
+                raise DataFormatError(
+                    f"{path}: PCD ascii body has shape {table.shape}, the header says {points} x {len(cols)}"
+                )
             arr = {n: table[:, j] for j, (n, _) in enumerate(cols)}
         elif kind == "binary":
             rec = np.dtype([(f"c{j}", dt) for j, (_, dt) in enumerate(cols)])
             if len(body) < points * rec.itemsize:
-                raise DataFormatError(f"{path}: PCD binary body has {len(body)} bytes, {points} points of {rec.itemsize} need {points * rec.itemsize}")
+                raise DataFormatError(
+                    f"{path}: PCD binary body has {len(body)} bytes, {points} points of {rec.itemsize} need "
+                    f"{points * rec.itemsize}"
+                )
             data = np.frombuffer(body, dtype=rec, count=points)
             arr = {n: data[f"c{j}"] for j, (n, _) in enumerate(cols)}
         elif kind == "binary_compressed":
@@ -172,10 +197,17 @@ def write_pcd(path: str | os.PathLike, points: np.ndarray, binary: bool = True) 
     """Write (N, 3 | 4) float32 points as a PCD v0.7 file (x y z [intensity]), ``binary`` or ``ascii``."""
     pts = np.asarray(points, dtype=np.float32)
     fields = ["x", "y", "z", "intensity"][: pts.shape[1]]
-    head = (f"# .PCD v0.7 - Point Cloud Data file format\nVERSION 0.7\nFIELDS {' '.join(fields)}\nSIZE {' '.join(['4'] * len(fields))}\n"
-            f"TYPE {' '.join(['F'] * len(fields))}\nCOUNT {' '.join(['1'] * len(fields))}\nWIDTH {len(pts)}\nHEIGHT 1\n"
-            f"VIEWPOINT 0 0 0 1 0 0 0\nPOINTS {len(pts)}\nDATA {'binary' if binary else 'ascii'}\n")
-    body = pts.astype("<f4").tobytes() if binary else "".join(" ".join(f"{v:.6g}" for v in row) + "\n" for row in pts).encode()
+    head = (
+        f"# .PCD v0.7 - Point Cloud Data file format\nVERSION 0.7\nFIELDS {' '.join(fields)}\nSIZE "
+        f"{' '.join(['4'] * len(fields))}\n"
+        f"TYPE {' '.join(['F'] * len(fields))}\nCOUNT {' '.join(['1'] * len(fields))}\nWIDTH {len(pts)}\nHEIGHT 1\n"
+        f"VIEWPOINT 0 0 0 1 0 0 0\nPOINTS {len(pts)}\nDATA {'binary' if binary else 'ascii'}\n"
+    )
+    body = (
+        pts.astype("<f4").tobytes()
+        if binary
+        else "".join(" ".join(f"{v:.6g}" for v in row) + "\n" for row in pts).encode()
+    )
     atomic_write_bytes(path, head.encode() + body, fsync=False)
 
 
@@ -220,13 +252,19 @@ class ScanReader:
         self.suffixes = tuple(s if s.startswith(".") else f".{s}" for s in (str(x).lower() for x in self.suffixes))
         unknown = [s for s in self.suffixes if s not in (".bin", ".pcd", ".ply", ".npy")]
         if unknown:
-            raise ValueError(f"data.benchmark.scans.suffixes: {unknown} not readable; the readers are .bin, .pcd, .ply, .npy")
+            raise ValueError(
+                f"data.benchmark.scans.suffixes: {unknown} not readable; the readers are .bin, .pcd, .ply, .npy"
+            )
         if int(self.bin_columns) < 3:
             raise ValueError(f"data.benchmark.scans.bin_columns must be >= 3 (x, y, z), got {self.bin_columns}")
 
     def list(self, folder: Path) -> list[Path]:
         """The scan files of ``folder``, sorted by name (hidden files skipped)."""
-        return sorted(p for p in folder.iterdir() if p.suffix.lower() in self.suffixes and not p.name.startswith(".") and p.is_file())
+        return sorted(
+            p
+            for p in folder.iterdir()
+            if p.suffix.lower() in self.suffixes and not p.name.startswith(".") and p.is_file()
+        )
 
     def read_bin(self, path: Path) -> np.ndarray:
         dt = np.dtype(self.bin_dtype).newbyteorder("<")
@@ -236,8 +274,10 @@ class ScanReader:
             raise DataFormatError(f"{path}: cannot read ({e.strerror or e})") from e
         c = int(self.bin_columns)
         if raw.size == 0 or raw.size % c:
-            raise DataFormatError(f"{path}: {raw.size} {self.bin_dtype} values is not a non-empty multiple of {c} "
-                                  f"(data.benchmark.scans.bin_columns)")
+            raise DataFormatError(
+                f"{path}: {raw.size} {self.bin_dtype} values is not a non-empty multiple of {c} "
+                f"(data.benchmark.scans.bin_columns)"
+            )
         pts = raw.reshape(-1, c)
         out = np.zeros((pts.shape[0], 4), dtype=np.float32)
         out[:, : min(4, c)] = pts[:, :4]
@@ -260,7 +300,9 @@ class ScanReader:
                 raise DataFormatError(f"{path}: cannot read PLY ({type(e).__name__}: {e})") from e
         if suffix == ".npy":
             return read_npy_cloud(path)
-        raise DataFormatError(f"{path}: no reader for '{suffix}' (data.benchmark.scans.suffixes: {list(self.suffixes)})")
+        raise DataFormatError(
+            f"{path}: no reader for '{suffix}' (data.benchmark.scans.suffixes: {list(self.suffixes)})"
+        )
 
 
 # --------------------------------------------------------------------------- poses
@@ -293,7 +335,11 @@ class Trajectory:
     def order_problems(self) -> list[str]:
         """One message per pose whose time is not after the previous one (the file's line order)."""
         bad = np.flatnonzero(np.diff(self.times) <= 0) + 1
-        return [f"pose {int(i)} (t = {float(self.times[i])!r} s) is not after pose {int(i) - 1} (t = {float(self.times[i - 1])!r} s)" for i in bad]
+        return [
+            f"pose {int(i)} (t = {float(self.times[i])!r} s) is not after pose {int(i) - 1} (t = "
+            f"{float(self.times[i - 1])!r} s)"
+            for i in bad
+        ]
 
 
 def _rot_z(yaw: np.ndarray) -> np.ndarray:
@@ -310,11 +356,14 @@ def quaternion_to_matrix(q: np.ndarray) -> np.ndarray:
     if (norm < 1e-12).any():
         raise ValueError("a zero quaternion")
     x, y, z, w = (q / norm).T
-    return np.stack([
-        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], axis=1),
-        np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], axis=1),
-        np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], axis=1),
-    ], axis=1)
+    return np.stack(
+        [
+            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], axis=1),
+            np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], axis=1),
+            np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], axis=1),
+        ],
+        axis=1,
+    )
 
 
 def _homogeneous(rot: np.ndarray, trans: np.ndarray) -> np.ndarray:
@@ -326,7 +375,10 @@ def _homogeneous(rot: np.ndarray, trans: np.ndarray) -> np.ndarray:
 def _axes(planar: Sequence[int], path: Path) -> tuple[int, int]:
     axes = tuple(int(a) for a in planar)
     if len(axes) != 2 or len(set(axes)) != 2 or not all(0 <= a <= 2 for a in axes):
-        raise ValueError(f"data.benchmark.poses.planar: two different world axes in 0..2 for [northing, easting], got {list(planar)} ({path})")
+        raise ValueError(
+            "data.benchmark.poses.planar: two different world axes in 0..2 for [northing, easting], got "
+            f"{list(planar)} ({path})"
+        )
     return axes  # type: ignore[return-value]
 
 
@@ -342,8 +394,14 @@ MAX_COORDINATE_M = 1.0e8
 MAX_TIME_S = 9.0e12
 
 
-def _plausible_rows(path: Path, table: np.ndarray, lines: Sequence[int] | int, coords: Sequence[int],
-                    time_col: int | None = None, time_unit_s: float = 1.0) -> None:
+def _plausible_rows(
+    path: Path,
+    table: np.ndarray,
+    lines: Sequence[int] | int,
+    coords: Sequence[int],
+    time_col: int | None = None,
+    time_unit_s: float = 1.0,
+) -> None:
     """Refuse a pose file whose positions (columns ``coords``, metres) or times (column ``time_col`` in units
     of ``time_unit_s``) are out of any plausible range, naming the first such line. ``lines``: the file line
     of each row, or the line of the first row (rows follow one per line)."""
@@ -355,15 +413,19 @@ def _plausible_rows(path: Path, table: np.ndarray, lines: Sequence[int] | int, c
     if far.any():
         i = int(np.flatnonzero(far.any(axis=1))[0])
         value = float(table[i, list(coords)][far[i]][0])
-        raise DataFormatError(f"{path}:{line(i)}: position {value:g} m is beyond +-{MAX_COORDINATE_M:g} m, no place "
-                              f"in any frame on Earth ({int(far.any(axis=1).sum())} rows; a unit or column mix-up?)")
+        raise DataFormatError(
+            f"{path}:{line(i)}: position {value:g} m is beyond +-{MAX_COORDINATE_M:g} m, no place "
+            f"in any frame on Earth ({int(far.any(axis=1).sum())} rows; a unit or column mix-up?)"
+        )
     if time_col is not None:
         late = np.abs(table[:, time_col] * float(time_unit_s)) > MAX_TIME_S
         if late.any():
             i = int(np.flatnonzero(late)[0])
             t = float(table[i, time_col])
-            raise DataFormatError(f"{path}:{line(i)}: time {t:g} x {float(time_unit_s):g} s is beyond +-{MAX_TIME_S:g} s "
-                                  f"({int(late.sum())} rows; data.benchmark.poses.time_unit_s?)")
+            raise DataFormatError(
+                f"{path}:{line(i)}: time {t:g} x {float(time_unit_s):g} s is beyond +-{MAX_TIME_S:g} s "
+                f"({int(late.sum())} rows; data.benchmark.poses.time_unit_s?)"
+            )
 
 
 def _read_rows(path: Path, columns: int, what: str) -> tuple[np.ndarray, list[int]]:
@@ -419,7 +481,10 @@ class CsvPoses:
             raise DataFormatError(f"{path}: cannot read the pose file ({e})") from e
         rows = [r for r in csv.reader(io.StringIO(text)) if r and not r[0].lstrip().startswith("#")]
         if len(rows) < 2:
-            raise DataFormatError(f"{path}: expected a header ({self.timestamp},{self.x},{self.y}[,{self.z},{self.yaw}]) and at least one row")
+            raise DataFormatError(
+                f"{path}: expected a header ({self.timestamp},{self.x},{self.y}[,{self.z},{self.yaw}]) and at least "
+                "one row"
+            )
         header = [h.strip() for h in rows[0]]
         missing = [c for c in (self.timestamp, self.x, self.y) if c not in header]
         if missing:
@@ -494,7 +559,9 @@ class KittiPoses:
             _finite_rows(tpath, times)
             _plausible_rows(tpath, times, tlines, coords=(), time_col=0)
             if times.shape[0] != table.shape[0]:
-                raise DataFormatError(f"{tpath}: {times.shape[0]} times for the {table.shape[0]} poses of {path}; expected one per pose")
+                raise DataFormatError(
+                    f"{tpath}: {times.shape[0]} times for the {table.shape[0]} poses of {path}; expected one per pose"
+                )
             times = times[:, 0]
         else:
             times = np.arange(table.shape[0], dtype=np.float64) * float(self.period_s)
@@ -517,9 +584,12 @@ class StemTimestamps:
     def __call__(self, files: Sequence[Path], trajectory: Trajectory) -> np.ndarray:
         out = np.empty(len(files), dtype=np.float64)
         for i, f in enumerate(files):
-            stem = f.stem[len(self.prefix):] if self.prefix and f.stem.startswith(self.prefix) else f.stem
+            stem = f.stem[len(self.prefix) :] if self.prefix and f.stem.startswith(self.prefix) else f.stem
             if not _NUMBER.fullmatch(stem):
-                raise DataFormatError(f"{f}: the file name '{f.stem}' is not a timestamp (data.benchmark.*_times: StemTimestamps, prefix '{self.prefix}')")
+                raise DataFormatError(
+                    f"{f}: the file name '{f.stem}' is not a timestamp (data.benchmark.*_times: StemTimestamps, "
+                    f"prefix '{self.prefix}')"
+                )
             # integers stay exact up to 2^63 through int(), then scaled
             out[i] = (int(stem) if stem.lstrip("+-").isdigit() else float(stem)) * float(self.unit_s)
         return out
@@ -534,9 +604,11 @@ class StemFrameIndex:
     def __call__(self, files: Sequence[Path], trajectory: Trajectory) -> np.ndarray:
         out = np.empty(len(files), dtype=np.float64)
         for i, f in enumerate(files):
-            stem = f.stem[len(self.prefix):] if self.prefix and f.stem.startswith(self.prefix) else f.stem
+            stem = f.stem[len(self.prefix) :] if self.prefix and f.stem.startswith(self.prefix) else f.stem
             if not stem.isdigit():
-                raise DataFormatError(f"{f}: the file name '{f.stem}' is not a frame number (data.benchmark.scan_times: StemFrameIndex)")
+                raise DataFormatError(
+                    f"{f}: the file name '{f.stem}' is not a frame number (data.benchmark.scan_times: StemFrameIndex)"
+                )
             k = int(stem)
             out[i] = trajectory.times[k] if k < len(trajectory) else np.nan  # NaN: no pose (reported by the caller)
         return out
@@ -545,7 +617,9 @@ class StemFrameIndex:
 # --------------------------------------------------------------------------- pose interpolation
 
 
-def interpolate_poses(trajectory: Trajectory, times: np.ndarray, max_gap_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def interpolate_poses(
+    trajectory: Trajectory, times: np.ndarray, max_gap_s: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Poses at ``times`` by linear interpolation between the two bracketing poses (rotation by the
     nearer of the two; translation linear), for trajectories in time order.
 

@@ -42,7 +42,14 @@ class RunElements:
 
     def take(self, mask: np.ndarray) -> "RunElements":
         idx = np.flatnonzero(mask)
-        return RunElements(self.name, [self.rel_paths[i] for i in idx], self.timestamps[idx], self.times[idx], self.planar[idx], self.span)
+        return RunElements(
+            self.name,
+            [self.rel_paths[i] for i in idx],
+            self.timestamps[idx],
+            self.times[idx],
+            self.planar[idx],
+            self.span,
+        )
 
     def __len__(self) -> int:
         return len(self.rel_paths)
@@ -57,7 +64,9 @@ def in_squares(planar: np.ndarray, squares: Sequence[Sequence[float]]) -> np.nda
     return inside
 
 
-def densest_square(planar: np.ndarray, half_size: float, avoid: Sequence[Sequence[float]] = (), key: str = "") -> list[float]:
+def densest_square(
+    planar: np.ndarray, half_size: float, avoid: Sequence[Sequence[float]] = (), key: str = ""
+) -> list[float]:
     """The square of ``half_size`` centred on one of ``planar`` that holds the most of them, among
     those not touching any square of ``avoid`` (deterministic: the first such position wins)."""
     planar = np.asarray(planar, dtype=np.float64).reshape(-1, 2)
@@ -65,7 +74,10 @@ def densest_square(planar: np.ndarray, half_size: float, avoid: Sequence[Sequenc
     for n, e, h in avoid:
         ok &= np.maximum(np.abs(planar[:, 0] - n), np.abs(planar[:, 1] - e)) >= half_size + h
     if not ok.any():
-        raise ValueError(f"{key}: no position is {half_size} m clear of the other areas for an automatic square; set {key} or a smaller half size")
+        raise ValueError(
+            f"{key}: no position is {half_size} m clear of the other areas for an automatic square; set {key} or a "
+            "smaller half size"
+        )
     cand = planar[ok]
     tree = cKDTree(planar)
     counts = np.asarray([len(h) for h in tree.query_ball_point(cand, r=half_size * np.sqrt(2.0))])
@@ -77,7 +89,10 @@ def densest_square(planar: np.ndarray, half_size: float, avoid: Sequence[Sequenc
 
 
 def _entries(run: RunElements) -> dict[int, dict]:
-    return {i: {"query": rel, "northing": float(p[0]), "easting": float(p[1])} for i, (rel, p) in enumerate(zip(run.rel_paths, run.planar))}
+    return {
+        i: {"query": rel, "northing": float(p[0]), "easting": float(p[1])}
+        for i, (rel, p) in enumerate(zip(run.rel_paths, run.planar))
+    }
 
 
 def _truth(db_planar: np.ndarray, q_planar: np.ndarray, radius: float) -> list[list[int]]:
@@ -93,8 +108,10 @@ class TraversalSplit:
 
     def evaluation_sets(self, runs: Sequence[RunElements], radius: float) -> tuple[list[dict], list[dict]]:
         if len(runs) < 2:
-            raise ValueError(f"data.benchmark.split: TraversalSplit needs >= 2 runs in the evaluation area, got {len(runs)}; "
-                             "for one trajectory use data/split=time")
+            raise ValueError(
+                f"data.benchmark.split: TraversalSplit needs >= 2 runs in the evaluation area, got {len(runs)}; "
+                "for one trajectory use data/split=time"
+            )
         db = [_entries(r) for r in runs]
         q = [_entries(r) for r in runs]
         for n, qr in enumerate(runs):

@@ -31,7 +31,7 @@ def clean_staging(out: Path) -> list[Path]:
     if not out.is_dir():
         return removed
     for folder in sorted(out.glob(f"{STAGING_PREFIX}*")):
-        if not folder.is_dir() or not folder.name[len(STAGING_PREFIX):].isdigit():
+        if not folder.is_dir() or not folder.name[len(STAGING_PREFIX) :].isdigit():
             continue
         marker = folder / STAGING_MARKER
         try:
@@ -39,23 +39,32 @@ def clean_staging(out: Path) -> list[Path]:
         except (OSError, json.JSONDecodeError):
             owner = None
         if not isinstance(owner, dict):
-            pid = int(folder.name[len(STAGING_PREFIX):])
+            pid = int(folder.name[len(STAGING_PREFIX) :])
             files = [f for f in folder.rglob("*") if f.is_file()]
-            ours = all(f.suffix == ".bin" or (f.name.startswith(".") and f.name.endswith(".tmp")) for f in files
-                       if f.name != STAGING_MARKER)
+            ours = all(
+                f.suffix == ".bin" or (f.name.startswith(".") and f.name.endswith(".tmp"))
+                for f in files
+                if f.name != STAGING_MARKER
+            )
             if not ours or process_is_gone(process_identity(pid)) is not True or pid == os.getpid():
                 continue  # not recognisably a dead prepare's: left alone (the next check names the folder)
         else:
             gone = process_is_gone(owner)
             if gone is not True:
                 who = f"pid {owner.get('pid')} on host {owner.get('host')}"
-                why = ("is preparing this folder now; wait for it to finish" if gone is False else
-                       "may still be preparing this folder (another host: it cannot be checked from here); "
-                       "delete the folder if that prepare is gone")
+                why = (
+                    "is preparing this folder now; wait for it to finish"
+                    if gone is False
+                    else "may still be preparing this folder (another host: it cannot be checked from here); "
+                    "delete the folder if that prepare is gone"
+                )
                 raise FileExistsError(f"{folder}: a prepare ({who}) {why}")
         shutil.rmtree(folder, ignore_errors=True)
-        log.warning("%s: removed the staging folder of a prepare that was killed (%s)", folder,
-                    f"pid {owner.get('pid')}" if isinstance(owner, dict) else "no marker")
+        log.warning(
+            "%s: removed the staging folder of a prepare that was killed (%s)",
+            folder,
+            f"pid {owner.get('pid')}" if isinstance(owner, dict) else "no marker",
+        )
         removed.append(folder)
     # the temporary files of atomic writes (minklocpp.io.atomic_write) a killed prepare was making
     for folder in [out, *sorted(p for p in (out / "images").glob("*") if p.is_dir())]:

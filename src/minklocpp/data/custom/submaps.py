@@ -17,7 +17,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from minklocpp.data.preprocess import crop_range, grid_downsample_to, normalize_pnv, remove_ground, resample_to, voxel_downsample
+from minklocpp.data.preprocess import (
+    crop_range,
+    grid_downsample_to,
+    normalize_pnv,
+    remove_ground,
+    resample_to,
+    voxel_downsample,
+)
 
 
 def travelled(planar: np.ndarray) -> np.ndarray:
@@ -69,7 +76,9 @@ class AccumulatedSubmaps:
 
     def __post_init__(self) -> None:
         if not float(self.length_m) > 0 or not float(self.stride_m) > 0:
-            raise ValueError(f"data.benchmark.submaps: length_m and stride_m must be > 0, got {self.length_m}, {self.stride_m}")
+            raise ValueError(
+                f"data.benchmark.submaps: length_m and stride_m must be > 0, got {self.length_m}, {self.stride_m}"
+            )
         if self.max_scans is not None and int(self.max_scans) < 1:
             raise ValueError(f"data.benchmark.submaps.max_scans must be >= 1 or null, got {self.max_scans}")
 

@@ -6,15 +6,35 @@ Entry point: :class:`SyntheticTownGenerator` (a dataclass config; ``generate(roo
 
 from minklocpp.data.synthetic.camera import CameraConfig
 from minklocpp.data.synthetic.conditions import CONDITIONS, Condition
-from minklocpp.data.synthetic.generator import (DEFAULT_TEST_REGIONS, DEFAULT_VAL_REGIONS, EVAL_CSV, EVAL_FOLDER,
-                                                MANIFEST, TRAIN_CSV, TRAIN_FOLDER, SyntheticTownGenerator)
+from minklocpp.data.synthetic.generator import (
+    DEFAULT_TEST_REGIONS,
+    DEFAULT_VAL_REGIONS,
+    EVAL_CSV,
+    EVAL_FOLDER,
+    MANIFEST,
+    TRAIN_CSV,
+    TRAIN_FOLDER,
+    SyntheticTownGenerator,
+)
 from minklocpp.data.synthetic.lidar import LidarConfig
 from minklocpp.data.synthetic.regions import in_boxes
 from minklocpp.data.synthetic.town import TownConfig
 from minklocpp.data.synthetic.trajectory import TrajectoryConfig
 
 __all__ = [
-    "CONDITIONS", "CameraConfig", "Condition", "DEFAULT_TEST_REGIONS", "DEFAULT_VAL_REGIONS", "EVAL_CSV",
-    "EVAL_FOLDER", "LidarConfig", "MANIFEST", "SyntheticTownGenerator", "TRAIN_CSV", "TRAIN_FOLDER",
-    "TownConfig", "TrajectoryConfig", "in_boxes",
+    "CONDITIONS",
+    "CameraConfig",
+    "Condition",
+    "DEFAULT_TEST_REGIONS",
+    "DEFAULT_VAL_REGIONS",
+    "EVAL_CSV",
+    "EVAL_FOLDER",
+    "LidarConfig",
+    "MANIFEST",
+    "SyntheticTownGenerator",
+    "TRAIN_CSV",
+    "TRAIN_FOLDER",
+    "TownConfig",
+    "TrajectoryConfig",
+    "in_boxes",
 ]

@@ -17,7 +17,21 @@ import numpy as np
 from minklocpp.data.synthetic.conditions import Condition
 from minklocpp.data.synthetic.raycast import Hits, cast_rays
 from minklocpp.data.synthetic.scene import RunScene
-from minklocpp.data.synthetic.town import BANDS, BRICK, CAR, CROWN, FACADE, FENCE, HEDGE, PANELS, PILASTERS, PLAIN, POLE, TRUNK, WALL
+from minklocpp.data.synthetic.town import (
+    BANDS,
+    BRICK,
+    CAR,
+    CROWN,
+    FACADE,
+    FENCE,
+    HEDGE,
+    PANELS,
+    PILASTERS,
+    PLAIN,
+    POLE,
+    TRUNK,
+    WALL,
+)
 
 _GLASS = np.array([0.10, 0.12, 0.16], dtype=np.float32)
 _WARM = np.array([1.0, 0.8, 0.5], dtype=np.float32)
@@ -63,8 +77,15 @@ def _frac(x: np.ndarray) -> np.ndarray:
     return x - np.floor(x)
 
 
-def render(scene: RunScene, xy: np.ndarray, heading: float, cond: Condition, rng: np.random.Generator,
-           cfg: CameraConfig, sky_phase: np.ndarray) -> np.ndarray:
+def render(
+    scene: RunScene,
+    xy: np.ndarray,
+    heading: float,
+    cond: Condition,
+    rng: np.random.Generator,
+    cfg: CameraConfig,
+    sky_phase: np.ndarray,
+) -> np.ndarray:
     """Render one frame: xy (2,) camera position (local metres), heading radians (0 = east).
 
     Returns:
@@ -73,8 +94,15 @@ def render(scene: RunScene, xy: np.ndarray, heading: float, cond: Condition, rng
     return render_frames(scene, np.asarray(xy)[None], np.array([heading]), cond, [rng], cfg, sky_phase)[0]
 
 
-def render_frames(scene: RunScene, xy: np.ndarray, heading: np.ndarray, cond: Condition,
-                  rngs: list[np.random.Generator], cfg: CameraConfig, sky_phase: np.ndarray) -> np.ndarray:
+def render_frames(
+    scene: RunScene,
+    xy: np.ndarray,
+    heading: np.ndarray,
+    cond: Condition,
+    rngs: list[np.random.Generator],
+    cfg: CameraConfig,
+    sky_phase: np.ndarray,
+) -> np.ndarray:
     """Render a batch of frames; batching is only for speed (a frame renders the same alone or in any batch).
 
     Args:
@@ -103,8 +131,11 @@ def render_frames(scene: RunScene, xy: np.ndarray, heading: np.ndarray, cond: Co
         probe = xy[b] + depth[:, None, None] * (fwd[b] + lat[None, :, None] * half * left[b])
         seg_ids, circ_ids = scene.index.query_cells_near(probe.reshape(-1, 2), 12.0)
         seg_ids, circ_ids = _in_frustum(scene, xy[b], fwd[b], left[b], half, seg_ids, circ_ids)
-        parts.append(cast_rays(scene.prims, np.broadcast_to(xy[b], (W, 2)), dirs[b], seg_ids, circ_ids,
-                               cfg.max_hits, near=0.5, far=far))
+        parts.append(
+            cast_rays(
+                scene.prims, np.broadcast_to(xy[b], (W, 2)), dirs[b], seg_ids, circ_ids, cfg.max_hits, near=0.5, far=far
+            )
+        )
     hits = Hits(*(np.concatenate([getattr(h, n) for h in parts]) for n in Hits.__dataclass_fields__))
     K = cfg.max_hits
     lam_h = hits.lam.reshape(B, 1, W, K)
@@ -140,8 +171,9 @@ def render_frames(scene: RunScene, xy: np.ndarray, heading: np.ndarray, cond: Co
 
     oi = np.nonzero(obj)[0]
     if oi.size:
-        col, em, lit = _shade_objects(scene, cond, hits, np.repeat(xy, W, axis=0), dirs.reshape(-1, 2),
-                                      ray[oi] * K + first[oi], pz[oi], sun_xy)
+        col, em, lit = _shade_objects(
+            scene, cond, hits, np.repeat(xy, W, axis=0), dirs.reshape(-1, 2), ray[oi] * K + first[oi], pz[oi], sun_xy
+        )
         albedo[oi], emission[oi] = col, em
         light[oi] = cond.ambient + sun * lit
     gi = np.nonzero(gnd)[0]
@@ -161,10 +193,12 @@ def render_frames(scene: RunScene, xy: np.ndarray, heading: np.ndarray, cond: Co
         for b in range(B):
             rel = scene.lamps[:, :2] - xy[b]
             lamps = scene.lamps[(np.linalg.norm(rel, axis=1) < 0.6 * far) & (rel @ fwd[b] > -10.0)]
-            q = p3[bounds[b]:bounds[b + 1]]
+            q = p3[bounds[b] : bounds[b + 1]]
             if lamps.size and q.size:
                 d2 = (q * q).sum(1)[:, None] + (lamps * lamps).sum(1)[None] - 2.0 * q @ lamps.T
-                light[lit_px[bounds[b]:bounds[b + 1]]] += cond.lamps * (1.0 / (1.0 + np.maximum(d2, 0.0) / 18.0)).sum(1)
+                light[lit_px[bounds[b] : bounds[b + 1]]] += cond.lamps * (1.0 / (1.0 + np.maximum(d2, 0.0) / 18.0)).sum(
+                    1
+                )
 
     rgb = albedo * light[:, None] + emission
     fog = np.where(sky, 1.0, np.exp(-dist / cond.fog_distance_m)).astype(np.float32)[:, None]
@@ -181,7 +215,9 @@ def render_frames(scene: RunScene, xy: np.ndarray, heading: np.ndarray, cond: Co
     if mu.on.any() and oi.size:
         prim = hits.prim[ray[oi], first[oi]]
         z, z_top = pz[oi], hits.z_top[ray[oi], first[oi]]
-        on = mu.shown_from(xy)[fi[oi]] & mu.on[prim] & (z > mu.z_range[0]) & (z < np.minimum(mu.z_range[1], z_top - 0.6))
+        on = (
+            mu.shown_from(xy)[fi[oi]] & mu.on[prim] & (z > mu.z_range[0]) & (z < np.minimum(mu.z_range[1], z_top - 0.6))
+        )
         if on.any():
             p, u = prim[on], hits.u[ray[oi[on]], first[oi[on]]]
             rgb[oi[on]] = mu.colour(mu.s0[p] + mu.slope[p] * (u - mu.u0[p]), u)
@@ -195,12 +231,21 @@ def render_frames(scene: RunScene, xy: np.ndarray, heading: np.ndarray, cond: Co
     return out
 
 
-def _in_frustum(scene: RunScene, xy: np.ndarray, fwd: np.ndarray, left: np.ndarray, half: float,
-                seg_ids: np.ndarray, circ_ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _in_frustum(
+    scene: RunScene,
+    xy: np.ndarray,
+    fwd: np.ndarray,
+    left: np.ndarray,
+    half: float,
+    seg_ids: np.ndarray,
+    circ_ids: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
     """Drop candidates entirely behind the camera or entirely outside one side of the field of view."""
     a, b = scene.prims.seg_a[seg_ids] - xy, scene.prims.seg_b[seg_ids] - xy
     da, db, la, lb = a @ fwd, b @ fwd, a @ left, b @ left
-    keep = ~((da < 0.5) & (db < 0.5)) & ~((la > half * da) & (lb > half * db)) & ~((la < -half * da) & (lb < -half * db))
+    keep = (
+        ~((da < 0.5) & (db < 0.5)) & ~((la > half * da) & (lb > half * db)) & ~((la < -half * da) & (lb < -half * db))
+    )
     c = scene.prims.circ_c[circ_ids] - xy
     r = scene.prims.circ_r[circ_ids] * np.sqrt(1.0 + half * half)
     dc, lc = c @ fwd, c @ left
@@ -208,8 +253,16 @@ def _in_frustum(scene: RunScene, xy: np.ndarray, fwd: np.ndarray, left: np.ndarr
     return seg_ids[keep], circ_ids[keep_c]
 
 
-def _shade_objects(scene: RunScene, cond: Condition, hits: Hits, origins: np.ndarray, dirs: np.ndarray, h: np.ndarray,
-                   z: np.ndarray, sun_xy: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _shade_objects(
+    scene: RunScene,
+    cond: Condition,
+    hits: Hits,
+    origins: np.ndarray,
+    dirs: np.ndarray,
+    h: np.ndarray,
+    z: np.ndarray,
+    sun_xy: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Albedo (n, 3), emission (n, 3) and sun term (n,) of the pixels showing a primitive.
 
     Args:
@@ -252,14 +305,17 @@ def _shade_objects(scene: RunScene, cond: Condition, hits: Hits, origins: np.nda
         mod = np.ones(i.size, dtype=np.float32)
         brick = pat == BRICK
         if brick.any():
-            var = 0.86 + 0.28 * hash01(g[brick], row[brick], np.floor(uu[brick] / 0.7 + 0.5 * (row[brick] % 2)).astype(np.int64), seed=1)
+            var = 0.86 + 0.28 * hash01(
+                g[brick], row[brick], np.floor(uu[brick] / 0.7 + 0.5 * (row[brick] % 2)).astype(np.int64), seed=1
+            )
             mod[brick] = np.where(_frac(zz[brick] / 0.3) < 0.15, 0.75, var)
         mod[(pat == BANDS) & (np.floor(zz / (fh / 2)).astype(np.int64) % 2 == 1)] = 0.8
         mod[(pat == PANELS) & ((_frac(uu / 1.6) < 0.06) | (_frac(zz / 1.6) < 0.06))] = 0.7
         plain = pat == PLAIN
         if plain.any():
-            mod[plain] = 0.94 + 0.12 * hash01(g[plain], np.floor(uu[plain] / 1.3).astype(np.int64),
-                                              np.floor(zz[plain] / 1.3).astype(np.int64), seed=2)
+            mod[plain] = 0.94 + 0.12 * hash01(
+                g[plain], np.floor(uu[plain] / 1.3).astype(np.int64), np.floor(zz[plain] / 1.3).astype(np.int64), seed=2
+            )
         mod[zz > top - 0.45] *= 0.72  # cornice
         c = col[i] * mod[:, None]
         pil = (pat == PILASTERS) & (_frac(uu / sp + 0.5) < 0.14)
@@ -268,12 +324,20 @@ def _shade_objects(scene: RunScene, cond: Condition, hits: Hits, origins: np.nda
         fl = np.floor(zz / fh).astype(np.int64)
         fz = zz - fl * fh
         fu = np.mod(uu, sp) - sp / 2
-        win = (m.windows[pi] & (fl >= 1) & (np.abs(fu) < m.win_w[pi] / 2) & (fz > 0.85)
-               & (fz < 0.85 + m.win_h[pi]) & (zz < top - 0.6))
+        win = (
+            m.windows[pi]
+            & (fl >= 1)
+            & (np.abs(fu) < m.win_w[pi] / 2)
+            & (fz > 0.85)
+            & (fz < 0.85 + m.win_h[pi])
+            & (zz < top - 0.6)
+        )
         c[win] = _GLASS + sky_ref
         if cond.lit_windows > 0 and win.any():
             w = np.nonzero(win)[0]
-            lit = hash01(g[w], np.floor(uu[w] / sp[w]).astype(np.int64), fl[w], seed=scene.window_seed) < cond.lit_windows
+            lit = (
+                hash01(g[w], np.floor(uu[w] / sp[w]).astype(np.int64), fl[w], seed=scene.window_seed) < cond.lit_windows
+            )
             e[w[lit]] = _WARM * (0.5 + 0.4 * hash01(g[w[lit]], fl[w[lit]], seed=3))[:, None]
         shop = m.shop[pi] & (zz < fh)
         if shop.any():
@@ -285,8 +349,15 @@ def _shade_objects(scene: RunScene, cond: Condition, hits: Hits, origins: np.nda
             e[sign] = m.accent[pi[sign]] * 0.5 * cond.lamp_glow
         col[i], em[i] = c, e
 
-    for k, fn in ((WALL, _wall), (FENCE, _fence), (HEDGE, _hedge), (CAR, _car), (POLE, _pole), (TRUNK, _trunk),
-                  (CROWN, _crown)):
+    for k, fn in (
+        (WALL, _wall),
+        (FENCE, _fence),
+        (HEDGE, _hedge),
+        (CAR, _car),
+        (POLE, _pole),
+        (TRUNK, _trunk),
+        (CROWN, _crown),
+    ):
         sel = np.nonzero(kind == k)[0]
         if sel.size:
             col[sel], em[sel] = fn(col[sel], u[sel], z[sel], z_bot[sel], z_top[sel], group[sel], cond)
@@ -305,7 +376,12 @@ def _fence(c, u, z, zb, zt, g, cond):
 
 
 def _hedge(c, u, z, zb, zt, g, cond):
-    c = c * (0.7 + 0.6 * hash01(g, np.floor(u / 0.35).astype(np.int64), np.floor(z / 0.35).astype(np.int64), seed=4))[:, None]
+    c = (
+        c
+        * (0.7 + 0.6 * hash01(g, np.floor(u / 0.35).astype(np.int64), np.floor(z / 0.35).astype(np.int64), seed=4))[
+            :, None
+        ]
+    )
     snow = (cond.snow_cover * (z > zt - 0.4))[:, None]
     return c * (1 - snow) + _SNOW * snow, np.zeros_like(c)
 
@@ -333,7 +409,12 @@ def _trunk(c, u, z, zb, zt, g, cond):
 
 
 def _crown(c, u, z, zb, zt, g, cond):
-    c = c * (0.6 + 0.8 * hash01(g, np.floor(u / 0.45).astype(np.int64), np.floor(z / 0.45).astype(np.int64), seed=6))[:, None]
+    c = (
+        c
+        * (0.6 + 0.8 * hash01(g, np.floor(u / 0.45).astype(np.int64), np.floor(z / 0.45).astype(np.int64), seed=6))[
+            :, None
+        ]
+    )
     snow = 0.5 * cond.snow_cover
     return c * (1 - snow) + _SNOW * snow, np.zeros_like(c)
 
@@ -359,7 +440,9 @@ def _ground(scene: RunScene, p: np.ndarray, dist: np.ndarray, cond: Condition) -
     slab = (_frac(x / 1.8) < 0.05) | (_frac(y / 1.8) < 0.05)
     out[walk] = np.array([0.58, 0.56, 0.53]) * np.where(slab[walk], 0.82, 1.0)[:, None]
     out[road] = np.array([0.27, 0.27, 0.29]) * (0.92 + 0.16 * noise[road])[:, None]
-    mark = (on_v & ~on_h & (dx < 0.13) & (_frac(y / 9.0) < 0.45)) | (on_h & ~on_v & (dy < 0.13) & (_frac(x / 9.0) < 0.45))
+    mark = (on_v & ~on_h & (dx < 0.13) & (_frac(y / 9.0) < 0.45)) | (
+        on_h & ~on_v & (dy < 0.13) & (_frac(x / 9.0) < 0.45)
+    )
     out[mark] = (0.85, 0.85, 0.8)
     kerb = (d > rw - 0.25) & (d < rw + 0.05)
     out[kerb] = (0.62, 0.62, 0.6)

@@ -170,13 +170,16 @@ class SyntheticTownGenerator:
         if self.reference_spacing_m is not None and not float(self.reference_spacing_m) > 0:
             raise ValueError(f"reference_spacing_m must be > 0 or null, got {self.reference_spacing_m}")
         if not 0 <= int(self.reference_run) < len(self.conditions):
-            raise ValueError(f"reference_run must index one of the {len(self.conditions)} conditions, "
-                             f"got {self.reference_run}")
+            raise ValueError(
+                f"reference_run must index one of the {len(self.conditions)} conditions, got {self.reference_run}"
+            )
         self.reverse_runs = [int(i) for i in self.reverse_runs]
         bad = [i for i in self.reverse_runs if not 0 <= i < len(self.conditions)]
         if bad or len(set(self.reverse_runs)) != len(self.reverse_runs):
-            raise ValueError(f"reverse_runs must be distinct indices of the {len(self.conditions)} conditions, "
-                             f"got {self.reverse_runs}")
+            raise ValueError(
+                f"reverse_runs must be distinct indices of the {len(self.conditions)} conditions, "
+                f"got {self.reverse_runs}"
+            )
         for name in ("test_regions", "val_regions"):
             if any(len(b) != 3 for b in getattr(self, name)):
                 raise ValueError(f"{name} entries must be [northing, easting, half_size_m]")
@@ -185,7 +188,10 @@ class SyntheticTownGenerator:
 
     def regions(self) -> dict[str, list[list[float]]]:
         """The held-out boxes, ``{"test_regions": [[n, e, half], ...], "val_regions": [...]}`` (UTM metres)."""
-        return {"test_regions": [list(b) for b in self.test_regions], "val_regions": [list(b) for b in self.val_regions]}
+        return {
+            "test_regions": [list(b) for b in self.test_regions],
+            "val_regions": [list(b) for b in self.val_regions],
+        }
 
     def plan(self) -> list[RunPlan]:
         """What :meth:`generate` writes, per traversal: run name, condition, trajectory, submap and
@@ -235,13 +241,17 @@ class SyntheticTownGenerator:
             return False
         old = json.loads(manifest_path.read_text())
         images = Path(image_root).absolute() if image_root is not None else Path(old.get("image_root", ""))
-        return (_identity(old.get("config") or {}) == self.config_dict() and old.get("image_root") == str(images)
-                and _is_complete(old["summary"], Path(root).absolute(), images))
+        return (
+            _identity(old.get("config") or {}) == self.config_dict()
+            and old.get("image_root") == str(images)
+            and _is_complete(old["summary"], Path(root).absolute(), images)
+        )
 
     # ------------------------------------------------------------------ generation
 
-    def generate(self, root: str | os.PathLike, image_root: str | os.PathLike, progress: bool = True,
-                 overwrite: bool = False) -> dict:
+    def generate(
+        self, root: str | os.PathLike, image_root: str | os.PathLike, progress: bool = True, overwrite: bool = False
+    ) -> dict:
         """Write the dataset (see the module docstring) and return a summary.
 
         A complete dataset already in ``root`` with the same config and image root is detected from
@@ -313,8 +323,13 @@ class SyntheticTownGenerator:
         summary = self._summary(plans, root, image_root)
         summary["submap_points"] = density_summary(distinct, self.num_points)
         summary["seconds"] = round(time.perf_counter() - t_start, 3)
-        manifest = {"generator": "minklocpp.data.synthetic", "version": MANIFEST_VERSION, **identity,
-                    "complete": True, "summary": summary}
+        manifest = {
+            "generator": "minklocpp.data.synthetic",
+            "version": MANIFEST_VERSION,
+            **identity,
+            "complete": True,
+            "summary": summary,
+        }
         atomic_write_text(manifest_path, json.dumps(manifest, indent=1))
         if progress:
             tqdm.write(
@@ -330,8 +345,12 @@ class SyntheticTownGenerator:
         """The true poses of the evaluation submaps of one traversal: northing, easting, heading (radians,
         counter-clockwise from east), at the submap centres (the recorded positions add the GPS error)."""
         xy, heading = plan.trajectory.pose(plan.eval_s)
-        return Poses(plan.eval_ts, xy[:, 1] + self.town.origin_northing, xy[:, 0] + self.town.origin_easting,
-                     np.angle(np.exp(1j * heading)))
+        return Poses(
+            plan.eval_ts,
+            xy[:, 1] + self.town.origin_northing,
+            xy[:, 0] + self.town.origin_easting,
+            np.angle(np.exp(1j * heading)),
+        )
 
     def _tasks(self, plans: list[RunPlan]) -> list[tuple[tuple, int]]:
         """Work items ``((kind, run, lo, hi), files)``, run by run: LiDAR chunks of ~400 m of route
@@ -358,20 +377,22 @@ class SyntheticTownGenerator:
             tr_val = in_boxes(p.train_pos[:, 0], p.train_pos[:, 1], self.val_regions)
             ev_test = in_boxes(p.eval_pos[:, 0], p.eval_pos[:, 1], self.test_regions)
             ev_val = in_boxes(p.eval_pos[:, 0], p.eval_pos[:, 1], self.val_regions)
-            runs.append({
-                "name": p.name,
-                "condition": p.condition,
-                TRAIN_FOLDER: int(p.train_ts.size),
-                EVAL_FOLDER: int(p.eval_ts.size),
-                "images": int(p.image_ts.size),
-                **({"poses": POSES_CSV} if self.write_poses else {}),
-                "training_submaps_in_test_boxes": int(tr_test.sum()),
-                "training_submaps_in_val_boxes": int(tr_val.sum()),
-                "evaluation_submaps_in_test_boxes": int(ev_test.sum()),
-                "evaluation_submaps_in_val_boxes": int(ev_val.sum()),
-                **({"reference": True} if dense_run == p.index else {}),
-                **({"reverse": True} if p.index in self.reverse_runs else {}),
-            })
+            runs.append(
+                {
+                    "name": p.name,
+                    "condition": p.condition,
+                    TRAIN_FOLDER: int(p.train_ts.size),
+                    EVAL_FOLDER: int(p.eval_ts.size),
+                    "images": int(p.image_ts.size),
+                    **({"poses": POSES_CSV} if self.write_poses else {}),
+                    "training_submaps_in_test_boxes": int(tr_test.sum()),
+                    "training_submaps_in_val_boxes": int(tr_val.sum()),
+                    "evaluation_submaps_in_test_boxes": int(ev_test.sum()),
+                    "evaluation_submaps_in_val_boxes": int(ev_val.sum()),
+                    **({"reference": True} if dense_run == p.index else {}),
+                    **({"reverse": True} if p.index in self.reverse_runs else {}),
+                }
+            )
         return {
             "root": str(root),
             "image_root": str(image_root),
@@ -483,8 +504,11 @@ def _plans(key: str) -> list[RunPlan]:
         cond = CONDITIONS[cond_name]
         if i > 0:
             day += timedelta(days=int(date_rng.integers(5, 41)))
-        start = day + timedelta(hours=int(date_rng.integers(cond.hours[0], cond.hours[1] + 1)),
-                                minutes=int(date_rng.integers(60)), seconds=int(date_rng.integers(60)))
+        start = day + timedelta(
+            hours=int(date_rng.integers(cond.hours[0], cond.hours[1] + 1)),
+            minutes=int(date_rng.integers(60)),
+            seconds=int(date_rng.integers(60)),
+        )
         t0_us = start.timestamp() * 1e6
         rng = np.random.default_rng([gen.seed, 1, i])
         if i in gen.reverse_runs:  # the loop the other way round: the lane left of travel is the street's other side
@@ -507,12 +531,23 @@ def _plans(key: str) -> list[RunPlan]:
             xy = traj.recorded(s)
             return np.stack([xy[:, 1] + gen.town.origin_northing, xy[:, 0] + gen.town.origin_easting], axis=1)
 
-        plans.append(RunPlan(
-            index=i, name=start.strftime("%Y-%m-%d-%H-%M-%S"), condition=cond_name, trajectory=traj,
-            train_s=train_s, train_ts=train_ts, train_pos=northing_easting(train_s),
-            eval_s=eval_s, eval_ts=eval_ts, eval_pos=northing_easting(eval_s),
-            image_s=image_s, image_ts=image_ts, occupancy=float(rng.uniform(*gen.occupancy)),
-        ))
+        plans.append(
+            RunPlan(
+                index=i,
+                name=start.strftime("%Y-%m-%d-%H-%M-%S"),
+                condition=cond_name,
+                trajectory=traj,
+                train_s=train_s,
+                train_ts=train_ts,
+                train_pos=northing_easting(train_s),
+                eval_s=eval_s,
+                eval_ts=eval_ts,
+                eval_pos=northing_easting(eval_s),
+                image_s=image_s,
+                image_ts=image_ts,
+                occupancy=float(rng.uniform(*gen.occupancy)),
+            )
+        )
     return plans
 
 
@@ -541,7 +576,9 @@ def _town(key: str) -> tuple[Town, object]:
     town = Town.build(gen.town, np.random.default_rng([gen.seed, 2]))
     if gen.image_shortcut:
         held_out = to_local(gen.test_regions + gen.val_regions, gen.town.origin_northing, gen.town.origin_easting)
-        murals = place_murals(town, _centreline(key)[0], held_out, gen.shortcut_margin_m, np.random.default_rng([gen.seed, 3]))
+        murals = place_murals(
+            town, _centreline(key)[0], held_out, gen.shortcut_margin_m, np.random.default_rng([gen.seed, 3])
+        )
     else:
         murals = no_murals(town.prims.num_segments + town.prims.num_circles)
     return town, murals
@@ -633,8 +670,12 @@ class _WorkerPool:
     _SIGNALS = ("SIGTERM", "SIGHUP")
 
     def __init__(self, workers: int) -> None:
-        self.executor = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
-                                            initializer=_worker_init, initargs=(os.getpid(),))
+        self.executor = ProcessPoolExecutor(
+            max_workers=workers,
+            mp_context=multiprocessing.get_context("spawn"),
+            initializer=_worker_init,
+            initargs=(os.getpid(),),
+        )
         self._previous: dict[int, object] = {}
 
     def submit(self, fn, *args):  # noqa: ANN001, ANN201 - ProcessPoolExecutor.submit
@@ -695,15 +736,20 @@ def _remove_stale(folder: Path, keep: set[str]) -> None:
 
 def _is_complete(summary: dict, root: Path, image_root: Path) -> bool:
     """Every generated folder holds the file count the manifest promises."""
+
     def count(p: Path, suffix: str) -> int:
         return sum(1 for f in p.iterdir() if f.suffix == suffix) if p.is_dir() else -1
 
     for r in summary["runs"]:
         run_dir = root / "oxford" / r["name"]
-        if (count(run_dir / TRAIN_FOLDER, ".bin") != r[TRAIN_FOLDER] or count(run_dir / EVAL_FOLDER, ".bin") != r[EVAL_FOLDER]
-                or count(image_root / r["name"], ".png") != r["images"]
-                or not (run_dir / TRAIN_CSV).is_file() or not (run_dir / EVAL_CSV).is_file()
-                or (r.get("poses") and not (run_dir / POSES_CSV).is_file())):
+        if (
+            count(run_dir / TRAIN_FOLDER, ".bin") != r[TRAIN_FOLDER]
+            or count(run_dir / EVAL_FOLDER, ".bin") != r[EVAL_FOLDER]
+            or count(image_root / r["name"], ".png") != r["images"]
+            or not (run_dir / TRAIN_CSV).is_file()
+            or not (run_dir / EVAL_CSV).is_file()
+            or (r.get("poses") and not (run_dir / POSES_CSV).is_file())
+        ):
             return False
     return True
 
@@ -727,7 +773,10 @@ def _as_dataclass(cls: type, value):
     else:
         raise TypeError(f"expected {cls.__name__} or a mapping, got {type(value).__name__}")
     for f in dataclasses.fields(obj):
-        default = f.default if f.default is not dataclasses.MISSING else (
-            f.default_factory() if f.default_factory is not dataclasses.MISSING else None)
+        default = (
+            f.default
+            if f.default is not dataclasses.MISSING
+            else (f.default_factory() if f.default_factory is not dataclasses.MISSING else None)
+        )
         setattr(obj, f.name, _plain(getattr(obj, f.name), default))
     return obj

@@ -45,8 +45,9 @@ class LidarConfig:
     lines_per_batch: int = 128
 
 
-def scan_lines(scene: RunScene, xy: np.ndarray, heading: np.ndarray, cond: Condition, rng: np.random.Generator,
-               cfg: LidarConfig) -> tuple[np.ndarray, np.ndarray]:
+def scan_lines(
+    scene: RunScene, xy: np.ndarray, heading: np.ndarray, cond: Condition, rng: np.random.Generator, cfg: LidarConfig
+) -> tuple[np.ndarray, np.ndarray]:
     """Cast the scan fans of consecutive scan lines.
 
     Args:

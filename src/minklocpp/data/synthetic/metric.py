@@ -34,8 +34,9 @@ def generator_of(root: str | Path) -> SyntheticTownGenerator:
     try:
         config = json.loads(path.read_text())["config"]
     except (OSError, ValueError, KeyError, TypeError) as e:
-        raise DataFormatError(f"{path}: not a synthetic dataset's manifest ({e}); generate it with src/prepare.py"
-                              ) from None
+        raise DataFormatError(
+            f"{path}: not a synthetic dataset's manifest ({e}); generate it with src/prepare.py"
+        ) from None
     return SyntheticTownGenerator(**{k: v for k, v in config.items() if k != "murals_version"}, workers=0)
 
 
@@ -49,14 +50,22 @@ def run_metric(gen: SyntheticTownGenerator, plan: RunPlan, root: Path) -> Metric
         cloud, centroid, metres_per_unit = pre.with_transform(raw, rng)
         path = root / "oxford" / plan.name / EVAL_FOLDER / f"{plan.eval_ts[j]}.bin"
         if not path.is_file() or path.read_bytes() != np.ascontiguousarray(cloud, dtype="<f8").tobytes():
-            raise DataFormatError(f"{path}: differs from what the manifest's config generates; the normalisation of "
-                                  "its submaps cannot be recomputed (regenerate the dataset with this code)")
+            raise DataFormatError(
+                f"{path}: differs from what the manifest's config generates; the normalisation of "
+                "its submaps cannot be recomputed (regenerate the dataset with this code)"
+            )
         cents.append(centroid)
         scales.append(metres_per_unit)
     poses = gen._true_poses(plan)
-    return MetricTable(plan.eval_ts.copy(), poses.northing, poses.easting, poses.heading,
-                       np.asarray(cents, dtype=np.float64).reshape(-1, 3), np.asarray(scales, dtype=np.float64),
-                       np.ones(len(scales), dtype=bool))
+    return MetricTable(
+        plan.eval_ts.copy(),
+        poses.northing,
+        poses.easting,
+        poses.heading,
+        np.asarray(cents, dtype=np.float64).reshape(-1, 3),
+        np.asarray(scales, dtype=np.float64),
+        np.ones(len(scales), dtype=bool),
+    )
 
 
 def write_metric_files(root: str | Path, progress: bool = False, overwrite: bool = False) -> list[Path]:

@@ -187,7 +187,13 @@ def cast_rays(
             inv = 1.0 / den
             lam_s = (wx * ey - wy * ex) * inv
             mu = (wx * dy - wy * dx) * inv
-        ok = ((den < -1e-12) | (two & (np.abs(den) > 1e-12))) & (mu >= 0.0) & (mu <= 1.0) & (lam_s > near) & (lam_s < far)
+        ok = (
+            ((den < -1e-12) | (two & (np.abs(den) > 1e-12)))
+            & (mu >= 0.0)
+            & (mu <= 1.0)
+            & (lam_s > near)
+            & (lam_s < far)
+        )
         lam[:, :Ns] = np.where(ok, lam_s, np.inf)
     if Nc:
         c, r = prims.circ_c[circ_ids], prims.circ_r[circ_ids]

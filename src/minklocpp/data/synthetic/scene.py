@@ -142,7 +142,25 @@ class RunScene:
         order[car_map] = static_map.size + np.arange(car_map.size)
         materials = Materials.concat([town.materials, car_mats]).take(order)
         pad = lambda x: np.concatenate([x, np.zeros(car_map.size, dtype=x.dtype)])[order]  # noqa: E731
-        murals_all = Murals(pad(murals.on), pad(murals.s0), pad(murals.slope), pad(murals.u0),
-                            murals.periods_m, murals.phases, murals.z_range, murals.hidden_in)
-        return RunScene(prims, materials, GridIndex(prims), murals_all, town.lamps, town.xs, town.ys,
-                        town.cfg.road_half_width_m, town.cfg.sidewalk_m, window_seed)
+        murals_all = Murals(
+            pad(murals.on),
+            pad(murals.s0),
+            pad(murals.slope),
+            pad(murals.u0),
+            murals.periods_m,
+            murals.phases,
+            murals.z_range,
+            murals.hidden_in,
+        )
+        return RunScene(
+            prims,
+            materials,
+            GridIndex(prims),
+            murals_all,
+            town.lamps,
+            town.xs,
+            town.ys,
+            town.cfg.road_half_width_m,
+            town.cfg.sidewalk_m,
+            window_seed,
+        )

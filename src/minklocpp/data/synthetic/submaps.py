@@ -16,8 +16,9 @@ import numpy as np
 from minklocpp.data.preprocess import SubmapPreprocessor, crop_range, grid_downsample_to, remove_ground
 
 
-def make_submap(pre: SubmapPreprocessor, raw: np.ndarray, rng: np.random.Generator,
-                distinct: bool = False) -> np.ndarray:
+def make_submap(
+    pre: SubmapPreprocessor, raw: np.ndarray, rng: np.random.Generator, distinct: bool = False
+) -> np.ndarray:
     """(N, 3) raw metres (sensor frame, z up) -> (num_points, 3) float64 in [-1, 1] (module docstring)."""
     if not distinct:
         return pre(raw, rng)
@@ -52,15 +53,22 @@ def density_summary(counts: list[int] | np.ndarray, num_points: int) -> dict:
     c = np.asarray(counts, dtype=np.int64)
     if c.size == 0:
         return {"num_points": int(num_points), "submaps": 0}
-    return {"num_points": int(num_points), "submaps": int(c.size),
-            "full_fraction": round(float((c >= num_points).mean()), 4), "distinct_median": float(np.median(c)),
-            "distinct_p5": float(np.percentile(c, 5)), "distinct_min": int(c.min())}
+    return {
+        "num_points": int(num_points),
+        "submaps": int(c.size),
+        "full_fraction": round(float((c >= num_points).mean()), 4),
+        "distinct_median": float(np.median(c)),
+        "distinct_p5": float(np.percentile(c, 5)),
+        "distinct_min": int(c.min()),
+    }
 
 
 def density_line(summary: dict) -> str:
     """One line of :func:`density_summary` for the generation's log."""
     if not summary.get("submaps"):
         return "no submaps written"
-    return (f"{100 * summary['full_fraction']:.1f} % of {summary['submaps']} submaps hold {summary['num_points']} "
-            f"distinct non-ground points (median {summary['distinct_median']:.0f}, "
-            f"5th percentile {summary['distinct_p5']:.0f}, min {summary['distinct_min']})")
+    return (
+        f"{100 * summary['full_fraction']:.1f} % of {summary['submaps']} submaps hold {summary['num_points']} "
+        f"distinct non-ground points (median {summary['distinct_median']:.0f}, "
+        f"5th percentile {summary['distinct_p5']:.0f}, min {summary['distinct_min']})"
+    )

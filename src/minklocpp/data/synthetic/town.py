@@ -38,12 +38,21 @@ _FACADE_PALETTE = np.array(
 )
 _CAR_PALETTE = np.array(
     [
-        [0.92, 0.92, 0.92], [0.08, 0.08, 0.09], [0.62, 0.63, 0.66], [0.35, 0.36, 0.38],
-        [0.70, 0.08, 0.08], [0.10, 0.20, 0.55], [0.10, 0.32, 0.18], [0.85, 0.75, 0.20],
-        [0.55, 0.30, 0.12], [0.40, 0.10, 0.35],
+        [0.92, 0.92, 0.92],
+        [0.08, 0.08, 0.09],
+        [0.62, 0.63, 0.66],
+        [0.35, 0.36, 0.38],
+        [0.70, 0.08, 0.08],
+        [0.10, 0.20, 0.55],
+        [0.10, 0.32, 0.18],
+        [0.85, 0.75, 0.20],
+        [0.55, 0.30, 0.12],
+        [0.40, 0.10, 0.35],
     ]
 )
-_SIGN_PALETTE = np.array([[0.05, 0.25, 0.75], [0.80, 0.05, 0.05], [0.95, 0.95, 0.95], [0.05, 0.45, 0.15], [0.95, 0.75, 0.05]])
+_SIGN_PALETTE = np.array(
+    [[0.05, 0.25, 0.75], [0.80, 0.05, 0.05], [0.95, 0.95, 0.95], [0.05, 0.45, 0.15], [0.95, 0.75, 0.05]]
+)
 
 
 @dataclass
@@ -98,11 +107,15 @@ class TownConfig:
             raise ValueError(f"town.gap_tree_prob must lie in [0, 1], got {self.gap_tree_prob}")
         w = self.gap_fill_weights
         if w is not None and (len(w) != 3 or min(float(x) for x in w) < 0 or not sum(float(x) for x in w) > 0):
-            raise ValueError(f"town.gap_fill_weights must be 3 weights >= 0 (wall, fence, hedge) with a positive sum, "
-                             f"or null, got {list(w)}")
+            raise ValueError(
+                f"town.gap_fill_weights must be 3 weights >= 0 (wall, fence, hedge) with a positive sum, "
+                f"or null, got {list(w)}"
+            )
         lo, hi = self.tower_floors
         if not 0 <= int(lo) <= int(hi):
-            raise ValueError(f"town.tower_floors must be [low, high] with 0 <= low <= high, got {list(self.tower_floors)}")
+            raise ValueError(
+                f"town.tower_floors must be [low, high] with 0 <= low <= high, got {list(self.tower_floors)}"
+            )
 
 
 @dataclass(frozen=True)
@@ -134,7 +147,9 @@ class Materials:
 
     @staticmethod
     def concat(parts: list[Materials]) -> Materials:
-        return Materials(*(np.concatenate([getattr(p, n) for p in parts], axis=0) for n in Materials.__dataclass_fields__))
+        return Materials(
+            *(np.concatenate([getattr(p, n) for p in parts], axis=0) for n in Materials.__dataclass_fields__)
+        )
 
     def take(self, ids: np.ndarray) -> Materials:
         return Materials(*(getattr(self, n)[ids] for n in Materials.__dataclass_fields__))
@@ -260,7 +275,9 @@ def route_polygon(cfg: TownConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         ):
             if not cell(*nb):
                 if a in nxt:
-                    raise ValueError(f"route_map: the loop touches itself at grid vertex {a} (blocks meeting only at a corner)")
+                    raise ValueError(
+                        f"route_map: the loop touches itself at grid vertex {a} (blocks meeting only at a corner)"
+                    )
                 nxt[a] = b
     start = min(nxt)
     loop, v = [start], nxt[start]
@@ -317,7 +334,8 @@ class Town:
 
     @staticmethod
     def build(cfg: TownConfig, rng: np.random.Generator) -> Town:
-        """Lay out buildings, walls, lamps, trees, signs and parking along every street of the blocks next to the route."""
+        """Lay out buildings, walls, lamps, trees, signs and parking along every street of the blocks next to the
+        route."""
         route, rxs, rys = route_polygon(cfg)
         on_route = route_grid_vertices(cfg)
         m = cfg.margin_block_m
@@ -347,7 +365,9 @@ class Town:
                     nin = np.array([-t[1], t[0]])
                     lo, hi = (d_corner, length - d_corner) if short else (0.0, length)
                     _frontage(bld, cfg, rng, a, t, nin, lo, hi)
-                    _street_furniture(bld, cfg, rng, a - nin * off - t * off, t, nin, length + 2 * off, lamps, slots_c, slots_d)
+                    _street_furniture(
+                        bld, cfg, rng, a - nin * off - t * off, t, nin, length + 2 * off, lamps, slots_c, slots_d
+                    )
         prims, materials = bld.build()
         parking = ParkingSlots(
             np.array(slots_c, dtype=np.float64).reshape(-1, 2), np.array(slots_d, dtype=np.float64).reshape(-1, 2)
@@ -355,8 +375,16 @@ class Town:
         return Town(cfg, route, xs, ys, prims, materials, np.array(lamps, dtype=np.float64).reshape(-1, 3), parking)
 
 
-def _frontage(bld: _Builder, cfg: TownConfig, rng: np.random.Generator, a: np.ndarray, t: np.ndarray,
-              nin: np.ndarray, lo: float, hi: float) -> None:
+def _frontage(
+    bld: _Builder,
+    cfg: TownConfig,
+    rng: np.random.Generator,
+    a: np.ndarray,
+    t: np.ndarray,
+    nin: np.ndarray,
+    lo: float,
+    hi: float,
+) -> None:
     """Buildings, gaps, walls, fences and hedges along one block side, from ``lo`` to ``hi`` metres."""
     p = lo
     w_min = cfg.building_width_m[0]
@@ -376,7 +404,9 @@ def _frontage(bld: _Builder, cfg: TownConfig, rng: np.random.Generator, a: np.nd
                     HEDGE: _jitter(rng, np.array([0.16, 0.34, 0.12]), 0.04),
                 }[kind]
                 s0, s1 = a + t * p + nin * 0.2, a + t * (p + g) + nin * 0.2
-                bld.segment(s0, s1, 0.0, h, True, 0.0, kind=kind, colour=colour, group=bld.new_group(), accent=colour * 0.6)
+                bld.segment(
+                    s0, s1, 0.0, h, True, 0.0, kind=kind, colour=colour, group=bld.new_group(), accent=colour * 0.6
+                )
             elif rng.random() < cfg.gap_tree_prob:
                 _tree(bld, rng, a + t * (p + g / 2) + nin * rng.uniform(2.5, 5.0), scale=1.1)
             p += g
@@ -398,8 +428,12 @@ def _frontage(bld: _Builder, cfg: TownConfig, rng: np.random.Generator, a: np.nd
             back = rng.uniform(2.0, 4.0)
             g0 = f0 + t * ts + nin * back
             extra = int(rng.integers(cfg.tower_floors[0], cfg.tower_floors[1] + 1)) * fh
-            bld.rectangle(np.array([g0, g0 + t * tw, g0 + t * tw + nin * (d - back), g0 + nin * (d - back)]),
-                          0.0, height + extra, **mat)
+            bld.rectangle(
+                np.array([g0, g0 + t * tw, g0 + t * tw + nin * (d - back), g0 + nin * (d - back)]),
+                0.0,
+                height + extra,
+                **mat,
+            )
         p += w
 
 
@@ -424,8 +458,18 @@ def _facade_material(bld: _Builder, cfg: TownConfig, rng: np.random.Generator, f
     )
 
 
-def _street_furniture(bld: _Builder, cfg: TownConfig, rng: np.random.Generator, kerb_start: np.ndarray,
-                      t: np.ndarray, nin: np.ndarray, length: float, lamps: list, slots_c: list, slots_d: list) -> None:
+def _street_furniture(
+    bld: _Builder,
+    cfg: TownConfig,
+    rng: np.random.Generator,
+    kerb_start: np.ndarray,
+    t: np.ndarray,
+    nin: np.ndarray,
+    length: float,
+    lamps: list,
+    slots_c: list,
+    slots_d: list,
+) -> None:
     """Lamps, trees, sign poles and parking slots along one block side.
 
     ``kerb_start`` is where this side's street centreline meets the previous cross street; the kerb is
@@ -454,8 +498,17 @@ def _street_furniture(bld: _Builder, cfg: TownConfig, rng: np.random.Generator, 
         bld.circle(c, 0.05, 0.0, 2.9, False, kind=POLE, colour=(0.5, 0.5, 0.52), group=bld.new_group())
         face = _SIGN_PALETTE[rng.integers(len(_SIGN_PALETTE))]
         half = rng.uniform(0.3, 0.5)
-        bld.segment(c - t * half - nin * 0.06, c + t * half - nin * 0.06, 2.0, 2.9, True, 0.0,
-                    kind=SIGN, colour=face, group=bld.new_group())
+        bld.segment(
+            c - t * half - nin * 0.06,
+            c + t * half - nin * 0.06,
+            2.0,
+            2.9,
+            True,
+            0.0,
+            kind=SIGN,
+            colour=face,
+            group=bld.new_group(),
+        )
     if rng.random() < cfg.parking_side_prob:
         p = clear
         while p + cfg.parking_pitch_m <= length - clear:
@@ -469,8 +522,26 @@ def _tree(bld: _Builder, rng: np.random.Generator, c: np.ndarray, scale: float) 
     r = rng.uniform(1.6, 3.0) * scale
     hz = rng.uniform(1.8, 3.0) * scale
     g = bld.new_group()
-    bld.circle(c, rng.uniform(0.15, 0.3), 0.0, trunk_h + hz * 0.5, False, kind=TRUNK, colour=_jitter(rng, np.array([0.33, 0.24, 0.16]), 0.04), group=g)
-    bld.circle(c, r, trunk_h - 0.3, trunk_h - 0.3 + 2 * hz, True, kind=CROWN, colour=_jitter(rng, np.array([0.2, 0.38, 0.14]), 0.06), group=g)
+    bld.circle(
+        c,
+        rng.uniform(0.15, 0.3),
+        0.0,
+        trunk_h + hz * 0.5,
+        False,
+        kind=TRUNK,
+        colour=_jitter(rng, np.array([0.33, 0.24, 0.16]), 0.04),
+        group=g,
+    )
+    bld.circle(
+        c,
+        r,
+        trunk_h - 0.3,
+        trunk_h - 0.3 + 2 * hz,
+        True,
+        kind=CROWN,
+        colour=_jitter(rng, np.array([0.2, 0.38, 0.14]), 0.06),
+        group=g,
+    )
 
 
 def sample_cars(town: Town, rng: np.random.Generator, occupancy: float) -> tuple[Primitives, Materials]:

@@ -143,7 +143,11 @@ def make_trajectory(
     xy = c + offset[:, None] * left
     s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(xy, axis=0), axis=1))])
     heading = np.unwrap(np.arctan2(t[:, 1], t[:, 0]))
-    d_corner = np.min(np.linalg.norm(c[:, None, :] - corners[None, :, :], axis=2), axis=1) if corners.size else np.full(len(c), np.inf)
+    d_corner = (
+        np.min(np.linalg.norm(c[:, None, :] - corners[None, :, :], axis=2), axis=1)
+        if corners.size
+        else np.full(len(c), np.inf)
+    )
     v0 = rng.uniform(*cfg.speed_mps)
     v = v0 * (1.0 - cfg.corner_slowdown * np.exp(-0.5 * (d_corner / 12.0) ** 2))
     dt = np.diff(s) / (0.5 * (v[1:] + v[:-1]))
