@@ -1,4 +1,4 @@
-"""The code meets the lint settings of pyproject.toml ([tool.ruff]: line length, pycodestyle, pyflakes)."""
+"""The code meets the lint and format settings of pyproject.toml ([tool.ruff]: line length, pycodestyle, pyflakes)."""
 
 from __future__ import annotations
 
@@ -10,7 +10,24 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 def test_ruff_finds_nothing():
-    proc = subprocess.run([sys.executable, "-m", "ruff", "check", "--no-cache", "--output-format", "concise", "."],
-                          cwd=REPO, capture_output=True, text=True, timeout=300)
+    proc = subprocess.run(
+        [sys.executable, "-m", "ruff", "check", "--no-cache", "--output-format", "concise", "."],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert "No module named ruff" not in proc.stderr, "ruff is not installed: pip install -e '.[dev]'"
+    assert proc.returncode == 0, proc.stdout[-6000:] + proc.stderr[-2000:]
+
+
+def test_the_code_is_formatted():
+    """``ruff format`` at the configured line length leaves every file as it is (``ruff format .`` fixes it)."""
+    proc = subprocess.run(
+        [sys.executable, "-m", "ruff", "format", "--check", "--no-cache", "."],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert proc.returncode == 0, proc.stdout[-6000:] + proc.stderr[-2000:]
