@@ -24,7 +24,7 @@ arms:
   - row: RGB
     overrides: experiment=minklocrgb_gem preset=converged_round2 +ablation.table=modality_converged
     from: {table: modality_converged, row: RGB}
-    done: [1, 2]
+    done: [1, 2, 3]
   - row: 3D
     overrides: experiment=minkloc3d_gem preset=converged_round2 +ablation.table=modality_converged
     from: {table: modality_converged, row: 3D}

@@ -20,7 +20,7 @@ seeds: [1, 2, 3, 4, 5]
 arms:
   - row: RGB
     overrides: experiment=minklocrgb_gem preset=converged_round2 +ablation.table=modality_converged
-    done: [1, 2]
+    done: [1, 2, 3]
   - row: 3D
     overrides: experiment=minkloc3d_gem preset=converged_round2 +ablation.table=modality_converged
     done: [1, 2]

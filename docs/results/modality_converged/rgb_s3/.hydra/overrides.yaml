@@ -1,0 +1,8 @@
+- experiment=minklocrgb_gem
+- preset=converged_round2
+- +ablation.table=modality_converged
+- seed=3
+- threads=1
+- ckpt_path=/work/main/logs/plans/modality_converged/rgb_s3
+- trainer.max_epochs=72
+- resume_allow_overrides=true
