@@ -1,5 +1,7 @@
 # @package _global_
-# RGB only (MinkLocRGB): k=256; the authors train it with lr 1e-4
+# RGB only (MinkLocRGB): k=256. Its learning rate is the image branch's, module.lr_overrides.image, as in the
+# multimodal model (1e-4 in train.yaml, the authors' rate for RGB only; preset=cpu: 1e-3): every parameter of
+# this model is in that group, so optimizer.lr governs none (tests/training/test_learning_rates.py)
 modality:
   name: image
   use_cloud: false
@@ -12,8 +14,6 @@ model:
 loss:
   alpha: 0.0
   beta: 1.0
-optimizer:
-  lr: 1.0e-4
 callbacks:
   batch_size:
     limit: 256

@@ -70,6 +70,8 @@ def test_every_arm_composes_its_runs_config():
             argv += _sweep_values(argv)
             now = flatten(compose("train", overrides=argv))
             skip = NOT_COMPARED + (("trainer.max_epochs",) if plan.plateau else ())  # the plateau rule extends it
+            if now.get("model.cloud") is None:  # RGB only: optimizer.lr governs no parameter (test_learning_rates)
+                skip += ("optimizer.lr",)
             # keys moved or turned into interpolations since (the config's layout, not its values) are not compared
             differ = {
                 k: (saved[k], now[k])
