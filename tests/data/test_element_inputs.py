@@ -55,5 +55,6 @@ def test_training_images_within_the_time_window():
 def test_window_must_be_non_negative(tiny_benchmark):
     from minklocpp.data.datamodule import PlaceRecognitionDataModule
 
-    with pytest.raises(ValueError, match="data.loader.train_image_window_s"):
+    # the constructor names its argument; the task prefixes the config key (tests/test_config_checks.py)
+    with pytest.raises(ValueError, match="^train_image_window_s must be >= 0"):
         PlaceRecognitionDataModule(tiny_benchmark, train_image_window_s=-1.0)
