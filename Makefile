@@ -11,6 +11,8 @@ venv: $(STAMP)
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q -e '.[dev]'
+	# the fused CPU kernels compile once here (~50 s of CPU), not in the first run or test that needs them
+	$(PY) -c "from minklocpp.sparse.fused_backend import prebuild; prebuild()"
 	touch $(STAMP)
 
 # The main job on the embedded default (synthetic benchmark): the training-free baselines (the floor,

@@ -321,3 +321,14 @@ class FusedCpuBackend(TorchBackend):
         if not self._fused(x, weight, 8):
             return super().transposed_conv(x, weight)
         return self._kernel2(x, weight, *transposed_map(x.coordinates), pool=False)
+
+
+def prebuild() -> bool:
+    """Build the kernels now (make's venv step) and say so; False, with the reason printed, where they cannot be."""
+    try:
+        kernels()
+    except RuntimeError as error:
+        print(f"fused CPU kernels: not built ({error}); sparse_backend=auto runs the torch backend's code")
+        return False
+    print("fused CPU kernels: built (or found in the cache)")
+    return True
