@@ -22,6 +22,39 @@ from tinyrun import load_process, once, run_script, save_process, session_root, 
 # one log folder per pytest-xdist worker: `ckpt_path=last` looks for the newest run under it
 os.environ.setdefault("MINKLOCPP_LOGS", str(REPO / ".pytest_logs" / os.environ.get("PYTEST_XDIST_WORKER", "main")))
 
+# The files whose tests take longest (the suite's --durations on an idle 2-core machine, commit 2850e8b), run
+# first: pytest-xdist (--dist loadfile) hands out files in collection order, so long files left to the end keep
+# one worker busy while the other has nothing left. A file not named keeps its place after these.
+LONG_FILES = [
+    "tests/data/test_custom_dataset.py",
+    "tests/training/test_train_runs.py",
+    "tests/reliability/test_run_study.py",
+    "tests/test_configs.py",
+    "tests/reliability/test_non_finite.py",
+    "tests/evaluation/test_refined_protocol.py",
+    "tests/reliability/test_optuna_restart.py",
+    "tests/data/test_quantize.py",
+    "tests/evaluation/test_conditions_run.py",
+    "tests/reporting/test_archive.py",
+    "tests/training/test_tensorboard.py",
+    "tests/test_localization.py",
+    "tests/reporting/test_plan_configs.py",
+    "tests/training/test_v2_recipe_runs.py",
+    "tests/test_sweeps_report.py",
+    "tests/reliability/test_run_checkpoints.py",
+    "tests/reliability/test_run_resume.py",
+    "tests/reliability/test_output_guard.py",
+    "tests/training/test_loader_workers.py",
+    "tests/sparse/test_fused_threads.py",
+]
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Long files first (LONG_FILES, in that order); the order within a file and of the other files is kept."""
+    rank = {name: i for i, name in enumerate(LONG_FILES)}
+    root = Path(str(config.rootpath))
+    items.sort(key=lambda item: rank.get(Path(str(item.path)).relative_to(root).as_posix(), len(rank)))
+
 
 @pytest.fixture(scope="session")
 def tiny_pnv(tmp_path_factory: pytest.TempPathFactory) -> dict:
