@@ -1,0 +1,4 @@
+- ckpt_path=logs/plans/modality_converged/rgb_s3
+- data=synthetic_seasons
+- eval/protocol=conditions
+- threads=1
