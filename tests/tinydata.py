@@ -65,3 +65,49 @@ def write_tiny_pnv(
     info["places"] = places
     info["spacing"] = spacing
     return info
+
+
+def augmented_datamodule(benchmark, **loader):  # noqa: ANN001, ANN201
+    """A set-up data module over ``benchmark`` with every augmentation of the authors' recipe on (point subset,
+    jitter, removal, translation, block removal, batch rotation and flip, colour jitter, random erasing) and tiny
+    sizes; ``loader`` overrides its arguments (``cache_mb``, ``num_workers``)."""
+    from minklocpp.data.datamodule import PlaceRecognitionDataModule
+    from minklocpp.data.transforms import (
+        ComposeCloud,
+        ImageTransform,
+        JitterPoints,
+        RandomFlip,
+        RandomRotationZ,
+        RandomTranslation,
+        RemoveRandomBlock,
+        RemoveRandomPoints,
+    )
+
+    cloud = ComposeCloud(
+        {
+            "jitter": JitterPoints(0.001, 0.002),
+            "remove_points": RemoveRandomPoints(0.0, 0.1),
+            "translate": RandomTranslation(0.01),
+            "remove_block": RemoveRandomBlock(p=0.4),
+        }
+    )
+    batch = ComposeCloud({"rotate": RandomRotationZ(5.0), "flip": RandomFlip(0.25, 0.25)})
+    args = dict(
+        num_points=64,
+        max_points=48,
+        quantization_step=0.05,
+        batch_size=8,
+        val_batch_size=8,
+        eval_batch_size=8,
+        cloud_augment=cloud,
+        batch_augment=batch,
+        val_batch_augment=batch,
+        train_image_transform=ImageTransform(size=(12, 16), color_jitter=[0.2, 0.2, 0.2, 0.1], erasing_p=0.5),
+        eval_image_transform=ImageTransform(size=(12, 16)),
+        train_image_window_s=1.0,
+        cache_mb=64,
+    )
+    dm = PlaceRecognitionDataModule(benchmark, **{**args, **loader})
+    dm.prepare_data()
+    dm.setup()
+    return dm

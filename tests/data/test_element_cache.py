@@ -14,47 +14,7 @@ import torch
 import minklocpp.data.datasets as datasets
 from minklocpp.data.datamodule import PlaceRecognitionDataModule
 from minklocpp.data.datasets import ElementCache
-from minklocpp.data.transforms import (
-    ComposeCloud,
-    ImageTransform,
-    JitterPoints,
-    RandomFlip,
-    RandomRotationZ,
-    RandomTranslation,
-    RemoveRandomBlock,
-    RemoveRandomPoints,
-)
-
-
-def _augmented_dm(benchmark, cache_mb: float) -> PlaceRecognitionDataModule:  # noqa: ANN001
-    cloud = ComposeCloud(
-        {
-            "jitter": JitterPoints(0.001, 0.002),
-            "remove_points": RemoveRandomPoints(0.0, 0.1),
-            "translate": RandomTranslation(0.01),
-            "remove_block": RemoveRandomBlock(p=0.4),
-        }
-    )
-    batch = ComposeCloud({"rotate": RandomRotationZ(5.0), "flip": RandomFlip(0.25, 0.25)})
-    dm = PlaceRecognitionDataModule(
-        benchmark,
-        num_points=64,
-        max_points=48,
-        quantization_step=0.05,
-        batch_size=8,
-        val_batch_size=8,
-        eval_batch_size=8,
-        cloud_augment=cloud,
-        batch_augment=batch,
-        val_batch_augment=batch,
-        train_image_transform=ImageTransform(size=(12, 16), color_jitter=[0.2, 0.2, 0.2, 0.1], erasing_p=0.5),
-        eval_image_transform=ImageTransform(size=(12, 16)),
-        train_image_window_s=1.0,
-        cache_mb=cache_mb,
-    )
-    dm.prepare_data()
-    dm.setup()
-    return dm
+from tinydata import augmented_datamodule
 
 
 def _epoch_batches(dm: PlaceRecognitionDataModule, epoch: int) -> list:
@@ -73,8 +33,8 @@ def _assert_same(a, b) -> None:  # noqa: ANN001
 
 
 def test_cached_batches_equal_uncached_ones_with_augmentation(tiny_benchmark, monkeypatch):
-    oracle = _augmented_dm(tiny_benchmark, cache_mb=0)
-    cached = _augmented_dm(tiny_benchmark, cache_mb=64)
+    oracle = augmented_datamodule(tiny_benchmark, cache_mb=0)
+    cached = augmented_datamodule(tiny_benchmark, cache_mb=64)
     assert oracle.element_cache is None
     reads = {"clouds": 0, "images": 0}
     read_cloud, read_image = datasets.read_cloud_bin, datasets.read_image
@@ -114,7 +74,7 @@ def test_cached_batches_equal_uncached_ones_with_augmentation(tiny_benchmark, mo
 
 
 def test_cached_clouds_are_read_only(tiny_benchmark):
-    dm = _augmented_dm(tiny_benchmark, cache_mb=64)
+    dm = augmented_datamodule(tiny_benchmark, cache_mb=64)
     _epoch_batches(dm, 0)
     pts = next(iter(dm.element_cache.clouds.values()))
     with pytest.raises(ValueError, match="read-only"):
@@ -123,9 +83,9 @@ def test_cached_clouds_are_read_only(tiny_benchmark):
 
 def test_the_budget_stops_adding_and_changes_nothing(tiny_benchmark):
     cache = ElementCache(max_mb=0.01)  # 10 kB: two 64-point clouds (1.5 kB each) and a few images fit, not all
-    dm = _augmented_dm(tiny_benchmark, cache_mb=64)
+    dm = augmented_datamodule(tiny_benchmark, cache_mb=64)
     dm.element_cache = cache
-    oracle = _augmented_dm(tiny_benchmark, cache_mb=0)
+    oracle = augmented_datamodule(tiny_benchmark, cache_mb=0)
     for epoch in range(2):
         for a, b in zip(_epoch_batches(dm, epoch), _epoch_batches(oracle, epoch)):
             _assert_same(a, b)

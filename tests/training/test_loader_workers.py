@@ -13,50 +13,9 @@ import pytest
 import torch
 
 from minklocpp.data.datamodule import PlaceRecognitionDataModule
-from minklocpp.data.transforms import (
-    ComposeCloud,
-    ImageTransform,
-    JitterPoints,
-    RandomFlip,
-    RandomRotationZ,
-    RandomTranslation,
-    RemoveRandomBlock,
-    RemoveRandomPoints,
-)
 from minklocpp.training.loader_workers import SpareCoreWorker, spare_workers
 from minklocpp.training.threads import CpuSample
-
-
-def _augmented_dm(benchmark, num_workers: int | str = 0) -> PlaceRecognitionDataModule:  # noqa: ANN001
-    cloud = ComposeCloud(
-        {
-            "jitter": JitterPoints(0.001, 0.002),
-            "remove_points": RemoveRandomPoints(0.0, 0.1),
-            "translate": RandomTranslation(0.01),
-            "remove_block": RemoveRandomBlock(p=0.4),
-        }
-    )
-    batch = ComposeCloud({"rotate": RandomRotationZ(5.0), "flip": RandomFlip(0.25, 0.25)})
-    dm = PlaceRecognitionDataModule(
-        benchmark,
-        num_points=64,
-        max_points=48,
-        quantization_step=0.05,
-        batch_size=8,
-        val_batch_size=8,
-        eval_batch_size=8,
-        cloud_augment=cloud,
-        batch_augment=batch,
-        val_batch_augment=batch,
-        train_image_transform=ImageTransform(size=(12, 16), color_jitter=[0.2, 0.2, 0.2, 0.1], erasing_p=0.5),
-        eval_image_transform=ImageTransform(size=(12, 16)),
-        train_image_window_s=1.0,
-        cache_mb=64,
-        num_workers=num_workers,
-    )
-    dm.prepare_data()
-    dm.setup()
-    return dm
+from tinydata import augmented_datamodule
 
 
 def _epoch_batches(dm: PlaceRecognitionDataModule, epoch: int) -> tuple[list, torch.Tensor]:
@@ -77,9 +36,9 @@ def _assert_same(a, b) -> None:  # noqa: ANN001
 
 
 def test_one_worker_gives_the_same_batches_and_draws(tiny_benchmark):
-    in_process = _augmented_dm(tiny_benchmark, num_workers=0)
-    worker = _augmented_dm(tiny_benchmark, num_workers=1)  # every loader, the validation ones too
-    auto = _augmented_dm(tiny_benchmark, num_workers="auto")
+    in_process = augmented_datamodule(tiny_benchmark, num_workers=0)
+    worker = augmented_datamodule(tiny_benchmark, num_workers=1)  # every loader, the validation ones too
+    auto = augmented_datamodule(tiny_benchmark, num_workers="auto")
     assert auto.num_workers == 0 and auto.auto_workers and auto.train_num_workers is None
     firsts = []
     for epoch in range(2):
