@@ -38,15 +38,12 @@ from minklocpp.reporting.plans import Plan, find_plans
 from minklocpp.reporting.rows import row_of
 from minklocpp.reporting.runs import Run
 from minklocpp.reporting.statistics import (
-    BETTER,
     NOT_RESOLVED,
-    WORSE,
     Comparison,
     Hits,
     PairKey,
-    combined_t,
-    crossed_variance,
     paired_t,
+    table_t,
 )
 
 # The paper's Tab. VII: its columns (7 day conditions, 2 night ones) and rows (method -> sensor, values).
@@ -548,35 +545,7 @@ def comparison_of(test: PairedTest, n_boot: int = 0) -> Comparison:
             # longer): nothing to pair yet, so no interval; the claim stays pending
             return Comparison(math.nan, math.nan, math.nan, math.nan, 0, NOT_RESOLVED, (), places_known=True)
         return paired_t(test.a, test.b, places=test.places, n_boot=n_boot)
-    x = np.asarray(test.table, dtype=np.float64)
-    var = crossed_variance(x)
-    s, n_places = x.shape
-    per_seed = tuple(float(v) for v in x.mean(axis=1))
-    mean = float(var.mean)
-    if s < 2:
-        return Comparison(
-            mean, math.nan, math.nan, math.nan, s, NOT_RESOLVED, per_seed, n_places=n_places, places_known=True
-        )
-    df_place = n_places - 1 if n_places >= 2 else s - 1
-    seed_var, place_var = float(var.seed_var), float(var.place_var)
-    low, high, p = (float(v) for v in combined_t(mean, seed_var, place_var, s - 1, df_place))
-    verdict = NOT_RESOLVED if not (low > 0 or high < 0) else BETTER if low > 0 else WORSE
-    return Comparison(
-        mean,
-        low,
-        high,
-        p,
-        s,
-        verdict,
-        per_seed,
-        float(var.seed_sd),
-        math.sqrt(seed_var),
-        math.sqrt(place_var),
-        s - 1,
-        n_places,
-        True,
-        df_place=df_place,
-    )
+    return table_t(np.asarray(test.table, dtype=np.float64))
 
 
 def conditions_claims(

@@ -458,9 +458,23 @@ def paired_t(
         The `Comparison`; ValueError when no seed is common or the runs do not hold the same queries.
     """
     table = seed_place_table(a, b, places)
-    var = crossed_variance(table.x)
-    s = len(table.seeds)
-    per_seed = tuple(float(v) for v in table.x.mean(axis=1))
+    boot = place_bootstrap_se(table, n_boot, rng_seed) if n_boot and len(table.seeds) >= 2 else ()
+    return table_t(table.x, table.places_known, margin, level, tuple(float(v) for v in boot))
+
+
+def table_t(
+    x: np.ndarray,
+    places_known: bool = True,
+    margin: float | None = None,
+    level: float = 0.95,
+    bootstrap_se: tuple[float, ...] = (),
+) -> Comparison:
+    """The module's rule on a seeds x places table ``x`` (S, P) of A − B in AR@1 points: the mean, its t-interval
+    with seeds and places as crossed factors (`crossed_variance`, `combined_t`), the verdict, and with ``margin``
+    the equivalence test (`equivalence_p`). ``bootstrap_se``: the per-seed place bootstrap, passed through."""
+    var = crossed_variance(x)
+    s = x.shape[0]
+    per_seed = tuple(float(v) for v in x.mean(axis=1))
     mean = float(var.mean)
     if s < 2:
         return Comparison(
@@ -472,7 +486,7 @@ def paired_t(
             NOT_RESOLVED,
             per_seed,
             n_places=var.n_places,
-            places_known=table.places_known,
+            places_known=places_known,
             margin=margin,
         )
     df_place = var.n_places - 1 if var.n_places >= 2 else s - 1
@@ -484,7 +498,6 @@ def paired_t(
         if not margin > 0:
             raise ValueError(f"the equivalence margin must be > 0 AR@1 points, got {margin}")
         eq, neq = equivalence_p(mean, seed_var, place_var, s - 1, df_place, margin)
-    boot = tuple(float(v) for v in place_bootstrap_se(table, n_boot, rng_seed)) if n_boot else ()
     return Comparison(
         mean,
         low,
@@ -498,8 +511,8 @@ def paired_t(
         math.sqrt(place_var),
         s - 1,
         var.n_places,
-        table.places_known,
-        boot,
+        places_known,
+        bootstrap_se,
         margin,
         eq,
         neq,
